@@ -1,0 +1,1 @@
+"""Click commands of fourtex (installed as ``fourtex.cli``)."""

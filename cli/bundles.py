@@ -1,0 +1,100 @@
+"""``fourtex reconstruct`` and ``fourtex inspect``: look inside bundles."""
+
+from __future__ import annotations
+
+import numpy as np
+import click
+
+from fourtex.cli.common import handle_errors
+
+
+@click.command("reconstruct")
+@click.argument("bundle", type=click.Path(exists=True, file_okay=False))
+@click.option("--level", "-l", type=click.IntRange(0), required=True, help="MIP level L to start from.")
+@click.option("-o", "--output", "out", required=True, type=click.Path(dir_okay=False),
+              help="Output image (EXR keeps linear float; PNG is sRGB 8-bit).")
+@handle_errors
+def reconstruct(bundle, level, out):
+    """Rebuild a texture from level L plus every stored frequency of L's bins.
+
+    Prints the RMSE against the source texture (linear light). With a bundle
+    made with --frequencies all this gives back the source: the decomposition
+    is lossless.
+
+    \b
+    Example:
+      fourtex reconstruct out/brick.ftex --level 3 -o brick_L3.exr
+    """
+    from fourtex.bundle import load_bundle
+    from fourtex.io import read_image, write_image
+    from fourtex.reconstruct import reconstruct as rebuild
+
+    b = load_bundle(bundle)
+    if level >= len(b.levels):
+        raise ValueError(f"--level must be below {len(b.levels)} for this bundle")
+    img = rebuild(b, level)
+    write_image(out, img)
+    src = b.manifest["source"]
+    try:
+        ref = read_image(src["path"], colorspace=src.get("colorspace", "auto")
+                         if src.get("colorspace") in ("srgb", "linear") else "auto",
+                         data=src.get("colorspace") == "data").pixels
+    except Exception as e:  # the source may have moved; the image is still written
+        click.echo(f"wrote {out} (source not available for comparison: {e})")
+        return
+    rmse = float(np.sqrt(np.mean((img - ref) ** 2)))
+    rel = rmse / max(float(np.sqrt(np.mean(ref ** 2))), 1e-300)
+    kx_count = sum(int(b.sets.count[r]) for r, (_, L, _) in enumerate(b.sets.bins) if L == level)
+    click.echo(f"level {level}: rmse {rmse:.3e} (relative {rel:.3e}) against {src['path']}"
+               f" [{kx_count} stored entries] -> {out}")
+
+
+@click.command("inspect")
+@click.argument("bundle", type=click.Path(exists=True, file_okay=False))
+@click.option("--json", "as_json", is_flag=True, help="Print the manifest as JSON.")
+@handle_errors
+def inspect(bundle, as_json):
+    """Summarise a bundle: levels, bins, bytes and memory multiples.
+
+    \b
+    Example:
+      fourtex inspect out/brick.ftex
+    """
+    import json
+
+    from fourtex.bundle import read_manifest
+
+    m = read_manifest(bundle)
+    if as_json:
+        click.echo(json.dumps(m, indent=1))
+        return
+    p = m["params"]
+    src = m["source"]
+    click.echo(f"{bundle}: {m['format']} v{m['format_version']} ({m['tool']})")
+    click.echo(f"  source     {src.get('path')}  sha256 {src.get('sha256', '')[:16]}…")
+    click.echo(f"  size       {m['width']}x{m['height']}, {m['channels']} channel(s), "
+               f"colour {src.get('colorspace')}, alpha {src.get('alpha')}")
+    click.echo("  params     " + ", ".join(f"{k}={v}" for k, v in p.items()))
+    click.echo("  levels     " + " ".join(f"{lv['width']}x{lv['height']}" for lv in m["levels"]))
+    fs = m["freqsets"]
+    bins = fs["bins"]
+    per_level = {}
+    for b in bins:
+        per_level.setdefault(b["level"], []).append(b["count"])
+    click.echo(f"  bins       {len(bins)} rows x {fs['capacity']} entries "
+               f"({fs['texels_per_frequency']} texels each); image {fs['image_size'][0]}x{fs['image_size'][1]}")
+    for level, counts in sorted(per_level.items()):
+        click.echo(f"    level {level:2d}: {len(counts)} bins, {min(counts)}..{max(counts)} entries")
+    mem = m["memory"]
+    click.echo(f"  memory     original {mem['original_bytes']:,} B; MIP {mem['mip_bytes']:,} B "
+               f"({mem['mip_multiple']:.3f}x); sets {mem['sets_bytes']:,} B ({mem['sets_multiple']:.3f}x); "
+               f"total {mem['total_multiple']:.3f}x")
+    if "sbm" in m["files"]:
+        click.echo(f"  normals    SBM file {m['files']['sbm']}")
+        try:
+            from fourtex.sbmfile import describe_sbm
+
+            for line in describe_sbm(str(__import__('pathlib').Path(bundle) / m["files"]["sbm"])):
+                click.echo(f"    {line}")
+        except Exception:
+            pass

@@ -1,0 +1,360 @@
+"""Stage 3 — frequency sets binned by footprint angle, level and sub-level (SPEC §5).
+
+What level L's harsh MIP lost (every frequency outside its band ``B_L``) is
+ranked per bin ``(a, L, S)`` and the best ``n`` are kept, so that a pixel whose
+footprint falls in that bin can add them back with its own exact Gaussian
+attenuation.
+
+Frequencies are handled as *real cosine pairs*: the canonical member ``k`` of
+each pair ``{k, -k}`` stands for both, with coefficient ``2 F_k / (W H)``
+(``F_k / (W H)`` for the self-conjugate ones). Such a term evaluates at level-0
+coordinate ``(u, v)`` as ``Re * cos(phi) - Im * sin(phi)`` with
+``phi = 2 pi (kx u / W + ky v / H)``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numba
+import numpy as np
+
+from fourtex.pyramid import band_limit, level_harshness, level_sizes
+from fourtex.spectrum import signed_freq
+
+from fourtex.params import RANKS  # noqa: E402
+
+# Rec. 709 luminance weights: the amplitude that ranks a colour frequency is how
+# strongly it changes perceived brightness.
+_LUMA = np.array([0.2126, 0.7152, 0.0722])
+
+
+@dataclass
+class Candidates:
+    """Every canonical frequency of a texture (one per real cosine pair).
+
+    Arrays have shape (M,), in half-spectrum scan order; ``coef`` gathers the
+    coefficients of chosen entries from the spectrum on demand, so a large
+    texture never holds a second copy of its spectrum.
+    """
+
+    kx: np.ndarray
+    ky: np.ndarray
+    amp: np.ndarray
+    rows: np.ndarray
+    cols: np.ndarray
+    factor: np.ndarray
+    spectrum: np.ndarray
+    width: int
+    height: int
+
+    @property
+    def size(self) -> int:
+        return self.kx.shape[0]
+
+    def coef(self, idx: np.ndarray) -> np.ndarray:
+        """Real-cosine coefficients (len(idx), C) complex128 of candidates ``idx``."""
+        idx = np.asarray(idx)
+        return self.spectrum[self.rows[idx], self.cols[idx], :] * self.factor[idx][:, None]
+
+
+@dataclass
+class FrequencySets:
+    """The frequency sets of one texture.
+
+    Attributes
+    ----------
+    bins : list of (a, L, S)
+        Row order of the sets (and of the GPU image).
+    kx, ky : ndarray, shape (B, n), int64
+        Frequencies (level-0 units, SPEC range), zero in padding slots.
+    coef : ndarray, shape (B, n, C), complex128
+        Real-cosine coefficients ``2 F_k / (W H)`` (1x for self-conjugate); zero padding.
+    count : ndarray, shape (B,), int64
+        Stored (non-padding) entries per row, ranked best first.
+    width, height : int
+        Level-0 size the frequencies refer to.
+    """
+
+    bins: list
+    kx: np.ndarray
+    ky: np.ndarray
+    coef: np.ndarray
+    count: np.ndarray
+    width: int
+    height: int
+
+    @property
+    def capacity(self) -> int:
+        return self.kx.shape[1]
+
+    def row(self, a: int, level: int, sub: int) -> int:
+        """Row of bin ``(a, level, sub)``."""
+        return self.bins.index((a, level, sub))
+
+
+def amplitude_weights(channels: int, alpha_channel: int = -1) -> np.ndarray:
+    """Per-channel weights of the ranking amplitude (colour luminance; alpha ignored).
+
+    One channel: 1. Two (grey + alpha): (1, 0). Three: Rec. 709. Four: Rec. 709, 0.
+    A texture that is all alpha is ranked on that channel.
+    """
+    w = np.zeros(channels)
+    colour = [c for c in range(channels) if c != alpha_channel]
+    if len(colour) == 3:
+        w[colour] = _LUMA
+    elif colour:
+        w[colour] = 1.0 / len(colour)
+    else:
+        w[:] = 1.0
+    return w
+
+
+def candidates(spectrum: np.ndarray, width: int, *, alpha_channel: int = -1) -> Candidates:
+    """All canonical frequencies of a half spectrum, with their ranking amplitudes.
+
+    Parameters
+    ----------
+    spectrum : ndarray, shape (H, W//2+1, C)
+        Half spectrum of the level-0 texture (kept by reference, not copied).
+    width : int
+    alpha_channel : int
+        Channel excluded from the ranking amplitude (-1 for none).
+    """
+    h, nh, nch = spectrum.shape
+    w = width
+    # Interior columns hold one member of each pair; columns 0 and W/2 are
+    # Hermitian in ky, so only rows 0..H//2 of them are canonical.
+    keep = np.ones((h, nh), dtype=bool)
+    edge_cols = [0] + ([w // 2] if w % 2 == 0 and w // 2 > 0 else [])
+    for j in edge_cols:
+        keep[h // 2 + 1 :, j] = False
+    rows, cols = np.nonzero(keep)
+    kx = np.where(cols <= (w + 1) // 2 - 1, cols, cols - w).astype(np.int64)
+    ky = signed_freq(h)[rows]
+    self_conj = np.isin(cols, edge_cols) & ((rows == 0) | (2 * rows == h))
+    factor = np.where(self_conj, 1.0, 2.0) / (w * h)
+    weights = amplitude_weights(nch, alpha_channel)
+    amp = np.zeros(rows.shape[0])
+    for c in np.flatnonzero(weights):
+        amp += weights[c] * np.abs(spectrum[:, :, c][keep])
+    amp *= factor
+    return Candidates(kx, ky, amp, rows, cols, factor, spectrum, w, h)
+
+
+def bin_list(n_levels: int, *, angles: int, fourier_from_level: int) -> list[tuple[int, int, int]]:
+    """Bins ``(a, L, S)`` in row order: level, then sub-level, then angle sector."""
+    return [(a, level, sub)
+            for level in range(fourier_from_level, n_levels)
+            for sub in range(level + 1)
+            for a in range(angles)]
+
+
+def bin_footprint(a: int, level: int, sub: int, angles: int) -> tuple[float, float, float]:
+    """Representative footprint of a bin: ``(theta_radians, l1, l2)``.
+
+    Major axis ``2^(L + 0.5)`` texels at the sector's centre angle ``a * 180 / A``
+    degrees, minor axis ``2^(S + 0.5)``: the geometric middle of the octave of
+    footprint sizes that select the bin.
+    """
+    return math.pi * a / angles, 2.0 ** (level + 0.5), 2.0 ** (sub + 0.5)
+
+
+def frequency_sets(cands: Candidates, *, frequencies: int | None = 64, angles: int = 4,
+                   rank: str = "footprint", harshness: float = 0.8, fourier_from_level: int = 1,
+                   sigma: float = 0.5) -> FrequencySets:
+    """Rank and keep the best frequencies of every bin.
+
+    Parameters
+    ----------
+    cands : Candidates
+        From :func:`candidates`.
+    frequencies : int or None
+        Entries kept per bin; ``None`` keeps every candidate (verification).
+    angles : int
+        Angle sectors A over [0, 180) degrees.
+    rank : {"footprint", "magnitude"}
+        ``footprint``: score ``a_k * S_k(J_b)`` for the bin's representative
+        footprint; ``magnitude``: ``a_k`` (the thesis's rule).
+    harshness, fourier_from_level : as for :func:`fourtex.pyramid.harsh_pyramid`.
+    sigma : float
+        Pixel-filter standard deviation in pixels, for the footprint score.
+    """
+    if rank not in RANKS:
+        raise ValueError(f"rank must be one of {RANKS}, got {rank!r}")
+    if angles < 1:
+        raise ValueError(f"angles must be >= 1, got {angles}")
+    if frequencies is not None and frequencies < 1:
+        raise ValueError(f"frequencies must be >= 1 or None (all), got {frequencies}")
+    if sigma <= 0:
+        raise ValueError(f"sigma must be > 0, got {sigma}")
+    w, h = cands.width, cands.height
+    sizes = level_sizes(h, w)
+    bins = bin_list(len(sizes), angles=angles, fourier_from_level=fourier_from_level)
+    nb = len(bins)
+    nch = cands.spectrum.shape[2]
+    limits = np.zeros((nb, 2), dtype=np.int64)
+    geom = np.zeros((nb, 3))
+    for r, (a, level, sub) in enumerate(bins):
+        c = level_harshness(level, harshness=harshness, fourier_from_level=fourier_from_level)
+        hl, wl = sizes[level]
+        limits[r] = band_limit(wl, c), band_limit(hl, c)
+        geom[r] = bin_footprint(a, level, sub, angles)
+    cap = cands.size if frequencies is None else min(frequencies, cands.size)
+    with np.errstate(divide="ignore"):
+        log_amp = np.log(cands.amp)  # zero amplitude ranks last (-inf)
+    wx, wy = 2.0 * np.pi * cands.kx / w, 2.0 * np.pi * cands.ky / h
+    # Scan from low to high |omega|: with the largest log-amplitude still ahead
+    # (a suffix maximum) this bounds every remaining score, so a bin's scan stops
+    # as soon as no later candidate can enter its top n.
+    order = np.argsort(wx * wx + wy * wy, kind="stable")
+    suffix_max = np.maximum.accumulate(log_amp[order][::-1])[::-1].copy()
+    sel, count = _select(cands.kx[order], cands.ky[order], log_amp[order], wx[order], wy[order], suffix_max,
+                         limits, geom, cap, rank == "footprint", 0.5 * sigma * sigma)
+    idx = order[sel]
+    valid = np.arange(cap)[None, :] < count[:, None]
+    chosen = np.where(valid, idx, 0)
+    kx = np.where(valid, cands.kx[chosen], 0)
+    ky = np.where(valid, cands.ky[chosen], 0)
+    coef = np.where(valid[:, :, None], cands.coef(chosen.ravel()).reshape(chosen.shape + (nch,)), 0.0)
+    return FrequencySets(bins, kx, ky, coef, count, w, h)
+
+
+@numba.njit(cache=True, parallel=True)
+def _select(kx, ky, log_amp, wx, wy, suffix_max, limits, geom, cap, footprint, half_sigma2):
+    """Top-``cap`` out-of-band candidates of every bin, best first.
+
+    Scores are compared as logarithms, ``log a_k - (sigma^2/2)|J_b^T omega_k|^2``,
+    so the scan needs no exponential and no score underflows to a meaningless
+    zero for the huge footprints of the top levels. A bounded min-heap keeps the
+    best ``cap``; a candidate is only pushed when it beats the worst kept one.
+
+    Candidates come in ascending ``|omega|``; every later score is at most
+    ``suffix_max[i] - (sigma^2/2) l2^2 |omega_i|^2`` (minor axis, ``l2 <= l1``), so
+    once that bound is below the worst kept score the bin is final: the result
+    is exactly the top ``cap`` of the full ranking.
+    """
+    nb = limits.shape[0]
+    m = log_amp.shape[0]
+    out = np.zeros((nb, cap), dtype=np.int64)
+    count = np.zeros(nb, dtype=np.int64)
+    ksq = kx * kx + ky * ky
+    for r in numba.prange(nb):
+        mx, my = limits[r, 0], limits[r, 1]
+        theta, l1, l2 = geom[r, 0], geom[r, 1], geom[r, 2]
+        a1 = half_sigma2 * l1 * l1
+        a2 = half_sigma2 * l2 * l2
+        c1, s1 = math.cos(theta), math.sin(theta)
+        heap_i = np.empty(cap, dtype=np.int64)  # min-heap on rank: worst kept at the root
+        heap_s = np.empty(cap, dtype=np.float64)
+        size = 0
+        for i in range(m):
+            if size == cap:
+                w2 = wx[i] * wx[i] + wy[i] * wy[i]
+                if suffix_max[i] - (a2 * w2 if footprint else 0.0) < heap_s[0]:
+                    break
+            if abs(kx[i]) <= mx and abs(ky[i]) <= my:
+                continue  # inside the band: the MIP level already has it
+            s = log_amp[i]
+            if footprint:
+                p = c1 * wx[i] + s1 * wy[i]
+                q = -s1 * wx[i] + c1 * wy[i]
+                s -= a1 * p * p + a2 * q * q
+            if size < cap:
+                heap_i[size] = i
+                heap_s[size] = s
+                size += 1
+                _sift_up(heap_i, heap_s, size - 1, ksq, kx, ky)
+            elif s >= heap_s[0] and _better(s, i, heap_s[0], heap_i[0], ksq, kx, ky):
+                heap_i[0] = i
+                heap_s[0] = s
+                _sift_down(heap_i, heap_s, size, ksq, kx, ky)
+        # Pop worst-first into the tail, giving best-first order.
+        count[r] = size
+        n = size
+        while n > 0:
+            out[r, n - 1] = heap_i[0]
+            n -= 1
+            heap_i[0] = heap_i[n]
+            heap_s[0] = heap_s[n]
+            _sift_down(heap_i, heap_s, n, ksq, kx, ky)
+    return out, count
+
+
+@numba.njit(cache=True, inline="always")
+def _better(sa, ia, sb, ib, ksq, kx, ky):
+    """Rank order: higher score, then smaller |k|^2, then smaller kx, then smaller ky."""
+    if sa != sb:
+        return sa > sb
+    if ksq[ia] != ksq[ib]:
+        return ksq[ia] < ksq[ib]
+    if kx[ia] != kx[ib]:
+        return kx[ia] < kx[ib]
+    return ky[ia] < ky[ib]
+
+
+@numba.njit(cache=True)
+def _sift_up(hi, hs, j, ksq, kx, ky):
+    while j > 0:
+        p = (j - 1) // 2
+        if _better(hs[p], hi[p], hs[j], hi[j], ksq, kx, ky):
+            hi[p], hi[j] = hi[j], hi[p]
+            hs[p], hs[j] = hs[j], hs[p]
+            j = p
+        else:
+            break
+
+
+@numba.njit(cache=True)
+def _sift_down(hi, hs, n, ksq, kx, ky):
+    j = 0
+    while True:
+        lch = 2 * j + 1
+        if lch >= n:
+            break
+        worst = lch
+        rch = lch + 1
+        if rch < n and _better(hs[lch], hi[lch], hs[rch], hi[rch], ksq, kx, ky):
+            worst = rch
+        if _better(hs[j], hi[j], hs[worst], hi[worst], ksq, kx, ky):
+            hi[j], hi[worst] = hi[worst], hi[j]
+            hs[j], hs[worst] = hs[worst], hs[j]
+            j = worst
+        else:
+            break
+
+
+def texels_per_frequency(channels: int) -> int:
+    """GPU texels per stored frequency: ``(kx, ky)`` plus ``(Re, Im)`` per channel, 4 floats a texel."""
+    return -(-(2 + 2 * channels) // 4)
+
+
+def to_gpu_image(sets: FrequencySets) -> np.ndarray:
+    """The GPU layout: float32 RGBA, one row per bin, ``texels_per_frequency`` texels per entry.
+
+    RGB: ``(kx, ky, Re_R, Im_R), (Re_G, Im_G, Re_B, Im_B)``; one channel:
+    ``(kx, ky, Re, Im)``; RGBA: three texels, the last ``(Re_A, Im_A, 0, 0)``.
+    Short rows are zero (zero amplitude adds nothing).
+    """
+    nb, cap = sets.kx.shape
+    nch = sets.coef.shape[2]
+    tpf = texels_per_frequency(nch)
+    flat = np.zeros((nb, cap, 4 * tpf), dtype=np.float64)
+    flat[:, :, 0] = sets.kx
+    flat[:, :, 1] = sets.ky
+    flat[:, :, 2 : 2 + 2 * nch : 2] = sets.coef.real
+    flat[:, :, 3 : 3 + 2 * nch : 2] = sets.coef.imag
+    return flat.reshape(nb, cap * tpf, 4).astype(np.float32)
+
+
+def from_gpu_image(image: np.ndarray, bins: list, counts, channels: int, width: int, height: int) -> FrequencySets:
+    """Inverse of :func:`to_gpu_image` (coefficients come back as float32 values)."""
+    nb = image.shape[0]
+    tpf = texels_per_frequency(channels)
+    cap = image.shape[1] // tpf
+    flat = np.asarray(image, dtype=np.float64).reshape(nb, cap, 4 * tpf)
+    kx = np.rint(flat[:, :, 0]).astype(np.int64)
+    ky = np.rint(flat[:, :, 1]).astype(np.int64)
+    coef = flat[:, :, 2 : 2 + 2 * channels : 2] + 1j * flat[:, :, 3 : 3 + 2 * channels : 2]
+    return FrequencySets(list(bins), kx, ky, coef, np.asarray(counts, dtype=np.int64), width, height)

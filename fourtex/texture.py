@@ -1,0 +1,87 @@
+"""A texture as the samplers see it: level-0 texels plus lazily built pyramids.
+
+Every filter takes a :class:`Texture`. The conventional (box) pyramid is built on
+first use by :func:`fourtex.boxpyramid.box_pyramid`; the Fourier data (harsh
+pyramid and frequency sets) comes from a bundle on disk or is pre-processed in
+memory by :func:`fourtex.pipeline.preprocess_image` with the requested parameters.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+
+@dataclass
+class Texture:
+    """Level-0 texels and caches of derived data.
+
+    Attributes
+    ----------
+    pixels : ndarray, shape (H, W, C), float64
+        Linear-light texels (colour premultiplied by alpha when C is 2 or 4).
+    name : str
+        Where the texture came from (a path or a label), for messages.
+    bundle : object, optional
+        A loaded bundle (:class:`fourtex.bundle.Bundle`) or in-memory
+        :class:`fourtex.pipeline.PreprocessResult` with the harsh pyramid and sets.
+    """
+
+    pixels: np.ndarray
+    name: str = "<array>"
+    bundle: Any = None
+    _box: list | None = field(default=None, repr=False)
+    _fourier_cache: dict = field(default_factory=dict, repr=False)
+
+    def __post_init__(self):
+        p = np.asarray(self.pixels, dtype=np.float64)
+        if p.ndim == 2:
+            p = p[:, :, None]
+        if p.ndim != 3 or not 1 <= p.shape[2] <= 4 or p.shape[0] < 1 or p.shape[1] < 1:
+            raise ValueError(f"texture must have shape (H, W, C) with 1..4 channels, got {p.shape}")
+        self.pixels = p
+
+    @property
+    def height(self) -> int:
+        return self.pixels.shape[0]
+
+    @property
+    def width(self) -> int:
+        return self.pixels.shape[1]
+
+    @property
+    def channels(self) -> int:
+        return self.pixels.shape[2]
+
+    def box_levels(self) -> list[np.ndarray]:
+        """The conventional box-filtered MIP pyramid, level 0 first (cached)."""
+        if self._box is None:
+            from fourtex.boxpyramid import box_pyramid
+
+            self._box = box_pyramid(self.pixels)
+        return self._box
+
+    def fourier(self, **params):
+        """Harsh pyramid and frequency sets for these pre-processing parameters.
+
+        With no parameters and a bundle attached, the bundle is returned. Otherwise
+        the texture is pre-processed in memory (cached per parameter set).
+        """
+        if not params and self.bundle is not None:
+            return self.bundle
+        key = tuple(sorted(params.items()))
+        if key not in self._fourier_cache:
+            if self.bundle is not None and _bundle_matches(self.bundle, params):
+                self._fourier_cache[key] = self.bundle
+            else:
+                from fourtex.pipeline import preprocess_image
+
+                self._fourier_cache[key] = preprocess_image(self.pixels, **params)
+        return self._fourier_cache[key]
+
+
+def _bundle_matches(bundle, params) -> bool:
+    have = getattr(bundle, "params", {}) or {}
+    return all(have.get(k) == v for k, v in params.items())
