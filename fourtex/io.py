@@ -236,6 +236,9 @@ class atomic_path:
         fd, name = tempfile.mkstemp(prefix=f".{self.path.stem}.", suffix=f".tmp{self.path.suffix}",
                                     dir=self.path.parent)
         os.close(fd)
+        mask = os.umask(0)
+        os.umask(mask)
+        os.chmod(name, 0o666 & ~mask)  # mkstemp makes 0600; outputs are ordinary files
         self.tmp = Path(name)
         return self.tmp
 

@@ -1,0 +1,139 @@
+"""``fourtex spectrum``: log-magnitude spectrum images and the radial amplitude profile."""
+
+from __future__ import annotations
+
+import json
+import re
+import sys
+from pathlib import Path
+
+import click
+import numpy as np
+
+from fourtex.cli.common import fail
+from fourtex.errors import FourtexError
+
+_PLOT_COLOURS = {"R": "tab:red", "G": "tab:green", "B": "tab:blue", "A": "0.5"}
+
+
+def channel_labels(names, count: int) -> list[str]:
+    """File-safe, unique channel labels: the file's names (R, G, B, A, Y, ...) or c0, c1, ..."""
+    out = []
+    for c in range(count):
+        raw = names[c] if names is not None and c < len(names) else ""
+        label = re.sub(r"[^A-Za-z0-9_-]+", "_", str(raw)).strip("_") or f"c{c}"
+        while label in out:
+            label = f"{label}_{c}"
+        out.append(label)
+    return out
+
+
+@click.command("spectrum")
+@click.argument("image", type=click.Path(dir_okay=False))
+@click.option("-o", "--output", "out", required=True, type=click.Path(file_okay=False),
+              help="Output folder (created): spectrum_<channel>.png, radial_profile.png, radial_profile.json.")
+@click.option("--method", type=click.Choice(["fft", "direct"]), default="fft", show_default=True,
+              help="DFT method: scipy FFT, or the exact matrix DFT (slow; for verification).")
+@click.option("--colorspace", type=click.Choice(["auto", "srgb", "linear"]), default="auto", show_default=True,
+              help="auto: 8/16-bit files are sRGB, float files linear.")
+@click.option("--bin-width", "bin_width", type=click.FloatRange(0, min_open=True), default=None,
+              help="Radial bin width in cycles/texel [default: 1/max(W, H)].")
+@click.option("-q", "--quiet", is_flag=True, help="No summary (also the default when piped).")
+def spectrum(image, out, method, colorspace, bin_width, quiet):
+    """Write IMAGE's centred log-magnitude spectra and radial amplitude profile.
+
+    Spectrum images show log(1 + |F|) per channel, normalised to the channel's
+    maximum, DC at pixel (W//2, H//2), frequency (kx, ky) at (W//2 + kx, H//2 + ky).
+    The profile bins distinct frequencies by radial frequency in cycles/texel
+    (axis Nyquist 0.5) and plots mean amplitude per bin (log y). Exit status:
+    0 ok, 1 unreadable image (the message names the file), 2 usage error.
+
+    \b
+    Example:
+      fourtex spectrum samples/textures/fence.png -o out/fence_spectrum
+    """
+    from fourtex.io import read_image, write_image
+    from fourtex.spectrum import dft2
+    from fourtex.spectrum_view import log_magnitude, radial_profile, strongest_frequencies
+
+    try:
+        img = read_image(image, colorspace=colorspace)
+    except FourtexError as e:
+        fail(str(e), 1)
+    px = img.pixels
+    h, w, nch = px.shape
+    labels = channel_labels(img.channel_names, nch)
+    spec = dft2(px, method=method)
+    logmag = log_magnitude(px, spectrum=spec)
+    prof = radial_profile(px, bin_width=bin_width, alpha_channel=img.alpha_channel, spectrum=spec)
+    peaks = strongest_frequencies(px, 8, alpha_channel=img.alpha_channel, spectrum=spec)
+    out = Path(out)
+    written = []
+    try:
+        for c, label in enumerate(labels):
+            path = out / f"spectrum_{label}.png"
+            # Display values, stored as they are (no sRGB encoding): 8-bit grey.
+            write_image(path, logmag[:, :, c], encoding="linear", dtype="uint8")
+            written.append(path)
+        doc = {
+            "image": str(image), "width": w, "height": h, "channels": labels, "colorspace": img.colorspace,
+            "method": method,
+            "spectrum_images": {lab: f"spectrum_{lab}.png" for lab in labels},
+            "spectrum_layout": "log(1+|F|)/max per channel; DC at (x, y) = (W//2, H//2); "
+                               "frequency (kx, ky) at (W//2 + kx, H//2 + ky)",
+            "amplitude": "real-cosine amplitude a_k = 2|F_k|/(W H) (|F_k|/(W H) when self-conjugate), "
+                         "mean over the distinct frequencies of each bin",
+            "strongest": peaks,
+            "radial_profile": prof.to_dict(labels),
+        }
+        path = out / "radial_profile.json"
+        _write_text(path, json.dumps(doc, indent=1) + "\n")
+        written.append(path)
+        path = out / "radial_profile.png"
+        _plot(prof, labels, img.alpha_channel, Path(image).name, path)
+        written.append(path)
+    except OSError as e:
+        fail(f"{e.filename or out}: cannot write output ({e.strerror or e})", 1)
+    if not quiet and sys.stdout.isatty():
+        top = ", ".join(f"({p['kx']}, {p['ky']}) {p['amplitude']:.4g}" for p in peaks[:4])
+        click.echo(f"{image}: {w}x{h}, {nch} channel(s); strongest non-DC frequencies: {top or 'none'}")
+        click.echo("wrote " + ", ".join(str(p) for p in written))
+
+
+def _plot(prof, labels, alpha_channel, name, path: Path) -> None:
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(6.4, 4.2), dpi=110)
+    FigureCanvasAgg(fig)
+    ax = fig.add_subplot()
+    ok = prof.counts > 0
+    x = prof.centres[ok]
+    for c, label in enumerate(labels):
+        y = prof.mean_amplitude[ok, c]
+        colour = _PLOT_COLOURS.get(label.upper()) if len(labels) > 1 else "black"
+        ax.plot(x, np.where(y > 0, y, np.nan), "-", lw=1.2, color=colour, label=label)
+    if sum(c != alpha_channel for c in range(len(labels))) == 3:
+        y = prof.luminance[ok]
+        ax.plot(x, np.where(y > 0, y, np.nan), "--", lw=1.0, color="black", label="luminance")
+    ax.set_yscale("log", nonpositive="mask")
+    ax.axvline(0.5, color="grey", ls=":", lw=1)
+    ax.text(0.5, 0.98, " Nyquist", transform=ax.get_xaxis_transform(), color="grey", va="top", fontsize=8)
+    ax.set_xlim(0.0, max(prof.centres[-1], 0.5) * 1.02 + 1e-9)
+    ax.set_xlabel("radial frequency (cycles/texel)")
+    ax.set_ylabel("mean amplitude per bin (log)")
+    ax.set_title(f"{name} {prof.width}x{prof.height}: amplitude vs radial frequency", fontsize=10)
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    from fourtex.io import atomic_path
+
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, format="png")
+
+
+def _write_text(path: Path, text: str) -> None:
+    from fourtex.io import atomic_path
+
+    with atomic_path(path) as tmp:
+        tmp.write_text(text, encoding="utf-8")
