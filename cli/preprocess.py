@@ -38,13 +38,15 @@ from fourtex.params import DEFAULTS
                    "no colour decoding, plus an SBM file in the bundle.")
 @click.option("--vectors", default="auto", show_default=True,
               help="SBM exemplars per texel for normal maps: 'auto' (level + 1) or an integer.")
+@click.option("--compression", type=click.Choice(["zip:1", "zip", "none", "rle", "piz"]), default="zip:1",
+              show_default=True, help="EXR compression of the bundle images (none: fastest, zip: smallest).")
 @click.option("-j", "--jobs", type=click.IntRange(1), default=None, help="Worker processes [default: all cores].")
 @click.option("--force", is_flag=True, help="Redo textures whose bundle is up to date.")
 @click.option("-q", "--quiet", is_flag=True, help="No progress bar and no summary.")
 @click.option("--report", "report", type=click.Path(dir_okay=False), default=None,
               help="Write a JSON report, one row per texture.")
 def preprocess(paths, out, dft, harshness, fourier_from_level, angles, frequencies, rank, sigma, colorspace,
-               normal_globs, vectors, jobs, force, quiet, report):
+               normal_globs, vectors, compression, jobs, force, quiet, report):
     """Pre-process textures (files or folders) into bundles.
 
     Each texture becomes OUT/<relative path>/<stem>.ftex/ with manifest.json,
@@ -76,7 +78,7 @@ def preprocess(paths, out, dft, harshness, fourier_from_level, angles, frequenci
 
     try:
         rows = run_batch(tasks, params, jobs=jobs, colorspace=colorspace, force=force, progress=progress,
-                         sbm_params=sbm_params)
+                         sbm_params=sbm_params, compression=compression)
     finally:
         bar.close()
     if report:

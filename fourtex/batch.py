@@ -70,7 +70,8 @@ def is_normal_map(path, extra_globs=()) -> bool:
 
 
 def preprocess_job(task: Task, params: dict, *, colorspace: str = "auto", force: bool = False,
-                   workers: int | None = None, sbm_params: dict | None = None) -> dict:
+                   workers: int | None = None, sbm_params: dict | None = None,
+                   compression: str | None = None) -> dict:
     """Pre-process one texture into its bundle; never raises for bad input.
 
     Returns
@@ -80,7 +81,7 @@ def preprocess_job(task: Task, params: dict, *, colorspace: str = "auto", force:
         "failed"), ``seconds``, ``width``, ``height``, ``channels``,
         ``memory_multiple``, ``timings`` and ``error`` (text, for failures).
     """
-    from fourtex.bundle import read_manifest, sha256_file, write_bundle
+    from fourtex.bundle import DEFAULT_COMPRESSION, read_manifest, sha256_file, write_bundle
     from fourtex.io import read_image
     from fourtex.pipeline import normalise_params, preprocess_image
 
@@ -90,8 +91,9 @@ def preprocess_job(task: Task, params: dict, *, colorspace: str = "auto", force:
            "normal_map": task.normal_map, "timings": {}, "error": None}
     try:
         p = normalise_params(**params)
+        compression = compression or DEFAULT_COMPRESSION
         digest = sha256_file(task.source)
-        wanted = _identity(p, colorspace, task.normal_map, sbm_params)
+        wanted = _identity(p, colorspace, task.normal_map, sbm_params, compression)
         if not force and Path(task.bundle, "manifest.json").exists():
             try:
                 old = read_manifest(task.bundle)
@@ -116,7 +118,7 @@ def preprocess_job(task: Task, params: dict, *, colorspace: str = "auto", force:
             extra = _sbm_writer(task.source, sbm_params or {})
         t_write = time.perf_counter()
         manifest = write_bundle(result, task.bundle, source=source, extra_files=extra,
-                                identity=wanted)
+                                identity=wanted, compression=compression)
         row["timings"]["write"] = time.perf_counter() - t_write
         row.update(status="ok", width=result.width, height=result.height, channels=result.channels,
                    memory_multiple=manifest["memory"]["total_multiple"])
@@ -131,7 +133,7 @@ def preprocess_job(task: Task, params: dict, *, colorspace: str = "auto", force:
     return row
 
 
-def _identity(params: dict, colorspace: str, normal_map: bool, sbm_params) -> dict:
+def _identity(params: dict, colorspace: str, normal_map: bool, sbm_params, compression: str) -> dict:
     """What must match for an existing bundle to be reused (besides the source hash)."""
     from fourtex import __version__
     from fourtex.bundle import FORMAT_VERSION
@@ -140,7 +142,7 @@ def _identity(params: dict, colorspace: str, normal_map: bool, sbm_params) -> di
     p["frequencies"] = "all" if p["frequencies"] is None else p["frequencies"]
     return {"params": p, "colorspace": colorspace, "normal_map": normal_map,
             "sbm": dict(sbm_params or {}) if normal_map else None,
-            "format_version": FORMAT_VERSION, "tool": __version__}
+            "compression": compression, "format_version": FORMAT_VERSION, "tool": __version__}
 
 
 def _sbm_writer(source: str, sbm_params: dict) -> dict:
@@ -159,7 +161,8 @@ def _init_worker(threads: int) -> None:
 
 
 def run_batch(tasks: list[Task], params: dict, *, jobs: int | None = None, colorspace: str = "auto",
-              force: bool = False, progress=None, sbm_params: dict | None = None) -> list[dict]:
+              force: bool = False, progress=None, sbm_params: dict | None = None,
+              compression: str | None = None) -> list[dict]:
     """Run every task, ``jobs`` at a time in worker processes; rows in task order.
 
     ``progress`` is called with each finished row (for a progress bar).
@@ -172,7 +175,7 @@ def run_batch(tasks: list[Task], params: dict, *, jobs: int | None = None, color
     if jobs == 1:
         for i, t in enumerate(tasks):
             rows[i] = preprocess_job(t, params, colorspace=colorspace, force=force, workers=threads,
-                                     sbm_params=sbm_params)
+                                     sbm_params=sbm_params, compression=compression)
             if progress:
                 progress(rows[i])
         return rows
@@ -184,7 +187,8 @@ def run_batch(tasks: list[Task], params: dict, *, jobs: int | None = None, color
     with ProcessPoolExecutor(max_workers=jobs, mp_context=ctx, initializer=_init_worker,
                              initargs=(threads,)) as pool:
         futures = {pool.submit(preprocess_job, t, params, colorspace=colorspace, force=force,
-                               workers=threads, sbm_params=sbm_params): i for i, t in enumerate(tasks)}
+                               workers=threads, sbm_params=sbm_params, compression=compression): i
+                   for i, t in enumerate(tasks)}
         for fut in as_completed(futures):
             i = futures[fut]
             try:

@@ -120,7 +120,14 @@ def build_manifest(result: PreprocessResult, *, source: dict) -> dict:
     }
 
 
-def write_mip_exr(path, levels: list) -> None:
+#: EXR compressions offered for bundles. Float32 texels of real textures compress
+#: poorly: zip level 1 saves about 20% of the bytes for about 3x the write time of
+#: ``none`` (measured on 1024x1024 RGB: 0.22 s / 13.1 MB versus 0.07 s / 16.4 MB).
+COMPRESSIONS = ("zip:1", "zip", "none", "rle", "piz")
+DEFAULT_COMPRESSION = "zip:1"
+
+
+def write_mip_exr(path, levels: list, *, compression: str = DEFAULT_COMPRESSION) -> None:
     """Write levels as one tiled, MIP-mapped float32 EXR (TextureSystem-ready)."""
     nch = levels[0].shape[2]
     out = oiio.ImageOutput.create(str(path))
@@ -135,7 +142,7 @@ def write_mip_exr(path, levels: list) -> None:
                 spec.alpha_channel = nch - 1
             spec.attribute("textureformat", "Plain Texture")
             spec.attribute("wrapmodes", "periodic,periodic")
-            spec.attribute("compression", "zip")
+            spec.attribute("compression", compression)
             spec.attribute("DateTime", "")  # no timestamp: same input, same bytes
             spec.attribute("openexr:roundingmode", 0)  # ROUND_DOWN: W_L = floor(W / 2^L)
             mode = "create" if i == 0 else "appendmiplevel"
@@ -145,13 +152,14 @@ def write_mip_exr(path, levels: list) -> None:
         out.close()
 
 
-def write_plain_exr(path, image: np.ndarray, channel_names=("R", "G", "B", "A")) -> None:
+def write_plain_exr(path, image: np.ndarray, channel_names=("R", "G", "B", "A"), *,
+                    compression: str = DEFAULT_COMPRESSION) -> None:
     if image.size == 0:  # no bins (a texture whose only level is below K): one zero texel
         image = np.zeros((1, 1, image.shape[2]), np.float32)
     h, w, nch = image.shape
     spec = oiio.ImageSpec(w, h, nch, "float")
     spec.channelnames = tuple(channel_names[:nch])
-    spec.attribute("compression", "zip")
+    spec.attribute("compression", compression)
     spec.attribute("DateTime", "")
     out = oiio.ImageOutput.create(str(path))
     try:
@@ -162,7 +170,7 @@ def write_plain_exr(path, image: np.ndarray, channel_names=("R", "G", "B", "A"))
 
 
 def write_bundle(result: PreprocessResult, bundle_dir, *, source: dict, extra_files: dict | None = None,
-                 identity: dict | None = None) -> dict:
+                 identity: dict | None = None, compression: str = DEFAULT_COMPRESSION) -> dict:
     """Write a bundle atomically; returns the manifest.
 
     ``extra_files`` maps a file name inside the bundle to a callable
@@ -176,9 +184,9 @@ def write_bundle(result: PreprocessResult, bundle_dir, *, source: dict, extra_fi
     tmp = Path(tempfile.mkdtemp(prefix=f".{bundle_dir.name}.", suffix=".tmp", dir=bundle_dir.parent))
     try:
         os.chmod(tmp, 0o777 & ~_umask())  # mkdtemp makes 0700; a bundle is an ordinary folder
-        write_mip_exr(tmp / "mip.exr", result.levels)
+        write_mip_exr(tmp / "mip.exr", result.levels, compression=compression)
         gpu = to_gpu_image(result.sets)
-        write_plain_exr(tmp / "freqsets.exr", gpu)
+        write_plain_exr(tmp / "freqsets.exr", gpu, compression=compression)
         for name, writer in (extra_files or {}).items():
             writer(tmp / name)
             manifest["files"][Path(name).stem] = name

@@ -221,7 +221,7 @@ def frequency_sets(cands: Candidates, *, frequencies: int | None = 64, angles: i
     return FrequencySets(bins, kx, ky, coef, count, w, h)
 
 
-@numba.njit(cache=True, parallel=True)
+@numba.njit(cache=True)
 def _select(kx, ky, log_amp, wx, wy, suffix_max, limits, geom, cap, footprint, half_sigma2):
     """Top-``cap`` out-of-band candidates of every bin, best first.
 
@@ -240,7 +240,7 @@ def _select(kx, ky, log_amp, wx, wy, suffix_max, limits, geom, cap, footprint, h
     out = np.zeros((nb, cap), dtype=np.int64)
     count = np.zeros(nb, dtype=np.int64)
     ksq = kx * kx + ky * ky
-    for r in numba.prange(nb):
+    for r in range(nb):
         mx, my = limits[r, 0], limits[r, 1]
         theta, l1, l2 = geom[r, 0], geom[r, 1], geom[r, 2]
         a1 = half_sigma2 * l1 * l1

@@ -1,0 +1,92 @@
+"""``fourtex render-preview``: render a TOML scene on the CPU to PNG (sRGB) or EXR (linear)."""
+
+from __future__ import annotations
+
+import re
+import sys
+from pathlib import Path
+
+import click
+
+from fourtex.errors import FourtexError
+
+#: Output formats by extension: 8-bit sRGB or float linear (fourtex.io.write_image decides).
+OUTPUT_EXTENSIONS = (".png", ".exr", ".tif", ".tiff")
+
+
+class SceneProblem(click.ClickException):
+    """A bad scene or argument value: exit status 2 like click's usage errors."""
+
+    exit_code = 2
+
+
+def _parse_size(ctx, param, value):
+    if value is None:
+        return None
+    m = re.fullmatch(r"\s*(\d+)\s*[xX]\s*(\d+)\s*", value)
+    if not m:
+        raise click.BadParameter(f"expected WxH, e.g. 512x512, got {value!r}")
+    w, h = int(m.group(1)), int(m.group(2))
+    if w < 1 or h < 1:
+        raise click.BadParameter(f"must be at least 1x1, got {w}x{h}")
+    return w, h
+
+
+@click.command("render-preview")
+@click.argument("scene", type=click.Path(dir_okay=False, path_type=Path))
+@click.option("-o", "--output", required=True, type=click.Path(dir_okay=False, path_type=Path),
+              help="Output image: .png (8-bit sRGB) or .exr (linear float).")
+@click.option("--filter", "filter_name", metavar="NAME", help="Use this filter for every object.")
+@click.option("--frequencies", type=click.IntRange(min=0), metavar="N",
+              help="Frequencies per bin for the fourier filter (passes frequencies=N).")
+@click.option("--size", callback=_parse_size, metavar="WxH", help="Override the scene's image size.")
+@click.option("--precision", type=click.Choice(["float32", "float64"]), default="float64",
+              show_default=True, help="Precision of the filter kernels.")
+@click.option("--stats", "show_stats", is_flag=True, help="Print the stages run, their times and pixel counts.")
+def render_preview(scene, output, filter_name, frequencies, size, precision, show_stats):
+    """Render SCENE (a TOML file) with the CPU preview renderer.
+
+    Rays are cast analytically; each pixel's texture footprint comes from exact ray
+    differentials. Pixels whose footprint is undefined (the horizon) get the
+    background and are counted. A progress bar appears on a terminal for renders
+    longer than a second.
+
+    \b
+    Example:
+      fourtex render-preview samples/scenes/slope.toml -o slope.png --size 256x256 \\
+          --filter fourier --frequencies 32 --stats
+
+    Exit status: 0 ok, 2 bad scene or arguments, 1 any other failure.
+    """
+    from fourtex.io import write_image
+    from fourtex.render import render
+    from fourtex.scene import load_scene, known_filters
+
+    if output.suffix.lower() not in OUTPUT_EXTENSIONS:
+        raise click.BadParameter(f"unsupported extension {output.suffix!r} (use one of: "
+                                 f"{', '.join(OUTPUT_EXTENSIONS)})", param_hint="'-o' / '--output'")
+    if filter_name is not None:
+        known = known_filters()
+        if known is not None and filter_name not in known:
+            raise click.BadParameter(f"unknown filter {filter_name!r} (one of: {', '.join(known)})",
+                                     param_hint="'--filter'")
+    options = {"fourier": {"frequencies": frequencies}} if frequencies is not None else None
+    try:
+        sc = load_scene(scene, size=size)
+        result = render(sc, filter=filter_name, options=options, precision=precision)
+    except FourtexError as e:
+        raise SceneProblem(str(e)) from None
+    except Exception as e:  # noqa: BLE001 - exit 1 with a message, not a traceback
+        raise click.ClickException(f"render failed: {type(e).__name__}: {e}") from e
+    try:
+        write_image(output, result.image)
+    except FourtexError as e:
+        raise click.ClickException(f"cannot write {output}: {e}") from None
+    except OSError as e:
+        raise click.ClickException(f"cannot write {output}: {e}") from None
+    if show_stats:
+        click.echo(result.stats.format())
+    else:
+        if result.stats.invalid:
+            click.echo(f"{result.stats.invalid} invalid pixels painted background", err=True)
+    sys.stdout.flush()
