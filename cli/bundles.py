@@ -89,12 +89,13 @@ def inspect(bundle, as_json):
     click.echo(f"  memory     original {mem['original_bytes']:,} B; MIP {mem['mip_bytes']:,} B "
                f"({mem['mip_multiple']:.3f}x); sets {mem['sets_bytes']:,} B ({mem['sets_multiple']:.3f}x); "
                f"total {mem['total_multiple']:.3f}x")
-    if "sbm" in m["files"]:
-        click.echo(f"  normals    SBM file {m['files']['sbm']}")
-        try:
-            from fourtex.sbmfile import describe_sbm
+    if "normals" in m["files"]:
+        from pathlib import Path
 
-            for line in describe_sbm(str(__import__('pathlib').Path(bundle) / m["files"]["sbm"])):
-                click.echo(f"    {line}")
-        except Exception:
-            pass
+        from fourtex.sbmfile import read_sbm_header
+
+        hdr = read_sbm_header(Path(bundle) / m["files"]["normals"])
+        ks = " ".join(f"{lv['width']}x{lv['height']}:k={lv['k']}" for lv in hdr["levels"])
+        click.echo(f"  normals    SBM {m['files']['normals']} (vectors={hdr['params'].get('vectors')}, "
+                   f"replaced normals {hdr['source'].get('replaced_normals')})")
+        click.echo(f"    levels   {ks}")

@@ -21,4 +21,11 @@ def preprocess_image(image, **params):
     return _pre(image, **params)
 
 
-__all__ += ["load_bundle", "preprocess_image"]
+def load_sbm(path):
+    """Read an SBM file: see :func:`fourtex.sbmfile.load_sbm`."""
+    from fourtex.sbmfile import load_sbm as _load
+
+    return _load(path)
+
+
+__all__ += ["load_bundle", "preprocess_image", "load_sbm"]

@@ -146,9 +146,15 @@ def _identity(params: dict, colorspace: str, normal_map: bool, sbm_params, compr
 
 
 def _sbm_writer(source: str, sbm_params: dict) -> dict:
-    from fourtex.sbmfile import write_sbm_for_source
+    """The bundle's ``normals.sbm`` writer: the same job as ``fourtex sbm``."""
+    from fourtex.sbm import sbm_job
 
-    return {"normals.sbm": lambda path: write_sbm_for_source(source, path, **sbm_params)}
+    def write(path):
+        row = sbm_job(source, path, dict(sbm_params))
+        if row["status"] != "ok":
+            raise FourtexError(f"SBM pre-processing failed: {row['error']}", source)
+
+    return {"normals.sbm": write}
 
 
 def _init_worker(threads: int) -> None:

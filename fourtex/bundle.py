@@ -284,5 +284,5 @@ def load_bundle(path) -> Bundle:
     sets = from_gpu_image(gpu, bins, counts, nch, manifest["width"], manifest["height"])
     params = dict(manifest["params"])
     params["frequencies"] = None if params["frequencies"] == "all" else params["frequencies"]
-    sbm = manifest["files"].get("sbm")
+    sbm = manifest["files"].get("normals")
     return Bundle(path, manifest, levels, sets, params, sbm_path=(path / sbm) if sbm else None)

@@ -25,6 +25,10 @@ from fourtex.spectrum import signed_freq
 
 from fourtex.params import RANKS  # noqa: E402
 
+#: Upper bound on bins x entries per bundle (~1.5 GB of coefficients as complex128 RGB):
+#: ``frequencies="all"`` on a large texture would otherwise exhaust memory.
+MAX_STORED_ENTRIES = 2**25
+
 # Rec. 709 luminance weights: the amplitude that ranks a colour frequency is how
 # strongly it changes perceived brightness.
 _LUMA = np.array([0.2126, 0.7152, 0.0722])
@@ -202,6 +206,10 @@ def frequency_sets(cands: Candidates, *, frequencies: int | None = 64, angles: i
         limits[r] = band_limit(wl, c), band_limit(hl, c)
         geom[r] = bin_footprint(a, level, sub, angles)
     cap = cands.size if frequencies is None else min(frequencies, cands.size)
+    if nb * cap > MAX_STORED_ENTRIES:
+        raise ValueError(f"storing {cap} frequencies in each of {nb} bins of a {w}x{h} texture "
+                         f"({nb * cap:,} entries) exceeds {MAX_STORED_ENTRIES:,}; ask for fewer "
+                         f"frequencies ('all' is meant for verification on small textures)")
     with np.errstate(divide="ignore"):
         log_amp = np.log(cands.amp)  # zero amplitude ranks last (-inf)
     wx, wy = 2.0 * np.pi * cands.kx / w, 2.0 * np.pi * cands.ky / h

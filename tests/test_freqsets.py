@@ -168,3 +168,35 @@ def test_bad_parameters():
             preprocess_image(t, **kw)
     with pytest.raises(ValueError, match="non-finite"):
         preprocess_image(np.array([[np.nan]]))
+
+
+def test_all_on_a_large_texture_is_refused_clearly():
+    with pytest.raises(ValueError, match="exceeds"):
+        preprocess_image(np.zeros((1024, 1024)), frequencies="all")
+
+
+from hypothesis import given, settings, strategies as st  # noqa: E402
+
+
+@settings(max_examples=40, deadline=None)
+@given(h=st.integers(1, 23), w=st.integers(1, 23), c=st.integers(1, 4), K=st.integers(0, 2),
+       harsh=st.sampled_from([0.5, 0.65, 0.8, 1.0]), scale=st.sampled_from([1e-6, 1.0, 1e6]),
+       kind=st.sampled_from(["noise", "constant", "checker", "stripes"]), seed=st.integers(0, 2**16))
+def test_property_decomposition_is_exact_for_hard_textures(h, w, c, K, harsh, scale, kind, seed):
+    rng = np.random.default_rng(seed)
+    if kind == "noise":
+        t = rng.random((h, w, c))
+    elif kind == "constant":
+        t = np.full((h, w, c), 0.7)
+    elif kind == "checker":
+        t = np.repeat((np.indices((h, w)).sum(0) % 2)[:, :, None], c, 2).astype(float)
+    else:
+        t = np.repeat((np.arange(w) % 3 == 0)[None, :, None], h, 0).repeat(c, 2).astype(float)
+    t = t * scale
+    res = preprocess_image(t, frequencies="all", fourier_from_level=K, harshness=harsh)
+    assert all(np.all(np.isfinite(lv)) for lv in res.levels)
+    for L in range(K, len(res.levels)):
+        np.testing.assert_allclose(reconstruct(res, L), t, rtol=0, atol=1e-10 * max(scale, 1e-300) + 1e-300)
+    # the same bytes again (deterministic ties)
+    again = preprocess_image(t.copy(), frequencies="all", fourier_from_level=K, harshness=harsh)
+    assert to_gpu_image(again.sets).tobytes() == to_gpu_image(res.sets).tobytes()

@@ -215,3 +215,26 @@ def test_inspect_summarises(tmp_path, rng):
     assert "16x16 8x8 4x4 2x2 1x1" in r.output and "memory" in r.output and "(1.332x)" in r.output
     assert json.loads(run("inspect", tmp_path / "o" / "t.ftex", "--json").output)["width"] == 16
     assert CliRunner().invoke(main, ["inspect", str(tmp_path)]).exit_code == 1
+
+
+def test_normal_maps_get_an_sbm_file_and_no_colour_decoding(tmp_path, rng):
+    from fourtex import load_sbm
+    from fourtex.normals import encode_normals
+
+    n = rng.normal(0, 0.3, (16, 16, 3))
+    n[:, :, 2] = 1.0
+    n /= np.linalg.norm(n, axis=2, keepdims=True)
+    write_image(tmp_path / "wall_nrm.png", encode_normals(n), encoding="linear")
+    write_image(tmp_path / "bumps.png", encode_normals(n), encoding="linear")
+    r = run("preprocess", tmp_path / "wall_nrm.png", tmp_path / "bumps.png", "-o", tmp_path / "o", "-q",
+            "--normal-maps", "bump*", "--vectors", "2")
+    assert r.exit_code == 0, r.output
+    for stem in ("wall_nrm", "bumps"):
+        b = load_bundle(tmp_path / "o" / f"{stem}.ftex")
+        assert b.manifest["source"]["colorspace"] == "data"
+        # stored values are the raw codes / 255, not sRGB-decoded
+        np.testing.assert_allclose(b.levels[0], read_image(tmp_path / "wall_nrm.png", data=True).pixels, atol=1e-7)
+        levels = load_sbm(b.sbm_path)
+        assert levels[1].direction.shape == (8, 8, 2, 3)
+        np.testing.assert_allclose(levels[1].weight.sum(axis=2), 1.0, atol=1e-6)
+    assert "SBM normals.sbm" in run("inspect", tmp_path / "o" / "bumps.ftex").output
