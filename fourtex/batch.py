@@ -81,8 +81,8 @@ def preprocess_job(task: Task, params: dict, *, colorspace: str = "auto", force:
         "failed"), ``seconds``, ``width``, ``height``, ``channels``,
         ``memory_multiple``, ``timings`` and ``error`` (text, for failures).
     """
-    from fourtex.bundle import DEFAULT_COMPRESSION, read_manifest, sha256_file, write_bundle
-    from fourtex.io import read_image
+    from fourtex.bundle import DEFAULT_COMPRESSION, read_manifest, write_bundle
+    from fourtex.io import read_image, sha256_file
     from fourtex.pipeline import normalise_params, preprocess_image
 
     t0 = time.perf_counter()

@@ -13,7 +13,6 @@ an interrupted or failed run never leaves a half-written bundle.
 
 from __future__ import annotations
 
-import hashlib
 import json
 import os
 import shutil
@@ -76,14 +75,6 @@ class Bundle:
     @property
     def alpha_channel(self) -> int:
         return self.manifest["alpha_channel"]
-
-
-def sha256_file(path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for chunk in iter(lambda: f.read(1 << 20), b""):
-            h.update(chunk)
-    return h.hexdigest()
 
 
 def build_manifest(result: PreprocessResult, *, source: dict) -> dict:

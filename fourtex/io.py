@@ -8,6 +8,7 @@ a half-written image behind.
 
 from __future__ import annotations
 
+import hashlib
 import os
 import tempfile
 from dataclasses import dataclass
@@ -65,7 +66,7 @@ class Image:
     channel_names: tuple
 
 
-def read_image(path, *, colorspace: str = "auto", data: bool = False) -> Image:
+def read_image(path, *, colorspace: str = "auto", data: bool = False, nonfinite: str = "error") -> Image:
     """Read an image file into linear float64 texels.
 
     Parameters
@@ -79,6 +80,9 @@ def read_image(path, *, colorspace: str = "auto", data: bool = False) -> Image:
     data : bool
         Values are data (normals, heights): no colour decoding and no alpha
         premultiplication; integers map to [0, 1].
+    nonfinite : {"error", "keep"}
+        NaN/Inf pixels raise (default) or are returned for the caller to handle
+        (normal maps replace them).
 
     Returns
     -------
@@ -109,8 +113,8 @@ def read_image(path, *, colorspace: str = "auto", data: bool = False) -> Image:
         w, h, nch = spec.width, spec.height, spec.nchannels
         if w < 1 or h < 1 or nch < 1:
             raise FourtexError(f"empty image ({w}x{h}, {nch} channels)", path)
-        if spec.depth > 1:
-            raise FourtexError("volume images are not supported", path)
+        if spec.depth > 1 or spec.deep:
+            raise FourtexError("volume and deep images are not supported", path)
         if nch > 4:
             raise FourtexError(f"{nch} channels; at most 4 are supported", path)
         base = spec.format.basetype
@@ -135,7 +139,7 @@ def read_image(path, *, colorspace: str = "auto", data: bool = False) -> Image:
     px = np.asarray(raw, dtype=np.float64).reshape(h, w, nch)
     if scale != 1.0:
         px /= scale
-    elif not np.all(np.isfinite(px)):
+    elif nonfinite == "error" and not np.all(np.isfinite(px)):
         bad = int(np.count_nonzero(~np.isfinite(px)))
         raise FourtexError(f"{bad} non-finite (NaN or Inf) pixel values", path)
     if data:
@@ -219,6 +223,15 @@ def write_image(path, pixels: np.ndarray, *, encoding: str = "auto", dtype: str 
                 raise FourtexError(f"write failed ({out.geterror()})", str(path))
         finally:
             out.close()
+
+
+def sha256_file(path) -> str:
+    """SHA-256 (hex) of a file's bytes, read in 1 MiB chunks."""
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for chunk in iter(lambda: f.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()
 
 
 class atomic_path:

@@ -18,8 +18,6 @@ and ``dh/dy_up = (h[r-1, c] - h[r+1, c]) / 2`` (rows wrap around: the map tiles)
 
 from __future__ import annotations
 
-import hashlib
-import os
 from dataclasses import dataclass
 
 import numpy as np
@@ -208,36 +206,10 @@ def read_data_image(path) -> tuple[np.ndarray, str]:
         No such file, empty file, not an image, unreadable pixels, a volume or deep
         image, or more than 4 channels.
     """
-    import OpenImageIO as oiio
+    from fourtex.io import read_image
 
-    path = str(path)
-    if not os.path.isfile(path):
-        raise FourtexError("no such file", path)
-    if os.path.getsize(path) == 0:
-        raise FourtexError("empty file", path)
-    inp = oiio.ImageInput.open(path)
-    if inp is None:
-        raise FourtexError(f"not a readable image ({_oiio_error(oiio)})", path)
-    try:
-        spec = inp.spec()
-        w, h, nch = spec.width, spec.height, spec.nchannels
-        if w < 1 or h < 1 or nch < 1:
-            raise FourtexError(f"empty image ({w}x{h}, {nch} channels)", path)
-        if spec.depth > 1 or spec.deep:
-            raise FourtexError("volume and deep images are not supported", path)
-        if nch > 4:
-            raise FourtexError(f"{nch} channels; at most 4 are supported", path)
-        # OpenImageIO maps unsigned integer formats to [0, 1] when asked for float.
-        raw = inp.read_image(0, 0, 0, nch, oiio.TypeDesc("float"))
-        err = inp.geterror()
-        if raw is None or err:
-            raise FourtexError(f"could not read pixels ({err or _oiio_error(oiio) or 'truncated?'})", path)
-        fmt = str(spec.format)
-    finally:
-        inp.close()
-    px = np.asarray(raw, dtype=np.float64).reshape(h, w, nch)
-    return px, fmt
-
+    im = read_image(path, data=True, nonfinite="keep")
+    return im.pixels, im.source_format
 
 def load_normal_input(path, *, input: str = "auto", height_scale: float = 1.0) -> NormalInput:
     """Read a normal map or height map file into unit normals.
@@ -288,13 +260,7 @@ def load_normal_input(path, *, input: str = "auto", height_scale: float = 1.0) -
 
 
 def file_sha256(path) -> str:
-    """SHA-256 (hex) of a file's bytes."""
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for chunk in iter(lambda: f.read(1 << 20), b""):
-            h.update(chunk)
-    return h.hexdigest()
+    """SHA-256 (hex) of a file's bytes (:func:`fourtex.io.sha256_file`)."""
+    from fourtex.io import sha256_file
 
-
-def _oiio_error(oiio) -> str:
-    return oiio.geterror().strip().replace("\n", "; ")
+    return sha256_file(path)
