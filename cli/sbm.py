@@ -84,6 +84,10 @@ def sbm(inputs, out_dir, vectors, text, input_kind, height_scale, max_cycles, ma
     texel, k exemplar groups (unit direction, weight, spread Q) learnt from the level-0
     normals under the texel. Exit status: 0 all ok, 1 some file failed (the others are
     still written), 2 usage error.
+
+    \b
+    Example:
+      fourtex sbm samples/normals/grid_normal.png -o sbm_out --vectors auto --text
     """
     import math
 
