@@ -1,0 +1,89 @@
+"""``fourtex compare``: every filter against the ground truth on one scene (SPEC §9)."""
+
+from __future__ import annotations
+
+import re
+import sys
+from pathlib import Path
+
+import click
+
+from fourtex.errors import FourtexError
+
+
+def _parse_size(ctx, param, value):
+    if value is None:
+        return None
+    m = re.fullmatch(r"\s*(\d+)\s*[xX]\s*(\d+)\s*", value)
+    if not m:
+        raise click.BadParameter(f"expected WxH, e.g. 256x256, got {value!r}")
+    w, h = int(m.group(1)), int(m.group(2))
+    if w < 1 or h < 1:
+        raise click.BadParameter(f"must be at least 1x1, got {w}x{h}")
+    return w, h
+
+
+def _error(message: str, code: int):
+    click.echo(f"error: {message}", err=True)
+    sys.exit(code)
+
+
+#: --quick renders at most this many pixels on the long side (keeping the aspect ratio).
+QUICK_SIZE = 128
+
+
+@click.command("compare")
+@click.argument("scene", type=click.Path(dir_okay=False, path_type=Path))
+@click.option("-o", "--output", "out_dir", required=True, type=click.Path(file_okay=False, path_type=Path),
+              help="Output folder (created if needed).")
+@click.option("--runs", type=click.IntRange(min=1), default=None,
+              help="Timed runs per row; seconds = their median.  [default: 3; --quick: 1]")
+@click.option("--frames", type=click.IntRange(min=1), default=None,
+              help="Frames of the sub-pixel pan measuring flicker.  [default: 4; --quick: 2]")
+@click.option("--size", callback=_parse_size, metavar="WxH", help="Override the scene's image size.")
+@click.option("--quick", is_flag=True,
+              help=f"Reduced rows (trilinear, EWA, fourier at 3 n, OIIO peers), 1 run, 2 frames, "
+                   f"at most {QUICK_SIZE} pixels on the long side unless --size is given.")
+def compare(scene, out_dir, runs, frames, size, quick):
+    """Compare trilinear, EWA, Fourier sweeps and OpenImageIO against the reference on SCENE.
+
+    Writes results.json, results.md, contact_sheet.png, error_NN_*.png heat maps and
+    pareto.png into the output folder. Only the filtering over the scene's lookups is
+    timed (the same pixels for every row).
+
+    Example: fourtex compare samples/scenes/slope.toml -o out/slope --size 256x256
+
+    Exit status: 0 ok, 2 bad scene or arguments, 1 any other failure.
+    """
+    from fourtex.compare import compare_scene, default_rows, stored_frequencies, write_report
+    from fourtex.scene import load_scene
+
+    runs = runs if runs is not None else (1 if quick else 3)
+    frames = frames if frames is not None else (2 if quick else 4)
+    try:
+        sc = load_scene(scene, size=size)
+    except FourtexError as e:
+        _error(str(e), 2)
+    except OSError as e:
+        _error(f"{scene}: {e}", 2)
+    if quick and size is None:
+        w, h = sc.size
+        if max(w, h) > QUICK_SIZE:
+            f = QUICK_SIZE / max(w, h)
+            sc = sc.with_size((max(1, round(w * f)), max(1, round(h * f))))
+    try:
+        rows = default_rows(stored=stored_frequencies(sc), quick=quick)
+        result = compare_scene(sc, rows=rows, runs=runs, frames=frames, progress=None)
+    except FourtexError as e:
+        _error(str(e), 2)
+    except Exception as e:  # noqa: BLE001 - exit 1 with a message, not a traceback
+        _error(f"compare failed: {type(e).__name__}: {e}", 1)
+    try:
+        written = write_report(result, out_dir, scene_name=scene.name, runs=runs, frames=frames)
+    except (OSError, FourtexError) as e:
+        _error(f"cannot write {out_dir}: {e}", 1)
+    click.echo(f"{'row':<28s} {'seconds':>9s} {'RMSE':>9s} {'PSNR':>7s} {'flicker':>9s}")
+    for r in result:
+        ps = "inf" if r.psnr == float("inf") else f"{r.psnr:.2f}"
+        click.echo(f"{r.label:<28s} {r.seconds:9.4f} {r.rmse:9.5f} {ps:>7s} {r.flicker:9.5f}")
+    click.echo(f"wrote {len(written)} files to {out_dir}")
