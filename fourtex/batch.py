@@ -185,11 +185,11 @@ def run_batch(tasks: list[Task], params: dict, *, jobs: int | None = None, color
             if progress:
                 progress(rows[i])
         return rows
-    # forkserver, not fork: a parent that already ran a numba parallel kernel holds an
-    # OpenMP runtime that must not be forked; the server is a clean process that
-    # imports the pipeline once and forks each worker from there.
-    ctx = multiprocessing.get_context("forkserver")
-    ctx.set_forkserver_preload(["fourtex.pipeline", "fourtex.bundle", "fourtex.io"])
+    # spawn, not fork: a parent that already ran a numba parallel kernel holds an
+    # OpenMP runtime that must not be forked. Not forkserver either: on Python 3.11 its
+    # server ignores the parent's sys.path and imports from the current folder, where
+    # a source checkout's fourtex/ would shadow the installed package.
+    ctx = multiprocessing.get_context("spawn")
     with ProcessPoolExecutor(max_workers=jobs, mp_context=ctx, initializer=_init_worker,
                              initargs=(threads,)) as pool:
         futures = {pool.submit(preprocess_job, t, params, colorspace=colorspace, force=force,

@@ -238,3 +238,22 @@ def test_normal_maps_get_an_sbm_file_and_no_colour_decoding(tmp_path, rng):
         assert levels[1].direction.shape == (8, 8, 2, 3)
         np.testing.assert_allclose(levels[1].weight.sum(axis=2), 1.0, atol=1e-6)
     assert "SBM normals.sbm" in run("inspect", tmp_path / "o" / "bumps.ftex").output
+
+
+def test_workers_import_the_installed_package_not_the_current_folder(tmp_path, rng):
+    # Run from a folder holding a decoy fourtex/ package (like a source checkout without
+    # fourtex/cli): worker processes must still import the installed fourtex.
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    decoy = tmp_path / "fourtex"
+    decoy.mkdir()
+    (decoy / "__init__.py").write_text("raise ImportError('decoy package imported')\n")
+    for i in range(2):
+        write_image(tmp_path / f"t{i}.png", rng.random((8, 8, 3)))
+    exe = Path(sys.executable).parent / "fourtex"
+    r = subprocess.run([str(exe), "preprocess", "t0.png", "t1.png", "-o", "out", "--jobs", "2", "-q"],
+                       cwd=tmp_path, capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    assert (tmp_path / "out" / "t1.ftex" / "manifest.json").exists()
