@@ -241,15 +241,16 @@ def test_normal_maps_get_an_sbm_file_and_no_colour_decoding(tmp_path, rng):
 
 
 def test_workers_import_the_installed_package_not_the_current_folder(tmp_path, rng):
-    # Run from a folder holding a decoy fourtex/ package (like a source checkout without
-    # fourtex/cli): worker processes must still import the installed fourtex.
+    # Run from a folder holding a decoy fourtex/ package that imports fine but has no
+    # cli (like the source checkout, whose cli/ lives beside it): worker processes must
+    # still import the installed fourtex.
     import subprocess
     import sys
     from pathlib import Path
 
     decoy = tmp_path / "fourtex"
     decoy.mkdir()
-    (decoy / "__init__.py").write_text("raise ImportError('decoy package imported')\n")
+    (decoy / "__init__.py").write_text("")
     for i in range(2):
         write_image(tmp_path / f"t{i}.png", rng.random((8, 8, 3)))
     exe = Path(sys.executable).parent / "fourtex"
