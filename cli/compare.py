@@ -71,15 +71,25 @@ def compare(scene, out_dir, runs, frames, size, quick):
         if max(w, h) > QUICK_SIZE:
             f = QUICK_SIZE / max(w, h)
             sc = sc.with_size((max(1, round(w * f)), max(1, round(h * f))))
+    from fourtex.bump_compare import compare_bump_scene, is_bump_scene, write_bump_report
+
+    bump = is_bump_scene(sc)
     try:
-        rows = default_rows(stored=stored_frequencies(sc), quick=quick)
-        result = compare_scene(sc, rows=rows, runs=runs, frames=frames, progress=None)
+        if bump:  # bump methods against the shade-averaging reference, plus k and scale sweeps
+            bump_result = compare_bump_scene(sc, runs=runs, frames=frames, quick=quick, progress=None)
+            result = bump_result.rows
+        else:
+            rows = default_rows(stored=stored_frequencies(sc), quick=quick)
+            result = compare_scene(sc, rows=rows, runs=runs, frames=frames, progress=None)
     except FourtexError as e:
         _error(str(e), 2)
     except Exception as e:  # noqa: BLE001 - exit 1 with a message, not a traceback
         _error(f"compare failed: {type(e).__name__}: {e}", 1)
     try:
-        written = write_report(result, out_dir, scene_name=scene.name, runs=runs, frames=frames)
+        if bump:
+            written = write_bump_report(bump_result, out_dir, scene_name=scene.name, runs=runs, frames=frames)
+        else:
+            written = write_report(result, out_dir, scene_name=scene.name, runs=runs, frames=frames)
     except (OSError, FourtexError) as e:
         _error(f"cannot write {out_dir}: {e}", 1)
     click.echo(f"{'row':<28s} {'seconds':>9s} {'RMSE':>9s} {'PSNR':>7s} {'flicker':>9s}")

@@ -595,3 +595,7 @@ def _options(v, key) -> Mapping:
                              f" (write [{key}.{fname}] then key = value)", k)
         out[fname] = dict(opts)
     return out
+
+
+# Effects that extend the scene schema register their keys and stages on import.
+import fourtex.shading  # noqa: E402,F401  (bump shading at order 30, lighting at 40)

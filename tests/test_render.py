@@ -170,40 +170,40 @@ def test_stage_list_contains_only_what_the_scene_asks_for(tmp_path, tex):
 
 
 def test_later_stages_slot_in_via_registry(tmp_path, tex):
-    # What the bump-shading issue will do: register its scene key and its stage.
+    # What a later effect does (as bump shading does): register its scene key and its stage.
     runs = []
 
     class Bump:
-        name = "bump"
+        name = "mock_bump"
         order = 30.0
 
         def applies(self, scene):
-            return any("normal_map" in o.extra for o in scene.objects)
+            return any("mock_normal_map" in o.extra for o in scene.objects)
 
         def run(self, ctx):
             runs.append(ctx.hits.obj.copy())
             ctx.color *= 0.5  # darken: proves it ran between texture and composite
 
-    register_key("object", "normal_map", lambda v, k, ctx: ctx.resolve(v, k))
+    register_key("object", "mock_normal_map", lambda v, k, ctx: ctx.resolve(v, k))
     register_stage(Bump())
     try:
         with pytest.raises(ValueError):
             register_stage(Bump())
         plain = _scene(tmp_path, tex, GROUND, size=(8, 8))
-        bumped = _scene(tmp_path, tex, GROUND + f'normal_map = "{tex}"\n', size=(8, 8))
+        bumped = _scene(tmp_path, tex, GROUND + f'mock_normal_map = "{tex}"\n', size=(8, 8))
         assert [s.name for s in build_pipeline(plain)] == ["geometry", "texture", "composite"]
-        assert [s.name for s in build_pipeline(bumped)] == ["geometry", "texture", "bump", "composite"]
+        assert [s.name for s in build_pipeline(bumped)] == ["geometry", "texture", "mock_bump", "composite"]
         r0 = render(plain, filter=bilinear)
         assert runs == []
         r1 = render(bumped, filter=bilinear)
-        assert len(runs) == 1 and r1.stats.stage_names == ["geometry", "texture", "bump", "composite"]
+        assert len(runs) == 1 and r1.stats.stage_names == ["geometry", "texture", "mock_bump", "composite"]
         m = r0.valid
         np.testing.assert_allclose(r1.image[m], 0.5 * r0.image[m], rtol=1e-12)
-        assert "bump" in r1.stats.format()
+        assert "mock_bump" in r1.stats.format()
     finally:
-        unregister_stage("bump")
-        unregister_key("object", "normal_map")
-    assert "bump" not in [s.name for s in registered_stages()]
+        unregister_stage("mock_bump")
+        unregister_key("object", "mock_normal_map")
+    assert "mock_bump" not in [s.name for s in registered_stages()]
 
 
 # ---------------------------------------------------------------- filters, options, lookups

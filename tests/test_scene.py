@@ -218,24 +218,24 @@ def test_unknown_filter_names_are_rejected_when_registry_exists(tmp_path, texdir
 
 
 def test_registered_extension_keys(tmp_path, texdir):
-    def parse_normal_map(value, key, ctx):
+    def parse_mock(value, key, ctx):
         return ctx.resolve(value, key)
 
-    text = _replace(BASE, "radius = 0.5", 'radius = 0.5\nnormal_map = "tex/grey.png"')
+    text = _replace(BASE, "radius = 0.5", 'radius = 0.5\nmock_normal_map = "tex/grey.png"')
     with pytest.raises(SceneError) as info:
         load_scene(_write(tmp_path, text))
-    assert info.value.key == "object[2].normal_map"
-    register_key("object", "normal_map", parse_normal_map)
+    assert info.value.key == "object[2].mock_normal_map"
+    register_key("object", "mock_normal_map", parse_mock)
     try:
         sc = load_scene(_write(tmp_path, text))
-        assert sc.objects[2].extra["normal_map"] == (texdir / "grey.png").resolve()
-        assert "normal_map" not in sc.objects[0].extra
-        bad = _replace(BASE, "radius = 0.5", 'radius = 0.5\nnormal_map = "tex/missing.png"')
+        assert sc.objects[2].extra["mock_normal_map"] == (texdir / "grey.png").resolve()
+        assert "mock_normal_map" not in sc.objects[0].extra
+        bad = _replace(BASE, "radius = 0.5", 'radius = 0.5\nmock_normal_map = "tex/missing.png"')
         with pytest.raises(SceneError) as info:
             load_scene(_write(tmp_path, bad))
-        assert info.value.key == "object[2].normal_map" and "not found" in info.value.reason
+        assert info.value.key == "object[2].mock_normal_map" and "not found" in info.value.reason
     finally:
-        unregister_key("object", "normal_map")
+        unregister_key("object", "mock_normal_map")
     with pytest.raises(SceneError):
         load_scene(_write(tmp_path, text))
 

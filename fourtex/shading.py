@@ -1,0 +1,911 @@
+"""Bump shading with Super Bump Mapping, Toksvig, normal averaging and a shade-averaging reference.
+
+Two render stages (:mod:`fourtex.render`) and their scene keys live here:
+
+* ``bump`` (order 30, runs only when some object has a ``normal_map``): per pixel, the
+  distribution of normals under the pixel's footprint as a set of *lobes* (direction,
+  weight, spread), shaded by the scene's shading model into a reflected radiance;
+* ``lighting`` (order 40, runs when the scene sets ``shading`` or has a normal map):
+  multiplies every hit pixel's surface colour by its radiance (objects without a normal
+  map reflect about their geometric normal).
+
+Scene keys
+----------
+Scene level::
+
+    shading = "envmap" | "phong"      # default "phong" when only normal maps ask for shading
+    environment = "../env/sky.exr"    # envmap: lat-long radiance image (fourtex.envmap)
+    [light]                           # phong (defaults shown)
+    direction = [0.3, 1.0, 0.5]       # towards the light, world space, non-zero
+    color = 1.0                       # linear grey or [r, g, b], >= 0
+    exponent = 64.0                   # Blinn-Phong exponent s, >= 0
+
+Object level::
+
+    normal_map = "../normals/grid_normal.png"   # image (SBM learned in memory), .sbm, or
+                                                 # a .ftex bundle holding normals.sbm
+    bump = "sbm" | "toksvig" | "average" | "reference"   # default "sbm"
+    vectors = "auto" | k               # SBM exemplars per texel (default: auto = L + 1;
+                                       # an .sbm file's own setting when it is used as is)
+    bump_scale = 1.0                   # > 0: height maps: texels of displacement per unit
+                                       # height; normal maps: factor on the tangent tilt
+    bump_max_samples = 262144          # reference: texels / samples per pixel cap (counted)
+
+The normal map shares the object's texture coordinates (``uv_scale`` repeats it, like
+the texture). Tangent space: x along +s (dP/ds), y up the image (-dP/dt), z their cross
+product; a surface seen from the other side shows the mirrored relief.
+
+Methods (per pixel, footprint ``J`` in normal-map texels, ``LOD = clamp(log2 l1)``):
+
+* ``sbm``: the learned groups of the two SBM levels around LOD, bilinear over 4 texels
+  each and blended by ``frac(LOD)``: up to ``8 k`` lobes of weight ``w_tap * w_group``,
+  direction ``d`` and mean length ``r = 1 - Q``;
+* ``average``: the same trilinear blend of the levels' *mean* normals, renormalised:
+  one sharp lobe;
+* ``toksvig``: that mean, one lobe with ``r = |mean|``;
+* ``reference``: shade averaging (thesis figure 167 b): supersampled conventional normal
+  mapping. The Gaussian pixel filter mapped through J over ``|X| <= 3 sigma``, sampled
+  at points spaced 0.5 level-0 texel (a texture-space lattice inside the ellipse when
+  the footprint's Gaussian is at least a texel wide, ``sigma * l2 >= 1``, else a screen
+  grid along the footprint axes with >= 8 samples per axis), each sample shaded sharply
+  with the renormalised bilinear interpolation of the level-0 normals. At most
+  ``bump_max_samples`` per pixel (wider footprints take every step-th lattice point
+  each way), counted and warned about.
+
+At magnification (LOD < 1) every method reads level 0 the same way -- the renormalised
+bilinear normal (SBM too: its level 0 is the map itself), so the methods differ only
+where the footprint spans several texels.
+
+Shading a lobe:
+
+* ``envmap``: mirror the view vector about ``d``; the normal lobe is a vMF of
+  ``kappa_n = (3r - r^3)/(1 - r^2)`` (:func:`fourtex.sbm.vmf_kappa`), its reflection has
+  about ``kappa_n / 4`` (angles double); the pixel's own ray spread adds the variance
+  ``(sigma * pixel angle)^2``; the environment is read at that blur
+  (:func:`fourtex.envmap.sample_env`) and weighted by the lobe weight;
+* ``phong``: Blinn-Phong with Toksvig's factor: ``((1 + f s)/(1 + s)) max(0, d.h)^(f s)``
+  with ``f = r / (r + s (1 - r))`` (:func:`fourtex.sbm.toksvig_factor`), times the light
+  colour (specular only).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import warnings
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from numba import njit
+
+from fourtex.envmap import EnvMap, env_lookup, load_envmap
+from fourtex.errors import FourtexError
+from fourtex.scene import SceneError, register_key
+
+__all__ = [
+    "BUMP_METHODS",
+    "SHADING_MODELS",
+    "NormalMap",
+    "ShadingModel",
+    "load_normal_map",
+    "tangent_frames",
+    "shade_bump",
+    "scene_shading",
+    "bump_objects",
+    "BumpStage",
+    "LightingStage",
+    "BumpSampleCapWarning",
+    "DEFAULT_LIGHT",
+]
+
+BUMP_METHODS = ("sbm", "toksvig", "average", "reference")
+SHADING_MODELS = ("envmap", "phong")
+_METHOD_CODE = {"average": 0, "toksvig": 1, "sbm": 2}
+#: Phong light when a scene gives none: direction (towards the light), colour, exponent.
+DEFAULT_LIGHT = {"direction": (0.3, 1.0, 0.5), "color": (1.0,), "exponent": 64.0}
+#: Reference cap per pixel: texels summed (wide footprints; beyond it every step-th texel
+#: in each direction) or grid samples (narrow ones); and the grid's minimum per axis.
+REFERENCE_MAX_SAMPLES = 1 << 18
+REFERENCE_MIN_SAMPLES = 8
+#: Reference sample spacing along the footprint axes, level-0 texels (narrow footprints).
+REFERENCE_SPACING = 0.5
+#: Window of the reference, in pixel-filter standard deviations (|X| <= 3 sigma).
+WINDOW = 3.0
+#: Footprints whose Gaussian has a minor-axis std (sigma * l2) of at least this many texels
+#: are summed on a texture-space lattice of spacing REFERENCE_SPACING (cheaper than the
+#: screen grid for big footprints: no samples outside the ellipse, no anisotropy waste).
+TEXEL_SUM_MIN_STD = 1.0
+#: Rec. 709 luminance, for grey scenes lit by a colour environment.
+LUMA = np.array([0.2126, 0.7152, 0.0722])
+#: Pixels per kernel call (bounds temporaries).
+CHUNK = 1 << 14
+
+
+class BumpSampleCapWarning(UserWarning):
+    """Some reference bump pixels hit ``bump_max_samples`` (sampled more coarsely)."""
+
+
+# --------------------------------------------------------------------------- normal maps
+
+
+@dataclass
+class _Packed:
+    """A pyramid packed into flat arrays for the kernels."""
+
+    dirs: np.ndarray      # (slots, 3)
+    weights: np.ndarray   # (slots,)
+    spreads: np.ndarray   # (slots,)
+    offsets: np.ndarray   # (levels,) first slot of each level
+    widths: np.ndarray
+    heights: np.ndarray
+    ks: np.ndarray
+
+
+def _pack(levels) -> _Packed:
+    dirs, ws, qs, offs = [], [], [], []
+    o = 0
+    for lv in levels:
+        offs.append(o)
+        dirs.append(np.asarray(lv.direction, np.float64).reshape(-1, 3))
+        ws.append(np.asarray(lv.weight, np.float64).ravel())
+        qs.append(np.asarray(lv.spread, np.float64).ravel())
+        o += ws[-1].shape[0]
+    return _Packed(np.ascontiguousarray(np.concatenate(dirs)), np.concatenate(ws), np.concatenate(qs),
+                   np.array(offs, np.int64), np.array([lv.width for lv in levels], np.int64),
+                   np.array([lv.height for lv in levels], np.int64), np.array([lv.k for lv in levels], np.int64))
+
+
+def _mean_levels(normals: np.ndarray):
+    """Unnormalised mean normal of every SBM block, per level (the 'average' pyramid)."""
+    from fourtex.sbm import block_bounds, level_sizes
+    from fourtex.sbmfile import SBMLevel
+
+    h, w = normals.shape[:2]
+    out = []
+    for level, (wl, hl) in enumerate(level_sizes(w, h)):
+        rb, cb = block_bounds(h, hl), block_bounds(w, wl)
+        sums = np.add.reduceat(np.add.reduceat(normals, rb[:-1], axis=0), cb[:-1], axis=1)
+        cnt = np.diff(rb)[:, None] * np.diff(cb)[None, :]
+        m = sums / cnt[:, :, None]
+        # One slot per texel: direction holds the unnormalised mean (the kernels use it as is).
+        out.append(SBMLevel(level, m[:, :, None, :], np.ones((hl, wl, 1)), np.zeros((hl, wl, 1))))
+    return out
+
+
+@dataclass
+class NormalMap:
+    """A scene object's normal map: level-0 unit normals plus lazily learned pyramids.
+
+    Attributes
+    ----------
+    path : Path
+    kind : {"image", "height", "sbm"}
+        ``image``: a normal-map image; ``height``: a height map; ``sbm``: an SBM file
+        (or a bundle's ``normals.sbm``), whose levels are used as stored when the scene
+        asks for its own ``vectors`` and ``bump_scale = 1``.
+    file_levels : list of SBMLevel or None
+    file_vectors : "auto" or int or None
+    """
+
+    path: Path
+    kind: str
+    file_levels: list | None = None
+    file_vectors: object = None
+    _normals: dict = field(default_factory=dict, repr=False)
+    _cache: dict = field(default_factory=dict, repr=False)
+
+    @property
+    def width(self) -> int:
+        return self.normals(1.0).shape[1]
+
+    @property
+    def height(self) -> int:
+        return self.normals(1.0).shape[0]
+
+    def normals(self, bump_scale: float = 1.0) -> np.ndarray:
+        """Level-0 unit normals (H, W, 3) float64 at this bump scale."""
+        key = float(bump_scale)
+        if key not in self._normals:
+            from fourtex.normals import clean_normals, load_normal_input
+
+            if self.kind == "height":
+                n = load_normal_input(self.path, input="height", height_scale=key).normals
+            else:
+                if 1.0 not in self._normals:
+                    if self.kind == "sbm":
+                        base = clean_normals(self.file_levels[0].direction[:, :, 0, :]).normals
+                    else:
+                        base = load_normal_input(self.path, input="normal").normals
+                    self._normals[1.0] = base
+                base = self._normals[1.0]
+                n = base if key == 1.0 else clean_normals(base * np.array([key, key, 1.0])).normals
+            self._normals[key] = np.ascontiguousarray(n)
+        return self._normals[key]
+
+    def sbm(self, vectors=None, bump_scale: float = 1.0) -> _Packed:
+        """The SBM pyramid packed for the kernels (learned in memory unless the file fits)."""
+        if vectors is None:
+            vectors = self.file_vectors if self.kind == "sbm" else "auto"
+        key = ("sbm", vectors, float(bump_scale))
+        if key not in self._cache:
+            if self.kind == "sbm" and bump_scale == 1.0 and vectors == self.file_vectors:
+                levels = self.file_levels
+            else:
+                from fourtex.sbm import sbm_pyramid
+
+                levels = sbm_pyramid(self.normals(bump_scale), vectors=vectors).levels
+            self._cache[key] = _pack(levels)
+        return self._cache[key]
+
+    def means(self, bump_scale: float = 1.0) -> _Packed:
+        """The mean-normal pyramid (block means of the level-0 normals) packed for the kernels."""
+        key = ("mean", float(bump_scale))
+        if key not in self._cache:
+            self._cache[key] = _pack(_mean_levels(self.normals(bump_scale)))
+        return self._cache[key]
+
+
+_MAPS: dict = {}
+
+
+def load_normal_map(path) -> NormalMap:
+    """Open a normal map (image, ``.sbm`` or ``.ftex`` bundle); cached per file and mtime.
+
+    Raises
+    ------
+    FourtexError
+        Unreadable or invalid file; a bundle without ``normals.sbm``.
+    """
+    p = Path(path)
+    if p.is_dir():
+        p = p / "normals.sbm"
+        if not p.is_file():
+            raise FourtexError("bundle has no normals.sbm (run fourtex sbm on the normal map)", str(path))
+    st = os.stat(p)
+    key = (str(p.resolve()), st.st_mtime_ns, st.st_size)
+    if key in _MAPS:
+        return _MAPS[key]
+    if p.suffix.lower() == ".sbm":
+        from fourtex.sbmfile import load_sbm, read_sbm_header
+
+        hdr = read_sbm_header(p)
+        nm = NormalMap(p, "sbm", load_sbm(p), (hdr.get("params") or {}).get("vectors", "auto"))
+    else:
+        from fourtex.normals import load_normal_input
+
+        src = load_normal_input(p)
+        nm = NormalMap(p, src.kind if src.kind == "height" else "image")
+        if src.kind != "height":
+            nm._normals[1.0] = np.ascontiguousarray(src.normals)
+    nm.normals(1.0)  # validate now (a bad file is a scene error, not a render failure)
+    if len(_MAPS) > 16:
+        _MAPS.clear()
+    _MAPS[key] = nm
+    return nm
+
+
+# --------------------------------------------------------------------------- scene keys
+
+
+def _parse_normal_map(value, key, ctx):
+    p = ctx.resolve(value, key, folder_suffixes=(".ftex",))
+    try:
+        return load_normal_map(p)
+    except FourtexError as e:
+        raise SceneError(f"cannot read normal map {p}: {e.reason}", key) from None
+    except (OSError, ValueError) as e:
+        raise SceneError(f"cannot read normal map {p}: {e}", key) from None
+
+
+def _parse_choice(choices):
+    def parse(value, key, ctx):
+        if value not in choices:
+            raise SceneError(f"expected one of {', '.join(choices)}, got {value!r}", key)
+        return value
+
+    return parse
+
+
+def _parse_vectors(value, key, ctx):
+    from fourtex.sbm import MAX_VECTORS
+
+    if value == "auto":
+        return "auto"
+    if isinstance(value, bool) or not isinstance(value, int) or not 1 <= value <= MAX_VECTORS:
+        raise SceneError(f"expected \"auto\" or an integer in 1..{MAX_VECTORS}, got {value!r}", key)
+    return int(value)
+
+
+def _number(value, key, *, gt=None, ge=None):
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        raise SceneError(f"expected a finite number, got {value!r}", key)
+    if gt is not None and not value > gt:
+        raise SceneError(f"must be > {gt:g}, got {value!r}", key)
+    if ge is not None and not value >= ge:
+        raise SceneError(f"must be >= {ge:g}, got {value!r}", key)
+    return float(value)
+
+
+def _parse_bump_scale(value, key, ctx):
+    return _number(value, key, gt=0.0)
+
+
+def _parse_max_samples(value, key, ctx):
+    if isinstance(value, bool) or not isinstance(value, int) or value < REFERENCE_MIN_SAMPLES ** 2:
+        raise SceneError(f"expected an integer >= {REFERENCE_MIN_SAMPLES ** 2}, got {value!r}", key)
+    return int(value)
+
+
+def _parse_environment(value, key, ctx):
+    p = ctx.resolve(value, key)
+    try:
+        from fourtex.io import read_image
+
+        img = read_image(p)
+    except FourtexError as e:
+        raise SceneError(f"cannot read environment {p}: {e.reason}", key) from None
+    px = img.pixels
+    if not np.all(np.isfinite(px)) or np.any(px < 0):
+        raise SceneError(f"environment {p} has negative or non-finite radiance", key)
+    return p
+
+
+def _color(value, key):
+    v = [value] if not isinstance(value, list) else value
+    if len(v) not in (1, 3):
+        raise SceneError(f"expected a number or [r, g, b], got {value!r}", key)
+    return tuple(_number(x, key, ge=0.0) for x in v)
+
+
+def _parse_light(value, key, ctx):
+    if not isinstance(value, dict):
+        raise SceneError(f"expected a table [light], got {value!r}", key)
+    out = dict(DEFAULT_LIGHT)
+    for k, v in value.items():
+        kp = f"{key}.{k}"
+        if k == "direction":
+            if not isinstance(v, list) or len(v) != 3:
+                raise SceneError(f"expected 3 numbers [x, y, z], got {v!r}", kp)
+            d = tuple(_number(x, kp) for x in v)
+            if not any(d):
+                raise SceneError("must be a non-zero vector", kp)
+            out["direction"] = d
+        elif k == "color":
+            out["color"] = _color(v, kp)
+        elif k == "exponent":
+            out["exponent"] = _number(v, kp, ge=0.0)
+        else:
+            raise SceneError("unknown key (expected one of: color, direction, exponent)", kp)
+    return out
+
+
+register_key("scene", "shading", _parse_choice(SHADING_MODELS))
+register_key("scene", "environment", _parse_environment)
+register_key("scene", "light", _parse_light)
+register_key("object", "normal_map", _parse_normal_map)
+register_key("object", "bump", _parse_choice(BUMP_METHODS))
+register_key("object", "vectors", _parse_vectors)
+register_key("object", "bump_scale", _parse_bump_scale)
+register_key("object", "bump_max_samples", _parse_max_samples)
+
+
+# --------------------------------------------------------------------------- shading model
+
+
+@dataclass
+class ShadingModel:
+    """The scene's shading: ``mode`` 0 = envmap (``env``), 1 = phong (``light_*``)."""
+
+    mode: int
+    env: EnvMap | None
+    light_dir: np.ndarray
+    light_color: np.ndarray
+    exponent: float
+
+    @property
+    def channels(self) -> int:
+        return self.env.channels if self.mode == 0 else self.light_color.shape[0]
+
+    def env_arrays(self):
+        if self.env is None:
+            z = np.zeros(1, np.int64)
+            return np.zeros((1, 1)), z, z + 1, z + 1, 1.0, 1
+        e = self.env
+        return e.data, e.offsets, e.widths, e.heights, e.kappa0, e.n_levels
+
+
+def bump_objects(scene) -> list:
+    """Objects with a normal map."""
+    return [o for o in scene.objects if "normal_map" in o.extra]
+
+
+_BUMP_KEYS = ("normal_map", "bump", "vectors", "bump_scale", "bump_max_samples")
+
+
+def _check_scene(scene) -> None:
+    for o in scene.objects:
+        if "normal_map" not in o.extra:
+            for k in _BUMP_KEYS[1:]:
+                if k in o.extra:
+                    raise SceneError("needs normal_map on the same object", f"{o.key}.{k}")
+
+
+def scene_shading(scene) -> ShadingModel:
+    """The validated shading model of a scene (raises SceneError naming the key)."""
+    _check_scene(scene)
+    ex = scene.extra
+    mode = ex.get("shading", "phong")
+    light = dict(ex.get("light", DEFAULT_LIGHT))
+    d = np.asarray(light["direction"], np.float64)
+    col = np.asarray(light["color"], np.float64)
+    if mode == "envmap":
+        if "environment" not in ex:
+            raise SceneError("shading = \"envmap\" needs an environment image", "environment")
+        try:
+            env = load_envmap(ex["environment"])
+        except FourtexError as e:
+            raise SceneError(e.reason, "environment") from None
+        return ShadingModel(0, env, d / np.linalg.norm(d), col, float(light["exponent"]))
+    if "environment" in ex:
+        raise SceneError("only used with shading = \"envmap\"", "environment")
+    return ShadingModel(1, None, d / np.linalg.norm(d), col, float(light["exponent"]))
+
+
+# --------------------------------------------------------------------------- geometry
+
+
+def tangent_frames(primitive, position, face, view):
+    """Tangent frames and view vectors at hit points.
+
+    Parameters
+    ----------
+    primitive : Plane, Box or Sphere
+    position : ndarray (N, 3)
+        World hit points.
+    face : ndarray (N,)
+    view : ndarray (N, 3)
+        Unit vectors from the hit points towards the camera.
+
+    Returns
+    -------
+    T, B, N : ndarray (N, 3)
+        Unit ``dP/ds``, unit ``-dP/dt`` made orthogonal to T, and ``T x B`` — all flipped
+        (the whole frame) when the viewer is on the other side, so ``N . view >= 0``.
+        Rows where the frame is degenerate (poles) fall back to the geometric normal.
+    """
+    ab, G, n = primitive.param(np.asarray(position, np.float64), np.asarray(face))
+    M = np.stack([G[:, 0], G[:, 1], n], axis=1)  # rows: grad a, grad b, normal
+    with np.errstate(all="ignore"):
+        Minv = np.linalg.inv(np.where(np.isfinite(M), M, 0.0) + 0.0)
+    # Columns of M^-1: dP/da and dP/db (tangent: n . dP/da = 0), then the normal.
+    sc = primitive.uv_scale
+    dPds = Minv[:, :, 0] / sc[0]
+    dPdt = Minv[:, :, 1] / sc[1]
+    with np.errstate(all="ignore"):
+        T = dPds / np.linalg.norm(dPds, axis=1, keepdims=True)
+        B = -dPdt
+        B = B - np.einsum("nk,nk->n", B, T)[:, None] * T
+        B = B / np.linalg.norm(B, axis=1, keepdims=True)
+        N = np.cross(T, B)
+    bad = ~(np.isfinite(T).all(1) & np.isfinite(B).all(1) & np.isfinite(N).all(1))
+    if bad.any():
+        # Fall back to any frame around the geometric normal.
+        nn = n[bad]
+        a = np.where(np.abs(nn[:, :1]) < 0.9, np.array([[1.0, 0, 0]]), np.array([[0, 1.0, 0]]))
+        t = np.cross(a, nn)
+        t /= np.linalg.norm(t, axis=1, keepdims=True)
+        T[bad], B[bad], N[bad] = t, np.cross(nn, t), nn
+    flip = np.einsum("nk,nk->n", N, view) < 0
+    sgn = np.where(flip, -1.0, 1.0)[:, None]
+    return T * sgn, B * sgn, N * sgn
+
+
+# --------------------------------------------------------------------------- kernels
+
+
+@njit(cache=True, inline="always")
+def _vmf_kappa(r):
+    if r <= 0.0:
+        return 0.0
+    if r > 1.0:
+        r = 1.0
+    om = max(1.0 - r, 1e-12)
+    return (3.0 * r - r * r * r) / (om * (1.0 + r))
+
+
+@njit(cache=True, inline="always")
+def _shade_lobe(dx, dy, dz, r, w, T, B, N, V, n, sig2, mode, ldir, lcol, lexp,
+                ed, eo, ew, eh, ek0, enl, out, row):
+    """Add the radiance of one normal lobe (tangent direction, mean length r, weight w) of
+    pixel ``n`` (frame rows T[n], B[n], N[n], view V[n]) to ``out[row]``."""
+    nx = dx * T[n, 0] + dy * B[n, 0] + dz * N[n, 0]
+    ny = dx * T[n, 1] + dy * B[n, 1] + dz * N[n, 1]
+    nz = dx * T[n, 2] + dy * B[n, 2] + dz * N[n, 2]
+    ln = math.sqrt(nx * nx + ny * ny + nz * nz)
+    if ln == 0.0:
+        nx, ny, nz = N[n, 0], N[n, 1], N[n, 2]
+    else:
+        nx /= ln
+        ny /= ln
+        nz /= ln
+    if mode == 0:
+        nv = nx * V[n, 0] + ny * V[n, 1] + nz * V[n, 2]
+        rx = 2.0 * nv * nx - V[n, 0]
+        ry = 2.0 * nv * ny - V[n, 1]
+        rz = 2.0 * nv * nz - V[n, 2]
+        kn = _vmf_kappa(r)
+        # Reflection doubles angles: the reflected lobe has about a quarter of kappa.
+        inv = (4.0 / kn if kn > 0.0 else 1e300) + sig2
+        env_lookup(ed, eo, ew, eh, ek0, enl, rx, ry, rz, 1.0 / inv, out, row, w)
+    else:
+        hx = ldir[0] + V[n, 0]
+        hy = ldir[1] + V[n, 1]
+        hz = ldir[2] + V[n, 2]
+        hl = math.sqrt(hx * hx + hy * hy + hz * hz)
+        if hl == 0.0:
+            return
+        c = (nx * hx + ny * hy + nz * hz) / hl
+        rr = min(max(r, 0.0), 1.0)
+        den = rr + lexp * (1.0 - rr)
+        f = rr / den if den > 0.0 else 1.0
+        fs = f * lexp
+        val = (1.0 + fs) / (1.0 + lexp) * (max(c, 0.0) ** fs)
+        for ch in range(out.shape[1]):
+            out[row, ch] += w * val * lcol[ch]
+
+
+@njit(cache=True)
+def _shade_kernel(method, s, t, lod, T, B, N, V, sig2, mode, ldir, lcol, lexp,
+                  ed, eo, ew, eh, ek0, enl, pd, pw, pq, poff, pwid, phei, pk, out):
+    nlev = poff.shape[0]
+    for n in range(s.shape[0]):
+        lo = lod[n]
+        L0 = int(math.floor(lo))
+        if L0 > nlev - 1:
+            L0 = nlev - 1
+        fl = lo - L0
+        mx = 0.0
+        my = 0.0
+        mz = 0.0
+        w_level0 = 0.0
+        for side in range(2):
+            L = L0 + side
+            wl = 1.0 - fl if side == 0 else fl
+            if wl <= 0.0 or L >= nlev:
+                continue
+            W = pwid[L]
+            H = phei[L]
+            K = pk[L]
+            su = s[n] - math.floor(s[n])
+            tv = t[n] - math.floor(t[n])
+            x = su * W - 0.5
+            y = tv * H - 0.5
+            x0 = math.floor(x)
+            y0 = math.floor(y)
+            fx = x - x0
+            fy = y - y0
+            for tap in range(4):
+                ix = (int(x0) + (tap & 1)) % W
+                iy = (int(y0) + (tap >> 1)) % H
+                wt = wl * (fx if tap & 1 else 1.0 - fx) * (fy if tap >> 1 else 1.0 - fy)
+                if wt <= 0.0:
+                    continue
+                base = poff[L] + (iy * W + ix) * K
+                if method == 2 and L > 0:
+                    for j in range(K):
+                        g = pw[base + j]
+                        if g <= 0.0:
+                            continue
+                        _shade_lobe(pd[base + j, 0], pd[base + j, 1], pd[base + j, 2], 1.0 - pq[base + j],
+                                    wt * g, T, B, N, V, n, sig2[n], mode, ldir, lcol, lexp,
+                                    ed, eo, ew, eh, ek0, enl, out, n)
+                else:
+                    # Mean normals; for SBM only level 0 (the map itself, bilinear normals).
+                    mx += wt * pd[base, 0]
+                    my += wt * pd[base, 1]
+                    mz += wt * pd[base, 2]
+                    if method == 2:
+                        w_level0 += wt
+        if method != 2 or w_level0 > 0.0:
+            m = math.sqrt(mx * mx + my * my + mz * mz)
+            if m > 0.0:
+                dx, dy, dz = mx / m, my / m, mz / m
+            else:
+                dx, dy, dz = 0.0, 0.0, 1.0
+            r = 1.0 if method != 1 else min(m, 1.0)
+            _shade_lobe(dx, dy, dz, r, 1.0 if method != 2 else w_level0, T, B, N, V, n, sig2[n], mode,
+                        ldir, lcol, lexp, ed, eo, ew, eh, ek0, enl, out, n)
+
+
+@njit(cache=True, inline="always")
+def _bilinear_normal(normals, u, v):
+    """Renormalised bilinear interpolation of the level-0 normals at texel coords (u, v)."""
+    H = normals.shape[0]
+    W = normals.shape[1]
+    x0 = math.floor(u)
+    y0 = math.floor(v)
+    fx = u - x0
+    fy = v - y0
+    ix0 = int(x0) % W
+    iy0 = int(y0) % H
+    ix1 = (ix0 + 1) % W
+    iy1 = (iy0 + 1) % H
+    w00 = (1 - fx) * (1 - fy)
+    w10 = fx * (1 - fy)
+    w01 = (1 - fx) * fy
+    w11 = fx * fy
+    nx = w00 * normals[iy0, ix0, 0] + w10 * normals[iy0, ix1, 0] + w01 * normals[iy1, ix0, 0] + w11 * normals[iy1, ix1, 0]
+    ny = w00 * normals[iy0, ix0, 1] + w10 * normals[iy0, ix1, 1] + w01 * normals[iy1, ix0, 1] + w11 * normals[iy1, ix1, 1]
+    nz = w00 * normals[iy0, ix0, 2] + w10 * normals[iy0, ix1, 2] + w01 * normals[iy1, ix0, 2] + w11 * normals[iy1, ix1, 2]
+    ln = math.sqrt(nx * nx + ny * ny + nz * nz)
+    if ln == 0.0:
+        return 0.0, 0.0, 1.0
+    return nx / ln, ny / ln, nz / ln
+
+
+@njit(cache=True)
+def _reference_kernel(s, t, J, l1, l2, v1, v2, T, B, N, V, sig2, normals, sigma, max_samples,
+                      mode, ldir, lcol, lexp, ed, eo, ew, eh, ek0, enl, out, counts):
+    H = normals.shape[0]
+    W = normals.shape[1]
+    R = WINDOW * sigma
+    C = out.shape[1]
+    acc = np.empty((1, C))
+    capped = 0
+    for n in range(s.shape[0]):
+        u0 = (s[n] - math.floor(s[n])) * W - 0.5
+        w0 = (t[n] - math.floor(t[n])) * H - 0.5
+        for c in range(C):
+            acc[0, c] = 0.0
+        wsum = 0.0
+        cnt = 0
+        if sigma * l2[n] >= TEXEL_SUM_MIN_STD:
+            # Wide footprint: a texture-space lattice of spacing h inside |J^-1 (u - u0)| <= R,
+            # each point weighted by the Gaussian there (for a std >= 2h the lattice sum of
+            # the Gaussian alone is exact to ~exp(-8 pi^2)).
+            a, b, c_, d = J[n, 0, 0], J[n, 0, 1], J[n, 1, 0], J[n, 1, 1]
+            det = a * d - b * c_
+            ia, ib, ic, idd = d / det, -b / det, -c_ / det, a / det
+            # Quadratic form M = J^-T J^-1 of the texture-space offset.
+            m00 = ia * ia + ic * ic
+            m01 = ia * ib + ic * idd
+            m11 = ib * ib + idd * idd
+            hv = R * math.sqrt(c_ * c_ + d * d)
+            h = REFERENCE_SPACING
+            area = math.pi * R * R * abs(det) / (h * h)
+            step = 1
+            if area > max_samples:
+                capped += 1
+                step = int(math.ceil(math.sqrt(area / max_samples)))
+            y_lo = int(math.ceil((w0 - hv) / h))
+            y_hi = int(math.floor((w0 + hv) / h))
+            for qy in range(y_lo, y_hi + 1, step):
+                dv = qy * h - w0
+                disc = (m01 * m01 - m00 * m11) * dv * dv + m00 * R * R
+                if disc < 0.0:
+                    continue
+                sq = math.sqrt(disc)
+                x_lo = int(math.ceil((u0 + (-m01 * dv - sq) / m00) / h))
+                x_hi = int(math.floor((u0 + (-m01 * dv + sq) / m00) / h))
+                for qx in range(x_lo, x_hi + 1, step):
+                    du = qx * h - u0
+                    q = m00 * du * du + 2.0 * m01 * du * dv + m11 * dv * dv
+                    g = math.exp(-q / (2.0 * sigma * sigma))
+                    nx, ny, nz = _bilinear_normal(normals, qx * h, qy * h)
+                    _shade_lobe(nx, ny, nz, 1.0, g,
+                                T, B, N, V, n, sig2[n], mode, ldir, lcol, lexp,
+                                ed, eo, ew, eh, ek0, enl, acc, 0)
+                    wsum += g
+                    cnt += 1
+        if cnt == 0:
+            # Narrow footprint: a screen grid spaced <= REFERENCE_SPACING texels along both
+            # footprint axes (at least REFERENCE_MIN_SAMPLES per axis).
+            n1 = max(REFERENCE_MIN_SAMPLES, int(math.ceil(2.0 * R * l1[n] / REFERENCE_SPACING)) + 1)
+            n2 = max(REFERENCE_MIN_SAMPLES, int(math.ceil(2.0 * R * l2[n] / REFERENCE_SPACING)) + 1)
+            if n1 * n2 > max_samples:
+                capped += 1
+                f = math.sqrt(max_samples / (n1 * n2))
+                n1 = max(REFERENCE_MIN_SAMPLES, int(n1 * f))
+                n2 = max(REFERENCE_MIN_SAMPLES, int(max_samples // n1))
+            for i in range(n1):
+                a = -R + 2.0 * R * i / (n1 - 1)
+                for k in range(n2):
+                    b = -R + 2.0 * R * k / (n2 - 1)
+                    g = math.exp(-(a * a + b * b) / (2.0 * sigma * sigma))
+                    X = a * v1[n, 0] + b * v2[n, 0]
+                    Y = a * v1[n, 1] + b * v2[n, 1]
+                    u = u0 + J[n, 0, 0] * X + J[n, 0, 1] * Y
+                    v = w0 + J[n, 1, 0] * X + J[n, 1, 1] * Y
+                    nx, ny, nz = _bilinear_normal(normals, u, v)
+                    _shade_lobe(nx, ny, nz, 1.0, g,
+                                T, B, N, V, n, sig2[n], mode, ldir, lcol, lexp,
+                                ed, eo, ew, eh, ek0, enl, acc, 0)
+                    wsum += g
+            cnt = n1 * n2
+        counts[n] = cnt
+        for c in range(C):
+            out[n, c] = acc[0, c] / wsum
+    return capped
+
+
+# --------------------------------------------------------------------------- driver
+
+
+@dataclass
+class BumpStats:
+    """Counts of one bump shading call."""
+
+    pixels: int = 0
+    reference_samples: int = 0
+    reference_capped: int = 0
+    max_samples_per_pixel: int = 0
+
+
+def shade_bump(normal_map: NormalMap, method: str, shading: ShadingModel, s, t, J, frames, *,
+               sigma: float = 0.5, pixel_angle: float = 0.0, vectors=None, bump_scale: float = 1.0,
+               max_samples: int = REFERENCE_MAX_SAMPLES, stats: BumpStats | None = None) -> np.ndarray:
+    """Reflected radiance of bump-mapped pixels.
+
+    Parameters
+    ----------
+    normal_map : NormalMap
+    method : {"sbm", "toksvig", "average", "reference"}
+    shading : ShadingModel
+    s, t : ndarray (N,)
+        Normalised coordinates on the normal map (any real value; wrapped).
+    J : ndarray (N, 2, 2)
+        ``d(u, v)/d(X, Y)`` in level-0 *normal-map* texels per pixel.
+    frames : tuple of ndarray (N, 3)
+        ``(T, B, N, V)``: tangent frame and unit vector towards the camera
+        (:func:`tangent_frames`).
+    sigma : float
+        Gaussian pixel filter, pixels.
+    pixel_angle : float
+        Radians per pixel of the camera; ``sigma * pixel_angle`` is the reflected ray's
+        own spread.
+    vectors, bump_scale :
+        SBM exemplars (``"auto"``, int, or None for the map's default) and bump scale.
+    max_samples : int
+        Reference sample cap per pixel.
+    stats : BumpStats, optional
+        Filled in.
+
+    Returns
+    -------
+    ndarray (N, C)
+        Radiance, C = the shading model's channels.
+    """
+    from fourtex.footprint import footprint
+
+    if method not in BUMP_METHODS:
+        raise ValueError(f"method must be one of {BUMP_METHODS}, got {method!r}")
+    s = np.ascontiguousarray(s, dtype=np.float64)
+    t = np.ascontiguousarray(t, dtype=np.float64)
+    J = np.ascontiguousarray(J, dtype=np.float64)
+    n = s.shape[0]
+    T, B, N, V = (np.ascontiguousarray(a, dtype=np.float64) for a in frames)
+    sig2 = np.full(n, (sigma * pixel_angle) ** 2)
+    env = shading.env_arrays()
+    out = np.zeros((n, shading.channels))
+    ldir, lcol = shading.light_dir, shading.light_color
+    st = stats if stats is not None else BumpStats()
+    st.pixels += n
+    if n == 0:
+        return out
+    if method == "reference":
+        normals = normal_map.normals(bump_scale)
+        for lo in range(0, n, CHUNK):
+            sl = slice(lo, lo + CHUNK)
+            fp = footprint(J[sl], n_levels=1)
+            counts = np.zeros(fp.l1.shape[0], np.int64)
+            # The raw minor axis (J v2 = l2 e2) is what the grid must resolve.
+            capped = _reference_kernel(s[sl], t[sl], J[sl], fp.l1, fp.l2, fp.v1, fp.v2, T[sl], B[sl], N[sl],
+                                       V[sl], sig2[sl], normals, float(sigma), int(max_samples), shading.mode,
+                                       ldir, lcol, shading.exponent, *env, out[sl], counts)
+            st.reference_capped += int(capped)
+            st.reference_samples += int(counts.sum())
+            st.max_samples_per_pixel = max(st.max_samples_per_pixel, int(counts.max()))
+        return out
+    pk = normal_map.sbm(vectors, bump_scale) if method == "sbm" else normal_map.means(bump_scale)
+    fp = footprint(J, n_levels=int(pk.offsets.shape[0]))
+    _shade_kernel(_METHOD_CODE[method], s, t, fp.lod, T, B, N, V, sig2, shading.mode, ldir, lcol,
+                  shading.exponent, *env, pk.dirs, pk.weights, pk.spreads, pk.offsets, pk.widths,
+                  pk.heights, pk.ks, out)
+    return out
+
+
+_FLAT = None
+
+
+def _flat_map() -> NormalMap:
+    """A 1x1 map of (0, 0, 1): shading about the geometric normal."""
+    global _FLAT
+    if _FLAT is None:
+        nm = NormalMap(Path("<flat>"), "image")
+        nm._normals[1.0] = np.array([[[0.0, 0.0, 1.0]]])
+        _FLAT = nm
+    return _FLAT
+
+
+def _object_pixels(ctx, obj):
+    h = ctx.hits
+    idx = np.flatnonzero((h.obj == obj.index) & h.valid)
+    P = h.position[idx]
+    V = ctx.camera.position - P
+    V /= np.linalg.norm(V, axis=1, keepdims=True)
+    T, B, N = tangent_frames(obj.primitive, P, h.face[idx], V)
+    return idx, (T, B, N, V)
+
+
+def _to_channels(rad: np.ndarray, c: int) -> np.ndarray:
+    if rad.shape[1] == c:
+        return rad
+    if rad.shape[1] == 1:
+        return np.repeat(rad, c, axis=1)
+    if c == 1:
+        return (rad[:, :3] @ LUMA)[:, None]
+    return rad[:, :c]
+
+
+class BumpStage:
+    """Order 30: reflected radiance of every pixel of objects with a normal map."""
+
+    name = "bump"
+    order = 30.0
+
+    def applies(self, scene) -> bool:
+        # Bump keys without a normal map also bring the stage in, to report them.
+        return any(k in o.extra for o in scene.objects for k in _BUMP_KEYS)
+
+    def run(self, ctx) -> None:
+        model = scene_shading(ctx.scene)
+        rad = ctx.data.setdefault("radiance", {})
+        stats = BumpStats()
+        for obj in bump_objects(ctx.scene):
+            nm = obj.extra["normal_map"]
+            idx, frames = _object_pixels(ctx, obj)
+            dst = ctx.hits.dst[idx]
+            J = dst * np.array([nm.width, nm.height], np.float64)[None, :, None]
+            st = ctx.hits.st[idx]
+            try:
+                rad[obj.index] = (idx, shade_bump(
+                    nm, obj.extra.get("bump", "sbm"), model, st[:, 0], st[:, 1], J, frames,
+                    sigma=ctx.scene.sigma, pixel_angle=ctx.camera.pixel_scale,
+                    vectors=obj.extra.get("vectors"), bump_scale=obj.extra.get("bump_scale", 1.0),
+                    max_samples=obj.extra.get("bump_max_samples", REFERENCE_MAX_SAMPLES), stats=stats))
+            except FourtexError as e:
+                raise SceneError(e.reason, f"{obj.key}.normal_map") from None
+        ctx.data["bump_stats"] = stats
+        if stats.reference_capped:
+            warnings.warn(f"{stats.reference_capped} reference bump pixels hit the sample cap",
+                          BumpSampleCapWarning, stacklevel=2)
+
+
+class LightingStage:
+    """Order 40: surface colour times reflected radiance (geometric normal without a normal map)."""
+
+    name = "lighting"
+    order = 40.0
+
+    def applies(self, scene) -> bool:
+        return "shading" in scene.extra or any("normal_map" in o.extra for o in scene.objects)
+
+    def run(self, ctx) -> None:
+        model = scene_shading(ctx.scene)
+        rad = ctx.data.get("radiance", {})
+        for obj in ctx.scene.objects:
+            if obj.index in rad:
+                idx, L = rad[obj.index]
+            else:
+                idx, frames = _object_pixels(ctx, obj)
+                ones = np.zeros((idx.shape[0], 2, 2))
+                L = shade_bump(_flat_map(), "average", model, np.zeros(idx.shape[0]), np.zeros(idx.shape[0]),
+                               ones, frames, sigma=ctx.scene.sigma, pixel_angle=ctx.camera.pixel_scale)
+            ctx.color[idx] *= _to_channels(L, ctx.channels)
+
+
+for _stage in (BumpStage(), LightingStage()):
+    from fourtex.render import register_stage
+
+    register_stage(_stage, replace=True)
