@@ -75,6 +75,28 @@ def test_sbm_error_falls_with_k(name):
     assert e[1] > e[2] > e[4] > e[8], e
 
 
+def test_reeded_failure_is_the_hdr_sun_in_isotropic_lobe_tails(tmp_path):
+    """Diagnosis of the xfail above: clamp the sky's radiance to 2 (the sun is 60) and the
+    reeded claims hold — the true reflections in this crop never reach the sun, but the
+    isotropic vMF tails of SBM/Toksvig lobes do, and an HDR sun dominates the error."""
+    import dataclasses as dc
+
+    from fourtex.io import read_image, write_image
+
+    sky = read_image(ROOT / "samples" / "env" / "sky.exr").pixels
+    assert sky.max() > 50  # the HDR sun this test is about
+    write_image(tmp_path / "sky_ldr.exr", np.minimum(sky, 2.0))
+    sc = crop(load_scene(SCENES / "bump_reeded.toml"))
+    sc = dc.replace(sc, extra={**sc.extra, "environment": tmp_path / "sky_ldr.exr"})
+    ref = render(variant(sc, 16.0, bump="reference")).image
+    e = {m: rmse(render(variant(sc, 16.0, bump=m)).image, ref) for m in ("average", "toksvig")}
+    for k in (1, 2, 4, 8):
+        e[k] = rmse(render(variant(sc, 16.0, bump="sbm", vectors=k)).image, ref)
+    assert e[1] > e[2] > e[4], e
+    for k in (4, 8):
+        assert e[k] < 0.5 * min(e["toksvig"], e["average"]), e
+
+
 @pytest.mark.parametrize("name", ["grid", "reeded"])
 @pytest.mark.parametrize("model", ["envmap", "phong"])
 def test_sbm_one_vector_is_toksvig_at_texel_centres(name, model):
