@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import functools
+import re
 import sys
 
 import click
@@ -53,3 +54,16 @@ class FrequenciesType(click.ParamType):
         if n < 1:
             self.fail(f"must be >= 1, got {n}", param, ctx)
         return n
+
+
+def parse_size(ctx, param, value):
+    """click callback: ``WxH`` → ``(W, H)`` (both >= 1), or None."""
+    if value is None:
+        return None
+    m = re.fullmatch(r"\s*(\d+)\s*[xX]\s*(\d+)\s*", value)
+    if not m:
+        raise click.BadParameter(f"expected WxH, e.g. 256x256, got {value!r}")
+    w, h = int(m.group(1)), int(m.group(2))
+    if w < 1 or h < 1:
+        raise click.BadParameter(f"must be at least 1x1, got {w}x{h}")
+    return w, h

@@ -2,25 +2,13 @@
 
 from __future__ import annotations
 
-import re
 import sys
 from pathlib import Path
 
 import click
 
+from fourtex.cli.common import parse_size
 from fourtex.errors import FourtexError
-
-
-def _parse_size(ctx, param, value):
-    if value is None:
-        return None
-    m = re.fullmatch(r"\s*(\d+)\s*[xX]\s*(\d+)\s*", value)
-    if not m:
-        raise click.BadParameter(f"expected WxH, e.g. 256x256, got {value!r}")
-    w, h = int(m.group(1)), int(m.group(2))
-    if w < 1 or h < 1:
-        raise click.BadParameter(f"must be at least 1x1, got {w}x{h}")
-    return w, h
 
 
 def _error(message: str, code: int):
@@ -40,7 +28,7 @@ QUICK_SIZE = 128
               help="Timed runs per row; seconds = their median.  [default: 3; --quick: 1]")
 @click.option("--frames", type=click.IntRange(min=1), default=None,
               help="Frames of the sub-pixel pan measuring flicker.  [default: 4; --quick: 2]")
-@click.option("--size", callback=_parse_size, metavar="WxH", help="Override the scene's image size.")
+@click.option("--size", callback=parse_size, metavar="WxH", help="Override the scene's image size.")
 @click.option("--quick", is_flag=True,
               help=f"Reduced rows (trilinear, EWA, fourier at 3 n, OIIO peers), 1 run, 2 frames, "
                    f"at most {QUICK_SIZE} pixels on the long side unless --size is given.")

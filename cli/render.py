@@ -2,12 +2,12 @@
 
 from __future__ import annotations
 
-import re
 import sys
 from pathlib import Path
 
 import click
 
+from fourtex.cli.common import parse_size
 from fourtex.errors import FourtexError
 
 #: Output formats by extension: 8-bit sRGB or float linear (fourtex.io.write_image decides).
@@ -20,18 +20,6 @@ class SceneProblem(click.ClickException):
     exit_code = 2
 
 
-def _parse_size(ctx, param, value):
-    if value is None:
-        return None
-    m = re.fullmatch(r"\s*(\d+)\s*[xX]\s*(\d+)\s*", value)
-    if not m:
-        raise click.BadParameter(f"expected WxH, e.g. 512x512, got {value!r}")
-    w, h = int(m.group(1)), int(m.group(2))
-    if w < 1 or h < 1:
-        raise click.BadParameter(f"must be at least 1x1, got {w}x{h}")
-    return w, h
-
-
 @click.command("render-preview")
 @click.argument("scene", type=click.Path(dir_okay=False, path_type=Path))
 @click.option("-o", "--output", required=True, type=click.Path(dir_okay=False, path_type=Path),
@@ -39,7 +27,7 @@ def _parse_size(ctx, param, value):
 @click.option("--filter", "filter_name", metavar="NAME", help="Use this filter for every object.")
 @click.option("--frequencies", type=click.IntRange(min=0), metavar="N",
               help="Frequencies per bin for the fourier filter (passes frequencies=N).")
-@click.option("--size", callback=_parse_size, metavar="WxH", help="Override the scene's image size.")
+@click.option("--size", callback=parse_size, metavar="WxH", help="Override the scene's image size.")
 @click.option("--precision", type=click.Choice(["float32", "float64"]), default="float64",
               show_default=True, help="Precision of the filter kernels.")
 @click.option("--stats", "show_stats", is_flag=True, help="Print the stages run, their times and pixel counts.")

@@ -27,6 +27,8 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
+from fourtex.validate import texture_array
+
 from fourtex.freqsets import candidates
 from fourtex.spectrum import dft2, idft2
 
@@ -262,14 +264,7 @@ def approximate(image: np.ndarray, counts, *, keep_images: bool = True, alpha_ch
 
 
 def _check_image(image) -> np.ndarray:
-    t = np.asarray(image, dtype=np.float64)
-    if t.ndim == 2:
-        t = t[:, :, None]
-    if t.ndim != 3 or not 1 <= t.shape[2] <= 4 or t.shape[0] < 1 or t.shape[1] < 1:
-        raise ValueError(f"image must have shape (H, W) or (H, W, C) with C in 1..4, got {np.shape(image)}")
-    if not np.all(np.isfinite(t)):
-        raise ValueError("image has non-finite (NaN or Inf) values")
-    return t
+    return texture_array(image)
 
 
 def _check_count(n) -> int:

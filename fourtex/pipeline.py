@@ -15,6 +15,7 @@ from fourtex.freqsets import FrequencySets, candidates, frequency_sets
 from fourtex.pyramid import harsh_pyramid, level_sizes
 from fourtex.params import DEFAULTS, normalise_params
 from fourtex.spectrum import dft2
+from fourtex.validate import texture_array
 
 @dataclass
 class PreprocessResult:
@@ -73,13 +74,7 @@ def preprocess_image(image: np.ndarray, *, alpha_channel: int = -1, workers: int
     PreprocessResult
     """
     p = normalise_params(**params)
-    t = np.asarray(image, dtype=np.float64)
-    if t.ndim == 2:
-        t = t[:, :, None]
-    if t.ndim != 3 or not 1 <= t.shape[2] <= 4 or t.shape[0] < 1 or t.shape[1] < 1:
-        raise ValueError(f"image must have shape (H, W, C) with 1..4 channels, got {t.shape}")
-    if not np.all(np.isfinite(t)):
-        raise ValueError("image has non-finite (NaN or Inf) values")
+    t = texture_array(image)
     timings = {}
     t0 = time.perf_counter()
     spectrum = dft2(t, method=p["dft"], workers=workers)

@@ -34,7 +34,7 @@ import numpy as np
 
 from fourtex.errors import FourtexError
 from fourtex.geometry import Camera, Hits, exact_st, trace
-from fourtex.scene import Scene, SceneError
+from fourtex.scene import Scene, SceneError, load_extensions
 
 __all__ = [
     "Stage",
@@ -106,6 +106,7 @@ def registered_stages() -> list[Stage]:
 
 def build_pipeline(scene: Scene) -> list[Stage]:
     """The stages this scene needs, in run order."""
+    load_extensions()
     return [s for s in registered_stages() if s.applies(scene)]
 
 

@@ -294,6 +294,7 @@ def loads_scene(text: str, *, base_dir=".", size=None, file=None) -> Scene:
 
 def parse_scene(data: Mapping, *, base_dir=".", size=None, file=None) -> Scene:
     """Validate an already-decoded scene mapping (what :func:`tomllib.loads` returns)."""
+    load_extensions()
     ctx = ParseContext(Path(base_dir).resolve())
     try:
         scene = _parse(data, ctx)
@@ -597,5 +598,17 @@ def _options(v, key) -> Mapping:
     return out
 
 
-# Effects that extend the scene schema register their keys and stages on import.
-import fourtex.shading  # noqa: E402,F401  (bump shading at order 30, lighting at 40)
+
+#: Modules that extend the scene schema (register_key) and the render pipeline
+#: (register_stage) when imported: bump shading (order 30) and lighting (40).
+EXTENSIONS = ("fourtex.shading",)
+
+
+def load_extensions() -> None:
+    """Import every extension module (idempotent). Called when a scene is parsed and when
+    a pipeline is built, so neither entry point can miss a key or a stage, and no module
+    imports another while it is still initialising."""
+    import importlib
+
+    for name in EXTENSIONS:
+        importlib.import_module(name)

@@ -36,12 +36,9 @@ class Texture:
     _fourier_cache: dict = field(default_factory=dict, repr=False)
 
     def __post_init__(self):
-        p = np.asarray(self.pixels, dtype=np.float64)
-        if p.ndim == 2:
-            p = p[:, :, None]
-        if p.ndim != 3 or not 1 <= p.shape[2] <= 4 or p.shape[0] < 1 or p.shape[1] < 1:
-            raise ValueError(f"texture must have shape (H, W, C) with 1..4 channels, got {p.shape}")
-        self.pixels = p
+        from fourtex.validate import texture_array
+
+        self.pixels = texture_array(self.pixels, name="texture", finite=False)
 
     @property
     def height(self) -> int:

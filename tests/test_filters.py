@@ -383,3 +383,21 @@ def test_channels_are_independent(name):
     single = np.column_stack([sample(name, Texture(img[:, :, c:c + 1]), s, t, J)[:, 0]
                               for c in range(4)])
     np.testing.assert_allclose(single, full, rtol=0, atol=1e-13)
+
+
+@pytest.mark.parametrize("name", ["ewa", "reference"])
+def test_row_blocks_on_threads_give_the_same_bits_as_one_call(name, monkeypatch):
+    import fourtex.filters.threads as T
+
+    rng = np.random.default_rng(11)
+    tex = Texture(rng.random((32, 32, 3)))
+    n = T.MIN_PARALLEL_ROWS + 123
+    s, t = rng.uniform(-2, 2, n), rng.uniform(-2, 2, n)
+    J = rng.normal(0, 1, (n, 2, 2)) * np.exp2(rng.uniform(-2, 3, (n, 1, 1)))
+    opts = {"max_samples": 256} if name == "reference" else {}
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        par = sample(name, tex, s, t, J, **opts)
+        monkeypatch.setattr(T, "MIN_PARALLEL_ROWS", 10**12)
+        one = sample(name, tex, s, t, J, **opts)
+    assert np.array_equal(par, one)

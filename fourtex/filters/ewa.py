@@ -68,6 +68,7 @@ from numba import njit
 
 from fourtex.boxpyramid import level_variances
 from fourtex.filters.bilinear import check_coords, check_precision, packed_levels, tap4
+from fourtex.filters.threads import for_row_blocks
 from fourtex.filters.trilinear import _check_sigma
 from fourtex.footprint import MIN_AXIS, svd2
 
@@ -134,7 +135,7 @@ def _axis_rule(sd, radius, h, nodes, wts):
     return 2 * m + 1, 2
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _ewa_kernel(data, offs, ws, hs, pyr_var, W0, H0, s, t, J, sigma, max_aniso,
                 level_texels, radius, out):
     """out[n] = sum over two levels of w_L * EWA_L(n) (module docstring); 0 if invalid.
@@ -419,7 +420,12 @@ def sample_ewa(texture, s, t, J, *, sigma: float = 0.5, precision: str = "float6
     H0, W0 = texture.pixels.shape[:2]
     out = np.empty((s.shape[0], packed.data.shape[1]), dtype=dtype)
     pyr_var = level_variances(W0, H0)
-    _ewa_kernel(packed.data, packed.offsets, packed.widths, packed.heights, pyr_var, float(W0),
-                float(H0), s, t, np.ascontiguousarray(J), sigma, mx, float(level_texels),
-                float(radius), out)
+    J = np.ascontiguousarray(J)
+
+    def run(a, b):
+        _ewa_kernel(packed.data, packed.offsets, packed.widths, packed.heights, pyr_var, float(W0),
+                    float(H0), s[a:b], t[a:b], J[a:b], sigma, mx, float(level_texels),
+                    float(radius), out[a:b])
+
+    for_row_blocks(run, s.shape[0])
     return out.astype(np.float64)

@@ -45,6 +45,7 @@ import numpy as np
 from numba import njit
 
 from fourtex.filters.bilinear import bilerp_acc, check_coords, check_precision, tap4
+from fourtex.filters.threads import for_row_blocks
 from fourtex.filters.trilinear import _check_sigma
 from fourtex.footprint import footprint, wrap_unit
 
@@ -114,7 +115,7 @@ def _split(x, n):
     return i, x - i
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _reference_affine(data, W, H, consts, u0, v0, c1, c2, n1, n2, half, sigma, ok, out):
     """Affine reference: out[n] = sum g(a,b) bilerp(u0 + a c1 + b c2) / sum g.
 
@@ -281,8 +282,13 @@ def sample_reference(texture, s, t, J, *, sigma: float = 0.5, precision: str = "
         # A window wider than 1e15 texels has no sub-texel precision left; it is also
         # ~1e15 periods wide, where the Gaussian average is the texture mean.
         huge = ok & (np.maximum(np.abs(c1).max(axis=1), np.abs(c2).max(axis=1)) * half > 1e15)
-        _reference_affine(data, W, H, consts, u0, v0, c1, c2, n1, n2, half, sigma,
-                          ok & ~huge, out)
+        todo = ok & ~huge
+
+        def run(a, b):
+            _reference_affine(data, W, H, consts, u0[a:b], v0[a:b], c1[a:b], c2[a:b], n1[a:b], n2[a:b],
+                              half, sigma, todo[a:b], out[a:b])
+
+        for_row_blocks(run, N)
         out[huge] = texture.pixels.reshape(-1, C).mean(axis=0)
     else:
         misses = _reference_exact(data, W, H, wh, s, t, u0, v0, v1, v2, n1, n2, half,
