@@ -134,7 +134,7 @@ def candidates(spectrum: np.ndarray, width: int, *, alpha_channel: int = -1) -> 
     edge_cols = [0] + ([w // 2] if w % 2 == 0 and w // 2 > 0 else [])
     for j in edge_cols:
         keep[h // 2 + 1 :, j] = False
-    rows, cols = np.nonzero(keep)
+    rows, cols = (a.astype(np.int32) for a in np.nonzero(keep))  # int32: half the bytes of M indices
     kx = np.where(cols <= (w + 1) // 2 - 1, cols, cols - w).astype(np.int64)
     ky = signed_freq(h)[rows]
     self_conj = np.isin(cols, edge_cols) & ((rows == 0) | (2 * rows == h))
@@ -210,16 +210,17 @@ def frequency_sets(cands: Candidates, *, frequencies: int | None = 64, angles: i
         raise ValueError(f"storing {cap} frequencies in each of {nb} bins of a {w}x{h} texture "
                          f"({nb * cap:,} entries) exceeds {MAX_STORED_ENTRIES:,}; ask for fewer "
                          f"frequencies ('all' is meant for verification on small textures)")
-    with np.errstate(divide="ignore"):
-        log_amp = np.log(cands.amp)  # zero amplitude ranks last (-inf)
-    wx, wy = 2.0 * np.pi * cands.kx / w, 2.0 * np.pi * cands.ky / h
     # Scan from low to high |omega|: with the largest log-amplitude still ahead
     # (a suffix maximum) this bounds every remaining score, so a bin's scan stops
     # as soon as no later candidate can enter its top n.
-    order = np.argsort(wx * wx + wy * wy, kind="stable")
-    suffix_max = np.maximum.accumulate(log_amp[order][::-1])[::-1].copy()
-    sel, count = _select(cands.kx[order], cands.ky[order], log_amp[order], wx[order], wy[order], suffix_max,
+    fx, fy = 2.0 * np.pi / w, 2.0 * np.pi / h  # radians per texel of one unit of kx, ky
+    order = np.argsort((fx * cands.kx) ** 2 + (fy * cands.ky) ** 2, kind="stable")
+    with np.errstate(divide="ignore"):
+        log_amp = np.log(cands.amp[order])  # zero amplitude ranks last (-inf)
+    suffix_max = np.maximum.accumulate(log_amp[::-1])[::-1].copy()
+    sel, count = _select(cands.kx[order], cands.ky[order], log_amp, fx, fy, suffix_max,
                          limits, geom, cap, rank == "footprint", 0.5 * sigma * sigma)
+    del log_amp, suffix_max
     idx = order[sel]
     valid = np.arange(cap)[None, :] < count[:, None]
     chosen = np.where(valid, idx, 0)
@@ -230,7 +231,7 @@ def frequency_sets(cands: Candidates, *, frequencies: int | None = 64, angles: i
 
 
 @numba.njit(cache=True)
-def _select(kx, ky, log_amp, wx, wy, suffix_max, limits, geom, cap, footprint, half_sigma2):
+def _select(kx, ky, log_amp, fx, fy, suffix_max, limits, geom, cap, footprint, half_sigma2):
     """Top-``cap`` out-of-band candidates of every bin, best first.
 
     Scores are compared as logarithms, ``log a_k - (sigma^2/2)|J_b^T omega_k|^2``,
@@ -258,16 +259,18 @@ def _select(kx, ky, log_amp, wx, wy, suffix_max, limits, geom, cap, footprint, h
         heap_s = np.empty(cap, dtype=np.float64)
         size = 0
         for i in range(m):
+            wx = fx * kx[i]
+            wy = fy * ky[i]
             if size == cap:
-                w2 = wx[i] * wx[i] + wy[i] * wy[i]
+                w2 = wx * wx + wy * wy
                 if suffix_max[i] - (a2 * w2 if footprint else 0.0) < heap_s[0]:
                     break
             if abs(kx[i]) <= mx and abs(ky[i]) <= my:
                 continue  # inside the band: the MIP level already has it
             s = log_amp[i]
             if footprint:
-                p = c1 * wx[i] + s1 * wy[i]
-                q = -s1 * wx[i] + c1 * wy[i]
+                p = c1 * wx + s1 * wy
+                q = -s1 * wx + c1 * wy
                 s -= a1 * p * p + a2 * q * q
             if size < cap:
                 heap_i[size] = i

@@ -92,7 +92,8 @@ def harsh_pyramid(texture: np.ndarray, spectrum: np.ndarray, *, harshness: float
     Parameters
     ----------
     texture : ndarray, shape (H, W, C)
-        The level-0 texels (returned unchanged as level 0 when K >= 1).
+        The level-0 texels (returned as level 0 when K >= 1: the same array, not a
+        copy, when it is already float64).
     spectrum : ndarray, shape (H, W//2+1, C)
         Its half spectrum.
     harshness : float in (0, 1]
@@ -106,7 +107,8 @@ def harsh_pyramid(texture: np.ndarray, spectrum: np.ndarray, *, harshness: float
     levels = []
     for level, shape in enumerate(level_sizes(h, w)):
         if level == 0 and fourier_from_level >= 1:
-            levels.append(np.array(texture, dtype=np.float64, copy=True))
+            # The source itself, not a copy: a 4096^2 RGB level 0 is 400 MB.
+            levels.append(np.asarray(texture, dtype=np.float64))
             continue
         c = level_harshness(level, harshness=harshness, fourier_from_level=fourier_from_level)
         levels.append(harsh_level(spectrum, w, shape, harshness=c, workers=workers))
