@@ -42,7 +42,8 @@ from fourtex.params import DEFAULTS
               show_default=True, help="EXR compression of the bundle images (none: fastest, zip: smallest).")
 @click.option("-j", "--jobs", type=click.IntRange(1), default=None, help="Worker processes [default: all cores].")
 @click.option("--force", is_flag=True, help="Redo textures whose bundle is up to date.")
-@click.option("-q", "--quiet", is_flag=True, help="No progress bar and no summary.")
+@click.option("-q", "--quiet", is_flag=True,
+              help="No progress bar and no summary (both are shown only on a terminal anyway).")
 @click.option("--report", "report", type=click.Path(dir_okay=False), default=None,
               help="Write a JSON report, one row per texture.")
 def preprocess(paths, out, dft, harshness, fourier_from_level, angles, frequencies, rank, sigma, colorspace,
@@ -84,7 +85,7 @@ def preprocess(paths, out, dft, harshness, fourier_from_level, angles, frequenci
     if report:
         write_report(report, rows, params=params)
     failed = [r for r in rows if r["status"] == "failed"]
-    if not quiet:
+    if not quiet and interactive():  # like maketx: nothing but errors when piped
         ok = sum(r["status"] == "ok" for r in rows)
         skipped = sum(r["status"] == "skipped" for r in rows)
         click.echo(f"{ok} written, {skipped} up to date, {len(failed)} failed -> {out}", err=True)

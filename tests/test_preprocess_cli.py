@@ -258,3 +258,9 @@ def test_workers_import_the_installed_package_not_the_current_folder(tmp_path, r
                        cwd=tmp_path, capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr
     assert (tmp_path / "out" / "t1.ftex" / "manifest.json").exists()
+
+
+def test_quiet_when_piped(tmp_path, rng):
+    write_image(tmp_path / "a.png", rng.random((8, 8, 3)))
+    r = CliRunner().invoke(main, ["preprocess", str(tmp_path / "a.png"), "-o", str(tmp_path / "o")])
+    assert r.exit_code == 0 and r.output == ""  # not a terminal: no bar, no summary
