@@ -255,12 +255,7 @@ def _plots(result: BumpComparison, out: Path) -> list[Path]:
                 a2.axhline(by[lab].seconds, color=c, ls="--", label=lab)
         if "reference" in by:
             a2.axhline(by["reference"].seconds, color="black", ls=":", label="reference")
-        for a, yl in ((a1, "RMSE vs reference (linear)"), (a2, "bump + lighting seconds")):
-            a.set_xscale("log", base=2)
-            a.set_xlabel("SBM vectors per texel k")
-            a.set_ylabel(yl)
-            a.grid(True, which="both", alpha=0.3)
-            a.legend(fontsize=8)
+        _sweep_axes(a1, a2, "SBM vectors per texel k")
         a1.set_title("error versus k")
         a2.set_title("cost versus k")
         fig.tight_layout()
@@ -278,12 +273,7 @@ def _plots(result: BumpComparison, out: Path) -> list[Path]:
             if lab != "reference":
                 a1.plot(xs, [d["rmse"] for d in pts], "o-", label=lab)
             a2.plot(xs, [d["seconds"] for d in pts], "o-", label=lab, color="black" if lab == "reference" else None)
-        for a, yl in ((a1, "RMSE vs reference (linear)"), (a2, "bump + lighting seconds")):
-            a.set_xscale("log", base=2)
-            a.set_xlabel("scale (pattern repeats per surface)")
-            a.set_ylabel(yl)
-            a.grid(True, which="both", alpha=0.3)
-            a.legend(fontsize=8)
+        _sweep_axes(a1, a2, "scale (pattern repeats per surface)")
         a2.set_yscale("log")
         a1.set_title(f"error versus scale ({result.crop}x{result.crop} centre crop)")
         a2.set_title("cost versus scale")
@@ -294,6 +284,16 @@ def _plots(result: BumpComparison, out: Path) -> list[Path]:
         plt.close(fig)
         written.append(p)
     return written
+
+
+def _sweep_axes(a_err, a_time, xlabel: str) -> None:
+    """Common styling of the error / cost sweep plots (log2 x axis)."""
+    for a, yl in ((a_err, "RMSE vs reference (linear)"), (a_time, "bump + lighting seconds")):
+        a.set_xscale("log", base=2)
+        a.set_xlabel(xlabel)
+        a.set_ylabel(yl)
+        a.grid(True, which="both", alpha=0.3)
+        a.legend(fontsize=8)
 
 
 def write_bump_report(result: BumpComparison, out_dir, *, scene_name: str = "", runs: int = 3,

@@ -84,15 +84,7 @@ def _pair(image, reference, mask):
     b = np.asarray(reference, dtype=np.float64)
     if a.shape != b.shape:
         raise ValueError(f"image and reference shapes differ: {a.shape} vs {b.shape}")
-    d = a - b
-    if mask is not None:
-        m = np.asarray(mask, dtype=bool)
-        if m.shape != d.shape[: m.ndim]:
-            raise ValueError(f"mask shape {m.shape} does not match the leading axes of {d.shape}")
-        d = d[m]
-    if d.size == 0:
-        raise ValueError("no pixels to compare (empty image or mask)")
-    return d
+    return _masked(a - b, mask, "the leading axes of", "image or mask")
 
 
 def rmse(image, reference, *, mask=None) -> float:
@@ -143,15 +135,20 @@ def flicker(renders, references, *, mask=None) -> float:
         raise ValueError(f"renders and references shapes differ: {a.shape} vs {b.shape}")
     if a.ndim < 1 or a.shape[0] < 1:
         raise ValueError(f"need at least one frame along axis 0, got shape {a.shape}")
-    sd = np.std(a - b, axis=0)
+    sd = _masked(np.std(a - b, axis=0), mask, "the per-frame shape", "frames or mask")
+    return float(np.sqrt(np.mean(sd * sd)))
+
+
+def _masked(values: np.ndarray, mask, shape_name: str, what: str) -> np.ndarray:
+    """``values[mask]`` (all of them without a mask); ValueError for a bad or empty selection."""
     if mask is not None:
         m = np.asarray(mask, dtype=bool)
-        if m.shape != sd.shape[: m.ndim]:
-            raise ValueError(f"mask shape {m.shape} does not match the per-frame shape {sd.shape}")
-        sd = sd[m]
-    if sd.size == 0:
-        raise ValueError("no pixels to compare (empty frames or mask)")
-    return float(np.sqrt(np.mean(sd * sd)))
+        if m.shape != values.shape[: m.ndim]:
+            raise ValueError(f"mask shape {m.shape} does not match {shape_name} {values.shape}")
+        values = values[m]
+    if values.size == 0:
+        raise ValueError(f"no pixels to compare (empty {what})")
+    return values
 
 
 # --------------------------------------------------------------------------- rows
