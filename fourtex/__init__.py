@@ -1,6 +1,6 @@
 """fourtex: Fourier texture filtering and Super Bump Mapping toolchain."""
 
-__version__ = "0.1.0"
+__version__ = "0.2.0"
 
 from fourtex.errors import FourtexError  # noqa: E402
 

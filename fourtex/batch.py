@@ -137,11 +137,13 @@ def _identity(params: dict, colorspace: str, normal_map: bool, sbm_params, compr
     """What must match for an existing bundle to be reused (besides the source hash)."""
     from fourtex import __version__
     from fourtex.bundle import FORMAT_VERSION
+    from fourtex.sbmfile import VERSION as SBM_VERSION
 
     p = dict(params)
     p["frequencies"] = "all" if p["frequencies"] is None else p["frequencies"]
     return {"params": p, "colorspace": colorspace, "normal_map": normal_map,
             "sbm": dict(sbm_params or {}) if normal_map else None,
+            "sbm_version": SBM_VERSION if normal_map else None,
             "compression": compression, "format_version": FORMAT_VERSION, "tool": __version__}
 
 

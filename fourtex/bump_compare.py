@@ -6,7 +6,8 @@ model), so bump scenes are compared here with the same metrics, table, contact s
 and Pareto plot (:func:`fourtex.compare.write_report`), plus two sweeps in the spirit of
 the thesis's figures 177-178:
 
-* rows: ``average``, ``toksvig``, ``sbm k=1, 2, 4, 8, 16, 32``, ``sbm auto`` and the
+* rows: ``average``, ``toksvig``, ``sbm k=1, 2, 4, 8, 16, 32``, ``sbm auto``, ``sbm auto iso``
+  (the thesis's isotropic lobes, ``bump_taps = 1``) and the
   ``reference`` (every object with a normal map switched to the row's method);
   ``seconds`` is the median over ``runs`` of the ``bump`` + ``lighting`` stage times of
   the full-size frame (geometry and compositing are shared and not counted);
@@ -53,11 +54,14 @@ class BumpRow:
     method: str
     vectors: object = None
     sweeps: tuple = ()
+    taps: int | None = None   # SBM shading taps (None: the scene's ``bump_taps``)
 
     def spec(self) -> RowSpec:
         opts = {"bump": self.method}
         if self.vectors is not None:
             opts["vectors"] = self.vectors
+        if self.taps is not None:
+            opts["bump_taps"] = self.taps
         return RowSpec(self.label, f"bump-{self.method}", opts, "float64", self.sweeps)
 
 
@@ -71,6 +75,8 @@ def bump_rows(*, quick: bool = False) -> list[BumpRow]:
             BumpRow("toksvig", "toksvig", None, ("baseline", "scale"))]
     rows += [BumpRow(f"sbm k={k}", "sbm", k, ("k",) + (("scale",) if k in (4, 16) else ())) for k in ks]
     rows.append(BumpRow("sbm auto", "sbm", "auto", ("scale",)))
+    # The thesis's own model: every lobe isotropic (one spread per group).
+    rows.append(BumpRow("sbm auto iso", "sbm", "auto", ("scale",), taps=1))
     return rows
 
 
@@ -89,14 +95,16 @@ def is_bump_scene(scene) -> bool:
     return any("normal_map" in o.extra for o in scene.objects)
 
 
-def with_bump(scene, method: str, vectors=None, scale=None):
-    """The scene with every normal-mapped object using ``method`` (and ``vectors``, ``uv_scale``)."""
+def with_bump(scene, method: str, vectors=None, scale=None, taps=None):
+    """The scene with every normal-mapped object using ``method`` (and ``vectors``, ``uv_scale``, ``bump_taps``)."""
     objs = []
     for o in scene.objects:
         if "normal_map" in o.extra:
             extra = {**o.extra, "bump": method}
             if vectors is not None:
                 extra["vectors"] = vectors
+            if taps is not None:
+                extra["bump_taps"] = taps
             prim = o.primitive
             if scale is not None:
                 prim = dataclasses.replace(prim, uv_scale=np.array([float(scale), float(scale)]))
@@ -180,7 +188,7 @@ def compare_bump_scene(scene, *, rows=None, runs: int = 3, frames: int = 4, size
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", BumpSampleCapWarning)
             for spec in specs:
-                sc = with_bump(scene, spec.method, spec.vectors)
+                sc = with_bump(scene, spec.method, spec.vectors, taps=spec.taps)
                 render(sc, size=(2, 2), progress=False)  # warm-up: numba, pyramids, env levels
                 times, imgs, r0 = [], [], None
                 for _ in range(1 if spec is REFERENCE else runs):
@@ -224,7 +232,7 @@ def compare_bump_scene(scene, *, rows=None, runs: int = 3, frames: int = 4, size
                     scale_sweep.append({"scale": float(scale), "label": "reference", "rmse": 0.0,
                                         "seconds": _shade_seconds(ref_r)})
                     for s in swept:
-                        r = render(with_bump(small, s.method, s.vectors, scale=scale), progress=False)
+                        r = render(with_bump(small, s.method, s.vectors, scale=scale, taps=s.taps), progress=False)
                         scale_sweep.append({"scale": float(scale), "label": s.label,
                                             "rmse": rmse(r.image, ref_r.image, mask=m) if m.any() else float("nan"),
                                             "seconds": _shade_seconds(r)})

@@ -39,8 +39,11 @@ Learning (per texel, all texels of a level in one numba call)
 5. All block vectors are grouped by their closest final exemplar. Group direction =
    normalised mean (the first member if all members are identical, giving Q = 0 exactly;
    the exemplar if the mean vanishes, e.g. antipodal pairs with Q = 1), weight =
-   members / block size, Q = 1 - |mean|. Slots are ordered by decreasing weight (ties by
-   exemplar index); unused slots hold weight 0, Q 0 and direction (0, 0, 1).
+   members / block size, Q = 1 - |mean|, and (**beyond the thesis**) the members'
+   covariance across the direction, ``(E[(n.t)^2], E[(n.t)(n.b)], E[(n.b)^2])`` in the
+   basis of :func:`frame` -- the group's shape, e.g. one eigenvalue for an arc of normals
+   (0 when Q = 0). Slots are ordered by decreasing weight (ties by exemplar index);
+   unused slots hold weight 0, Q 0, covariance 0 and direction (0, 0, 1).
 
 Level 0 is the input normals themselves (one slot, weight 1, Q 0).
 """
@@ -114,6 +117,25 @@ class SBMResult:
 
 # --------------------------------------------------------------------------- kernels
 
+@njit(cache=True, inline="always")
+def frame(dx, dy, dz):
+    """Orthonormal tangent basis ``(t, b)`` of a unit direction ``d`` (Duff et al. 2017).
+
+    ``t, b, d`` is right-handed; for ``d = (0, 0, 1)`` it is ``(1, 0, 0), (0, 1, 0)``. The
+    basis is continuous over every direction except the ``z = 0`` seam (where the sign
+    flips), which tangent-space normals (``z > 0``) do not reach. SBM files store group
+    covariances in this basis.
+
+    Returns
+    -------
+    tx, ty, tz, bx, by, bz : float
+    """
+    sign = 1.0 if dz >= 0.0 else -1.0
+    a = -1.0 / (sign + dz)
+    b = dx * dy * a
+    return 1.0 + sign * dx * dx * a, sign * b, -sign * dx, b, sign + dy * dy * a, -dy
+
+
 @njit(cache=True)
 def _mix64(z):
     z = (z ^ (z >> _S30)) * _M1
@@ -146,7 +168,7 @@ def _winner(ex, k, vx, vy, vz):
 
 @njit(cache=True)
 def _texel(normals, y0, y1, x0, x1, k_req, max_cycles, max_samples, alpha0, decay, nb,
-           perm, sv, order, memb, ex, cnt, sums, fv, used, same, rates, state, odir, ow, oq):
+           perm, sv, order, memb, ex, cnt, sums, mom, fv, used, same, rates, state, odir, ow, oq, oc):
     """Learn and group one texel's block; write its slots; return the cycles run
     (negative when the cycle cap stopped it)."""
     bw = x1 - x0
@@ -305,6 +327,8 @@ def _texel(normals, y0, y1, x0, x1, k_req, max_cycles, max_samples, alpha0, deca
         sums[e, 0] = 0.0
         sums[e, 1] = 0.0
         sums[e, 2] = 0.0
+        for m in range(6):
+            mom[e, m] = 0.0
         same[e] = True
         used[e] = False
     for r in range(y0, y1):
@@ -325,6 +349,12 @@ def _texel(normals, y0, y1, x0, x1, k_req, max_cycles, max_samples, alpha0, deca
             sums[w, 0] += vx
             sums[w, 1] += vy
             sums[w, 2] += vz
+            mom[w, 0] += vx * vx
+            mom[w, 1] += vx * vy
+            mom[w, 2] += vx * vz
+            mom[w, 3] += vy * vy
+            mom[w, 4] += vy * vz
+            mom[w, 5] += vz * vz
     nslots = odir.shape[0]
     slot = 0
     for _s in range(k):
@@ -357,6 +387,27 @@ def _texel(normals, y0, y1, x0, x1, k_req, max_cycles, max_samples, alpha0, deca
                 dz = ex[be, 2]
             q = 1.0 - s / bc
             q = min(1.0, max(0.0, q))
+        if q > 0.0:
+            # Tangent-plane covariance of the members about d, in d's frame: t^T M t,
+            # t^T M b, b^T M b with M the members' mean n n^T (their mean is along d, so
+            # these are central moments).
+            tx, ty, tz, bx, by, bz = frame(dx, dy, dz)
+            inv = 1.0 / bc
+            m0, m1, m2 = mom[be, 0] * inv, mom[be, 1] * inv, mom[be, 2] * inv
+            m3, m4, m5 = mom[be, 3] * inv, mom[be, 4] * inv, mom[be, 5] * inv
+            mtx = m0 * tx + m1 * ty + m2 * tz
+            mty = m1 * tx + m3 * ty + m4 * tz
+            mtz = m2 * tx + m4 * ty + m5 * tz
+            mbx = m0 * bx + m1 * by + m2 * bz
+            mby = m1 * bx + m3 * by + m4 * bz
+            mbz = m2 * bx + m4 * by + m5 * bz
+            oc[slot, 0] = max(0.0, tx * mtx + ty * mty + tz * mtz)
+            oc[slot, 1] = tx * mbx + ty * mby + tz * mbz
+            oc[slot, 2] = max(0.0, bx * mbx + by * mby + bz * mbz)
+        else:
+            oc[slot, 0] = 0.0
+            oc[slot, 1] = 0.0
+            oc[slot, 2] = 0.0
         odir[slot, 0] = dx
         odir[slot, 1] = dy
         odir[slot, 2] = dz
@@ -369,12 +420,15 @@ def _texel(normals, y0, y1, x0, x1, k_req, max_cycles, max_samples, alpha0, deca
         odir[s2, 2] = 1.0
         ow[s2] = 0.0
         oq[s2] = 0.0
+        oc[s2, 0] = 0.0
+        oc[s2, 1] = 0.0
+        oc[s2, 2] = 0.0
     return cycles
 
 
 @njit(cache=True, parallel=True)
 def _level_kernel(normals, row_b, col_b, k_req, seed, level, max_cycles, max_samples,
-                  alpha0, decay, nb, out_dir, out_w, out_q, out_cycles):
+                  alpha0, decay, nb, out_dir, out_w, out_q, out_c, out_cycles):
     hl = row_b.shape[0] - 1
     wl = col_b.shape[0] - 1
     ntex = hl * wl
@@ -401,6 +455,7 @@ def _level_kernel(normals, row_b, col_b, k_req, seed, level, max_cycles, max_sam
         ex = np.empty((k_req, 3))
         cnt = np.empty(k_req, np.int64)
         sums = np.empty((k_req, 3))
+        mom = np.empty((k_req, 6))
         fv = np.empty((k_req, 3))
         used = np.empty(k_req, np.bool_)
         same = np.empty(k_req, np.bool_)
@@ -412,8 +467,8 @@ def _level_kernel(normals, row_b, col_b, k_req, seed, level, max_cycles, max_sam
             state[0] = _mix64(level_mix + _mix64(np.uint64(t)))
             out_cycles[ty, tx] = _texel(normals, row_b[ty], row_b[ty + 1], col_b[tx], col_b[tx + 1],
                                         k_req, max_cycles, max_samples, alpha0, decay, nb,
-                                        perm, sv, order, memb, ex, cnt, sums, fv, used, same, rates, state,
-                                        out_dir[ty, tx], out_w[ty, tx], out_q[ty, tx])
+                                        perm, sv, order, memb, ex, cnt, sums, mom, fv, used, same, rates,
+                                        state, out_dir[ty, tx], out_w[ty, tx], out_q[ty, tx], out_c[ty, tx])
 
 
 # --------------------------------------------------------------------------- python API
@@ -513,10 +568,11 @@ def sbm_level(normals: np.ndarray, level: int, k: int, *, seed: int = 0,
     out_dir = np.empty((hl, wl, slots, 3), np.float32)
     out_w = np.empty((hl, wl, slots), np.float32)
     out_q = np.empty((hl, wl, slots), np.float32)
+    out_c = np.empty((hl, wl, slots, 3), np.float32)
     cycles = np.empty((hl, wl), np.int64)
     _level_kernel(normals, row_b, col_b, slots, np.uint64(seed), level, int(max_cycles), int(max_samples),
-                  float(alpha), float(alpha_decay), float(neighbourhood), out_dir, out_w, out_q, cycles)
-    return SBMLevel(level, out_dir, out_w, out_q), cycles
+                  float(alpha), float(alpha_decay), float(neighbourhood), out_dir, out_w, out_q, out_c, cycles)
+    return SBMLevel(level, out_dir, out_w, out_q, out_c), cycles
 
 
 def learn_block(vectors, k: int, *, seed: int = 0, level: int = 1, **options):
@@ -588,7 +644,7 @@ def sbm_pyramid(normals, *, vectors="auto", seed: int = 0, max_cycles: int = DEF
     sizes = level_sizes(w, h)
     t0 = time.perf_counter()
     lv0 = SBMLevel(0, n.astype(np.float32)[:, :, None, :], np.ones((h, w, 1), np.float32),
-                   np.zeros((h, w, 1), np.float32))
+                   np.zeros((h, w, 1), np.float32), np.zeros((h, w, 1, 3), np.float32))
     levels = [lv0]
     stats = [{"level": 0, "width": w, "height": h, "k": 1, "seconds": time.perf_counter() - t0,
               "cycles_mean": 0.0, "cycles_max": 0, "capped": 0}]

@@ -30,6 +30,8 @@ Object level::
     bump_scale = 1.0                   # > 0: height maps: texels of displacement per unit
                                        # height; normal maps: factor on the tangent tilt
     bump_max_samples = 262144          # reference: texels / samples per pixel cap (counted)
+    bump_taps = 16                     # sbm: most shading taps along an elongated lobe
+                                       # (1..256; 1 = isotropic lobes, the thesis's model)
 
 The normal map shares the object's texture coordinates (``uv_scale`` repeats it, like
 the texture). Tangent space: x along +s (dP/ds), y up the image (-dP/dt), z their cross
@@ -39,7 +41,7 @@ Methods (per pixel, footprint ``J`` in normal-map texels, ``LOD = clamp(log2 l1)
 
 * ``sbm``: the learned groups of the two SBM levels around LOD, bilinear over 4 texels
   each and blended by ``frac(LOD)``: up to ``8 k`` lobes of weight ``w_tap * w_group``,
-  direction ``d`` and mean length ``r = 1 - Q``;
+  direction ``d``, mean length ``r = 1 - Q`` and the group's covariance (its shape);
 * ``average``: the same trilinear blend of the levels' *mean* normals, renormalised:
   one sharp lobe;
 * ``toksvig``: that mean, one lobe with ``r = |mean|``;
@@ -56,16 +58,26 @@ At magnification (LOD < 1) every method reads level 0 the same way -- the renorm
 bilinear normal (SBM too: its level 0 is the map itself), so the methods differ only
 where the footprint spans several texels.
 
-Shading a lobe:
+Shading a lobe (direction ``d``, per-axis variance ``v`` from ``r``):
 
 * ``envmap``: mirror the view vector about ``d``; the normal lobe is a vMF of
-  ``kappa_n = (3r - r^3)/(1 - r^2)`` (:func:`fourtex.sbm.vmf_kappa`), its reflection has
-  about ``kappa_n / 4`` (angles double); the pixel's own ray spread adds the variance
-  ``(sigma * pixel angle)^2``; the environment is read at that blur
+  ``kappa_n = (3r - r^3)/(1 - r^2)`` (:func:`fourtex.sbm.vmf_kappa`), ``v = 1 / kappa_n``;
+  its reflection has about ``kappa_n / 4`` (angles double); the pixel's own ray spread
+  adds the variance ``(sigma * pixel angle)^2``; the environment is read at that blur
   (:func:`fourtex.envmap.sample_env`) and weighted by the lobe weight;
 * ``phong``: Blinn-Phong with Toksvig's factor: ``((1 + f s)/(1 + s)) max(0, d.h)^(f s)``
-  with ``f = r / (r + s (1 - r))`` (:func:`fourtex.sbm.toksvig_factor`), times the light
-  colour (specular only).
+  with ``f = r / (r + s (1 - r))`` (:func:`fourtex.sbm.toksvig_factor`), i.e.
+  ``v = (1 - r) / r`` added to the Phong lobe's ``1 / s``, times the light colour
+  (specular only).
+* **Anisotropic lobes** (beyond the thesis; SBM groups with a covariance): the
+  covariance, scaled to trace ``2 v``, splits into a major-axis variance ``lam1`` and a
+  minor ``lam2``. The lobe becomes ``N <= bump_taps`` isotropic lobes evenly along the
+  major axis on the sphere of normals (a uniform arc of variance ``lam1 - b2``, the
+  shape of a curved surface's group), each of variance ``b2 >= lam2`` and mirrored
+  exactly; spacing at most TAP_SPACING times a tap's whole blur (``b2`` plus what
+  shading adds: the environment's level-0 blur and the pixel spread, in normal angles,
+  or the Phong lobe's ``1 / s``), and ``b2`` grows past ``lam2`` when ``N`` would exceed
+  ``bump_taps``. ``bump_taps = 1`` is the isotropic model.
 """
 
 from __future__ import annotations
@@ -81,6 +93,7 @@ from numba import njit
 
 from fourtex.envmap import EnvMap, env_lookup, load_envmap
 from fourtex.errors import FourtexError
+from fourtex.sbm import frame
 from fourtex.scene import SceneError, register_key
 
 __all__ = [
@@ -118,6 +131,13 @@ WINDOW = 3.0
 TEXEL_SUM_MIN_STD = 1.0
 #: Rec. 709 luminance, for grey scenes lit by a colour environment.
 LUMA = np.array([0.2126, 0.7152, 0.0722])
+#: Most taps per elongated lobe (scene key ``bump_taps``; 1: isotropic lobes, the thesis's
+#: model); past it the taps' own blur widens instead (see _shade_lobe). Tap spacing is at
+#: most TAP_SPACING times a tap's blur: Gaussians spaced 2 sigma apart sum to a flat line
+#: within 2 exp(-2 pi^2 / 4) = 1.4 %.
+DEFAULT_TAPS = 16
+MAX_TAPS = 256
+TAP_SPACING = 2.0
 #: Pixels per kernel call (bounds temporaries).
 CHUNK = 1 << 14
 
@@ -136,6 +156,7 @@ class _Packed:
     dirs: np.ndarray      # (slots, 3)
     weights: np.ndarray   # (slots,)
     spreads: np.ndarray   # (slots,)
+    covs: np.ndarray      # (slots, 3) tangent-plane covariance; zeros: isotropic lobes
     offsets: np.ndarray   # (levels,) first slot of each level
     widths: np.ndarray
     heights: np.ndarray
@@ -143,15 +164,18 @@ class _Packed:
 
 
 def _pack(levels) -> _Packed:
-    dirs, ws, qs, offs = [], [], [], []
+    dirs, ws, qs, cs, offs = [], [], [], [], []
     o = 0
     for lv in levels:
         offs.append(o)
         dirs.append(np.asarray(lv.direction, np.float64).reshape(-1, 3))
         ws.append(np.asarray(lv.weight, np.float64).ravel())
         qs.append(np.asarray(lv.spread, np.float64).ravel())
+        cov = getattr(lv, "covariance", None)
+        cs.append(np.zeros((ws[-1].shape[0], 3)) if cov is None else np.asarray(cov, np.float64).reshape(-1, 3))
         o += ws[-1].shape[0]
     return _Packed(np.ascontiguousarray(np.concatenate(dirs)), np.concatenate(ws), np.concatenate(qs),
+                   np.ascontiguousarray(np.concatenate(cs)),
                    np.array(offs, np.int64), np.array([lv.width for lv in levels], np.int64),
                    np.array([lv.height for lv in levels], np.int64), np.array([lv.k for lv in levels], np.int64))
 
@@ -337,6 +361,12 @@ def _parse_max_samples(value, key, ctx):
     return int(value)
 
 
+def _parse_taps(value, key, ctx):
+    if isinstance(value, bool) or not isinstance(value, int) or not 1 <= value <= MAX_TAPS:
+        raise SceneError(f"expected an integer in 1..{MAX_TAPS}, got {value!r}", key)
+    return int(value)
+
+
 def _parse_environment(value, key, ctx):
     p = ctx.resolve(value, key)
     try:
@@ -388,6 +418,7 @@ register_key("object", "bump", _parse_choice(BUMP_METHODS))
 register_key("object", "vectors", _parse_vectors)
 register_key("object", "bump_scale", _parse_bump_scale)
 register_key("object", "bump_max_samples", _parse_max_samples)
+register_key("object", "bump_taps", _parse_taps)
 
 
 # --------------------------------------------------------------------------- shading model
@@ -420,7 +451,7 @@ def bump_objects(scene) -> list:
     return [o for o in scene.objects if "normal_map" in o.extra]
 
 
-_BUMP_KEYS = ("normal_map", "bump", "vectors", "bump_scale", "bump_max_samples")
+_BUMP_KEYS = ("normal_map", "bump", "vectors", "bump_scale", "bump_max_samples", "bump_taps")
 
 
 def _check_scene(scene) -> None:
@@ -515,49 +546,147 @@ def _vmf_kappa(r):
 
 
 @njit(cache=True, inline="always")
-def _shade_lobe(dx, dy, dz, r, w, T, B, N, V, n, sig2, mode, ldir, lcol, lexp,
-                ed, eo, ew, eh, ek0, enl, out, row):
-    """Add the radiance of one normal lobe (tangent direction, mean length r, weight w) of
-    pixel ``n`` (frame rows T[n], B[n], N[n], view V[n]) to ``out[row]``."""
-    nx = dx * T[n, 0] + dy * B[n, 0] + dz * N[n, 0]
-    ny = dx * T[n, 1] + dy * B[n, 1] + dz * N[n, 1]
-    nz = dx * T[n, 2] + dy * B[n, 2] + dz * N[n, 2]
-    ln = math.sqrt(nx * nx + ny * ny + nz * nz)
-    if ln == 0.0:
-        nx, ny, nz = N[n, 0], N[n, 1], N[n, 2]
-    else:
-        nx /= ln
-        ny /= ln
-        nz /= ln
+def _shade_iso(nx, ny, nz, var, w, V, n, sig2, mode, ldir, lcol, lexp, ed, eo, ew, eh, ek0, enl, out, row):
+    """Add ``w`` times the radiance of an isotropic normal lobe to ``out[row]``: world unit
+    normal ``n`` with per-axis angular variance ``var`` (radians^2; 0: one sharp normal)."""
+    vx, vy, vz = V[n, 0], V[n, 1], V[n, 2]
     if mode == 0:
-        nv = nx * V[n, 0] + ny * V[n, 1] + nz * V[n, 2]
-        rx = 2.0 * nv * nx - V[n, 0]
-        ry = 2.0 * nv * ny - V[n, 1]
-        rz = 2.0 * nv * nz - V[n, 2]
-        kn = _vmf_kappa(r)
-        # Reflection doubles angles: the reflected lobe has about a quarter of kappa.
-        inv = (4.0 / kn if kn > 0.0 else 1e300) + sig2
-        env_lookup(ed, eo, ew, eh, ek0, enl, rx, ry, rz, 1.0 / inv, out, row, w)
+        nv = nx * vx + ny * vy + nz * vz
+        rx = 2.0 * nv * nx - vx
+        ry = 2.0 * nv * ny - vy
+        rz = 2.0 * nv * nz - vz
+        # Reflection doubles angles (4 var), and the pixel ray adds its own spread.
+        tot = 4.0 * var + sig2
+        env_lookup(ed, eo, ew, eh, ek0, enl, rx, ry, rz, 1.0 / tot if tot > 0.0 else 1e300, out, row, w)
     else:
-        hx = ldir[0] + V[n, 0]
-        hy = ldir[1] + V[n, 1]
-        hz = ldir[2] + V[n, 2]
+        hx = ldir[0] + vx
+        hy = ldir[1] + vy
+        hz = ldir[2] + vz
         hl = math.sqrt(hx * hx + hy * hy + hz * hz)
         if hl == 0.0:
             return
         c = (nx * hx + ny * hy + nz * hz) / hl
-        rr = min(max(r, 0.0), 1.0)
-        den = rr + lexp * (1.0 - rr)
-        f = rr / den if den > 0.0 else 1.0
+        # Toksvig: the lobe's variance adds to the Phong lobe's 1/s: f s = 1 / (1/s + var).
+        f = 1.0 / (1.0 + lexp * var) if var < 1e30 else 0.0
         fs = f * lexp
         val = (1.0 + fs) / (1.0 + lexp) * (max(c, 0.0) ** fs)
         for ch in range(out.shape[1]):
             out[row, ch] += w * val * lcol[ch]
 
 
+@njit(cache=True, inline="always")
+def _shade_lobe(dx, dy, dz, r, c_tt, c_tb, c_bb, w, T, B, N, V, n, sig2, mode, ldir, lcol, lexp,
+                ed, eo, ew, eh, ek0, enl, out, row, taps):
+    """Add the radiance of one normal lobe of pixel ``n`` (frame rows T[n], B[n], N[n],
+    view V[n]) to ``out[row]``.
+
+    The lobe: tangent-space unit direction ``d``, mean length ``r``, weight ``w`` and
+    the covariance ``(c_tt, c_tb, c_bb)`` of its normals in the basis of
+    :func:`fourtex.sbm.frame` (all zero: isotropic). ``r`` sets the per-axis variance
+    ``v`` of the shading model (envmap: ``1 / kappa_n`` of the vMF; phong: Toksvig's
+    ``(1 - r) / r``); the covariance only shapes it (trace ``2 v``). An elongated lobe is
+    shaded as ``2 m + 1`` isotropic lobes along its major axis *on the sphere of
+    normals*, each mirrored exactly (the reflections of an arc of normals are not a
+    great circle), with Gaussian weights and the residual variance across.
+    """
+    nx = dx * T[n, 0] + dy * B[n, 0] + dz * N[n, 0]
+    ny = dx * T[n, 1] + dy * B[n, 1] + dz * N[n, 1]
+    nz = dx * T[n, 2] + dy * B[n, 2] + dz * N[n, 2]
+    ln = math.sqrt(nx * nx + ny * ny + nz * nz)
+    if ln == 0.0:
+        nx, ny, nz = N[n, 0], N[n, 1], N[n, 2]
+        dx, dy, dz = 0.0, 0.0, 1.0
+    else:
+        nx /= ln
+        ny /= ln
+        nz /= ln
+    rr = min(max(r, 0.0), 1.0)
+    if rr >= 1.0:
+        viso = 0.0
+    elif mode == 0:
+        kn = _vmf_kappa(rr)
+        viso = 1.0 / kn if kn > 1e-30 else 1e30
+    else:
+        viso = (1.0 - rr) / rr if rr > 1e-30 else 1e30
+    tr = c_tt + c_bb
+    if viso == 0.0 or viso >= 1e30 or not tr > 0.0:
+        _shade_iso(nx, ny, nz, viso, w, V, n, sig2, mode, ldir, lcol, lexp, ed, eo, ew, eh, ek0, enl, out, row)
+        return
+    # Eigen-decomposition of the shaped covariance (trace 2 viso) in the (t, b) basis.
+    f = 2.0 * viso / tr
+    a00, a01, a11 = c_tt * f, c_tb * f, c_bb * f
+    half = 0.5 * (a00 + a11)
+    dd = math.sqrt(0.25 * (a00 - a11) * (a00 - a11) + a01 * a01)
+    lam1 = half + dd
+    lam2 = max(half - dd, 0.0)
+    if taps < 2 or lam1 - lam2 <= 1e-6 * lam1:
+        _shade_iso(nx, ny, nz, 0.5 * (lam1 + lam2), w, V, n, sig2, mode, ldir, lcol, lexp,
+                   ed, eo, ew, eh, ek0, enl, out, row)
+        return
+    # Along the major axis: a uniform arc (what a group of a curved surface is) of
+    # variance lam1 - b2, as N equal taps spaced h; each tap an isotropic lobe of the
+    # variance b2 across. The taps blend smoothly when h <= TAP_SPACING times the blur
+    # a tap really has (b2 plus what the shading adds anyway: the environment's level-0
+    # blur and the pixel ray, halved back to normal angles, or the Phong lobe's 1/s).
+    if mode == 0:
+        fl2 = 0.25 * (1.0 / ek0 + sig2)
+    else:
+        fl2 = 1.0 / lexp if lexp > 0.0 else 0.0
+    rho2 = TAP_SPACING * TAP_SPACING
+    b2 = lam2
+    vp = lam1 - b2
+    need = 1.0 + 12.0 * vp / (rho2 * (b2 + fl2)) if b2 + fl2 > 0.0 else 1e300
+    if need > taps * taps:
+        nt = taps
+        b2 = max(lam2, (12.0 * lam1 - rho2 * fl2 * (nt * nt - 1)) / (12.0 + rho2 * (nt * nt - 1)))
+        vp = lam1 - b2
+    else:
+        nt = max(2, int(math.ceil(math.sqrt(need) - 1e-9)))
+    # Keep the arc within 90 degrees of d (a wider one would wrap the sphere): the rest
+    # of the variance goes into the taps' blur.
+    vp_max = (0.25 * math.pi * math.pi / 3.0) * (nt * nt - 1.0) / (nt * nt)
+    if vp > vp_max:
+        vp = vp_max
+        b2 = lam1 - vp
+    half_span = nt * math.sqrt(3.0 * vp / (nt * nt - 1.0))
+    if abs(a01) > 1e-300:
+        et, eb = lam1 - a11, a01
+    elif a00 >= a11:
+        et, eb = 1.0, 0.0
+    else:
+        et, eb = 0.0, 1.0
+    le = math.sqrt(et * et + eb * eb)
+    et /= le
+    eb /= le
+    # The major axis as a tangent-space vector, then in world space (made exactly
+    # orthogonal to n, so the taps stay on the great circle of normals through it).
+    ttx, tty, ttz, bbx, bby, bbz = frame(dx, dy, dz)
+    ux = et * ttx + eb * bbx
+    uy = et * tty + eb * bby
+    uz = et * ttz + eb * bbz
+    ex = ux * T[n, 0] + uy * B[n, 0] + uz * N[n, 0]
+    ey = ux * T[n, 1] + uy * B[n, 1] + uz * N[n, 1]
+    ez = ux * T[n, 2] + uy * B[n, 2] + uz * N[n, 2]
+    en = ex * nx + ey * ny + ez * nz
+    ex -= en * nx
+    ey -= en * ny
+    ez -= en * nz
+    le = math.sqrt(ex * ex + ey * ey + ez * ez)
+    ex /= le
+    ey /= le
+    ez /= le
+    wt = w / nt
+    for i in range(nt):
+        u = (2.0 * i + 1.0 - nt) / nt * half_span
+        cu = math.cos(u)
+        su = math.sin(u)
+        _shade_iso(nx * cu + su * ex, ny * cu + su * ey, nz * cu + su * ez, b2, wt,
+                   V, n, sig2, mode, ldir, lcol, lexp, ed, eo, ew, eh, ek0, enl, out, row)
+
+
 @njit(cache=True)
 def _shade_kernel(method, s, t, lod, T, B, N, V, sig2, mode, ldir, lcol, lexp,
-                  ed, eo, ew, eh, ek0, enl, pd, pw, pq, poff, pwid, phei, pk, out):
+                  ed, eo, ew, eh, ek0, enl, pd, pw, pq, pc, poff, pwid, phei, pk, taps, out):
     nlev = poff.shape[0]
     for n in range(s.shape[0]):
         lo = lod[n]
@@ -598,8 +727,8 @@ def _shade_kernel(method, s, t, lod, T, B, N, V, sig2, mode, ldir, lcol, lexp,
                         if g <= 0.0:
                             continue
                         _shade_lobe(pd[base + j, 0], pd[base + j, 1], pd[base + j, 2], 1.0 - pq[base + j],
-                                    wt * g, T, B, N, V, n, sig2[n], mode, ldir, lcol, lexp,
-                                    ed, eo, ew, eh, ek0, enl, out, n)
+                                    pc[base + j, 0], pc[base + j, 1], pc[base + j, 2], wt * g, T, B, N, V, n, sig2[n], mode, ldir, lcol, lexp,
+                                    ed, eo, ew, eh, ek0, enl, out, n, taps)
                 else:
                     # Mean normals; for SBM only level 0 (the map itself, bilinear normals).
                     mx += wt * pd[base, 0]
@@ -614,8 +743,8 @@ def _shade_kernel(method, s, t, lod, T, B, N, V, sig2, mode, ldir, lcol, lexp,
             else:
                 dx, dy, dz = 0.0, 0.0, 1.0
             r = 1.0 if method != 1 else min(m, 1.0)
-            _shade_lobe(dx, dy, dz, r, 1.0 if method != 2 else w_level0, T, B, N, V, n, sig2[n], mode,
-                        ldir, lcol, lexp, ed, eo, ew, eh, ek0, enl, out, n)
+            _shade_lobe(dx, dy, dz, r, 0.0, 0.0, 0.0, 1.0 if method != 2 else w_level0, T, B, N, V, n, sig2[n], mode,
+                        ldir, lcol, lexp, ed, eo, ew, eh, ek0, enl, out, n, taps)
 
 
 @njit(cache=True, inline="always")
@@ -693,9 +822,9 @@ def _reference_kernel(s, t, J, l1, l2, v1, v2, T, B, N, V, sig2, normals, sigma,
                     q = m00 * du * du + 2.0 * m01 * du * dv + m11 * dv * dv
                     g = math.exp(-q / (2.0 * sigma * sigma))
                     nx, ny, nz = _bilinear_normal(normals, qx * h, qy * h)
-                    _shade_lobe(nx, ny, nz, 1.0, g,
+                    _shade_lobe(nx, ny, nz, 1.0, 0.0, 0.0, 0.0, g,
                                 T, B, N, V, n, sig2[n], mode, ldir, lcol, lexp,
-                                ed, eo, ew, eh, ek0, enl, acc, 0)
+                                ed, eo, ew, eh, ek0, enl, acc, 0, 1)
                     wsum += g
                     cnt += 1
         if cnt == 0:
@@ -718,9 +847,9 @@ def _reference_kernel(s, t, J, l1, l2, v1, v2, T, B, N, V, sig2, normals, sigma,
                     u = u0 + J[n, 0, 0] * X + J[n, 0, 1] * Y
                     v = w0 + J[n, 1, 0] * X + J[n, 1, 1] * Y
                     nx, ny, nz = _bilinear_normal(normals, u, v)
-                    _shade_lobe(nx, ny, nz, 1.0, g,
+                    _shade_lobe(nx, ny, nz, 1.0, 0.0, 0.0, 0.0, g,
                                 T, B, N, V, n, sig2[n], mode, ldir, lcol, lexp,
-                                ed, eo, ew, eh, ek0, enl, acc, 0)
+                                ed, eo, ew, eh, ek0, enl, acc, 0, 1)
                     wsum += g
             cnt = n1 * n2
         counts[n] = cnt
@@ -744,7 +873,8 @@ class BumpStats:
 
 def shade_bump(normal_map: NormalMap, method: str, shading: ShadingModel, s, t, J, frames, *,
                sigma: float = 0.5, pixel_angle: float = 0.0, vectors=None, bump_scale: float = 1.0,
-               max_samples: int = REFERENCE_MAX_SAMPLES, stats: BumpStats | None = None) -> np.ndarray:
+               max_samples: int = REFERENCE_MAX_SAMPLES, taps: int = None,
+               stats: BumpStats | None = None) -> np.ndarray:
     """Reflected radiance of bump-mapped pixels.
 
     Parameters
@@ -768,6 +898,10 @@ def shade_bump(normal_map: NormalMap, method: str, shading: ShadingModel, s, t, 
         SBM exemplars (``"auto"``, int, or None for the map's default) and bump scale.
     max_samples : int
         Reference sample cap per pixel.
+    taps : int, optional
+        Most shading taps along an elongated SBM lobe (default DEFAULT_TAPS; 1: every
+        lobe isotropic, as in the thesis). Lobes without a covariance (Toksvig, average,
+        version-1 SBM files) are isotropic whatever this is.
     stats : BumpStats, optional
         Filled in.
 
@@ -778,8 +912,12 @@ def shade_bump(normal_map: NormalMap, method: str, shading: ShadingModel, s, t, 
     """
     from fourtex.footprint import footprint
 
+    if taps is None:
+        taps = DEFAULT_TAPS
     if method not in BUMP_METHODS:
         raise ValueError(f"method must be one of {BUMP_METHODS}, got {method!r}")
+    if isinstance(taps, bool) or not isinstance(taps, (int, np.integer)) or not 1 <= taps <= MAX_TAPS:
+        raise ValueError(f"taps must be an integer in 1..{MAX_TAPS}, got {taps!r}")
     s = np.ascontiguousarray(s, dtype=np.float64)
     t = np.ascontiguousarray(t, dtype=np.float64)
     J = np.ascontiguousarray(J, dtype=np.float64)
@@ -810,8 +948,8 @@ def shade_bump(normal_map: NormalMap, method: str, shading: ShadingModel, s, t, 
     pk = normal_map.sbm(vectors, bump_scale) if method == "sbm" else normal_map.means(bump_scale)
     fp = footprint(J, n_levels=int(pk.offsets.shape[0]))
     _shade_kernel(_METHOD_CODE[method], s, t, fp.lod, T, B, N, V, sig2, shading.mode, ldir, lcol,
-                  shading.exponent, *env, pk.dirs, pk.weights, pk.spreads, pk.offsets, pk.widths,
-                  pk.heights, pk.ks, out)
+                  shading.exponent, *env, pk.dirs, pk.weights, pk.spreads, pk.covs, pk.offsets, pk.widths,
+                  pk.heights, pk.ks, int(taps), out)
     return out
 
 
@@ -873,7 +1011,8 @@ class BumpStage:
                     nm, obj.extra.get("bump", "sbm"), model, st[:, 0], st[:, 1], J, frames,
                     sigma=ctx.scene.sigma, pixel_angle=ctx.camera.pixel_scale,
                     vectors=obj.extra.get("vectors"), bump_scale=obj.extra.get("bump_scale", 1.0),
-                    max_samples=obj.extra.get("bump_max_samples", REFERENCE_MAX_SAMPLES), stats=stats))
+                    max_samples=obj.extra.get("bump_max_samples", REFERENCE_MAX_SAMPLES),
+                    taps=obj.extra.get("bump_taps", DEFAULT_TAPS), stats=stats))
             except FourtexError as e:
                 raise SceneError(e.reason, f"{obj.key}.normal_map") from None
         ctx.data["bump_stats"] = stats

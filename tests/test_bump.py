@@ -53,55 +53,38 @@ def errors(name, scale=16.0):
     return _ERRORS[key]
 
 
-# The reeded scene fails both claims on its centre (32, 64 and 96 pixel crops alike) with
-# the isotropic-lobe shading model (SPEC §10: one spread Q per group): every SBM group of
-# a reed is a 1-D arc of normals, and the isotropic vMF blur of its reflection reaches the
-# bright sun, lamps and horizon edge that lie off the arc. Not the learning: equal-count
-# groups built by hand do no better (k=4 worse, k=8 within 12%). On the full frame the
-# claims hold for k = 1..8. Kept strict so that a fix shows up.
-_REEDED_XFAIL = pytest.mark.xfail(strict=True, reason="isotropic vMF lobes vs 1-D reed arcs (see report)")
-
-
-@pytest.mark.parametrize("name", ["grid", pytest.param("reeded", marks=_REEDED_XFAIL)])
+@pytest.mark.parametrize("name", ["grid", "reeded"])
 def test_sbm_beats_toksvig_and_average(name):
     e = errors(name)
     for k in (4, 8, 16, 32):
         assert e[k] < e["toksvig"] and e[k] < e["average"], (k, e)
 
 
-@pytest.mark.parametrize("name", ["grid", pytest.param("reeded", marks=_REEDED_XFAIL)])
+@pytest.mark.parametrize("name", ["grid", "reeded"])
 def test_sbm_error_falls_with_k(name):
     e = errors(name)
     assert e[1] > e[2] > e[4] > e[8], e
 
 
-def test_reeded_failure_is_the_hdr_sun_in_isotropic_lobe_tails(tmp_path):
-    """Diagnosis of the xfail above: clamp the sky's radiance to 2 (the sun is 60) and the
-    reeded claims hold — the true reflections in this crop never reach the sun, but the
-    isotropic vMF tails of SBM/Toksvig lobes do, and an HDR sun dominates the error."""
-    import dataclasses as dc
-
-    from fourtex.io import read_image, write_image
-
-    sky = read_image(ROOT / "samples" / "env" / "sky.exr").pixels
-    assert sky.max() > 50  # the HDR sun this test is about
-    write_image(tmp_path / "sky_ldr.exr", np.minimum(sky, 2.0))
+def test_isotropic_lobes_lose_on_reeds():
+    """Why SBM lobes carry a covariance: with the thesis's isotropic lobes (``bump_taps = 1``)
+    the reeded crop fails both claims -- a reed's groups are 1-D arcs of normals, and an
+    isotropic blur of their reflections reaches the sun and lamps off the arc -- while the
+    anisotropic lobes (default) pass them (tests above)."""
     sc = crop(load_scene(SCENES / "bump_reeded.toml"))
-    sc = dc.replace(sc, extra={**sc.extra, "environment": tmp_path / "sky_ldr.exr"})
-    ref = render(variant(sc, 16.0, bump="reference")).image
-    e = {m: rmse(render(variant(sc, 16.0, bump=m)).image, ref) for m in ("average", "toksvig")}
-    for k in (1, 2, 4, 8):
-        e[k] = rmse(render(variant(sc, 16.0, bump="sbm", vectors=k)).image, ref)
-    assert e[1] > e[2] > e[4], e
-    for k in (4, 8):
-        assert e[k] < 0.5 * min(e["toksvig"], e["average"]), e
+    ref = errors("reeded")["reference"]
+    iso = {k: rmse(render(variant(sc, 16.0, bump="sbm", vectors=k, bump_taps=1)).image, ref) for k in (2, 4)}
+    e = errors("reeded")
+    assert iso[4] > e["average"] and iso[2] > e[1], (iso, e)
+    assert e[4] < 0.5 * iso[4], (iso, e)
 
 
 @pytest.mark.parametrize("name", ["grid", "reeded"])
 @pytest.mark.parametrize("model", ["envmap", "phong"])
 def test_sbm_one_vector_is_toksvig_at_texel_centres(name, model):
     """With k = 1 each texel's single group is its whole block: at an integer LOD and a
-    level texel centre (one tap, no blend) SBM and Toksvig shade the same lobe (float32)."""
+    level texel centre (one tap, no blend) SBM with isotropic lobes (``taps = 1``) and
+    Toksvig shade the same lobe (float32); SBM's covariance is all that differs."""
     nm = S.load_normal_map(ROOT / "samples" / "normals" / f"{name}_normal.png")
     sc = load_scene(SCENES / f"bump_{name}.toml")
     if model == "phong":
@@ -117,9 +100,12 @@ def test_sbm_one_vector_is_toksvig_at_texel_centres(name, model):
     V = rng.normal(size=(n, 3)) + [0, 0, 2.0]
     V /= np.linalg.norm(V, axis=1, keepdims=True)
     frames = (np.tile([1.0, 0, 0], (n, 1)), np.tile([0, 1.0, 0], (n, 1)), np.tile([0, 0, 1.0], (n, 1)), V)
-    a = S.shade_bump(nm, "sbm", shading, s, t, J, frames, vectors=1)
+    a = S.shade_bump(nm, "sbm", shading, s, t, J, frames, vectors=1, taps=1)
     b = S.shade_bump(nm, "toksvig", shading, s, t, J, frames)
     np.testing.assert_allclose(a, b, rtol=2e-3, atol=2e-4)
+    if name == "reeded":  # 1-D arcs: the covariance changes the shading
+        aniso = S.shade_bump(nm, "sbm", shading, s, t, J, frames, vectors=1)
+        assert not np.allclose(aniso, b, atol=1e-3)
     c = S.shade_bump(nm, "average", shading, s, t, J, frames)
     assert not np.allclose(c, b, atol=1e-3)  # spread matters on these maps
 
@@ -127,10 +113,11 @@ def test_sbm_one_vector_is_toksvig_at_texel_centres(name, model):
 def test_enough_vectors_approach_the_reference():
     # The reeded map has 16 distinct normals per 16x16 block (one per column): with k >= 16
     # every group is a single normal (Q = 0). What is left against the reference is only
-    # the band of in-between normals the bilinear reconstruction makes at each reed's V
-    # crease -- a cross-check of frames, lobes and the reference sum.
+    # the in-between normals the bilinear reconstruction makes between columns (and at
+    # each reed's V crease) -- a cross-check of frames, lobes and the reference sum.
+    # (Anisotropic k = 4..8 arcs do better still: they fill in that continuum.)
     e = errors("reeded")
-    others = min(e["average"], e["toksvig"], e[1], e[2], e[4], e[8])
+    others = min(e["average"], e["toksvig"], e[1])
     assert e[16] < 0.25 * others and e[32] < 0.25 * others, e
     assert abs(e[16] - e[32]) < 1e-4  # no more groups to learn
 
@@ -213,6 +200,10 @@ BAD = [
     ("bump_scale", "-1.0", "object[0].bump_scale"),
     ("normal_map", '"missing.png"', "object[0].normal_map"),
     ("bump_max_samples", "3", "object[0].bump_max_samples"),
+    ("bump_taps", "0", "object[0].bump_taps"),
+    ("bump_taps", "257", "object[0].bump_taps"),
+    ("bump_taps", "2.5", "object[0].bump_taps"),
+    ("bump_taps", "true", "object[0].bump_taps"),
 ]
 
 
@@ -309,7 +300,7 @@ def test_bump_compare_rows_and_plots(tmp_path):
     sc = crop(load_scene(SCENES / "bump_grid.toml"), 16)
     assert is_bump_scene(sc)
     labels = [r.label for r in bump_rows()]
-    assert labels == ["average", "toksvig"] + [f"sbm k={k}" for k in (1, 2, 4, 8, 16, 32)] + ["sbm auto"]
+    assert labels == ["average", "toksvig"] + [f"sbm k={k}" for k in (1, 2, 4, 8, 16, 32)] + ["sbm auto", "sbm auto iso"]
     res = compare_bump_scene(sc, runs=1, frames=2, quick=True, scales=(2, 16), crop=8)
     by = {r.label: r for r in res.rows}
     assert res.rows[0].label == "reference" and by["reference"].rmse == 0 and by["reference"].flicker == 0
@@ -355,3 +346,106 @@ bump_max_samples = 4096
     r = render(loads_scene(text, base_dir=tmp_path))
     assert np.all(np.isfinite(r.image)) and r.image.min() >= 0
     assert r.stats.misses > 0 and r.stats.hits > 0  # sky above the horizon, plane below
+
+
+# ----------------------------------------------------------------- anisotropic lobes
+
+
+def _single_block_map(normals):
+    """A NormalMap over the given (H, W, 3) normals (SBM learned in memory)."""
+    nm = S.NormalMap(Path("<test>"), "image")
+    nm._normals[1.0] = np.ascontiguousarray(normals, dtype=np.float64)
+    return nm
+
+
+def _arc(half_angle, n=64, axis=(0.0, 1.0, 0.0)):
+    """n normals evenly over an arc of +-half_angle about z, rotating about ``axis`` (tangent space)."""
+    ang = (np.arange(n) + 0.5) / n * 2 * half_angle - half_angle
+    a = np.asarray(axis, float) / np.linalg.norm(axis)
+    tan = np.cross(a, [0.0, 0.0, 1.0])
+    return np.cos(ang)[:, None] * np.array([0.0, 0.0, 1.0]) + np.sin(ang)[:, None] * tan
+
+
+def _upward_frames(n, view):
+    """Plate facing +y (world): T = +x, B = -z, N = +y; the given view vector for every pixel."""
+    V = np.tile(np.asarray(view, float) / np.linalg.norm(view), (n, 1))
+    return (np.tile([1.0, 0, 0], (n, 1)), np.tile([0, 0, -1.0], (n, 1)), np.tile([0, 1.0, 0], (n, 1)), V)
+
+
+def _whole_block_lookup(nm, model, frames, taps):
+    """Shade the 1x1 top level (one group: every normal of the map) at its texel centre."""
+    L = int(math.log2(nm.width))
+    n = frames[0].shape[0]
+    J = np.tile(np.eye(2) * 2.0 ** L, (n, 1, 1))
+    return S.shade_bump(nm, "sbm", model, np.full(n, 0.5), np.full(n, 0.5), J, frames, vectors=1, taps=taps)
+
+
+@pytest.mark.parametrize("half", [0.05, 0.6, 1.5])
+@pytest.mark.parametrize("taps", [1, 2, 5, 16, 64, 256])
+@pytest.mark.parametrize("model_name", ["envmap", "phong"])
+def test_lobe_taps_keep_the_weight(taps, model_name, half):
+    """Tap weights sum to the lobe weight: an environment whose every level is one constant
+    comes back exactly, whatever the taps; phong stays finite and within [0, 1]."""
+    sc = load_scene(SCENES / "bump_reeded.toml")
+    if model_name == "phong":
+        sc = dataclasses.replace(sc, extra={"shading": "phong"})
+    model = S.scene_shading(sc)
+    if model_name == "envmap":
+        model = dataclasses.replace(model, env=dataclasses.replace(model.env, data=np.full_like(model.env.data, 0.75)))
+    nm = _single_block_map(_arc(half)[None, :, :])
+    rng = np.random.default_rng(2)
+    V = rng.normal(size=(16, 3)) + [0, 2.0, 0]
+    frames = _upward_frames(16, [0, 1, 0])[:3] + (V / np.linalg.norm(V, axis=1, keepdims=True),)
+    out = _whole_block_lookup(nm, model, frames, taps)
+    assert np.all(np.isfinite(out))
+    if model_name == "envmap":
+        np.testing.assert_allclose(out, 0.75, rtol=1e-12)
+    else:
+        assert np.all(out >= 0) and np.all(out <= 1.0 + 1e-9)
+
+
+def test_anisotropic_lobe_matches_the_arc_it_summarises():
+    """One group holding a uniform arc of normals (a reed seen from afar): its anisotropic
+    lobe shades like the average of the arc's sharp reflections, far closer than the same
+    group as an isotropic lobe (thesis model, taps = 1) -- in the sample sky with its sun."""
+    from fourtex.envmap import sample_env
+
+    model = S.scene_shading(load_scene(SCENES / "bump_reeded.toml"))
+    view = [0.0, 0.55, 0.835]  # from the front, 33 degrees above the plate
+    for half, axis in ((0.35, (0, 1, 0)), (0.5, (1, 0, 0)), (0.25, (1, 1, 0))):
+        arc = _arc(half, n=256, axis=axis)
+        nm = _single_block_map(arc[None, :, :])
+        frames = _upward_frames(1, view)
+        T, B, N, V = (f[0] for f in frames)
+        # Truth: every member's sharp mirror reflection, read at the map's own resolution.
+        fine = _arc(half, n=4096, axis=axis)
+        world = fine[:, :1] * T + fine[:, 1:2] * B + fine[:, 2:] * N
+        R = 2 * (world @ V)[:, None] * world - V
+        truth = sample_env(model.env, R).mean(axis=0)
+        got = {taps: _whole_block_lookup(nm, model, frames, taps)[0] for taps in (1, 64)}
+        e_iso, e_aniso = (float(np.sqrt(np.mean((got[t] - truth) ** 2))) for t in (1, 64))
+        # Measured: 3e-4 / 3e-3 / 1.4e-4 against 0.15 / 0.30 / 0.075 isotropic.
+        assert e_aniso < 0.05 * e_iso, (half, axis, e_aniso, e_iso, truth, got)
+        assert e_aniso < 0.02 * float(np.mean(truth)), (half, axis, e_aniso, truth)
+
+
+def test_anisotropic_phong_lobe_matches_its_arc():
+    """Phong: the arc group's taps (Toksvig's factor on each) shade like the average of the
+    arc's sharp Blinn-Phong highlights, closer than the isotropic lobe."""
+    sc = load_scene(SCENES / "bump_reeded.toml")
+    sc = dataclasses.replace(sc, extra={"shading": "phong", "light": {"direction": (0.0, 1.0, -0.4),
+                                                                      "color": (1.0,), "exponent": 64.0}})
+    model = S.scene_shading(sc)
+    view = [0.0, 0.55, 0.835]
+    for half, axis in ((0.3, (0, 1, 0)), (0.5, (1, 0, 0))):
+        nm = _single_block_map(_arc(half, n=256, axis=axis)[None, :, :])
+        frames = _upward_frames(1, view)
+        T, B, N, V = (f[0] for f in frames)
+        fine = _arc(half, n=4096, axis=axis)
+        world = fine[:, :1] * T + fine[:, 1:2] * B + fine[:, 2:] * N
+        h = model.light_dir + V
+        h /= np.linalg.norm(h)
+        truth = float(np.mean(np.maximum(world @ h, 0) ** model.exponent))
+        iso, aniso = (float(_whole_block_lookup(nm, model, frames, t)[0, 0]) for t in (1, 64))
+        assert abs(aniso - truth) < 0.3 * abs(iso - truth), (half, axis, aniso, iso, truth)
+        assert abs(aniso - truth) < 0.1 * truth, (half, axis, aniso, iso, truth)

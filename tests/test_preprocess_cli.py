@@ -237,7 +237,7 @@ def test_normal_maps_get_an_sbm_file_and_no_colour_decoding(tmp_path, rng):
         levels = load_sbm(b.sbm_path)
         assert levels[1].direction.shape == (8, 8, 2, 3)
         np.testing.assert_allclose(levels[1].weight.sum(axis=2), 1.0, atol=1e-6)
-    assert "SBM normals.sbm" in run("inspect", tmp_path / "o" / "bumps.ftex").output
+    assert "SBM v2 normals.sbm" in run("inspect", tmp_path / "o" / "bumps.ftex").output
 
 
 def test_workers_import_the_installed_package_not_the_current_folder(tmp_path, rng):

@@ -5,7 +5,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from fourtex.normals import decode_normals, encode_normals, height_to_normals
-from fourtex.sbm import (MAX_VECTORS, block_bounds, learn_block, level_sizes, sbm_level, sbm_pyramid,
+from fourtex.sbm import (MAX_VECTORS, block_bounds, frame, learn_block, level_sizes, sbm_level, sbm_pyramid,
                          toksvig_exponent, toksvig_factor, vectors_for_level, vmf_kappa)
 
 
@@ -46,6 +46,16 @@ def check_level_invariants(lv, normals, sizes, k_requested):
     dead = wgt == 0
     np.testing.assert_array_equal(d[dead], np.tile([0, 0, 1.0], (int(dead.sum()), 1)))
     assert np.all(q[dead] == 0)
+    # Covariances: finite, positive semi-definite, zero for one-direction and unused slots.
+    c = lv.covariance.astype(np.float64)
+    assert np.all(np.isfinite(c)) and np.all(c[..., 0] >= 0) and np.all(c[..., 2] >= 0)
+    assert np.all(c[..., 0] * c[..., 2] - c[..., 1] ** 2 >= -1e-6)
+    assert np.all(c[dead] == 0) and np.all(c[q == 0] == 0)
+    # Trace = E[|n - (n.d) d|^2] <= 1, and (to first order) 2 Q for tight groups.
+    tr = c[..., 0] + c[..., 2]
+    assert np.all(tr <= 1 + 1e-6)
+    tight = (q > 0) & (q < 1e-3)
+    np.testing.assert_allclose(tr[tight], 2 * q[tight], rtol=0.01, atol=1e-6)
     mean, count = block_mean(normals, lv.level, sizes)
     # Weights are member counts over the block size.
     m = wgt * count[..., None]
@@ -432,3 +442,81 @@ def test_spread_feeds_toksvig_and_vmf():
     r = 1 - q[0]
     assert toksvig_exponent(r, 64.0) == pytest.approx(64 * r / (r + 64 * (1 - r)), rel=1e-6)
     assert vmf_kappa(r) == pytest.approx((3 * r - r ** 3) / (1 - r ** 2), rel=1e-5)
+
+
+# ----------------------------------------------------------------- group covariance
+
+
+def basis(d):
+    tx, ty, tz, bx, by, bz = frame(*map(float, d))
+    return np.array([tx, ty, tz]), np.array([bx, by, bz])
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.floats(-1, 1), st.floats(-np.pi, np.pi))
+def test_frame_is_orthonormal_and_right_handed(z, phi):
+    r = np.sqrt(max(0.0, 1 - z * z))
+    d = np.array([r * np.cos(phi), r * np.sin(phi), z])
+    d /= np.linalg.norm(d)
+    t, b = basis(d)
+    M = np.stack([t, b, d])
+    np.testing.assert_allclose(M @ M.T, np.eye(3), atol=1e-12)
+    np.testing.assert_allclose(np.cross(t, b), d, atol=1e-12)
+
+
+def test_frame_of_z_is_the_tangent_axes():
+    t, b = basis([0.0, 0.0, 1.0])
+    np.testing.assert_array_equal(t, [1, 0, 0])
+    np.testing.assert_array_equal(b, [0, 1, 0])
+
+
+def _one_group(vectors, k=1):
+    lv, _ = sbm_level(np.asarray(vectors, np.float64)[None], 1, k, size=(1, 1))
+    return lv
+
+
+@pytest.mark.parametrize("angle", [0.5, 10.0, 45.0, 80.0])
+def test_v_groove_covariance_lies_across_the_groove(angle):
+    """Normals +-a about z in the x-z plane, one group: direction z, covariance sin^2(a)
+    along t = x and nothing along the groove (b = y)."""
+    a = np.radians(angle)
+    v = [[np.sin(a), 0, np.cos(a)], [-np.sin(a), 0, np.cos(a)]] * 5
+    lv = _one_group(v)
+    np.testing.assert_allclose(lv.direction[0, 0, 0], [0, 0, 1], atol=1e-6)
+    np.testing.assert_allclose(lv.covariance[0, 0, 0], [np.sin(a) ** 2, 0, 0], atol=1e-7, rtol=1e-6)
+    # With k = 2 each side is its own single-direction group: no covariance.
+    lv2 = _one_group(v, k=2)
+    assert np.all(lv2.covariance == 0) and np.all(lv2.spread == 0)
+
+
+def test_covariance_of_a_tilted_arc_follows_the_arc(rng):
+    """An arc of normals through a tilted direction: one eigenvalue, along the arc's tangent."""
+    d0 = unit([0.3, -0.2, 0.9])
+    axis = unit(np.cross(d0, [0.0, 1.0, 0.0]))       # rotate about it: arc tangent = axis x d0
+    ang = np.linspace(-0.4, 0.4, 41)
+    tan = np.cross(axis, d0)
+    v = np.cos(ang)[:, None] * d0 + np.sin(ang)[:, None] * tan
+    lv = _one_group(v)
+    d = lv.direction[0, 0, 0].astype(np.float64)
+    np.testing.assert_allclose(d, d0, atol=1e-6)
+    t, b = basis(d)
+    c = lv.covariance[0, 0, 0].astype(np.float64)
+    C = np.array([[c[0], c[1]], [c[1], c[2]]])
+    w, e = np.linalg.eigh(C)
+    assert w[0] < 1e-6 * w[1]
+    np.testing.assert_allclose(w[1], np.mean(np.sin(ang) ** 2), rtol=1e-5)
+    major = e[0, 1] * t + e[1, 1] * b
+    assert abs(abs(major @ tan) - 1) < 1e-6
+
+
+def test_covariance_trace_is_the_block_spread(rng):
+    """k = 1: the single group is the block; its covariance trace is 1 - mean((n.d)^2) exactly."""
+    n = random_unit(rng, (16, 16))
+    n[..., 2] = np.abs(n[..., 2]) + 0.3
+    n = unit(n)
+    lv, _ = sbm_level(n, 2, 1)
+    d = lv.direction[:, :, 0].astype(np.float64)
+    blocks = n.reshape(4, 4, 4, 4, 3).transpose(0, 2, 1, 3, 4).reshape(4, 4, 16, 3)
+    expect = 1 - np.mean(np.einsum("yxnc,yxc->yxn", blocks, d) ** 2, axis=2)
+    c = lv.covariance[:, :, 0].astype(np.float64)
+    np.testing.assert_allclose(c[..., 0] + c[..., 2], expect, rtol=1e-5, atol=1e-7)

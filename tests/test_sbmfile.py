@@ -25,7 +25,7 @@ def independent_read(path):
     end = 12 + n
     for entry in header["levels"]:
         arrays = {}
-        for name in ("direction", "weight", "spread"):
+        for name in ("direction", "weight", "spread", "covariance"):
             a = entry["arrays"][name]
             assert a["offset"] % 64 == 0 and a["offset"] >= end and a["dtype"] == "<f4"
             assert set(raw[end:a["offset"]]) <= {0}  # zero padding between arrays
@@ -35,6 +35,7 @@ def independent_read(path):
             end = a["offset"] + a["nbytes"]
         k, h, w = entry["k"], entry["height"], entry["width"]
         assert arrays["direction"].shape == (h, w, k, 3) and arrays["weight"].shape == (h, w, k)
+        assert arrays["covariance"].shape == (h, w, k, 3)
         levels.append((entry["level"], arrays))
     assert end == len(raw)
     return header, levels
@@ -48,7 +49,7 @@ def parse_text(path):
             comments.append(line)
             continue
         f = line.split()
-        assert len(f) == 9
+        assert len(f) == 12
         rows[tuple(int(x) for x in f[:4])] = np.array([float(x) for x in f[4:]], dtype=np.float32)
     return comments, rows
 
@@ -84,7 +85,7 @@ def test_layout_loads_with_numpy_alone_and_matches(tmp_path, result):
     p = tmp_path / "a.sbm"
     write_sbm(p, result.levels, META)
     header, levels = independent_read(p)
-    assert header["format"] == "fourtex-sbm" and header["version"] == 1 and header["byte_order"] == "little"
+    assert header["format"] == "fourtex-sbm" and header["version"] == 2 and header["byte_order"] == "little"
     assert header["width"] == 21 and header["height"] == 13
     assert header["source"]["sha256"] == "ab" * 32 and header["params"]["seed"] == 4
     assert [e["k"] for e in header["levels"]] == [lv.k for lv in result.levels]
@@ -93,7 +94,7 @@ def test_layout_loads_with_numpy_alone_and_matches(tmp_path, result):
     assert len(loaded) == len(levels) == len(result.levels)
     for (lvl, arrays), mine, ref in zip(levels, loaded, result.levels):
         assert lvl == mine.level == ref.level
-        for name in ("direction", "weight", "spread"):
+        for name in ("direction", "weight", "spread", "covariance"):
             assert arrays[name].tobytes() == getattr(mine, name).tobytes() == getattr(ref, name).tobytes()
             assert getattr(mine, name).dtype == np.float32
     assert read_sbm_header(p) == header
@@ -110,10 +111,33 @@ def test_text_export_matches_binary(tmp_path, result):
     for lvl, a in levels:
         for y, x, j in zip(*np.nonzero(a["weight"] > 0)):
             expect[(lvl, int(x), int(y), int(j))] = np.array(
-                [*a["direction"][y, x, j], a["weight"][y, x, j], a["spread"][y, x, j]], dtype=np.float32)
+                [*a["direction"][y, x, j], a["weight"][y, x, j], a["spread"][y, x, j], *a["covariance"][y, x, j]],
+                dtype=np.float32)
     assert rows.keys() == expect.keys()
     for key, val in expect.items():
         assert rows[key].tobytes() == val.tobytes(), key  # bit-exact through '%.9g'
+
+
+def test_version_1_files_load_with_isotropic_lobes(tmp_path, result):
+    """A version-1 file (no covariance array, as fourtex wrote before anisotropic lobes)
+    still loads: same arrays, ``covariance = None``; shading then treats lobes as isotropic."""
+    levels = [SBMLevel(lv.level, lv.direction, lv.weight, lv.spread) for lv in result.levels]
+    p = tmp_path / "v1.sbm"
+    import fourtex.sbmfile as F
+
+    names, version = F.ARRAY_NAMES, F.VERSION
+    try:
+        F.ARRAY_NAMES, F.VERSION = names[:3], 1
+        write_sbm(p, levels, META)
+    finally:
+        F.ARRAY_NAMES, F.VERSION = names, version
+    header = read_sbm_header(p)
+    assert header["version"] == 1 and "covariance" not in header["levels"][1]["arrays"]
+    loaded = load_sbm(p)
+    for mine, ref in zip(loaded, result.levels):
+        assert mine.covariance is None
+        for name in ("direction", "weight", "spread"):
+            assert getattr(mine, name).tobytes() == getattr(ref, name).tobytes()
 
 
 def test_same_bytes_on_two_runs(tmp_path, rng):
@@ -134,7 +158,7 @@ def test_load_rejects_damaged_files(tmp_path, result, damage):
     elif damage == "truncated":
         raw = raw[: len(raw) - 10]
     elif damage == "version":
-        raw = raw.replace(b'"version":1', b'"version":9')
+        raw = raw.replace(b'"version":2', b'"version":9')
     else:
         raw[12] = ord("x")  # the JSON no longer parses
     p.write_bytes(bytes(raw))
