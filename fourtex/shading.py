@@ -32,6 +32,7 @@ Object level::
     bump_max_samples = 262144          # reference: texels / samples per pixel cap (counted)
     bump_taps = 16                     # sbm: most shading taps along an elongated lobe
                                        # (1..256; 1 = isotropic lobes, the thesis's model)
+    bump_reference_spacing = 0.5       # reference: sample spacing, level-0 texels (0, 0.5]
 
 The normal map shares the object's texture coordinates (``uv_scale`` repeats it, like
 the texture). Tangent space: x along +s (dP/ds), y up the image (-dP/dt), z their cross
@@ -47,7 +48,7 @@ Methods (per pixel, footprint ``J`` in normal-map texels, ``LOD = clamp(log2 l1)
 * ``toksvig``: that mean, one lobe with ``r = |mean|``;
 * ``reference``: shade averaging (thesis figure 167 b): supersampled conventional normal
   mapping. The Gaussian pixel filter mapped through J over ``|X| <= 3 sigma``, sampled
-  at points spaced 0.5 level-0 texel (a texture-space lattice inside the ellipse when
+  at points spaced ``bump_reference_spacing`` (default 0.5) level-0 texel (a texture-space lattice inside the ellipse when
   the footprint's Gaussian is at least a texel wide, ``sigma * l2 >= 1``, else a screen
   grid along the footprint axes with >= 8 samples per axis), each sample shaded sharply
   with the renormalised bilinear interpolation of the level-0 normals. At most
@@ -121,12 +122,15 @@ DEFAULT_LIGHT = {"direction": (0.3, 1.0, 0.5), "color": (1.0,), "exponent": 64.0
 #: in each direction) or grid samples (narrow ones); and the grid's minimum per axis.
 REFERENCE_MAX_SAMPLES = 1 << 18
 REFERENCE_MIN_SAMPLES = 8
-#: Reference sample spacing along the footprint axes, level-0 texels (narrow footprints).
+#: Reference sample spacing, level-0 texels (scene key ``bump_reference_spacing``, at most
+#: 0.5 so that a lattice under a Gaussian of std >= TEXEL_SUM_MIN_STD is >= 2 samples per
+#: std). Measured on the sample bump crops: 0.5 -> 0.25 changes the reference by 0.010 RMSE.
 REFERENCE_SPACING = 0.5
+MAX_REFERENCE_SPACING = 0.5
 #: Window of the reference, in pixel-filter standard deviations (|X| <= 3 sigma).
 WINDOW = 3.0
 #: Footprints whose Gaussian has a minor-axis std (sigma * l2) of at least this many texels
-#: are summed on a texture-space lattice of spacing REFERENCE_SPACING (cheaper than the
+#: are summed on a texture-space lattice of the reference spacing (cheaper than the
 #: screen grid for big footprints: no samples outside the ellipse, no anisotropy waste).
 TEXEL_SUM_MIN_STD = 1.0
 #: Rec. 709 luminance, for grey scenes lit by a colour environment.
@@ -361,6 +365,13 @@ def _parse_max_samples(value, key, ctx):
     return int(value)
 
 
+def _parse_spacing(value, key, ctx):
+    v = _number(value, key, gt=0.0)
+    if v > MAX_REFERENCE_SPACING:
+        raise SceneError(f"must be <= {MAX_REFERENCE_SPACING:g}, got {value!r}", key)
+    return v
+
+
 def _parse_taps(value, key, ctx):
     if isinstance(value, bool) or not isinstance(value, int) or not 1 <= value <= MAX_TAPS:
         raise SceneError(f"expected an integer in 1..{MAX_TAPS}, got {value!r}", key)
@@ -419,6 +430,7 @@ register_key("object", "vectors", _parse_vectors)
 register_key("object", "bump_scale", _parse_bump_scale)
 register_key("object", "bump_max_samples", _parse_max_samples)
 register_key("object", "bump_taps", _parse_taps)
+register_key("object", "bump_reference_spacing", _parse_spacing)
 
 
 # --------------------------------------------------------------------------- shading model
@@ -451,7 +463,8 @@ def bump_objects(scene) -> list:
     return [o for o in scene.objects if "normal_map" in o.extra]
 
 
-_BUMP_KEYS = ("normal_map", "bump", "vectors", "bump_scale", "bump_max_samples", "bump_taps")
+_BUMP_KEYS = ("normal_map", "bump", "vectors", "bump_scale", "bump_max_samples", "bump_taps",
+              "bump_reference_spacing")
 
 
 def _check_scene(scene) -> None:
@@ -774,7 +787,7 @@ def _bilinear_normal(normals, u, v):
 
 
 @njit(cache=True)
-def _reference_kernel(s, t, J, l1, l2, v1, v2, T, B, N, V, sig2, normals, sigma, max_samples,
+def _reference_kernel(s, t, J, l1, l2, v1, v2, T, B, N, V, sig2, normals, sigma, max_samples, spacing,
                       mode, ldir, lcol, lexp, ed, eo, ew, eh, ek0, enl, out, counts):
     H = normals.shape[0]
     W = normals.shape[1]
@@ -801,7 +814,7 @@ def _reference_kernel(s, t, J, l1, l2, v1, v2, T, B, N, V, sig2, normals, sigma,
             m01 = ia * ib + ic * idd
             m11 = ib * ib + idd * idd
             hv = R * math.sqrt(c_ * c_ + d * d)
-            h = REFERENCE_SPACING
+            h = spacing
             area = math.pi * R * R * abs(det) / (h * h)
             step = 1
             if area > max_samples:
@@ -828,10 +841,10 @@ def _reference_kernel(s, t, J, l1, l2, v1, v2, T, B, N, V, sig2, normals, sigma,
                     wsum += g
                     cnt += 1
         if cnt == 0:
-            # Narrow footprint: a screen grid spaced <= REFERENCE_SPACING texels along both
+            # Narrow footprint: a screen grid spaced <= spacing texels along both
             # footprint axes (at least REFERENCE_MIN_SAMPLES per axis).
-            n1 = max(REFERENCE_MIN_SAMPLES, int(math.ceil(2.0 * R * l1[n] / REFERENCE_SPACING)) + 1)
-            n2 = max(REFERENCE_MIN_SAMPLES, int(math.ceil(2.0 * R * l2[n] / REFERENCE_SPACING)) + 1)
+            n1 = max(REFERENCE_MIN_SAMPLES, int(math.ceil(2.0 * R * l1[n] / spacing)) + 1)
+            n2 = max(REFERENCE_MIN_SAMPLES, int(math.ceil(2.0 * R * l2[n] / spacing)) + 1)
             if n1 * n2 > max_samples:
                 capped += 1
                 f = math.sqrt(max_samples / (n1 * n2))
@@ -874,6 +887,7 @@ class BumpStats:
 def shade_bump(normal_map: NormalMap, method: str, shading: ShadingModel, s, t, J, frames, *,
                sigma: float = 0.5, pixel_angle: float = 0.0, vectors=None, bump_scale: float = 1.0,
                max_samples: int = REFERENCE_MAX_SAMPLES, taps: int = None,
+               reference_spacing: float = REFERENCE_SPACING,
                stats: BumpStats | None = None) -> np.ndarray:
     """Reflected radiance of bump-mapped pixels.
 
@@ -898,6 +912,8 @@ def shade_bump(normal_map: NormalMap, method: str, shading: ShadingModel, s, t, 
         SBM exemplars (``"auto"``, int, or None for the map's default) and bump scale.
     max_samples : int
         Reference sample cap per pixel.
+    reference_spacing : float
+        Reference sample spacing, level-0 texels, in (0, 0.5].
     taps : int, optional
         Most shading taps along an elongated SBM lobe (default DEFAULT_TAPS; 1: every
         lobe isotropic, as in the thesis). Lobes without a covariance (Toksvig, average,
@@ -918,6 +934,8 @@ def shade_bump(normal_map: NormalMap, method: str, shading: ShadingModel, s, t, 
         raise ValueError(f"method must be one of {BUMP_METHODS}, got {method!r}")
     if isinstance(taps, bool) or not isinstance(taps, (int, np.integer)) or not 1 <= taps <= MAX_TAPS:
         raise ValueError(f"taps must be an integer in 1..{MAX_TAPS}, got {taps!r}")
+    if not 0.0 < reference_spacing <= MAX_REFERENCE_SPACING:
+        raise ValueError(f"reference_spacing must be in (0, {MAX_REFERENCE_SPACING}], got {reference_spacing!r}")
     s = np.ascontiguousarray(s, dtype=np.float64)
     t = np.ascontiguousarray(t, dtype=np.float64)
     J = np.ascontiguousarray(J, dtype=np.float64)
@@ -939,7 +957,8 @@ def shade_bump(normal_map: NormalMap, method: str, shading: ShadingModel, s, t, 
             counts = np.zeros(fp.l1.shape[0], np.int64)
             # The raw minor axis (J v2 = l2 e2) is what the grid must resolve.
             capped = _reference_kernel(s[sl], t[sl], J[sl], fp.l1, fp.l2, fp.v1, fp.v2, T[sl], B[sl], N[sl],
-                                       V[sl], sig2[sl], normals, float(sigma), int(max_samples), shading.mode,
+                                       V[sl], sig2[sl], normals, float(sigma), int(max_samples),
+                                       float(reference_spacing), shading.mode,
                                        ldir, lcol, shading.exponent, *env, out[sl], counts)
             st.reference_capped += int(capped)
             st.reference_samples += int(counts.sum())
@@ -1012,7 +1031,8 @@ class BumpStage:
                     sigma=ctx.scene.sigma, pixel_angle=ctx.camera.pixel_scale,
                     vectors=obj.extra.get("vectors"), bump_scale=obj.extra.get("bump_scale", 1.0),
                     max_samples=obj.extra.get("bump_max_samples", REFERENCE_MAX_SAMPLES),
-                    taps=obj.extra.get("bump_taps", DEFAULT_TAPS), stats=stats))
+                    taps=obj.extra.get("bump_taps", DEFAULT_TAPS),
+                    reference_spacing=obj.extra.get("bump_reference_spacing", REFERENCE_SPACING), stats=stats))
             except FourtexError as e:
                 raise SceneError(e.reason, f"{obj.key}.normal_map") from None
         ctx.data["bump_stats"] = stats

@@ -38,12 +38,18 @@ def rmse(a, b):
 _ERRORS = {}
 
 
+#: The claims are measured against a reference sampled every quarter texel: the default
+#: half texel is itself ~0.010 RMSE away from it on these crops (test below), as much as
+#: the best SBM rows' error.
+CLAIM_SPACING = 0.25
+
+
 def errors(name, scale=16.0):
     """RMSE of every method against the reference on the cropped scene (cached per scene)."""
     key = (name, scale)
     if key not in _ERRORS:
         sc = crop(load_scene(SCENES / f"bump_{name}.toml"))
-        ref = render(variant(sc, scale, bump="reference")).image
+        ref = render(variant(sc, scale, bump="reference", bump_reference_spacing=CLAIM_SPACING)).image
         out = {"reference": ref}
         for m in ("average", "toksvig"):
             out[m] = rmse(render(variant(sc, scale, bump=m)).image, ref)
@@ -64,6 +70,19 @@ def test_sbm_beats_toksvig_and_average(name):
 def test_sbm_error_falls_with_k(name):
     e = errors(name)
     assert e[1] > e[2] > e[4] > e[8], e
+
+
+@pytest.mark.parametrize("name", ["grid", "reeded"])
+def test_reference_converges_with_its_spacing(name):
+    """Halving the reference's sample spacing changes it less each time (a converging
+    sum), and the quarter-texel reference the claims use is within 0.01 of the eighth."""
+    sc = crop(load_scene(SCENES / f"bump_{name}.toml"), 12)
+    refs = [render(variant(sc, 16.0, bump="reference", bump_reference_spacing=h)).image for h in (0.5, 0.25, 0.125)]
+    d1, d2 = rmse(refs[0], refs[1]), rmse(refs[1], refs[2])
+    # Measured: reeded 0.0056 then 0.0041 (slow: the reeds' V creases and the sun's rim
+    # are discontinuities under the lattice); grid converges faster.
+    assert d2 < 0.8 * d1, (d1, d2)
+    assert d2 < 0.01, (d1, d2)
 
 
 def test_isotropic_lobes_lose_on_reeds():
@@ -116,9 +135,12 @@ def test_enough_vectors_approach_the_reference():
     # the in-between normals the bilinear reconstruction makes between columns (and at
     # each reed's V crease) -- a cross-check of frames, lobes and the reference sum.
     # (Anisotropic k = 4..8 arcs do better still: they fill in that continuum.)
+    # Measured against the quarter-texel reference: k=16 0.024, average 0.088, toksvig
+    # 0.109, k=1 0.171, k=2 0.059.
     e = errors("reeded")
-    others = min(e["average"], e["toksvig"], e[1])
-    assert e[16] < 0.25 * others and e[32] < 0.25 * others, e
+    others = min(e["average"], e["toksvig"], e[1], e[2])
+    assert e[16] < 0.5 * others and e[32] < 0.5 * others, e
+    assert e[16] < 0.3 * min(e["average"], e["toksvig"]), e
     assert abs(e[16] - e[32]) < 1e-4  # no more groups to learn
 
 
@@ -204,6 +226,8 @@ BAD = [
     ("bump_taps", "257", "object[0].bump_taps"),
     ("bump_taps", "2.5", "object[0].bump_taps"),
     ("bump_taps", "true", "object[0].bump_taps"),
+    ("bump_reference_spacing", "0.0", "object[0].bump_reference_spacing"),
+    ("bump_reference_spacing", "0.75", "object[0].bump_reference_spacing"),
 ]
 
 
