@@ -559,6 +559,14 @@ def _vmf_kappa(r):
 
 
 @njit(cache=True, inline="always")
+def _to_world(x, y, z, T, B, N, n):
+    """Tangent-space vector (x, y, z) of pixel ``n`` in world space."""
+    return (x * T[n, 0] + y * B[n, 0] + z * N[n, 0],
+            x * T[n, 1] + y * B[n, 1] + z * N[n, 1],
+            x * T[n, 2] + y * B[n, 2] + z * N[n, 2])
+
+
+@njit(cache=True, inline="always")
 def _shade_iso(nx, ny, nz, var, w, V, n, sig2, mode, ldir, lcol, lexp, ed, eo, ew, eh, ek0, enl, out, row):
     """Add ``w`` times the radiance of an isotropic normal lobe to ``out[row]``: world unit
     normal ``n`` with per-axis angular variance ``var`` (radians^2; 0: one sharp normal)."""
@@ -598,13 +606,11 @@ def _shade_lobe(dx, dy, dz, r, c_tt, c_tb, c_bb, w, T, B, N, V, n, sig2, mode, l
     :func:`fourtex.sbm.frame` (all zero: isotropic). ``r`` sets the per-axis variance
     ``v`` of the shading model (envmap: ``1 / kappa_n`` of the vMF; phong: Toksvig's
     ``(1 - r) / r``); the covariance only shapes it (trace ``2 v``). An elongated lobe is
-    shaded as ``2 m + 1`` isotropic lobes along its major axis *on the sphere of
-    normals*, each mirrored exactly (the reflections of an arc of normals are not a
-    great circle), with Gaussian weights and the residual variance across.
+    shaded as up to ``taps`` equal-weight isotropic lobes evenly along its major axis *on
+    the sphere of normals* (a uniform arc), each mirrored exactly (the reflections of an
+    arc of normals are not a great circle), with the residual variance as their blur.
     """
-    nx = dx * T[n, 0] + dy * B[n, 0] + dz * N[n, 0]
-    ny = dx * T[n, 1] + dy * B[n, 1] + dz * N[n, 1]
-    nz = dx * T[n, 2] + dy * B[n, 2] + dz * N[n, 2]
+    nx, ny, nz = _to_world(dx, dy, dz, T, B, N, n)
     ln = math.sqrt(nx * nx + ny * ny + nz * nz)
     if ln == 0.0:
         nx, ny, nz = N[n, 0], N[n, 1], N[n, 2]
@@ -677,9 +683,7 @@ def _shade_lobe(dx, dy, dz, r, c_tt, c_tb, c_bb, w, T, B, N, V, n, sig2, mode, l
     ux = et * ttx + eb * bbx
     uy = et * tty + eb * bby
     uz = et * ttz + eb * bbz
-    ex = ux * T[n, 0] + uy * B[n, 0] + uz * N[n, 0]
-    ey = ux * T[n, 1] + uy * B[n, 1] + uz * N[n, 1]
-    ez = ux * T[n, 2] + uy * B[n, 2] + uz * N[n, 2]
+    ex, ey, ez = _to_world(ux, uy, uz, T, B, N, n)
     en = ex * nx + ey * ny + ez * nz
     ex -= en * nx
     ey -= en * ny
@@ -740,7 +744,8 @@ def _shade_kernel(method, s, t, lod, T, B, N, V, sig2, mode, ldir, lcol, lexp,
                         if g <= 0.0:
                             continue
                         _shade_lobe(pd[base + j, 0], pd[base + j, 1], pd[base + j, 2], 1.0 - pq[base + j],
-                                    pc[base + j, 0], pc[base + j, 1], pc[base + j, 2], wt * g, T, B, N, V, n, sig2[n], mode, ldir, lcol, lexp,
+                                    pc[base + j, 0], pc[base + j, 1], pc[base + j, 2], wt * g,
+                                    T, B, N, V, n, sig2[n], mode, ldir, lcol, lexp,
                                     ed, eo, ew, eh, ek0, enl, out, n, taps)
                 else:
                     # Mean normals; for SBM only level 0 (the map itself, bilinear normals).
@@ -756,8 +761,8 @@ def _shade_kernel(method, s, t, lod, T, B, N, V, sig2, mode, ldir, lcol, lexp,
             else:
                 dx, dy, dz = 0.0, 0.0, 1.0
             r = 1.0 if method != 1 else min(m, 1.0)
-            _shade_lobe(dx, dy, dz, r, 0.0, 0.0, 0.0, 1.0 if method != 2 else w_level0, T, B, N, V, n, sig2[n], mode,
-                        ldir, lcol, lexp, ed, eo, ew, eh, ek0, enl, out, n, taps)
+            _shade_lobe(dx, dy, dz, r, 0.0, 0.0, 0.0, 1.0 if method != 2 else w_level0,
+                        T, B, N, V, n, sig2[n], mode, ldir, lcol, lexp, ed, eo, ew, eh, ek0, enl, out, n, taps)
 
 
 @njit(cache=True, inline="always")
