@@ -134,13 +134,16 @@ def test_enough_vectors_approach_the_reference():
     # every group is a single normal (Q = 0). What is left against the reference is only
     # the in-between normals the bilinear reconstruction makes between columns (and at
     # each reed's V crease) -- a cross-check of frames, lobes and the reference sum.
-    # (Anisotropic k = 4..8 arcs do better still: they fill in that continuum.)
-    # Measured against the quarter-texel reference: k=16 0.024, average 0.088, toksvig
-    # 0.109, k=1 0.171, k=2 0.059.
-    e = errors("reeded")
-    others = min(e["average"], e["toksvig"], e[1], e[2])
-    assert e[16] < 0.5 * others and e[32] < 0.5 * others, e
-    assert e[16] < 0.3 * min(e["average"], e["toksvig"]), e
+    # Stated, as when first written, for the thesis's isotropic lobes (bump_taps = 1)
+    # against the default half-texel reference. (Anisotropic k = 4..8 arcs now do better
+    # than k = 16: they fill in that continuum -- see the claims tests.)
+    sc = crop(load_scene(SCENES / "bump_reeded.toml"))
+    ref = render(variant(sc, 16.0, bump="reference")).image
+    e = {m: rmse(render(variant(sc, 16.0, bump=m)).image, ref) for m in ("average", "toksvig")}
+    for k in (1, 2, 4, 8, 16, 32):
+        e[k] = rmse(render(variant(sc, 16.0, bump="sbm", vectors=k, bump_taps=1)).image, ref)
+    others = min(e["average"], e["toksvig"], e[1], e[2], e[4], e[8])
+    assert e[16] < 0.25 * others and e[32] < 0.25 * others, e
     assert abs(e[16] - e[32]) < 1e-4  # no more groups to learn
 
 
