@@ -15,9 +15,9 @@ import time
 
 import numpy as np
 
-from fourtex.filters import sample
-from fourtex.oiio_peer import OIIO_PEERS
-from fourtex.texture import Texture
+from fourtex.sampling.filters import sample
+from fourtex.sampling.oiio_peer import OIIO_PEERS
+from fourtex.sampling.texture import Texture
 
 
 def brick_texture(n: int = 256, seed: int = 0) -> np.ndarray:

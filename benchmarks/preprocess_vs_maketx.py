@@ -43,7 +43,7 @@ def tool(name: str) -> str:
 def make_textures(folder: Path, count: int, size: int) -> list[Path]:
     """Realistic-statistics textures: the bundled samples, tiled/rotated/tinted to size,
     plus seeded 1/f noise; deterministic."""
-    from fourtex.io import read_image, write_image
+    from fourtex.io.images import read_image, write_image
 
     samples = sorted((ROOT / "samples" / "textures").glob("*.png"))
     rng = np.random.default_rng(2008)
@@ -127,7 +127,7 @@ def main(argv=None) -> int:
         wall = time.perf_counter() - t0
         row = json.loads(rep.read_text())["textures"][0]
         t0 = time.perf_counter()
-        subprocess.run([sys.executable, "-c", "import fourtex.cli.main, fourtex.pipeline, fourtex.bundle"], check=True)
+        subprocess.run([sys.executable, "-c", "import fourtex.cli.main, fourtex.preprocess.pipeline, fourtex.formats.bundle"], check=True)
         startup = time.perf_counter() - t0
         tm = row["timings"]
         print(f"single {args.size}x{args.size} texture, wall {wall:.3f} s: start-up (imports) {startup:.3f} s, "
@@ -136,8 +136,8 @@ def main(argv=None) -> int:
 
         # direct versus fft
         if not args.skip_direct:
-            from fourtex.io import read_image
-            from fourtex.spectrum import dft2
+            from fourtex.io.images import read_image
+            from fourtex.preprocess.spectrum import dft2
 
             img = read_image(one).pixels
             t0 = time.perf_counter()
@@ -151,7 +151,7 @@ def main(argv=None) -> int:
                   f"difference {diff:.3e} (relative to max |F| {diff / np.max(np.abs(a)):.2e})")
 
         if args.big:
-            from fourtex.io import write_image
+            from fourtex.io.images import write_image
 
             big = work / "big.exr"
             rng = np.random.default_rng(1)

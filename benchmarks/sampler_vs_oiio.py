@@ -4,7 +4,7 @@ Usage: python benchmarks/sampler_vs_oiio.py [--size 512x512] [--runs 3] [--scene
 
 Same scene, same pixels (the scene's texture lookups), same run: median seconds of
 ``runs`` timed runs of only the filter calls (numba compiled, pre-processing and
-``maketx`` done beforehand in an untimed warm-up; see :func:`fourtex.compare.compare_scene`).
+``maketx`` done beforehand in an untimed warm-up; see :func:`fourtex.analysis.compare.compare_scene`).
 Prints seconds, the ratio to the OpenImageIO peer, the target, and each row's RMSE
 against the ``reference`` (linear light, textured pixels), plus the RMSE between fourtex
 trilinear and OIIO trilinear (their level-choice rules differ; reported, not asserted).
@@ -21,8 +21,8 @@ import os
 import time
 from pathlib import Path
 
-from fourtex.compare import REFERENCE_ROW, RowSpec, compare_scene, rmse
-from fourtex.scene import load_scene
+from fourtex.analysis.compare import REFERENCE_ROW, RowSpec, compare_scene, rmse
+from fourtex.preview.scene import load_scene
 
 HERE = Path(__file__).resolve().parent
 SLOPE = HERE.parent / "samples" / "scenes" / "slope.toml"

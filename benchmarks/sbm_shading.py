@@ -31,9 +31,9 @@ def main(argv=None) -> int:
     ap.add_argument("--json", type=Path)
     args = ap.parse_args(argv)
 
-    import fourtex.shading  # noqa: F401 - registers the bump stages
-    from fourtex.bump_compare import compare_bump_scene
-    from fourtex.scene import load_scene
+    import fourtex.bump.shading  # noqa: F401 - registers the bump stages
+    from fourtex.analysis.bump_compare import compare_bump_scene
+    from fourtex.preview.scene import load_scene
 
     out = {"machine": {"cpus": os.cpu_count(), "python": platform.python_version()}, "scenes": {}}
     for path in args.scenes:

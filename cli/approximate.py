@@ -10,9 +10,15 @@ from pathlib import Path
 
 import click
 import numpy as np
+from PIL import Image, ImageDraw, ImageFont
+from tqdm import tqdm
 
+from fourtex.analysis.approximate import iter_approximations, rank_frequencies
 from fourtex.cli.common import fail, interactive
-from fourtex.errors import FourtexError
+from fourtex.core.errors import FourtexError
+from fourtex.io.atomic import atomic_path
+from fourtex.io.colour import linear_to_srgb
+from fourtex.io.images import read_image, write_image
 
 DEFAULT_FREQUENCIES = "10,25,50,100,250,500,1000,2500,5000"
 
@@ -81,9 +87,6 @@ def approximate(image, out, counts, colorspace, crop, save_images, quiet):
     Example:
       fourtex approximate samples/textures/brick.png --crop 128x128 -o out/approx
     """
-    from fourtex.approximate import iter_approximations, rank_frequencies
-    from fourtex.io import read_image
-
     try:
         img = read_image(image, colorspace=colorspace)
     except FourtexError as e:
@@ -99,7 +102,6 @@ def approximate(image, out, counts, colorspace, crop, save_images, quiet):
     chatty = not quiet and sys.stdout.isatty()
     ranked = rank_frequencies(px, alpha_channel=img.alpha_channel)
     rows, tiles = [], []
-    from tqdm import tqdm
 
     bar = tqdm(total=len(counts), unit="n", disable=quiet or not interactive(), leave=False, dynamic_ncols=True)
     out = Path(out)
@@ -108,7 +110,6 @@ def approximate(image, out, counts, colorspace, crop, save_images, quiet):
             rows.append(res)
             tiles.append(_display(res.image, img.alpha_channel))
             if save_images:
-                from fourtex.io import write_image
 
                 write_image(out / f"approx_n{res.n:05d}.png", res.image)
             bar.update(1)
@@ -213,8 +214,6 @@ _CHECKER = (0.18, 0.35)  # linear greys of the checkerboard shown under transpar
 
 def _display(px: np.ndarray, alpha_channel: int) -> np.ndarray:
     """Linear premultiplied (H, W, C) -> sRGB uint8 (H, W, 3), transparency over a checkerboard."""
-    from fourtex.colour import linear_to_srgb
-
     nch = px.shape[2]
     colour = [c for c in range(nch) if c != alpha_channel]
     rgb = px[:, :, colour] if len(colour) == 3 else np.repeat(px[:, :, colour[:1]], 3, axis=2)
@@ -228,8 +227,6 @@ def _display(px: np.ndarray, alpha_channel: int) -> np.ndarray:
 
 def _tile(rgb8: np.ndarray, side: int):
     """Scale a display image so its longer side is about ``side`` (nearest up, box down)."""
-    from PIL import Image
-
     im = Image.fromarray(rgb8, "RGB")
     w, h = im.size
     if max(w, h) < side:
@@ -243,7 +240,6 @@ def _tile(rgb8: np.ndarray, side: int):
 
 
 def _contact_sheet(original8, tiles8, rows, meta):
-    from PIL import Image, ImageDraw, ImageFont
 
     font = ImageFont.load_default(size=12)
     ims = [_tile(original8, 160)] + [_tile(t, 160) for t in tiles8]
@@ -273,7 +269,6 @@ def _contact_sheet(original8, tiles8, rows, meta):
 # --------------------------------------------------------------------------- atomic I/O
 
 def _atomic(path: Path):
-    from fourtex.io import atomic_path
 
     return atomic_path(path)
 

@@ -2,10 +2,17 @@
 
 from __future__ import annotations
 
-import numpy as np
-import click
+import json
+from pathlib import Path
 
+import click
+import numpy as np
+
+from fourtex.analysis.reconstruct import reconstruct as rebuild
 from fourtex.cli.common import handle_errors
+from fourtex.formats.bundle import load_bundle, read_manifest
+from fourtex.formats.sbmfile import read_sbm_header
+from fourtex.io.images import read_image, write_image
 
 
 @click.command("reconstruct")
@@ -25,10 +32,6 @@ def reconstruct(bundle, level, out):
     Example:
       fourtex reconstruct out/brick.ftex --level 3 -o brick_L3.exr
     """
-    from fourtex.bundle import load_bundle
-    from fourtex.io import read_image, write_image
-    from fourtex.reconstruct import reconstruct as rebuild
-
     b = load_bundle(bundle)
     if level >= len(b.levels):
         raise ValueError(f"--level must be below {len(b.levels)} for this bundle")
@@ -60,9 +63,7 @@ def inspect(bundle, as_json):
     Example:
       fourtex inspect out/brick.ftex
     """
-    import json
 
-    from fourtex.bundle import read_manifest
 
     m = read_manifest(bundle)
     if as_json:
@@ -90,9 +91,7 @@ def inspect(bundle, as_json):
                f"({mem['mip_multiple']:.3f}x); sets {mem['sets_bytes']:,} B ({mem['sets_multiple']:.3f}x); "
                f"total {mem['total_multiple']:.3f}x")
     if "normals" in m["files"]:
-        from pathlib import Path
 
-        from fourtex.sbmfile import read_sbm_header
 
         hdr = read_sbm_header(Path(bundle) / m["files"]["normals"])
         ks = " ".join(f"{lv['width']}x{lv['height']}:k={lv['k']}" for lv in hdr["levels"])

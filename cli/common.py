@@ -8,7 +8,7 @@ import sys
 
 import click
 
-from fourtex.errors import FourtexError
+from fourtex.core.errors import FourtexError
 
 
 def fail(message: str, code: int = 1):

@@ -7,8 +7,11 @@ from pathlib import Path
 
 import click
 
+from fourtex.analysis.bump_compare import compare_bump_scene, is_bump_scene, write_bump_report
+from fourtex.analysis.compare import compare_scene, default_rows, stored_frequencies, write_report
 from fourtex.cli.common import parse_size
-from fourtex.errors import FourtexError
+from fourtex.core.errors import FourtexError
+from fourtex.preview.scene import load_scene
 
 
 def _error(message: str, code: int):
@@ -43,9 +46,6 @@ def compare(scene, out_dir, runs, frames, size, quick):
 
     Exit status: 0 ok, 2 bad scene or arguments, 1 any other failure.
     """
-    from fourtex.compare import compare_scene, default_rows, stored_frequencies, write_report
-    from fourtex.scene import load_scene
-
     runs = runs if runs is not None else (1 if quick else 3)
     frames = frames if frames is not None else (2 if quick else 4)
     try:
@@ -59,7 +59,6 @@ def compare(scene, out_dir, runs, frames, size, quick):
         if max(w, h) > QUICK_SIZE:
             f = QUICK_SIZE / max(w, h)
             sc = sc.with_size((max(1, round(w * f)), max(1, round(h * f))))
-    from fourtex.bump_compare import compare_bump_scene, is_bump_scene, write_bump_report
 
     bump = is_bump_scene(sc)
     try:

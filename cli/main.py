@@ -1,4 +1,10 @@
-"""The ``fourtex`` command group."""
+"""The ``fourtex`` command group.
+
+Each subcommand lives in its own module and is listed once in :data:`COMMANDS`. The
+group imports a command's module only when that command runs (or when ``--help``
+lists them all), so ``fourtex preprocess`` -- and every batch worker process, which
+re-imports this module when it starts -- loads only what pre-processing needs.
+"""
 
 from __future__ import annotations
 
@@ -8,31 +14,36 @@ import click
 
 from fourtex import __version__
 
-# (module under fourtex.cli, attribute): each subcommand lives in its own file.
-_COMMANDS = [
-    ("preprocess", "preprocess"),
-    ("bundles", "reconstruct"),
-    ("bundles", "inspect"),
-    ("approximate", "approximate"),
-    ("spectrum", "spectrum"),
-    ("render", "render_preview"),
-    ("compare", "compare"),
-    ("sbm", "sbm"),
-]
+#: command name -> (module under fourtex.cli, attribute).
+COMMANDS = {
+    "preprocess": ("preprocess", "preprocess"),
+    "reconstruct": ("bundles", "reconstruct"),
+    "inspect": ("bundles", "inspect"),
+    "approximate": ("approximate", "approximate"),
+    "spectrum": ("spectrum", "spectrum"),
+    "render-preview": ("render", "render_preview"),
+    "compare": ("compare", "compare"),
+    "sbm": ("sbm", "sbm"),
+}
 
 
-@click.group(context_settings={"help_option_names": ["-h", "--help"]})
+class LazyGroup(click.Group):
+    """A click group whose subcommands are imported on first use."""
+
+    def list_commands(self, ctx):
+        return sorted(COMMANDS)
+
+    def get_command(self, ctx, name):
+        if name not in COMMANDS:
+            return None
+        module, attr = COMMANDS[name]
+        return getattr(importlib.import_module(f"fourtex.cli.{module}"), attr)
+
+
+@click.group(cls=LazyGroup, context_settings={"help_option_names": ["-h", "--help"]})
 @click.version_option(__version__, prog_name="fourtex")
 def main():
     """fourtex: Fourier texture pre-processing, filtering previews and Super Bump Mapping.
 
     Run `fourtex COMMAND --help` for each command's options and an example.
     """
-
-
-for _module, _attr in _COMMANDS:
-    try:
-        main.add_command(getattr(importlib.import_module(f"fourtex.cli.{_module}"), _attr))
-    except ModuleNotFoundError as _e:  # pragma: no cover - while a command is not built yet
-        if _e.name != f"fourtex.cli.{_module}":
-            raise

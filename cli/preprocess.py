@@ -7,38 +7,43 @@ import sys
 import click
 from tqdm import tqdm
 
+from fourtex.batch.discover import discover
+from fourtex.batch.jobs import run_batch
+from fourtex.batch.report import write_report
 from fourtex.cli.common import FrequenciesType, fail, interactive
-from fourtex.errors import FourtexError
-from fourtex.params import DEFAULTS
+from fourtex.core.constants import COLORSPACES
+from fourtex.core.errors import FourtexError
+from fourtex.core.params import DEFAULTS, PreprocessParams
+from fourtex.formats.bundle import COMPRESSIONS, DEFAULT_COMPRESSION
 
 
 @click.command("preprocess")
 @click.argument("paths", nargs=-1, required=True, type=click.Path())
 @click.option("-o", "--output", "out", required=True, type=click.Path(file_okay=False),
               help="Output folder; bundles go to OUT/<relative path>/<stem>.ftex.")
-@click.option("--dft", type=click.Choice(["fft", "direct"]), default=DEFAULTS["dft"], show_default=True,
+@click.option("--dft", type=click.Choice(PreprocessParams.CHOICES["dft"]), default=DEFAULTS.dft, show_default=True,
               help="Spectrum method: scipy FFT, or the exact matrix DFT (slow; for verification).")
-@click.option("--harshness", type=click.FloatRange(0, 1, min_open=True), default=DEFAULTS["harshness"],
+@click.option("--harshness", type=click.FloatRange(0, 1, min_open=True), default=DEFAULTS.harshness,
               show_default=True, help="Band of level L: |k| < c * size_L / 2.")
 @click.option("--fourier-from-level", "fourier_from_level", type=click.IntRange(0), show_default=True,
-              default=DEFAULTS["fourier_from_level"],
+              default=DEFAULTS.fourier_from_level,
               help="Hybrid level K: levels below keep their full band and get no frequency sets.")
-@click.option("--angles", type=click.IntRange(1), default=DEFAULTS["angles"], show_default=True,
+@click.option("--angles", type=click.IntRange(1), default=DEFAULTS.angles, show_default=True,
               help="Footprint angle sectors over [0, 180) degrees.")
-@click.option("--frequencies", type=FrequenciesType(), default=str(DEFAULTS["frequencies"]), show_default=True,
+@click.option("--frequencies", type=FrequenciesType(), default=str(DEFAULTS.frequencies), show_default=True,
               help="Frequencies kept per bin, or 'all' (every candidate; for verification).")
-@click.option("--rank", type=click.Choice(["footprint", "magnitude"]), default=DEFAULTS["rank"],
+@click.option("--rank", type=click.Choice(PreprocessParams.CHOICES["rank"]), default=DEFAULTS.rank,
               show_default=True, help="Ranking of candidates: amplitude x footprint attenuation, or amplitude.")
-@click.option("--sigma", type=click.FloatRange(0, min_open=True), default=DEFAULTS["sigma"], show_default=True,
+@click.option("--sigma", type=click.FloatRange(0, min_open=True), default=DEFAULTS.sigma, show_default=True,
               help="Gaussian pixel filter, in pixels (for footprint ranking).")
-@click.option("--colorspace", type=click.Choice(["auto", "srgb", "linear"]), default="auto", show_default=True,
+@click.option("--colorspace", type=click.Choice(COLORSPACES), default="auto", show_default=True,
               help="auto: 8/16-bit files are sRGB, float files linear.")
 @click.option("--normal-maps", "normal_globs", multiple=True, metavar="GLOB",
               help="Treat matching files as normal maps (also *_normal.*, *_nrm.*, *_n.*): "
                    "no colour decoding, plus an SBM file in the bundle.")
 @click.option("--vectors", default="auto", show_default=True,
               help="SBM exemplars per texel for normal maps: 'auto' (level + 1) or an integer.")
-@click.option("--compression", type=click.Choice(["zip:1", "zip", "none", "rle", "piz"]), default="zip:1",
+@click.option("--compression", type=click.Choice(COMPRESSIONS), default=DEFAULT_COMPRESSION,
               show_default=True, help="EXR compression of the bundle images (none: fastest, zip: smallest).")
 @click.option("-j", "--jobs", type=click.IntRange(1), default=None, help="Worker processes [default: all cores].")
 @click.option("--force", is_flag=True, help="Redo textures whose bundle is up to date.")
@@ -59,16 +64,14 @@ def preprocess(paths, out, dft, harshness, fourier_from_level, angles, frequenci
     Example:
       fourtex preprocess samples/textures -o out --jobs 2 --report out/report.json
     """
-    from fourtex.batch import discover, run_batch, write_report
-
     try:
         tasks = discover(paths, out, normal_globs=normal_globs)
     except FourtexError as e:
         fail(str(e), 2)
     if not tasks:
         fail("no images found in " + ", ".join(paths), 2)
-    params = dict(dft=dft, harshness=harshness, fourier_from_level=fourier_from_level, angles=angles,
-                  frequencies=frequencies, rank=rank, sigma=sigma)
+    params = PreprocessParams(dft=dft, harshness=harshness, fourier_from_level=fourier_from_level,
+                              angles=angles, frequencies=frequencies, rank=rank, sigma=sigma)
     sbm_params = _sbm_params(vectors) if any(t.normal_map for t in tasks) else None
     bar = tqdm(total=len(tasks), unit="tex", disable=quiet or not interactive(), dynamic_ncols=True)
 
@@ -83,7 +86,7 @@ def preprocess(paths, out, dft, harshness, fourier_from_level, angles, frequenci
     finally:
         bar.close()
     if report:
-        write_report(report, rows, params=params)
+        write_report(report, rows, params=params.to_dict())
     failed = [r for r in rows if r["status"] == "failed"]
     if not quiet and interactive():  # like maketx: nothing but errors when piped
         ok = sum(r["status"] == "ok" for r in rows)

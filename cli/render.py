@@ -8,9 +8,12 @@ from pathlib import Path
 import click
 
 from fourtex.cli.common import parse_size
-from fourtex.errors import FourtexError
+from fourtex.core.errors import FourtexError
+from fourtex.io.images import write_image
+from fourtex.preview.pipeline import render
+from fourtex.preview.scene import known_filters, load_scene
 
-#: Output formats by extension: 8-bit sRGB or float linear (fourtex.io.write_image decides).
+#: Output formats by extension: 8-bit sRGB or float linear (fourtex.io.images.write_image decides).
 OUTPUT_EXTENSIONS = (".png", ".exr", ".tif", ".tiff")
 
 
@@ -46,10 +49,6 @@ def render_preview(scene, output, filter_name, frequencies, size, precision, sho
 
     Exit status: 0 ok, 2 bad scene or arguments, 1 any other failure.
     """
-    from fourtex.io import write_image
-    from fourtex.render import render
-    from fourtex.scene import load_scene, known_filters
-
     if output.suffix.lower() not in OUTPUT_EXTENSIONS:
         raise click.BadParameter(f"unsupported extension {output.suffix!r} (use one of: "
                                  f"{', '.join(OUTPUT_EXTENSIONS)})", param_hint="'-o' / '--output'")

@@ -3,13 +3,21 @@
 from __future__ import annotations
 
 import json
+import math
 import os
 import sys
 from pathlib import Path
 
 import click
+import numba
+from tqdm import tqdm
 
-from fourtex.normals import IMAGE_EXTENSIONS, INPUT_KINDS
+from fourtex import __version__
+from fourtex.batch.jobs import sbm_job
+from fourtex.bump.normals import INPUT_KINDS
+from fourtex.core.constants import IMAGE_EXTENSIONS
+from fourtex.core.params import DEFAULT_MAX_CYCLES, DEFAULT_MAX_SAMPLES, MAX_VECTORS
+from fourtex.io.atomic import atomic_write
 
 
 class _Vectors(click.ParamType):
@@ -18,7 +26,6 @@ class _Vectors(click.ParamType):
     name = "auto|k"
 
     def convert(self, value, param, ctx):
-        from fourtex.sbm import MAX_VECTORS
 
         if isinstance(value, int) and not isinstance(value, bool):
             k = value
@@ -89,14 +96,10 @@ def sbm(inputs, out_dir, vectors, text, input_kind, height_scale, max_cycles, ma
     Example:
       fourtex sbm samples/normals/grid_normal.png -o sbm_out --vectors auto --text
     """
-    import math
 
-    from fourtex import __version__
-    from fourtex.sbm import DEFAULT_MAX_CYCLES, DEFAULT_MAX_SAMPLES, sbm_job
 
     if not math.isfinite(height_scale) or height_scale < 0:
         raise click.BadParameter("must be finite and >= 0", param_hint="--height-scale")
-    import numba
 
     threads_before = numba.get_num_threads()
     if jobs is not None:
@@ -113,7 +116,6 @@ def sbm(inputs, out_dir, vectors, text, input_kind, height_scale, max_cycles, ma
     show_bar = not quiet and sys.stderr.isatty()
     bar = None
     if show_bar:
-        from tqdm import tqdm
 
         bar = tqdm(total=len(items), unit="file", file=sys.stderr, leave=False)
     try:
@@ -156,12 +158,9 @@ def sbm(inputs, out_dir, vectors, text, input_kind, height_scale, max_cycles, ma
     summary = {"ok": sum(r["status"] == "ok" for r in rows), "failed": n_failed,
                "skipped": sum(r["status"] == "skipped" for r in rows)}
     if report:
-        from fourtex.sbmfile import _atomic_open
-
         doc = {"command": "sbm", "fourtex_version": __version__, "params": params, "output": str(out),
                "summary": summary, "rows": rows}
-        with _atomic_open(report) as f:
-            f.write((json.dumps(doc, indent=2, sort_keys=True) + "\n").encode("utf-8"))
+        atomic_write(report, json.dumps(doc, indent=2, sort_keys=True) + "\n")
     if not quiet:
         click.echo(f"sbm: {summary['ok']} ok, {summary['failed']} failed, {summary['skipped']} skipped", err=True)
     click.get_current_context().exit(1 if n_failed else 0)

@@ -10,8 +10,12 @@ from pathlib import Path
 import click
 import numpy as np
 
+from fourtex.analysis.spectrum_view import log_magnitude, radial_profile, strongest_frequencies
 from fourtex.cli.common import fail
-from fourtex.errors import FourtexError
+from fourtex.core.errors import FourtexError
+from fourtex.io.atomic import atomic_path
+from fourtex.io.images import read_image, write_image
+from fourtex.preprocess.spectrum import dft2
 
 _PLOT_COLOURS = {"R": "tab:red", "G": "tab:green", "B": "tab:blue", "A": "0.5"}
 
@@ -52,10 +56,6 @@ def spectrum(image, out, method, colorspace, bin_width, quiet):
     Example:
       fourtex spectrum samples/textures/fence.png -o out/fence_spectrum
     """
-    from fourtex.io import read_image, write_image
-    from fourtex.spectrum import dft2
-    from fourtex.spectrum_view import log_magnitude, radial_profile, strongest_frequencies
-
     try:
         img = read_image(image, colorspace=colorspace)
     except FourtexError as e:
@@ -126,14 +126,12 @@ def _plot(prof, labels, alpha_channel, name, path: Path) -> None:
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(fontsize=8)
     fig.tight_layout()
-    from fourtex.io import atomic_path
 
     with atomic_path(path) as tmp:
         fig.savefig(tmp, format="png")
 
 
 def _write_text(path: Path, text: str) -> None:
-    from fourtex.io import atomic_path
 
     with atomic_path(path) as tmp:
         tmp.write_text(text, encoding="utf-8")

@@ -1,31 +1,33 @@
-"""fourtex: Fourier texture filtering and Super Bump Mapping toolchain."""
+"""fourtex: Fourier texture filtering and Super Bump Mapping toolchain.
+
+The public API at the top level:
+
+* :func:`load_bundle` -- read a ``.ftex`` bundle (:mod:`fourtex.formats.bundle`);
+* :func:`preprocess_image` -- pre-process an array in memory (:mod:`fourtex.preprocess.pipeline`);
+* :func:`load_sbm` -- read an SBM file (:mod:`fourtex.formats.sbmfile`);
+* :class:`FourtexError` -- the one error type for bad input.
+
+The three functions are imported on first use (PEP 562), so that ``import fourtex``
+-- which every command and every batch worker does -- stays cheap.
+"""
 
 __version__ = "0.2.0"
 
-from fourtex.errors import FourtexError  # noqa: E402
+from fourtex.core.errors import FourtexError  # noqa: E402
 
-__all__ = ["__version__", "FourtexError"]
+_LAZY = {
+    "load_bundle": ("fourtex.formats.bundle", "load_bundle"),
+    "preprocess_image": ("fourtex.preprocess.pipeline", "preprocess_image"),
+    "load_sbm": ("fourtex.formats.sbmfile", "load_sbm"),
+}
 
-
-def load_bundle(path):
-    """Read a ``.ftex`` bundle: see :func:`fourtex.bundle.load_bundle`."""
-    from fourtex.bundle import load_bundle as _load
-
-    return _load(path)
-
-
-def preprocess_image(image, **params):
-    """Pre-process an array in memory: see :func:`fourtex.pipeline.preprocess_image`."""
-    from fourtex.pipeline import preprocess_image as _pre
-
-    return _pre(image, **params)
+__all__ = ["__version__", "FourtexError", *_LAZY]
 
 
-def load_sbm(path):
-    """Read an SBM file: see :func:`fourtex.sbmfile.load_sbm`."""
-    from fourtex.sbmfile import load_sbm as _load
+def __getattr__(name):
+    if name in _LAZY:
+        import importlib  # deferred: the public API loads its module on first use (see above)
 
-    return _load(path)
-
-
-__all__ += ["load_bundle", "preprocess_image", "load_sbm"]
+        module, attr = _LAZY[name]
+        return getattr(importlib.import_module(module), attr)
+    raise AttributeError(f"module 'fourtex' has no attribute {name!r}")

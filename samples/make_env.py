@@ -1,6 +1,6 @@
 """Generate the sample environment map samples/env/sky.exr (deterministic, no randomness).
 
-A 256 x 128 latitude-longitude map (fourtex.envmap conventions: +y up, the centre column
+A 256 x 128 latitude-longitude map (fourtex.bump.envmap conventions: +y up, the centre column
 looks along -z), linear float EXR (half), with structure at every scale so that blurry
 and sharp reflections differ visibly:
 
@@ -22,8 +22,8 @@ from pathlib import Path
 
 import numpy as np
 
-from fourtex.envmap import latlong_directions
-from fourtex.io import write_image
+from fourtex.bump.envmap import latlong_directions
+from fourtex.io.images import write_image
 
 WIDTH, HEIGHT = 256, 128
 

@@ -33,7 +33,7 @@ from pathlib import Path
 import numpy as np
 from PIL import Image
 
-from fourtex.normals import encode_normals, height_to_normals
+from fourtex.bump.normals import encode_normals, height_to_normals
 
 SIZE = 256
 FROSTED_SCALE = 48.0  # texels of displacement per unit of stored height

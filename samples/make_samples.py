@@ -61,7 +61,8 @@ from pathlib import Path
 import numpy as np
 import OpenImageIO as oiio
 
-from fourtex.io import atomic_path, write_image
+from fourtex.io.atomic import atomic_path
+from fourtex.io.images import write_image
 
 SEED = 2008  # the thesis's year; every texture derives its own stream from it
 

@@ -1,15 +1,14 @@
 """The committed sample textures are exactly what samples/make_samples.py generates."""
 
 import importlib.util
-from pathlib import Path
 
 import numpy as np
 import pytest
 
-from fourtex.io import read_image
-from fourtex.spectrum import dft2, full_spectrum
+from fourtex.io.images import read_image
+from fourtex.preprocess.spectrum import dft2, full_spectrum
+from helpers import ROOT
 
-ROOT = Path(__file__).resolve().parents[1]
 TEXTURES = ROOT / "samples" / "textures"
 
 

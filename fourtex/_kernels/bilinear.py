@@ -1,0 +1,96 @@
+"""Periodic bilinear taps on one packed pyramid level: the innermost loop of every CPU sampler.
+
+Texel centres sit at integer continuous coordinates (docs/design.md, "Conventions"),
+so a lookup at ``x`` blends texels ``floor(x)`` and ``floor(x) + 1`` (mod the level
+width), likewise in y. Levels are rows ``off .. off + w*h`` of a packed ``(P, C)``
+array (:class:`fourtex.sampling.filters.common.PackedLevels`).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+
+@njit(cache=True, inline="always")
+def bilerp_acc(data, off, w, h, wf, hf, x, y, wt, acc):
+    """``acc += wt * bilinear(level, x, y)`` at continuous texel coords (any finite x, y).
+
+    ``data[off:off + w*h]`` is the level (``w``, ``h`` ints; ``wf``, ``hf`` the same
+    sizes as floats of the data dtype, so float32 arithmetic stays float32); texel
+    centres are at integer (x, y); both axes wrap periodically.
+    """
+    x = x - np.floor(x / wf) * wf
+    y = y - np.floor(y / hf) * hf
+    fx0 = np.floor(x)
+    fy0 = np.floor(y)
+    fx = x - fx0
+    fy = y - fy0
+    ix = int(fx0)
+    iy = int(fy0)
+    if ix >= w:  # x rounded up to exactly w
+        ix -= w
+    if iy >= h:
+        iy -= h
+    ix1 = ix + 1
+    if ix1 == w:
+        ix1 = 0
+    iy1 = iy + 1
+    if iy1 == h:
+        iy1 = 0
+    r0 = off + iy * w
+    r1 = off + iy1 * w
+    for c in range(data.shape[1]):
+        t00 = data[r0 + ix, c]
+        t01 = data[r0 + ix1, c]
+        t10 = data[r1 + ix, c]
+        t11 = data[r1 + ix1, c]
+        top = t00 + fx * (t01 - t00)
+        bot = t10 + fx * (t11 - t10)
+        acc[c] += wt * (top + fy * (bot - top))
+
+
+@njit(cache=True, inline="always")
+def tap4(data, off, wL, hL, ix0, iy0, qx, qy, wt):
+    """``wt * bilinear(level, ix0 + qx, iy0 + qy)`` as four channel values.
+
+    The level is ``data[off:off + wL*hL]``; ``(ix0, iy0)`` an integer texel (any
+    int64; wrapped), ``(qx, qy)`` an offset from it (finite, ``|q| < 2**62``) in the
+    data dtype. Keeping the position as integer + small offset preserves float32
+    accuracy on big levels. Both axes wrap; channels beyond ``data.shape[1]`` are 0.
+    """
+    fx = np.floor(qx)
+    fy = np.floor(qy)
+    tx = qx - fx
+    ty = qy - fy
+    jx = ix0 + int(fx)
+    jy = iy0 + int(fy)
+    if jx < 0 or jx >= wL:
+        jx %= wL
+    if jy < 0 or jy >= hL:
+        jy %= hL
+    jx1 = jx + 1 if jx + 1 < wL else 0
+    jy1 = jy + 1 if jy + 1 < hL else 0
+    wy1 = wt * ty
+    wy0 = wt - wy1
+    w01 = wy0 * tx
+    w00 = wy0 - w01
+    w11 = wy1 * tx
+    w10 = wy1 - w11
+    b00 = off + jy * wL + jx
+    b01 = off + jy * wL + jx1
+    b10 = off + jy1 * wL + jx
+    b11 = off + jy1 * wL + jx1
+    C = data.shape[1]
+    z = wt - wt
+    v0 = w00 * data[b00, 0] + w01 * data[b01, 0] + w10 * data[b10, 0] + w11 * data[b11, 0]
+    v1 = v2 = v3 = z
+    if C > 1:
+        v1 = w00 * data[b00, 1] + w01 * data[b01, 1] + w10 * data[b10, 1] + w11 * data[b11, 1]
+        if C > 2:
+            v2 = (w00 * data[b00, 2] + w01 * data[b01, 2] + w10 * data[b10, 2]
+                  + w11 * data[b11, 2])
+            if C > 3:
+                v3 = (w00 * data[b00, 3] + w01 * data[b01, 3] + w10 * data[b10, 3]
+                      + w11 * data[b11, 3])
+    return v0, v1, v2, v3

@@ -1,0 +1,860 @@
+"""What accuracy costs in time: every filter against the ground truth on one scene (SPEC §9).
+
+:func:`compare_scene` traces the scene's geometry once, then for each *row* (a
+filter name, its options, a precision and a label) runs the filter over exactly the
+same texture lookups ``(s, t, J)`` of the scene's textured objects, times only those
+filter calls (median of ``runs``), composes the image and measures it against the
+``reference`` row (the brute-force Gaussian integral, SPEC §7):
+
+* ``rmse``, ``psnr`` (peak 1) and ``max_error`` in linear light over the textured
+  pixels (background pixels are identical in every row and would only dilute them);
+* ``flicker``: over ``frames`` frames of a sub-pixel camera pan
+  (:func:`fourtex.preview.pipeline.pan_shift`), the RMS over pixels of the per-pixel temporal
+  standard deviation of ``render - reference of that frame``. A constant error does
+  not flicker; an error that changes sign from frame to frame does.
+
+Rows are data (:class:`RowSpec`). :func:`default_rows` lists the standard set and
+every provider added with :func:`register_rows`, so a later feature (e.g. bump
+mapping) adds its rows without touching this module. A row's ``filter`` is a name
+in :data:`fourtex.sampling.filters.FILTERS`, a peer in :data:`PEERS` (OpenImageIO
+``TextureSystem``) or any callable with the filter signature.
+
+:func:`write_report` turns the rows into ``results.json``, ``results.md``,
+``contact_sheet.png``, one error heat map per row and ``pareto.png``; every file is
+written under a temporary name and renamed into place.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import platform
+import re
+import sys
+import time
+import warnings
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+from PIL import Image, ImageDraw, ImageFont
+from tqdm import tqdm
+
+import fourtex.sampling.filters as F
+from fourtex.core.errors import FourtexError
+from fourtex.io.atomic import atomic_path
+from fourtex.io.colour import linear_to_srgb
+from fourtex.preview.pipeline import pan_shift, trace_scene
+from fourtex.sampling.filters import SampleCapWarning
+from fourtex.sampling.oiio_peer import build_tx, sample_oiio
+
+__all__ = [
+    "RowSpec",
+    "Row",
+    "REFERENCE_ROW",
+    "N_SWEEP",
+    "HARSHNESS_SWEEP",
+    "HEAT_SCALE",
+    "PEERS",
+    "default_rows",
+    "register_rows",
+    "unregister_rows",
+    "compare_scene",
+    "write_report",
+    "rmse",
+    "psnr",
+    "max_error",
+    "flicker",
+]
+
+#: Frequencies per set swept for the fourier filter (the thesis's hardware cap was 256).
+N_SWEEP = (8, 16, 32, 64, 128, 256)
+#: Harshness values ``c`` swept (SPEC §4; 0.8 is the default).
+HARSHNESS_SWEEP = (0.5, 0.65, 0.8, 1.0)
+#: ``n`` used by the harshness, hybrid-K, ranking and precision rows.
+SWEEP_N = 64
+#: Default in-memory pre-processing of the fourier filter (SPEC §4, §5).
+FOURIER_DEFAULTS = {"harshness": 0.8, "fourier_from_level": 1, "rank": "footprint"}
+#: Frequencies stored per bin by the in-memory pre-processing when none is asked for.
+DEFAULT_STORED = 256
+#: Heat maps show ``|render - reference|`` (max over channels, linear light) on a fixed
+#: scale ``[0, HEAT_SCALE]`` (matplotlib "inferno"); larger errors saturate.
+HEAT_SCALE = 0.1
+
+
+# --------------------------------------------------------------------------- metrics
+
+
+def _pair(image, reference, mask):
+    a = np.asarray(image, dtype=np.float64)
+    b = np.asarray(reference, dtype=np.float64)
+    if a.shape != b.shape:
+        raise ValueError(f"image and reference shapes differ: {a.shape} vs {b.shape}")
+    return _masked(a - b, mask, "the leading axes of", "image or mask")
+
+
+def rmse(image, reference, *, mask=None) -> float:
+    """Root-mean-square difference over all (masked) pixels and channels.
+
+    Parameters
+    ----------
+    image, reference : array_like, same shape, e.g. (H, W, C)
+        Linear light.
+    mask : array_like of bool, optional
+        Selects pixels; its shape is the leading axes of ``image`` (e.g. (H, W)).
+    """
+    d = _pair(image, reference, mask)
+    return float(np.sqrt(np.mean(d * d)))
+
+
+def psnr(image, reference, *, peak: float = 1.0, mask=None) -> float:
+    """Peak signal-to-noise ratio in dB, ``20 log10(peak / rmse)``; ``inf`` when identical."""
+    if not (np.isfinite(peak) and peak > 0):
+        raise ValueError(f"peak must be positive and finite, got {peak!r}")
+    e = rmse(image, reference, mask=mask)
+    return math.inf if e == 0 else float(20.0 * np.log10(peak / e))
+
+
+def max_error(image, reference, *, mask=None) -> float:
+    """Largest absolute difference over all (masked) pixels and channels."""
+    return float(np.max(np.abs(_pair(image, reference, mask))))
+
+
+def flicker(renders, references, *, mask=None) -> float:
+    """Temporal flicker of the error over a sequence of frames.
+
+    ``d_f = renders[f] - references[f]``; the per-pixel (and per-channel) standard
+    deviation over ``f`` (population, ddof 0), then the RMS over pixels and channels.
+    A constant offset gives 0; an error alternating ``+e, -e`` (even frame count)
+    gives ``e``.
+
+    Parameters
+    ----------
+    renders, references : array_like (F, ...) same shape
+        Frames along axis 0, e.g. (F, H, W, C).
+    mask : array_like of bool, optional
+        Shape = the axes after the frame axis it selects (e.g. (H, W)).
+    """
+    a = np.asarray(renders, dtype=np.float64)
+    b = np.asarray(references, dtype=np.float64)
+    if a.shape != b.shape:
+        raise ValueError(f"renders and references shapes differ: {a.shape} vs {b.shape}")
+    if a.ndim < 1 or a.shape[0] < 1:
+        raise ValueError(f"need at least one frame along axis 0, got shape {a.shape}")
+    sd = _masked(np.std(a - b, axis=0), mask, "the per-frame shape", "frames or mask")
+    return float(np.sqrt(np.mean(sd * sd)))
+
+
+def _masked(values: np.ndarray, mask, shape_name: str, what: str) -> np.ndarray:
+    """``values[mask]`` (all of them without a mask); ValueError for a bad or empty selection."""
+    if mask is not None:
+        m = np.asarray(mask, dtype=bool)
+        if m.shape != values.shape[: m.ndim]:
+            raise ValueError(f"mask shape {m.shape} does not match {shape_name} {values.shape}")
+        values = values[m]
+    if values.size == 0:
+        raise ValueError(f"no pixels to compare (empty {what})")
+    return values
+
+
+# --------------------------------------------------------------------------- rows
+
+
+@dataclass(frozen=True)
+class RowSpec:
+    """One row of the comparison: what to run and how to name it.
+
+    Attributes
+    ----------
+    label : str
+        Shown in the tables, the contact sheet and the plot; unique within a run.
+    filter : str or callable
+        A name in :data:`fourtex.sampling.filters.FILTERS` or :data:`PEERS`, or a callable
+        ``fn(texture, s, t, J, *, sigma, precision, **options)``.
+    options : dict
+        Keyword options for the filter (e.g. ``{"frequencies": 64}``).
+    precision : {"float64", "float32"}
+    sweeps : tuple of str
+        The sweeps this row belongs to (``"n"``, ``"harshness"``, ``"K"``,
+        ``"rank"``, ``"precision"``, ``"peer"``, ...), for the report's notes.
+    """
+
+    label: str
+    filter: Any
+    options: dict = field(default_factory=dict)
+    precision: str = "float64"
+    sweeps: tuple = ()
+
+    @property
+    def filter_name(self) -> str:
+        return self.filter if isinstance(self.filter, str) else getattr(self.filter, "__name__", "custom")
+
+    @property
+    def key(self) -> tuple:
+        """Identity for de-duplication: the same filter, options and precision."""
+        return (self.filter_name, tuple(sorted((k, repr(v)) for k, v in self.options.items())),
+                self.precision)
+
+    def params(self) -> dict:
+        """JSON-friendly parameters: the options plus the precision."""
+        p = {k: _jsonable(v) for k, v in sorted(self.options.items())}
+        p["precision"] = self.precision
+        return p
+
+
+#: The ground truth every other row is measured against.
+REFERENCE_ROW = RowSpec("reference", "reference", {}, "float64", ("reference",))
+
+
+def _fourier_row(n, *, precision="float64", sweeps=(), **pre) -> RowSpec:
+    """A fourier row at ``n`` frequencies; ``pre`` holds only non-default pre-processing."""
+    opts = {"frequencies": int(n)}
+    opts.update(pre)
+    bits = [f"n={n}"]
+    names = {"harshness": "c", "fourier_from_level": "K", "rank": ""}
+    for k, v in pre.items():
+        bits.append(f"{v}" if names.get(k, k) == "" else f"{names.get(k, k)}={v}")
+    if precision != "float64":
+        bits.append("f32")
+    return RowSpec("fourier " + " ".join(bits), "fourier", opts, precision, tuple(sweeps))
+
+
+def _builtin_rows(stored: int, quick: bool) -> list[RowSpec]:
+    ns = [n for n in N_SWEEP if n <= stored] or [stored]
+    sweep_n = SWEEP_N if SWEEP_N <= stored else ns[-1]
+    if quick:
+        qn = [n for n in (8, sweep_n, ns[-1])]
+        rows = [RowSpec("trilinear", "trilinear", sweeps=("baseline",)),
+                RowSpec("ewa", "ewa", sweeps=("baseline",))]
+        rows += [_fourier_row(n, sweeps=("n",)) for n in dict.fromkeys(qn)]
+        rows += [RowSpec("oiio-trilinear", "oiio-trilinear", precision="float32", sweeps=("peer",)),
+                 RowSpec("oiio-aniso", "oiio-aniso", precision="float32", sweeps=("peer",))]
+        return rows
+    rows = [RowSpec("trilinear", "trilinear", sweeps=("baseline", "precision")),
+            RowSpec("trilinear f32", "trilinear", precision="float32", sweeps=("precision",)),
+            RowSpec("ewa", "ewa", sweeps=("baseline", "precision")),
+            RowSpec("ewa f32", "ewa", precision="float32", sweeps=("precision",))]
+    for n in ns:
+        sw = ("n",) + (("harshness", "K", "rank", "precision") if n == sweep_n else ())
+        rows.append(_fourier_row(n, sweeps=sw))
+    rows.append(_fourier_row(sweep_n, precision="float32", sweeps=("precision",)))
+    for c in HARSHNESS_SWEEP:
+        if c != FOURIER_DEFAULTS["harshness"]:
+            rows.append(_fourier_row(sweep_n, sweeps=("harshness",), harshness=c))
+    rows.append(_fourier_row(sweep_n, sweeps=("K",), fourier_from_level=0))
+    rows.append(_fourier_row(sweep_n, sweeps=("rank",), rank="magnitude"))
+    rows += [RowSpec("oiio-trilinear", "oiio-trilinear", precision="float32", sweeps=("peer",)),
+             RowSpec("oiio-aniso", "oiio-aniso", precision="float32", sweeps=("peer",))]
+    return rows
+
+
+#: name -> provider(stored, quick) -> list of RowSpec; see :func:`register_rows`.
+_ROW_PROVIDERS: dict[str, Callable] = {"builtin": _builtin_rows}
+
+
+def register_rows(name: str, provider: Callable, *, replace: bool = False) -> None:
+    """Add rows to :func:`default_rows` (e.g. from a bump-mapping feature).
+
+    ``provider(stored: int, quick: bool) -> list[RowSpec]``: ``stored`` is the number
+    of frequencies stored per bin, ``quick`` asks for a reduced set. Providers run in
+    registration order after the built-in rows.
+    """
+    if not callable(provider):
+        raise ValueError(f"provider must be callable, got {provider!r}")
+    if name in _ROW_PROVIDERS and not replace:
+        raise ValueError(f"a row provider named {name!r} is already registered")
+    _ROW_PROVIDERS[name] = provider
+
+
+def unregister_rows(name: str) -> None:
+    """Remove a row provider (no error if absent; the built-in rows stay)."""
+    if name != "builtin":
+        _ROW_PROVIDERS.pop(name, None)
+
+
+def default_rows(*, stored: int = DEFAULT_STORED, quick: bool = False) -> list[RowSpec]:
+    """The standard comparison rows (without the reference, which is always added).
+
+    Trilinear and EWA (float64 and float32); fourier at ``n`` in :data:`N_SWEEP` up to
+    ``stored``; at ``n = 64``: float32, harshness in :data:`HARSHNESS_SWEEP`, hybrid
+    ``K = 0`` (``K = 1`` is the default), ``rank = "magnitude"`` (``"footprint"`` is
+    the default); the OpenImageIO peers ``oiio-trilinear`` and ``oiio-aniso``; then
+    every registered provider's rows. ``quick``: trilinear, EWA, fourier at 8, 64 and
+    the largest n, and the peers.
+    """
+    stored = int(stored)
+    if stored < 1:
+        raise ValueError(f"stored must be a positive number of frequencies, got {stored!r}")
+    rows: list[RowSpec] = []
+    for provider in list(_ROW_PROVIDERS.values()):
+        rows.extend(provider(stored, bool(quick)))
+    return _dedupe(rows)
+
+
+def _dedupe(rows) -> list[RowSpec]:
+    seen, labels, out = set(), set(), []
+    for r in rows:
+        if not isinstance(r, RowSpec):
+            raise ValueError(f"rows must be RowSpec instances, got {r!r}")
+        if r.precision not in ("float64", "float32"):
+            raise ValueError(f"row {r.label!r}: precision must be 'float64' or 'float32', got {r.precision!r}")
+        if r.key in seen:
+            continue
+        if r.label in labels:
+            raise ValueError(f"two different rows are labelled {r.label!r}")
+        seen.add(r.key)
+        labels.add(r.label)
+        out.append(r)
+    return out
+
+
+# --------------------------------------------------------------------------- peers
+
+
+def _oiio_peer(mode: str):
+    def prepare(texture):
+
+        tx = build_tx(texture)  # built (or found in the cache) before any timing
+
+        def fn(s, t, J, *, sigma, precision, **options):
+            return sample_oiio(tx, s, t, J, mode=mode, sigma=sigma, **options)
+
+        return fn
+
+    return prepare
+
+
+#: Peer name -> ``prepare(texture) -> fn(s, t, J, *, sigma, precision, **options)``.
+#: Preparation (e.g. ``maketx``) is not timed.
+PEERS: dict[str, Callable] = {"oiio-trilinear": _oiio_peer("trilinear"),
+                              "oiio-aniso": _oiio_peer("aniso")}
+
+
+def _prepare(spec: RowSpec, texture):
+    """A callable ``fn(s, t, J, *, sigma, precision, **options)`` for one texture."""
+    f = spec.filter
+    if callable(f):
+        return lambda s, t, J, **kw: f(texture, s, t, J, **kw)
+    if f in PEERS:
+        return PEERS[f](texture)
+
+    if f not in F.FILTERS:
+        raise ValueError(f"row {spec.label!r}: unknown filter {f!r} (one of: "
+                         f"{', '.join(sorted(F.FILTERS) + sorted(PEERS))})")
+    fn = F.get_filter(f)
+    return lambda s, t, J, **kw: fn(texture, s, t, J, **kw)
+
+
+# --------------------------------------------------------------------------- results
+
+
+@dataclass
+class Row:
+    """One measured row.
+
+    Attributes
+    ----------
+    spec : RowSpec
+    seconds : float
+        Median wall time of the filter calls over the scene's lookups (all runs).
+    run_seconds : list of float
+    rmse, psnr, max_error, flicker : float
+        Against the reference, linear light, over the textured pixels (``psnr`` is
+        ``inf`` for the reference itself).
+    pixels : int
+        Lookups filtered per run (textured, valid pixels).
+    image : ndarray (H, W, C)
+        The composed frame (linear, premultiplied).
+    error : ndarray (H, W)
+        ``max_c |image - reference|``.
+    mask : ndarray (H, W) bool
+        The textured pixels the metrics cover.
+    extra : dict
+        E.g. the reference's sample statistics.
+    """
+
+    spec: RowSpec
+    seconds: float
+    run_seconds: list
+    rmse: float
+    psnr: float
+    max_error: float
+    flicker: float
+    pixels: int
+    image: np.ndarray
+    error: np.ndarray
+    mask: np.ndarray
+    extra: dict = field(default_factory=dict)
+
+    @property
+    def label(self) -> str:
+        return self.spec.label
+
+    def to_json(self) -> dict:
+        """The row as JSON-ready data (``psnr`` null when infinite)."""
+        return {
+            "label": self.spec.label,
+            "filter": self.spec.filter_name,
+            "params": self.spec.params(),
+            "sweeps": list(self.spec.sweeps),
+            "seconds": self.seconds,
+            "run_seconds": list(self.run_seconds),
+            "rmse": self.rmse,
+            "psnr": self.psnr if math.isfinite(self.psnr) else None,
+            "max_error": self.max_error,
+            "flicker": self.flicker,
+            "pixels": self.pixels,
+            **({"extra": _jsonable(self.extra)} if self.extra else {}),
+        }
+
+
+def _jsonable(v):
+    if isinstance(v, dict):
+        return {str(k): _jsonable(x) for k, x in v.items()}
+    if isinstance(v, (list, tuple)):
+        return [_jsonable(x) for x in v]
+    if isinstance(v, (np.integer,)):
+        return int(v)
+    if isinstance(v, (np.floating,)):
+        return float(v)
+    if isinstance(v, (bool, int, float, str)) or v is None:
+        return v
+    return repr(v)
+
+
+@dataclass
+class _Frame:
+    trace: Any
+    mask: np.ndarray
+
+
+def _trace(scene, shift):
+
+    tr = trace_scene(scene, shift=shift)
+    H, W = tr.camera.height, tr.camera.width
+    m = np.zeros(H * W, dtype=bool)
+    for lk in tr.lookups:
+        m[lk.index] = True
+    return _Frame(tr, m.reshape(H, W))
+
+
+def _filter_frame(fns, frame: _Frame, spec: RowSpec, sigma: float, stats: dict | None):
+    """Run the row's filter over every lookup of a frame; returns ({obj: out}, seconds)."""
+    out, total = {}, 0.0
+    for lk in frame.trace.lookups:
+        if len(lk) == 0:
+            out[lk.object] = np.zeros((0, lk.texture.channels))
+            continue
+        opts = dict(spec.options)
+        if spec.filter == "reference" and stats is not None:
+            opts["stats"] = st = {}
+        t0 = time.perf_counter()
+        out[lk.object] = fns[lk.object](lk.s, lk.t, lk.J, sigma=sigma, precision=spec.precision, **opts)
+        total += time.perf_counter() - t0
+        if spec.filter == "reference" and stats is not None:
+            for k, v in st.items():
+                if not isinstance(v, (int, np.integer)):
+                    continue
+                # Per-object counts add up; the per-pixel maximum is a maximum.
+                agg = max if k == "max_samples_per_pixel" else (lambda a, b: a + b)
+                stats[k] = agg(stats.get(k, 0), int(v))
+    return out, total
+
+
+def _warm(fns, frame: _Frame, spec: RowSpec, sigma: float):
+    """Compile numba kernels and build in-memory pre-processing outside the timing."""
+    for lk in frame.trace.lookups:
+        k = min(len(lk), 16)
+        if k == 0:
+            continue
+        fns[lk.object](lk.s[:k], lk.t[:k], lk.J[:k], sigma=sigma, precision=spec.precision,
+                       **spec.options)
+
+
+def stored_frequencies(scene) -> int:
+    """Frequencies stored per bin for the scene's textures (bundles limit it; else 256)."""
+    stored = DEFAULT_STORED
+    for obj in scene.objects:
+        b = getattr(obj.texture, "bundle", None) if obj.texture is not None else None
+        if b is not None:
+            try:
+                stored = min(stored, int(b.sets.kx.shape[1]))
+            except AttributeError:
+                n = (getattr(b, "params", {}) or {}).get("frequencies")
+                if isinstance(n, int):
+                    stored = min(stored, n)
+    return stored
+
+
+def compare_scene(scene, *, rows=None, runs: int = 3, frames: int = 4, size=None,
+                  reference: RowSpec = REFERENCE_ROW, reference_runs: int | None = 1,
+                  pan=(1.0, 1.0), progress: bool | None = False) -> list[Row]:
+    """Measure every row against the reference on one scene.
+
+    Parameters
+    ----------
+    scene : fourtex.preview.scene.Scene
+    rows : list of RowSpec, optional
+        Default :func:`default_rows` (capped at the frequencies the textures store).
+        The reference row is added first if missing; duplicates are dropped.
+    runs : int
+        Timed runs per row; ``seconds`` is their median. Only the filter calls over
+        the scene's lookups are timed (geometry is traced once and shared; numba
+        compilation and in-memory pre-processing happen in an untimed warm-up).
+    frames : int
+        Frames of the sub-pixel pan for ``flicker`` (frame 0 is the timed frame;
+        1 gives flicker 0).
+    size : (W, H), optional
+        Override the scene's image size.
+    reference : RowSpec
+        The ground truth (default: the ``reference`` filter with its defaults).
+    reference_runs : int or None
+        Timed runs of the reference (default 1: it is by far the slowest row);
+        None uses ``runs``.
+    pan : (float, float)
+        Pan direction in pixels over the whole sequence (see :func:`fourtex.preview.pipeline.pan_shift`).
+    progress : bool or None
+        Progress bar on stderr: None = only on a TTY, False = never.
+
+    Returns
+    -------
+    list of Row
+        The reference first, then the rows in order.
+
+    Raises
+    ------
+    FourtexError
+        The scene has no textured pixels to compare.
+    ValueError
+        Bad ``runs``, ``frames`` or rows.
+    """
+    runs, frames = int(runs), int(frames)
+    if runs < 1:
+        raise ValueError(f"runs must be >= 1, got {runs}")
+    if frames < 1:
+        raise ValueError(f"frames must be >= 1, got {frames}")
+
+    if size is not None:
+        scene = scene.with_size(size)
+    specs = list(default_rows(stored=stored_frequencies(scene)) if rows is None else rows)
+    specs = _dedupe([reference] + [r for r in specs if r.key != reference.key])
+    sigma = float(scene.sigma)
+    frames_ = [_trace(scene, pan_shift(f, frames, pan)) for f in range(frames)]
+    f0 = frames_[0]
+    if not f0.mask.any():
+        raise FourtexError("no textured pixels in view: nothing to compare",
+                           str(scene.path) if scene.path else "scene")
+    textures = {lk.object: lk.texture for lk in f0.trace.lookups}
+    for fr in frames_[1:]:
+        for lk in fr.trace.lookups:
+            textures.setdefault(lk.object, lk.texture)
+    # Pixels textured in every frame: where the temporal error is defined.
+    pan_mask = np.logical_and.reduce([fr.mask for fr in frames_])
+    if not pan_mask.any():  # a pan that leaves no pixel textured throughout: use every one ever hit
+        pan_mask = np.logical_or.reduce([fr.mask for fr in frames_])
+    n_runs = {id(s): (runs if (s is not reference or reference_runs is None) else int(reference_runs))
+              for s in specs}
+    total = sum(n_runs[id(s)] + frames - 1 for s in specs)
+    bar = _bar(total, progress)
+    results: list[Row] = []
+    try:
+        ref_frames = None
+        for spec in specs:
+            if bar is not None:
+                bar.set_description(spec.label[:24])
+            fns = {obj: _prepare(spec, tex) for obj, tex in textures.items()}
+            with warnings.catch_warnings():
+                # The reference's sample-cap warning is recorded in the row's extra.
+
+                warnings.simplefilter("ignore", SampleCapWarning)
+                _warm(fns, f0, spec, sigma)
+                times, stats = [], ({} if spec.filter == "reference" else None)
+                out0 = None
+                for r in range(n_runs[id(spec)]):
+                    out, sec = _filter_frame(fns, f0, spec, sigma, stats if r == 0 else None)
+                    times.append(sec)
+                    out0 = out0 if out0 is not None else out
+                    if bar is not None:
+                        bar.update(1)
+                imgs = [f0.trace.compose(out0)]
+                for fr in frames_[1:]:
+                    out, _ = _filter_frame(fns, fr, spec, sigma, None)
+                    imgs.append(fr.trace.compose(out))
+                    if bar is not None:
+                        bar.update(1)
+            imgs = np.stack(imgs)
+            if ref_frames is None:
+                ref_frames = imgs
+            ref = ref_frames[0]
+            results.append(Row(
+                spec=spec, seconds=float(np.median(times)), run_seconds=[float(x) for x in times],
+                rmse=rmse(imgs[0], ref, mask=f0.mask), psnr=psnr(imgs[0], ref, mask=f0.mask),
+                max_error=max_error(imgs[0], ref, mask=f0.mask),
+                flicker=flicker(imgs, ref_frames, mask=pan_mask),
+                pixels=int(sum(len(lk) for lk in f0.trace.lookups)), image=imgs[0],
+                error=np.max(np.abs(imgs[0] - ref), axis=-1) * f0.mask, mask=f0.mask,
+                extra={"reference_samples": stats} if stats else {},
+            ))
+    finally:
+        if bar is not None:
+            bar.close()
+    return results
+
+
+def _bar(total, progress):
+    if progress is False or total == 0:
+        return None
+
+    return tqdm(total=total, unit="step", file=sys.stderr, leave=False,
+                disable=None if progress is None else False)
+
+
+# --------------------------------------------------------------------------- report
+
+
+def _slug(i: int, label: str) -> str:
+    return f"{i:02d}_" + re.sub(r"[^A-Za-z0-9.=-]+", "_", label).strip("_").replace("=", "")
+
+
+def heat_filename(i: int, row: Row) -> str:
+    """File name of row ``i``'s error heat map."""
+    return f"error_{_slug(i, row.label)}.png"
+
+
+def _to_srgb8(image: np.ndarray) -> np.ndarray:
+
+    img = np.asarray(image, dtype=np.float64)
+    if img.ndim == 2:
+        img = img[:, :, None]
+    c = img.shape[2]
+    if c in (2, 4):
+        img = img[:, :, :-1]  # composited frames carry no alpha; drop it if present
+    if img.shape[2] == 1:
+        img = np.repeat(img, 3, axis=2)
+    img = linear_to_srgb(np.clip(img[:, :, :3], 0.0, 1.0))
+    return np.clip(np.rint(img * 255.0), 0, 255).astype(np.uint8)
+
+
+def heat_image(error: np.ndarray, scale: float = HEAT_SCALE) -> np.ndarray:
+    """``error`` (H, W) mapped through "inferno" on ``[0, scale]`` to RGB uint8 (H, W, 3)."""
+    from matplotlib import colormaps
+
+    x = np.clip(np.asarray(error, dtype=np.float64) / scale, 0.0, 1.0)
+    rgb = colormaps["inferno"](x)[:, :, :3]
+    return np.clip(np.rint(rgb * 255.0), 0, 255).astype(np.uint8)
+
+
+def _save_png(path: Path, rgb8: np.ndarray) -> None:
+
+
+    with atomic_path(path) as tmp:
+        Image.fromarray(rgb8, "RGB").save(tmp, format="PNG")
+
+
+def _font(size: int):
+
+    try:
+        return ImageFont.load_default(size=size)
+    except TypeError:  # Pillow < 10.1: bitmap font only
+        return ImageFont.load_default()
+
+
+def contact_sheet(rows: list[Row], *, columns: int = 5, tile: int = 256) -> np.ndarray:
+    """All rows' images (sRGB) in a grid, each labelled; RGB uint8.
+
+    Tiles are scaled to about ``tile`` pixels on their long side (nearest-neighbour
+    enlargement by an integer factor for small renders, box reduction for large ones).
+    """
+    H, W = rows[0].image.shape[:2]
+    if max(W, H) > tile:
+        f = tile / max(W, H)
+        tw, th = max(1, round(W * f)), max(1, round(H * f))
+    else:
+        k = max(1, tile // max(W, H))
+        tw, th = W * k, H * k
+    font = _font(13)
+    strip = 18
+    cols = max(1, min(columns, len(rows)))
+    nrows = -(-len(rows) // cols)
+    pad = 4
+    tw_ = max(tw, 120)
+    sheet = Image.new("RGB", (cols * (tw_ + pad) + pad, nrows * (th + strip + pad) + pad), (24, 24, 24))
+    draw = ImageDraw.Draw(sheet)
+    for i, row in enumerate(rows):
+        img = Image.fromarray(_to_srgb8(row.image), "RGB")
+        img = img.resize((tw, th), Image.Resampling.NEAREST if tw >= W else Image.Resampling.BOX)
+        x = pad + (i % cols) * (tw_ + pad)
+        y = pad + (i // cols) * (th + strip + pad)
+        sheet.paste(img, (x + (tw_ - tw) // 2, y + strip))
+        label = row.label if row.spec is REFERENCE_ROW or i == 0 else f"{row.label}  {row.rmse:.4f}"
+        draw.text((x + 2, y + 2), label, fill=(235, 235, 235), font=font)
+    return np.asarray(sheet)
+
+
+def pareto_plot(rows: list[Row], path: Path) -> None:
+    """Error (RMSE) versus filtering time, log axes, one labelled point per row."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+
+    fig, ax = plt.subplots(figsize=(8, 6), dpi=110)
+    pts = [r for r in rows if r.rmse > 0 and r.seconds > 0]
+    colours = {"trilinear": "tab:blue", "ewa": "tab:green", "fourier": "tab:orange"}
+    for i, r in enumerate(pts):
+        c = colours.get(r.spec.filter_name, "tab:purple" if r.spec.filter_name.startswith("oiio") else "tab:gray")
+        ax.scatter([r.seconds], [r.rmse], color=c, s=22, marker="s" if r.spec.precision == "float32" else "o")
+        ax.annotate(r.label, (r.seconds, r.rmse), textcoords="offset points", xytext=(4, 3 if i % 2 == 0 else -9), fontsize=7)
+    for r in rows:
+        if r.rmse == 0 and r.seconds > 0:
+            ax.axvline(r.seconds, color="black", lw=0.8, ls="--")
+            ax.annotate(f"{r.label} (ground truth)", (r.seconds, 1), xycoords=("data", "axes fraction"),
+                        xytext=(-4, -12), textcoords="offset points", fontsize=7, ha="right", rotation=90,
+                        va="top")
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlabel("filtering time over the scene's lookups, s (median)")
+    ax.set_ylabel("RMSE vs reference (linear light)")
+    ax.set_title("error versus time (squares: float32)")
+    ax.grid(True, which="both", alpha=0.3)
+    fig.tight_layout()
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, format="png", metadata={"Software": None})
+    plt.close(fig)
+
+
+def _fmt(x: float, digits: int = 5) -> str:
+    if x is None:
+        return "—"
+    if math.isinf(x):
+        return "∞"
+    return f"{x:.{digits}g}"
+
+
+def markdown(rows: list[Row], *, scene_name: str = "", runs: int = 3, frames: int = 4,
+             reference_runs: int | None = 1) -> str:
+    """The report: a table of every row and notes (timing, OIIO caveat, precision, sweeps)."""
+    ref = rows[0]
+    H, W = ref.image.shape[:2]
+    lines = [f"# fourtex compare: {scene_name}", "",
+             f"{W}x{H} pixels, {ref.pixels} textured lookups per frame, {runs} timed run(s) per row "
+             f"(reference: {reference_runs or runs}), flicker over {frames} frame(s) of a sub-pixel pan.", "",
+             "| # | row | filter | params | seconds | ×ref time | RMSE | PSNR dB | max error | flicker |",
+             "|---:|---|---|---|---:|---:|---:|---:|---:|---:|"]
+    for i, r in enumerate(rows):
+        params = ", ".join(f"{k}={v}" for k, v in r.spec.params().items())
+        rel = r.seconds / ref.seconds if ref.seconds > 0 else math.nan
+        lines.append(f"| {i} | {r.label} | {r.spec.filter_name} | {params} | {r.seconds:.4g} | {rel:.3g} | "
+                     f"{_fmt(r.rmse)} | {_fmt(r.psnr, 4)} | {_fmt(r.max_error)} | {_fmt(r.flicker)} |")
+    lines += ["", "## Notes", "",
+              "- **Timing** covers only the filter calls over the scene's texture lookups: the same "
+              "(s, t, J) of the same pixels for every row. Geometry is traced once and shared; numba "
+              "compilation, in-memory Fourier pre-processing and `maketx` run in an untimed warm-up. "
+              "`seconds` is the median of the timed runs (the reference is timed "
+              f"{reference_runs or runs} time(s): it is by far the slowest row).",
+              "- **Metrics** are in linear light (peak 1 for PSNR) over the textured pixels only "
+              "(background is identical in every row). The reference is the brute-force Gaussian "
+              "integral (`reference` filter) with the same sigma; its own error is 0 by definition.",
+              "- **Flicker**: for each frame of the pan, error = render − that frame's reference; the "
+              "per-pixel temporal standard deviation of the error, RMS over the pixels textured in every frame.",
+              "- **OpenImageIO peers** (`oiio-trilinear`, `oiio-aniso`) sample a `maketx` texture of the same "
+              "source (float, periodic wrap, box filter) through `TextureSystem` with the same s, t and "
+              "derivatives (2 sigma J, see `fourtex.sampling.oiio_peer`). Their time includes **one Python call per "
+              "pixel** (the Python binding has no batched call), so it overstates what OIIO costs inside a "
+              "C++ renderer; OIIO always computes in float32.",
+              f"- **Heat maps** (`error_NN_*.png`): max over channels of |render − reference| per pixel, "
+              f"linear light, colour map *inferno* on the fixed scale 0 (black) to {HEAT_SCALE} (yellow); "
+              "larger errors saturate. Background pixels are 0.",
+              "- **Contact sheet**: each row's frame, sRGB; the label shows the row and its RMSE.",
+              "- **Pareto plot**: RMSE versus seconds, log axes; the reference is the dashed vertical line."]
+    # float32 vs float64 pairs.
+    pairs = []
+    for r in rows:
+        if r.spec.precision != "float32":
+            continue
+        twin = next((q for q in rows if q.spec.precision == "float64" and q.spec.filter == r.spec.filter
+                     and q.spec.options == r.spec.options), None)
+        if twin is not None:
+            d = rmse(r.image, twin.image, mask=r.mask)
+            m = max_error(r.image, twin.image, mask=r.mask)
+            pairs.append(f"  - {twin.label}: float32 − float64 RMSE {d:.3g} (max {m:.3g}); RMSE vs reference "
+                         f"{twin.rmse:.5g} → {r.rmse:.5g}; time {twin.seconds:.4g} s → {r.seconds:.4g} s")
+    if pairs:
+        lines += ["- **float32 versus float64** (same filter and options):"] + pairs
+    sweep_notes = _sweep_notes(rows)
+    if sweep_notes:
+        lines += ["", "## Sweeps", ""] + sweep_notes
+    lines.append("")
+    return "\n".join(lines)
+
+
+def _sweep_notes(rows: list[Row]) -> list[str]:
+    out = []
+    fr = [r for r in rows if r.spec.filter_name == "fourier" and r.spec.precision == "float64"]
+
+    def line(title, sel, key):
+        if len(sel) < 2:
+            return
+        best = min(sel, key=lambda r: r.rmse)
+        calm = min(sel, key=lambda r: r.flicker)
+        vals = "; ".join(f"{key(r)}: RMSE {r.rmse:.4g}, flicker {r.flicker:.4g}, {r.seconds:.3g} s" for r in sel)
+        out.append(f"- **{title}** — {vals}. Lowest RMSE: {key(best)}; lowest flicker: {key(calm)}.")
+
+    line("frequencies n", [r for r in fr if "n" in r.spec.sweeps], lambda r: f"n={r.spec.options['frequencies']}")
+    line("harshness c", [r for r in fr if "harshness" in r.spec.sweeps],
+         lambda r: f"c={r.spec.options.get('harshness', FOURIER_DEFAULTS['harshness'])}")
+    ks = [r for r in fr if "K" in r.spec.sweeps]
+    line("hybrid K", ks,
+         lambda r: f"K={r.spec.options.get('fourier_from_level', FOURIER_DEFAULTS['fourier_from_level'])}")
+    if len(ks) > 1 and all(np.array_equal(ks[0].image, r.image) for r in ks[1:]):
+        out.append("  - The K rows render identical images: no pixel of this scene at this size reads "
+                   "level 0 (every LOD >= 1), where K = 0 and K = 1 differ. Render larger or closer to see K.")
+    line("ranking", [r for r in fr if "rank" in r.spec.sweeps],
+         lambda r: r.spec.options.get("rank", FOURIER_DEFAULTS["rank"]))
+    base = {r.label: r for r in rows}
+    if "trilinear" in base and "ewa" in base:
+        out.append(f"- **baselines** — trilinear RMSE {base['trilinear'].rmse:.4g}, EWA {base['ewa'].rmse:.4g}.")
+    return out
+
+
+def write_report(rows: list[Row], out_dir, *, scene_name: str = "", runs: int = 3, frames: int = 4,
+                 reference_runs: int | None = 1) -> list[Path]:
+    """Write ``results.json``, ``results.md``, ``contact_sheet.png``, heat maps, ``pareto.png``.
+
+    Every file goes to a temporary name in ``out_dir`` and is renamed into place.
+    Returns the paths written.
+    """
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    written = []
+    meta = {"scene": scene_name, "size": list(rows[0].image.shape[1::-1]), "runs": runs, "frames": frames,
+            "reference_runs": reference_runs or runs, "heat_scale": HEAT_SCALE,
+            "machine": {"cpus": os.cpu_count(), "python": platform.python_version()}}
+    data = [dict(r.to_json(), heat_map=heat_filename(i, r)) for i, r in enumerate(rows)]
+    p = out / "results.json"
+    with atomic_path(p) as tmp:
+        tmp.write_text(json.dumps(data, indent=2, allow_nan=False) + "\n")
+    written.append(p)
+    p = out / "results_meta.json"
+    with atomic_path(p) as tmp:
+        tmp.write_text(json.dumps(meta, indent=2) + "\n")
+    written.append(p)
+    p = out / "results.md"
+    with atomic_path(p) as tmp:
+        tmp.write_text(markdown(rows, scene_name=scene_name, runs=runs, frames=frames,
+                                reference_runs=reference_runs), encoding="utf-8")
+    written.append(p)
+    p = out / "contact_sheet.png"
+    _save_png(p, contact_sheet(rows))
+    written.append(p)
+    for i, r in enumerate(rows):
+        p = out / heat_filename(i, r)
+        _save_png(p, heat_image(r.error))
+        written.append(p)
+    p = out / "pareto.png"
+    pareto_plot(rows, p)
+    written.append(p)
+    return written

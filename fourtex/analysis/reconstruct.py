@@ -1,0 +1,80 @@
+"""Rebuild a texture from one MIP level plus that level's stored frequencies.
+
+The proof that the decomposition is lossless: level L's band-limited content,
+evaluated at the level-0 texel centres, plus every stored frequency of level
+L's bins (all angle sectors and sub-levels, each frequency once, unsuppressed)
+gives back the source when the bundle was made with ``frequencies="all"``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.fft
+
+from fourtex.preprocess.pyramid import level_spectrum_to_level0
+
+
+def level_frequencies(sets, level: int):
+    """The union (no duplicates) of the stored frequencies of a level's bins.
+
+    Returns
+    -------
+    kx, ky : ndarray (M,) int64
+    coef : ndarray (M, C) complex128
+    """
+    rows = [r for r, (_, L, _) in enumerate(sets.bins) if L == level]
+    if not rows:
+        return np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros((0, sets.coef.shape[2]), complex)
+    kx, ky, coef = [], [], []
+    for r in rows:
+        n = int(sets.count[r])
+        kx.append(sets.kx[r, :n])
+        ky.append(sets.ky[r, :n])
+        coef.append(sets.coef[r, :n])
+    kx, ky, coef = np.concatenate(kx), np.concatenate(ky), np.concatenate(coef)
+    key = (ky - ky.min()) * (int(kx.max() - kx.min()) + 1) + (kx - kx.min()) if kx.size else kx
+    _, first = np.unique(key, return_index=True)
+    return kx[first], ky[first], coef[first]
+
+
+def terms_to_image(kx, ky, coef, width: int, height: int) -> np.ndarray:
+    """Sum of real cosine terms ``Re(c) cos(phi) - Im(c) sin(phi)`` at every level-0 texel centre.
+
+    Placed into a half spectrum and inverted, so the cost is one FFT whatever
+    the number of terms. Returns (H, W, C) float64.
+    """
+    nch = coef.shape[1]
+    full = np.zeros((height, width, nch), dtype=np.complex128)
+    jx, iy = np.mod(kx, width), np.mod(ky, height)
+    jx_m, iy_m = np.mod(-kx, width), np.mod(-ky, height)
+    # Re(c e^{i phi}) = (c e^{i phi} + conj(c) e^{-i phi}) / 2: half of c*WH at k and
+    # its conjugate at -k; a self-conjugate frequency is its own partner.
+    self_conj = (jx == jx_m) & (iy == iy_m)
+    f = coef * (0.5 * width * height)
+    np.add.at(full, (iy, jx), f)
+    np.add.at(full, (iy_m, jx_m), np.conj(f))
+    full[iy[self_conj], jx[self_conj]] = coef[self_conj] * (width * height)
+    return scipy.fft.ifft2(full, axes=(0, 1), workers=-1).real
+
+
+def reconstruct(data, level: int) -> np.ndarray:
+    """Level ``level`` of a bundle / in-memory result plus its frequencies, at full resolution.
+
+    Parameters
+    ----------
+    data : Bundle or PreprocessResult
+    level : int
+
+    Returns
+    -------
+    ndarray (H, W, C) float64
+    """
+    levels = data.levels
+    if not 0 <= level < len(levels):
+        raise ValueError(f"level must be in 0..{len(levels) - 1}, got {level}")
+    h, w = levels[0].shape[:2]
+    base = level_spectrum_to_level0(levels[level], (h, w)) if level > 0 else np.array(levels[0])
+    kx, ky, coef = level_frequencies(data.sets, level)
+    if kx.size == 0:
+        return base
+    return base + terms_to_image(kx, ky, coef, w, h)

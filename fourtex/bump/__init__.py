@@ -1,0 +1,1 @@
+"""Super Bump Mapping: normals from maps, exemplar learning, the environment map and lobe shading."""

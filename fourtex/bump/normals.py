@@ -1,0 +1,256 @@
+"""Tangent-space normals from normal maps and height maps (the input side of Super Bump Mapping).
+
+Normal and height maps are *data*: they are never colour-converted, whatever their bit
+depth. Integer files read as values in [0, 1]; float files are taken as stored.
+
+Conventions
+-----------
+A normal map stores ``c = (n + 1) / 2`` per channel, so ``n = 2c - 1``; ``n`` is then
+renormalised. Axes (the common "OpenGL" / MikkTSpace convention): ``x`` points right
+(+u, increasing column), ``y`` points *up* the image (decreasing row), ``z`` out of the
+surface. A flat texel is ``(0, 0, 1)``, stored as RGB (0.5, 0.5, 1).
+
+A height map ``h`` (larger is higher) gives, by periodic central differences,
+``n ~ (-scale * dh/dx, -scale * dh/dy_up, 1)`` with ``dh/dx = (h[r, c+1] - h[r, c-1]) / 2``
+and ``dh/dy_up = (h[r-1, c] - h[r+1, c]) / 2`` (rows wrap around: the map tiles).
+``scale`` converts a height value of 1 to level-0 texels of displacement.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from fourtex.core.errors import FourtexError
+from fourtex.io.hashing import sha256_file
+from fourtex.io.images import read_image
+
+#: A decoded normal shorter than this counts as zero (undefined direction) and is
+#: replaced by (0, 0, 1). It sits above sqrt(3)/255 = 0.0068, the length of 8-bit
+#: mid-grey (128, 128, 128) or (127, 127, 127) decoded, which is a "no normal" texel,
+#: and far below the length of any real encoded unit vector (>= 1 - sqrt(3)/255).
+ZERO_LENGTH = 0.01
+
+INPUT_KINDS = ("auto", "height", "normal")
+
+FLAT = np.array([0.0, 0.0, 1.0])
+
+
+@dataclass
+class CleanNormals:
+    """Unit normals after decoding.
+
+    Attributes
+    ----------
+    normals : ndarray, shape (H, W, 3), float64
+        Unit vectors (x right, y up, z out).
+    replaced : ndarray, shape (H, W), bool
+        Texels whose vector was zero (shorter than `ZERO_LENGTH`) or non-finite and
+        was replaced by (0, 0, 1).
+    """
+
+    normals: np.ndarray
+    replaced: np.ndarray
+
+    @property
+    def n_replaced(self) -> int:
+        return int(np.count_nonzero(self.replaced))
+
+
+@dataclass
+class NormalInput:
+    """A normal or height map file turned into unit normals.
+
+    Attributes
+    ----------
+    normals : ndarray, shape (H, W, 3), float64
+    kind : str
+        ``"normal"`` or ``"height"``: how the file was interpreted.
+    n_replaced : int
+        Zero or non-finite normals replaced by (0, 0, 1) (always 0 for height maps).
+    channels : int
+        Channels in the file.
+    source_format : str
+        The file's pixel type (``"uint8"``, ``"uint16"``, ``"half"``, ``"float"``, ...).
+    sha256 : str
+        SHA-256 of the file's bytes (hex).
+    path : str
+    """
+
+    normals: np.ndarray
+    kind: str
+    n_replaced: int
+    channels: int
+    source_format: str
+    sha256: str
+    path: str
+
+
+def clean_normals(vectors) -> CleanNormals:
+    """Renormalise vectors, replacing zero and non-finite ones by (0, 0, 1).
+
+    Parameters
+    ----------
+    vectors : array_like, shape (..., 3)
+        Decoded (not encoded) normals, any length.
+
+    Returns
+    -------
+    CleanNormals
+        ``normals`` has the input's leading shape; ``replaced`` marks the replaced rows.
+    """
+    v = np.asarray(vectors, dtype=np.float64)
+    if v.ndim < 1 or v.shape[-1] != 3:
+        raise ValueError(f"vectors must have shape (..., 3), got {v.shape}")
+    finite = np.all(np.isfinite(v), axis=-1)
+    safe = np.where(finite[..., None], v, 0.0)
+    # Divide by the largest component first so huge finite values (float files) cannot
+    # overflow the squared length.
+    big = np.max(np.abs(safe), axis=-1, keepdims=True)
+    scaled = safe / np.where(big > 0, big, 1.0)
+    length = np.sqrt(np.sum(scaled * scaled, axis=-1)) * big[..., 0]
+    bad = ~finite | (length < ZERO_LENGTH)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        unit = scaled / np.linalg.norm(scaled, axis=-1, keepdims=True)
+    unit = np.where(bad[..., None], FLAT, unit)
+    return CleanNormals(np.ascontiguousarray(unit), bad)
+
+
+def decode_normals(encoded) -> CleanNormals:
+    """Decode a normal map ``c`` in [0, 1] into unit normals ``n = 2c - 1``.
+
+    Parameters
+    ----------
+    encoded : array_like, shape (H, W, C), C in 2..4
+        Channels 0..2 are x, y, z (a fourth channel, alpha, is ignored). With two
+        channels (BC5-style maps) z is reconstructed as ``sqrt(max(0, 1 - x^2 - y^2))``.
+
+    Returns
+    -------
+    CleanNormals
+    """
+    c = np.asarray(encoded, dtype=np.float64)
+    if c.ndim != 3 or not 2 <= c.shape[2] <= 4:
+        raise ValueError(f"a normal map must have shape (H, W, C) with C in 2..4, got {c.shape}")
+    if c.shape[2] == 2:
+        xy = 2.0 * c - 1.0
+        with np.errstate(invalid="ignore"):
+            z = np.sqrt(np.maximum(0.0, 1.0 - xy[..., 0] ** 2 - xy[..., 1] ** 2))
+        n = np.concatenate([xy, z[..., None]], axis=2)
+    else:
+        n = 2.0 * c[:, :, :3] - 1.0
+    return clean_normals(n)
+
+
+def encode_normals(normals) -> np.ndarray:
+    """Inverse of `decode_normals` for unit vectors: ``c = (n + 1) / 2`` in [0, 1], shape (H, W, 3)."""
+    n = np.asarray(normals, dtype=np.float64)
+    if n.ndim != 3 or n.shape[2] != 3:
+        raise ValueError(f"normals must have shape (H, W, 3), got {n.shape}")
+    return np.clip((n + 1.0) * 0.5, 0.0, 1.0)
+
+
+def height_to_normals(height, scale: float = 1.0) -> np.ndarray:
+    """Unit normals of a periodic height field by central differences.
+
+    Parameters
+    ----------
+    height : array_like, shape (H, W) or (H, W, 1)
+        Heights; must be finite.
+    scale : float
+        Level-0 texels of displacement per unit of height (finite, >= 0).
+
+    Returns
+    -------
+    ndarray, shape (H, W, 3), float64
+        ``normalize(-scale * dh/dx, -scale * dh/dy_up, 1)`` (see the module docstring).
+        Width or height 1 or 2 gives zero slope along that axis (the neighbours on both
+        sides are the same texel).
+    """
+    h = np.asarray(height, dtype=np.float64)
+    if h.ndim == 3 and h.shape[2] == 1:
+        h = h[:, :, 0]
+    if h.ndim != 2 or h.size == 0:
+        raise ValueError(f"height must have shape (H, W) or (H, W, 1), got {np.shape(height)}")
+    scale = float(scale)
+    if not np.isfinite(scale) or scale < 0:
+        raise ValueError(f"scale must be finite and >= 0, got {scale}")
+    if not np.all(np.isfinite(h)):
+        raise ValueError("height contains non-finite values")
+    dx = 0.5 * (np.roll(h, -1, axis=1) - np.roll(h, 1, axis=1))
+    dy_up = 0.5 * (np.roll(h, 1, axis=0) - np.roll(h, -1, axis=0))
+    n = np.stack([-scale * dx, -scale * dy_up, np.ones_like(h)], axis=2)
+    n /= np.linalg.norm(n, axis=2, keepdims=True)
+    return n
+
+
+def read_data_image(path) -> tuple[np.ndarray, str]:
+    """Read an image file as data: float64 (H, W, C), integers mapped to [0, 1], no colour conversion.
+
+    Non-finite values are kept (the caller decides); everything else that makes the file
+    unusable raises.
+
+    Returns
+    -------
+    pixels : ndarray, shape (H, W, C), float64
+    source_format : str
+
+    Raises
+    ------
+    FourtexError
+        No such file, empty file, not an image, unreadable pixels, a volume or deep
+        image, or more than 4 channels.
+    """
+    im = read_image(path, data=True, nonfinite="keep")
+    return im.pixels, im.source_format
+
+
+def load_normal_input(path, *, input: str = "auto", height_scale: float = 1.0) -> NormalInput:
+    """Read a normal map or height map file into unit normals.
+
+    Parameters
+    ----------
+    path : str or Path
+    input : {"auto", "height", "normal"}
+        ``auto``: one channel is a height map, three or four channels a normal map
+        (two channels are ambiguous - grey+alpha or a BC5-style XY normal map - and need
+        an explicit choice). ``height`` with several channels uses the mean of the
+        colour channels (alpha, the 2nd of 2 or the 4th of 4, is ignored).
+    height_scale : float
+        See `height_to_normals`.
+
+    Raises
+    ------
+    FourtexError
+        Bad file (see `read_data_image`), ambiguous channels, non-finite heights.
+    """
+    if input not in INPUT_KINDS:
+        raise ValueError(f"input must be one of {INPUT_KINDS}, got {input!r}")
+    px, fmt = read_data_image(path)
+    nch = px.shape[2]
+    kind = input
+    if kind == "auto":
+        if nch == 1:
+            kind = "height"
+        elif nch >= 3:
+            kind = "normal"
+        else:
+            raise FourtexError("2-channel image is ambiguous: pass --input height (channel 0 is "
+                               "height) or --input normal (RG is XY, z reconstructed)", str(path))
+    if kind == "height":
+        colour = 1 if nch <= 2 else 3
+        h = px[:, :, :colour].mean(axis=2)
+        if not np.all(np.isfinite(h)):
+            bad = int(np.count_nonzero(~np.isfinite(h)))
+            raise FourtexError(f"height map has {bad} non-finite (NaN or Inf) texels", str(path))
+        normals = height_to_normals(h, height_scale)
+        n_replaced = 0
+    else:
+        if nch == 1:
+            raise FourtexError("a 1-channel image cannot be a normal map", str(path))
+        clean = decode_normals(px)
+        normals, n_replaced = clean.normals, clean.n_replaced
+    return NormalInput(normals, kind, n_replaced, nch, fmt, sha256_file(path), str(path))
+
+

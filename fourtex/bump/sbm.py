@@ -1,0 +1,604 @@
+"""Super Bump Mapping pre-processing: multi-vector normal pyramids by competitive learning.
+
+For every texel of every level L >= 1 the level-0 normals under it (its *block*) are
+summarised by up to ``k_L`` exemplar groups (SPEC §10, thesis figure 169, after Cant &
+Langensiepen and Kohonen). Each group gives a unit mean direction, a weight (its share of
+the block) and a spread ``Q = 1 - |mean|``.
+
+Blocks
+------
+Level sizes are ``W_L = max(1, W >> L)``, ``H_L = max(1, H >> L)`` for ``L = 0 .. Lmax``
+(the first level that is 1x1). Level-L column ``i`` covers level-0 columns
+``floor(i W / W_L) <= x < floor((i + 1) W / W_L)``, rows likewise: the blocks of a level
+tile the map exactly (every level-0 texel is in exactly one block per level), each block
+holds at least ``2^L`` texels along the larger axis, and for power-of-two sizes they are
+the usual ``2^L x 2^L`` squares. Odd sizes give blocks that differ by one texel.
+
+Learning (per texel, all texels of a level in one numba call)
+-------------------------------------------------------------
+1. A per-texel generator is seeded from ``(seed, level, texel index)`` (splitmix64), so
+   results do not depend on thread count or scheduling.
+2. The block is visited in a seeded random order until ``k`` distinct vectors are found
+   (``k = min(k_L, distinct vectors in the block)``): they are the initial exemplars.
+   Distinct means told apart by dot products (``1 - dot > 1e-15``, i.e. more than about
+   4.5e-8 rad apart); closer vectors would tie for every vector they meet.
+3. Learning set: the whole block, or for blocks larger than ``max_samples`` a seeded random
+   sample of that many vectors that contains the initial exemplars (**beyond the seed**:
+   bounds the time of the top levels, which hold the whole map). All vectors of the block
+   are still grouped at the end.
+4. Each cycle visits the learning set in a fresh seeded order. The winner (largest dot
+   product, lowest index on ties) moves toward the vector by ``alpha``; every other
+   exemplar j by ``alpha * neighbourhood / |j - winner|``; exemplars are renormalised.
+   An exemplar that won no visit is replaced by the worst-matched vector (largest
+   ``1 - max dot`` over the other exemplars); if even that vector is matched to rounding
+   (vectors that differ in their bits but not in any dot product), it is retired. Then
+   every vector is assigned to its closest exemplar; if the mean quantisation error
+   ``1 - dot`` fell by less than 5 %, ``alpha *= alpha_decay``. Learning stops when no
+   assignment changed, nothing was replaced and no group is empty, or after
+   ``max_cycles`` cycles.
+5. All block vectors are grouped by their closest final exemplar. Group direction =
+   normalised mean (the first member if all members are identical, giving Q = 0 exactly;
+   the exemplar if the mean vanishes, e.g. antipodal pairs with Q = 1), weight =
+   members / block size, Q = 1 - |mean|, and (**beyond the thesis**) the members'
+   covariance across the direction, ``(E[(n.t)^2], E[(n.t)(n.b)], E[(n.b)^2])`` in the
+   basis of :func:`frame` -- the group's shape, e.g. one eigenvalue for an arc of normals
+   (0 when Q = 0). Slots are ordered by decreasing weight (ties by exemplar index);
+   unused slots hold weight 0, Q 0, covariance 0 and direction (0, 0, 1).
+
+Level 0 is the input normals themselves (one slot, weight 1, Q 0).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+from numba import njit, prange
+
+from fourtex._kernels.frames import frame
+from fourtex._kernels.rng import mix64, rand_below
+from fourtex.bump.normals import clean_normals
+from fourtex.core.levels import block_bounds, level_sizes
+from fourtex.core.params import DEFAULT_MAX_CYCLES, DEFAULT_MAX_SAMPLES, SBMParams
+from fourtex.formats.sbmfile import SBMLevel
+
+#: Smallest ``1 - r`` used by `vmf_kappa`, so kappa stays finite (<= ~1e12) at r = 1.
+KAPPA_MIN_ONE_MINUS_R = 1e-12
+
+
+#: Quantisation errors ``1 - dot`` at or below this are rounding: 1 - cos(theta) ~ theta^2/2
+#: falls below 10 ulps of 1.0 for theta < 4.5e-8 rad, where dot products cannot tell the
+#: vectors apart (a dead exemplar is then retired instead of replaced).
+_INDISTINCT = 1e-15
+
+#: The mean quantisation error "stopped falling" when a cycle lowers it by less than this
+#: fraction. Measured on a 1024^2 noise normal map and a tiled flower map (levels 3-7):
+#: 0.05 instead of 0.001 cuts the cycles by about 30 % and changes the mean Q by < 0.2 %.
+_STALL = 0.05
+
+
+@dataclass
+class SBMResult:
+    """A Super Bump Mapping pyramid in memory.
+
+    Attributes
+    ----------
+    levels : list of SBMLevel
+        Level 0 first (float32 arrays, exactly what an SBM file stores).
+    params : SBMParams
+        The parameters that made it.
+    stats : list of dict
+        Per level: ``level``, ``width``, ``height``, ``k``, ``seconds``, ``cycles_mean``,
+        ``cycles_max``, ``capped`` (texels that stopped at ``max_cycles``).
+    n_replaced : int
+        Input normals that were zero or non-finite and replaced by (0, 0, 1).
+    """
+
+    levels: list
+    params: SBMParams
+    stats: list = field(default_factory=list)
+    n_replaced: int = 0
+
+
+# --------------------------------------------------------------------------- kernels
+
+
+@njit(cache=True)
+def _winner(ex, k, vx, vy, vz):
+    best = -np.inf
+    w = 0
+    for e in range(k):
+        d = ex[e, 0] * vx + ex[e, 1] * vy + ex[e, 2] * vz
+        if d > best:
+            best = d
+            w = e
+    return w, best
+
+
+@njit(cache=True)
+def _texel(normals, y0, y1, x0, x1, k_req, max_cycles, max_samples, alpha0, decay, nb,
+           perm, sv, order, memb, ex, cnt, sums, mom, fv, used, same, rates, state, odir, ow, oq, oc):
+    """Learn and group one texel's block; write its slots; return the cycles run
+    (negative when the cycle cap stopped it)."""
+    bw = x1 - x0
+    n = (y1 - y0) * bw
+    ns = min(n, max_samples)
+    for i in range(n):
+        perm[i] = i
+    # Lazy Fisher-Yates: shuffle the learning-set prefix and, on the way, collect the
+    # first k_req distinct vectors (moved to the front) as initial exemplars.
+    found = 0
+    i = 0
+    while i < n and (found < k_req or i < ns):
+        j = i + rand_below(state, n - i)
+        t = perm[i]
+        perm[i] = perm[j]
+        perm[j] = t
+        if found < k_req:
+            p = perm[i]
+            r = y0 + p // bw
+            c = x0 + p % bw
+            vx = normals[r, c, 0]
+            vy = normals[r, c, 1]
+            vz = normals[r, c, 2]
+            new = True
+            for e in range(found):
+                # "Distinct" as dot products see it: bitwise-different vectors closer
+                # than ~4.5e-8 rad would tie for every vector and never both win.
+                if 1.0 - (ex[e, 0] * vx + ex[e, 1] * vy + ex[e, 2] * vz) <= _INDISTINCT:
+                    new = False
+                    break
+            if new:
+                ex[found, 0] = vx
+                ex[found, 1] = vy
+                ex[found, 2] = vz
+                t = perm[found]
+                perm[found] = perm[i]
+                perm[i] = t
+                found += 1
+        i += 1
+    k = found
+    cycles = 0
+    if k >= 2:
+        for p in range(ns):
+            q = perm[p]
+            r = y0 + q // bw
+            c = x0 + q % bw
+            sv[p, 0] = normals[r, c, 0]
+            sv[p, 1] = normals[r, c, 1]
+            sv[p, 2] = normals[r, c, 2]
+            memb[p] = -1
+        alpha = alpha0
+        prev_err = np.inf
+        converged = False
+        for _cycle in range(max_cycles):
+            cycles += 1
+            for p in range(ns):
+                order[p] = p
+            for p in range(ns - 1, 0, -1):
+                j = rand_below(state, p + 1)
+                t = order[p]
+                order[p] = order[j]
+                order[j] = t
+            for e in range(k):
+                cnt[e] = 0
+            # rates[d]: step of an exemplar d places away from the winner (d = 0: the winner).
+            rates[0] = alpha
+            for d in range(1, k):
+                rates[d] = alpha * nb / d
+            for q in range(ns):
+                p = order[q]
+                vx = sv[p, 0]
+                vy = sv[p, 1]
+                vz = sv[p, 2]
+                w, _best = _winner(ex, k, vx, vy, vz)
+                cnt[w] += 1
+                for e in range(k):
+                    if e != w and nb == 0.0:
+                        continue
+                    rate = rates[abs(e - w)]
+                    ax = ex[e, 0] + rate * (vx - ex[e, 0])
+                    ay = ex[e, 1] + rate * (vy - ex[e, 1])
+                    az = ex[e, 2] + rate * (vz - ex[e, 2])
+                    l2 = ax * ax + ay * ay + az * az
+                    dl = 1.0 - l2
+                    if abs(dl) < 1e-3:
+                        # Small steps (most of them): 1/sqrt(l2) by its series about 1
+                        # (error < 1e-9) and one Newton step (error < 1e-17), no divide.
+                        inv = 1.0 + dl * (0.5 + 0.375 * dl)
+                        inv = inv * (1.5 - 0.5 * l2 * inv * inv)
+                    elif l2 > 1e-24:
+                        inv = 1.0 / np.sqrt(l2)
+                    else:
+                        continue  # a step onto the antipode would lose the direction
+                    ex[e, 0] = ax * inv
+                    ex[e, 1] = ay * inv
+                    ex[e, 2] = az * inv
+            nrep = 0
+            e = 0
+            while e < k:
+                if cnt[e] != 0:
+                    e += 1
+                    continue
+                worst = 0
+                werr = -np.inf
+                for p in range(ns):
+                    best = -np.inf
+                    for f in range(k):
+                        if f != e:
+                            d = ex[f, 0] * sv[p, 0] + ex[f, 1] * sv[p, 1] + ex[f, 2] * sv[p, 2]
+                            if d > best:
+                                best = d
+                    if 1.0 - best > werr:
+                        werr = 1.0 - best
+                        worst = p
+                nrep += 1
+                if werr > _INDISTINCT:
+                    ex[e, 0] = sv[worst, 0]
+                    ex[e, 1] = sv[worst, 1]
+                    ex[e, 2] = sv[worst, 2]
+                    e += 1
+                else:
+                    # Every vector already matches another exemplar to rounding (e.g. normals
+                    # 1e-31 apart: distinct bits, equal dot products): retire this one.
+                    k -= 1
+                    ex[e, 0] = ex[k, 0]
+                    ex[e, 1] = ex[k, 1]
+                    ex[e, 2] = ex[k, 2]
+                    cnt[e] = cnt[k]
+            for e in range(k):
+                cnt[e] = 0
+            changed = 0
+            err = 0.0
+            for p in range(ns):
+                w, best = _winner(ex, k, sv[p, 0], sv[p, 1], sv[p, 2])
+                cnt[w] += 1
+                err += 1.0 - best
+                if memb[p] != w:
+                    memb[p] = w
+                    changed += 1
+            empty = False
+            for e in range(k):
+                if cnt[e] == 0:
+                    empty = True
+            if changed == 0 and nrep == 0 and not empty:
+                converged = True
+                break
+            err /= ns
+            if not err < prev_err * (1.0 - _STALL):
+                alpha *= decay
+            prev_err = err
+        if not converged:
+            cycles = -cycles
+    # Group every vector of the block by its closest final exemplar.
+    for e in range(k):
+        cnt[e] = 0
+        sums[e, 0] = 0.0
+        sums[e, 1] = 0.0
+        sums[e, 2] = 0.0
+        for m in range(6):
+            mom[e, m] = 0.0
+        same[e] = True
+        used[e] = False
+    for r in range(y0, y1):
+        for c in range(x0, x1):
+            vx = normals[r, c, 0]
+            vy = normals[r, c, 1]
+            vz = normals[r, c, 2]
+            w = 0
+            if k > 1:
+                w, _best = _winner(ex, k, vx, vy, vz)
+            if cnt[w] == 0:
+                fv[w, 0] = vx
+                fv[w, 1] = vy
+                fv[w, 2] = vz
+            elif same[w] and (fv[w, 0] != vx or fv[w, 1] != vy or fv[w, 2] != vz):
+                same[w] = False
+            cnt[w] += 1
+            sums[w, 0] += vx
+            sums[w, 1] += vy
+            sums[w, 2] += vz
+            mom[w, 0] += vx * vx
+            mom[w, 1] += vx * vy
+            mom[w, 2] += vx * vz
+            mom[w, 3] += vy * vy
+            mom[w, 4] += vy * vz
+            mom[w, 5] += vz * vz
+    nslots = odir.shape[0]
+    slot = 0
+    for _s in range(k):
+        be = -1
+        bc = 0
+        for e in range(k):
+            if not used[e] and cnt[e] > bc:
+                bc = cnt[e]
+                be = e
+        if be < 0:
+            break
+        used[be] = True
+        if same[be]:
+            dx = fv[be, 0]
+            dy = fv[be, 1]
+            dz = fv[be, 2]
+            q = 0.0
+        else:
+            sx = sums[be, 0]
+            sy = sums[be, 1]
+            sz = sums[be, 2]
+            s = np.sqrt(sx * sx + sy * sy + sz * sz)
+            if s > 1e-12 * bc:
+                dx = sx / s
+                dy = sy / s
+                dz = sz / s
+            else:
+                dx = ex[be, 0]
+                dy = ex[be, 1]
+                dz = ex[be, 2]
+            q = 1.0 - s / bc
+            q = min(1.0, max(0.0, q))
+        if q > 0.0:
+            # Tangent-plane covariance of the members about d, in d's frame: t^T M t,
+            # t^T M b, b^T M b with M the members' mean n n^T (their mean is along d, so
+            # these are central moments).
+            tx, ty, tz, bx, by, bz = frame(dx, dy, dz)
+            inv = 1.0 / bc
+            m0, m1, m2 = mom[be, 0] * inv, mom[be, 1] * inv, mom[be, 2] * inv
+            m3, m4, m5 = mom[be, 3] * inv, mom[be, 4] * inv, mom[be, 5] * inv
+            mtx = m0 * tx + m1 * ty + m2 * tz
+            mty = m1 * tx + m3 * ty + m4 * tz
+            mtz = m2 * tx + m4 * ty + m5 * tz
+            mbx = m0 * bx + m1 * by + m2 * bz
+            mby = m1 * bx + m3 * by + m4 * bz
+            mbz = m2 * bx + m4 * by + m5 * bz
+            oc[slot, 0] = max(0.0, tx * mtx + ty * mty + tz * mtz)
+            oc[slot, 1] = tx * mbx + ty * mby + tz * mbz
+            oc[slot, 2] = max(0.0, bx * mbx + by * mby + bz * mbz)
+        else:
+            oc[slot, 0] = 0.0
+            oc[slot, 1] = 0.0
+            oc[slot, 2] = 0.0
+        odir[slot, 0] = dx
+        odir[slot, 1] = dy
+        odir[slot, 2] = dz
+        ow[slot] = bc / n
+        oq[slot] = q
+        slot += 1
+    for s2 in range(slot, nslots):
+        odir[s2, 0] = 0.0
+        odir[s2, 1] = 0.0
+        odir[s2, 2] = 1.0
+        ow[s2] = 0.0
+        oq[s2] = 0.0
+        oc[s2, 0] = 0.0
+        oc[s2, 1] = 0.0
+        oc[s2, 2] = 0.0
+    return cycles
+
+
+@njit(cache=True, parallel=True)
+def _level_kernel(normals, row_b, col_b, k_req, seed, level, max_cycles, max_samples,
+                  alpha0, decay, nb, out_dir, out_w, out_q, out_c, out_cycles):
+    hl = row_b.shape[0] - 1
+    wl = col_b.shape[0] - 1
+    ntex = hl * wl
+    maxh = 0
+    for i in range(hl):
+        maxh = max(maxh, row_b[i + 1] - row_b[i])
+    maxw = 0
+    for i in range(wl):
+        maxw = max(maxw, col_b[i + 1] - col_b[i])
+    nmax = maxh * maxw
+    smax = min(nmax, max_samples)
+    # Fixed chunks, each with its own scratch; a texel's result depends only on its own
+    # seeded stream, so the chunking and thread count cannot change the output.
+    nchunks = min(ntex, 1024)
+    seed_mix = mix64(seed)
+    level_mix = mix64(np.uint64(level) ^ seed_mix)
+    for ch in prange(nchunks):
+        t0 = ch * ntex // nchunks
+        t1 = (ch + 1) * ntex // nchunks
+        perm = np.empty(nmax, np.int64)
+        sv = np.empty((smax, 3))
+        order = np.empty(smax, np.int64)
+        memb = np.empty(smax, np.int64)
+        ex = np.empty((k_req, 3))
+        cnt = np.empty(k_req, np.int64)
+        sums = np.empty((k_req, 3))
+        mom = np.empty((k_req, 6))
+        fv = np.empty((k_req, 3))
+        used = np.empty(k_req, np.bool_)
+        same = np.empty(k_req, np.bool_)
+        rates = np.empty(k_req)
+        state = np.empty(1, np.uint64)
+        for t in range(t0, t1):
+            ty = t // wl
+            tx = t - ty * wl
+            state[0] = mix64(level_mix + mix64(np.uint64(t)))
+            out_cycles[ty, tx] = _texel(normals, row_b[ty], row_b[ty + 1], col_b[tx], col_b[tx + 1],
+                                        k_req, max_cycles, max_samples, alpha0, decay, nb,
+                                        perm, sv, order, memb, ex, cnt, sums, mom, fv, used, same, rates,
+                                        state, out_dir[ty, tx], out_w[ty, tx], out_q[ty, tx], out_c[ty, tx])
+
+
+# --------------------------------------------------------------------------- python API
+
+
+def sbm_level(normals: np.ndarray, level: int, k: int, *, seed: int = 0,
+              max_cycles: int = DEFAULT_MAX_CYCLES, max_samples: int = DEFAULT_MAX_SAMPLES,
+              alpha: float = 0.25, alpha_decay: float = 0.5, neighbourhood: float = 0.1,
+              size: tuple[int, int] | None = None) -> tuple[SBMLevel, np.ndarray]:
+    """Learn the exemplar groups of one level (L >= 1) of a unit-normal map.
+
+    Parameters
+    ----------
+    normals : ndarray, shape (H, W, 3), float64
+        Unit level-0 normals (see `fourtex.bump.normals.clean_normals`).
+    level : int
+        L >= 1; the level size is ``max(1, W >> L) x max(1, H >> L)`` unless `size` is given.
+    k : int
+        Requested exemplars per texel (1..MAX_VECTORS). The slot count is ``min(k, largest
+        block)``; each texel uses at most its block's distinct vectors.
+    size : (W_L, H_L), optional
+        Override the level size (any 1 <= W_L <= W, 1 <= H_L <= H), e.g. one block for
+        the whole map.
+
+    Returns
+    -------
+    level : SBMLevel
+    cycles : ndarray, shape (H_L, W_L), int64
+        Learning cycles per texel, negative where ``max_cycles`` stopped learning.
+    """
+    normals = np.ascontiguousarray(normals, dtype=np.float64)
+    if normals.ndim != 3 or normals.shape[2] != 3 or normals.shape[0] < 1 or normals.shape[1] < 1:
+        raise ValueError(f"normals must have shape (H, W, 3), got {normals.shape}")
+    if level < 1:
+        raise ValueError(f"level must be >= 1 (level 0 is the input), got {level}")
+    if k == "auto":
+        raise ValueError("sbm_level needs an integer k (use SBMParams.k_for_level for 'auto')")
+    p = SBMParams(vectors=k, seed=seed, max_cycles=max_cycles, max_samples=max_samples, alpha=alpha,
+                  alpha_decay=alpha_decay, neighbourhood=neighbourhood)
+    k, seed, max_cycles, max_samples = p.vectors, p.seed, p.max_cycles, p.max_samples
+    h, w = normals.shape[:2]
+    wl, hl = size if size is not None else (max(1, w >> level), max(1, h >> level))
+    row_b, col_b = block_bounds(h, hl), block_bounds(w, wl)
+    biggest = int(np.max(np.diff(row_b)) * np.max(np.diff(col_b)))
+    slots = min(k, biggest)
+    out_dir = np.empty((hl, wl, slots, 3), np.float32)
+    out_w = np.empty((hl, wl, slots), np.float32)
+    out_q = np.empty((hl, wl, slots), np.float32)
+    out_c = np.empty((hl, wl, slots, 3), np.float32)
+    cycles = np.empty((hl, wl), np.int64)
+    _level_kernel(normals, row_b, col_b, slots, np.uint64(seed), level, int(max_cycles), int(max_samples),
+                  float(alpha), float(alpha_decay), float(neighbourhood), out_dir, out_w, out_q, out_c, cycles)
+    return SBMLevel(level, out_dir, out_w, out_q, out_c), cycles
+
+
+def learn_block(vectors, k: int, *, seed: int = 0, level: int = 1, **options):
+    """Exemplar groups of one block of vectors (the per-texel step of `sbm_level`).
+
+    Parameters
+    ----------
+    vectors : array_like, shape (N, 3)
+        Unit vectors (zero / non-finite ones are replaced by (0, 0, 1) first).
+    k : int
+    seed, level : int
+        Seed the texel's generator as texel 0 of `level` would be.
+    **options
+        ``max_cycles``, ``max_samples``, ``alpha``, ``alpha_decay``, ``neighbourhood``.
+
+    Returns
+    -------
+    direction : ndarray, shape (min(k, N), 3), float32
+    weight, spread : ndarray, shape (min(k, N),), float32
+    cycles : int
+        Negative when the cycle cap stopped learning.
+    """
+    v = clean_normals(np.asarray(vectors, dtype=np.float64).reshape(-1, 3)).normals
+    if v.shape[0] < 1:
+        raise ValueError("need at least one vector")
+    lv, cycles = sbm_level(v[None], level, k, seed=seed, size=(1, 1), **options)
+    return lv.direction[0, 0], lv.weight[0, 0], lv.spread[0, 0], int(cycles[0, 0])
+
+
+def sbm_pyramid(normals, *, params: SBMParams | None = None, progress=None, **overrides) -> SBMResult:
+    """The full Super Bump Mapping pyramid of a normal map.
+
+    Parameters
+    ----------
+    normals : array_like, shape (H, W, 3)
+        Level-0 normals (any length; zero / non-finite ones are replaced by (0, 0, 1) and
+        counted in ``n_replaced``).
+    params : SBMParams, optional
+        Learning parameters (default: the defaults).
+    **overrides
+        Individual :class:`~fourtex.core.params.SBMParams` fields over ``params``:
+        ``vectors`` ("auto": ``k_L = L + 1``, thesis table 29; an int fixes k for every
+        level >= 1), ``seed``, ``max_cycles``, ``max_samples`` (>= MAX_VECTORS),
+        ``alpha``, ``alpha_decay``, ``neighbourhood``.
+    progress : callable, optional
+        Called as ``progress(level, n_levels)`` after each level.
+
+    Returns
+    -------
+    SBMResult
+    """
+    p = params if params is not None else SBMParams()
+    if overrides:
+        p = SBMParams.from_dict(p.to_dict(), **overrides)
+    arr = np.asarray(normals, dtype=np.float64)
+    if arr.ndim != 3 or arr.shape[2] != 3 or arr.shape[0] < 1 or arr.shape[1] < 1:
+        raise ValueError(f"normals must have shape (H, W, 3), got {arr.shape}")
+    clean = clean_normals(arr)
+    n = clean.normals
+    h, w = n.shape[:2]
+    sizes = level_sizes(w, h)
+    t0 = time.perf_counter()
+    lv0 = SBMLevel(0, n.astype(np.float32)[:, :, None, :], np.ones((h, w, 1), np.float32),
+                   np.zeros((h, w, 1), np.float32), np.zeros((h, w, 1, 3), np.float32))
+    levels = [lv0]
+    stats = [{"level": 0, "width": w, "height": h, "k": 1, "seconds": time.perf_counter() - t0,
+              "cycles_mean": 0.0, "cycles_max": 0, "capped": 0}]
+    if progress is not None:
+        progress(0, len(sizes))
+    for level in range(1, len(sizes)):
+        t0 = time.perf_counter()
+        lv, cycles = sbm_level(n, level, p.k_for_level(level), seed=p.seed, max_cycles=p.max_cycles,
+                               max_samples=p.max_samples, alpha=p.alpha, alpha_decay=p.alpha_decay,
+                               neighbourhood=p.neighbourhood, size=sizes[level])
+        levels.append(lv)
+        ac = np.abs(cycles)
+        stats.append({"level": level, "width": lv.width, "height": lv.height, "k": lv.k,
+                      "seconds": time.perf_counter() - t0, "cycles_mean": float(ac.mean()),
+                      "cycles_max": int(ac.max()), "capped": int(np.count_nonzero(cycles < 0))})
+        if progress is not None:
+            progress(level, len(sizes))
+    return SBMResult(levels, p, stats, clean.n_replaced)
+
+
+# --------------------------------------------------------------------------- shading helpers
+
+def _mean_length(r) -> np.ndarray:
+    r = np.asarray(r, dtype=np.float64)
+    if not np.all(np.isfinite(r)) or np.any(r < -1e-6) or np.any(r > 1.0 + 1e-6):
+        raise ValueError("mean length r must be finite and in [0, 1] (r = 1 - spread)")
+    return np.clip(r, 0.0, 1.0)
+
+
+def toksvig_factor(r, s) -> np.ndarray:
+    """Toksvig's factor ``f = r / (r + s (1 - r))`` for mean length ``r = 1 - Q`` and Phong exponent ``s``.
+
+    Returns 1 at r = 1 (a sharp group keeps its exponent) and 0 at r = 0; with s = 0 it is 1
+    (an exponent of 0 stays 0 anyway). Broadcasts over r and s.
+    """
+    r = _mean_length(r)
+    s = np.asarray(s, dtype=np.float64)
+    if not np.all(np.isfinite(s)) or np.any(s < 0):
+        raise ValueError("Phong exponent s must be finite and >= 0")
+    den = r + s * (1.0 - r)
+    return np.where(den > 0, r / np.where(den > 0, den, 1.0), 1.0)
+
+
+def toksvig_exponent(r, s) -> np.ndarray:
+    """The Phong exponent a group of mean length ``r = 1 - Q`` shows: ``f s = r s / (r + s (1 - r))``.
+
+    Bounded by ``s`` and by ``r / (1 - r)``; finite for every r in [0, 1] and s >= 0.
+    """
+    return toksvig_factor(r, s) * np.asarray(s, dtype=np.float64)
+
+
+def vmf_kappa(r) -> np.ndarray:
+    """von Mises-Fisher concentration estimate ``kappa = (3 r - r^3) / (1 - r^2)`` (Banerjee et al.).
+
+    ``1 - r^2`` is evaluated as ``(1 - r)(1 + r)`` with ``1 - r`` floored at
+    `KAPPA_MIN_ONE_MINUS_R`, so r -> 1 gives a large finite kappa (~1.5e12) instead of inf,
+    and r -> 0 gives kappa ~ 3 r -> 0.
+    """
+    r = _mean_length(r)
+    one_minus = np.maximum(1.0 - r, KAPPA_MIN_ONE_MINUS_R)
+    return (3.0 * r - r ** 3) / (one_minus * (1.0 + r))
+
+
+# --------------------------------------------------------------------------- file job
+
+

@@ -1,0 +1,601 @@
+"""Bump shading with Super Bump Mapping, Toksvig, normal averaging and a shade-averaging reference.
+
+Two render stages (:mod:`fourtex.preview.pipeline`) and their scene keys live here:
+
+* ``bump`` (order 30, runs only when some object has a ``normal_map``): per pixel, the
+  distribution of normals under the pixel's footprint as a set of *lobes* (direction,
+  weight, spread), shaded by the scene's shading model into a reflected radiance;
+* ``lighting`` (order 40, runs when the scene sets ``shading`` or has a normal map):
+  multiplies every hit pixel's surface colour by its radiance (objects without a normal
+  map reflect about their geometric normal).
+
+Scene keys
+----------
+Scene level::
+
+    shading = "envmap" | "phong"      # default "phong" when only normal maps ask for shading
+    environment = "../env/sky.exr"    # envmap: lat-long radiance image (fourtex.bump.envmap)
+    [light]                           # phong (defaults shown)
+    direction = [0.3, 1.0, 0.5]       # towards the light, world space, non-zero
+    color = 1.0                       # linear grey or [r, g, b], >= 0
+    exponent = 64.0                   # Blinn-Phong exponent s, >= 0
+
+Object level::
+
+    normal_map = "../normals/grid_normal.png"   # image (SBM learned in memory), .sbm, or
+                                                 # a .ftex bundle holding normals.sbm
+    bump = "sbm" | "toksvig" | "average" | "reference"   # default "sbm"
+    vectors = "auto" | k               # SBM exemplars per texel (default: auto = L + 1;
+                                       # an .sbm file's own setting when it is used as is)
+    bump_scale = 1.0                   # > 0: height maps: texels of displacement per unit
+                                       # height; normal maps: factor on the tangent tilt
+    bump_max_samples = 262144          # reference: texels / samples per pixel cap (counted)
+    bump_taps = 16                     # sbm: most shading taps along an elongated lobe
+                                       # (1..256; 1 = isotropic lobes, the thesis's model)
+    bump_reference_spacing = 0.5       # reference: sample spacing, level-0 texels (0, 0.5]
+
+The normal map shares the object's texture coordinates (``uv_scale`` repeats it, like
+the texture). Tangent space: x along +s (dP/ds), y up the image (-dP/dt), z their cross
+product; a surface seen from the other side shows the mirrored relief.
+
+Methods (per pixel, footprint ``J`` in normal-map texels, ``LOD = clamp(log2 l1)``):
+
+* ``sbm``: the learned groups of the two SBM levels around LOD, bilinear over 4 texels
+  each and blended by ``frac(LOD)``: up to ``8 k`` lobes of weight ``w_tap * w_group``,
+  direction ``d``, mean length ``r = 1 - Q`` and the group's covariance (its shape);
+* ``average``: the same trilinear blend of the levels' *mean* normals, renormalised:
+  one sharp lobe;
+* ``toksvig``: that mean, one lobe with ``r = |mean|``;
+* ``reference``: shade averaging (thesis figure 167 b): supersampled conventional normal
+  mapping. The Gaussian pixel filter mapped through J over ``|X| <= 3 sigma``, sampled
+  at points spaced ``bump_reference_spacing`` (default 0.5) level-0 texel (a texture-space lattice inside the ellipse when
+  the footprint's Gaussian is at least a texel wide, ``sigma * l2 >= 1``, else a screen
+  grid along the footprint axes with >= 8 samples per axis), each sample shaded sharply
+  with the renormalised bilinear interpolation of the level-0 normals. At most
+  ``bump_max_samples`` per pixel (wider footprints take every step-th lattice point
+  each way), counted and warned about.
+
+At magnification (LOD < 1) every method reads level 0 the same way -- the renormalised
+bilinear normal (SBM too: its level 0 is the map itself), so the methods differ only
+where the footprint spans several texels.
+
+Shading a lobe (direction ``d``, per-axis variance ``v`` from ``r``):
+
+* ``envmap``: mirror the view vector about ``d``; the normal lobe is a vMF of
+  ``kappa_n = (3r - r^3)/(1 - r^2)`` (:func:`fourtex.bump.sbm.vmf_kappa`), ``v = 1 / kappa_n``;
+  its reflection has about ``kappa_n / 4`` (angles double); the pixel's own ray spread
+  adds the variance ``(sigma * pixel angle)^2``; the environment is read at that blur
+  (:func:`fourtex.bump.envmap.sample_env`) and weighted by the lobe weight;
+* ``phong``: Blinn-Phong with Toksvig's factor: ``((1 + f s)/(1 + s)) max(0, d.h)^(f s)``
+  with ``f = r / (r + s (1 - r))`` (:func:`fourtex.bump.sbm.toksvig_factor`), i.e.
+  ``v = (1 - r) / r`` added to the Phong lobe's ``1 / s``, times the light colour
+  (specular only).
+* **Anisotropic lobes** (beyond the thesis; SBM groups with a covariance): the
+  covariance, scaled to trace ``2 v``, splits into a major-axis variance ``lam1`` and a
+  minor ``lam2``. The lobe becomes ``N <= bump_taps`` isotropic lobes evenly along the
+  major axis on the sphere of normals (a uniform arc of variance ``lam1 - b2``, the
+  shape of a curved surface's group), each of variance ``b2 >= lam2`` and mirrored
+  exactly; spacing at most TAP_SPACING times a tap's whole blur (``b2`` plus what
+  shading adds: the environment's level-0 blur and the pixel spread, in normal angles,
+  or the Phong lobe's ``1 / s``), and ``b2`` grows past ``lam2`` when ``N`` would exceed
+  ``bump_taps``. ``bump_taps = 1`` is the isotropic model.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit
+
+from fourtex._kernels.frames import frame, to_world
+from fourtex.bump.envmap import EnvMap, env_lookup
+from fourtex.bump.normalmap import NormalMap
+from fourtex.core.constants import LUMA
+from fourtex.sampling.footprint import footprint
+
+__all__ = [
+    "BUMP_METHODS",
+    "SHADING_MODELS",
+    "ShadingModel",
+    "shade_bump",
+    "radiance_to_channels",
+    "BumpStats",
+    "BumpSampleCapWarning",
+    "DEFAULT_LIGHT",
+]
+
+BUMP_METHODS = ("sbm", "toksvig", "average", "reference")
+SHADING_MODELS = ("envmap", "phong")
+_METHOD_CODE = {"average": 0, "toksvig": 1, "sbm": 2}
+#: Phong light when a scene gives none: direction (towards the light), colour, exponent.
+DEFAULT_LIGHT = {"direction": (0.3, 1.0, 0.5), "color": (1.0,), "exponent": 64.0}
+#: Reference cap per pixel: texels summed (wide footprints; beyond it every step-th texel
+#: in each direction) or grid samples (narrow ones); and the grid's minimum per axis.
+REFERENCE_MAX_SAMPLES = 1 << 18
+REFERENCE_MIN_SAMPLES = 8
+#: Reference sample spacing, level-0 texels (scene key ``bump_reference_spacing``, at most
+#: 0.5 so that a lattice under a Gaussian of std >= TEXEL_SUM_MIN_STD is >= 2 samples per
+#: std). Measured on the sample bump crops: 0.5 -> 0.25 changes the reference by 0.010 RMSE.
+REFERENCE_SPACING = 0.5
+MAX_REFERENCE_SPACING = 0.5
+#: Window of the reference, in pixel-filter standard deviations (|X| <= 3 sigma).
+WINDOW = 3.0
+#: Footprints whose Gaussian has a minor-axis std (sigma * l2) of at least this many texels
+#: are summed on a texture-space lattice of the reference spacing (cheaper than the
+#: screen grid for big footprints: no samples outside the ellipse, no anisotropy waste).
+TEXEL_SUM_MIN_STD = 1.0
+#: Most taps per elongated lobe (scene key ``bump_taps``; 1: isotropic lobes, the thesis's
+#: model); past it the taps' own blur widens instead (see _shade_lobe). Tap spacing is at
+#: most TAP_SPACING times a tap's blur: Gaussians spaced 2 sigma apart sum to a flat line
+#: within 2 exp(-2 pi^2 / 4) = 1.4 %.
+DEFAULT_TAPS = 16
+MAX_TAPS = 256
+TAP_SPACING = 2.0
+#: Pixels per kernel call (bounds temporaries).
+CHUNK = 1 << 14
+
+
+class BumpSampleCapWarning(UserWarning):
+    """Some reference bump pixels hit ``bump_max_samples`` (sampled more coarsely)."""
+
+
+# --------------------------------------------------------------------------- shading model
+
+
+@dataclass
+class ShadingModel:
+    """The scene's shading: ``mode`` 0 = envmap (``env``), 1 = phong (``light_*``)."""
+
+    mode: int
+    env: EnvMap | None
+    light_dir: np.ndarray
+    light_color: np.ndarray
+    exponent: float
+
+    @property
+    def channels(self) -> int:
+        return self.env.channels if self.mode == 0 else self.light_color.shape[0]
+
+    def env_arrays(self):
+        if self.env is None:
+            z = np.zeros(1, np.int64)
+            return np.zeros((1, 1)), z, z + 1, z + 1, 1.0, 1
+        e = self.env
+        return e.data, e.offsets, e.widths, e.heights, e.kappa0, e.n_levels
+
+
+# --------------------------------------------------------------------------- geometry
+
+
+# --------------------------------------------------------------------------- kernels
+
+
+@njit(cache=True, inline="always")
+def _vmf_kappa(r):
+    if r <= 0.0:
+        return 0.0
+    if r > 1.0:
+        r = 1.0
+    om = max(1.0 - r, 1e-12)
+    return (3.0 * r - r * r * r) / (om * (1.0 + r))
+
+
+@njit(cache=True, inline="always")
+def _shade_iso(nx, ny, nz, var, w, V, n, sig2, mode, ldir, lcol, lexp, ed, eo, ew, eh, ek0, enl, out, row):
+    """Add ``w`` times the radiance of an isotropic normal lobe to ``out[row]``: world unit
+    normal ``n`` with per-axis angular variance ``var`` (radians^2; 0: one sharp normal)."""
+    vx, vy, vz = V[n, 0], V[n, 1], V[n, 2]
+    if mode == 0:
+        nv = nx * vx + ny * vy + nz * vz
+        rx = 2.0 * nv * nx - vx
+        ry = 2.0 * nv * ny - vy
+        rz = 2.0 * nv * nz - vz
+        # Reflection doubles angles (4 var), and the pixel ray adds its own spread.
+        tot = 4.0 * var + sig2
+        env_lookup(ed, eo, ew, eh, ek0, enl, rx, ry, rz, 1.0 / tot if tot > 0.0 else 1e300, out, row, w)
+    else:
+        hx = ldir[0] + vx
+        hy = ldir[1] + vy
+        hz = ldir[2] + vz
+        hl = math.sqrt(hx * hx + hy * hy + hz * hz)
+        if hl == 0.0:
+            return
+        c = (nx * hx + ny * hy + nz * hz) / hl
+        # Toksvig: the lobe's variance adds to the Phong lobe's 1/s: f s = 1 / (1/s + var).
+        f = 1.0 / (1.0 + lexp * var) if var < 1e30 else 0.0
+        fs = f * lexp
+        val = (1.0 + fs) / (1.0 + lexp) * (max(c, 0.0) ** fs)
+        for ch in range(out.shape[1]):
+            out[row, ch] += w * val * lcol[ch]
+
+
+@njit(cache=True, inline="always")
+def _shade_lobe(dx, dy, dz, r, c_tt, c_tb, c_bb, w, T, B, N, V, n, sig2, mode, ldir, lcol, lexp,
+                ed, eo, ew, eh, ek0, enl, out, row, taps):
+    """Add the radiance of one normal lobe of pixel ``n`` (frame rows T[n], B[n], N[n],
+    view V[n]) to ``out[row]``.
+
+    The lobe: tangent-space unit direction ``d``, mean length ``r``, weight ``w`` and
+    the covariance ``(c_tt, c_tb, c_bb)`` of its normals in the basis of
+    :func:`fourtex.bump.sbm.frame` (all zero: isotropic). ``r`` sets the per-axis variance
+    ``v`` of the shading model (envmap: ``1 / kappa_n`` of the vMF; phong: Toksvig's
+    ``(1 - r) / r``); the covariance only shapes it (trace ``2 v``). An elongated lobe is
+    shaded as up to ``taps`` equal-weight isotropic lobes evenly along its major axis *on
+    the sphere of normals* (a uniform arc), each mirrored exactly (the reflections of an
+    arc of normals are not a great circle), with the residual variance as their blur.
+    """
+    nx, ny, nz = to_world(dx, dy, dz, T, B, N, n)
+    ln = math.sqrt(nx * nx + ny * ny + nz * nz)
+    if ln == 0.0:
+        nx, ny, nz = N[n, 0], N[n, 1], N[n, 2]
+        dx, dy, dz = 0.0, 0.0, 1.0
+    else:
+        nx /= ln
+        ny /= ln
+        nz /= ln
+    rr = min(max(r, 0.0), 1.0)
+    if rr >= 1.0:
+        viso = 0.0
+    elif mode == 0:
+        kn = _vmf_kappa(rr)
+        viso = 1.0 / kn if kn > 1e-30 else 1e30
+    else:
+        viso = (1.0 - rr) / rr if rr > 1e-30 else 1e30
+    tr = c_tt + c_bb
+    if viso == 0.0 or viso >= 1e30 or not tr > 0.0:
+        _shade_iso(nx, ny, nz, viso, w, V, n, sig2, mode, ldir, lcol, lexp, ed, eo, ew, eh, ek0, enl, out, row)
+        return
+    # Eigen-decomposition of the shaped covariance (trace 2 viso) in the (t, b) basis.
+    f = 2.0 * viso / tr
+    a00, a01, a11 = c_tt * f, c_tb * f, c_bb * f
+    half = 0.5 * (a00 + a11)
+    dd = math.sqrt(0.25 * (a00 - a11) * (a00 - a11) + a01 * a01)
+    lam1 = half + dd
+    lam2 = max(half - dd, 0.0)
+    if taps < 2 or lam1 - lam2 <= 1e-6 * lam1:
+        _shade_iso(nx, ny, nz, 0.5 * (lam1 + lam2), w, V, n, sig2, mode, ldir, lcol, lexp,
+                   ed, eo, ew, eh, ek0, enl, out, row)
+        return
+    # Along the major axis: a uniform arc (what a group of a curved surface is) of
+    # variance lam1 - b2, as N equal taps spaced h; each tap an isotropic lobe of the
+    # variance b2 across. The taps blend smoothly when h <= TAP_SPACING times the blur
+    # a tap really has (b2 plus what the shading adds anyway: the environment's level-0
+    # blur and the pixel ray, halved back to normal angles, or the Phong lobe's 1/s).
+    if mode == 0:
+        fl2 = 0.25 * (1.0 / ek0 + sig2)
+    else:
+        fl2 = 1.0 / lexp if lexp > 0.0 else 0.0
+    rho2 = TAP_SPACING * TAP_SPACING
+    b2 = lam2
+    vp = lam1 - b2
+    need = 1.0 + 12.0 * vp / (rho2 * (b2 + fl2)) if b2 + fl2 > 0.0 else 1e300
+    if need > taps * taps:
+        nt = taps
+        b2 = max(lam2, (12.0 * lam1 - rho2 * fl2 * (nt * nt - 1)) / (12.0 + rho2 * (nt * nt - 1)))
+        vp = lam1 - b2
+    else:
+        nt = max(2, int(math.ceil(math.sqrt(need) - 1e-9)))
+    # Keep the arc within 90 degrees of d (a wider one would wrap the sphere): the rest
+    # of the variance goes into the taps' blur.
+    vp_max = (0.25 * math.pi * math.pi / 3.0) * (nt * nt - 1.0) / (nt * nt)
+    if vp > vp_max:
+        vp = vp_max
+        b2 = lam1 - vp
+    half_span = nt * math.sqrt(3.0 * vp / (nt * nt - 1.0))
+    if abs(a01) > 1e-300:
+        et, eb = lam1 - a11, a01
+    elif a00 >= a11:
+        et, eb = 1.0, 0.0
+    else:
+        et, eb = 0.0, 1.0
+    le = math.sqrt(et * et + eb * eb)
+    et /= le
+    eb /= le
+    # The major axis as a tangent-space vector, then in world space (made exactly
+    # orthogonal to n, so the taps stay on the great circle of normals through it).
+    ttx, tty, ttz, bbx, bby, bbz = frame(dx, dy, dz)
+    ux = et * ttx + eb * bbx
+    uy = et * tty + eb * bby
+    uz = et * ttz + eb * bbz
+    ex, ey, ez = to_world(ux, uy, uz, T, B, N, n)
+    en = ex * nx + ey * ny + ez * nz
+    ex -= en * nx
+    ey -= en * ny
+    ez -= en * nz
+    le = math.sqrt(ex * ex + ey * ey + ez * ez)
+    ex /= le
+    ey /= le
+    ez /= le
+    wt = w / nt
+    for i in range(nt):
+        u = (2.0 * i + 1.0 - nt) / nt * half_span
+        cu = math.cos(u)
+        su = math.sin(u)
+        _shade_iso(nx * cu + su * ex, ny * cu + su * ey, nz * cu + su * ez, b2, wt,
+                   V, n, sig2, mode, ldir, lcol, lexp, ed, eo, ew, eh, ek0, enl, out, row)
+
+
+@njit(cache=True)
+def _shade_kernel(method, s, t, lod, T, B, N, V, sig2, mode, ldir, lcol, lexp,
+                  ed, eo, ew, eh, ek0, enl, pd, pw, pq, pc, poff, pwid, phei, pk, taps, out):
+    nlev = poff.shape[0]
+    for n in range(s.shape[0]):
+        lo = lod[n]
+        L0 = int(math.floor(lo))
+        if L0 > nlev - 1:
+            L0 = nlev - 1
+        fl = lo - L0
+        mx = 0.0
+        my = 0.0
+        mz = 0.0
+        w_level0 = 0.0
+        for side in range(2):
+            L = L0 + side
+            wl = 1.0 - fl if side == 0 else fl
+            if wl <= 0.0 or L >= nlev:
+                continue
+            W = pwid[L]
+            H = phei[L]
+            K = pk[L]
+            su = s[n] - math.floor(s[n])
+            tv = t[n] - math.floor(t[n])
+            x = su * W - 0.5
+            y = tv * H - 0.5
+            x0 = math.floor(x)
+            y0 = math.floor(y)
+            fx = x - x0
+            fy = y - y0
+            for tap in range(4):
+                ix = (int(x0) + (tap & 1)) % W
+                iy = (int(y0) + (tap >> 1)) % H
+                wt = wl * (fx if tap & 1 else 1.0 - fx) * (fy if tap >> 1 else 1.0 - fy)
+                if wt <= 0.0:
+                    continue
+                base = poff[L] + (iy * W + ix) * K
+                if method == 2 and L > 0:
+                    for j in range(K):
+                        g = pw[base + j]
+                        if g <= 0.0:
+                            continue
+                        _shade_lobe(pd[base + j, 0], pd[base + j, 1], pd[base + j, 2], 1.0 - pq[base + j],
+                                    pc[base + j, 0], pc[base + j, 1], pc[base + j, 2], wt * g,
+                                    T, B, N, V, n, sig2[n], mode, ldir, lcol, lexp,
+                                    ed, eo, ew, eh, ek0, enl, out, n, taps)
+                else:
+                    # Mean normals; for SBM only level 0 (the map itself, bilinear normals).
+                    mx += wt * pd[base, 0]
+                    my += wt * pd[base, 1]
+                    mz += wt * pd[base, 2]
+                    if method == 2:
+                        w_level0 += wt
+        if method != 2 or w_level0 > 0.0:
+            m = math.sqrt(mx * mx + my * my + mz * mz)
+            if m > 0.0:
+                dx, dy, dz = mx / m, my / m, mz / m
+            else:
+                dx, dy, dz = 0.0, 0.0, 1.0
+            r = 1.0 if method != 1 else min(m, 1.0)
+            _shade_lobe(dx, dy, dz, r, 0.0, 0.0, 0.0, 1.0 if method != 2 else w_level0,
+                        T, B, N, V, n, sig2[n], mode, ldir, lcol, lexp, ed, eo, ew, eh, ek0, enl, out, n, taps)
+
+
+@njit(cache=True, inline="always")
+def _bilinear_normal(normals, u, v):
+    """Renormalised bilinear interpolation of the level-0 normals at texel coords (u, v)."""
+    H = normals.shape[0]
+    W = normals.shape[1]
+    x0 = math.floor(u)
+    y0 = math.floor(v)
+    fx = u - x0
+    fy = v - y0
+    ix0 = int(x0) % W
+    iy0 = int(y0) % H
+    ix1 = (ix0 + 1) % W
+    iy1 = (iy0 + 1) % H
+    w00 = (1 - fx) * (1 - fy)
+    w10 = fx * (1 - fy)
+    w01 = (1 - fx) * fy
+    w11 = fx * fy
+    nx = w00 * normals[iy0, ix0, 0] + w10 * normals[iy0, ix1, 0] + w01 * normals[iy1, ix0, 0] + w11 * normals[iy1, ix1, 0]
+    ny = w00 * normals[iy0, ix0, 1] + w10 * normals[iy0, ix1, 1] + w01 * normals[iy1, ix0, 1] + w11 * normals[iy1, ix1, 1]
+    nz = w00 * normals[iy0, ix0, 2] + w10 * normals[iy0, ix1, 2] + w01 * normals[iy1, ix0, 2] + w11 * normals[iy1, ix1, 2]
+    ln = math.sqrt(nx * nx + ny * ny + nz * nz)
+    if ln == 0.0:
+        return 0.0, 0.0, 1.0
+    return nx / ln, ny / ln, nz / ln
+
+
+@njit(cache=True)
+def _reference_kernel(s, t, J, l1, l2, v1, v2, T, B, N, V, sig2, normals, sigma, max_samples, spacing,
+                      mode, ldir, lcol, lexp, ed, eo, ew, eh, ek0, enl, out, counts):
+    H = normals.shape[0]
+    W = normals.shape[1]
+    R = WINDOW * sigma
+    C = out.shape[1]
+    acc = np.empty((1, C))
+    capped = 0
+    for n in range(s.shape[0]):
+        u0 = (s[n] - math.floor(s[n])) * W - 0.5
+        w0 = (t[n] - math.floor(t[n])) * H - 0.5
+        for c in range(C):
+            acc[0, c] = 0.0
+        wsum = 0.0
+        cnt = 0
+        if sigma * l2[n] >= TEXEL_SUM_MIN_STD:
+            # Wide footprint: a texture-space lattice of spacing h inside |J^-1 (u - u0)| <= R,
+            # each point weighted by the Gaussian there (for a std >= 2h the lattice sum of
+            # the Gaussian alone is exact to ~exp(-8 pi^2)).
+            a, b, c_, d = J[n, 0, 0], J[n, 0, 1], J[n, 1, 0], J[n, 1, 1]
+            det = a * d - b * c_
+            ia, ib, ic, idd = d / det, -b / det, -c_ / det, a / det
+            # Quadratic form M = J^-T J^-1 of the texture-space offset.
+            m00 = ia * ia + ic * ic
+            m01 = ia * ib + ic * idd
+            m11 = ib * ib + idd * idd
+            hv = R * math.sqrt(c_ * c_ + d * d)
+            h = spacing
+            area = math.pi * R * R * abs(det) / (h * h)
+            step = 1
+            if area > max_samples:
+                capped += 1
+                step = int(math.ceil(math.sqrt(area / max_samples)))
+            y_lo = int(math.ceil((w0 - hv) / h))
+            y_hi = int(math.floor((w0 + hv) / h))
+            for qy in range(y_lo, y_hi + 1, step):
+                dv = qy * h - w0
+                disc = (m01 * m01 - m00 * m11) * dv * dv + m00 * R * R
+                if disc < 0.0:
+                    continue
+                sq = math.sqrt(disc)
+                x_lo = int(math.ceil((u0 + (-m01 * dv - sq) / m00) / h))
+                x_hi = int(math.floor((u0 + (-m01 * dv + sq) / m00) / h))
+                for qx in range(x_lo, x_hi + 1, step):
+                    du = qx * h - u0
+                    q = m00 * du * du + 2.0 * m01 * du * dv + m11 * dv * dv
+                    g = math.exp(-q / (2.0 * sigma * sigma))
+                    nx, ny, nz = _bilinear_normal(normals, qx * h, qy * h)
+                    _shade_lobe(nx, ny, nz, 1.0, 0.0, 0.0, 0.0, g,
+                                T, B, N, V, n, sig2[n], mode, ldir, lcol, lexp,
+                                ed, eo, ew, eh, ek0, enl, acc, 0, 1)
+                    wsum += g
+                    cnt += 1
+        if cnt == 0:
+            # Narrow footprint: a screen grid spaced <= spacing texels along both
+            # footprint axes (at least REFERENCE_MIN_SAMPLES per axis).
+            n1 = max(REFERENCE_MIN_SAMPLES, int(math.ceil(2.0 * R * l1[n] / spacing)) + 1)
+            n2 = max(REFERENCE_MIN_SAMPLES, int(math.ceil(2.0 * R * l2[n] / spacing)) + 1)
+            if n1 * n2 > max_samples:
+                capped += 1
+                f = math.sqrt(max_samples / (n1 * n2))
+                n1 = max(REFERENCE_MIN_SAMPLES, int(n1 * f))
+                n2 = max(REFERENCE_MIN_SAMPLES, int(max_samples // n1))
+            for i in range(n1):
+                a = -R + 2.0 * R * i / (n1 - 1)
+                for k in range(n2):
+                    b = -R + 2.0 * R * k / (n2 - 1)
+                    g = math.exp(-(a * a + b * b) / (2.0 * sigma * sigma))
+                    X = a * v1[n, 0] + b * v2[n, 0]
+                    Y = a * v1[n, 1] + b * v2[n, 1]
+                    u = u0 + J[n, 0, 0] * X + J[n, 0, 1] * Y
+                    v = w0 + J[n, 1, 0] * X + J[n, 1, 1] * Y
+                    nx, ny, nz = _bilinear_normal(normals, u, v)
+                    _shade_lobe(nx, ny, nz, 1.0, 0.0, 0.0, 0.0, g,
+                                T, B, N, V, n, sig2[n], mode, ldir, lcol, lexp,
+                                ed, eo, ew, eh, ek0, enl, acc, 0, 1)
+                    wsum += g
+            cnt = n1 * n2
+        counts[n] = cnt
+        for c in range(C):
+            out[n, c] = acc[0, c] / wsum
+    return capped
+
+
+# --------------------------------------------------------------------------- driver
+
+
+@dataclass
+class BumpStats:
+    """Counts of one bump shading call."""
+
+    pixels: int = 0
+    reference_samples: int = 0
+    reference_capped: int = 0
+    max_samples_per_pixel: int = 0
+
+
+def shade_bump(normal_map: NormalMap, method: str, shading: ShadingModel, s, t, J, frames, *,
+               sigma: float = 0.5, pixel_angle: float = 0.0, vectors=None, bump_scale: float = 1.0,
+               max_samples: int = REFERENCE_MAX_SAMPLES, taps: int = None,
+               reference_spacing: float = REFERENCE_SPACING,
+               stats: BumpStats | None = None) -> np.ndarray:
+    """Reflected radiance of bump-mapped pixels.
+
+    Parameters
+    ----------
+    normal_map : NormalMap
+    method : {"sbm", "toksvig", "average", "reference"}
+    shading : ShadingModel
+    s, t : ndarray (N,)
+        Normalised coordinates on the normal map (any real value; wrapped).
+    J : ndarray (N, 2, 2)
+        ``d(u, v)/d(X, Y)`` in level-0 *normal-map* texels per pixel.
+    frames : tuple of ndarray (N, 3)
+        ``(T, B, N, V)``: tangent frame and unit vector towards the camera
+        (:func:`tangent_frames`).
+    sigma : float
+        Gaussian pixel filter, pixels.
+    pixel_angle : float
+        Radians per pixel of the camera; ``sigma * pixel_angle`` is the reflected ray's
+        own spread.
+    vectors, bump_scale :
+        SBM exemplars (``"auto"``, int, or None for the map's default) and bump scale.
+    max_samples : int
+        Reference sample cap per pixel.
+    reference_spacing : float
+        Reference sample spacing, level-0 texels, in (0, 0.5].
+    taps : int, optional
+        Most shading taps along an elongated SBM lobe (default DEFAULT_TAPS; 1: every
+        lobe isotropic, as in the thesis). Lobes without a covariance (Toksvig, average,
+        version-1 SBM files) are isotropic whatever this is.
+    stats : BumpStats, optional
+        Filled in.
+
+    Returns
+    -------
+    ndarray (N, C)
+        Radiance, C = the shading model's channels.
+    """
+    if taps is None:
+        taps = DEFAULT_TAPS
+    if method not in BUMP_METHODS:
+        raise ValueError(f"method must be one of {BUMP_METHODS}, got {method!r}")
+    if isinstance(taps, bool) or not isinstance(taps, (int, np.integer)) or not 1 <= taps <= MAX_TAPS:
+        raise ValueError(f"taps must be an integer in 1..{MAX_TAPS}, got {taps!r}")
+    if not 0.0 < reference_spacing <= MAX_REFERENCE_SPACING:
+        raise ValueError(f"reference_spacing must be in (0, {MAX_REFERENCE_SPACING}], got {reference_spacing!r}")
+    s = np.ascontiguousarray(s, dtype=np.float64)
+    t = np.ascontiguousarray(t, dtype=np.float64)
+    J = np.ascontiguousarray(J, dtype=np.float64)
+    n = s.shape[0]
+    T, B, N, V = (np.ascontiguousarray(a, dtype=np.float64) for a in frames)
+    sig2 = np.full(n, (sigma * pixel_angle) ** 2)
+    env = shading.env_arrays()
+    out = np.zeros((n, shading.channels))
+    ldir, lcol = shading.light_dir, shading.light_color
+    st = stats if stats is not None else BumpStats()
+    st.pixels += n
+    if n == 0:
+        return out
+    if method == "reference":
+        normals = normal_map.normals(bump_scale)
+        for lo in range(0, n, CHUNK):
+            sl = slice(lo, lo + CHUNK)
+            fp = footprint(J[sl], n_levels=1)
+            counts = np.zeros(fp.l1.shape[0], np.int64)
+            # The raw minor axis (J v2 = l2 e2) is what the grid must resolve.
+            capped = _reference_kernel(s[sl], t[sl], J[sl], fp.l1, fp.l2, fp.v1, fp.v2, T[sl], B[sl], N[sl],
+                                       V[sl], sig2[sl], normals, float(sigma), int(max_samples),
+                                       float(reference_spacing), shading.mode,
+                                       ldir, lcol, shading.exponent, *env, out[sl], counts)
+            st.reference_capped += int(capped)
+            st.reference_samples += int(counts.sum())
+            st.max_samples_per_pixel = max(st.max_samples_per_pixel, int(counts.max()))
+        return out
+    pk = normal_map.sbm(vectors, bump_scale) if method == "sbm" else normal_map.means(bump_scale)
+    fp = footprint(J, n_levels=int(pk.offsets.shape[0]))
+    _shade_kernel(_METHOD_CODE[method], s, t, fp.lod, T, B, N, V, sig2, shading.mode, ldir, lcol,
+                  shading.exponent, *env, pk.dirs, pk.weights, pk.spreads, pk.covs, pk.offsets, pk.widths,
+                  pk.heights, pk.ks, int(taps), out)
+    return out
+
+
+def radiance_to_channels(rad: np.ndarray, c: int) -> np.ndarray:
+    if rad.shape[1] == c:
+        return rad
+    if rad.shape[1] == 1:
+        return np.repeat(rad, c, axis=1)
+    if c == 1:
+        return (rad[:, :3] @ LUMA)[:, None]
+    return rad[:, :c]

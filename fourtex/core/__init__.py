@@ -1,0 +1,1 @@
+"""The vocabulary every layer shares: the error type, constants, MIP level sizes, argument checks and registries."""

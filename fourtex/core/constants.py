@@ -1,0 +1,24 @@
+"""Constants more than one layer uses (docs/design.md says where each comes from)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+#: File name extensions that batch commands pick up when given a folder (compared in
+#: lower case). Every one is a format OpenImageIO reads.
+IMAGE_EXTENSIONS = (
+    ".png", ".jpg", ".jpeg", ".tif", ".tiff", ".exr", ".hdr", ".tga", ".bmp",
+    ".psd", ".dpx", ".pnm", ".ppm", ".pgm", ".webp", ".jp2", ".sgi", ".rgb", ".iff",
+)
+
+#: How the stored values of an image are read: ``auto`` = 8/16-bit integer files are
+#: sRGB-encoded, float files linear.
+COLORSPACES = ("auto", "srgb", "linear")
+
+#: Rec. 709 luminance weights of linear R, G, B: how strongly each channel changes
+#: perceived brightness (used to rank colour frequencies and to grey a colour radiance).
+LUMA = np.array([0.2126, 0.7152, 0.0722])
+LUMA.setflags(write=False)
+
+#: Arithmetic of the sampling kernels: name -> numpy dtype.
+PRECISIONS = {"float64": np.float64, "float32": np.float32}

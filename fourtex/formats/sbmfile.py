@@ -1,0 +1,280 @@
+"""SBM files: the multi-vector normal pyramid on disk (binary layout and plain-text export).
+
+Binary layout (version 2), all integers and arrays little-endian::
+
+    offset   size   content
+    0        8      magic  b"\\x89FTXSBM\\n"  (89 46 54 58 53 42 4D 0A)
+    8        4      uint32 header length N in bytes
+    12       N      UTF-8 JSON header, padded with spaces (0x20) so that 12 + N is a
+                    multiple of 64
+    ...             the arrays, each starting at the absolute byte offset its header entry
+                    gives (a multiple of 64), zero bytes between them, C (row-major) order
+
+The JSON header (keys sorted)::
+
+    {"format": "fourtex-sbm", "version": 2, "byte_order": "little", "alignment": 64,
+     "width": W, "height": H,                        # level-0 size
+     "source": {"name": ..., "sha256": ..., "kind": "normal"|"height", ...},
+     "params": {...},                                # the pre-processing parameters
+     "fourtex_version": "...",
+     "levels": [{"level": L, "width": W_L, "height": H_L, "k": k_L,
+                 "arrays": {"direction": {"dtype": "<f4", "shape": [H_L, W_L, k_L, 3],
+                                          "offset": o, "nbytes": n},
+                            "weight":    {"dtype": "<f4", "shape": [H_L, W_L, k_L], ...},
+                            "spread":    {"dtype": "<f4", "shape": [H_L, W_L, k_L], ...},
+                            "covariance": {"dtype": "<f4", "shape": [H_L, W_L, k_L, 3], ...}}},
+                ...]}
+
+Per texel ``[y, x]`` (row y from the top) slot ``j``: ``direction`` is the unit mean
+direction of exemplar group j (x right, y up, z out), ``weight`` its share of the
+texel's level-0 normals (slots sum to 1), ``spread`` its ``Q = 1 - |mean|``, and
+``covariance`` the members' covariance in the plane across the direction,
+``(c_tt, c_tb, c_bb) = (E[(n.t)^2], E[(n.t)(n.b)], E[(n.b)^2])`` in the basis
+``t, b`` of :func:`fourtex.bump.sbm.frame` (Duff et al. 2017: for ``d = (x, y, z)``,
+``s = sign(z)`` (+1 at 0), ``a = -1 / (s + z)``, ``c = x y a``, ``t = (1 + s x^2 a, s c,
+-s x)``, ``b = (c, s + y^2 a, -y)``). It tells the shape of the group (a 1-D arc of
+normals has one non-zero eigenvalue); zeros mean one direction or, for the unused slots,
+nothing. Live groups come first, by decreasing weight; unused slots have weight 0,
+spread 0, covariance 0 and direction (0, 0, 1). Version-1 files (no ``covariance``)
+still load, with ``covariance = None`` (isotropic lobes). Reading needs only numpy::
+
+    magic = f.read(8); n = struct.unpack("<I", f.read(4))[0]; hdr = json.loads(f.read(n))
+    a = hdr["levels"][L]["arrays"]["direction"]
+    f.seek(a["offset"]); d = np.frombuffer(f.read(a["nbytes"]), a["dtype"]).reshape(a["shape"])
+
+The text export (``.sbm.txt``) has ``#`` comment lines (format, source, parameters, level
+sizes) and then one line per exemplar (slots with weight 0 are left out)::
+
+    level x y slot dir_x dir_y dir_z weight spread cov_tt cov_tb cov_bb
+
+with the float32 values printed to 9 significant digits, so they read back bit for bit.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import struct
+from dataclasses import dataclass
+
+import numpy as np
+
+from fourtex.core.errors import FourtexError
+from fourtex.io.atomic import atomic_open
+
+MAGIC = b"\x89FTXSBM\n"
+VERSION = 2
+#: Versions this module reads (1: no covariance).
+READ_VERSIONS = (1, 2)
+ALIGN = 64
+ARRAY_NAMES = ("direction", "weight", "spread", "covariance")
+_DTYPE = np.dtype("<f4")
+
+
+@dataclass
+class SBMLevel:
+    """One level of a Super Bump Mapping pyramid.
+
+    Attributes
+    ----------
+    level : int
+    direction : ndarray, shape (H, W, k, 3), float32
+        Unit group directions; (0, 0, 1) in unused slots.
+    weight : ndarray, shape (H, W, k), float32
+        Group weights (members / block size), summing to 1 per texel; 0 in unused slots.
+    spread : ndarray, shape (H, W, k), float32
+        ``Q = 1 - |mean of members|`` in [0, 1]; 0 in unused slots.
+    covariance : ndarray, shape (H, W, k, 3), float32, or None
+        The members' covariance in the tangent plane of ``direction``, as
+        ``(c_tt, c_tb, c_bb)`` in the basis ``t, b`` of :func:`fourtex.bump.sbm.frame`
+        (radians squared, to first order); 0 for single-direction groups and unused
+        slots. None for version-1 files (isotropic lobes).
+    """
+
+    level: int
+    direction: np.ndarray
+    weight: np.ndarray
+    spread: np.ndarray
+    covariance: np.ndarray | None = None
+
+    def __post_init__(self):
+        d, w, q, c = self.direction, self.weight, self.spread, self.covariance
+        if d.ndim != 4 or d.shape[3] != 3 or w.shape != d.shape[:3] or q.shape != d.shape[:3]:
+            raise ValueError(f"inconsistent SBM level shapes {d.shape}, {w.shape}, {q.shape}")
+        if c is not None and c.shape != d.shape:
+            raise ValueError(f"inconsistent SBM covariance shape {c.shape} (directions {d.shape})")
+
+    @property
+    def height(self) -> int:
+        return self.direction.shape[0]
+
+    @property
+    def width(self) -> int:
+        return self.direction.shape[1]
+
+    @property
+    def k(self) -> int:
+        """Slots per texel."""
+        return self.direction.shape[2]
+
+    @property
+    def live(self) -> np.ndarray:
+        """Live groups (weight > 0) per texel, shape (H, W), int."""
+        return np.count_nonzero(self.weight > 0, axis=2)
+
+
+def write_sbm(path, levels: list[SBMLevel], meta: dict) -> None:
+    """Write levels in the binary layout above, atomically.
+
+    Parameters
+    ----------
+    path : str or Path
+    levels : list of SBMLevel
+        Level 0 first.
+    meta : dict
+        JSON-serialisable entries added to the header (``source``, ``params``, ...).
+    """
+    arrays = []
+    level_entries = []
+    for lv in levels:
+        entry = {"level": int(lv.level), "width": lv.width, "height": lv.height, "k": lv.k, "arrays": {}}
+        for name in ARRAY_NAMES:
+            a = getattr(lv, name)
+            if a is None:  # no covariance: isotropic lobes, stored as zeros
+                a = np.zeros(lv.direction.shape, _DTYPE)
+            a = np.ascontiguousarray(a, dtype=_DTYPE)
+            entry["arrays"][name] = {"dtype": _DTYPE.str, "shape": list(a.shape), "offset": 0,
+                                     "nbytes": int(a.nbytes)}
+            arrays.append((entry["arrays"][name], a))
+        level_entries.append(entry)
+    header = dict(meta)
+    header.update({"format": "fourtex-sbm", "version": VERSION, "byte_order": "little",
+                   "alignment": ALIGN, "levels": level_entries})
+    if levels:
+        header.setdefault("width", levels[0].width)
+        header.setdefault("height", levels[0].height)
+    # Offsets depend on the header length, which depends on the offsets' digits:
+    # iterate until the padded length stops changing (two or three passes).
+    hlen = 0
+    while True:
+        pos = _align(12 + hlen)
+        for spec, a in arrays:
+            spec["offset"] = pos
+            pos = _align(pos + a.nbytes)
+        text = json.dumps(header, sort_keys=True, separators=(",", ":"), ensure_ascii=False).encode("utf-8")
+        need = _align(12 + len(text)) - 12
+        if need == hlen:
+            break
+        hlen = need
+    blob = text + b" " * (hlen - len(text))
+    with atomic_open(path) as f:
+        f.write(MAGIC)
+        f.write(struct.pack("<I", hlen))
+        f.write(blob)
+        pos = 12 + hlen
+        for spec, a in arrays:
+            f.write(b"\0" * (spec["offset"] - pos))
+            f.write(a.tobytes())
+            pos = spec["offset"] + a.nbytes
+
+
+def read_sbm_header(path) -> dict:
+    """The JSON header of an SBM file (see the module docstring).
+
+    Raises
+    ------
+    FourtexError
+        Not an SBM file, truncated, or an unsupported version.
+    """
+    path = str(path)
+    try:
+        with open(path, "rb") as f:
+            head = f.read(12)
+            if len(head) < 12 or head[:8] != MAGIC:
+                raise FourtexError("not an SBM file (bad magic)", path)
+            (n,) = struct.unpack("<I", head[8:12])
+            raw = f.read(n)
+    except OSError as e:
+        raise FourtexError(f"cannot read ({e.strerror or e})", path) from None
+    if len(raw) != n:
+        raise FourtexError("truncated SBM header", path)
+    try:
+        header = json.loads(raw.decode("utf-8"))
+    except (UnicodeDecodeError, json.JSONDecodeError) as e:
+        raise FourtexError(f"corrupt SBM header ({e})", path) from None
+    if header.get("format") != "fourtex-sbm" or not isinstance(header.get("levels"), list):
+        raise FourtexError("corrupt SBM header (format/levels missing)", path)
+    if header.get("version") not in READ_VERSIONS:
+        raise FourtexError(f"SBM version {header.get('version')!r} not supported (this reads "
+                           f"{', '.join(map(str, READ_VERSIONS))})", path)
+    return header
+
+
+def load_sbm(path) -> list[SBMLevel]:
+    """Load an SBM file: one `SBMLevel` per level, level 0 first (float32 arrays).
+
+    Raises
+    ------
+    FourtexError
+        Not an SBM file, corrupt or truncated.
+    """
+    header = read_sbm_header(path)
+    path = str(path)
+    size = os.path.getsize(path)
+    out = []
+    with open(path, "rb") as f:
+        for entry in header["levels"]:
+            got = {"covariance": None}
+            names = ARRAY_NAMES if header["version"] >= 2 else ARRAY_NAMES[:3]
+            for name in names:
+                try:
+                    spec = entry["arrays"][name]
+                    dtype = np.dtype(spec["dtype"])
+                    shape = tuple(int(s) for s in spec["shape"])
+                    off, nbytes = int(spec["offset"]), int(spec["nbytes"])
+                except (KeyError, TypeError, ValueError) as e:
+                    raise FourtexError(f"corrupt SBM header entry for level {entry.get('level')} ({e})",
+                                       path) from None
+                if nbytes != dtype.itemsize * int(np.prod(shape)) or off + nbytes > size:
+                    raise FourtexError(f"truncated or inconsistent array {name} of level {entry.get('level')}",
+                                       path)
+                f.seek(off)
+                got[name] = np.frombuffer(f.read(nbytes), dtype=dtype).reshape(shape).copy()
+            try:
+                out.append(SBMLevel(int(entry["level"]), got["direction"], got["weight"], got["spread"],
+                                    got["covariance"]))
+            except ValueError as e:
+                raise FourtexError(str(e), path) from None
+    return out
+
+
+def write_sbm_text(path, levels: list[SBMLevel], meta: dict) -> None:
+    """Write the plain-text export (see the module docstring), atomically."""
+    with atomic_open(path) as f:
+        f.write(f"# fourtex SBM text export, format version {VERSION}\n".encode())
+        src = meta.get("source", {})
+        f.write(f"# source: {src.get('name', '?')} sha256 {src.get('sha256', '?')}\n".encode("utf-8"))
+        params = json.dumps(meta.get("params", {}), sort_keys=True, separators=(",", ":"))
+        f.write(f"# params: {params}\n".encode("utf-8"))
+        for lv in levels:
+            f.write(f"# level {lv.level}: {lv.width}x{lv.height} texels, {lv.k} slots\n".encode())
+        f.write(b"# one line per exemplar (weight-0 slots omitted); y = row from the top:\n")
+        f.write(b"# level x y slot dir_x dir_y dir_z weight spread cov_tt cov_tb cov_bb\n")
+        for lv in levels:
+            y, x, j = np.nonzero(lv.weight > 0)
+            if y.size == 0:
+                continue
+            d = lv.direction[y, x, j].astype(np.float64)
+            cols = np.column_stack([np.full(y.size, lv.level), x, y, j]).astype(np.int64)
+            cov = np.zeros((y.size, 3)) if lv.covariance is None else lv.covariance[y, x, j]
+            vals = np.column_stack([d, lv.weight[y, x, j], lv.spread[y, x, j], cov]).astype(np.float64)
+            # Row chunks keep memory bounded; '%.9g' round-trips float32 exactly.
+            for s in range(0, y.size, 1 << 16):
+                e = min(y.size, s + (1 << 16))
+                lines = [f"{a} {b} {c} {dd} " + " ".join(f"{v:.9g}" for v in vs)
+                         for (a, b, c, dd), vs in zip(cols[s:e].tolist(), vals[s:e].tolist())]
+                f.write(("\n".join(lines) + "\n").encode())
+
+
+def _align(n: int) -> int:
+    return -(-n // ALIGN) * ALIGN

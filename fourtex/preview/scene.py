@@ -1,0 +1,612 @@
+"""Scene files: a documented TOML schema, strict validation and frozen dataclasses.
+
+A scene is parsed with :mod:`tomllib`, checked key by key, and every problem raises
+:class:`SceneError` (a :class:`~fourtex.core.errors.FourtexError`) naming the file, the key
+path (``object[2].uv_scale``, ``camera.fov``) and the reason. Relative paths resolve
+against the folder of the TOML file. Textures are loaded while parsing, so a missing
+or unreadable texture is a scene error too.
+
+Schema (see ``samples/scenes/slope.toml`` for a commented example)::
+
+    description = "free text"                  # optional
+    sigma = 0.5                                # Gaussian pixel filter, pixels, > 0
+    background = 0.0                           # linear grey or [r, g, b], >= 0
+
+    [camera]
+    position = [x, y, z]                       # required
+    look_at  = [x, y, z]                       # required, != position
+    up       = [0, 1, 0]                       # not parallel to the view direction
+    fov      = 45.0                            # vertical, degrees, in (0, 180)
+    size     = [512, 512]                      # [W, H] pixels, 1..65536
+
+    [[object]]                                 # any number, in order: object[0], ...
+    type = "plane" | "box" | "sphere"          # required
+    name = "floor"                             # optional label
+    texture = "../textures/brick.png"          # image (pre-processed in memory) or *.ftex bundle
+    colorspace = "auto" | "srgb" | "linear"    # how an image's values are read
+    color = 1.0                                # linear tint (grey or [r, g, b]); the whole
+                                               # colour when there is no texture
+    uv_scale = 1.0                             # number or [su, sv], finite, != 0
+    uv_offset = 0.0                            # number or [s0, t0], finite
+    filter = "fourier"                         # any registered filter name
+    [object.options.<filter>]                  # keyword options per filter name, e.g.
+    frequencies = 64                           #   [object.options.fourier]
+
+    # plane (a parallelogram origin + a*edge_u + b*edge_v, a, b in [0, 1]):
+    origin = [x, y, z]; edge_u = [x, y, z]; edge_v = [x, y, z]
+    infinite = false                           # true: the whole plane (reaches the horizon)
+    # box:    center = [x, y, z]; size = 1.0 or [sx, sy, sz]; rotate = [rx, ry, rz] degrees
+    # sphere: center = [x, y, z]; radius = 1.0; rotate = [rx, ry, rz] degrees
+
+Texture coordinates are ``(s, t) = uv_offset + uv_scale * (a, b)`` with ``(a, b)`` the
+primitive's surface parameters in [0, 1] (:mod:`fourtex.preview.geometry`).
+
+Extensions: later stages (bump shading, lighting, depth of field) add their keys
+with :func:`register_key` instead of editing this parser; parsed values land in the
+``extra`` mapping of the scene, the camera or the object.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any, Callable, Mapping
+
+import numpy as np
+
+from fourtex.core.errors import FourtexError
+from fourtex.formats.bundle import load_bundle
+from fourtex.io.images import read_image
+from fourtex.preview.geometry import Box, Camera, Plane, Sphere
+from fourtex.sampling.filters import FILTERS
+from fourtex.sampling.texture import Texture
+
+__all__ = [
+    "SceneError",
+    "CameraSpec",
+    "ObjectSpec",
+    "Scene",
+    "load_scene",
+    "loads_scene",
+    "parse_scene",
+    "register_key",
+    "unregister_key",
+    "DEFAULT_FILTER",
+    "MAX_SIZE",
+]
+
+DEFAULT_FILTER = "fourier"
+#: Largest accepted image side; 65536^2 pixels would already be 32 GiB of Jacobians.
+MAX_SIZE = 1 << 16
+COLORSPACES = ("auto", "srgb", "linear")
+OBJECT_TYPES = ("plane", "box", "sphere")
+
+
+class SceneError(FourtexError):
+    """A bad scene: ``key`` is the key path (``object[2].uv_scale``), ``file`` the TOML file."""
+
+    def __init__(self, reason: str, key: str, file: str | None = None):
+        self.key = key
+        self.file = None if file is None else str(file)
+        super().__init__(reason, f"{self.file}: {key}" if self.file else key)
+
+
+# --------------------------------------------------------------------------- extensions
+
+#: section -> key -> parser(value, key_path, ctx) for keys added by later stages.
+_EXTENSIONS: dict[str, dict[str, Callable]] = {"scene": {}, "camera": {}, "object": {}}
+
+
+def register_key(section: str, key: str, parse: Callable[[Any, str, "ParseContext"], Any]) -> None:
+    """Accept an extra key in a scene section.
+
+    Parameters
+    ----------
+    section : {"scene", "camera", "object"}
+    key : str
+        The TOML key (e.g. ``"normal_map"`` in ``object``, ``"lens"`` in ``camera``).
+    parse : callable
+        ``parse(value, key_path, ctx) -> parsed``; raise ``ctx.error(key_path, reason)``
+        for bad values. ``ctx.resolve(value, key_path)`` resolves a path against the
+        scene's folder. The result is stored in ``extra[key]`` of that section.
+    """
+    if section not in _EXTENSIONS:
+        raise ValueError(f"section must be one of {tuple(_EXTENSIONS)}, got {section!r}")
+    _EXTENSIONS[section][key] = parse
+
+
+def unregister_key(section: str, key: str) -> None:
+    """Remove a key added with :func:`register_key` (no error if absent)."""
+    _EXTENSIONS.get(section, {}).pop(key, None)
+
+
+def number(value, key: str, *, gt=None, ge=None) -> float:
+    """A finite number for an extension key (bool rejected), optionally ``> gt`` / ``>= ge``; SceneError naming ``key``."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        raise SceneError(f"expected a finite number, got {value!r}", key)
+    if gt is not None and not value > gt:
+        raise SceneError(f"must be > {gt:g}, got {value!r}", key)
+    if ge is not None and not value >= ge:
+        raise SceneError(f"must be >= {ge:g}, got {value!r}", key)
+    return float(value)
+
+
+def choice_parser(choices):
+    """A key parser accepting exactly one of ``choices`` (for :func:`register_key`)."""
+    def parse(value, key, ctx):
+        if value not in choices:
+            raise SceneError(f"expected one of {', '.join(choices)}, got {value!r}", key)
+        return value
+
+    return parse
+
+
+@dataclass
+class ParseContext:
+    """What key parsers may use: the scene folder and a texture cache."""
+
+    base_dir: Path
+    textures: dict = field(default_factory=dict)
+
+    @staticmethod
+    def error(key: str, reason: str) -> SceneError:
+        return SceneError(reason, key)
+
+    def resolve(self, value, key: str, *, folder_suffixes=()) -> Path:
+        """A path (relative to the scene folder) that must exist as a file.
+
+        Folders are accepted when their suffix is in ``folder_suffixes`` (``.ftex`` bundles).
+        """
+        if not isinstance(value, str) or not value:
+            raise SceneError(f"expected a file path (string), got {_type_name(value)} {_show(value)}", key)
+        p = Path(value)
+        if not p.is_absolute():
+            p = self.base_dir / p
+        p = p.resolve()
+        if p.is_dir() and p.suffix.lower() in folder_suffixes:
+            return p
+        if not p.exists():
+            raise SceneError(f"file not found: {p}", key)
+        if not p.is_file():
+            raise SceneError(f"not a file: {p}", key)
+        return p
+
+
+# --------------------------------------------------------------------------- dataclasses
+
+
+@dataclass(frozen=True)
+class CameraSpec:
+    """The ``[camera]`` table."""
+
+    position: tuple
+    look_at: tuple
+    up: tuple = (0.0, 1.0, 0.0)
+    fov: float = 45.0
+    size: tuple = (512, 512)
+    extra: Mapping = field(default_factory=dict)
+
+    def camera(self, size=None, shift=(0.0, 0.0)) -> Camera:
+        """The geometric camera, optionally at another size or with a sub-pixel shift."""
+        return Camera.look_at(self.position, self.look_at, self.up, self.fov,
+                              self.size if size is None else size, shift)
+
+
+@dataclass(frozen=True)
+class ObjectSpec:
+    """One ``[[object]]``: its primitive (with the uv transform), texture and filter."""
+
+    index: int
+    type: str
+    primitive: Any
+    texture: Texture | None = None
+    texture_path: Path | None = None
+    color: tuple = (1.0,)
+    filter: str = DEFAULT_FILTER
+    options: Mapping = field(default_factory=dict)
+    name: str = ""
+    extra: Mapping = field(default_factory=dict)
+
+    @property
+    def key(self) -> str:
+        """The key path prefix, ``object[i]``."""
+        return f"object[{self.index}]"
+
+    @property
+    def label(self) -> str:
+        return self.name or f"{self.key} ({self.type})"
+
+    def filter_options(self, name: str) -> dict:
+        """This object's options for filter ``name`` (empty if none were given)."""
+        return dict(self.options.get(name, {}))
+
+
+@dataclass(frozen=True)
+class Scene:
+    """A validated scene.
+
+    Attributes
+    ----------
+    camera : CameraSpec
+    sigma : float
+        Gaussian pixel-filter standard deviation in pixels.
+    background : tuple of float
+        Linear colour, 1 or 3 values.
+    objects : tuple of ObjectSpec
+    channels : int
+        Output channels: 1 when the background, every colour and every texture are
+        grey (1 or 2 channels), else 3. Texture alpha composites over the background.
+    path : Path or None
+        The TOML file.
+    """
+
+    camera: CameraSpec
+    sigma: float = 0.5
+    background: tuple = (0.0,)
+    objects: tuple = ()
+    channels: int = 1
+    path: Path | None = None
+    description: str = ""
+    extra: Mapping = field(default_factory=dict)
+
+    @property
+    def size(self) -> tuple[int, int]:
+        """Image size ``(W, H)``."""
+        return self.camera.size
+
+    @property
+    def primitives(self) -> tuple:
+        return tuple(o.primitive for o in self.objects)
+
+    def with_size(self, size) -> "Scene":
+        """The same scene rendered at ``size = (W, H)``."""
+        w, h = _size(list(size), "size")
+        return replace(self, camera=replace(self.camera, size=(w, h)))
+
+    def background_color(self, channels: int | None = None) -> np.ndarray:
+        """The background as a (C,) linear colour for ``channels`` (default: the scene's)."""
+        return _expand(np.asarray(self.background, dtype=np.float64), channels or self.channels)
+
+
+def _expand(c: np.ndarray, channels: int) -> np.ndarray:
+    if c.shape[-1] == channels:
+        return c
+    if c.shape[-1] == 1:
+        return np.repeat(c, channels, axis=-1)
+    raise ValueError(f"cannot expand a {c.shape[-1]}-channel colour to {channels} channels")
+
+
+# --------------------------------------------------------------------------- loading
+
+
+def load_scene(path, *, size=None) -> Scene:
+    """Read and validate a scene file.
+
+    Parameters
+    ----------
+    path : str or Path
+        A TOML scene; relative paths inside resolve against its folder.
+    size : (W, H), optional
+        Override ``camera.size``.
+
+    Raises
+    ------
+    SceneError
+        Unreadable file, TOML syntax error, unknown key, wrong type, value out of
+        range, missing or unreadable texture; names the file and the key path.
+    """
+    path = Path(path)
+    try:
+        text = path.read_bytes().decode("utf-8")
+    except FileNotFoundError:
+        raise SceneError("scene file not found", "<file>", file=path) from None
+    except (OSError, UnicodeDecodeError) as e:
+        raise SceneError(f"cannot read scene file ({e})", "<file>", file=path) from None
+    return loads_scene(text, base_dir=path.resolve().parent, size=size, file=path)
+
+
+def loads_scene(text: str, *, base_dir=".", size=None, file=None) -> Scene:
+    """Parse a scene from TOML text (paths resolve against ``base_dir``)."""
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as e:
+        raise SceneError(f"TOML syntax error: {e}", "<toml>", file=file) from None
+    return parse_scene(data, base_dir=base_dir, size=size, file=file)
+
+
+def parse_scene(data: Mapping, *, base_dir=".", size=None, file=None) -> Scene:
+    """Validate an already-decoded scene mapping (what :func:`tomllib.loads` returns)."""
+    ctx = ParseContext(Path(base_dir).resolve())
+    try:
+        scene = _parse(data, ctx)
+        if size is not None:
+            scene = scene.with_size(size)
+    except SceneError as e:
+        if file is None or e.file is not None:
+            raise
+        raise SceneError(e.reason, e.key, file=file) from None
+    return replace(scene, path=None if file is None else Path(file))
+
+
+_TOP_KEYS = ("description", "sigma", "background", "camera", "object")
+_CAMERA_KEYS = ("position", "look_at", "up", "fov", "size")
+_OBJECT_KEYS = ("type", "name", "texture", "colorspace", "color", "uv_scale", "uv_offset",
+                "filter", "options")
+_TYPE_KEYS = {
+    "plane": ("origin", "edge_u", "edge_v", "infinite"),
+    "box": ("center", "size", "rotate"),
+    "sphere": ("center", "radius", "rotate"),
+}
+
+
+def _parse(data: Mapping, ctx: ParseContext) -> Scene:
+    _table(data, "<scene>")
+    _check_keys(data, "", _TOP_KEYS, "scene")
+    description = _str(data.get("description", ""), "description")
+    sigma = _num(data.get("sigma", 0.5), "sigma", gt=0.0)
+    background = _color(data.get("background", 0.0), "background")
+    if "camera" not in data:
+        raise SceneError("missing required table [camera]", "camera")
+    camera = _parse_camera(data["camera"], ctx)
+    raw_objects = data.get("object", [])
+    if not isinstance(raw_objects, list):
+        raise SceneError(f"expected an array of tables [[object]], got {_show(raw_objects)}", "object")
+    objects = tuple(_parse_object(o, i, ctx) for i, o in enumerate(raw_objects))
+    grey = len(background) == 1 and all(
+        len(o.color) == 1 and (o.texture is None or o.texture.channels <= 2) for o in objects
+    )
+    extra = _extras(data, "", "scene", ctx)
+    return Scene(camera, sigma, background, objects, 1 if grey else 3, None, description, extra)
+
+
+def _parse_camera(raw, ctx) -> CameraSpec:
+    _table(raw, "camera")
+    _check_keys(raw, "camera.", _CAMERA_KEYS, "camera")
+    for req in ("position", "look_at"):
+        if req not in raw:
+            raise SceneError("missing required key", f"camera.{req}")
+    position = _vec(raw["position"], "camera.position")
+    look_at = _vec(raw["look_at"], "camera.look_at")
+    up = _vec(raw.get("up", [0.0, 1.0, 0.0]), "camera.up")
+    fov = _num(raw.get("fov", 45.0), "camera.fov", gt=0.0, lt=180.0)
+    size = _size(raw.get("size", [512, 512]), "camera.size")
+    if position == look_at:
+        raise SceneError("must differ from camera.position", "camera.look_at")
+    fwd = np.subtract(look_at, position)
+    fwd /= np.linalg.norm(fwd)
+    upv = np.asarray(up)
+    if not np.linalg.norm(np.cross(fwd, upv)) > 1e-9 * max(np.linalg.norm(upv), 1e-300):
+        raise SceneError("must not be zero or parallel to the view direction", "camera.up")
+    return CameraSpec(position, look_at, up, fov, size, _extras(raw, "camera.", "camera", ctx))
+
+
+def _parse_object(raw, i: int, ctx: ParseContext) -> ObjectSpec:
+    key = f"object[{i}]"
+    _table(raw, key)
+    if "type" not in raw:
+        raise SceneError("missing required key (one of: " + ", ".join(OBJECT_TYPES) + ")", f"{key}.type")
+    typ = raw["type"]
+    if typ not in OBJECT_TYPES:
+        raise SceneError(f"unknown object type {_show(typ)} (one of: {', '.join(OBJECT_TYPES)})",
+                         f"{key}.type")
+    _check_keys(raw, f"{key}.", _OBJECT_KEYS + _TYPE_KEYS[typ], "object")
+    name = _str(raw.get("name", ""), f"{key}.name")
+    uv_scale = _pair(raw.get("uv_scale", 1.0), f"{key}.uv_scale", nonzero=True)
+    uv_offset = _pair(raw.get("uv_offset", 0.0), f"{key}.uv_offset")
+    color = _color(raw.get("color", 1.0), f"{key}.color")
+    # Only an explicit name is checked: the default may be overridden at render time.
+    filt = _filter_name(raw["filter"], f"{key}.filter") if "filter" in raw else DEFAULT_FILTER
+    options = _options(raw.get("options", {}), f"{key}.options")
+    colorspace = raw.get("colorspace", "auto")
+    if colorspace not in COLORSPACES:
+        raise SceneError(f"expected one of {', '.join(COLORSPACES)}, got {_show(colorspace)}",
+                         f"{key}.colorspace")
+    texture = path = None
+    if "texture" in raw:
+        path = ctx.resolve(raw["texture"], f"{key}.texture", folder_suffixes=(".ftex",))
+        texture = _load_texture(path, colorspace, f"{key}.texture", ctx)
+    prim = _parse_primitive(typ, raw, key, uv_scale, uv_offset)
+    extra = _extras(raw, f"{key}.", "object", ctx)
+    return ObjectSpec(i, typ, prim, texture, path, color, filt, options, name, extra)
+
+
+def _parse_primitive(typ, raw, key, uv_scale, uv_offset):
+    def req(k):
+        if k not in raw:
+            raise SceneError("missing required key", f"{key}.{k}")
+        return raw[k]
+
+    if typ == "plane":
+        origin = _vec(req("origin"), f"{key}.origin")
+        eu = _vec(req("edge_u"), f"{key}.edge_u")
+        ev = _vec(req("edge_v"), f"{key}.edge_v")
+        infinite = _bool(raw.get("infinite", False), f"{key}.infinite")
+        for k, v in (("edge_u", eu), ("edge_v", ev)):
+            if not np.any(v):
+                raise SceneError("must be a non-zero vector", f"{key}.{k}")
+        try:
+            return Plane(origin, eu, ev, infinite, uv_scale, uv_offset)
+        except ValueError:
+            raise SceneError("parallel to edge_u (the plane is degenerate)", f"{key}.edge_v") from None
+    rotate = _vec(raw.get("rotate", [0.0, 0.0, 0.0]), f"{key}.rotate")
+    center = _vec(req("center"), f"{key}.center")
+    if typ == "box":
+        sv = raw.get("size", 1.0)
+        size = (_num(sv, f"{key}.size", gt=0.0),) * 3 if _is_num(sv) else _vec(sv, f"{key}.size")
+        if min(size) <= 0:
+            raise SceneError(f"edge lengths must be > 0, got {list(size)}", f"{key}.size")
+        return Box(center, size, rotate, uv_scale, uv_offset)
+    radius = _num(raw.get("radius", 1.0), f"{key}.radius", gt=0.0)
+    return Sphere(center, radius, rotate, uv_scale, uv_offset)
+
+
+def _load_texture(path: Path, colorspace: str, key: str, ctx: ParseContext) -> Texture:
+    cache_key = (str(path), colorspace)
+    if cache_key in ctx.textures:
+        return ctx.textures[cache_key]
+    try:
+        if path.suffix.lower() == ".ftex":
+            tex = _bundle_texture(path)
+        else:
+
+            img = read_image(path, colorspace=colorspace)
+            tex = Texture(img.pixels, name=str(path))
+    except FourtexError as e:
+        raise SceneError(f"cannot read texture {path}: {e.reason}", key) from None
+    except (OSError, ValueError) as e:
+        raise SceneError(f"cannot read texture {path}: {e}", key) from None
+    ctx.textures[cache_key] = tex
+    return tex
+
+
+def _bundle_texture(path: Path) -> Texture:
+    """A :class:`Texture` whose Fourier data comes from a ``.ftex`` bundle.
+
+    The level-0 texels (for trilinear, EWA, reference) are the bundle's level 0 when it
+    keeps the full band there (``fourier_from_level >= 1``: the original texture, stored
+    as float32); with ``fourier_from_level = 0`` level 0 is band-limited, so the source
+    image named in the manifest is read instead when it still exists.
+    """
+    bundle = load_bundle(path)
+    pixels = bundle.levels[0]
+    if bundle.params.fourier_from_level < 1:
+        src = (bundle.manifest.get("source") or {}).get("path")
+        if src:
+            sp = Path(src)
+            sp = sp if sp.is_absolute() else (path.parent / sp)
+            if sp.is_file():
+
+                cs = (bundle.manifest.get("source") or {}).get("colorspace", "auto")
+                img = read_image(sp, colorspace=cs if cs in COLORSPACES else "auto")
+                if img.pixels.shape == pixels.shape:
+                    pixels = img.pixels
+    return Texture(pixels, name=str(path), bundle=bundle)
+
+
+# --------------------------------------------------------------------------- validators
+
+
+def _show(v) -> str:
+    r = repr(v)
+    return r if len(r) <= 60 else r[:57] + "..."
+
+
+def _type_name(v) -> str:
+    return {bool: "boolean", int: "integer", float: "number", str: "string", list: "array",
+            dict: "table"}.get(type(v), type(v).__name__)
+
+
+def _table(v, key):
+    if not isinstance(v, Mapping):
+        raise SceneError(f"expected a table, got {_type_name(v)} {_show(v)}", key)
+
+
+def _check_keys(raw: Mapping, prefix: str, allowed, section: str):
+    known = set(allowed) | set(_EXTENSIONS[section])
+    for k in raw:
+        if k not in known:
+            raise SceneError(f"unknown key (expected one of: {', '.join(sorted(known))})", f"{prefix}{k}")
+
+
+def _extras(raw: Mapping, prefix: str, section: str, ctx) -> Mapping:
+    out = {k: p(raw[k], f"{prefix}{k}", ctx) for k, p in _EXTENSIONS[section].items() if k in raw}
+    return out
+
+
+def _is_num(v) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+
+def _num(v, key, *, gt=None, lt=None, ge=None) -> float:
+    if not _is_num(v):
+        raise SceneError(f"expected a number, got {_type_name(v)} {_show(v)}", key)
+    x = float(v)
+    if not math.isfinite(x):
+        raise SceneError(f"must be finite, got {x}", key)
+    if gt is not None and not x > gt:
+        raise SceneError(f"must be > {gt:g}, got {x:g}", key)
+    if ge is not None and not x >= ge:
+        raise SceneError(f"must be >= {ge:g}, got {x:g}", key)
+    if lt is not None and not x < lt:
+        raise SceneError(f"must be < {lt:g}, got {x:g}", key)
+    return x
+
+
+def _vec(v, key, n=3) -> tuple:
+    if not isinstance(v, list) or len(v) != n or not all(_is_num(x) for x in v):
+        raise SceneError(f"expected {n} numbers [x, y, z], got {_type_name(v)} {_show(v)}", key)
+    return tuple(_num(x, key) for x in v)
+
+
+def _pair(v, key, *, nonzero=False) -> tuple:
+    if _is_num(v):
+        v = [v, v]
+    if not isinstance(v, list) or len(v) != 2 or not all(_is_num(x) for x in v):
+        raise SceneError(f"expected a number or 2 numbers, got {_type_name(v)} {_show(v)}", key)
+    out = tuple(_num(x, key) for x in v)
+    if nonzero and 0.0 in out:
+        raise SceneError(f"must be non-zero, got {list(out)}", key)
+    return out
+
+
+def _color(v, key) -> tuple:
+    if _is_num(v):
+        v = [v]
+    if not isinstance(v, list) or len(v) not in (1, 3) or not all(_is_num(x) for x in v):
+        raise SceneError(f"expected a number or [r, g, b], got {_type_name(v)} {_show(v)}", key)
+    return tuple(_num(x, key, ge=0.0) for x in v)
+
+
+def _size(v, key) -> tuple[int, int]:
+    if not isinstance(v, (list, tuple)) or len(v) != 2 or not all(
+        isinstance(x, (int, np.integer)) and not isinstance(x, bool) for x in v
+    ):
+        raise SceneError(f"expected [W, H] integers, got {_type_name(v)} {_show(v)}", key)
+    w, h = int(v[0]), int(v[1])
+    if w < 1 or h < 1:
+        raise SceneError(f"must be at least 1x1 pixels, got {w}x{h}", key)
+    if w > MAX_SIZE or h > MAX_SIZE:
+        raise SceneError(f"must be at most {MAX_SIZE} pixels per side, got {w}x{h}", key)
+    return w, h
+
+
+def _bool(v, key) -> bool:
+    if not isinstance(v, bool):
+        raise SceneError(f"expected true or false, got {_type_name(v)} {_show(v)}", key)
+    return v
+
+
+def _str(v, key) -> str:
+    if not isinstance(v, str):
+        raise SceneError(f"expected a string, got {_type_name(v)} {_show(v)}", key)
+    return v
+
+
+def known_filters() -> tuple[str, ...]:
+    """Registered filter names, sorted."""
+    return tuple(FILTERS.names())
+
+
+def _filter_name(v, key) -> str:
+    name = _str(v, key)
+    known = known_filters()
+    if name not in known:
+        raise SceneError(f"unknown filter {name!r} (one of: {', '.join(known)})", key)
+    return name
+
+
+def _options(v, key) -> Mapping:
+    _table(v, key)
+    known = known_filters()
+    out = {}
+    for fname, opts in v.items():
+        k = f"{key}.{fname}"
+        if fname not in known:
+            raise SceneError(f"unknown filter {fname!r} (one of: {', '.join(known)})", k)
+        if not isinstance(opts, Mapping):
+            raise SceneError(f"expected a table of options for filter {fname!r}, got {_type_name(opts)}"
+                             f" (write [{key}.{fname}] then key = value)", k)
+        out[fname] = dict(opts)
+    return out

@@ -1,0 +1,154 @@
+"""Stage ``bump`` (order 30) and the object keys of bump mapping: reflected radiance of objects with a normal map.
+
+Object keys::
+
+    normal_map = "../normals/grid_normal.png"   # image (SBM learned in memory), .sbm, or
+                                                 # a .ftex bundle holding normals.sbm
+    bump = "sbm" | "toksvig" | "average" | "reference"   # default "sbm"
+    vectors = "auto" | k               # SBM exemplars per texel (default: auto = L + 1;
+                                       # an .sbm file's own setting when it is used as is)
+    bump_scale = 1.0                   # > 0: height maps: texels of displacement per unit
+                                       # height; normal maps: factor on the tangent tilt
+    bump_max_samples = 262144          # reference: texels / samples per pixel cap (counted)
+    bump_taps = 16                     # sbm: most shading taps along an elongated lobe
+                                       # (1..256; 1 = isotropic lobes, the thesis's model)
+    bump_reference_spacing = 0.5       # reference: sample spacing, level-0 texels (0, 0.5]
+
+The normal map shares the object's texture coordinates (``uv_scale`` repeats it, like
+the texture). The methods are described in :mod:`fourtex.bump.shading`; the stage
+leaves ``ctx.data["radiance"][object] = (pixel indices, radiance)`` for the lighting
+stage and ``ctx.data["bump_stats"]``.
+"""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+
+from fourtex.bump.normalmap import load_normal_map
+from fourtex.bump.shading import (
+    BUMP_METHODS,
+    DEFAULT_TAPS,
+    MAX_REFERENCE_SPACING,
+    MAX_TAPS,
+    REFERENCE_MAX_SAMPLES,
+    REFERENCE_MIN_SAMPLES,
+    REFERENCE_SPACING,
+    BumpSampleCapWarning,
+    BumpStats,
+    shade_bump,
+)
+from fourtex.core.errors import FourtexError
+from fourtex.core.params import MAX_VECTORS
+from fourtex.preview.pipeline import register_stage
+from fourtex.preview.scene import SceneError, choice_parser, number, register_key
+from fourtex.preview.stages.lighting import object_frames, scene_shading
+
+__all__ = ["bump_objects", "BumpStage", "BUMP_KEYS"]
+
+
+def _parse_normal_map(value, key, ctx):
+    p = ctx.resolve(value, key, folder_suffixes=(".ftex",))
+    try:
+        return load_normal_map(p)
+    except FourtexError as e:
+        raise SceneError(f"cannot read normal map {p}: {e.reason}", key) from None
+    except (OSError, ValueError) as e:
+        raise SceneError(f"cannot read normal map {p}: {e}", key) from None
+
+
+def _parse_vectors(value, key, ctx):
+
+    if value == "auto":
+        return "auto"
+    if isinstance(value, bool) or not isinstance(value, int) or not 1 <= value <= MAX_VECTORS:
+        raise SceneError(f"expected \"auto\" or an integer in 1..{MAX_VECTORS}, got {value!r}", key)
+    return int(value)
+
+
+def _parse_bump_scale(value, key, ctx):
+    return number(value, key, gt=0.0)
+
+
+def _parse_max_samples(value, key, ctx):
+    if isinstance(value, bool) or not isinstance(value, int) or value < REFERENCE_MIN_SAMPLES ** 2:
+        raise SceneError(f"expected an integer >= {REFERENCE_MIN_SAMPLES ** 2}, got {value!r}", key)
+    return int(value)
+
+
+def _parse_spacing(value, key, ctx):
+    v = number(value, key, gt=0.0)
+    if v > MAX_REFERENCE_SPACING:
+        raise SceneError(f"must be <= {MAX_REFERENCE_SPACING:g}, got {value!r}", key)
+    return v
+
+
+def _parse_taps(value, key, ctx):
+    if isinstance(value, bool) or not isinstance(value, int) or not 1 <= value <= MAX_TAPS:
+        raise SceneError(f"expected an integer in 1..{MAX_TAPS}, got {value!r}", key)
+    return int(value)
+
+
+def bump_objects(scene) -> list:
+    """Objects with a normal map."""
+    return [o for o in scene.objects if "normal_map" in o.extra]
+
+
+BUMP_KEYS = ("normal_map", "bump", "vectors", "bump_scale", "bump_max_samples", "bump_taps",
+              "bump_reference_spacing")
+
+
+def _check_scene(scene) -> None:
+    for o in scene.objects:
+        if "normal_map" not in o.extra:
+            for k in BUMP_KEYS[1:]:
+                if k in o.extra:
+                    raise SceneError("needs normal_map on the same object", f"{o.key}.{k}")
+
+
+class BumpStage:
+    """Order 30: reflected radiance of every pixel of objects with a normal map."""
+
+    name = "bump"
+    order = 30.0
+
+    def applies(self, scene) -> bool:
+        # Bump keys without a normal map also bring the stage in, to report them.
+        return any(k in o.extra for o in scene.objects for k in BUMP_KEYS)
+
+    def run(self, ctx) -> None:
+        _check_scene(ctx.scene)
+        model = scene_shading(ctx.scene)
+        rad = ctx.data.setdefault("radiance", {})
+        stats = BumpStats()
+        for obj in bump_objects(ctx.scene):
+            nm = obj.extra["normal_map"]
+            idx, frames = object_frames(ctx, obj)
+            dst = ctx.hits.dst[idx]
+            J = dst * np.array([nm.width, nm.height], np.float64)[None, :, None]
+            st = ctx.hits.st[idx]
+            try:
+                rad[obj.index] = (idx, shade_bump(
+                    nm, obj.extra.get("bump", "sbm"), model, st[:, 0], st[:, 1], J, frames,
+                    sigma=ctx.scene.sigma, pixel_angle=ctx.camera.pixel_scale,
+                    vectors=obj.extra.get("vectors"), bump_scale=obj.extra.get("bump_scale", 1.0),
+                    max_samples=obj.extra.get("bump_max_samples", REFERENCE_MAX_SAMPLES),
+                    taps=obj.extra.get("bump_taps", DEFAULT_TAPS),
+                    reference_spacing=obj.extra.get("bump_reference_spacing", REFERENCE_SPACING), stats=stats))
+            except FourtexError as e:
+                raise SceneError(e.reason, f"{obj.key}.normal_map") from None
+        ctx.data["bump_stats"] = stats
+        if stats.reference_capped:
+            warnings.warn(f"{stats.reference_capped} reference bump pixels hit the sample cap",
+                          BumpSampleCapWarning, stacklevel=2)
+
+
+register_key("object", "normal_map", _parse_normal_map)
+register_key("object", "bump", choice_parser(BUMP_METHODS))
+register_key("object", "vectors", _parse_vectors)
+register_key("object", "bump_scale", _parse_bump_scale)
+register_key("object", "bump_max_samples", _parse_max_samples)
+register_key("object", "bump_taps", _parse_taps)
+register_key("object", "bump_reference_spacing", _parse_spacing)
+register_stage(BumpStage())

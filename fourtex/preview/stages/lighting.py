@@ -1,0 +1,131 @@
+"""Stage ``lighting`` (order 40) and the scene's shading keys: surface colour times reflected radiance.
+
+Scene keys::
+
+    shading = "envmap" | "phong"      # default "phong" when only normal maps ask for shading
+    environment = "../env/sky.exr"    # envmap: lat-long radiance image (fourtex.bump.envmap)
+    [light]                           # phong (defaults shown)
+    direction = [0.3, 1.0, 0.5]       # towards the light, world space, non-zero
+    color = 1.0                       # linear grey or [r, g, b], >= 0
+    exponent = 64.0                   # Blinn-Phong exponent s, >= 0
+
+The stage runs when the scene sets ``shading`` or has a normal map. Objects with a
+normal map take the radiance the bump stage left in ``ctx.data["radiance"]``; the
+others reflect about their geometric normal.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from fourtex.bump.envmap import load_envmap
+from fourtex.bump.normalmap import flat_normal_map
+from fourtex.bump.shading import DEFAULT_LIGHT, SHADING_MODELS, ShadingModel, radiance_to_channels, shade_bump
+from fourtex.core.errors import FourtexError
+from fourtex.io.images import read_image
+from fourtex.preview.geometry import tangent_frames
+from fourtex.preview.pipeline import register_stage
+from fourtex.preview.scene import SceneError, choice_parser, number, register_key
+
+__all__ = ["scene_shading", "object_frames", "LightingStage"]
+
+
+def _parse_environment(value, key, ctx):
+    p = ctx.resolve(value, key)
+    try:
+
+        img = read_image(p)
+    except FourtexError as e:
+        raise SceneError(f"cannot read environment {p}: {e.reason}", key) from None
+    px = img.pixels
+    if not np.all(np.isfinite(px)) or np.any(px < 0):
+        raise SceneError(f"environment {p} has negative or non-finite radiance", key)
+    return p
+
+
+def _color(value, key):
+    v = [value] if not isinstance(value, list) else value
+    if len(v) not in (1, 3):
+        raise SceneError(f"expected a number or [r, g, b], got {value!r}", key)
+    return tuple(number(x, key, ge=0.0) for x in v)
+
+
+def _parse_light(value, key, ctx):
+    if not isinstance(value, dict):
+        raise SceneError(f"expected a table [light], got {value!r}", key)
+    out = dict(DEFAULT_LIGHT)
+    for k, v in value.items():
+        kp = f"{key}.{k}"
+        if k == "direction":
+            if not isinstance(v, list) or len(v) != 3:
+                raise SceneError(f"expected 3 numbers [x, y, z], got {v!r}", kp)
+            d = tuple(number(x, kp) for x in v)
+            if not any(d):
+                raise SceneError("must be a non-zero vector", kp)
+            out["direction"] = d
+        elif k == "color":
+            out["color"] = _color(v, kp)
+        elif k == "exponent":
+            out["exponent"] = number(v, kp, ge=0.0)
+        else:
+            raise SceneError("unknown key (expected one of: color, direction, exponent)", kp)
+    return out
+
+
+def scene_shading(scene) -> ShadingModel:
+    """The validated shading model of a scene (raises SceneError naming the key)."""
+    ex = scene.extra
+    mode = ex.get("shading", "phong")
+    light = dict(ex.get("light", DEFAULT_LIGHT))
+    d = np.asarray(light["direction"], np.float64)
+    col = np.asarray(light["color"], np.float64)
+    if mode == "envmap":
+        if "environment" not in ex:
+            raise SceneError("shading = \"envmap\" needs an environment image", "environment")
+        try:
+            env = load_envmap(ex["environment"])
+        except FourtexError as e:
+            raise SceneError(e.reason, "environment") from None
+        return ShadingModel(0, env, d / np.linalg.norm(d), col, float(light["exponent"]))
+    if "environment" in ex:
+        raise SceneError("only used with shading = \"envmap\"", "environment")
+    return ShadingModel(1, None, d / np.linalg.norm(d), col, float(light["exponent"]))
+
+
+def object_frames(ctx, obj):
+    h = ctx.hits
+    idx = np.flatnonzero((h.obj == obj.index) & h.valid)
+    P = h.position[idx]
+    V = ctx.camera.position - P
+    V /= np.linalg.norm(V, axis=1, keepdims=True)
+    T, B, N = tangent_frames(obj.primitive, P, h.face[idx], V)
+    return idx, (T, B, N, V)
+
+
+class LightingStage:
+    """Order 40: surface colour times reflected radiance (geometric normal without a normal map)."""
+
+    name = "lighting"
+    order = 40.0
+
+    def applies(self, scene) -> bool:
+        return "shading" in scene.extra or any("normal_map" in o.extra for o in scene.objects)
+
+    def run(self, ctx) -> None:
+        model = scene_shading(ctx.scene)
+        rad = ctx.data.get("radiance", {})
+        for obj in ctx.scene.objects:
+            if obj.index in rad:
+                idx, L = rad[obj.index]
+            else:
+                idx, frames = object_frames(ctx, obj)
+                ones = np.zeros((idx.shape[0], 2, 2))
+                L = shade_bump(flat_normal_map(), "average", model, np.zeros(idx.shape[0]), np.zeros(idx.shape[0]),
+                               ones, frames, sigma=ctx.scene.sigma, pixel_angle=ctx.camera.pixel_scale)
+            ctx.color[idx] *= radiance_to_channels(L, ctx.channels)
+
+
+register_key("scene", "shading", choice_parser(SHADING_MODELS))
+register_key("scene", "environment", _parse_environment)
+register_key("scene", "light", _parse_light)
+register_stage(LightingStage())

@@ -1,0 +1,416 @@
+"""Gaussian elliptical weighted average (EWA) on the box pyramid (SPEC §7).
+
+The pixel filter ``g(X) = exp(-|X|^2 / (2 sigma^2))`` mapped through the footprint
+``u = u0 + J X`` is a Gaussian in texture space with covariance
+``Sigma = sigma^2 J J^T`` (level-0 texels^2), standard deviations ``sigma*l1`` and
+``sigma*l2`` along ``e1, e2`` (Greene & Heckbert 1986, Heckbert 1989). The filtered
+value is the Sigma-weighted average of the texture's bilinear reconstruction — what
+the brute-force ``reference`` computes — and EWA evaluates it cheaply on a MIP level.
+
+How this implementation evaluates it
+------------------------------------
+* **Anisotropy clamp**: ``l2 >= l1 / max_anisotropy`` (default 16): blur, not alias.
+* **Level from the minor axis**: ``lod = clamp(log2(sigma * l2 / level_texels), 0,
+  Lmax)`` (``level_texels`` default 0.75). On level ``floor(lod)`` the minor axis
+  has a standard deviation of 0.75-1.5 texels, so the tap count is bounded by about
+  ``(2 R)^2 * 1.5^2 * max_anisotropy`` whatever the footprint size — also for
+  footprints larger than the whole texture (the 1x1 level is read directly). Levels
+  ``floor(lod)`` and ``floor(lod) + 1`` are blended by ``frac(lod)``.
+* **Variance matching (reconstruction term)**: the taps are *bilinear* lookups of
+  the level, so each contributes the level's tent (variance ``a^2/6`` per axis in
+  level-0 texels, ``a = W / W_L``), on top of the pyramid's own blur ``V_L``
+  (:func:`fourtex.preprocess.boxpyramid.level_variances`; ``(a^2 - 1)/12`` for power-of-two
+  sides). The target kernel is the level-0 tent (1/6) convolved with Sigma, so the
+  tap Gaussian on level L uses ``Sigma_L = Sigma + (1 - a^2)/6 - V_L`` per axis
+  (``= Sigma - (a^2 - 1)/4`` for power-of-two sides; eigenvalues clamped at 0):
+  every level aims at the same value. On level 0 it is Sigma itself, so a footprint
+  much smaller than a texel returns the plain bilinear lookup, and every footprint
+  covers at least the 2x2 texels of one bilinear tap.
+* **Quadrature of the tap Gaussian** along each eigen-axis of Sigma_L (standard
+  deviation ``d`` in texels of level L), centred on the pixel's exact position:
+  ``d < 0.02``: one tap; ``d < 0.3``: 3-point Gauss-Hermite (``0, +-sqrt(3) d``,
+  weights 2/3, 1/6, 1/6); otherwise taps ``h`` apart out to ``radius * d``
+  (default ``radius`` 3) with ``h = min(1, d)`` (the rule's error on a component of
+  ``f`` cycles/texel is about ``exp(-2 pi^2 (d/h - d f)^2)``, and ``h <= 1`` texel
+  keeps the level's content from aliasing). Coarser spacing (1.5 d) measurably
+  raised the error for small footprints. Both axes uniform: the taps fill the ellipse
+  ``|(x1/d1, x2/d2)| <= radius``. When the major axis is long (``d1 >= 1.5 h``
+  with ``h = 1/max(|e1x|, |e1y|)``), taps along it are spaced so that the texture
+  axis closest to ``e1`` advances exactly one texel per tap: that bilinear fraction
+  is constant along a row and the other coordinate is updated incrementally, which
+  makes the long rows of anisotropic footprints cheap.
+* Levels with one side of 1 texel are constant along that side: the taps run along
+  the other axis only, with the marginal variance.
+
+Consequence used by the tests: for an isotropic footprint ``J = l I`` whose LOD is
+an integer L and whose tap Gaussian has ``s_L >= 1`` texel (so the taps sit on the
+texel lattice), EWA equals ``gaussian_filter(level_L, s_L, mode="wrap")``
+bilinearly interpolated at (s, t), with ``s_L^2 = ((sigma l)^2 + (1 - a^2)/6 - V_L)
+/ a^2`` texels of level L (up to the truncation at ``radius``). With the default
+``level_texels`` the integer-LOD case has ``s_L < 1``; the taps then sample the
+continuous Gaussian more finely than the lattice, which is the better answer.
+
+Odd-sized textures: maketx's pyramid resamples odd levels bilinearly (see
+:mod:`fourtex.preprocess.boxpyramid`), which aliases; EWA inherits that (about 3x the error
+of a power-of-two texture in the test-suite's white-noise check).
+
+The kernel is numba-compiled; ``precision="float32"`` runs the tap loop in float32
+(tap positions are small offsets from an integer texel, so float32 keeps the
+sub-texel accuracy on large levels); per-pixel set-up is float64.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from fourtex._kernels.bilinear import tap4
+from fourtex._kernels.linalg import svd2, sym_eig
+from fourtex._kernels.threads import for_row_blocks
+from fourtex.preprocess.boxpyramid import level_variances
+from fourtex.sampling.filters.common import check_coords, check_precision, check_sigma, packed_levels
+from fourtex.sampling.filters.registry import FILTERS
+from fourtex.sampling.footprint import MIN_AXIS
+
+__all__ = ["sample_ewa"]
+
+# Gauss-Hermite / uniform switch points in texels of standard deviation (module doc).
+_ONE_TAP_SD = 0.02
+_GH3_SD = 0.3
+# Uniform rule: spacing h = min(1, sd) texels. Its error on a component of f cycles
+# per texel is about exp(-2 pi^2 (sd/h - sd f)^2): 6e-5 at sd f = 0.3 for h = sd,
+# where the Gaussian itself has attenuated that component to 0.17.
+# Long rows (one primary texel per tap, spacing h_dda <= sqrt(2)) are used once
+# h_dda <= sd / _DDA_FACTOR.
+_DDA_FACTOR = 1.5
+# Longest tap Gaussian, in multiples of the level's larger side (bounds memory/time).
+_MAX_PERIODS = 16.0
+
+
+@njit(cache=True)
+def _axis_rule(sd, radius, h, nodes, wts):
+    """Quadrature of a 1-D Gaussian of std ``sd``: fills nodes/wts, returns (count, kind).
+
+    kind 0: single tap, 1: 3-point Gauss-Hermite, 2: uniform spacing ``h`` (offsets
+    ``i h`` with ``|i h| <= radius sd``). Buffers must hold ``2 radius sd / h + 1``.
+    """
+    if sd < _ONE_TAP_SD:
+        nodes[0] = 0.0
+        wts[0] = 1.0
+        return 1, 0
+    if sd < _GH3_SD:
+        r3 = math.sqrt(3.0) * sd
+        nodes[0] = -r3
+        nodes[1] = 0.0
+        nodes[2] = r3
+        wts[0] = 1.0 / 6.0
+        wts[1] = 2.0 / 3.0
+        wts[2] = 1.0 / 6.0
+        return 3, 1
+    m = int(math.floor(radius * sd / h))
+    for i in range(-m, m + 1):
+        x = i * h
+        nodes[i + m] = x
+        wts[i + m] = math.exp(-0.5 * (x / sd) ** 2)
+    return 2 * m + 1, 2
+
+
+@njit(cache=True, nogil=True)
+def _ewa_kernel(data, offs, ws, hs, pyr_var, W0, H0, s, t, J, sigma, max_aniso,
+                level_texels, radius, out):
+    """out[n] = sum over two levels of w_L * EWA_L(n) (module docstring); 0 if invalid.
+
+    data (P, C) float32/64 with offs, ws, hs (n_levels,) int64 (PackedLevels);
+    pyr_var (n_levels, 2) the pyramid's blur per level (boxpyramid.level_variances);
+    s, t (N,) and J (N, 2, 2) float64 as given by the caller; max_aniso <= 0 means
+    no clamp.
+    """
+    nl = ws.shape[0]
+    C = data.shape[1]
+    cv = np.empty(8, dtype=data.dtype)  # float64 -> data dtype casts
+    acc = np.zeros(C)  # float64 totals of per-row sums (rows sum in the data dtype)
+    n1 = np.empty(256)
+    w1 = np.empty(256, dtype=data.dtype)
+    n2 = np.empty(256)
+    w2 = np.empty(256)
+    r2 = radius * radius
+    for n in range(s.shape[0]):
+        for c in range(C):
+            out[n, c] = 0
+        ja, jb, jc, jd = J[n, 0, 0], J[n, 0, 1], J[n, 1, 0], J[n, 1, 1]
+        if not (np.isfinite(ja) and np.isfinite(jb) and np.isfinite(jc) and np.isfinite(jd)
+                and np.isfinite(s[n]) and np.isfinite(t[n])):
+            continue
+        l1, l2, e1x, e1y, _vx, _vy, _sg = svd2(ja, jb, jc, jd)
+        l1 = max(l1, MIN_AXIS)
+        l2 = max(l2, MIN_AXIS)
+        if max_aniso > 0.0:
+            l2 = max(l2, l1 / max_aniso)
+        q1 = (sigma * l1) ** 2
+        q2 = (sigma * l2) ** 2
+        sxx = q1 * e1x * e1x + q2 * e1y * e1y
+        sxy = (q1 - q2) * e1x * e1y
+        syy = q1 * e1y * e1y + q2 * e1x * e1x
+        lod = min(max(math.log2(sigma * l2 / level_texels), 0.0), nl - 1.0)
+        L0 = int(math.floor(lod))
+        f = lod - L0
+        if L0 >= nl - 1:
+            L0 = nl - 1
+            f = 0.0
+        sw = s[n] - math.floor(s[n])
+        tw = t[n] - math.floor(t[n])
+        for k in range(2):
+            L = L0 + k
+            wl = (1.0 - f) if k == 0 else f
+            if wl <= 0.0:
+                continue
+            wL = ws[L]
+            hL = hs[L]
+            off = offs[L]
+            if wL == 1 and hL == 1:
+                cv[0] = wl
+                for c in range(C):
+                    out[n, c] += cv[0] * data[off, c]
+                continue
+            a = W0 / wL
+            b = H0 / hL
+            # Covariance on this level's lattice, less what the pyramid and the
+            # bilinear tent of this level already contribute (variance matching):
+            # target tent(1/6) + Sigma = pyr_var + tent(a^2/6) + Sigma_L.
+            pxx = (sxx + (1.0 - a * a) / 6.0 - pyr_var[L, 0]) / (a * a)
+            pyy = (syy + (1.0 - b * b) / 6.0 - pyr_var[L, 1]) / (b * b)
+            pxy = sxy / (a * b)
+            if hL == 1:  # level constant along y: marginal along x
+                lam1, lam2, ex, ey = max(pxx, 0.0), 0.0, 1.0, 0.0
+            elif wL == 1:
+                lam1, lam2, ex, ey = max(pyy, 0.0), 0.0, 0.0, 1.0
+            else:
+                lam1, lam2, ex, ey = sym_eig(pxx, pxy, pyy)
+                lam1 = max(lam1, 0.0)
+                lam2 = max(lam2, 0.0)
+            # A Gaussian this many level-sizes long already averages the (periodic)
+            # level out; the cap bounds the taps when max_anisotropy is None.
+            cap = _MAX_PERIODS * max(wL, hL)
+            d1 = min(math.sqrt(lam1), cap)
+            d2 = min(math.sqrt(lam2), d1)
+            lam1 = d1 * d1
+            lam2 = d2 * d2
+            # Rows: quadrature along the minor axis e2 = (-ey, ex).
+            need = int(2.0 * radius * max(d1, 1.0)) + 3
+            if need > n1.shape[0]:
+                n1 = np.empty(2 * need)
+                w1 = np.empty(2 * need, dtype=data.dtype)
+            need = int(2.0 * radius * max(d2, 1.0)) + 3
+            if need > n2.shape[0]:
+                n2 = np.empty(2 * need)
+                w2 = np.empty(2 * need)
+            m2, kind2 = _axis_rule(d2, radius, min(1.0, d2), n2, w2)
+            # Long rows along e1 with one primary texel per tap, or a general rule.
+            hd = 1.0 / max(abs(ex), abs(ey))
+            dda = _DDA_FACTOR * hd <= d1
+            if dda:
+                h1 = hd
+                m1 = int(math.floor(radius * d1 / h1))
+                for i in range(m1 + 1):
+                    w1[i] = math.exp(-0.5 * (i * h1 / d1) ** 2)
+                kind1 = 2
+            else:
+                m1, kind1 = _axis_rule(d1, radius, min(1.0, d1), n1, w1)
+            x = sw * wL - 0.5  # continuous texel coordinates on this level
+            y = tw * hL - 0.5
+            xf = math.floor(x)
+            yf = math.floor(y)
+            ix0 = int(xf) % wL
+            iy0 = int(yf) % hL
+            fx0 = x - xf
+            fy0 = y - yf
+            for c in range(C):
+                acc[c] = 0
+            wsum = 0.0
+            for j in range(m2):
+                o2 = n2[j]
+                # Ellipse truncation only where both axes use the uniform rule.
+                lim = r2 - (o2 / d2) ** 2 if kind2 == 2 and kind1 == 2 else r2
+                g2 = w2[j]
+                if dda:
+                    nj = min(int(math.floor(d1 * math.sqrt(max(lim, 0.0)) / h1)), m1)
+                    wsum += _dda_row(data, off, wL, hL, ex, ey, x + o2 * -ey, y + o2 * ex,
+                                     nj, g2, w1, cv, acc)
+                else:
+                    cv[0] = fx0 - o2 * ey
+                    cv[1] = fy0 + o2 * ex
+                    cv[2] = ex
+                    cv[3] = ey
+                    cv[4] = g2
+                    rx, ry, cex, cey, g2c = cv[0], cv[1], cv[2], cv[3], cv[4]
+                    s0 = s1 = s2 = s3 = g2c - g2c
+                    for i in range(m1):
+                        o1 = n1[i]
+                        if kind1 == 2 and (o1 / d1) ** 2 > lim + 1e-9:
+                            continue
+                        cv[0] = o1
+                        o1c = cv[0]
+                        wt = g2c * w1[i]
+                        v0, v1, v2, v3 = tap4(data, off, wL, hL, ix0, iy0, rx + o1c * cex,
+                                              ry + o1c * cey, wt)
+                        s0 += v0
+                        s1 += v1
+                        s2 += v2
+                        s3 += v3
+                        wsum += wt
+                    acc[0] += s0
+                    if C > 1:
+                        acc[1] += s1
+                    if C > 2:
+                        acc[2] += s2
+                    if C > 3:
+                        acc[3] += s3
+            cv[0] = wl / wsum
+            for c in range(C):
+                out[n, c] += cv[0] * acc[c]
+
+
+@njit(cache=True)
+def _dda_row(data, off, wL, hL, ex, ey, cx, cy, nj, g2, w1, cv, acc):
+    """One long row: taps at (cx, cy) + i h (ex, ey), |i| <= nj, one primary texel apart.
+
+    ``h = 1/max(|ex|, |ey|)``; weights ``g2 * w1[|i|]``. Returns the weight sum.
+    """
+    xmajor = abs(ex) >= abs(ey)
+    if xmajor:
+        if ex < 0.0:
+            ex, ey = -ex, -ey
+        dq = ey / ex  # secondary step per tap
+        p0, q0 = cx - nj, cy - nj * dq
+        Pp, Pq, Sp, Sq = wL, hL, 1, wL
+    else:
+        if ey < 0.0:
+            ex, ey = -ex, -ey
+        dq = ex / ey
+        p0, q0 = cy - nj, cx - nj * dq
+        Pp, Pq, Sp, Sq = hL, wL, wL, 1
+    pf = math.floor(p0)
+    qf = math.floor(q0)
+    ip = int(pf) % Pp
+    iq = int(qf) % Pq
+    cv[0] = p0 - pf
+    cv[1] = q0 - qf
+    cv[2] = dq
+    cv[3] = g2
+    cv[4] = 1.0
+    tp, tq, dqc, g2c, one = cv[0], cv[1], cv[2], cv[3], cv[4]
+    ip1 = ip + 1 if ip + 1 < Pp else 0
+    iq1 = iq + 1 if iq + 1 < Pq else 0
+    qoff = off + iq * Sq
+    qoff1 = off + iq1 * Sq
+    wsum = 0.0
+    C = data.shape[1]
+    # Channel sums in scalars (registers) rather than acc[c]: ~15% faster rows.
+    s0 = s1 = s2 = s3 = one - one
+    for i in range(-nj, nj + 1):
+        wt = g2c * w1[abs(i)]
+        wq1 = wt * tq
+        wq0 = wt - wq1
+        w01 = wq0 * tp
+        w00 = wq0 - w01
+        w11 = wq1 * tp
+        w10 = wq1 - w11
+        a0 = ip * Sp
+        a1 = ip1 * Sp
+        b00, b01, b10, b11 = qoff + a0, qoff + a1, qoff1 + a0, qoff1 + a1
+        s0 += (w00 * data[b00, 0] + w01 * data[b01, 0] + w10 * data[b10, 0]
+               + w11 * data[b11, 0])
+        if C > 1:
+            s1 += (w00 * data[b00, 1] + w01 * data[b01, 1] + w10 * data[b10, 1]
+                   + w11 * data[b11, 1])
+            if C > 2:
+                s2 += (w00 * data[b00, 2] + w01 * data[b01, 2] + w10 * data[b10, 2]
+                       + w11 * data[b11, 2])
+                if C > 3:
+                    s3 += (w00 * data[b00, 3] + w01 * data[b01, 3] + w10 * data[b10, 3]
+                           + w11 * data[b11, 3])
+        wsum += wt
+        # one texel along the primary axis; the secondary moves by dq
+        ip = ip1
+        ip1 = ip + 1 if ip + 1 < Pp else 0
+        tq += dqc
+        if tq >= one:
+            tq -= one
+            iq = iq1
+            iq1 = iq + 1 if iq + 1 < Pq else 0
+            qoff = qoff1
+            qoff1 = off + iq1 * Sq
+        elif tq < 0:
+            tq += one
+            iq1 = iq
+            iq = iq - 1 if iq > 0 else Pq - 1
+            qoff1 = qoff
+            qoff = off + iq * Sq
+    acc[0] += s0
+    if C > 1:
+        acc[1] += s1
+    if C > 2:
+        acc[2] += s2
+    if C > 3:
+        acc[3] += s3
+    return wsum
+
+
+def sample_ewa(texture, s, t, J, *, sigma: float = 0.5, precision: str = "float64",
+               max_anisotropy: float | None = 16.0, radius: float = 3.0,
+               level_texels: float = 0.75):
+    """Gaussian EWA lookup on ``texture.box_levels()`` (see the module docstring).
+
+    Parameters
+    ----------
+    texture : fourtex.sampling.texture.Texture
+    s, t : array_like (N,)
+        Normalised coordinates, any real value (wrapped periodically).
+    J : array_like (N, 2, 2)
+        Footprint Jacobians in level-0 texels per pixel.
+    sigma : float
+        Pixel-filter standard deviation in pixels.
+    precision : {"float64", "float32"}
+        Arithmetic of the tap loop.
+    max_anisotropy : float or None
+        Minor axis widened to ``l1 / max_anisotropy`` (None: no clamp; the tap count
+        then grows with the anisotropy).
+    radius : float
+        Truncation radius of the Gaussian in standard deviations.
+    level_texels : float
+        Minor-axis standard deviation, in texels of the finer level, at which that
+        level is entered. Larger is slower and marginally more accurate (1.0 costs
+        about 1.7x the time of 0.75 for ~1% lower error in the benchmark scenes).
+
+    Returns
+    -------
+    ndarray (N, C) float64; rows with non-finite s, t or J are 0.
+    """
+    dtype = check_precision(precision)
+    sigma = check_sigma(sigma)
+    s, t, J = check_coords(s, t, J)
+    if not (radius > 0 and np.isfinite(radius)):
+        raise ValueError(f"radius must be a positive number of standard deviations, got {radius!r}")
+    if not (level_texels > 0 and np.isfinite(level_texels)):
+        raise ValueError(f"level_texels must be positive, got {level_texels!r}")
+    mx = 0.0 if max_anisotropy is None else float(max_anisotropy)
+    if max_anisotropy is not None and not mx >= 1.0:
+        raise ValueError(f"max_anisotropy must be >= 1 or None, got {max_anisotropy!r}")
+    packed = packed_levels(texture, dtype)
+    H0, W0 = texture.pixels.shape[:2]
+    out = np.empty((s.shape[0], packed.data.shape[1]), dtype=dtype)
+    pyr_var = level_variances(W0, H0)
+    J = np.ascontiguousarray(J)
+
+    def run(a, b):
+        _ewa_kernel(packed.data, packed.offsets, packed.widths, packed.heights, pyr_var, float(W0),
+                    float(H0), s[a:b], t[a:b], J[a:b], sigma, mx, float(level_texels),
+                    float(radius), out[a:b])
+
+    for_row_blocks(run, s.shape[0])
+    return out.astype(np.float64)
+
+
+FILTERS.register("ewa", sample_ewa)

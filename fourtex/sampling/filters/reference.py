@@ -1,0 +1,355 @@
+"""Brute-force ground truth (SPEC §7 ``reference``).
+
+Per pixel, the Gaussian pixel filter ``g(X) = exp(-|X|^2 / (2 sigma^2))`` is
+integrated numerically: a screen-space grid over the window ``|a|, |b| <= 3 sigma``
+(``window`` option) along the footprint's screen axes ``v1, v2``
+(``X = a v1 + b v2``), each sample a bilinear level-0 lookup, weights ``g``,
+normalised by their sum. With ``n_k`` samples along axis ``k`` (endpoints included)
+
+    n_k = max(ceil(min_samples * density), ceil(2 window sigma l_k density / spacing) + 1)
+
+so neighbouring samples are at most ``spacing / density`` (default 0.5) level-0
+texels apart along both footprint axes and at least ``min_samples`` (8) across the
+window; a grazing pixel gets thousands. There is no anisotropy clamp. A pixel whose
+``n_1 n_2`` exceeds ``max_samples`` (default 65536) is sampled more coarsely (both
+counts scaled down, never below ``min_samples``) and counted; the count is reported
+through ``stats`` and a :class:`SampleCapWarning`. A window wider than 1e15 texels
+(no sub-texel precision left) returns the texture mean, its exact limit.
+
+Sample positions come from the affine map ``u = u0 + J X`` by default. With
+``exact=True`` they come from a caller-supplied ray caster instead, to measure the
+affine approximation itself:
+
+    ray_uv(index, dX, dY) -> (s, t)
+
+* ``index`` : (M,) int64, row of the pixel in this call's ``s, t, J`` arrays
+  (0..N-1); samples of one pixel are contiguous, pixels in increasing order.
+* ``dX, dY`` : (M,) float64, the sample's screen offset from the pixel's own sample
+  point, in pixels (X right, Y down) — i.e. the ray through
+  ``pixel_position + (dX, dY)``.
+* returns ``s, t`` : two (M,) float64 arrays of normalised texture coordinates of
+  the surface hit (any real value; wrapped). Non-finite entries mean "no hit": that
+  sample is dropped (the weights renormalise over the remaining samples; a pixel
+  with no hits gets its centre lookup).
+
+``ray_uv`` is called once per chunk of at most ``chunk_samples`` samples (default
+2**20, about 100 MB of temporaries), so memory stays bounded.
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+
+import numpy as np
+from numba import njit
+
+from fourtex._kernels.bilinear import bilerp_acc, tap4
+from fourtex._kernels.threads import for_row_blocks
+from fourtex.sampling.filters.common import check_coords, check_precision, check_sigma
+from fourtex.sampling.filters.registry import FILTERS
+from fourtex.sampling.footprint import footprint, wrap_unit
+
+__all__ = ["sample_reference", "reference_grid", "SampleCapWarning"]
+
+
+class SampleCapWarning(UserWarning):
+    """Some reference pixels hit the per-pixel sample cap (see ``stats['capped']``)."""
+
+
+def reference_grid(J, *, sigma: float = 0.5, density: float = 1.0, spacing: float = 0.5,
+                   min_samples: int = 8, max_samples: int = 65536, window: float = 3.0):
+    """Grid sizes and axes of the reference integration for each pixel.
+
+    Returns
+    -------
+    n1, n2 : ndarray (N,) int64
+        Samples along ``v1`` and ``v2`` (after the cap).
+    capped : ndarray (N,) bool
+        Pixels whose ideal grid exceeded ``max_samples``.
+    c1, c2 : ndarray (N, 2) float64
+        Texture-space offset (level-0 texels) per pixel of screen offset along
+        ``v1`` / ``v2`` (``J v1``, ``J v2``).
+    v1, v2 : ndarray (N, 2) float64
+        Screen-space grid axes.
+    valid : ndarray (N,) bool
+    """
+    if not (density > 0 and np.isfinite(density)):
+        raise ValueError(f"density must be positive, got {density!r}")
+    if not (spacing > 0 and np.isfinite(spacing)):
+        raise ValueError(f"spacing must be positive texels, got {spacing!r}")
+    if int(min_samples) != min_samples or min_samples < 2:
+        raise ValueError(f"min_samples must be an integer >= 2, got {min_samples!r}")
+    if int(max_samples) != max_samples or max_samples < min_samples * min_samples:
+        raise ValueError(f"max_samples must be an integer >= min_samples**2, got {max_samples!r}")
+    if not (window > 0 and np.isfinite(window)):
+        raise ValueError(f"window must be a positive number of sigmas, got {window!r}")
+    J = np.asarray(J, dtype=np.float64)
+    fp = footprint(J, n_levels=1)
+    Jv = np.where(fp.valid[:, None, None], J, np.eye(2))
+    c1 = np.einsum("nij,nj->ni", Jv, fp.v1)
+    c2 = np.einsum("nij,nj->ni", Jv, fp.v2)
+    nmin = math.ceil(min_samples * density)
+    span = 2.0 * window * sigma * density / spacing  # window width over sample spacing
+    # Lengths from the columns themselves: exact for what the kernel steps by.
+    l1 = np.hypot(c1[:, 0], c1[:, 1])
+    l2 = np.hypot(c2[:, 0], c2[:, 1])
+    big = float(max_samples)  # anything above the cap is capped anyway
+    n1 = np.maximum(nmin, np.ceil(np.minimum(l1 * span, big)) + 1).astype(np.int64)
+    n2 = np.maximum(nmin, np.ceil(np.minimum(l2 * span, big)) + 1).astype(np.int64)
+    capped = n1 * n2 > max_samples
+    if capped.any():
+        f = np.sqrt(max_samples / (n1[capped] * n2[capped]).astype(np.float64))
+        m2 = np.maximum(min_samples, np.floor(n2[capped] * f)).astype(np.int64)
+        m1 = np.maximum(min_samples, max_samples // m2).astype(np.int64)
+        n1[capped], n2[capped] = np.minimum(m1, n1[capped]), np.minimum(m2, n2[capped])
+    return n1, n2, capped, c1, c2, fp.v1, fp.v2, fp.valid
+
+
+@njit(cache=True, inline="always")
+def _split(x, n):
+    """x (float64, any finite value) wrapped into [0, n): (integer texel, fraction)."""
+    x = x - math.floor(x / n) * n
+    if not (0.0 <= x < n):  # rounding for huge |x| (the sub-texel part is lost anyway)
+        x = 0.0
+    i = int(math.floor(x))
+    return i, x - i
+
+
+@njit(cache=True, nogil=True)
+def _reference_affine(data, W, H, consts, u0, v0, c1, c2, n1, n2, half, sigma, ok, out):
+    """Affine reference: out[n] = sum g(a,b) bilerp(u0 + a c1 + b c2) / sum g.
+
+    u0, v0 level-0 texel coordinates (float64); consts = [1] in the data dtype;
+    half = window * sigma. Sample positions are always float64 (the
+    ground truth must not depend on the precision option); bilinear weights, texel
+    products and per-row sums use the data dtype, pixel totals float64.
+    """
+    cv = np.empty(4, dtype=data.dtype)
+    wa = np.empty(64, dtype=data.dtype)
+    zero = consts[0] - consts[0]
+    C = data.shape[1]
+    for n in range(u0.shape[0]):
+        if not ok[n]:
+            continue
+        m1 = n1[n]
+        m2 = n2[n]
+        h1 = 2.0 * half / (m1 - 1)
+        h2 = 2.0 * half / (m2 - 1)
+        dx = h1 * c1[n, 0]
+        dy = h1 * c1[n, 1]
+        if m1 > wa.shape[0]:
+            wa = np.empty(2 * m1, dtype=data.dtype)
+        wa_sum = 0.0
+        for i in range(m1):
+            a = -half + i * h1
+            wa[i] = math.exp(-0.5 * (a / sigma) ** 2)
+            wa_sum += wa[i]
+        t0 = t1 = t2 = t3 = 0.0
+        wsum = 0.0
+        for j in range(m2):
+            b = -half + j * h2
+            wb = math.exp(-0.5 * (b / sigma) ** 2)
+            wsum += wb * wa_sum
+            ix, fx = _split(u0[n] + b * c2[n, 0] - half * c1[n, 0], W)
+            iy, fy = _split(v0[n] + b * c2[n, 1] - half * c1[n, 1], H)
+            cv[0] = wb
+            wbc = cv[0]
+            s0 = s1 = s2 = s3 = zero
+            for i in range(m1):
+                qx = fx + i * dx
+                qy = fy + i * dy
+                qxf = math.floor(qx)
+                qyf = math.floor(qy)
+                cv[0] = qx - qxf
+                cv[1] = qy - qyf
+                v0_, v1_, v2_, v3_ = tap4(data, 0, W, H, ix + int(qxf), iy + int(qyf),
+                                          cv[0], cv[1], wbc * wa[i])
+                s0 += v0_
+                s1 += v1_
+                s2 += v2_
+                s3 += v3_
+            t0 += s0
+            t1 += s1
+            t2 += s2
+            t3 += s3
+        out[n, 0] = t0 / wsum
+        if C > 1:
+            out[n, 1] = t1 / wsum
+        if C > 2:
+            out[n, 2] = t2 / wsum
+        if C > 3:
+            out[n, 3] = t3 / wsum
+
+
+@njit(cache=True)
+def _accumulate_segments(data, W, H, consts, x, y, wts, seg, cx, cy, out):
+    """Per pixel k: out[k] = sum over samples seg[k]:seg[k+1] of w bilerp(x, y) / sum w.
+
+    Samples with non-finite x or y are skipped; a pixel with none left reads
+    (cx[k], cy[k]).
+    """
+    C = data.shape[1]
+    acc = np.zeros(C, dtype=data.dtype)
+    wf, hf, one = consts[0], consts[1], consts[2]
+    for k in range(seg.shape[0] - 1):
+        for c in range(C):
+            acc[c] = 0
+        wsum = 0.0
+        for m in range(seg[k], seg[k + 1]):
+            if np.isfinite(x[m]) and np.isfinite(y[m]):
+                bilerp_acc(data, 0, W, H, wf, hf, x[m], y[m], wts[m], acc)
+                wsum += wts[m]
+        if wsum > 0.0:
+            for c in range(C):
+                out[k, c] = acc[c] / wsum
+        else:
+            for c in range(C):
+                acc[c] = 0
+            bilerp_acc(data, 0, W, H, wf, hf, cx[k], cy[k], one, acc)
+            for c in range(C):
+                out[k, c] = acc[c]
+
+
+def _texel_u(s, n):
+    """Level-0 texel coordinate of wrapped s (float64), in [-0.5, n - 0.5]."""
+    return wrap_unit(s) * n - 0.5
+
+
+def sample_reference(texture, s, t, J, *, sigma: float = 0.5, precision: str = "float64",
+                     density: float = 1.0, spacing: float = 0.5, min_samples: int = 8,
+                     max_samples: int = 65536, window: float = 3.0, exact: bool = False,
+                     ray_uv=None, stats: dict | None = None, chunk_samples: int = 1 << 20):
+    """Brute-force Gaussian-filtered texture value per pixel (module docstring).
+
+    Parameters
+    ----------
+    texture : fourtex.sampling.texture.Texture
+    s, t : array_like (N,)
+        Normalised coordinates of each pixel's centre sample (wrapped).
+    J : array_like (N, 2, 2)
+        Footprint Jacobians (level-0 texels per pixel); set the grid, and in affine
+        mode the sample positions.
+    sigma : float
+        Pixel-filter standard deviation in pixels.
+    precision : {"float64", "float32"}
+        Arithmetic of the lookups and sums.
+    density : float
+        Multiplies the samples per axis (2 halves the spacing).
+    spacing : float
+        Largest texture-space distance between neighbouring samples, level-0 texels.
+    min_samples : int
+        Least samples across the window per axis.
+    max_samples : int
+        Per-pixel cap on ``n1 * n2``.
+    window : float
+        Half-width of the square integration window in units of sigma.
+    exact : bool
+        Evaluate sample positions with ``ray_uv`` instead of the affine map.
+    ray_uv : callable, required when ``exact``
+        ``ray_uv(index, dX, dY) -> (s, t)``; contract in the module docstring.
+    stats : dict, optional
+        Filled in place with ``pixels`` (valid rows), ``capped`` (pixels that hit the
+        cap), ``samples`` (total lookups), ``max_samples_per_pixel``, ``misses``
+        (exact mode: samples whose ray missed).
+    chunk_samples : int
+        Exact mode: most samples per ``ray_uv`` call.
+
+    Returns
+    -------
+    ndarray (N, C) float64; rows with non-finite s, t or J are 0.
+    """
+    dtype = check_precision(precision)
+    sigma = check_sigma(sigma)
+    s, t, J = check_coords(s, t, J)
+    if exact and not callable(ray_uv):
+        raise ValueError("exact=True needs ray_uv, a callable ray_uv(index, dX, dY) -> (s, t)")
+    n1, n2, capped, c1, c2, v1, v2, ok = reference_grid(
+        J, sigma=sigma, density=density, spacing=spacing, min_samples=min_samples,
+        max_samples=max_samples, window=window)
+    ok &= np.isfinite(s) & np.isfinite(t)
+    capped &= ok
+    H, W, C = texture.pixels.shape
+    data = np.ascontiguousarray(texture.pixels.reshape(-1, C), dtype=dtype)
+    consts = np.ones(1, dtype=dtype)
+    wh = np.array([W, H, 1.0], dtype=dtype)
+    u0 = np.where(ok, _texel_u(s, W), 0.0)
+    v0 = np.where(ok, _texel_u(t, H), 0.0)
+    N = s.shape[0]
+    out = np.zeros((N, C), dtype=dtype)
+    half = window * sigma
+    misses = 0
+    if not exact:
+        # A window wider than 1e15 texels has no sub-texel precision left; it is also
+        # ~1e15 periods wide, where the Gaussian average is the texture mean.
+        huge = ok & (np.maximum(np.abs(c1).max(axis=1), np.abs(c2).max(axis=1)) * half > 1e15)
+        todo = ok & ~huge
+
+        def run(a, b):
+            _reference_affine(data, W, H, consts, u0[a:b], v0[a:b], c1[a:b], c2[a:b], n1[a:b], n2[a:b],
+                              half, sigma, todo[a:b], out[a:b])
+
+        for_row_blocks(run, N)
+        out[huge] = texture.pixels.reshape(-1, C).mean(axis=0)
+    else:
+        misses = _reference_exact(data, W, H, wh, s, t, u0, v0, v1, v2, n1, n2, half,
+                                  sigma, ok, ray_uv, int(chunk_samples), out, dtype)
+    n_capped = int(capped.sum())
+    counts = np.where(ok, n1 * n2, 0)
+    if stats is not None:
+        stats.update(pixels=int(ok.sum()), capped=n_capped, samples=int(counts.sum()),
+                     max_samples_per_pixel=int(counts.max(initial=0)), misses=int(misses))
+    if n_capped:
+        warnings.warn(f"reference: {n_capped} of {int(ok.sum())} pixels hit the cap of "
+                      f"{max_samples} samples and were sampled more coarsely",
+                      SampleCapWarning, stacklevel=2)
+    return out.astype(np.float64)
+
+
+def _reference_exact(data, W, H, consts, s, t, u0, v0, v1, v2, n1, n2, half, sigma, ok,
+                     ray_uv, chunk_samples, out, dtype):
+    """Exact-ray reference in chunks; returns the number of missed samples."""
+    idx_ok = np.flatnonzero(ok)
+    counts = (n1 * n2)[idx_ok]
+    misses = 0
+    start = 0
+    while start < idx_ok.size:
+        # Greedy chunk: as many pixels as fit in chunk_samples (at least one).
+        csum = np.cumsum(counts[start:])
+        stop = start + max(1, int(np.searchsorted(csum, chunk_samples, side="right")))
+        pix = idx_ok[start:stop]
+        cnt = counts[start:stop]
+        seg = np.zeros(pix.size + 1, dtype=np.int64)
+        seg[1:] = np.cumsum(cnt)
+        rep = np.repeat(np.arange(pix.size), cnt)
+        k = np.arange(seg[-1]) - seg[rep]
+        m1 = n1[pix][rep]
+        m2 = n2[pix][rep]
+        i = k % m1
+        j = k // m1
+        a = -half + i * (2.0 * half / (m1 - 1))
+        b = -half + j * (2.0 * half / (m2 - 1))
+        wts = np.exp(-0.5 * (a * a + b * b) / (sigma * sigma))
+        vp1, vp2 = v1[pix][rep], v2[pix][rep]
+        dX = a * vp1[:, 0] + b * vp2[:, 0]
+        dY = a * vp1[:, 1] + b * vp2[:, 1]
+        ss, tt = ray_uv(pix[rep].astype(np.int64), dX, dY)
+        ss = np.asarray(ss, dtype=np.float64)
+        tt = np.asarray(tt, dtype=np.float64)
+        if ss.shape != dX.shape or tt.shape != dX.shape:
+            raise ValueError(f"ray_uv must return two arrays of shape {dX.shape}, "
+                             f"got {ss.shape} and {tt.shape}")
+        hit = np.isfinite(ss) & np.isfinite(tt)
+        misses += int((~hit).sum())
+        x = np.where(hit, _texel_u(ss, W), np.nan)
+        y = np.where(hit, _texel_u(tt, H), np.nan)
+        res = np.zeros((pix.size, data.shape[1]), dtype=dtype)
+        _accumulate_segments(data, W, H, consts, x.astype(dtype), y.astype(dtype),
+                             wts.astype(dtype), seg, u0[pix].astype(dtype),
+                             v0[pix].astype(dtype), res)
+        out[pix] = res
+        start = stop
+    return misses
+
+
+FILTERS.register("reference", sample_reference)

@@ -1,0 +1,61 @@
+"""Shared test helpers: deterministic textures and image files. Tests import them from here (never from conftest)."""
+
+from pathlib import Path
+
+import numpy as np
+import OpenImageIO as oiio
+
+from fourtex.io.images import write_image
+
+#: The repository root and its bundled samples (textures, normals, scenes, environment).
+ROOT = Path(__file__).resolve().parents[1]
+SAMPLES = ROOT / "samples"
+
+
+def cosine_texture(h, w, kx, ky, amp=0.3, phase=0.4, dc=0.5, channels=1):
+    """``dc + amp cos(2 pi (kx u / W + ky v / H) + phase)`` at texel centres u = x, v = y."""
+    v, u = np.mgrid[0:h, 0:w].astype(np.float64)
+    t = dc + amp * np.cos(2 * np.pi * (kx * u / w + ky * v / h) + phase)
+    return np.repeat(t[:, :, None], channels, axis=2)
+
+
+def write_raw(path, arr, dtype, alpha=False, unassociated=True):
+    h, w, c = arr.shape
+    spec = oiio.ImageSpec(w, h, c, dtype)
+    if alpha:
+        spec.alpha_channel = c - 1
+        if unassociated:
+            spec.attribute("oiio:UnassociatedAlpha", 1)
+    out = oiio.ImageOutput.create(str(path))
+    assert out.open(str(path), spec), out.geterror()
+    assert out.write_image(arr)
+    out.close()
+
+
+def bad_files(tmp_path):
+    """Image files that must each fail to read: name -> path (one is missing)."""
+    good = tmp_path / "good.png"
+    write_image(good, np.full((64, 64, 3), 0.5) + np.random.default_rng(1).random((64, 64, 3)) * 0.1)
+    data = good.read_bytes()
+    files = {}
+    files["truncated"] = tmp_path / "truncated.png"
+    files["truncated"].write_bytes(data[: len(data) // 2])
+    files["not an image"] = tmp_path / "text.png"
+    files["not an image"].write_text("this is not a PNG\n")
+    files["empty"] = tmp_path / "empty.tif"
+    files["empty"].write_bytes(b"")
+    five = tmp_path / "five.exr"
+    write_raw(five, np.zeros((2, 2, 5), np.float32), "float")
+    files["5 channels"] = five
+    nan = tmp_path / "nan.exr"
+    a = np.zeros((3, 3, 3), np.float32)
+    a[1, 1, 1] = np.nan
+    write_raw(nan, a, "float")
+    files["nan"] = nan
+    inf = tmp_path / "inf.exr"
+    a = np.zeros((3, 3, 1), np.float32)
+    a[0, 2, 0] = np.inf
+    write_raw(inf, a, "float")
+    files["inf"] = inf
+    files["missing"] = tmp_path / "missing.png"
+    return files
