@@ -1,4 +1,4 @@
-"""``fourtex compare``: every filter against the ground truth on one scene (SPEC §9)."""
+"""``fourtex compare``: every filter against the ground truth on one scene (docs/design.md §9)."""
 
 from __future__ import annotations
 
@@ -7,8 +7,7 @@ from pathlib import Path
 
 import click
 
-from fourtex.analysis.bump_compare import compare_bump_scene, is_bump_scene, write_bump_report
-from fourtex.analysis.compare import compare_scene, default_rows, stored_frequencies, write_report
+from fourtex.analysis.suites import suite_for
 from fourtex.cli.common import parse_size
 from fourtex.core.errors import FourtexError
 from fourtex.preview.scene import load_scene
@@ -60,27 +59,19 @@ def compare(scene, out_dir, runs, frames, size, quick):
             f = QUICK_SIZE / max(w, h)
             sc = sc.with_size((max(1, round(w * f)), max(1, round(h * f))))
 
-    bump = is_bump_scene(sc)
     try:
-        if bump:  # bump methods against the shade-averaging reference, plus k and scale sweeps
-            bump_result = compare_bump_scene(sc, runs=runs, frames=frames, quick=quick, progress=None)
-            result = bump_result.rows
-        else:
-            rows = default_rows(stored=stored_frequencies(sc), quick=quick)
-            result = compare_scene(sc, rows=rows, runs=runs, frames=frames, progress=None)
+        suite = suite_for(sc)
+        result = suite.run(sc, runs=runs, frames=frames, quick=quick)
     except FourtexError as e:
         _error(str(e), 2)
     except Exception as e:  # noqa: BLE001 - exit 1 with a message, not a traceback
         _error(f"compare failed: {type(e).__name__}: {e}", 1)
     try:
-        if bump:
-            written = write_bump_report(bump_result, out_dir, scene_name=scene.name, runs=runs, frames=frames)
-        else:
-            written = write_report(result, out_dir, scene_name=scene.name, runs=runs, frames=frames)
+        written = suite.write(result, out_dir, scene_name=scene.name, runs=runs, frames=frames)
     except (OSError, FourtexError) as e:
         _error(f"cannot write {out_dir}: {e}", 1)
     click.echo(f"{'row':<28s} {'seconds':>9s} {'RMSE':>9s} {'PSNR':>7s} {'flicker':>9s}")
-    for r in result:
+    for r in result.rows:
         ps = "inf" if r.psnr == float("inf") else f"{r.psnr:.2f}"
         click.echo(f"{r.label:<28s} {r.seconds:9.4f} {r.rmse:9.5f} {ps:>7s} {r.flicker:9.5f}")
     click.echo(f"wrote {len(written)} files to {out_dir}")

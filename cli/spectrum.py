@@ -8,16 +8,13 @@ import sys
 from pathlib import Path
 
 import click
-import numpy as np
 
-from fourtex.analysis.spectrum_view import log_magnitude, radial_profile, strongest_frequencies
+from fourtex.analysis.spectrum_view import log_magnitude, profile_plot, radial_profile, strongest_frequencies
 from fourtex.cli.common import fail
 from fourtex.core.errors import FourtexError
-from fourtex.io.atomic import atomic_path
+from fourtex.io.atomic import atomic_write
 from fourtex.io.images import read_image, write_image
 from fourtex.preprocess.spectrum import dft2
-
-_PLOT_COLOURS = {"R": "tab:red", "G": "tab:green", "B": "tab:blue", "A": "0.5"}
 
 
 def channel_labels(names, count: int) -> list[str]:
@@ -87,10 +84,10 @@ def spectrum(image, out, method, colorspace, bin_width, quiet):
             "radial_profile": prof.to_dict(labels),
         }
         path = out / "radial_profile.json"
-        _write_text(path, json.dumps(doc, indent=1) + "\n")
+        atomic_write(path, json.dumps(doc, indent=1) + "\n")
         written.append(path)
         path = out / "radial_profile.png"
-        _plot(prof, labels, img.alpha_channel, Path(image).name, path)
+        profile_plot(prof, labels, img.alpha_channel, Path(image).name, path)
         written.append(path)
     except OSError as e:
         fail(f"{e.filename or out}: cannot write output ({e.strerror or e})", 1)
@@ -100,38 +97,3 @@ def spectrum(image, out, method, colorspace, bin_width, quiet):
         click.echo("wrote " + ", ".join(str(p) for p in written))
 
 
-def _plot(prof, labels, alpha_channel, name, path: Path) -> None:
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
-
-    fig = Figure(figsize=(6.4, 4.2), dpi=110)
-    FigureCanvasAgg(fig)
-    ax = fig.add_subplot()
-    ok = prof.counts > 0
-    x = prof.centres[ok]
-    for c, label in enumerate(labels):
-        y = prof.mean_amplitude[ok, c]
-        colour = _PLOT_COLOURS.get(label.upper()) if len(labels) > 1 else "black"
-        ax.plot(x, np.where(y > 0, y, np.nan), "-", lw=1.2, color=colour, label=label)
-    if sum(c != alpha_channel for c in range(len(labels))) == 3:
-        y = prof.luminance[ok]
-        ax.plot(x, np.where(y > 0, y, np.nan), "--", lw=1.0, color="black", label="luminance")
-    ax.set_yscale("log", nonpositive="mask")
-    ax.axvline(0.5, color="grey", ls=":", lw=1)
-    ax.text(0.5, 0.98, " Nyquist", transform=ax.get_xaxis_transform(), color="grey", va="top", fontsize=8)
-    ax.set_xlim(0.0, max(prof.centres[-1], 0.5) * 1.02 + 1e-9)
-    ax.set_xlabel("radial frequency (cycles/texel)")
-    ax.set_ylabel("mean amplitude per bin (log)")
-    ax.set_title(f"{name} {prof.width}x{prof.height}: amplitude vs radial frequency", fontsize=10)
-    ax.grid(True, which="both", alpha=0.3)
-    ax.legend(fontsize=8)
-    fig.tight_layout()
-
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp, format="png")
-
-
-def _write_text(path: Path, text: str) -> None:
-
-    with atomic_path(path) as tmp:
-        tmp.write_text(text, encoding="utf-8")

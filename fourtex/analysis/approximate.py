@@ -4,7 +4,7 @@ A real texture of W x H texels has ``M = (W H + s) / 2`` distinct real
 frequencies, where ``s`` in {1, 2, 4} counts the self-conjugate ones (each of
 kx, ky is 0 or half an even size): every other frequency is a pair ``{k, -k}``
 of complex DFT coefficients that together make one real cosine
-(SPEC §1). Here *one frequency* is one such cosine, so keeping n of them keeps
+(docs/design.md §1). Here *one frequency* is one such cosine, so keeping n of them keeps
 about 2n of the W H complex coefficients (``ApproxResult.coefficients`` gives
 the exact number, for comparison with counts of complex coefficients).
 
@@ -47,7 +47,7 @@ class RankedSpectrum:
         Row of the conjugate partner when it is also stored in the half spectrum
         (columns 0 and W/2 hold both ``(kx, ky)`` and ``(kx, -ky)``); else ``rows``.
     kx, ky : ndarray, shape (M,), int64
-        Signed frequencies (SPEC §1 range), best first.
+        Signed frequencies (docs/design.md §1 range), best first.
     amplitude : ndarray, shape (M,), float64
         Ranking amplitude (luminance-weighted ``a_k``), non-increasing.
     coefficients : ndarray, shape (M + 1,), int64

@@ -35,7 +35,9 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from fourtex.analysis.compare import Row, RowSpec, flicker, max_error, psnr, rmse, write_report
+from fourtex.analysis.compare import RowSpec, check_counts, measured_row, write_report
+from fourtex.analysis.metrics import rmse
+from fourtex.analysis.suites import SUITES, Suite
 from fourtex.bump.shading import BumpSampleCapWarning
 from fourtex.core.errors import FourtexError
 from fourtex.io.atomic import atomic_path
@@ -165,11 +167,7 @@ def compare_bump_scene(scene, *, rows=None, runs: int = 3, frames: int = 4, size
     FourtexError
         No object has a normal map, or none is in view.
     """
-
-
-    runs, frames = int(runs), int(frames)
-    if runs < 1 or frames < 1:
-        raise ValueError(f"runs and frames must be >= 1, got {runs}, {frames}")
+    runs, frames = check_counts(runs, frames)
     if not is_bump_scene(scene):
         raise FourtexError("no object has a normal_map: nothing to compare",
                            str(scene.path) if scene.path else "scene")
@@ -182,69 +180,73 @@ def compare_bump_scene(scene, *, rows=None, runs: int = 3, frames: int = 4, size
     total = sum((1 if r is REFERENCE else runs) + frames - 1 for r in specs)
     bar = None
     if progress is not False:
-
         bar = tqdm(total=total, desc="bump compare", disable=None if progress is None else False, leave=False)
-    out, ref_frames, mask0 = [], None, None
+    out, ref_frames, mask0, pan_mask = [], None, None, None
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", BumpSampleCapWarning)
             for spec in specs:
-                sc = with_bump(scene, spec.method, spec.vectors, taps=spec.taps)
-                render(sc, size=(2, 2), progress=False)  # warm-up: numba, pyramids, env levels
-                times, imgs, r0 = [], [], None
-                for _ in range(1 if spec is REFERENCE else runs):
-                    r0 = render(sc, progress=False)
-                    times.append(_shade_seconds(r0))
-                    if bar is not None:
-                        bar.update(1)
-                imgs.append(r0.image)
+                times, imgs, masks = _render_row(scene, spec, 1 if spec is REFERENCE else runs, shifts, bar)
                 if mask0 is None:
-                    mask0 = _mask(r0, sc)
+                    mask0 = masks[0]
                     if not mask0.any():
                         raise FourtexError("no bump-mapped pixels in view: nothing to compare",
                                            str(scene.path) if scene.path else "scene")
-                masks = [mask0]
-                for sh in shifts[1:]:
-                    r = render(sc, shift=sh, progress=False)
-                    imgs.append(r.image)
-                    masks.append(_mask(r, sc))
-                    if bar is not None:
-                        bar.update(1)
-                imgs = np.stack(imgs)
                 if ref_frames is None:
                     ref_frames = imgs
                     pan_mask = np.logical_and.reduce(masks)
-                ref = ref_frames[0]
-                out.append(Row(spec=spec.spec(), seconds=float(np.median(times)),
-                               run_seconds=[float(t) for t in times], rmse=rmse(imgs[0], ref, mask=mask0),
-                               psnr=psnr(imgs[0], ref, mask=mask0), max_error=max_error(imgs[0], ref, mask=mask0),
-                               flicker=flicker(imgs, ref_frames, mask=pan_mask), pixels=int(mask0.sum()),
-                               image=imgs[0], error=np.max(np.abs(imgs[0] - ref), axis=-1) * mask0, mask=mask0,
-                               extra={}))
+                out.append(measured_row(spec.spec(), times, imgs, ref_frames, mask0, pan_mask,
+                                        pixels=int(mask0.sum())))
             k_sweep = [{"k": int(s.vectors), "rmse": r.rmse, "seconds": r.seconds}
                        for s, r in zip(specs, out) if s.method == "sbm" and isinstance(s.vectors, int)]
-            scale_sweep = []
-            if scales:
-                small = crop_scene(full, crop)
-                swept = [s for s in specs[1:] if "scale" in s.sweeps]
-                for scale in scales:
-                    ref_r = render(with_bump(small, "reference", scale=scale), progress=False)
-                    m = _mask(ref_r, small)
-                    scale_sweep.append({"scale": float(scale), "label": "reference", "rmse": 0.0,
-                                        "seconds": _shade_seconds(ref_r)})
-                    for s in swept:
-                        r = render(with_bump(small, s.method, s.vectors, scale=scale, taps=s.taps), progress=False)
-                        scale_sweep.append({"scale": float(scale), "label": s.label,
-                                            "rmse": rmse(r.image, ref_r.image, mask=m) if m.any() else float("nan"),
-                                            "seconds": _shade_seconds(r)})
+            scale_sweep = _scale_sweep(crop_scene(full, crop), [s for s in specs[1:] if "scale" in s.sweeps],
+                                       scales) if scales else []
     finally:
         if bar is not None:
             bar.close()
     return BumpComparison(out, k_sweep, scale_sweep, int(crop))
 
 
+def _render_row(scene, spec: BumpRow, runs: int, shifts, bar):
+    """Warm up, time ``runs`` renders of frame 0, render the other pan frames.
+
+    Returns ``(shading seconds per run, frames (F, H, W, C), bump masks per frame)``.
+    """
+    sc = with_bump(scene, spec.method, spec.vectors, taps=spec.taps)
+    render(sc, size=(2, 2), progress=False)  # warm-up: numba, pyramids, env levels
+    times, r0 = [], None
+    for _ in range(runs):
+        r0 = render(sc, progress=False)
+        times.append(_shade_seconds(r0))
+        if bar is not None:
+            bar.update(1)
+    imgs, masks = [r0.image], [_mask(r0, sc)]
+    for sh in shifts[1:]:
+        r = render(sc, shift=sh, progress=False)
+        imgs.append(r.image)
+        masks.append(_mask(r, sc))
+        if bar is not None:
+            bar.update(1)
+    return times, np.stack(imgs), masks
+
+
+def _scale_sweep(small, swept: list, scales) -> list[dict]:
+    """RMSE and seconds of the swept rows against the reference at each pattern scale (central crop)."""
+    out = []
+    for scale in scales:
+        ref_r = render(with_bump(small, "reference", scale=scale), progress=False)
+        m = _mask(ref_r, small)
+        out.append({"scale": float(scale), "label": "reference", "rmse": 0.0, "seconds": _shade_seconds(ref_r)})
+        for s in swept:
+            r = render(with_bump(small, s.method, s.vectors, scale=scale, taps=s.taps), progress=False)
+            out.append({"scale": float(scale), "label": s.label,
+                        "rmse": rmse(r.image, ref_r.image, mask=m) if m.any() else float("nan"),
+                        "seconds": _shade_seconds(r)})
+    return out
+
+
 def _plots(result: BumpComparison, out: Path) -> list[Path]:
-    import matplotlib
+    import matplotlib  # deferred: matplotlib costs 0.5 s to import and only plots need it
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -333,3 +335,10 @@ def write_bump_report(result: BumpComparison, out_dir, *, scene_name: str = "", 
     written.append(p)
     written += _plots(result, out)
     return written
+
+
+def _run_bump_suite(scene, *, runs: int, frames: int, quick: bool) -> BumpComparison:
+    return compare_bump_scene(scene, runs=runs, frames=frames, quick=quick, progress=None)
+
+
+SUITES.register("bump", Suite("bump", 10, is_bump_scene, _run_bump_suite, write_bump_report))

@@ -1,10 +1,10 @@
-"""What accuracy costs in time: every filter against the ground truth on one scene (SPEC §9).
+"""What accuracy costs in time: every filter against the ground truth on one scene (docs/design.md §9).
 
 :func:`compare_scene` traces the scene's geometry once, then for each *row* (a
 filter name, its options, a precision and a label) runs the filter over exactly the
 same texture lookups ``(s, t, J)`` of the scene's textured objects, times only those
 filter calls (median of ``runs``), composes the image and measures it against the
-``reference`` row (the brute-force Gaussian integral, SPEC §7):
+``reference`` row (the brute-force Gaussian integral, docs/design.md §7):
 
 * ``rmse``, ``psnr`` (peak 1) and ``max_error`` in linear light over the textured
   pixels (background pixels are identical in every row and would only dilute them);
@@ -39,13 +39,15 @@ from pathlib import Path
 from typing import Any, Callable
 
 import numpy as np
-from PIL import Image, ImageDraw, ImageFont
+from PIL import Image, ImageDraw
 from tqdm import tqdm
 
 import fourtex.sampling.filters as F
+from fourtex.analysis.metrics import flicker, max_error, psnr, rmse
+from fourtex.analysis.plots import HEAT_SCALE, heat_image, label_font, pareto_plot, save_png, to_srgb8
+from fourtex.analysis.suites import SUITES, Suite
 from fourtex.core.errors import FourtexError
 from fourtex.io.atomic import atomic_path
-from fourtex.io.colour import linear_to_srgb
 from fourtex.preview.pipeline import pan_shift, trace_scene
 from fourtex.sampling.filters import SampleCapWarning
 from fourtex.sampling.oiio_peer import build_tx, sample_oiio
@@ -71,92 +73,14 @@ __all__ = [
 
 #: Frequencies per set swept for the fourier filter (the thesis's hardware cap was 256).
 N_SWEEP = (8, 16, 32, 64, 128, 256)
-#: Harshness values ``c`` swept (SPEC §4; 0.8 is the default).
+#: Harshness values ``c`` swept (docs/design.md §4; 0.8 is the default).
 HARSHNESS_SWEEP = (0.5, 0.65, 0.8, 1.0)
 #: ``n`` used by the harshness, hybrid-K, ranking and precision rows.
 SWEEP_N = 64
-#: Default in-memory pre-processing of the fourier filter (SPEC §4, §5).
+#: Default in-memory pre-processing of the fourier filter (docs/design.md §4, §5).
 FOURIER_DEFAULTS = {"harshness": 0.8, "fourier_from_level": 1, "rank": "footprint"}
 #: Frequencies stored per bin by the in-memory pre-processing when none is asked for.
 DEFAULT_STORED = 256
-#: Heat maps show ``|render - reference|`` (max over channels, linear light) on a fixed
-#: scale ``[0, HEAT_SCALE]`` (matplotlib "inferno"); larger errors saturate.
-HEAT_SCALE = 0.1
-
-
-# --------------------------------------------------------------------------- metrics
-
-
-def _pair(image, reference, mask):
-    a = np.asarray(image, dtype=np.float64)
-    b = np.asarray(reference, dtype=np.float64)
-    if a.shape != b.shape:
-        raise ValueError(f"image and reference shapes differ: {a.shape} vs {b.shape}")
-    return _masked(a - b, mask, "the leading axes of", "image or mask")
-
-
-def rmse(image, reference, *, mask=None) -> float:
-    """Root-mean-square difference over all (masked) pixels and channels.
-
-    Parameters
-    ----------
-    image, reference : array_like, same shape, e.g. (H, W, C)
-        Linear light.
-    mask : array_like of bool, optional
-        Selects pixels; its shape is the leading axes of ``image`` (e.g. (H, W)).
-    """
-    d = _pair(image, reference, mask)
-    return float(np.sqrt(np.mean(d * d)))
-
-
-def psnr(image, reference, *, peak: float = 1.0, mask=None) -> float:
-    """Peak signal-to-noise ratio in dB, ``20 log10(peak / rmse)``; ``inf`` when identical."""
-    if not (np.isfinite(peak) and peak > 0):
-        raise ValueError(f"peak must be positive and finite, got {peak!r}")
-    e = rmse(image, reference, mask=mask)
-    return math.inf if e == 0 else float(20.0 * np.log10(peak / e))
-
-
-def max_error(image, reference, *, mask=None) -> float:
-    """Largest absolute difference over all (masked) pixels and channels."""
-    return float(np.max(np.abs(_pair(image, reference, mask))))
-
-
-def flicker(renders, references, *, mask=None) -> float:
-    """Temporal flicker of the error over a sequence of frames.
-
-    ``d_f = renders[f] - references[f]``; the per-pixel (and per-channel) standard
-    deviation over ``f`` (population, ddof 0), then the RMS over pixels and channels.
-    A constant offset gives 0; an error alternating ``+e, -e`` (even frame count)
-    gives ``e``.
-
-    Parameters
-    ----------
-    renders, references : array_like (F, ...) same shape
-        Frames along axis 0, e.g. (F, H, W, C).
-    mask : array_like of bool, optional
-        Shape = the axes after the frame axis it selects (e.g. (H, W)).
-    """
-    a = np.asarray(renders, dtype=np.float64)
-    b = np.asarray(references, dtype=np.float64)
-    if a.shape != b.shape:
-        raise ValueError(f"renders and references shapes differ: {a.shape} vs {b.shape}")
-    if a.ndim < 1 or a.shape[0] < 1:
-        raise ValueError(f"need at least one frame along axis 0, got shape {a.shape}")
-    sd = _masked(np.std(a - b, axis=0), mask, "the per-frame shape", "frames or mask")
-    return float(np.sqrt(np.mean(sd * sd)))
-
-
-def _masked(values: np.ndarray, mask, shape_name: str, what: str) -> np.ndarray:
-    """``values[mask]`` (all of them without a mask); ValueError for a bad or empty selection."""
-    if mask is not None:
-        m = np.asarray(mask, dtype=bool)
-        if m.shape != values.shape[: m.ndim]:
-            raise ValueError(f"mask shape {m.shape} does not match {shape_name} {values.shape}")
-        values = values[m]
-    if values.size == 0:
-        raise ValueError(f"no pixels to compare (empty {what})")
-    return values
 
 
 # --------------------------------------------------------------------------- rows
@@ -488,6 +412,83 @@ def stored_frequencies(scene) -> int:
     return stored
 
 
+def measured_row(spec, times, imgs: np.ndarray, ref_frames: np.ndarray, mask: np.ndarray,
+                 pan_mask: np.ndarray, *, pixels: int, extra: dict | None = None) -> Row:
+    """A :class:`Row` from a row's timings and frames, measured against the reference frames.
+
+    ``imgs`` and ``ref_frames`` are (F, H, W, C): frame 0 is the timed frame; the
+    metrics cover ``mask`` (H, W) and the flicker ``pan_mask`` (pixels measured in
+    every frame).
+    """
+    ref = ref_frames[0]
+    return Row(spec=spec, seconds=float(np.median(times)), run_seconds=[float(x) for x in times],
+               rmse=rmse(imgs[0], ref, mask=mask), psnr=psnr(imgs[0], ref, mask=mask),
+               max_error=max_error(imgs[0], ref, mask=mask), flicker=flicker(imgs, ref_frames, mask=pan_mask),
+               pixels=int(pixels), image=imgs[0], error=np.max(np.abs(imgs[0] - ref), axis=-1) * mask,
+               mask=mask, extra=dict(extra or {}))
+
+
+def check_counts(runs, frames) -> tuple[int, int]:
+    """``runs`` and ``frames`` as ints >= 1 (ValueError naming the bad one)."""
+    runs, frames = int(runs), int(frames)
+    if runs < 1:
+        raise ValueError(f"runs must be >= 1, got {runs}")
+    if frames < 1:
+        raise ValueError(f"frames must be >= 1, got {frames}")
+    return runs, frames
+
+
+def _row_specs(scene, rows, reference: RowSpec) -> list[RowSpec]:
+    """The rows to run: the reference first, then ``rows`` (default :func:`default_rows`), de-duplicated."""
+    specs = list(default_rows(stored=stored_frequencies(scene)) if rows is None else rows)
+    return _dedupe([reference] + [r for r in specs if r.key != reference.key])
+
+
+def _pan_frames(scene, frames: int, pan):
+    """Trace every frame of the pan; returns (frames, textures by object, pan mask)."""
+    traced = [_trace(scene, pan_shift(f, frames, pan)) for f in range(frames)]
+    if not traced[0].mask.any():
+        raise FourtexError("no textured pixels in view: nothing to compare",
+                           str(scene.path) if scene.path else "scene")
+    textures = {}
+    for fr in traced:
+        for lk in fr.trace.lookups:
+            textures.setdefault(lk.object, lk.texture)
+    # Pixels textured in every frame: where the temporal error is defined.
+    pan_mask = np.logical_and.reduce([fr.mask for fr in traced])
+    if not pan_mask.any():  # a pan that leaves no pixel textured throughout: use every one ever hit
+        pan_mask = np.logical_or.reduce([fr.mask for fr in traced])
+    return traced, textures, pan_mask
+
+
+def _run_row(spec: RowSpec, textures: dict, traced: list, sigma: float, runs: int, bar):
+    """Warm up, time ``runs`` filterings of frame 0, filter the other pan frames.
+
+    Returns ``(times, reference sample stats or None, frames (F, H, W, C))``.
+    """
+    f0 = traced[0]
+    fns = {obj: _prepare(spec, tex) for obj, tex in textures.items()}
+    with warnings.catch_warnings():
+        # The reference's sample-cap warning is recorded in the row's extra.
+        warnings.simplefilter("ignore", SampleCapWarning)
+        _warm(fns, f0, spec, sigma)
+        times, stats = [], ({} if spec.filter == "reference" else None)
+        out0 = None
+        for r in range(runs):
+            out, sec = _filter_frame(fns, f0, spec, sigma, stats if r == 0 else None)
+            times.append(sec)
+            out0 = out0 if out0 is not None else out
+            if bar is not None:
+                bar.update(1)
+        imgs = [f0.trace.compose(out0)]
+        for fr in traced[1:]:
+            out, _ = _filter_frame(fns, fr, spec, sigma, None)
+            imgs.append(fr.trace.compose(out))
+            if bar is not None:
+                bar.update(1)
+    return times, stats, np.stack(imgs)
+
+
 def compare_scene(scene, *, rows=None, runs: int = 3, frames: int = 4, size=None,
                   reference: RowSpec = REFERENCE_ROW, reference_runs: int | None = 1,
                   pan=(1.0, 1.0), progress: bool | None = False) -> list[Row]:
@@ -530,73 +531,27 @@ def compare_scene(scene, *, rows=None, runs: int = 3, frames: int = 4, size=None
     ValueError
         Bad ``runs``, ``frames`` or rows.
     """
-    runs, frames = int(runs), int(frames)
-    if runs < 1:
-        raise ValueError(f"runs must be >= 1, got {runs}")
-    if frames < 1:
-        raise ValueError(f"frames must be >= 1, got {frames}")
-
+    runs, frames = check_counts(runs, frames)
     if size is not None:
         scene = scene.with_size(size)
-    specs = list(default_rows(stored=stored_frequencies(scene)) if rows is None else rows)
-    specs = _dedupe([reference] + [r for r in specs if r.key != reference.key])
-    sigma = float(scene.sigma)
-    frames_ = [_trace(scene, pan_shift(f, frames, pan)) for f in range(frames)]
-    f0 = frames_[0]
-    if not f0.mask.any():
-        raise FourtexError("no textured pixels in view: nothing to compare",
-                           str(scene.path) if scene.path else "scene")
-    textures = {lk.object: lk.texture for lk in f0.trace.lookups}
-    for fr in frames_[1:]:
-        for lk in fr.trace.lookups:
-            textures.setdefault(lk.object, lk.texture)
-    # Pixels textured in every frame: where the temporal error is defined.
-    pan_mask = np.logical_and.reduce([fr.mask for fr in frames_])
-    if not pan_mask.any():  # a pan that leaves no pixel textured throughout: use every one ever hit
-        pan_mask = np.logical_or.reduce([fr.mask for fr in frames_])
+    specs = _row_specs(scene, rows, reference)
+    traced, textures, pan_mask = _pan_frames(scene, frames, pan)
+    f0 = traced[0]
     n_runs = {id(s): (runs if (s is not reference or reference_runs is None) else int(reference_runs))
               for s in specs}
-    total = sum(n_runs[id(s)] + frames - 1 for s in specs)
-    bar = _bar(total, progress)
+    bar = _bar(sum(n_runs[id(s)] + frames - 1 for s in specs), progress)
     results: list[Row] = []
     try:
         ref_frames = None
         for spec in specs:
             if bar is not None:
                 bar.set_description(spec.label[:24])
-            fns = {obj: _prepare(spec, tex) for obj, tex in textures.items()}
-            with warnings.catch_warnings():
-                # The reference's sample-cap warning is recorded in the row's extra.
-
-                warnings.simplefilter("ignore", SampleCapWarning)
-                _warm(fns, f0, spec, sigma)
-                times, stats = [], ({} if spec.filter == "reference" else None)
-                out0 = None
-                for r in range(n_runs[id(spec)]):
-                    out, sec = _filter_frame(fns, f0, spec, sigma, stats if r == 0 else None)
-                    times.append(sec)
-                    out0 = out0 if out0 is not None else out
-                    if bar is not None:
-                        bar.update(1)
-                imgs = [f0.trace.compose(out0)]
-                for fr in frames_[1:]:
-                    out, _ = _filter_frame(fns, fr, spec, sigma, None)
-                    imgs.append(fr.trace.compose(out))
-                    if bar is not None:
-                        bar.update(1)
-            imgs = np.stack(imgs)
+            times, stats, imgs = _run_row(spec, textures, traced, float(scene.sigma), n_runs[id(spec)], bar)
             if ref_frames is None:
                 ref_frames = imgs
-            ref = ref_frames[0]
-            results.append(Row(
-                spec=spec, seconds=float(np.median(times)), run_seconds=[float(x) for x in times],
-                rmse=rmse(imgs[0], ref, mask=f0.mask), psnr=psnr(imgs[0], ref, mask=f0.mask),
-                max_error=max_error(imgs[0], ref, mask=f0.mask),
-                flicker=flicker(imgs, ref_frames, mask=pan_mask),
-                pixels=int(sum(len(lk) for lk in f0.trace.lookups)), image=imgs[0],
-                error=np.max(np.abs(imgs[0] - ref), axis=-1) * f0.mask, mask=f0.mask,
-                extra={"reference_samples": stats} if stats else {},
-            ))
+            results.append(measured_row(spec, times, imgs, ref_frames, f0.mask, pan_mask,
+                                        pixels=sum(len(lk) for lk in f0.trace.lookups),
+                                        extra={"reference_samples": stats} if stats else {}))
     finally:
         if bar is not None:
             bar.close()
@@ -623,44 +578,6 @@ def heat_filename(i: int, row: Row) -> str:
     return f"error_{_slug(i, row.label)}.png"
 
 
-def _to_srgb8(image: np.ndarray) -> np.ndarray:
-
-    img = np.asarray(image, dtype=np.float64)
-    if img.ndim == 2:
-        img = img[:, :, None]
-    c = img.shape[2]
-    if c in (2, 4):
-        img = img[:, :, :-1]  # composited frames carry no alpha; drop it if present
-    if img.shape[2] == 1:
-        img = np.repeat(img, 3, axis=2)
-    img = linear_to_srgb(np.clip(img[:, :, :3], 0.0, 1.0))
-    return np.clip(np.rint(img * 255.0), 0, 255).astype(np.uint8)
-
-
-def heat_image(error: np.ndarray, scale: float = HEAT_SCALE) -> np.ndarray:
-    """``error`` (H, W) mapped through "inferno" on ``[0, scale]`` to RGB uint8 (H, W, 3)."""
-    from matplotlib import colormaps
-
-    x = np.clip(np.asarray(error, dtype=np.float64) / scale, 0.0, 1.0)
-    rgb = colormaps["inferno"](x)[:, :, :3]
-    return np.clip(np.rint(rgb * 255.0), 0, 255).astype(np.uint8)
-
-
-def _save_png(path: Path, rgb8: np.ndarray) -> None:
-
-
-    with atomic_path(path) as tmp:
-        Image.fromarray(rgb8, "RGB").save(tmp, format="PNG")
-
-
-def _font(size: int):
-
-    try:
-        return ImageFont.load_default(size=size)
-    except TypeError:  # Pillow < 10.1: bitmap font only
-        return ImageFont.load_default()
-
-
 def contact_sheet(rows: list[Row], *, columns: int = 5, tile: int = 256) -> np.ndarray:
     """All rows' images (sRGB) in a grid, each labelled; RGB uint8.
 
@@ -674,7 +591,7 @@ def contact_sheet(rows: list[Row], *, columns: int = 5, tile: int = 256) -> np.n
     else:
         k = max(1, tile // max(W, H))
         tw, th = W * k, H * k
-    font = _font(13)
+    font = label_font(13)
     strip = 18
     cols = max(1, min(columns, len(rows)))
     nrows = -(-len(rows) // cols)
@@ -683,7 +600,7 @@ def contact_sheet(rows: list[Row], *, columns: int = 5, tile: int = 256) -> np.n
     sheet = Image.new("RGB", (cols * (tw_ + pad) + pad, nrows * (th + strip + pad) + pad), (24, 24, 24))
     draw = ImageDraw.Draw(sheet)
     for i, row in enumerate(rows):
-        img = Image.fromarray(_to_srgb8(row.image), "RGB")
+        img = Image.fromarray(to_srgb8(row.image), "RGB")
         img = img.resize((tw, th), Image.Resampling.NEAREST if tw >= W else Image.Resampling.BOX)
         x = pad + (i % cols) * (tw_ + pad)
         y = pad + (i // cols) * (th + strip + pad)
@@ -691,39 +608,6 @@ def contact_sheet(rows: list[Row], *, columns: int = 5, tile: int = 256) -> np.n
         label = row.label if row.spec is REFERENCE_ROW or i == 0 else f"{row.label}  {row.rmse:.4f}"
         draw.text((x + 2, y + 2), label, fill=(235, 235, 235), font=font)
     return np.asarray(sheet)
-
-
-def pareto_plot(rows: list[Row], path: Path) -> None:
-    """Error (RMSE) versus filtering time, log axes, one labelled point per row."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-
-    fig, ax = plt.subplots(figsize=(8, 6), dpi=110)
-    pts = [r for r in rows if r.rmse > 0 and r.seconds > 0]
-    colours = {"trilinear": "tab:blue", "ewa": "tab:green", "fourier": "tab:orange"}
-    for i, r in enumerate(pts):
-        c = colours.get(r.spec.filter_name, "tab:purple" if r.spec.filter_name.startswith("oiio") else "tab:gray")
-        ax.scatter([r.seconds], [r.rmse], color=c, s=22, marker="s" if r.spec.precision == "float32" else "o")
-        ax.annotate(r.label, (r.seconds, r.rmse), textcoords="offset points", xytext=(4, 3 if i % 2 == 0 else -9), fontsize=7)
-    for r in rows:
-        if r.rmse == 0 and r.seconds > 0:
-            ax.axvline(r.seconds, color="black", lw=0.8, ls="--")
-            ax.annotate(f"{r.label} (ground truth)", (r.seconds, 1), xycoords=("data", "axes fraction"),
-                        xytext=(-4, -12), textcoords="offset points", fontsize=7, ha="right", rotation=90,
-                        va="top")
-    ax.set_xscale("log")
-    ax.set_yscale("log")
-    ax.set_xlabel("filtering time over the scene's lookups, s (median)")
-    ax.set_ylabel("RMSE vs reference (linear light)")
-    ax.set_title("error versus time (squares: float32)")
-    ax.grid(True, which="both", alpha=0.3)
-    fig.tight_layout()
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp, format="png", metadata={"Software": None})
-    plt.close(fig)
 
 
 def _fmt(x: float, digits: int = 5) -> str:
@@ -848,13 +732,32 @@ def write_report(rows: list[Row], out_dir, *, scene_name: str = "", runs: int = 
                                 reference_runs=reference_runs), encoding="utf-8")
     written.append(p)
     p = out / "contact_sheet.png"
-    _save_png(p, contact_sheet(rows))
+    save_png(p, contact_sheet(rows))
     written.append(p)
     for i, r in enumerate(rows):
         p = out / heat_filename(i, r)
-        _save_png(p, heat_image(r.error))
+        save_png(p, heat_image(r.error))
         written.append(p)
     p = out / "pareto.png"
     pareto_plot(rows, p)
     written.append(p)
     return written
+
+
+@dataclass
+class TextureComparison:
+    """The texture suite's result: the measured rows, reference first."""
+
+    rows: list
+
+
+def _run_texture_suite(scene, *, runs: int, frames: int, quick: bool) -> TextureComparison:
+    rows = default_rows(stored=stored_frequencies(scene), quick=quick)
+    return TextureComparison(compare_scene(scene, rows=rows, runs=runs, frames=frames, progress=None))
+
+
+def _write_texture_suite(result: TextureComparison, out_dir, *, scene_name: str, runs: int, frames: int):
+    return write_report(result.rows, out_dir, scene_name=scene_name, runs=runs, frames=frames)
+
+
+SUITES.register("texture", Suite("texture", 0, lambda scene: True, _run_texture_suite, _write_texture_suite))

@@ -6,12 +6,12 @@ histograms of the test textures), made precise:
 * :func:`log_magnitude` gives, per channel, ``log(1 + |F_k|)`` of the
   unnormalised DFT (numpy convention), divided by its channel maximum, laid out
   with DC in the middle: pixel ``(row, col) = (H//2 + ky, W//2 + kx)`` holds
-  frequency ``k`` for ``kx`` in ``[-floor(W/2), ceil(W/2) - 1]`` (SPEC §1), which
+  frequency ``k`` for ``kx`` in ``[-floor(W/2), ceil(W/2) - 1]`` (docs/design.md §1), which
   is ``numpy.fft.fftshift`` of the full spectrum.
 * :func:`radial_profile` bins the distinct real frequencies (one per cosine pair
   ``{k, -k}``) by radial frequency ``f = sqrt((kx/W)^2 + (ky/H)^2)`` in cycles
   per texel (Nyquist along an axis is 0.5; the corners reach about 0.707) and
-  reports the mean real-cosine amplitude ``a_k`` (SPEC §1) per bin and channel,
+  reports the mean real-cosine amplitude ``a_k`` (docs/design.md §1) per bin and channel,
   plus the power per bin, which sums to the mean square texel value (Parseval).
 """
 
@@ -19,10 +19,12 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
 from fourtex.core.validate import texture_array
+from fourtex.io.atomic import atomic_path
 from fourtex.preprocess.freqsets import amplitude_weights, candidates
 from fourtex.preprocess.spectrum import dft2, full_spectrum
 
@@ -175,7 +177,7 @@ def radial_profile(image: np.ndarray, *, bin_width: float | None = None, method:
 def strongest_frequencies(image: np.ndarray, count: int = 8, *, include_dc: bool = False,
                           alpha_channel: int | None = None, workers: int | None = None,
                           spectrum: np.ndarray | None = None) -> list[dict]:
-    """The ``count`` strongest distinct frequencies (ranking amplitude, SPEC §5 tie rule).
+    """The ``count`` strongest distinct frequencies (ranking amplitude, docs/design.md §5 tie rule).
 
     Returns dicts with ``kx``, ``ky``, ``radius`` (cycles/texel), ``amplitude``
     (luminance-weighted ``a_k``) and ``channels`` (``a_k`` per channel).
@@ -211,3 +213,38 @@ def _spectrum(t, spectrum, method, workers) -> np.ndarray:
 
 def _check_image(image) -> np.ndarray:
     return texture_array(image)
+
+
+_PLOT_COLOURS = {"R": "tab:red", "G": "tab:green", "B": "tab:blue", "A": "0.5"}
+
+
+def profile_plot(prof, labels, alpha_channel: int, name: str, path: Path) -> None:
+    """``radial_profile.png``: mean amplitude per radial bin (log y) per channel, plus luminance for colour."""
+    # deferred: matplotlib costs 0.5 s to import and only this plot needs it
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(6.4, 4.2), dpi=110)
+    FigureCanvasAgg(fig)
+    ax = fig.add_subplot()
+    ok = prof.counts > 0
+    x = prof.centres[ok]
+    for c, label in enumerate(labels):
+        y = prof.mean_amplitude[ok, c]
+        colour = _PLOT_COLOURS.get(label.upper()) if len(labels) > 1 else "black"
+        ax.plot(x, np.where(y > 0, y, np.nan), "-", lw=1.2, color=colour, label=label)
+    if sum(c != alpha_channel for c in range(len(labels))) == 3:
+        y = prof.luminance[ok]
+        ax.plot(x, np.where(y > 0, y, np.nan), "--", lw=1.0, color="black", label="luminance")
+    ax.set_yscale("log", nonpositive="mask")
+    ax.axvline(0.5, color="grey", ls=":", lw=1)
+    ax.text(0.5, 0.98, " Nyquist", transform=ax.get_xaxis_transform(), color="grey", va="top", fontsize=8)
+    ax.set_xlim(0.0, max(prof.centres[-1], 0.5) * 1.02 + 1e-9)
+    ax.set_xlabel("radial frequency (cycles/texel)")
+    ax.set_ylabel("mean amplitude per bin (log)")
+    ax.set_title(f"{name} {prof.width}x{prof.height}: amplitude vs radial frequency", fontsize=10)
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, format="png")

@@ -1,7 +1,7 @@
 """Super Bump Mapping pre-processing: multi-vector normal pyramids by competitive learning.
 
 For every texel of every level L >= 1 the level-0 normals under it (its *block*) are
-summarised by up to ``k_L`` exemplar groups (SPEC §10, thesis figure 169, after Cant &
+summarised by up to ``k_L`` exemplar groups (docs/design.md §10, thesis figure 169, after Cant &
 Langensiepen and Kohonen). Each group gives a unit mean direction, a weight (its share of
 the block) and a spread ``Q = 1 - |mean|``.
 
@@ -23,7 +23,7 @@ Learning (per texel, all texels of a level in one numba call)
    Distinct means told apart by dot products (``1 - dot > 1e-15``, i.e. more than about
    4.5e-8 rad apart); closer vectors would tie for every vector they meet.
 3. Learning set: the whole block, or for blocks larger than ``max_samples`` a seeded random
-   sample of that many vectors that contains the initial exemplars (**beyond the seed**:
+   sample of that many vectors that contains the initial exemplars (**beyond the thesis**:
    bounds the time of the top levels, which hold the whole map). All vectors of the block
    are still grouped at the end.
 4. Each cycle visits the learning set in a fresh seeded order. The winner (largest dot

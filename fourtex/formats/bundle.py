@@ -3,7 +3,7 @@
 - ``mip.exr``: the harsh pyramid as a tiled, MIP-mapped float32 OpenEXR
   ("Plain Texture", periodic wrap, level sizes rounded down), which
   OpenImageIO's TextureSystem opens directly.
-- ``freqsets.exr``: the frequency sets in the GPU layout of SPEC §5
+- ``freqsets.exr``: the frequency sets in the GPU layout of docs/design.md §5
   (float32 RGBA, one row per bin; the manifest says which row is which bin).
 - ``manifest.json``: everything needed to interpret and to reproduce the bundle.
 
@@ -76,7 +76,7 @@ class Bundle:
 
 
 def build_manifest(result, *, source: dict) -> dict:
-    """The manifest of a pre-processed texture (SPEC §5 memory figures included).
+    """The manifest of a pre-processed texture (docs/design.md §5 memory figures included).
 
     ``source`` carries ``path``, ``sha256``, ``colorspace``, ``alpha`` and ``format``.
     """
@@ -109,7 +109,7 @@ def build_manifest(result, *, source: dict) -> dict:
 
 
 def memory_report(levels_shapes: list, sets_shape: tuple, channels: int) -> dict:
-    """Bytes and multiples of the original (float32 storage of both; SPEC §5).
+    """Bytes and multiples of the original (float32 storage of both; docs/design.md §5).
 
     Parameters
     ----------

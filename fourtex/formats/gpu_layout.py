@@ -21,7 +21,7 @@ class FrequencySets:
     bins : list of (a, L, S)
         Row order of the sets (and of the GPU image).
     kx, ky : ndarray, shape (B, n), int64
-        Frequencies (level-0 units, SPEC range), zero in padding slots.
+        Frequencies (level-0 units, the signed range of docs/design.md §1), zero in padding slots.
     coef : ndarray, shape (B, n, C), complex128
         Real-cosine coefficients ``2 F_k / (W H)`` (1x for self-conjugate); zero padding.
     count : ndarray, shape (B,), int64

@@ -1,4 +1,4 @@
-"""Stage 3 — frequency sets binned by footprint angle, level and sub-level (SPEC §5).
+"""Stage 3 — frequency sets binned by footprint angle, level and sub-level (docs/design.md §5).
 
 What level L's harsh MIP lost (every frequency outside its band ``B_L``) is
 ranked per bin ``(a, L, S)`` and the best ``n`` are kept, so that a pixel whose

@@ -1,4 +1,4 @@
-"""Stage 2 — harsh Nyquist filtering and the decimated MIP pyramid (SPEC §4).
+"""Stage 2 — harsh Nyquist filtering and the decimated MIP pyramid (docs/design.md §4).
 
 Level L of a ``W x H`` texture is ``W_L x H_L`` with ``W_L = max(1, W >> L)``.
 It keeps only the frequencies of its band
@@ -77,7 +77,7 @@ def harsh_level(spectrum: np.ndarray, width: int, level_shape: tuple[int, int], 
 
 def harsh_pyramid(texture: np.ndarray, spectrum: np.ndarray, *, harshness: float = 0.8,
                   fourier_from_level: int = 1, workers: int | None = None) -> list[np.ndarray]:
-    """All levels, level 0 first (SPEC §4).
+    """All levels, level 0 first (docs/design.md §4).
 
     Parameters
     ----------

@@ -1,4 +1,4 @@
-"""Stage 1 — the spectrum: the 2-D DFT of every channel (SPEC §3).
+"""Stage 1 — the spectrum: the 2-D DFT of every channel (docs/design.md §3).
 
 Two methods give the same numbers: ``fft`` (scipy.fft, multi-threaded) and
 ``direct``, the exact matrix DFT ``F = E_H T E_W^T`` whose phases are reduced

@@ -1,6 +1,6 @@
 """Analytic ray casting: camera rays, ray-primitive hits, texture coordinates and exact Jacobians.
 
-Screen conventions (SPEC §1): continuous screen coordinates ``(X, Y)`` in pixels, X to
+Screen conventions (docs/design.md §1): continuous screen coordinates ``(X, Y)`` in pixels, X to
 the right, Y down; pixel ``(i, j)`` (column, row) has its centre at
 ``(X, Y) = (i + 0.5, j + 0.5)``. A pinhole camera maps ``(X, Y)`` to the
 *unnormalised* direction

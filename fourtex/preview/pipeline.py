@@ -1,4 +1,4 @@
-"""CPU preview renderer: a pipeline of stages assembled from what the scene asks for (SPEC §8).
+"""CPU preview renderer: a pipeline of stages assembled from what the scene asks for (docs/design.md §8).
 
 A stage is any object with a ``name``, an ``order`` (where it runs), ``applies(scene)``
 and ``run(ctx)``. :func:`build_pipeline` keeps, in order, the registered stages

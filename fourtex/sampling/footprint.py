@@ -1,4 +1,4 @@
-"""Pixel footprints: closed-form SVD of the texture Jacobian, LOD, sector (SPEC §6).
+"""Pixel footprints: closed-form SVD of the texture Jacobian, LOD, sector (docs/design.md §6).
 
 Every filter starts here. A pixel's footprint is the Jacobian
 ``J = d(u, v)/d(X, Y)`` in level-0 texels per screen pixel, shape (N, 2, 2),
@@ -30,7 +30,7 @@ from fourtex._kernels.linalg import svd2
 
 __all__ = ["Footprint", "footprint", "svd2", "wrap_unit", "texel_coords", "MIN_AXIS"]
 
-#: Smallest axis length in level-0 texels (SPEC §6): zero or tiny axes clamp to it.
+#: Smallest axis length in level-0 texels (docs/design.md §6): zero or tiny axes clamp to it.
 MIN_AXIS = 1e-6
 
 @dataclass(frozen=True)
@@ -197,7 +197,7 @@ def wrap_unit(x) -> np.ndarray:
 def texel_coords(s, t, width: int, height: int):
     """Wrapped continuous texel coordinates of (s, t) on a ``width x height`` level.
 
-    Texel ``i`` has its centre at ``s = (i + 0.5) / width`` (SPEC §1/§4), so the
+    Texel ``i`` has its centre at ``s = (i + 0.5) / width`` (docs/design.md §1, §4), so the
     returned ``x = s * width - 0.5`` wrapped into ``[0, width)`` (likewise y):
     texel centres sit at integers and bilinear taps are ``floor(x)`` and
     ``floor(x) + 1 (mod width)``.

@@ -350,6 +350,6 @@ def test_cli_other_failure_exits_1(tmp_path, monkeypatch):
     def boom(*a, **k):
         raise RuntimeError("kaboom")
 
-    monkeypatch.setattr("fourtex.cli.compare.compare_scene", boom)
+    monkeypatch.setattr("fourtex.analysis.compare.compare_scene", boom)
     res = CliRunner().invoke(compare, [str(SLOPE), "-o", str(tmp_path / "o"), "--size", "8x8"])
     assert res.exit_code == 1 and "error: compare failed: RuntimeError: kaboom" in res.output

@@ -1,6 +1,6 @@
 """Periodic bilinear lookups on one pyramid level, shared by every CPU sampler.
 
-Conventions (SPEC §1/§4): level-L texel ``i`` has its centre at ``s = (i + 0.5)/W_L``,
+Conventions (docs/design.md §1, §4): level-L texel ``i`` has its centre at ``s = (i + 0.5)/W_L``,
 so a lookup at ``s`` reads the continuous texel coordinate ``x = s * W_L - 0.5`` and
 blends texels ``floor(x)`` and ``floor(x) + 1`` (mod ``W_L``); likewise in y with
 ``t`` going *down* the image (row 0 at ``t = 0.5/H``), as OpenImageIO does.

@@ -1,4 +1,4 @@
-"""Gaussian elliptical weighted average (EWA) on the box pyramid (SPEC §7).
+"""Gaussian elliptical weighted average (EWA) on the box pyramid (docs/design.md §7).
 
 The pixel filter ``g(X) = exp(-|X|^2 / (2 sigma^2))`` mapped through the footprint
 ``u = u0 + J X`` is a Gaussian in texture space with covariance

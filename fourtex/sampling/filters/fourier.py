@@ -1,4 +1,4 @@
-"""``fourier`` filter: harsh pyramid plus frequency terms with exact suppression (SPEC §7).
+"""``fourier`` filter: harsh pyramid plus frequency terms with exact suppression (docs/design.md §7).
 
 A pixel's value is the trilinear lookup of the *harsh* pyramid (alias-free by
 construction) plus, blended by ``frac(LOD)``, the stored frequency terms of bins
@@ -7,18 +7,18 @@ its own Gaussian response for the pixel's exact Jacobian,
 
     S_k = exp(-(sigma^2 / 2) |J^T omega_k|^2)
 
-(SPEC §2). Phases are computed from coordinates first wrapped into
+(docs/design.md §2). Phases are computed from coordinates first wrapped into
 ``[0, W) x [0, H)`` in float64, so a texture tiled out to coordinates of 1e6 keeps
 full precision (the thesis lost it to GPU sin/cos).
 
 Level choice uses the footprint of ``2 sigma J`` (``log2`` of the major axis at
-the default ``sigma = 0.5``, as SPEC §6 defines it), the same rule as
+the default ``sigma = 0.5``, as docs/design.md §6 defines it), the same rule as
 ``trilinear``, so a wider pixel filter reads blurrier levels and the bins keep
 meaning what their representative footprints assumed.
 
 ``band="exact"`` replaces the trilinear MIP part by the level's own band
 frequencies, suppressed exactly: with a bundle made with ``frequencies="all"``
-the filter then *is* the analytic all-frequency sum of SPEC §2, which the tests
+the filter then *is* the analytic all-frequency sum of docs/design.md §2, which the tests
 use to prove the pieces fit together. It costs O(band size) per pixel: a
 verification mode, not a renderer.
 """

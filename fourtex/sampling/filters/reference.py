@@ -1,4 +1,4 @@
-"""Brute-force ground truth (SPEC §7 ``reference``).
+"""Brute-force ground truth (docs/design.md §7 ``reference``).
 
 Per pixel, the Gaussian pixel filter ``g(X) = exp(-|X|^2 / (2 sigma^2))`` is
 integrated numerically: a screen-space grid over the window ``|a|, |b| <= 3 sigma``

@@ -1,7 +1,7 @@
-"""``point`` and ``trilinear`` filters on the conventional box pyramid (SPEC §7).
+"""``point`` and ``trilinear`` filters on the conventional box pyramid (docs/design.md §7).
 
 ``trilinear``: LOD from the footprint's major axis, ``lod = clamp(log2(2 sigma l1),
-0, Lmax)`` (``= log2(l1)`` of SPEC §6 at the default ``sigma = 0.5``; scaling by
+0, Lmax)`` (``= log2(l1)`` of docs/design.md §6 at the default ``sigma = 0.5``; scaling by
 ``2 sigma`` makes a wider pixel filter pick a blurrier level), one bilinear lookup on
 levels ``floor(lod)`` and ``floor(lod) + 1``, blended linearly by ``frac(lod)``.
 Blurs rather than aliases for anisotropic footprints.
