@@ -1,38 +1,10 @@
 """Bump shading with Super Bump Mapping, Toksvig, normal averaging and a shade-averaging reference.
 
-Two render stages (:mod:`fourtex.preview.pipeline`) and their scene keys live here:
-
-* ``bump`` (order 30, runs only when some object has a ``normal_map``): per pixel, the
-  distribution of normals under the pixel's footprint as a set of *lobes* (direction,
-  weight, spread), shaded by the scene's shading model into a reflected radiance;
-* ``lighting`` (order 40, runs when the scene sets ``shading`` or has a normal map):
-  multiplies every hit pixel's surface colour by its radiance (objects without a normal
-  map reflect about their geometric normal).
-
-Scene keys
-----------
-Scene level::
-
-    shading = "envmap" | "phong"      # default "phong" when only normal maps ask for shading
-    environment = "../env/sky.exr"    # envmap: lat-long radiance image (fourtex.bump.envmap)
-    [light]                           # phong (defaults shown)
-    direction = [0.3, 1.0, 0.5]       # towards the light, world space, non-zero
-    color = 1.0                       # linear grey or [r, g, b], >= 0
-    exponent = 64.0                   # Blinn-Phong exponent s, >= 0
-
-Object level::
-
-    normal_map = "../normals/grid_normal.png"   # image (SBM learned in memory), .sbm, or
-                                                 # a .ftex bundle holding normals.sbm
-    bump = "sbm" | "toksvig" | "average" | "reference"   # default "sbm"
-    vectors = "auto" | k               # SBM exemplars per texel (default: auto = L + 1;
-                                       # an .sbm file's own setting when it is used as is)
-    bump_scale = 1.0                   # > 0: height maps: texels of displacement per unit
-                                       # height; normal maps: factor on the tangent tilt
-    bump_max_samples = 262144          # reference: texels / samples per pixel cap (counted)
-    bump_taps = 16                     # sbm: most shading taps along an elongated lobe
-                                       # (1..256; 1 = isotropic lobes, the thesis's model)
-    bump_reference_spacing = 0.5       # reference: sample spacing, level-0 texels (0, 0.5]
+The kernels here turn the distribution of normals under a pixel's footprint into a
+reflected radiance. The render stages that call them, and the scene keys that choose
+the method, live in :mod:`fourtex.preview.stages.bump` (order 30: objects with a
+``normal_map``) and :mod:`fourtex.preview.stages.lighting` (order 40: ``shading``,
+``environment``, ``[light]``).
 
 The normal map shares the object's texture coordinates (``uv_scale`` repeats it, like
 the texture). Tangent space: x along +s (dP/ds), y up the image (-dP/dt), z their cross
