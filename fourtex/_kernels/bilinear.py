@@ -1,6 +1,6 @@
 """Periodic bilinear taps on one packed pyramid level: the innermost loop of every CPU sampler.
 
-Texel centres sit at integer continuous coordinates (docs/design.md, "Conventions"),
+Texel centres sit at integer continuous coordinates (docs/design.md §1),
 so a lookup at ``x`` blends texels ``floor(x)`` and ``floor(x) + 1`` (mod the level
 width), likewise in y. Levels are rows ``off .. off + w*h`` of a packed ``(P, C)``
 array (:class:`fourtex.sampling.filters.common.PackedLevels`).

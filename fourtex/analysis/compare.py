@@ -14,8 +14,9 @@ filter calls (median of ``runs``), composes the image and measures it against th
   not flicker; an error that changes sign from frame to frame does.
 
 Rows are data (:class:`RowSpec`). :func:`default_rows` lists the standard set and
-every provider added with :func:`register_rows`, so a later feature (e.g. bump
-mapping) adds its rows without touching this module. A row's ``filter`` is a name
+every provider added with :func:`register_rows`, so a later feature (e.g. GL
+filters) adds its rows without touching this module; a scene that needs another kind of
+comparison (bump mapping) has its own suite (:mod:`fourtex.analysis.suites`). A row's ``filter`` is a name
 in :data:`fourtex.sampling.filters.FILTERS`, a peer in :data:`PEERS` (OpenImageIO
 ``TextureSystem``) or any callable with the filter signature.
 

@@ -1,4 +1,4 @@
-"""Constants more than one layer uses (docs/design.md says where each comes from)."""
+"""Constants more than one layer uses (docs/design.md §1 says where each comes from)."""
 
 from __future__ import annotations
 

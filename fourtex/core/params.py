@@ -30,7 +30,7 @@ def _int(value, name: str, low: int) -> int:
 
 @dataclass(frozen=True)
 class PreprocessParams:
-    """Every parameter of ``fourtex preprocess`` (docs/design.md, "Pre-processing").
+    """Every parameter of ``fourtex preprocess`` (docs/design.md §3-§5).
 
     Attributes
     ----------
@@ -121,7 +121,7 @@ DEFAULTS = PreprocessParams()
 
 @dataclass(frozen=True)
 class SBMParams:
-    """Parameters of Super Bump Mapping learning (docs/design.md, "Super Bump Mapping").
+    """Parameters of Super Bump Mapping learning (docs/design.md §10).
 
     Attributes
     ----------

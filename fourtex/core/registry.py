@@ -1,4 +1,4 @@
-"""Named registries: how filters, render stages, compare rows and executors join fourtex.
+"""Named registries: how filters, render stages, compare suites and executors join fourtex.
 
 A :class:`Registry` maps names to things (functions, stage objects, factories).
 A module joins by calling ``REGISTRY.register(name, thing)`` at import time, and the

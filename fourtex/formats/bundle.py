@@ -249,7 +249,7 @@ def load_bundle(path) -> Bundle:
     -------
     Bundle
         ``levels`` (the harsh pyramid as float64 arrays) and ``sets``
-        (:class:`fourtex.preprocess.freqsets.FrequencySets`), plus the manifest.
+        (:class:`fourtex.formats.gpu_layout.FrequencySets`), plus the manifest.
     """
     path = Path(path)
     if path.name == "manifest.json":

@@ -1,4 +1,4 @@
-"""The frequency sets in memory and in their GPU layout (docs/formats.md, "freqsets.exr").
+"""The frequency sets in memory and in their GPU layout (docs/formats.md, "freqsets.exr and the GPU layout").
 
 A :class:`FrequencySets` holds, per bin ``(a, L, S)``, the ranked frequencies
 ``(kx, ky)`` and their real-cosine coefficients. On disk and on the GPU they are one

@@ -30,7 +30,7 @@ direction of exemplar group j (x right, y up, z out), ``weight`` its share of th
 texel's level-0 normals (slots sum to 1), ``spread`` its ``Q = 1 - |mean|``, and
 ``covariance`` the members' covariance in the plane across the direction,
 ``(c_tt, c_tb, c_bb) = (E[(n.t)^2], E[(n.t)(n.b)], E[(n.b)^2])`` in the basis
-``t, b`` of :func:`fourtex.bump.sbm.frame` (Duff et al. 2017: for ``d = (x, y, z)``,
+``t, b`` of :func:`fourtex._kernels.frames.frame` (Duff et al. 2017: for ``d = (x, y, z)``,
 ``s = sign(z)`` (+1 at 0), ``a = -1 / (s + z)``, ``c = x y a``, ``t = (1 + s x^2 a, s c,
 -s x)``, ``b = (c, s + y^2 a, -y)``). It tells the shape of the group (a 1-D arc of
 normals has one non-zero eigenvalue); zeros mean one direction or, for the unused slots,
@@ -86,7 +86,7 @@ class SBMLevel:
         ``Q = 1 - |mean of members|`` in [0, 1]; 0 in unused slots.
     covariance : ndarray, shape (H, W, k, 3), float32, or None
         The members' covariance in the tangent plane of ``direction``, as
-        ``(c_tt, c_tb, c_bb)`` in the basis ``t, b`` of :func:`fourtex.bump.sbm.frame`
+        ``(c_tt, c_tb, c_bb)`` in the basis ``t, b`` of :func:`fourtex._kernels.frames.frame`
         (radians squared, to first order); 0 for single-direction groups and unused
         slots. None for version-1 files (isotropic lobes).
     """

@@ -1,7 +1,7 @@
 """Image reading and writing through OpenImageIO: the only place fourtex touches pixels on disk.
 
 Reading returns linear float64 ``(H, W, C)`` texels with colour premultiplied by
-alpha (docs/design.md, "Conventions"). Writing is atomic (:mod:`fourtex.io.atomic`):
+alpha (docs/design.md §1). Writing is atomic (:mod:`fourtex.io.atomic`):
 a failed write never leaves a half-written image behind.
 """
 

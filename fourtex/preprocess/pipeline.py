@@ -70,7 +70,7 @@ def preprocess_image(image: np.ndarray, *, params: PreprocessParams | None = Non
     **overrides
         Individual :class:`PreprocessParams` fields over ``params``: ``dft``,
         ``harshness``, ``fourier_from_level``, ``angles``, ``frequencies`` (n or
-        "all"/None), ``rank``, ``sigma`` (docs/design.md, "Pre-processing").
+        "all"/None), ``rank``, ``sigma`` (docs/design.md §3-§5).
 
     Returns
     -------

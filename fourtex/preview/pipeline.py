@@ -3,18 +3,20 @@
 A stage is any object with a ``name``, an ``order`` (where it runs), ``applies(scene)``
 and ``run(ctx)``. :func:`build_pipeline` keeps, in order, the registered stages
 whose ``applies`` is true, so an effect the scene does not ask for is never run and
-costs nothing. Built-in stages::
+costs nothing. The stages live in :mod:`fourtex.preview.stages`, one module each::
 
     order  name       applies when                      does
     10     geometry   always                            primary rays, (s, t), J, lookups
     20     texture    some object has a texture         filters every textured pixel
     25     flat       some object has no texture        its colour
+    30     bump       some object has a normal map      reflected radiance (SBM and baselines)
+    40     lighting   shading is set, or a normal map   surface colour times radiance
     80     composite  always                            colour + (1 - alpha) * background
 
-Later effects register themselves with :func:`register_stage` (and their scene keys
-with :func:`fourtex.preview.scene.register_key`) at the reserved orders 30 bump shading
-(objects with a normal map), 40 lighting (lights or an environment map), 90 depth of
-field (a camera lens); nothing here has to change.
+A new effect registers itself with :func:`register_stage` (and its scene keys with
+:func:`fourtex.preview.scene.register_key`) from a module listed in
+:mod:`fourtex.preview.stages`; order 90 is reserved for depth of field (a camera lens).
+Nothing here has to change (docs/architecture.md, "Adding a render stage").
 
 The context a stage works on (:class:`RenderContext`) holds flat per-pixel buffers
 (row-major, index ``y * W + x``): the geometry ``hits``, premultiplied surface
