@@ -8,7 +8,7 @@ Every texture is procedural, built from seeded numpy randomness only (one
 ``numpy.random.Generator`` per texture, seeded from ``SEED`` and the texture's
 name, so changing one texture never changes another). Re-running the script
 produces the same pixel values; ``tests/test_samples.py`` checks this against
-the committed files. All textures tile (wrap = repeat, SPEC §1): noise is
+the committed files. All textures tile (wrap = repeat, docs/design.md §1): noise is
 shaped in the Fourier domain of the texture's own size, and every geometric
 pattern has a period that divides the texture size.
 

@@ -49,7 +49,7 @@ def _brute_ranking(t, alpha_channel=-1):
             partner = ((-ix) % w, (-iy) % h)
             seen.add((ix, iy))
             seen.add(partner)
-            # Canonical member in the SPEC range, preferring the rfft half (kx >= 0 column).
+            # Canonical member in the docs/design.md §1 range, preferring the rfft half (kx >= 0 column).
             kx = ix if ix <= (w + 1) // 2 - 1 else ix - w
             ky = iy if iy <= (h + 1) // 2 - 1 else iy - h
             pkx = partner[0] if partner[0] <= (w + 1) // 2 - 1 else partner[0] - w

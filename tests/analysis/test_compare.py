@@ -1,4 +1,4 @@
-"""Tests for fourtex.analysis.compare and the ``fourtex compare`` command (SPEC §9)."""
+"""Tests for fourtex.analysis.compare and the ``fourtex compare`` command (docs/design.md §9)."""
 
 import json
 import math

@@ -323,7 +323,7 @@ def test_bad_arguments():
 # ----------------------------------------------------------------- property tests
 
 # Palette entries are free vectors, or the antipode / a near twin (1e-9 off) of entry 0:
-# the SPEC §12 hard cases (identical, antipodal, zero via length < 0.05 -> (0, 0, 1)).
+# the docs/design.md §12 hard cases (identical, antipodal, zero via length < 0.05 -> (0, 0, 1)).
 entries = st.tuples(st.sampled_from(["free", "free", "antipode", "twin"]),
                     st.tuples(*[st.floats(-1, 1, allow_nan=False)] * 3))
 palettes = st.integers(1, 6).flatmap(

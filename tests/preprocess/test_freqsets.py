@@ -19,7 +19,7 @@ def brute_force_sets(t, n, *, rank="footprint", harshness=0.8, K=1, angles=4, si
     full = np.fft.fft2(t, axes=(0, 1))
     ky_all, kx_all = np.meshgrid(np.fft.fftfreq(h, 1 / h).astype(int), np.fft.fftfreq(w, 1 / w).astype(int),
                                  indexing="ij")
-    # SPEC range [-floor(N/2), ceil(N/2)-1]; fftfreq gives -N/2 for even N already.
+    # docs/design.md §1 range [-floor(N/2), ceil(N/2)-1]; fftfreq gives -N/2 for even N already.
     pairs = {}
     for y in range(h):
         for x in range(w):

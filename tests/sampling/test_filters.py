@@ -1,4 +1,4 @@
-"""CPU samplers: point, bilinear, trilinear, EWA, reference (SPEC §7, §12)."""
+"""CPU samplers: point, bilinear, trilinear, EWA, reference (docs/design.md §7, §12)."""
 
 import warnings
 
@@ -311,7 +311,7 @@ def test_reference_exact_rays():
         sample("reference", tex, s, t, J, exact=True)
 
 
-# --- hard cases (SPEC §12) ------------------------------------------------------------
+# --- hard cases (docs/design.md §12) ----------------------------------------------------
 
 _HARD_J = [
     np.zeros((2, 2)),

@@ -1,4 +1,4 @@
-"""Footprint geometry (SPEC §6): closed-form SVD, LOD, sectors, validity, wrapping."""
+"""Footprint geometry (docs/design.md §6): closed-form SVD, LOD, sectors, validity, wrapping."""
 
 from fractions import Fraction
 

@@ -1,4 +1,4 @@
-"""The Fourier filter against the analytic all-frequency ideal of SPEC §2."""
+"""The Fourier filter against the analytic all-frequency ideal of docs/design.md §2."""
 
 import numpy as np
 import pytest
