@@ -1,5 +1,8 @@
 """Shared test helpers: deterministic textures and image files. Tests import them from here (never from conftest)."""
 
+import shutil
+import tempfile
+import atexit
 from pathlib import Path
 
 import numpy as np
@@ -59,3 +62,12 @@ def bad_files(tmp_path):
     files["inf"] = inf
     files["missing"] = tmp_path / "missing.png"
     return files
+
+
+def memory_tmpdir(fallback):
+    """A fresh folder in /dev/shm (tmpfs: fsync costs nothing), removed at exit; ``fallback`` elsewhere."""
+    if not Path("/dev/shm").is_dir():
+        return Path(fallback)
+    d = Path(tempfile.mkdtemp(prefix="fourtex-test-", dir="/dev/shm"))
+    atexit.register(shutil.rmtree, str(d), True)
+    return d

@@ -1,22 +1,40 @@
 """Atomic writes: every output appears complete under its name, or not at all.
 
-A file is written under a temporary sibling name and renamed onto its final path
-only when the writer finished without an exception; a folder (a bundle) is built
-in a temporary sibling folder and swapped into place. On any failure the temporary
-is removed and the destination is untouched. Temporary names start with ``.`` and
-end in ``.tmp`` (files keep their extension after it, so writers that choose the
-format by extension still work), so folder scans skip them.
+A file is written under a temporary sibling name, flushed to disk (``fsync``) and
+renamed onto its final path only when the writer finished without an exception; a
+folder (a bundle) is built in a temporary sibling folder and swapped into place. On
+any failure -- in the writer, in the flush or in the rename -- the temporary is
+removed and the destination is untouched. Temporary names start with ``.`` and end
+in ``.tmp`` (files keep their extension after it, so writers that choose the format
+by extension still work), so folder scans skip them.
+
+An existing destination that is not a regular file (a folder, ``/dev/null``, a FIFO)
+is never replaced: :class:`~fourtex.core.errors.FourtexError` says so before anything
+is written.
+
+:func:`atomic_group` makes several files one unit: inside it, every :func:`atomic_path`
+keeps its finished temporary, and they are all renamed when the group ends without an
+exception (or all removed when it fails), so a command that writes five files leaves
+five new files or none.
 """
 
 from __future__ import annotations
 
+import contextvars
+import ctypes
+import errno
 import os
 import shutil
+import stat
 import tempfile
+import time
 from contextlib import contextmanager
 from pathlib import Path
 
-__all__ = ["atomic_path", "atomic_open", "atomic_write", "atomic_dir", "replace_dir", "file_mode", "dir_mode"]
+from fourtex.core.errors import FourtexError
+
+__all__ = ["atomic_path", "atomic_open", "atomic_write", "atomic_dir", "atomic_group", "replace_dir",
+           "file_mode", "dir_mode", "check_replaceable"]
 
 
 def _umask() -> int:
@@ -35,34 +53,137 @@ def dir_mode() -> int:
     return 0o777 & ~_umask()
 
 
+def check_replaceable(path, *, folder: bool = False) -> None:
+    """Raise FourtexError unless ``path`` is absent or of the kind an atomic write may replace.
+
+    Files may replace regular files (or symlinks, which are replaced themselves); folders
+    may replace folders. Devices, FIFOs and sockets are never replaced.
+    """
+    try:
+        st = os.lstat(path)
+    except FileNotFoundError:
+        return
+    if stat.S_ISLNK(st.st_mode):
+        return
+    if folder:
+        if not stat.S_ISDIR(st.st_mode):
+            raise FourtexError(f"exists and is not a folder ({_kind(st.st_mode)})", str(path))
+    elif not stat.S_ISREG(st.st_mode):
+        raise FourtexError(f"exists and is not a regular file ({_kind(st.st_mode)})", str(path))
+
+
+def _kind(mode: int) -> str:
+    for test, name in ((stat.S_ISDIR, "a folder"), (stat.S_ISCHR, "a character device"),
+                       (stat.S_ISBLK, "a block device"), (stat.S_ISFIFO, "a FIFO"), (stat.S_ISSOCK, "a socket"),
+                       (stat.S_ISREG, "a regular file"), (stat.S_ISLNK, "a symbolic link")):
+        if test(mode):
+            return name
+    return "a special file"
+
+
+def _fsync_file(path: Path) -> None:
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+def _fsync_dir(path: Path) -> None:
+    """Best effort: make a rename in ``path`` durable (not every filesystem allows it)."""
+    try:
+        fd = os.open(path, os.O_RDONLY | getattr(os, "O_DIRECTORY", 0))
+    except OSError:
+        return
+    try:
+        os.fsync(fd)
+    except OSError:
+        pass
+    finally:
+        os.close(fd)
+
+
+#: The group an atomic_path belongs to: a list of (temporary, destination) still to rename.
+_GROUP: contextvars.ContextVar = contextvars.ContextVar("fourtex_atomic_group", default=None)
+
+
+@contextmanager
+def atomic_group():
+    """Make every :func:`atomic_path` inside this block one unit: all renamed at its end, or none.
+
+    Temporaries are renamed in the order they were finished; on an exception in the
+    block every temporary is removed and no destination changes. A rename failing at
+    the end (rare: the folder became read-only) removes the remaining temporaries.
+    Nested groups join the outer one.
+    """
+    if _GROUP.get() is not None:
+        yield
+        return
+    pending: list = []
+    token = _GROUP.set(pending)
+    try:
+        yield
+    except BaseException:
+        _GROUP.reset(token)
+        for tmp, _ in pending:
+            tmp.unlink(missing_ok=True)
+        raise
+    _GROUP.reset(token)
+    try:
+        for i, (tmp, path) in enumerate(pending):
+            os.replace(tmp, path)
+        for folder in {p.parent for _, p in pending}:
+            _fsync_dir(folder)
+    except BaseException:
+        for tmp, _ in pending[i:]:
+            tmp.unlink(missing_ok=True)
+        raise
+
+
 @contextmanager
 def atomic_path(path):
-    """Yield a temporary sibling path of ``path``; rename it onto ``path`` on success.
+    """Yield a temporary sibling path of ``path``; flush it and rename it onto ``path`` on success.
 
     The temporary keeps ``path``'s extension. On an exception inside the block, or
-    when the final rename fails (read-only folder, a folder in the way), the
-    temporary is removed and the exception propagates.
+    when the flush or the final rename fails (read-only folder, a folder in the way),
+    the temporary is removed and the exception propagates. Inside :func:`atomic_group`
+    the rename waits for the group's end.
+
+    Raises
+    ------
+    FourtexError
+        ``path`` exists and is not a regular file (nothing is written).
     """
     path = Path(path)
+    check_replaceable(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, name = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=f".tmp{path.suffix}", dir=path.parent)
-    os.close(fd)
-    tmp = Path(name)
+    tmp = None
     try:
+        fd, name = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=f".tmp{path.suffix}", dir=path.parent)
+        os.close(fd)
+        tmp = Path(name)
         os.chmod(tmp, file_mode())
         yield tmp
+        _fsync_file(tmp)
+        group = _GROUP.get()
+        if group is not None:
+            group.append((tmp, path))
+            return
         os.replace(tmp, path)
+        _fsync_dir(path.parent)
     except BaseException:
-        tmp.unlink(missing_ok=True)
+        if tmp is not None:
+            tmp.unlink(missing_ok=True)
         raise
 
 
 @contextmanager
 def atomic_open(path):
-    """Yield a binary file open on a temporary sibling of ``path``; closed and renamed on success."""
+    """Yield a binary file open on a temporary sibling of ``path``; flushed, closed and renamed on success."""
     with atomic_path(path) as tmp:
         with open(tmp, "wb") as f:
             yield f
+            f.flush()
 
 
 def atomic_write(path, data) -> None:
@@ -73,28 +194,103 @@ def atomic_write(path, data) -> None:
         f.write(data)
 
 
+# --------------------------------------------------------------------------- folders
+
+_RENAME_EXCHANGE = 2  # linux/fs.h
+
+
+def _load_renameat2():
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        fn = libc.renameat2
+    except (OSError, AttributeError):
+        return None
+    fn.argtypes = [ctypes.c_int, ctypes.c_char_p, ctypes.c_int, ctypes.c_char_p, ctypes.c_uint]
+    fn.restype = ctypes.c_int
+    return fn
+
+
+_renameat2 = _load_renameat2()
+_AT_FDCWD = -100
+
+
+def _exchange(a: Path, b: Path) -> bool:
+    """Swap ``a`` and ``b`` atomically (Linux ``renameat2(RENAME_EXCHANGE)``); False where unsupported."""
+    if _renameat2 is None:
+        return False
+    if _renameat2(_AT_FDCWD, os.fsencode(a), _AT_FDCWD, os.fsencode(b), _RENAME_EXCHANGE) == 0:
+        return True
+    err = ctypes.get_errno()
+    if err in (errno.EINVAL, errno.ENOSYS, errno.EOPNOTSUPP, errno.ENOTSUP):
+        return False  # this filesystem or kernel cannot exchange: fall back to two renames
+    raise OSError(err, os.strerror(err), str(a), None, str(b))
+
+
+#: Attempts of the two-rename fallback when other processes keep replacing the same folder.
+_SWAP_ATTEMPTS = 1000
+
+
 def replace_dir(src: Path, dst: Path) -> None:
-    """Move folder ``src`` onto ``dst``; an existing ``dst`` is swapped out first, then removed."""
-    old = None
-    if dst.exists():
+    """Move folder ``src`` onto ``dst``, swapping out (then removing) an existing ``dst``.
+
+    Safe when several processes replace the same ``dst`` at once: where the filesystem
+    can exchange two names atomically (Linux ``renameat2``), ``dst`` always names a
+    complete folder; elsewhere the old folder is moved aside under a fresh name and
+    the rename retried until it wins, so every call either succeeds or raises a real
+    error (never ``Directory not empty`` from a race).
+    """
+    src, dst = Path(src), Path(dst)
+    for attempt in range(_SWAP_ATTEMPTS):
+        try:
+            os.rename(src, dst)  # dst absent (or an empty folder): done
+            return
+        except OSError as e:
+            if e.errno not in (errno.ENOTEMPTY, errno.EEXIST):
+                raise
+        # dst is a non-empty folder (possibly written a moment ago by another process).
+        if _exchange(src, dst):
+            shutil.rmtree(src, ignore_errors=True)  # src now names the old folder
+            return
         old = Path(tempfile.mkdtemp(prefix=f".{dst.name}.", suffix=".old", dir=dst.parent))
-        os.rmdir(old)
-        os.replace(dst, old)
-    os.replace(src, dst)
-    if old is not None:
+        try:
+            os.rename(dst, old)  # onto the empty fresh folder: replaces it
+        except FileNotFoundError:
+            os.rmdir(old)  # someone else moved dst away first: try again
+            continue
+        except OSError as e:
+            os.rmdir(old)
+            if e.errno not in (errno.ENOTEMPTY, errno.EEXIST):
+                raise
+            continue
         shutil.rmtree(old, ignore_errors=True)
+        time.sleep(0.0001 * (attempt % 10))
+    raise OSError(errno.EBUSY, f"could not replace {dst}: other processes kept replacing it", str(dst))
 
 
 @contextmanager
 def atomic_dir(path):
-    """Yield a temporary sibling folder of ``path``; swap it onto ``path`` on success."""
+    """Yield a temporary sibling folder of ``path``; flush its files and swap it onto ``path`` on success.
+
+    Raises
+    ------
+    FourtexError
+        ``path`` exists and is not a folder (nothing is written).
+    """
     path = Path(path)
+    check_replaceable(path, folder=True)
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent))
+    tmp = None
     try:
+        tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent))
         os.chmod(tmp, dir_mode())
         yield tmp
+        for f in tmp.iterdir():
+            if f.is_file():
+                _fsync_file(f)
+        _fsync_dir(tmp)
         replace_dir(tmp, path)
+        _fsync_dir(path.parent)
     except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
+        if tmp is not None:
+            shutil.rmtree(tmp, ignore_errors=True)
         raise
