@@ -11,11 +11,16 @@ from tqdm import tqdm
 
 from fourtex.analysis.approximate import iter_approximations, rank_frequencies
 from fourtex.analysis.approximate_report import display_image, markdown, write_report
-from fourtex.cli.common import fail, interactive
+from fourtex.cli.common import check_output_dir, fail, interactive, max_pixels_option
 from fourtex.core.errors import FourtexError
+from fourtex.io.atomic import atomic_group
 from fourtex.io.images import read_image, write_image
 
 DEFAULT_FREQUENCIES = "10,25,50,100,250,500,1000,2500,5000"
+#: Largest frequency count (counts above an image's frequencies keep all of them) and
+#: the most counts one run takes (each is one reconstruction and one contact-sheet tile).
+MAX_COUNT = 1 << 40
+MAX_COUNTS = 256
 
 
 def parse_counts(text: str) -> list[int]:
@@ -27,7 +32,11 @@ def parse_counts(text: str) -> list[int]:
     for p in parts:
         if not re.fullmatch(r"\d+", p):
             raise ValueError(f"{p!r} is not a non-negative integer")
+        if len(p) > 12 or int(p) > MAX_COUNT:
+            raise ValueError(f"{p} exceeds {MAX_COUNT:,} (more than any image holds)")
         out.append(int(p))
+    if len(out) > MAX_COUNTS:
+        raise ValueError(f"{len(out)} counts; at most {MAX_COUNTS}")
     return out
 
 
@@ -35,7 +44,7 @@ def parse_crop(text: str | None):
     """``"WxH"`` or ``"WxH+X+Y"`` -> ``(w, h, x, y)``; None passes through."""
     if text is None:
         return None
-    m = re.fullmatch(r"\s*(\d+)[xX](\d+)(?:\+(\d+)\+(\d+))?\s*", text)
+    m = re.fullmatch(r"\s*(\d{1,9})[xX](\d{1,9})(?:\+(\d{1,9})\+(\d{1,9}))?\s*", text)
     if not m or int(m[1]) < 1 or int(m[2]) < 1:
         raise ValueError(f"{text!r} is not WxH or WxH+X+Y with W, H >= 1")
     return int(m[1]), int(m[2]), int(m[3] or 0), int(m[4] or 0)
@@ -68,7 +77,8 @@ def _crop_callback(ctx, param, value):
               help="Use only this region of the image (e.g. 128x128 for the thesis's size).")
 @click.option("--images", "save_images", is_flag=True, help="Also write each reconstruction as approx_nNNNNN.png.")
 @click.option("-q", "--quiet", is_flag=True, help="No progress and no summary (also the default when piped).")
-def approximate(image, out, counts, colorspace, crop, save_images, quiet):
+@max_pixels_option
+def approximate(image, out, counts, colorspace, crop, save_images, quiet, max_pixels):
     """Rebuild IMAGE from its strongest n frequencies, for each n.
 
     Frequencies are ranked by luminance-weighted amplitude (the thesis's
@@ -79,8 +89,9 @@ def approximate(image, out, counts, colorspace, crop, save_images, quiet):
     Example:
       fourtex approximate samples/textures/brick.png --crop 128x128 -o out/approx
     """
+    check_output_dir(out)
     try:
-        img = read_image(image, colorspace=colorspace)
+        img = read_image(image, colorspace=colorspace, max_pixels=max_pixels)
     except FourtexError as e:
         fail(str(e), 1)
     px = img.pixels
@@ -98,20 +109,23 @@ def approximate(image, out, counts, colorspace, crop, save_images, quiet):
     bar = tqdm(total=len(counts), unit="n", disable=quiet or not interactive(), leave=False, dynamic_ncols=True)
     out = Path(out)
     try:
-        for res in iter_approximations(px, counts, ranked=ranked, alpha_channel=img.alpha_channel):
-            rows.append(res)
-            tiles.append(display_image(res.image, img.alpha_channel))
-            if save_images:
-                write_image(out / f"approx_n{res.n:05d}.png", res.image)
-            bar.update(1)
-        bar.close()
-        meta = dict(image=str(image), width=w, height=h, channels=nch, colorspace=img.colorspace,
-                    crop=None if crop is None else "{}x{}+{}+{}".format(*crop),
-                    frequencies_total=ranked.total, coefficients_total=w * h,
-                    setup_seconds=ranked.seconds)
-        written = write_report(out, meta, rows, display_image(px, img.alpha_channel), tiles)
+        with atomic_group():  # every output, or none
+            for res in iter_approximations(px, counts, ranked=ranked, alpha_channel=img.alpha_channel):
+                rows.append(res)
+                tiles.append(display_image(res.image, img.alpha_channel))
+                if save_images:
+                    write_image(out / f"approx_n{res.n:05d}.png", res.image)
+                bar.update(1)
+            bar.close()
+            meta = dict(image=str(image), width=w, height=h, channels=nch, colorspace=img.colorspace,
+                        crop=None if crop is None else "{}x{}+{}+{}".format(*crop),
+                        frequencies_total=ranked.total, coefficients_total=w * h,
+                        setup_seconds=ranked.seconds)
+            written = write_report(out, meta, rows, display_image(px, img.alpha_channel), tiles)
     except OSError as e:
         fail(f"{e.filename or out}: cannot write output ({e.strerror or e})", 1)
+    except FourtexError as e:
+        fail(f"cannot write output: {e}", 1)
     if chatty:
         click.echo(markdown(meta, rows), nl=False)
         click.echo(f"\nwrote {', '.join(str(p) for p in written)}")

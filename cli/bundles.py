@@ -9,7 +9,7 @@ import click
 import numpy as np
 
 from fourtex.analysis.reconstruct import reconstruct as rebuild
-from fourtex.cli.common import handle_errors
+from fourtex.cli.common import check_output_file, handle_errors
 from fourtex.formats.bundle import load_bundle, read_manifest
 from fourtex.formats.sbmfile import read_sbm_header
 from fourtex.io.images import read_image, write_image
@@ -32,6 +32,7 @@ def reconstruct(bundle, level, out):
     Example:
       fourtex reconstruct out/brick.ftex --level 3 -o brick_L3.exr
     """
+    check_output_file(out)
     b = load_bundle(bundle)
     if level >= len(b.levels):
         raise ValueError(f"--level must be below {len(b.levels)} for this bundle")

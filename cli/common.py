@@ -3,12 +3,17 @@
 from __future__ import annotations
 
 import functools
+import os
 import re
 import sys
+import tempfile
+from pathlib import Path
 
 import click
 
 from fourtex.core.errors import FourtexError
+from fourtex.core.limits import MAX_PIXELS_ENV, MAX_SIDE, max_render_pixels
+from fourtex.core.params import MAX_STORED_ENTRIES
 
 
 def fail(message: str, code: int = 1):
@@ -51,8 +56,8 @@ class FrequenciesType(click.ParamType):
             n = int(value)
         except ValueError:
             self.fail(f"{value!r} is neither an integer nor 'all'", param, ctx)
-        if n < 1:
-            self.fail(f"must be >= 1, got {n}", param, ctx)
+        if not 1 <= n <= MAX_STORED_ENTRIES:
+            self.fail(f"must be in 1..{MAX_STORED_ENTRIES}, got {n}", param, ctx)
         return n
 
 
@@ -63,7 +68,130 @@ def parse_size(ctx, param, value):
     m = re.fullmatch(r"\s*(\d+)\s*[xX]\s*(\d+)\s*", value)
     if not m:
         raise click.BadParameter(f"expected WxH, e.g. 256x256, got {value!r}")
+    if len(m.group(1)) > 9 or len(m.group(2)) > 9:
+        raise click.BadParameter(f"must be at most {MAX_SIDE} pixels a side, got {value!r}")
     w, h = int(m.group(1)), int(m.group(2))
     if w < 1 or h < 1:
         raise click.BadParameter(f"must be at least 1x1, got {w}x{h}")
+    if w > MAX_SIDE or h > MAX_SIDE or w * h > max_render_pixels():
+        raise click.BadParameter(f"{w}x{h} is too large: at most {MAX_SIDE} a side and {max_render_pixels():,} "
+                                 f"pixels (what this machine's memory holds at ~1 KiB a pixel)")
     return w, h
+
+
+class ParamField(click.ParamType):
+    """A number validated by one field of a parameter dataclass (``PreprocessParams.check``).
+
+    The bound lives with the parameter (:mod:`fourtex.core.params`); the CLI turns its
+    ValueError into a usage error (exit 2) before any work. NaN and infinities are refused.
+    """
+
+    def __init__(self, params_cls, field: str, kind=float, metavar: str | None = None):
+        self.params_cls, self.field, self.kind = params_cls, field, kind
+        self.name = metavar or ("integer" if kind is int else "number")
+
+    def convert(self, value, param, ctx):
+        if isinstance(value, str):
+            try:
+                value = self.kind(value.strip())
+            except ValueError:
+                self.fail(f"{value!r} is not {'an integer' if self.kind is int else 'a number'}", param, ctx)
+        try:
+            return self.params_cls.check(self.field, value)
+        except ValueError as e:
+            self.fail(str(e), param, ctx)
+
+
+class Bounded(click.ParamType):
+    """A number checked by ``check(value)`` (a bound from :mod:`fourtex.core.params`); usage error otherwise."""
+
+    def __init__(self, check, kind=float, name: str = "number"):
+        self.check, self.kind, self.name = check, kind, name
+
+    def convert(self, value, param, ctx):
+        if isinstance(value, str):
+            try:
+                value = self.kind(value.strip())
+            except ValueError:
+                self.fail(f"{value!r} is not {'an integer' if self.kind is int else 'a number'}", param, ctx)
+        try:
+            return self.check(value)
+        except ValueError as e:
+            self.fail(str(e), param, ctx)
+
+
+def int_range(low: int, high: int, name: str):
+    """A checker for :class:`Bounded`: an integer in ``low..high``."""
+    def check(v):
+        if isinstance(v, bool) or not isinstance(v, int) or not low <= v <= high:
+            raise ValueError(f"{name} must be an integer in {low}..{high}, got {v!r}")
+        return v
+
+    return check
+
+
+def _nearest_existing(path: Path) -> Path:
+    p = path.absolute()
+    while not os.path.lexists(p) and p != p.parent:
+        p = p.parent
+    return p
+
+
+def _probe_writable(folder: Path) -> str | None:
+    """None if a file can be created in ``folder`` (really tried: permission bits lie to root), else why not."""
+    try:
+        fd, name = tempfile.mkstemp(prefix=".fourtex-probe.", dir=folder)
+    except OSError as e:
+        return e.strerror or str(e)
+    os.close(fd)
+    os.unlink(name)
+    return None
+
+
+def check_output_dir(path, option: str = "'-o' / '--output'") -> Path:
+    """Up-front check of an output folder: a folder (or creatable) where files can be written.
+
+    Raises click.BadParameter (exit 2) for ``-o /dev/null``, a file in the way, a missing
+    parent that cannot be created, or a read-only folder -- before any work is done.
+    """
+    path = Path(path)
+    if os.path.lexists(path) and not path.is_dir():
+        raise click.BadParameter(f"{path} exists and is not a folder", param_hint=option)
+    base = _nearest_existing(path)
+    if not base.is_dir():
+        raise click.BadParameter(f"{path}: {base} is not a folder", param_hint=option)
+    why = _probe_writable(base)
+    if why:
+        raise click.BadParameter(f"{path}: cannot write in {base} ({why})", param_hint=option)
+    return path
+
+
+def check_output_file(path, option: str = "'-o' / '--output'") -> Path:
+    """Up-front check of an output file: absent or a regular file, in a folder where files can be written.
+
+    Raises click.BadParameter (exit 2) for a folder or a device (``/dev/null``) at
+    ``path`` and for a read-only or missing-and-uncreatable folder.
+    """
+    path = Path(path)
+    if os.path.lexists(path) and not path.is_file():
+        raise click.BadParameter(f"{path} exists and is not a regular file", param_hint=option)
+    base = _nearest_existing(path.parent)
+    if not base.is_dir():
+        raise click.BadParameter(f"{path}: {base} is not a folder", param_hint=option)
+    why = _probe_writable(base)
+    if why:
+        raise click.BadParameter(f"{path}: cannot write in {base} ({why})", param_hint=option)
+    return path
+
+
+def set_max_pixels(value: int | None) -> None:
+    """Apply ``--max-pixels`` to this process and to the worker processes it starts."""
+    if value is not None:
+        os.environ[MAX_PIXELS_ENV] = str(value)
+
+
+#: The ``--max-pixels`` option of commands that read images.
+max_pixels_option = click.option(
+    "--max-pixels", type=click.IntRange(1), default=None, metavar="N",
+    help="Refuse images of more pixels, checked from the header before decoding "
+         "[default: what this machine's memory holds, about memory / 256 B; or $FOURTEX_MAX_PIXELS].")

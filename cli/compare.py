@@ -8,8 +8,9 @@ from pathlib import Path
 import click
 
 from fourtex.analysis.suites import suite_for
-from fourtex.cli.common import parse_size
+from fourtex.cli.common import check_output_dir, parse_size
 from fourtex.core.errors import FourtexError
+from fourtex.io.atomic import atomic_group
 from fourtex.preview.scene import load_scene
 
 
@@ -20,15 +21,18 @@ def _error(message: str, code: int):
 
 #: --quick renders at most this many pixels on the long side (keeping the aspect ratio).
 QUICK_SIZE = 128
+#: Most timed runs and flicker frames (each is one more render of every row).
+MAX_RUNS = 100
+MAX_FRAMES = 64
 
 
 @click.command("compare")
 @click.argument("scene", type=click.Path(dir_okay=False, path_type=Path))
 @click.option("-o", "--output", "out_dir", required=True, type=click.Path(file_okay=False, path_type=Path),
               help="Output folder (created if needed).")
-@click.option("--runs", type=click.IntRange(min=1), default=None,
+@click.option("--runs", type=click.IntRange(min=1, max=MAX_RUNS), default=None,
               help="Timed runs per row; seconds = their median.  [default: 3; --quick: 1]")
-@click.option("--frames", type=click.IntRange(min=1), default=None,
+@click.option("--frames", type=click.IntRange(min=1, max=MAX_FRAMES), default=None,
               help="Frames of the sub-pixel pan measuring flicker.  [default: 4; --quick: 2]")
 @click.option("--size", callback=parse_size, metavar="WxH", help="Override the scene's image size.")
 @click.option("--quick", is_flag=True,
@@ -45,6 +49,7 @@ def compare(scene, out_dir, runs, frames, size, quick):
 
     Exit status: 0 ok, 2 bad scene or arguments, 1 any other failure.
     """
+    check_output_dir(out_dir)
     runs = runs if runs is not None else (1 if quick else 3)
     frames = frames if frames is not None else (2 if quick else 4)
     try:
@@ -67,7 +72,8 @@ def compare(scene, out_dir, runs, frames, size, quick):
     except Exception as e:  # noqa: BLE001 - exit 1 with a message, not a traceback
         _error(f"compare failed: {type(e).__name__}: {e}", 1)
     try:
-        written = suite.write(result, out_dir, scene_name=scene.name, runs=runs, frames=frames)
+        with atomic_group():  # every output, or none
+            written = suite.write(result, out_dir, scene_name=scene.name, runs=runs, frames=frames)
     except (OSError, FourtexError) as e:
         _error(f"cannot write {out_dir}: {e}", 1)
     click.echo(f"{'row':<28s} {'seconds':>9s} {'RMSE':>9s} {'PSNR':>7s} {'flicker':>9s}")

@@ -10,10 +10,19 @@ from tqdm import tqdm
 from fourtex.batch.discover import discover
 from fourtex.batch.jobs import run_batch
 from fourtex.batch.report import write_report
-from fourtex.cli.common import FrequenciesType, fail, interactive
+from fourtex.cli.common import (
+    FrequenciesType,
+    ParamField,
+    check_output_dir,
+    check_output_file,
+    fail,
+    interactive,
+    max_pixels_option,
+    set_max_pixels,
+)
 from fourtex.core.constants import COLORSPACES
 from fourtex.core.errors import FourtexError
-from fourtex.core.params import DEFAULTS, PreprocessParams
+from fourtex.core.params import DEFAULTS, MAX_ANGLES, SIGMA_RANGE, PreprocessParams, SBMParams
 from fourtex.formats.bundle import COMPRESSIONS, DEFAULT_COMPRESSION
 
 
@@ -23,19 +32,20 @@ from fourtex.formats.bundle import COMPRESSIONS, DEFAULT_COMPRESSION
               help="Output folder; bundles go to OUT/<relative path>/<stem>.ftex.")
 @click.option("--dft", type=click.Choice(PreprocessParams.CHOICES["dft"]), default=DEFAULTS.dft, show_default=True,
               help="Spectrum method: scipy FFT, or the exact matrix DFT (slow; for verification).")
-@click.option("--harshness", type=click.FloatRange(0, 1, min_open=True), default=DEFAULTS.harshness,
+@click.option("--harshness", type=ParamField(PreprocessParams, "harshness"), default=DEFAULTS.harshness,
               show_default=True, help="Band of level L: |k| < c * size_L / 2.")
-@click.option("--fourier-from-level", "fourier_from_level", type=click.IntRange(0), show_default=True,
+@click.option("--fourier-from-level", "fourier_from_level", type=ParamField(PreprocessParams, "fourier_from_level", int),
+              show_default=True,
               default=DEFAULTS.fourier_from_level,
               help="Hybrid level K: levels below keep their full band and get no frequency sets.")
-@click.option("--angles", type=click.IntRange(1), default=DEFAULTS.angles, show_default=True,
-              help="Footprint angle sectors over [0, 180) degrees.")
+@click.option("--angles", type=ParamField(PreprocessParams, "angles", int), default=DEFAULTS.angles, show_default=True,
+              help=f"Footprint angle sectors over [0, 180) degrees (1..{MAX_ANGLES}).")
 @click.option("--frequencies", type=FrequenciesType(), default=str(DEFAULTS.frequencies), show_default=True,
               help="Frequencies kept per bin, or 'all' (every candidate; for verification).")
 @click.option("--rank", type=click.Choice(PreprocessParams.CHOICES["rank"]), default=DEFAULTS.rank,
               show_default=True, help="Ranking of candidates: amplitude x footprint attenuation, or amplitude.")
-@click.option("--sigma", type=click.FloatRange(0, min_open=True), default=DEFAULTS.sigma, show_default=True,
-              help="Gaussian pixel filter, in pixels (for footprint ranking).")
+@click.option("--sigma", type=ParamField(PreprocessParams, "sigma"), default=DEFAULTS.sigma, show_default=True,
+              help=f"Gaussian pixel filter, in pixels (for footprint ranking; {SIGMA_RANGE[0]:g}..{SIGMA_RANGE[1]:g}).")
 @click.option("--colorspace", type=click.Choice(COLORSPACES), default="auto", show_default=True,
               help="auto: 8/16-bit files are sRGB, float files linear.")
 @click.option("--normal-maps", "normal_globs", multiple=True, metavar="GLOB",
@@ -51,8 +61,9 @@ from fourtex.formats.bundle import COMPRESSIONS, DEFAULT_COMPRESSION
               help="No progress bar and no summary (both are shown only on a terminal anyway).")
 @click.option("--report", "report", type=click.Path(dir_okay=False), default=None,
               help="Write a JSON report, one row per texture.")
+@max_pixels_option
 def preprocess(paths, out, dft, harshness, fourier_from_level, angles, frequencies, rank, sigma, colorspace,
-               normal_globs, vectors, compression, jobs, force, quiet, report):
+               normal_globs, vectors, compression, jobs, force, quiet, report, max_pixels):
     """Pre-process textures (files or folders) into bundles.
 
     Each texture becomes OUT/<relative path>/<stem>.ftex/ with manifest.json,
@@ -64,6 +75,11 @@ def preprocess(paths, out, dft, harshness, fourier_from_level, angles, frequenci
     Example:
       fourtex preprocess samples/textures -o out --jobs 2 --report out/report.json
     """
+    check_output_dir(out)
+    if report:
+        check_output_file(report, "'--report'")
+    set_max_pixels(max_pixels)
+    sbm_checked = _sbm_params(vectors)
     try:
         tasks = discover(paths, out, normal_globs=normal_globs)
     except FourtexError as e:
@@ -72,7 +88,7 @@ def preprocess(paths, out, dft, harshness, fourier_from_level, angles, frequenci
         fail("no images found in " + ", ".join(paths), 2)
     params = PreprocessParams(dft=dft, harshness=harshness, fourier_from_level=fourier_from_level,
                               angles=angles, frequencies=frequencies, rank=rank, sigma=sigma)
-    sbm_params = _sbm_params(vectors) if any(t.normal_map for t in tasks) else None
+    sbm_params = sbm_checked if any(t.normal_map for t in tasks) else None
     bar = tqdm(total=len(tasks), unit="tex", disable=quiet or not interactive(), dynamic_ncols=True)
 
     def progress(row):
@@ -102,6 +118,7 @@ def _sbm_params(vectors: str) -> dict:
         k = int(vectors)
     except ValueError:
         raise click.BadParameter(f"{vectors!r} is neither 'auto' nor an integer", param_hint="--vectors")
-    if k < 1:
-        raise click.BadParameter("must be >= 1", param_hint="--vectors")
-    return {"vectors": k}
+    try:
+        return {"vectors": SBMParams.check("vectors", k)}
+    except ValueError as e:
+        raise click.BadParameter(str(e), param_hint="--vectors") from None

@@ -7,7 +7,8 @@ from pathlib import Path
 
 import click
 
-from fourtex.cli.common import parse_size
+from fourtex.cli.common import check_output_file, parse_size
+from fourtex.core.params import MAX_STORED_ENTRIES
 from fourtex.core.errors import FourtexError
 from fourtex.io.images import write_image
 from fourtex.preview.pipeline import render
@@ -28,7 +29,7 @@ class SceneProblem(click.ClickException):
 @click.option("-o", "--output", required=True, type=click.Path(dir_okay=False, path_type=Path),
               help="Output image: .png (8-bit sRGB) or .exr (linear float).")
 @click.option("--filter", "filter_name", metavar="NAME", help="Use this filter for every object.")
-@click.option("--frequencies", type=click.IntRange(min=0), metavar="N",
+@click.option("--frequencies", type=click.IntRange(min=0, max=MAX_STORED_ENTRIES), metavar="N",
               help="Frequencies per bin for the fourier filter (passes frequencies=N).")
 @click.option("--size", callback=parse_size, metavar="WxH", help="Override the scene's image size.")
 @click.option("--precision", type=click.Choice(["float32", "float64"]), default="float64",
@@ -52,6 +53,7 @@ def render_preview(scene, output, filter_name, frequencies, size, precision, sho
     if output.suffix.lower() not in OUTPUT_EXTENSIONS:
         raise click.BadParameter(f"unsupported extension {output.suffix!r} (use one of: "
                                  f"{', '.join(OUTPUT_EXTENSIONS)})", param_hint="'-o' / '--output'")
+    check_output_file(output)
     if filter_name is not None:
         known = known_filters()
         if known is not None and filter_name not in known:
@@ -68,9 +70,9 @@ def render_preview(scene, output, filter_name, frequencies, size, precision, sho
     try:
         write_image(output, result.image)
     except FourtexError as e:
-        raise click.ClickException(f"cannot write {output}: {e}") from None
+        raise click.ClickException(f"cannot write {output}: {e.reason}") from None
     except OSError as e:
-        raise click.ClickException(f"cannot write {output}: {e}") from None
+        raise click.ClickException(f"cannot write {output}: {e.strerror or e}") from None
     if show_stats:
         click.echo(result.stats.format())
     else:

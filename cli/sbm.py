@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import math
 import os
 import sys
 from pathlib import Path
@@ -16,7 +15,8 @@ from fourtex import __version__
 from fourtex.batch.jobs import sbm_job
 from fourtex.bump.normals import INPUT_KINDS
 from fourtex.core.constants import IMAGE_EXTENSIONS
-from fourtex.core.params import DEFAULT_MAX_CYCLES, DEFAULT_MAX_SAMPLES, MAX_VECTORS
+from fourtex.cli.common import Bounded, ParamField, check_output_dir, check_output_file, max_pixels_option, set_max_pixels
+from fourtex.core.params import DEFAULT_MAX_CYCLES, DEFAULT_MAX_SAMPLES, MAX_VECTORS, SBMParams, check_height_scale
 from fourtex.io.atomic import atomic_write
 
 
@@ -68,11 +68,11 @@ def _expand(inputs) -> list[tuple[str, str | None]]:
 @click.option("--text", is_flag=True, help="Also write the plain-text export OUT/<stem>.sbm.txt.")
 @click.option("--input", "input_kind", type=click.Choice(INPUT_KINDS), default="auto", show_default=True,
               help="How to read the images: auto = 1 channel is height, 3-4 channels normals.")
-@click.option("--height-scale", type=float, default=1.0, show_default=True,
+@click.option("--height-scale", type=Bounded(check_height_scale), default=1.0, show_default=True,
               help="Height maps: level-0 texels of displacement per unit height.")
-@click.option("--max-cycles", type=click.IntRange(min=1), default=None,
+@click.option("--max-cycles", type=ParamField(SBMParams, "max_cycles", int), default=None,
               help="Learning-cycle cap per texel [default: 100].")
-@click.option("--max-samples", type=click.IntRange(min=256), default=None,
+@click.option("--max-samples", type=ParamField(SBMParams, "max_samples", int), default=None,
               help="Learning-set cap per block; larger blocks learn on a seeded sample "
                    "(all vectors are grouped) [default: 1024].")
 @click.option("--seed", type=click.IntRange(min=0, max=2**64 - 1), default=0, show_default=True,
@@ -83,8 +83,9 @@ def _expand(inputs) -> list[tuple[str, str | None]]:
 @click.option("--report", type=click.Path(dir_okay=False), default=None,
               help="Write a JSON report (one row per file) here.")
 @click.option("--force", is_flag=True, help="Overwrite existing .sbm files (otherwise they are skipped).")
+@max_pixels_option
 def sbm(inputs, out_dir, vectors, text, input_kind, height_scale, max_cycles, max_samples, seed, jobs,
-        quiet, report, force):
+        quiet, report, force, max_pixels):
     """Pre-process normal maps (or height maps) into Super Bump Mapping pyramids.
 
     Each NORMALMAP (file or folder of images) gives OUT/<stem>.sbm: per MIP level, per
@@ -98,8 +99,10 @@ def sbm(inputs, out_dir, vectors, text, input_kind, height_scale, max_cycles, ma
     """
 
 
-    if not math.isfinite(height_scale) or height_scale < 0:
-        raise click.BadParameter("must be finite and >= 0", param_hint="--height-scale")
+    check_output_dir(out_dir)
+    if report:
+        check_output_file(report, "'--report'")
+    set_max_pixels(max_pixels)
 
     threads_before = numba.get_num_threads()
     if jobs is not None:

@@ -10,9 +10,10 @@ from pathlib import Path
 import click
 
 from fourtex.analysis.spectrum_view import log_magnitude, profile_plot, radial_profile, strongest_frequencies
-from fourtex.cli.common import fail
+from fourtex.cli.common import Bounded, check_output_dir, fail, max_pixels_option
 from fourtex.core.errors import FourtexError
-from fourtex.io.atomic import atomic_write
+from fourtex.core.params import BIN_WIDTH_RANGE, check_bin_width
+from fourtex.io.atomic import atomic_group, atomic_write
 from fourtex.io.images import read_image, write_image
 from fourtex.preprocess.spectrum import dft2
 
@@ -37,10 +38,12 @@ def channel_labels(names, count: int) -> list[str]:
               help="DFT method: scipy FFT, or the exact matrix DFT (slow; for verification).")
 @click.option("--colorspace", type=click.Choice(["auto", "srgb", "linear"]), default="auto", show_default=True,
               help="auto: 8/16-bit files are sRGB, float files linear.")
-@click.option("--bin-width", "bin_width", type=click.FloatRange(0, min_open=True), default=None,
-              help="Radial bin width in cycles/texel [default: 1/max(W, H)].")
+@click.option("--bin-width", "bin_width", type=Bounded(check_bin_width), default=None,
+              help=f"Radial bin width in cycles/texel, {BIN_WIDTH_RANGE[0]:g}..{BIN_WIDTH_RANGE[1]:g} "
+                   f"[default: 1/max(W, H)].")
 @click.option("-q", "--quiet", is_flag=True, help="No summary (also the default when piped).")
-def spectrum(image, out, method, colorspace, bin_width, quiet):
+@max_pixels_option
+def spectrum(image, out, method, colorspace, bin_width, quiet, max_pixels):
     """Write IMAGE's centred log-magnitude spectra and radial amplitude profile.
 
     Spectrum images show log(1 + |F|) per channel, normalised to the channel's
@@ -53,8 +56,9 @@ def spectrum(image, out, method, colorspace, bin_width, quiet):
     Example:
       fourtex spectrum samples/textures/fence.png -o out/fence_spectrum
     """
+    check_output_dir(out)
     try:
-        img = read_image(image, colorspace=colorspace)
+        img = read_image(image, colorspace=colorspace, max_pixels=max_pixels)
     except FourtexError as e:
         fail(str(e), 1)
     px = img.pixels
@@ -67,30 +71,33 @@ def spectrum(image, out, method, colorspace, bin_width, quiet):
     out = Path(out)
     written = []
     try:
-        for c, label in enumerate(labels):
-            path = out / f"spectrum_{label}.png"
-            # Display values, stored as they are (no sRGB encoding): 8-bit grey.
-            write_image(path, logmag[:, :, c], encoding="linear", dtype="uint8")
+        with atomic_group():  # every output, or none
+            for c, label in enumerate(labels):
+                path = out / f"spectrum_{label}.png"
+                # Display values, stored as they are (no sRGB encoding): 8-bit grey.
+                write_image(path, logmag[:, :, c], encoding="linear", dtype="uint8")
+                written.append(path)
+            doc = {
+                "image": str(image), "width": w, "height": h, "channels": labels, "colorspace": img.colorspace,
+                "method": method,
+                "spectrum_images": {lab: f"spectrum_{lab}.png" for lab in labels},
+                "spectrum_layout": "log(1+|F|)/max per channel; DC at (x, y) = (W//2, H//2); "
+                                   "frequency (kx, ky) at (W//2 + kx, H//2 + ky)",
+                "amplitude": "real-cosine amplitude a_k = 2|F_k|/(W H) (|F_k|/(W H) when self-conjugate), "
+                             "mean over the distinct frequencies of each bin",
+                "strongest": peaks,
+                "radial_profile": prof.to_dict(labels),
+            }
+            path = out / "radial_profile.json"
+            atomic_write(path, json.dumps(doc, indent=1) + "\n")
             written.append(path)
-        doc = {
-            "image": str(image), "width": w, "height": h, "channels": labels, "colorspace": img.colorspace,
-            "method": method,
-            "spectrum_images": {lab: f"spectrum_{lab}.png" for lab in labels},
-            "spectrum_layout": "log(1+|F|)/max per channel; DC at (x, y) = (W//2, H//2); "
-                               "frequency (kx, ky) at (W//2 + kx, H//2 + ky)",
-            "amplitude": "real-cosine amplitude a_k = 2|F_k|/(W H) (|F_k|/(W H) when self-conjugate), "
-                         "mean over the distinct frequencies of each bin",
-            "strongest": peaks,
-            "radial_profile": prof.to_dict(labels),
-        }
-        path = out / "radial_profile.json"
-        atomic_write(path, json.dumps(doc, indent=1) + "\n")
-        written.append(path)
-        path = out / "radial_profile.png"
-        profile_plot(prof, labels, img.alpha_channel, Path(image).name, path)
-        written.append(path)
+            path = out / "radial_profile.png"
+            profile_plot(prof, labels, img.alpha_channel, Path(image).name, path)
+            written.append(path)
     except OSError as e:
         fail(f"{e.filename or out}: cannot write output ({e.strerror or e})", 1)
+    except FourtexError as e:
+        fail(f"cannot write output: {e}", 1)
     if not quiet and sys.stdout.isatty():
         top = ", ".join(f"({p['kx']}, {p['ky']}) {p['amplitude']:.4g}" for p in peaks[:4])
         click.echo(f"{image}: {w}x{h}, {nch} channel(s); strongest non-DC frequencies: {top or 'none'}")

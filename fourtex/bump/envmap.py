@@ -15,7 +15,8 @@ angular standard deviation is half a texel, ``sigma_0 = pi / (2 H)``, i.e.
 ``kappa_0 = 1 / sigma_0^2``. Level ``j >= 1`` is the map convolved on the sphere with the
 normalised vMF kernel ``exp(kappa_j (cos d - 1))`` of ``kappa_j = kappa_0 / 4^j``
 (``sigma_j = 2^j sigma_0``), stored at ``W >> (j - 1)`` by ``H >> (j - 1)`` (at least
-8 x 4), so its blur stays about one of its own texels wide. Levels stop at the first
+8 x 4, and at most two texels per ``sigma_j`` along each axis), so its blur stays about
+one of its own texels wide and a map of any shape blurs in time linear in its size. Levels stop at the first
 ``kappa_j < 0.1`` (nearly uniform); one last 8 x 4 level holds the map's mean (kappa 0).
 
 The convolution *scatters*: every level-0 texel spreads its energy (radiance times solid
@@ -53,6 +54,9 @@ CUT = 20.0
 KAPPA_STOP = 0.1
 #: Smallest blurred-level size.
 MIN_W, MIN_H = 8, 4
+#: Most texels a blurred level spends per blur width sigma_j along an axis (a 2:1 map's
+#: levels use 1); beyond it a level holds no detail its blur keeps.
+BLUR_TEXELS = 2.0
 
 
 @dataclass(frozen=True)
@@ -211,6 +215,23 @@ def _halve(img: np.ndarray) -> np.ndarray:
     return e / a2[:, None, None]
 
 
+def _level_size(w: int, h: int, j: int, kappa: float) -> tuple[int, int]:
+    """Size of blurred level ``j``: ``W >> (j - 1)`` by ``H >> (j - 1)`` (at least 8 x 4, at most the map),
+    capped at BLUR_TEXELS texels per blur width ``sigma_j = 1 / sqrt(kappa)`` along each axis.
+
+    The cap never bites for a 2:1 map (its levels are already one texel per sigma); it
+    keeps a map whose texels are far finer along one axis than its blur (1 x 100000)
+    from producing a level as large as itself, which made the scatter -- every source
+    texel onto every output within the cut -- quadratic in the map size.
+    """
+    sigma = 1.0 / math.sqrt(kappa)
+    cap_w = max(MIN_W, math.ceil(BLUR_TEXELS * 2.0 * math.pi / sigma))
+    cap_h = max(MIN_H, math.ceil(BLUR_TEXELS * math.pi / sigma))
+    dw = min(w, max(MIN_W, w >> (j - 1)), cap_w)
+    dh = min(h, max(MIN_H, h >> (j - 1)), cap_h)
+    return dw, dh
+
+
 def build_envmap(image, *, name: str = "") -> EnvMap:
     """Blurred levels of a lat-long map (see the module docstring).
 
@@ -241,8 +262,7 @@ def build_envmap(image, *, name: str = "") -> EnvMap:
         kappa = kappa0 / 4.0 ** j
         if kappa < KAPPA_STOP:
             break
-        sh = max(MIN_W, w >> (j - 1)), max(MIN_H, h >> (j - 1))
-        sh = (min(w, sh[0]), min(h, sh[1]))
+        sh = _level_size(w, h, j, kappa)
         # Scatter from the finest reduction of the map still at least twice the output
         # size: its texels are at most half an output texel, well inside the blur.
         while src.shape[1] >= 4 * sh[0] and src.shape[0] >= 4 * sh[1] and src.shape[0] % 2 == 0 \

@@ -11,25 +11,93 @@ import math
 from dataclasses import asdict, dataclass, fields, replace
 from typing import ClassVar
 
+from fourtex.core.levels import level_sizes
+from fourtex.core.limits import PREPROCESS_BYTES_PER_PIXEL, memory_budget
+
 METHODS = ("fft", "direct")
 RANKS = ("footprint", "magnitude")
 
+# Bounds (docs/robustness.md): every value is checked against them when a parameter
+# object is built, so the CLI refuses a bad option (exit 2) before any work.
+
+#: Most footprint angle sectors: 64 sectors are 2.8 degrees wide, finer than the angle
+#: of any footprint estimate; each sector adds a full set of bins (rows x frequencies),
+#: and ranking cost grows with them (the issue's 10000 sectors took 75 s and 4.7 GB).
+MAX_ANGLES = 64
+#: Highest hybrid level K: a texture of MAX_SIDE = 2^20 texels a side has 21 levels.
+MAX_FOURIER_FROM_LEVEL = 32
+#: Upper bound on bins x entries per bundle (~1.5 GB of coefficients as complex128 RGB):
+#: ``frequencies="all"`` on a large texture would otherwise exhaust memory. Also the
+#: most frequencies one bin may ask for.
+MAX_STORED_ENTRIES = 2**25
+#: Gaussian pixel-filter sigma range, pixels: below 1/100 pixel the filter is a point
+#: sample to float64 precision of the footprint scores; above 16 pixels it is no longer
+#: a pixel filter (the footprint score of every candidate is below exp(-2 pi^2 16^2)).
+SIGMA_RANGE = (0.01, 16.0)
 #: Largest fixed number of SBM exemplars per texel (the thesis's hardware went to 32;
 #: learning cost grows with k^2 per visit because of the neighbourhood update).
 MAX_VECTORS = 256
 #: Default SBM learning-cycle cap per texel and learning-set cap per block.
 DEFAULT_MAX_CYCLES = 100
 DEFAULT_MAX_SAMPLES = 1024
+#: Highest SBM learning-cycle cap (learning converges in well under 100 cycles; each
+#: cycle visits the whole learning set) and learning-set cap (2^24 normals per block).
+MAX_CYCLES = 100_000
+MAX_SAMPLES = 1 << 24
+#: Largest height-map scale (texels of displacement per unit height; SBM ``--height-scale``
+#: and the scene's ``bump_scale``): beyond 1e6 every non-flat slope is vertical to float64
+#: precision, and the squared slopes of a larger one can overflow.
+MAX_HEIGHT_SCALE = 1e6
+#: Radial bin width of ``fourtex spectrum``, cycles/texel: radial frequencies run to
+#: sqrt(2)/2, so 1e-6 already gives 707,107 bins; above 1 there is one bin.
+BIN_WIDTH_RANGE = (1e-6, 1.0)
 
 
-def _int(value, name: str, low: int) -> int:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or int(value) != value or value < low:
-        raise ValueError(f"{name} must be an integer >= {low}, got {value!r}")
+def _int(value, name: str, low: int, high: int) -> int:
+    if (isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value)
+            or int(value) != value):
+        raise ValueError(f"{name} must be an integer in {low}..{high}, got {value!r}")
+    if not low <= value <= high:
+        raise ValueError(f"{name} must be in {low}..{high}, got {value!r}")
     return int(value)
 
 
+def _real(value, name: str, low: float, high: float, *, low_open: bool = False) -> float:
+    """A finite real in ``[low, high]`` (``(low, high]`` with ``low_open``); ValueError naming it."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        raise ValueError(f"{name} must be a finite number, got {value!r}")
+    if not ((value > low) if low_open else (value >= low)) or not value <= high:
+        raise ValueError(f"{name} must be in {'(' if low_open else '['}{low:g}, {high:g}], got {value!r}")
+    return float(value)
+
+
+def check_height_scale(value) -> float:
+    """A height-map scale in [0, MAX_HEIGHT_SCALE]; ValueError otherwise."""
+    return _real(value, "height_scale", 0.0, MAX_HEIGHT_SCALE)
+
+
+def check_bin_width(value) -> float:
+    """The radial bin width of ``fourtex spectrum`` within :data:`BIN_WIDTH_RANGE`; ValueError otherwise."""
+    return _real(value, "bin_width", *BIN_WIDTH_RANGE)
+
+
+class _Fields:
+    """Validation of one field at a time (what the CLI's option types call)."""
+
+    @classmethod
+    def check(cls, name: str, value):
+        """``value`` validated (and normalised) as field ``name``, the other fields at their defaults.
+
+        Raises
+        ------
+        ValueError
+            Naming the field, its bound and the value.
+        """
+        return getattr(cls(**{name: value}), name)
+
+
 @dataclass(frozen=True)
-class PreprocessParams:
+class PreprocessParams(_Fields):
     """Every parameter of ``fourtex preprocess`` (docs/design.md §3-§5).
 
     Attributes
@@ -38,15 +106,15 @@ class PreprocessParams:
         Spectrum method: scipy FFT, or the exact matrix DFT (for verification).
     harshness : float in (0, 1]
         ``c``: level L keeps ``|k| < c * size_L / 2``.
-    fourier_from_level : int >= 0
+    fourier_from_level : int in 0..MAX_FOURIER_FROM_LEVEL
         Hybrid level K: levels below keep their full band and get no frequency sets.
-    angles : int >= 1
+    angles : int in 1..MAX_ANGLES
         Footprint angle sectors over [0, 180) degrees.
-    frequencies : int >= 1 or None
+    frequencies : int in 1..MAX_STORED_ENTRIES, or None
         Frequencies kept per bin; None keeps every candidate ("all").
     rank : {"footprint", "magnitude"}
         Candidate ranking: amplitude times footprint attenuation, or amplitude.
-    sigma : float > 0
+    sigma : float in SIGMA_RANGE
         Gaussian pixel filter in pixels (for the footprint ranking).
 
     Raises
@@ -74,23 +142,15 @@ class PreprocessParams:
             raise ValueError(f"dft must be one of {METHODS}, got {self.dft!r}")
         if self.rank not in RANKS:
             raise ValueError(f"rank must be 'footprint' or 'magnitude', got {self.rank!r}")
-        h = self.harshness
-        if isinstance(h, bool) or not isinstance(h, (int, float)) or not 0.0 < float(h) <= 1.0:
-            raise ValueError(f"harshness must be in (0, 1], got {h}")
-        put("harshness", float(h))
-        put("fourier_from_level", _int(self.fourier_from_level, "fourier_from_level", 0))
-        put("angles", _int(self.angles, "angles", 1))
+        put("harshness", _real(self.harshness, "harshness", 0.0, 1.0, low_open=True))
+        put("fourier_from_level", _int(self.fourier_from_level, "fourier_from_level", 0, MAX_FOURIER_FROM_LEVEL))
+        put("angles", _int(self.angles, "angles", 1, MAX_ANGLES))
         f = self.frequencies
         if f in ("all", None):
             put("frequencies", None)
         else:
-            if isinstance(f, bool) or not isinstance(f, (int, float)) or int(f) != f or f < 1:
-                raise ValueError(f"frequencies must be an integer >= 1 or 'all', got {f!r}")
-            put("frequencies", int(f))
-        s = self.sigma
-        if isinstance(s, bool) or not isinstance(s, (int, float)) or not (math.isfinite(s) and s > 0):
-            raise ValueError(f"sigma must be > 0, got {s}")
-        put("sigma", float(s))
+            put("frequencies", _int(f, "frequencies", 1, MAX_STORED_ENTRIES))
+        put("sigma", _real(self.sigma, "sigma", *SIGMA_RANGE))
 
     @classmethod
     def from_dict(cls, params: dict | None = None, **overrides) -> "PreprocessParams":
@@ -114,13 +174,49 @@ class PreprocessParams:
         d["frequencies"] = "all" if d["frequencies"] is None else d["frequencies"]
         return d
 
+    def estimate(self, width: int, height: int, channels: int) -> dict:
+        """What pre-processing a ``width x height`` texture of ``channels`` costs, before doing it.
+
+        Returns
+        -------
+        dict
+            ``rows`` (bins), ``capacity`` (entries per bin, at most), ``entries``
+            (rows x capacity) and ``bytes``: the peak working set (texels, spectrum,
+            pyramid: ``PREPROCESS_BYTES_PER_PIXEL`` per pixel) plus the sets (complex128
+            coefficients and two int64 frequencies per entry and channel).
+        """
+        sizes = level_sizes(width, height)
+        rows = self.angles * sum(level + 1 for level in range(self.fourier_from_level, len(sizes)))
+        # One candidate per real cosine pair: the half spectrum less the mirrored halves of
+        # its Hermitian columns (0, and W/2 for even W), as fourtex.preprocess.freqsets counts.
+        edge = 1 + (width % 2 == 0 and width > 1)
+        candidates = height * (width // 2 + 1) - edge * (height - height // 2 - 1)
+        capacity = candidates if self.frequencies is None else min(self.frequencies, candidates)
+        entries = rows * capacity
+        working = width * height * PREPROCESS_BYTES_PER_PIXEL
+        return {"rows": rows, "capacity": capacity, "entries": entries,
+                "bytes": working + entries * (16 * channels + 16)}
+
+    def check_resources(self, width: int, height: int, channels: int) -> None:
+        """Refuse (ValueError) a texture whose sets exceed MAX_STORED_ENTRIES or whose working set exceeds memory."""
+        est = self.estimate(width, height, channels)
+        if est["entries"] > MAX_STORED_ENTRIES:
+            raise ValueError(f"storing {est['capacity']:,} frequencies in each of {est['rows']:,} bins of a "
+                             f"{width}x{height} texture ({est['entries']:,} entries) exceeds {MAX_STORED_ENTRIES:,}; "
+                             f"ask for fewer frequencies or angles ('all' is meant for verification on small "
+                             f"textures)")
+        budget = memory_budget()
+        if est["bytes"] > budget:
+            raise ValueError(f"pre-processing a {width}x{height} texture with these parameters needs about "
+                             f"{est['bytes'] / 2**30:.1f} GiB, more than the {budget / 2**30:.1f} GiB available")
+
 
 #: The defaults, as the CLI shows them.
 DEFAULTS = PreprocessParams()
 
 
 @dataclass(frozen=True)
-class SBMParams:
+class SBMParams(_Fields):
     """Parameters of Super Bump Mapping learning (docs/design.md §10).
 
     Attributes
@@ -129,9 +225,9 @@ class SBMParams:
         Exemplars per texel: ``auto`` = level + 1 (thesis table 29), or a fixed k.
     seed : int in [0, 2^64)
         Seeds every texel's generator together with its level and index.
-    max_cycles : int >= 1
+    max_cycles : int in 1..MAX_CYCLES
         Learning-cycle cap per texel.
-    max_samples : int >= MAX_VECTORS
+    max_samples : int in MAX_VECTORS..MAX_SAMPLES
         Learning-set cap per block; larger blocks learn on a seeded sample.
     alpha, alpha_decay : float in (0, 1)
         Initial learning rate and its factor when the quantisation error stalls.
@@ -163,11 +259,12 @@ class SBMParams:
         if not _is_integer(self.seed) or not 0 <= int(self.seed) < 2**64:
             raise ValueError(f"seed must be an integer in [0, 2^64), got {self.seed!r}")
         put("seed", int(self.seed))
-        if not _is_integer(self.max_cycles) or self.max_cycles < 1:
-            raise ValueError(f"max_cycles must be an integer >= 1, got {self.max_cycles!r}")
+        if not _is_integer(self.max_cycles) or not 1 <= self.max_cycles <= MAX_CYCLES:
+            raise ValueError(f"max_cycles must be an integer in 1..{MAX_CYCLES}, got {self.max_cycles!r}")
         put("max_cycles", int(self.max_cycles))
-        if not _is_integer(self.max_samples) or self.max_samples < MAX_VECTORS:
-            raise ValueError(f"max_samples must be an integer >= {MAX_VECTORS}, got {self.max_samples!r}")
+        if not _is_integer(self.max_samples) or not MAX_VECTORS <= self.max_samples <= MAX_SAMPLES:
+            raise ValueError(f"max_samples must be an integer in {MAX_VECTORS}..{MAX_SAMPLES}, "
+                             f"got {self.max_samples!r}")
         put("max_samples", int(self.max_samples))
         for name, lo, lo_open in (("alpha", 0.0, True), ("alpha_decay", 0.0, True), ("neighbourhood", 0.0, False)):
             x = getattr(self, name)

@@ -24,7 +24,18 @@ from fourtex import __version__
 from fourtex.core.errors import FourtexError
 from fourtex.core.params import PreprocessParams
 from fourtex.formats.gpu_layout import FrequencySets, from_gpu_image, texels_per_frequency, to_gpu_image
+from fourtex.formats.validate import (
+    MAX_JSON_BYTES,
+    FormatError,
+    parse_json,
+    validate_freqsets_spec,
+    validate_freqsets_values,
+    validate_manifest,
+    validate_mip_levels,
+)
 from fourtex.io.atomic import atomic_dir
+from fourtex.io.files import open_regular
+from fourtex.io.images import verify_written, write_levels
 
 FORMAT_NAME = "fourtex-bundle"
 FORMAT_VERSION = 1
@@ -139,32 +150,35 @@ DEFAULT_COMPRESSION = "zip:1"
 
 
 def write_mip_exr(path, levels: list, *, compression: str = DEFAULT_COMPRESSION) -> None:
-    """Write levels as one tiled, MIP-mapped float32 EXR (TextureSystem-ready)."""
+    """Write levels as one tiled, MIP-mapped float32 EXR (TextureSystem-ready), checked and read back.
+
+    Raises
+    ------
+    FourtexError
+        A failed write (disk full, file-size limit) or a file that reads back different.
+    """
     nch = levels[0].shape[2]
-    out = oiio.ImageOutput.create(str(path))
-    if out is None:
-        raise FourtexError(f"cannot create EXR writer ({oiio.geterror()})", str(path))
-    try:
-        for i, lv in enumerate(levels):
-            spec = oiio.ImageSpec(lv.shape[1], lv.shape[0], nch, "float")
-            spec.tile_width = spec.tile_height = TILE
-            spec.channelnames = tuple(_CHANNEL_NAMES[nch])
-            if nch in (2, 4):
-                spec.alpha_channel = nch - 1
-            spec.attribute("textureformat", "Plain Texture")
-            spec.attribute("wrapmodes", "periodic,periodic")
-            spec.attribute("compression", compression)
-            spec.attribute("DateTime", "")  # no timestamp: same input, same bytes
-            spec.attribute("openexr:roundingmode", 0)  # ROUND_DOWN: W_L = floor(W / 2^L)
-            mode = "create" if i == 0 else "appendmiplevel"
-            if not out.open(str(path), spec, mode) or not out.write_image(np.ascontiguousarray(lv, np.float32)):
-                raise FourtexError(f"EXR write failed ({out.geterror()})", str(path))
-    finally:
-        out.close()
+    specs, data = [], []
+    for lv in levels:
+        spec = oiio.ImageSpec(lv.shape[1], lv.shape[0], nch, "float")
+        spec.tile_width = spec.tile_height = TILE
+        spec.channelnames = tuple(_CHANNEL_NAMES[nch])
+        if nch in (2, 4):
+            spec.alpha_channel = nch - 1
+        spec.attribute("textureformat", "Plain Texture")
+        spec.attribute("wrapmodes", "periodic,periodic")
+        spec.attribute("compression", compression)
+        spec.attribute("DateTime", "")  # no timestamp: same input, same bytes
+        spec.attribute("openexr:roundingmode", 0)  # ROUND_DOWN: W_L = floor(W / 2^L)
+        specs.append(spec)
+        data.append(_float32(lv, path))
+    write_levels(path, specs, data)
+    verify_written(path, data)
 
 
 def write_plain_exr(path, image: np.ndarray, channel_names=("R", "G", "B", "A"), *,
                     compression: str = DEFAULT_COMPRESSION) -> None:
+    """Write one float32 scanline EXR (the frequency sets), checked and read back."""
     if image.size == 0:  # no bins (a texture whose only level is below K): one zero texel
         image = np.zeros((1, 1, image.shape[2]), np.float32)
     h, w, nch = image.shape
@@ -172,12 +186,19 @@ def write_plain_exr(path, image: np.ndarray, channel_names=("R", "G", "B", "A"),
     spec.channelnames = tuple(channel_names[:nch])
     spec.attribute("compression", compression)
     spec.attribute("DateTime", "")
-    out = oiio.ImageOutput.create(str(path))
-    try:
-        if not out.open(str(path), spec) or not out.write_image(np.ascontiguousarray(image, np.float32)):
-            raise FourtexError(f"EXR write failed ({out.geterror()})", str(path))
-    finally:
-        out.close()
+    data = _float32(image, path)
+    write_levels(path, [spec], [data])
+    verify_written(path, [data])
+
+
+def _float32(a: np.ndarray, path) -> np.ndarray:
+    """``a`` as contiguous float32; FourtexError if a value does not fit (float32 overflow)."""
+    out = np.ascontiguousarray(a, np.float32)
+    if not np.all(np.isfinite(out)):
+        big = float(np.max(np.abs(np.asarray(a, np.float64))))
+        raise FourtexError(f"values up to {big:.3g} overflow float32 storage (largest finite "
+                           f"{float(np.finfo(np.float32).max):.3g})", str(path))
+    return out
 
 
 def write_bundle(result, bundle_dir, *, source: dict, extra_files: dict | None = None,
@@ -198,47 +219,96 @@ def write_bundle(result, bundle_dir, *, source: dict, extra_files: dict | None =
         for name, writer in (extra_files or {}).items():
             writer(tmp / name)
             manifest["files"][Path(name).stem] = name
-        (tmp / "manifest.json").write_text(json.dumps(manifest, indent=1) + "\n")
+        (tmp / "manifest.json").write_text(json.dumps(manifest, indent=1, allow_nan=False) + "\n")
     return manifest
 
 
 def read_manifest(bundle_dir) -> dict:
-    path = Path(bundle_dir) / "manifest.json"
-    try:
-        manifest = json.loads(path.read_text())
-    except FileNotFoundError:
-        raise FourtexError("not a fourtex bundle (no manifest.json)", str(bundle_dir)) from None
-    except (OSError, json.JSONDecodeError) as e:
-        raise FourtexError(f"unreadable manifest ({e})", str(path)) from None
-    if manifest.get("format") != FORMAT_NAME:
-        raise FourtexError(f"not a fourtex bundle (format {manifest.get('format')!r})", str(path))
-    if manifest.get("format_version", 0) > FORMAT_VERSION:
-        raise FourtexError(f"bundle format version {manifest['format_version']} is newer than "
-                           f"this fourtex reads ({FORMAT_VERSION})", str(path))
+    """The validated manifest of a bundle (see :func:`fourtex.formats.validate.validate_manifest`).
+
+    Raises
+    ------
+    FormatError
+        Not a bundle, an unreadable or corrupt manifest, a newer format version, or a
+        manifest that does not follow the schema; names the file and the key.
+    """
+    manifest, _ = _read_manifest(bundle_dir)
     return manifest
 
 
-def _read_levels(path: Path, nch: int) -> list:
+def _read_manifest(bundle_dir):
+    path = Path(bundle_dir) / "manifest.json"
+    try:
+        with open_regular(path) as f:
+            raw = f.read(MAX_JSON_BYTES + 1)
+    except FourtexError as e:
+        if e.reason == "no such file":
+            raise FormatError("not a fourtex bundle (no manifest.json)", str(bundle_dir)) from None
+        raise FormatError(e.reason, str(path)) from None
+    except OSError as e:
+        raise FormatError(f"unreadable manifest ({e.strerror or e})", str(path)) from None
+    manifest = parse_json(raw, str(path), "manifest")
+    if manifest.get("format") != FORMAT_NAME:
+        raise FormatError(f"not a fourtex bundle (format {manifest.get('format')!r})", str(path), "format")
+    version = manifest.get("format_version")
+    if isinstance(version, bool) or not isinstance(version, int) or version < 1:
+        raise FormatError(f"expected an integer >= 1, got {version!r}", str(path), "format_version")
+    if version > FORMAT_VERSION:
+        raise FormatError(f"bundle format version {version} is newer than this fourtex reads ({FORMAT_VERSION})",
+                          str(path), "format_version")
+    return manifest, validate_manifest(manifest, str(path))
+
+
+def _open_exr(path: Path):
+    """An ImageInput on a regular file (a FIFO or device named in the manifest never blocks)."""
+    with open_regular(path):
+        pass
     inp = oiio.ImageInput.open(str(path))
     if inp is None:
-        raise FourtexError(f"unreadable ({oiio.geterror()})", str(path))
-    levels = []
+        raise FormatError(f"unreadable ({oiio.geterror()})", str(path))
+    return inp
+
+
+def _level_specs(inp) -> list:
+    specs, level = [], 0
+    while level <= 64 and inp.seek_subimage(0, level):
+        specs.append(inp.spec().copy())
+        level += 1
+    return specs
+
+
+def _read_levels(path: Path, sizes: list, nch: int) -> list:
+    inp = _open_exr(path)
     try:
-        level = 0
-        while inp.seek_subimage(0, level):
-            px = inp.read_image(0, level, 0, nch, "float")
+        validate_mip_levels(_level_specs(inp), sizes, nch, str(path))
+        levels = []
+        for level, (w, h) in enumerate(sizes):
+            px = inp.read_image(0, level, 0, nch, "float") if inp.seek_subimage(0, level) else None
             if px is None:
-                raise FourtexError(f"unreadable MIP level {level} ({inp.geterror()})", str(path))
-            spec = inp.spec()
-            levels.append(np.asarray(px, dtype=np.float64).reshape(spec.height, spec.width, nch))
-            level += 1
+                raise FormatError(f"unreadable MIP level {level} ({inp.geterror()})", str(path))
+            lv = np.asarray(px, dtype=np.float64).reshape(h, w, nch)
+            if not np.all(np.isfinite(lv)):
+                raise FormatError("non-finite texels", str(path), f"level {level}")
+            levels.append(lv)
     finally:
         inp.close()
     return levels
 
 
+def _read_freqsets(path: Path, rows: int, texels: int) -> np.ndarray:
+    inp = _open_exr(path)
+    try:
+        validate_freqsets_spec(inp.spec(), rows, texels, str(path))
+        px = inp.read_image(0, 0, 0, 4, "float")
+        if px is None:
+            raise FormatError(f"unreadable ({inp.geterror()})", str(path))
+    finally:
+        inp.close()
+    return np.asarray(px, dtype=np.float32).reshape(rows, texels, 4)
+
+
 def load_bundle(path) -> Bundle:
-    """Read a bundle written by ``fourtex preprocess``.
+    """Read a bundle written by ``fourtex preprocess``, validating it before reading any array.
 
     Parameters
     ----------
@@ -250,27 +320,28 @@ def load_bundle(path) -> Bundle:
     Bundle
         ``levels`` (the harsh pyramid as float64 arrays) and ``sets``
         (:class:`fourtex.formats.gpu_layout.FrequencySets`), plus the manifest.
+
+    Raises
+    ------
+    FormatError
+        A missing, corrupt or inconsistent manifest, ``mip.exr`` or ``freqsets.exr``
+        (names the file, the key and the reason).
     """
     path = Path(path)
     if path.name == "manifest.json":
         path = path.parent
-    manifest = read_manifest(path)
+    manifest, (params, sizes, bins, counts) = _read_manifest(path)
     nch = manifest["channels"]
-    levels = _read_levels(path / manifest["files"]["mip"], nch)
-    expect = [(lv["height"], lv["width"]) for lv in manifest["levels"]]
-    if [lv.shape[:2] for lv in levels] != expect:
-        raise FourtexError("mip.exr levels do not match the manifest", str(path / "mip.exr"))
+    files = manifest["files"]
+    levels = _read_levels(path / files["mip"], sizes, nch)
     fs = manifest["freqsets"]
-    bins = [(b["angle_sector"], b["level"], b["sub_level"]) for b in fs["bins"]]
-    counts = [b["count"] for b in fs["bins"]]
+    texels = fs["capacity"] * fs["texels_per_frequency"]
     if bins:
-        gpu = _read_levels(path / manifest["files"]["freqsets"], 4)[0].astype(np.float32)
+        gpu = _read_freqsets(path / files["freqsets"], len(bins), texels)
     else:
-        gpu = np.zeros((0, fs["capacity"] * fs["texels_per_frequency"], 4), np.float32)
+        gpu = np.zeros((0, texels, 4), np.float32)
     sets = from_gpu_image(gpu, bins, counts, nch, manifest["width"], manifest["height"])
-    try:
-        params = PreprocessParams.from_dict(manifest["params"])
-    except (ValueError, TypeError) as e:
-        raise FourtexError(f"bad params in manifest ({e})", str(path / "manifest.json")) from None
-    sbm = manifest["files"].get("normals")
+    validate_freqsets_values(sets.kx, sets.ky, sets.coef, sets.count, manifest["width"], manifest["height"],
+                             str(path / files["freqsets"]))
+    sbm = files.get("normals")
     return Bundle(path, manifest, levels, sets, params, sbm_path=(path / sbm) if sbm else None)

@@ -59,8 +59,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from fourtex.core.errors import FourtexError
+from fourtex.formats.validate import (
+    MAX_JSON_BYTES,
+    FormatError,
+    parse_json,
+    validate_sbm_header,
+    validate_sbm_level,
+)
 from fourtex.io.atomic import atomic_open
+from fourtex.io.files import open_regular
 
 MAGIC = b"\x89FTXSBM\n"
 VERSION = 2
@@ -179,72 +186,69 @@ def write_sbm(path, levels: list[SBMLevel], meta: dict) -> None:
 
 
 def read_sbm_header(path) -> dict:
-    """The JSON header of an SBM file (see the module docstring).
+    """The JSON header of an SBM file (see the module docstring), validated against the file.
+
+    The header length is checked against the file's size before it is read, and the
+    header against the schema of :func:`fourtex.formats.validate.validate_sbm_header`
+    (types, level sizes, array shapes, offsets inside the file).
 
     Raises
     ------
-    FourtexError
-        Not an SBM file, truncated, or an unsupported version.
+    FormatError
+        Not an SBM file, truncated, an unsupported version or a header that does not
+        follow the format; names the file and the key.
     """
-    path = str(path)
+    header, _ = _read_header(str(path))
+    return header
+
+
+def _read_header(path: str):
     try:
-        with open(path, "rb") as f:
+        with open_regular(path) as f:
+            size = os.fstat(f.fileno()).st_size
             head = f.read(12)
             if len(head) < 12 or head[:8] != MAGIC:
-                raise FourtexError("not an SBM file (bad magic)", path)
+                raise FormatError("not an SBM file (bad magic)", path)
             (n,) = struct.unpack("<I", head[8:12])
+            if n > min(size - 12, MAX_JSON_BYTES):
+                raise FormatError(f"header length {n:,} exceeds the {size:,}-byte file (truncated or corrupt)",
+                                  path)
             raw = f.read(n)
     except OSError as e:
-        raise FourtexError(f"cannot read ({e.strerror or e})", path) from None
+        raise FormatError(f"cannot read ({e.strerror or e})", path) from None
     if len(raw) != n:
-        raise FourtexError("truncated SBM header", path)
-    try:
-        header = json.loads(raw.decode("utf-8"))
-    except (UnicodeDecodeError, json.JSONDecodeError) as e:
-        raise FourtexError(f"corrupt SBM header ({e})", path) from None
-    if header.get("format") != "fourtex-sbm" or not isinstance(header.get("levels"), list):
-        raise FourtexError("corrupt SBM header (format/levels missing)", path)
-    if header.get("version") not in READ_VERSIONS:
-        raise FourtexError(f"SBM version {header.get('version')!r} not supported (this reads "
-                           f"{', '.join(map(str, READ_VERSIONS))})", path)
-    return header
+        raise FormatError("truncated SBM header", path)
+    header = parse_json(raw, path, "SBM header")
+    layout = validate_sbm_header(header, path, size, 12 + n, versions=READ_VERSIONS)
+    return header, layout
 
 
 def load_sbm(path) -> list[SBMLevel]:
     """Load an SBM file: one `SBMLevel` per level, level 0 first (float32 arrays).
 
+    The header is validated before any array is read, and every level's values after
+    (finite, unit directions, weights in [0, 1] summing to 1, spreads in [0, 1]).
+
     Raises
     ------
-    FourtexError
-        Not an SBM file, corrupt or truncated.
+    FormatError
+        Not an SBM file, corrupt or truncated (names the file and the key).
     """
-    header = read_sbm_header(path)
     path = str(path)
-    size = os.path.getsize(path)
+    header, layout = _read_header(path)
     out = []
-    with open(path, "rb") as f:
-        for entry in header["levels"]:
+    with open_regular(path) as f:
+        for i, arrays in enumerate(layout):
             got = {"covariance": None}
-            names = ARRAY_NAMES if header["version"] >= 2 else ARRAY_NAMES[:3]
-            for name in names:
-                try:
-                    spec = entry["arrays"][name]
-                    dtype = np.dtype(spec["dtype"])
-                    shape = tuple(int(s) for s in spec["shape"])
-                    off, nbytes = int(spec["offset"]), int(spec["nbytes"])
-                except (KeyError, TypeError, ValueError) as e:
-                    raise FourtexError(f"corrupt SBM header entry for level {entry.get('level')} ({e})",
-                                       path) from None
-                if nbytes != dtype.itemsize * int(np.prod(shape)) or off + nbytes > size:
-                    raise FourtexError(f"truncated or inconsistent array {name} of level {entry.get('level')}",
-                                       path)
+            for name, (off, shape) in arrays.items():
                 f.seek(off)
-                got[name] = np.frombuffer(f.read(nbytes), dtype=dtype).reshape(shape).copy()
-            try:
-                out.append(SBMLevel(int(entry["level"]), got["direction"], got["weight"], got["spread"],
-                                    got["covariance"]))
-            except ValueError as e:
-                raise FourtexError(str(e), path) from None
+                nbytes = _DTYPE.itemsize * int(np.prod(shape))
+                buf = f.read(nbytes)
+                if len(buf) != nbytes:
+                    raise FormatError(f"truncated array {name}", path, f"levels[{i}]")
+                got[name] = np.frombuffer(buf, dtype=_DTYPE).reshape(shape).copy()
+            validate_sbm_level(i, got["direction"], got["weight"], got["spread"], got["covariance"], path)
+            out.append(SBMLevel(i, got["direction"], got["weight"], got["spread"], got["covariance"]))
     return out
 
 

@@ -32,6 +32,7 @@ from contextlib import contextmanager
 from pathlib import Path
 
 from fourtex.core.errors import FourtexError
+from fourtex.io.files import describe_mode
 
 __all__ = ["atomic_path", "atomic_open", "atomic_write", "atomic_dir", "atomic_group", "replace_dir",
            "file_mode", "dir_mode", "check_replaceable"]
@@ -67,18 +68,9 @@ def check_replaceable(path, *, folder: bool = False) -> None:
         return
     if folder:
         if not stat.S_ISDIR(st.st_mode):
-            raise FourtexError(f"exists and is not a folder ({_kind(st.st_mode)})", str(path))
+            raise FourtexError(f"exists and is not a folder ({describe_mode(st.st_mode)})", str(path))
     elif not stat.S_ISREG(st.st_mode):
-        raise FourtexError(f"exists and is not a regular file ({_kind(st.st_mode)})", str(path))
-
-
-def _kind(mode: int) -> str:
-    for test, name in ((stat.S_ISDIR, "a folder"), (stat.S_ISCHR, "a character device"),
-                       (stat.S_ISBLK, "a block device"), (stat.S_ISFIFO, "a FIFO"), (stat.S_ISSOCK, "a socket"),
-                       (stat.S_ISREG, "a regular file"), (stat.S_ISLNK, "a symbolic link")):
-        if test(mode):
-            return name
-    return "a special file"
+        raise FourtexError(f"exists and is not a regular file ({describe_mode(st.st_mode)})", str(path))
 
 
 def _fsync_file(path: Path) -> None:

@@ -1,13 +1,28 @@
 """Image reading and writing through OpenImageIO: the only place fourtex touches pixels on disk.
 
 Reading returns linear float64 ``(H, W, C)`` texels with colour premultiplied by
-alpha (docs/design.md §1). Writing is atomic (:mod:`fourtex.io.atomic`):
-a failed write never leaves a half-written image behind.
+alpha (docs/design.md §1). It runs in named steps -- open and validate
+the header (a regular file, a size within ``max_pixels``), read the pixels, decode
+colour, premultiply alpha -- and refuses a bad input in the first step that can tell.
+
+Integer depths (docs/robustness.md):
+
+- ``uint8``, ``uint16``: display-encoded images; ``auto`` decodes sRGB (codes / 255 or
+  / 65535 through a table of every code);
+- ``uint32`` (and wider): data (counts, ids, scientific images), never display-encoded:
+  ``auto`` takes them as linear ``code / (2^32 - 1)``; ``srgb`` may still be forced;
+- signed ``int8``, ``int16``, ``int32``: OpenImageIO's normalisation ``code / (2^(n-1) - 1)``
+  (so ``[-1, 1]``, the most negative code slightly below -1), linear; sRGB decoding is
+  refused, negative codes have no sRGB meaning.
+
+Writing is atomic (:mod:`fourtex.io.atomic`) and checked: pixels go out one block of
+scanlines (or one row of tiles) at a time, stopping at the first failed write, and the
+file is read back and compared before it is renamed into place, so a full disk or a
+file-size limit gives an error and no file, never a truncated image reported as written.
 """
 
 from __future__ import annotations
 
-import os
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -16,13 +31,22 @@ import OpenImageIO as oiio
 
 from fourtex.core.constants import COLORSPACES
 from fourtex.core.errors import FourtexError
+from fourtex.core.limits import MAX_PIXELS_ENV, default_max_pixels
 from fourtex.io.atomic import atomic_path
 from fourtex.io.colour import linear_to_srgb, srgb_to_linear
+from fourtex.io.files import check_regular
 
+#: Display-encoded integer types: the type to read codes as, and the largest code.
 _INTEGER_TYPES = {
     oiio.UINT8: (oiio.TypeDesc("uint8"), 255.0),
     oiio.UINT16: (oiio.TypeDesc("uint16"), 65535.0),
 }
+_SIGNED = (oiio.INT8, oiio.INT16, oiio.INT32, oiio.INT64)
+#: Scanlines per write call: small enough that a failed write stops early.
+_SCANLINE_BLOCK = 64
+#: How verify_written reads each stored type back (the numpy type OpenImageIO returns).
+_STORED = {"uint8": oiio.TypeDesc("uint8"), "uint16": oiio.TypeDesc("uint16"),
+           "half": oiio.TypeDesc("half"), "float": oiio.TypeDesc("float")}
 
 
 @dataclass
@@ -57,23 +81,28 @@ class Image:
     channel_names: tuple
 
 
-def read_image(path, *, colorspace: str = "auto", data: bool = False, nonfinite: str = "error") -> Image:
+def read_image(path, *, colorspace: str = "auto", data: bool = False, nonfinite: str = "error",
+               max_pixels: int | None = None) -> Image:
     """Read an image file into linear float64 texels.
 
     Parameters
     ----------
     path : str or Path
-        Any format OpenImageIO reads (PNG, JPEG, TIFF, EXR, HDR, TGA, ...).
+        A regular file in any format OpenImageIO reads (PNG, JPEG, TIFF, EXR, HDR, TGA, ...).
     colorspace : {"auto", "srgb", "linear"}
-        ``auto``: 8/16-bit integer files are sRGB-decoded, float files are linear.
-        ``srgb`` / ``linear`` force the interpretation of colour channels. Alpha is
-        never colour-converted.
+        ``auto``: 8/16-bit unsigned integer files are sRGB-decoded; float, 32-bit and
+        signed integer files are linear (see the module docstring). ``srgb`` / ``linear``
+        force the interpretation of colour channels. Alpha is never colour-converted.
     data : bool
         Values are data (normals, heights): no colour decoding and no alpha
-        premultiplication; integers map to [0, 1].
+        premultiplication; unsigned integers map to [0, 1], signed to [-1, 1].
     nonfinite : {"error", "keep"}
         NaN/Inf pixels raise (default) or are returned for the caller to handle
         (normal maps replace them).
+    max_pixels : int, optional
+        Refuse images of more pixels (checked from the header, before any pixel is
+        decoded). Default :func:`fourtex.core.limits.default_max_pixels`: what the
+        machine's memory holds, or ``$FOURTEX_MAX_PIXELS``.
 
     Returns
     -------
@@ -82,15 +111,40 @@ def read_image(path, *, colorspace: str = "auto", data: bool = False, nonfinite:
     Raises
     ------
     FourtexError
-        Unreadable, truncated, not an image, empty, more than 4 channels, or
-        non-finite pixels; the message names the file.
+        Not a regular file (a folder, FIFO or device), unreadable, truncated, not an
+        image, empty, more than 4 channels, more than ``max_pixels`` pixels, non-finite
+        pixels, or sRGB forced on signed integers; the message names the file.
     """
     if colorspace not in COLORSPACES:
         raise ValueError(f"colorspace must be one of {COLORSPACES}, got {colorspace!r}")
     path = str(path)
-    if not os.path.isfile(path):
-        raise FourtexError("no such file", path)
-    if os.path.getsize(path) == 0:
+    limit = default_max_pixels() if max_pixels is None else int(max_pixels)
+    inp, spec = _open_checked(path, limit)
+    try:
+        raw, codes, kind = _read_pixels(inp, spec, path)
+        unassociated = bool(spec.get_int_attribute("oiio:UnassociatedAlpha", 0))
+    finally:
+        inp.close()
+    h, w, nch = spec.height, spec.width, spec.nchannels
+    alpha_idx = spec.alpha_channel if 0 <= spec.alpha_channel < nch else -1
+    names, fmt = tuple(spec.channelnames), str(spec.format)
+    px = np.asarray(raw, dtype=np.float64).reshape(h, w, nch)
+    if codes is not None:
+        px /= _INTEGER_TYPES[spec.format.basetype][1]
+    elif nonfinite == "error" and not np.all(np.isfinite(px)):
+        bad = int(np.count_nonzero(~np.isfinite(px)))
+        raise FourtexError(f"{bad} non-finite (NaN or Inf) pixel values", path)
+    if data:
+        return Image(px, path, "data", alpha_idx, "none", fmt, names)
+    space = _decode_colour(px, codes, kind, colorspace, alpha_idx, path)
+    alpha_state = _premultiply(px, alpha_idx, straight=unassociated or kind != "float")
+    return Image(px, path, space, alpha_idx, alpha_state, fmt, names)
+
+
+def _open_checked(path: str, max_pixels: int):
+    """Step 1: a non-empty regular file whose header describes a 2-D image of at most ``max_pixels``."""
+    st = check_regular(path)  # a FIFO or a device (/dev/zero) would block or stream for ever
+    if st.st_size == 0:
         raise FourtexError("empty file", path)
     # Ask for straight (unassociated) alpha so that sRGB decoding happens before
     # premultiplication; OpenImageIO would otherwise premultiply encoded values.
@@ -108,52 +162,70 @@ def read_image(path, *, colorspace: str = "auto", data: bool = False, nonfinite:
             raise FourtexError("volume and deep images are not supported", path)
         if nch > 4:
             raise FourtexError(f"{nch} channels; at most 4 are supported", path)
-        base = spec.format.basetype
-        if base in _INTEGER_TYPES:
-            np_type, scale = _INTEGER_TYPES[base]
-            raw = inp.read_image(0, 0, 0, nch, np_type)
-            is_int = True
-            codes = raw
-        else:
-            raw = inp.read_image(0, 0, 0, nch, oiio.TypeDesc("double"))
-            scale = 1.0
-            is_int = base not in (oiio.HALF, oiio.FLOAT, oiio.DOUBLE)
-        err = inp.geterror() if hasattr(inp, "geterror") else ""
-        if raw is None or err:
-            raise FourtexError(f"could not read pixels ({err or _oiio_error() or 'truncated?'})", path)
-        unassociated = bool(spec.get_int_attribute("oiio:UnassociatedAlpha", 0))
-        alpha_idx = spec.alpha_channel if 0 <= spec.alpha_channel < nch else -1
-        names = tuple(spec.channelnames)
-        fmt = str(spec.format)
-    finally:
+        if w * h > max_pixels:
+            need = w * h * nch * 8
+            raise FourtexError(f"{w}x{h} is {w * h:,} pixels, above the limit of {max_pixels:,} "
+                               f"(float64 texels alone would take {need / 2**30:.1f} GiB; raise it with "
+                               f"--max-pixels or ${MAX_PIXELS_ENV})", path)
+    except BaseException:
         inp.close()
-    px = np.asarray(raw, dtype=np.float64).reshape(h, w, nch)
-    if scale != 1.0:
-        px /= scale
-    elif nonfinite == "error" and not np.all(np.isfinite(px)):
-        bad = int(np.count_nonzero(~np.isfinite(px)))
-        raise FourtexError(f"{bad} non-finite (NaN or Inf) pixel values", path)
-    if data:
-        return Image(px, path, "data", alpha_idx, "none", fmt, names)
-    space = colorspace if colorspace != "auto" else ("srgb" if is_int else "linear")
+        raise
+    return inp, spec
+
+
+def _read_pixels(inp, spec, path: str):
+    """Step 2: the stored values: ``(raw, codes, kind)``; ``codes`` are 8/16-bit integer codes or None.
+
+    ``kind`` is ``"display"`` (uint8/uint16), ``"unsigned"`` (wider unsigned integers),
+    ``"signed"`` (signed integers) or ``"float"``.
+    """
+    base = spec.format.basetype
+    nch = spec.nchannels
+    if base in _INTEGER_TYPES:
+        raw = inp.read_image(0, 0, 0, nch, _INTEGER_TYPES[base][0])
+        codes, kind = raw, "display"
+    else:
+        raw = inp.read_image(0, 0, 0, nch, oiio.TypeDesc("double"))
+        codes = None
+        kind = "float" if base in (oiio.HALF, oiio.FLOAT, oiio.DOUBLE) else (
+            "signed" if base in _SIGNED else "unsigned")
+    err = inp.geterror() if hasattr(inp, "geterror") else ""
+    if raw is None or err:
+        raise FourtexError(f"could not read pixels ({err or _oiio_error() or 'truncated?'})", path)
+    return raw, codes, kind
+
+
+def _decode_colour(px, codes, kind: str, colorspace: str, alpha_idx: int, path: str) -> str:
+    """Step 3: sRGB-decode the colour channels in place where they are display-encoded; the space used."""
+    space = colorspace if colorspace != "auto" else ("srgb" if kind == "display" else "linear")
+    if space != "srgb":
+        return space
+    if kind == "signed":
+        raise FourtexError("signed integer pixels cannot be sRGB-decoded (negative codes have no sRGB "
+                           "meaning); read them as linear", path)
+    h, w, nch = px.shape
     colour = [c for c in range(nch) if c != alpha_idx]
-    if space == "srgb":
-        if scale != 1.0:
-            # Integer codes: decode through a table of every code (same values, far faster).
-            lut = srgb_to_linear(np.arange(int(scale) + 1) / scale)
-            codes = np.asarray(codes).reshape(h, w, nch)
-            for c in colour:
-                px[:, :, c] = lut[codes[:, :, c]]
-        else:
-            px[:, :, colour] = srgb_to_linear(px[:, :, colour])
-    alpha_state = "none"
-    if alpha_idx >= 0:
-        if unassociated or is_int:
-            px[:, :, colour] *= px[:, :, alpha_idx : alpha_idx + 1]
-            alpha_state = "premultiplied-by-fourtex"
-        else:
-            alpha_state = "associated-in-file"
-    return Image(px, path, space, alpha_idx, alpha_state, fmt, names)
+    if codes is not None:
+        # Integer codes: decode through a table of every code (same values, far faster).
+        top = int(_INTEGER_TYPES[oiio.UINT8 if np.asarray(codes).dtype == np.uint8 else oiio.UINT16][1])
+        lut = srgb_to_linear(np.arange(top + 1) / top)
+        codes = np.asarray(codes).reshape(h, w, nch)
+        for c in colour:
+            px[:, :, c] = lut[codes[:, :, c]]
+    else:
+        px[:, :, colour] = srgb_to_linear(px[:, :, colour])
+    return space
+
+
+def _premultiply(px, alpha_idx: int, *, straight: bool) -> str:
+    """Step 4: premultiply straight alpha in place (linear light); the manifest's alpha state."""
+    if alpha_idx < 0:
+        return "none"
+    if not straight:
+        return "associated-in-file"
+    colour = [c for c in range(px.shape[2]) if c != alpha_idx]
+    px[:, :, colour] *= px[:, :, alpha_idx : alpha_idx + 1]
+    return "premultiplied-by-fourtex"
 
 
 def write_image(path, pixels: np.ndarray, *, encoding: str = "auto", dtype: str | None = None) -> None:
@@ -162,7 +234,8 @@ def write_image(path, pixels: np.ndarray, *, encoding: str = "auto", dtype: str 
     Parameters
     ----------
     path : str or Path
-        Destination; the format follows the extension.
+        Destination; the format follows the extension. An existing destination must be
+        a regular file.
     pixels : ndarray, shape (H, W) or (H, W, C)
         Linear light.
     encoding : {"auto", "srgb", "linear"}
@@ -172,6 +245,12 @@ def write_image(path, pixels: np.ndarray, *, encoding: str = "auto", dtype: str 
     dtype : str, optional
         Stored type (``"uint8"``, ``"uint16"``, ``"half"``, ``"float"``);
         default ``uint8`` for 8-bit formats, ``float`` otherwise.
+
+    Raises
+    ------
+    FourtexError
+        The write failed (disk full, file-size limit, read-only folder) or the file read
+        back differs; nothing is left at ``path`` (an older file there is kept).
     """
     path = Path(path)
     px = np.asarray(pixels, dtype=np.float64)
@@ -206,14 +285,79 @@ def write_image(path, pixels: np.ndarray, *, encoding: str = "auto", dtype: str 
         if straight:
             spec.attribute("oiio:UnassociatedAlpha", 1)
     with atomic_path(path) as tmp:
-        out = oiio.ImageOutput.create(str(tmp))
-        if out is None:
-            raise FourtexError(f"no writer for this format ({_oiio_error()})", str(path))
-        try:
-            if not out.open(str(tmp), spec) or not out.write_image(out_px):
-                raise FourtexError(f"write failed ({out.geterror()})", str(path))
-        finally:
-            out.close()
+        write_levels(tmp, [spec], [out_px], name=str(path))
+        verify_written(tmp, [out_px], name=str(path), dtype=dtype)
+
+
+def write_levels(path, specs: list, levels: list, *, name: str | None = None) -> None:
+    """Write one image, or MIP levels (``specs[i]`` for ``levels[i]``), checking every write.
+
+    Scanline images go out in blocks of 64 rows, tiled ones one row of tiles at a
+    time, and writing stops at the first failure. (OpenImageIO's ``write_image`` keeps
+    calling the tiled writer after a failed row, and OpenEXR's tiled writer never
+    returns from the next call: a full disk used to hang ``preprocess`` for ever.)
+
+    Raises
+    ------
+    FourtexError
+        No writer for the format, or a failed open or write (the reason from OpenImageIO).
+    """
+    name = str(path) if name is None else name
+    out = oiio.ImageOutput.create(str(path))
+    if out is None:
+        raise FourtexError(f"no writer for this format ({_oiio_error()})", name)
+    try:
+        for i, (spec, px) in enumerate(zip(specs, levels)):
+            mode = "create" if i == 0 else "appendmiplevel"
+            if not out.open(str(path), spec, mode):
+                raise FourtexError(f"cannot write ({out.geterror() or _oiio_error()})", name)
+            px = np.ascontiguousarray(px)
+            h = spec.height
+            step = spec.tile_height if spec.tile_width else _SCANLINE_BLOCK
+            for y in range(0, h, step):
+                y1 = min(h, y + step)
+                if spec.tile_width:
+                    ok = out.write_tiles(0, spec.width, y, y1, 0, 1, px[y:y1])
+                else:
+                    ok = out.write_scanlines(y, y1, 0, px[y:y1])
+                if not ok:
+                    raise FourtexError(f"write failed ({out.geterror() or _oiio_error() or 'disk full?'})", name)
+    finally:
+        if not out.close():
+            raise FourtexError(f"write failed on close ({out.geterror() or _oiio_error()})", name)
+
+
+def verify_written(path, levels: list, *, name: str | None = None, dtype: str = "float") -> None:
+    """Read ``path`` back and compare every level with what was written (exact equality).
+
+    Raises
+    ------
+    FourtexError
+        Unreadable, a level missing, or different values: the disk did not take the
+        whole file (OpenImageIO does not report every failed write, e.g. PNG's, nor
+        OpenEXR a failure writing its offset table at close).
+    """
+    name = str(path) if name is None else name
+    config = oiio.ImageSpec()
+    config.attribute("oiio:UnassociatedAlpha", 1)  # the stored (straight) values, as written
+    inp = oiio.ImageInput.open(str(path), config)
+    if inp is None:
+        raise FourtexError(f"written file does not read back ({_oiio_error() or 'disk full?'})", name)
+    try:
+        for i, want in enumerate(levels):
+            if i and not inp.seek_subimage(0, i):
+                raise FourtexError(f"written file lacks MIP level {i} (disk full?)", name)
+            want = np.asarray(want)
+            got = inp.read_image(0, i, 0, want.shape[2], _STORED[dtype])
+            if got is None or inp.geterror():
+                raise FourtexError(f"written file does not read back ({inp.geterror() or 'truncated'})", name)
+            got = np.asarray(got).reshape(want.shape)
+            if dtype == "half":
+                want = want.astype(np.float16)
+            if not np.array_equal(got, want, equal_nan=True):
+                raise FourtexError("written file reads back different pixels (disk full?)", name)
+    finally:
+        inp.close()
 
 
 def _oiio_error() -> str:

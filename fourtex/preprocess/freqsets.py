@@ -22,14 +22,11 @@ import numpy as np
 
 from fourtex._kernels.heap import better, sift_down, sift_up
 from fourtex.core.levels import level_sizes
-from fourtex.core.params import RANKS  # noqa: E402
+from fourtex.core.params import MAX_STORED_ENTRIES, RANKS  # noqa: E402
 from fourtex.formats.gpu_layout import FrequencySets
 from fourtex.preprocess.pyramid import band_limit, level_harshness
 from fourtex.preprocess.spectrum import signed_freq
 
-#: Upper bound on bins x entries per bundle (~1.5 GB of coefficients as complex128 RGB):
-#: ``frequencies="all"`` on a large texture would otherwise exhaust memory.
-MAX_STORED_ENTRIES = 2**25
 
 # Rec. 709 luminance weights: the amplitude that ranks a colour frequency is how
 # strongly it changes perceived brightness.

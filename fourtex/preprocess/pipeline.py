@@ -18,6 +18,14 @@ from fourtex.preprocess.pyramid import harsh_pyramid
 from fourtex.preprocess.spectrum import dft2
 
 
+#: Largest accepted |texel|: bundles store float32 (largest finite 3.4e38). Coefficients
+#: ``2 F_k / (W H)`` stay below twice the largest |texel| and a band-limited level below
+#: it times the 2-D Lebesgue constant of the Dirichlet kernel, below ((4 / pi^2) ln N + 2)^2
+#: = 58 for N <= 2^20; 2^-8 of the float32 maximum leaves room for both (and
+#: fourtex.formats.bundle refuses, naming the file, any value that still overflows).
+MAX_MAGNITUDE = float(np.finfo(np.float32).max) / 256
+
+
 @dataclass
 class PreprocessResult:
     """Harsh pyramid and frequency sets of one texture.
@@ -75,11 +83,23 @@ def preprocess_image(image: np.ndarray, *, params: PreprocessParams | None = Non
     Returns
     -------
     PreprocessResult
+
+    Raises
+    ------
+    ValueError
+        Bad parameters, a texture whose frequency sets or working set would not fit
+        (:meth:`PreprocessParams.check_resources`), or texel values above
+        :data:`MAX_MAGNITUDE` (float32 storage would overflow).
     """
     p = params if params is not None else PreprocessParams()
     if overrides:
         p = PreprocessParams.from_dict(p.to_dict(), **overrides)
     t = texture_array(image)
+    p.check_resources(t.shape[1], t.shape[0], t.shape[2])
+    big = float(np.max(np.abs(t)))
+    if big > MAX_MAGNITUDE:
+        raise ValueError(f"texel values up to {big:.3g} exceed {MAX_MAGNITUDE:.3g}: the float32 pyramid and "
+                         f"coefficients of the bundle could overflow (scale the texture down)")
     timings = {}
     t0 = time.perf_counter()
     spectrum = dft2(t, method=p.dft, workers=workers)

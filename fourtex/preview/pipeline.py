@@ -35,7 +35,7 @@ import numpy as np
 from fourtex.core.errors import FourtexError
 from fourtex.core.registry import Registry
 from fourtex.preview.geometry import Camera, Hits, exact_st
-from fourtex.preview.scene import Scene, known_filters
+from fourtex.preview.scene import Scene, SceneError, known_filters
 
 __all__ = [
     "Stage",
@@ -425,7 +425,12 @@ def _run(ctx: RenderContext, stages) -> None:
     t_all = time.perf_counter()
     for stage in stages:
         t0 = time.perf_counter()
-        stage.run(ctx)
+        try:
+            stage.run(ctx)
+        except SceneError as e:
+            if e.file is not None or ctx.scene.path is None:
+                raise
+            raise SceneError(e.reason, e.key, file=ctx.scene.path) from None  # name the scene file
         ctx.stats.stages.append((stage.name, time.perf_counter() - t0))
     ctx.stats.seconds = time.perf_counter() - t_all
 

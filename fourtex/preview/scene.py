@@ -9,7 +9,7 @@ or unreadable texture is a scene error too.
 Schema (see ``samples/scenes/slope.toml`` for a commented example)::
 
     description = "free text"                  # optional
-    sigma = 0.5                                # Gaussian pixel filter, pixels, > 0
+    sigma = 0.5                                # Gaussian pixel filter, pixels, 0.01..16
     background = 0.0                           # linear grey or [r, g, b], >= 0
 
     [camera]
@@ -17,7 +17,7 @@ Schema (see ``samples/scenes/slope.toml`` for a commented example)::
     look_at  = [x, y, z]                       # required, != position
     up       = [0, 1, 0]                       # not parallel to the view direction
     fov      = 45.0                            # vertical, degrees, in (0, 180)
-    size     = [512, 512]                      # [W, H] pixels, 1..65536
+    size     = [512, 512]                      # [W, H] pixels, 1..65536 a side, W H within memory
 
     [[object]]                                 # any number, in order: object[0], ...
     type = "plane" | "box" | "sphere"          # required
@@ -57,6 +57,8 @@ from typing import Any, Callable, Mapping
 import numpy as np
 
 from fourtex.core.errors import FourtexError
+from fourtex.core.limits import RENDER_BYTES_PER_PIXEL, max_render_pixels
+from fourtex.core.params import SIGMA_RANGE
 from fourtex.formats.bundle import load_bundle
 from fourtex.io.images import read_image
 from fourtex.preview.geometry import Box, Camera, Plane, Sphere
@@ -78,8 +80,13 @@ __all__ = [
 ]
 
 DEFAULT_FILTER = "fourier"
-#: Largest accepted image side; 65536^2 pixels would already be 32 GiB of Jacobians.
+#: Largest accepted image side; the pixel count is bounded as well, by what the machine's
+#: memory holds (:func:`fourtex.core.limits.max_render_pixels`, ~1 KiB a pixel).
 MAX_SIZE = 1 << 16
+#: Largest |value| of a filter option number, and most entries of an option array: filter
+#: options are counts and scales, and a larger integer overflows the kernels' int64.
+MAX_OPTION_NUMBER = 2.0 ** 53
+MAX_OPTION_ITEMS = 1024
 COLORSPACES = ("auto", "srgb", "linear")
 OBJECT_TYPES = ("plane", "box", "sphere")
 
@@ -313,6 +320,8 @@ def loads_scene(text: str, *, base_dir=".", size=None, file=None) -> Scene:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:
         raise SceneError(f"TOML syntax error: {e}", "<toml>", file=file) from None
+    except RecursionError:
+        raise SceneError("arrays or tables nested too deeply", "<toml>", file=file) from None
     return parse_scene(data, base_dir=base_dir, size=size, file=file)
 
 
@@ -320,9 +329,12 @@ def parse_scene(data: Mapping, *, base_dir=".", size=None, file=None) -> Scene:
     """Validate an already-decoded scene mapping (what :func:`tomllib.loads` returns)."""
     ctx = ParseContext(Path(base_dir).resolve())
     try:
-        scene = _parse(data, ctx)
-        if size is not None:
-            scene = scene.with_size(size)
+        try:
+            scene = _parse(data, ctx)
+            if size is not None:
+                scene = scene.with_size(size)
+        except RecursionError:
+            raise SceneError("arrays or tables nested too deeply", "<scene>") from None
     except SceneError as e:
         if file is None or e.file is not None:
             raise
@@ -345,7 +357,7 @@ def _parse(data: Mapping, ctx: ParseContext) -> Scene:
     _table(data, "<scene>")
     _check_keys(data, "", _TOP_KEYS, "scene")
     description = _str(data.get("description", ""), "description")
-    sigma = _num(data.get("sigma", 0.5), "sigma", gt=0.0)
+    sigma = _num(data.get("sigma", 0.5), "sigma", ge=SIGMA_RANGE[0], le=SIGMA_RANGE[1])
     background = _color(data.get("background", 0.0), "background")
     if "camera" not in data:
         raise SceneError("missing required table [camera]", "camera")
@@ -489,7 +501,12 @@ def _bundle_texture(path: Path) -> Texture:
 
 
 def _show(v) -> str:
-    r = repr(v)
+    if isinstance(v, (list, dict)) and len(v) > 16:
+        return f"{_type_name(v)} of {len(v)} entries"
+    try:
+        r = repr(v)
+    except RecursionError:
+        return f"a deeply nested {_type_name(v)}"
     return r if len(r) <= 60 else r[:57] + "..."
 
 
@@ -519,7 +536,7 @@ def _is_num(v) -> bool:
     return isinstance(v, (int, float)) and not isinstance(v, bool)
 
 
-def _num(v, key, *, gt=None, lt=None, ge=None) -> float:
+def _num(v, key, *, gt=None, lt=None, ge=None, le=None) -> float:
     if not _is_num(v):
         raise SceneError(f"expected a number, got {_type_name(v)} {_show(v)}", key)
     x = float(v)
@@ -531,6 +548,8 @@ def _num(v, key, *, gt=None, lt=None, ge=None) -> float:
         raise SceneError(f"must be >= {ge:g}, got {x:g}", key)
     if lt is not None and not x < lt:
         raise SceneError(f"must be < {lt:g}, got {x:g}", key)
+    if le is not None and not x <= le:
+        raise SceneError(f"must be <= {le:g}, got {x:g}", key)
     return x
 
 
@@ -569,6 +588,9 @@ def _size(v, key) -> tuple[int, int]:
         raise SceneError(f"must be at least 1x1 pixels, got {w}x{h}", key)
     if w > MAX_SIZE or h > MAX_SIZE:
         raise SceneError(f"must be at most {MAX_SIZE} pixels per side, got {w}x{h}", key)
+    if w * h > max_render_pixels():
+        raise SceneError(f"{w}x{h} = {w * h:,} pixels needs about {w * h * RENDER_BYTES_PER_PIXEL / 2**30:.0f} GiB; "
+                         f"at most {max_render_pixels():,} pixels fit this machine's memory", key)
     return w, h
 
 
@@ -608,5 +630,24 @@ def _options(v, key) -> Mapping:
         if not isinstance(opts, Mapping):
             raise SceneError(f"expected a table of options for filter {fname!r}, got {_type_name(opts)}"
                              f" (write [{key}.{fname}] then key = value)", k)
+        for name, value in opts.items():
+            _option_value(value, f"{k}.{name}")
         out[fname] = dict(opts)
     return out
+
+
+def _option_value(v, key, depth=0):
+    """Filter option values: booleans, strings, finite numbers within MAX_OPTION_NUMBER, short flat arrays."""
+    if isinstance(v, (bool, str)):
+        return
+    if _is_num(v):
+        if not math.isfinite(v) or abs(v) > MAX_OPTION_NUMBER:
+            raise SceneError(f"must be finite and at most {MAX_OPTION_NUMBER:g} in magnitude, got {_show(v)}", key)
+        return
+    if isinstance(v, list) and depth == 0:
+        if len(v) > MAX_OPTION_ITEMS:
+            raise SceneError(f"at most {MAX_OPTION_ITEMS} entries, got {len(v)}", key)
+        for x in v:
+            _option_value(x, key, 1)
+        return
+    raise SceneError(f"expected a boolean, string, number or array of them, got {_type_name(v)} {_show(v)}", key)

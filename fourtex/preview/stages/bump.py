@@ -7,12 +7,12 @@ Object keys::
     bump = "sbm" | "toksvig" | "average" | "reference"   # default "sbm"
     vectors = "auto" | k               # SBM exemplars per texel (default: auto = L + 1;
                                        # an .sbm file's own setting when it is used as is)
-    bump_scale = 1.0                   # > 0: height maps: texels of displacement per unit
+    bump_scale = 1.0                   # (0, 1e6]: height maps: texels of displacement per unit
                                        # height; normal maps: factor on the tangent tilt
-    bump_max_samples = 262144          # reference: texels / samples per pixel cap (counted)
+    bump_max_samples = 262144          # reference: texels / samples per pixel cap (counted), 64..2^24
     bump_taps = 16                     # sbm: most shading taps along an elongated lobe
                                        # (1..256; 1 = isotropic lobes, the thesis's model)
-    bump_reference_spacing = 0.5       # reference: sample spacing, level-0 texels (0, 0.5]
+    bump_reference_spacing = 0.5       # reference: sample spacing, level-0 texels [1/64, 0.5]
 
 The normal map shares the object's texture coordinates (``uv_scale`` repeats it, like
 the texture). The methods are described in :mod:`fourtex.bump.shading`; the stage
@@ -40,7 +40,7 @@ from fourtex.bump.shading import (
     shade_bump,
 )
 from fourtex.core.errors import FourtexError
-from fourtex.core.params import MAX_VECTORS
+from fourtex.core.params import MAX_HEIGHT_SCALE, MAX_VECTORS
 from fourtex.preview.pipeline import register_stage
 from fourtex.preview.scene import SceneError, choice_parser, number, register_key
 from fourtex.preview.stages.lighting import object_frames, scene_shading
@@ -67,20 +67,33 @@ def _parse_vectors(value, key, ctx):
     return int(value)
 
 
+#: Most reference samples per pixel a scene may ask for (each is one shading evaluation;
+#: 2^24 per pixel is minutes per pixel).
+MAX_REFERENCE_SAMPLES = 1 << 24
+#: Finest reference sample spacing, level-0 texels: at 1/64 texel one texel of footprint
+#: already takes 64^2 samples, so finer spacing only hits the sample cap (and a spacing
+#: like 1e-300 made the sample count overflow).
+MIN_REFERENCE_SPACING = 1.0 / 64
+
+
 def _parse_bump_scale(value, key, ctx):
-    return number(value, key, gt=0.0)
+    v = number(value, key, gt=0.0)
+    if v > MAX_HEIGHT_SCALE:
+        raise SceneError(f"must be <= {MAX_HEIGHT_SCALE:g}, got {value!r}", key)
+    return v
 
 
 def _parse_max_samples(value, key, ctx):
-    if isinstance(value, bool) or not isinstance(value, int) or value < REFERENCE_MIN_SAMPLES ** 2:
-        raise SceneError(f"expected an integer >= {REFERENCE_MIN_SAMPLES ** 2}, got {value!r}", key)
+    lo = REFERENCE_MIN_SAMPLES ** 2
+    if isinstance(value, bool) or not isinstance(value, int) or not lo <= value <= MAX_REFERENCE_SAMPLES:
+        raise SceneError(f"expected an integer in {lo}..{MAX_REFERENCE_SAMPLES}, got {value!r}", key)
     return int(value)
 
 
 def _parse_spacing(value, key, ctx):
     v = number(value, key, gt=0.0)
-    if v > MAX_REFERENCE_SPACING:
-        raise SceneError(f"must be <= {MAX_REFERENCE_SPACING:g}, got {value!r}", key)
+    if not MIN_REFERENCE_SPACING <= v <= MAX_REFERENCE_SPACING:
+        raise SceneError(f"must be in [{MIN_REFERENCE_SPACING:g}, {MAX_REFERENCE_SPACING:g}], got {value!r}", key)
     return v
 
 

@@ -29,6 +29,13 @@ from fourtex.preview.scene import SceneError, choice_parser, number, register_ke
 
 __all__ = ["scene_shading", "object_frames", "LightingStage"]
 
+#: Largest Blinn-Phong exponent: the lobe is then narrower than 0.1 degree, below any
+#: pixel's footprint of normals; larger ones only risk float overflow in the lobe width.
+MAX_EXPONENT = 1e6
+#: Largest light colour or environment value (linear radiance): far above any display
+#: range, and small enough that sums over millions of samples stay finite.
+MAX_RADIANCE = 1e30
+
 
 def _parse_environment(value, key, ctx):
     p = ctx.resolve(value, key)
@@ -40,6 +47,8 @@ def _parse_environment(value, key, ctx):
     px = img.pixels
     if not np.all(np.isfinite(px)) or np.any(px < 0):
         raise SceneError(f"environment {p} has negative or non-finite radiance", key)
+    if np.any(px > MAX_RADIANCE):
+        raise SceneError(f"environment {p} has radiance above {MAX_RADIANCE:g}", key)
     return p
 
 
@@ -47,7 +56,10 @@ def _color(value, key):
     v = [value] if not isinstance(value, list) else value
     if len(v) not in (1, 3):
         raise SceneError(f"expected a number or [r, g, b], got {value!r}", key)
-    return tuple(number(x, key, ge=0.0) for x in v)
+    out = tuple(number(x, key, ge=0.0) for x in v)
+    if max(out) > MAX_RADIANCE:
+        raise SceneError(f"must be <= {MAX_RADIANCE:g}, got {value!r}", key)
+    return out
 
 
 def _parse_light(value, key, ctx):
@@ -67,6 +79,8 @@ def _parse_light(value, key, ctx):
             out["color"] = _color(v, kp)
         elif k == "exponent":
             out["exponent"] = number(v, kp, ge=0.0)
+            if out["exponent"] > MAX_EXPONENT:
+                raise SceneError(f"must be <= {MAX_EXPONENT:g}, got {v!r}", kp)
         else:
             raise SceneError("unknown key (expected one of: color, direction, exponent)", kp)
     return out

@@ -73,7 +73,7 @@ class TextureStage:
                         out[sl] = _call_filter(fn, obj.texture, lk.s[sl], lk.t[sl], lk.J[sl],
                                                sigma=ctx.scene.sigma, precision=ctx.settings.precision,
                                                options=opts)
-                    except (TypeError, ValueError) as e:
+                    except (TypeError, ValueError, OverflowError) as e:
                         if not lk.options:
                             raise
                         # Unknown or bad filter options are scene errors; name the key.

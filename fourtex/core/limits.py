@@ -1,0 +1,85 @@
+"""Resource limits: how much memory this process may use, and the pixel counts that follow from it.
+
+Every command refuses, before doing the work, an input or a request whose working set
+cannot fit (docs/robustness.md). The budget is the smallest of the machine's physical
+memory, the cgroup's ``memory.max`` and the address-space limit (``ulimit -v``), so a
+container or a test that caps memory gets a clear refusal instead of a MemoryError
+half-way through.
+"""
+
+from __future__ import annotations
+
+import os
+import resource
+
+__all__ = ["memory_budget", "default_max_pixels", "max_render_pixels", "MAX_PIXELS_ENV",
+           "PREPROCESS_BYTES_PER_PIXEL", "RENDER_BYTES_PER_PIXEL", "MAX_SIDE"]
+
+#: Peak working set of ``fourtex preprocess`` per level-0 pixel of an RGBA texture, with
+#: margin: measured 132-171 B (float64 texels, complex spectrum, harsh pyramid, candidate
+#: arrays; 1024^2 and 2048^2 RGBA, one thread), plus reading (8-bit codes and their float64
+#: copy) and the float32 copies written out, rounded up to a power of two.
+PREPROCESS_BYTES_PER_PIXEL = 256
+#: Peak working set of ``render-preview`` per output pixel, with margin: measured 350-500 B
+#: (rays, hits, (s, t), 2x2 Jacobians, per-pixel lookups; slope.toml at 512^2 and 1024^2).
+RENDER_BYTES_PER_PIXEL = 1024
+#: Largest image side anywhere (OpenImageIO's own limit for most formats is 2^31; a side
+#: beyond 2^20 with any useful height already exceeds any memory budget).
+MAX_SIDE = 1 << 20
+#: Environment variable that overrides the default pixel limit of image reads (the
+#: ``--max-pixels`` options set it, so batch worker processes inherit it).
+MAX_PIXELS_ENV = "FOURTEX_MAX_PIXELS"
+
+
+def _cgroup_limit() -> int | None:
+    for path in ("/sys/fs/cgroup/memory.max", "/sys/fs/cgroup/memory/memory.limit_in_bytes"):
+        try:
+            text = open(path).read().strip()
+        except OSError:
+            continue
+        if text.isdigit():
+            return int(text)
+    return None
+
+
+def memory_budget() -> int:
+    """Bytes this process may use: min(physical memory, cgroup limit, RLIMIT_AS), at least 256 MiB."""
+    limits = []
+    try:
+        limits.append(os.sysconf("SC_PHYS_PAGES") * os.sysconf("SC_PAGE_SIZE"))
+    except (ValueError, OSError, AttributeError):
+        pass
+    cg = _cgroup_limit()
+    if cg:
+        limits.append(cg)
+    soft, _ = resource.getrlimit(resource.RLIMIT_AS)
+    if soft not in (resource.RLIM_INFINITY, -1) and soft > 0:
+        limits.append(soft)
+    return max(min(limits) if limits else 8 << 30, 256 << 20)
+
+
+def default_max_pixels() -> int:
+    """The pixel limit of image reads: ``$FOURTEX_MAX_PIXELS``, else what the memory budget holds.
+
+    ``memory_budget() // PREPROCESS_BYTES_PER_PIXEL``: about 100 million pixels (a
+    10000 x 10000 texture) on a 24 GiB machine.
+
+    Raises
+    ------
+    ValueError
+        ``$FOURTEX_MAX_PIXELS`` is not a positive integer.
+    """
+    env = os.environ.get(MAX_PIXELS_ENV)
+    if env:
+        if not env.strip().isdigit() or int(env) < 1:
+            raise ValueError(f"${MAX_PIXELS_ENV} must be a positive integer, got {env!r}")
+        return int(env)
+    return memory_budget() // PREPROCESS_BYTES_PER_PIXEL
+
+
+def max_render_pixels() -> int:
+    """Largest ``W x H`` a render may ask for: ``memory_budget() // RENDER_BYTES_PER_PIXEL``.
+
+    About 25 million pixels (5000 x 5000) on a 24 GiB machine.
+    """
+    return memory_budget() // RENDER_BYTES_PER_PIXEL

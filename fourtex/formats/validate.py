@@ -1,0 +1,344 @@
+"""Schema validation of what fourtex reads back: bundle manifests, their EXR headers and SBM headers.
+
+Loaders call these before reading any array, so a corrupt or hostile file is refused
+with one error type, :class:`FormatError`, naming the file, the key and the reason --
+never a KeyError, a TypeError, a RecursionError, an inf pixel at render time or a 4 GiB
+allocation. What is checked (docs/robustness.md, "Files read back"):
+
+- types: every key the readers use has the right JSON type (integers are not booleans,
+  numbers are finite);
+- ranges: sizes within :data:`fourtex.core.limits.MAX_SIDE`, channels 1..4, bins and
+  counts inside the parameters' bounds;
+- consistency: level sizes are exactly :func:`fourtex.core.levels.level_sizes` of the
+  level-0 size, the bin list is exactly the one the parameters produce, array shapes
+  follow from the level sizes, offsets lie inside the file and arrays do not overlap;
+- after reading: values finite (and in range where the format says so).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import PurePath
+
+import numpy as np
+
+from fourtex.core.errors import FourtexError
+from fourtex.core.levels import level_sizes
+from fourtex.core.limits import MAX_SIDE, default_max_pixels
+from fourtex.core.params import MAX_VECTORS, PreprocessParams
+from fourtex.formats.gpu_layout import texels_per_frequency
+
+__all__ = ["FormatError", "parse_json", "validate_manifest", "validate_mip_levels", "validate_freqsets_spec",
+           "validate_freqsets_values", "validate_sbm_header", "validate_sbm_level", "MAX_JSON_BYTES"]
+
+#: Largest manifest or SBM header read (a bundle at the parameter bounds needs ~2 MB).
+MAX_JSON_BYTES = 64 << 20
+#: Tolerances of the SBM value checks (float32 storage of unit vectors and weight sums).
+UNIT_TOLERANCE = 1e-3
+WEIGHT_SUM_TOLERANCE = 1e-3
+
+
+class FormatError(FourtexError):
+    """A file fourtex wrote earlier that is corrupt or does not follow its format.
+
+    ``path`` is the file, ``key`` the JSON key path (``freqsets.bins[3].level``) or
+    array concerned, ``reason`` what is wrong.
+    """
+
+    def __init__(self, reason: str, path, key: str | None = None):
+        self.key = key
+        super().__init__(f"{key}: {reason}" if key else reason, str(path))
+        self.reason = reason
+
+
+def parse_json(raw: bytes, path, what: str) -> dict:
+    """Decode a JSON object from ``raw`` bytes; FormatError for bad UTF-8, syntax, NaN/Infinity or nesting."""
+    if len(raw) > MAX_JSON_BYTES:
+        raise FormatError(f"{what} of {len(raw):,} bytes exceeds {MAX_JSON_BYTES:,}", path)
+
+    def no_constant(name):
+        raise ValueError(f"{name} is not valid JSON")
+
+    try:
+        doc = json.loads(raw.decode("utf-8"), parse_constant=no_constant)
+    except UnicodeDecodeError as e:
+        raise FormatError(f"corrupt {what} (not UTF-8: {e.reason} at byte {e.start})", path) from None
+    except RecursionError:
+        raise FormatError(f"corrupt {what} (nested too deeply)", path) from None
+    except ValueError as e:  # JSONDecodeError, NaN/Infinity, integers of thousands of digits
+        raise FormatError(f"corrupt {what} ({e})", path) from None
+    if not isinstance(doc, dict):
+        raise FormatError(f"corrupt {what} (expected a JSON object, got {type(doc).__name__})", path)
+    return doc
+
+
+class _Check:
+    """Typed getters that raise FormatError naming the file and the key path."""
+
+    def __init__(self, path):
+        self.path = path
+
+    def fail(self, key, reason):
+        raise FormatError(reason, self.path, key)
+
+    def get(self, d, key, prefix=""):
+        if not isinstance(d, dict):
+            self.fail(prefix.rstrip(".") or "<top>", f"expected an object, got {type(d).__name__}")
+        if key not in d:
+            self.fail(prefix + key, "missing")
+        return d[key]
+
+    def integer(self, d, key, lo, hi, prefix=""):
+        v = self.get(d, key, prefix)
+        if isinstance(v, bool) or not isinstance(v, int):
+            self.fail(prefix + key, f"expected an integer, got {_show(v)}")
+        if not lo <= v <= hi:
+            self.fail(prefix + key, f"must be in {lo}..{hi}, got {_show(v)}")
+        return v
+
+    def number(self, d, key, prefix="", lo=-math.inf):
+        v = self.get(d, key, prefix)
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v < lo:
+            self.fail(prefix + key, f"expected a finite number >= {lo:g}, got {_show(v)}")
+        return v
+
+    def string(self, d, key, prefix="", optional=False):
+        if optional and (not isinstance(d, dict) or key not in d):
+            return None
+        v = self.get(d, key, prefix)
+        if not isinstance(v, str):
+            self.fail(prefix + key, f"expected a string, got {_show(v)}")
+        return v
+
+    def table(self, d, key, prefix="", optional=False):
+        if optional and isinstance(d, dict) and key not in d:
+            return {}
+        v = self.get(d, key, prefix)
+        if not isinstance(v, dict):
+            self.fail(prefix + key, f"expected an object, got {_show(v)}")
+        return v
+
+    def array(self, d, key, prefix="", max_len=None):
+        v = self.get(d, key, prefix)
+        if not isinstance(v, list):
+            self.fail(prefix + key, f"expected an array, got {_show(v)}")
+        if max_len is not None and len(v) > max_len:
+            self.fail(prefix + key, f"has {len(v)} entries, at most {max_len} expected")
+        return v
+
+    def file_name(self, d, key, prefix=""):
+        v = self.string(d, key, prefix)
+        p = PurePath(v)
+        if not v or p.name != v or v in (".", ".."):
+            self.fail(prefix + key, f"expected a file name inside the bundle, got {_show(v)}")
+        return v
+
+
+def _show(v) -> str:
+    r = repr(v) if not isinstance(v, (dict, list)) else f"{type(v).__name__} of {len(v)}"
+    return r if len(r) <= 60 else r[:57] + "..."
+
+
+# --------------------------------------------------------------------------- bundles
+
+
+def validate_manifest(m: dict, path) -> tuple:
+    """Check a bundle manifest; returns ``(params, level sizes [(W, H)], bins [(a, L, S)], counts)``.
+
+    ``format`` and ``format_version`` are checked by the caller (so that a newer
+    version gets its own message).
+
+    Raises
+    ------
+    FormatError
+        Naming ``path`` (the manifest), the key and the reason.
+    """
+    c = _Check(path)
+    w = c.integer(m, "width", 1, MAX_SIDE)
+    h = c.integer(m, "height", 1, MAX_SIDE)
+    if w * h > default_max_pixels():
+        c.fail("width", f"{w}x{h} exceeds the pixel limit of {default_max_pixels():,}")
+    nch = c.integer(m, "channels", 1, 4)
+    alpha = c.integer(m, "alpha_channel", -1, nch - 1)
+    if alpha not in (-1, nch - 1) or (alpha == nch - 1) != (nch in (2, 4)):
+        c.fail("alpha_channel", f"{alpha} does not fit {nch} channel(s) (alpha is the last of 2 or 4)")
+    c.string(m, "tool", optional=True)
+    src = c.table(m, "source")
+    for k in ("path", "sha256", "colorspace", "alpha", "format"):
+        c.string(src, k, "source.", optional=True)
+    params_raw = c.table(m, "params")
+    try:
+        params = PreprocessParams.from_dict(params_raw)
+    except (ValueError, TypeError) as e:
+        c.fail("params", str(e))
+    # Levels: exactly the rule of every pyramid.
+    sizes = level_sizes(w, h)
+    levels = c.array(m, "levels", max_len=len(sizes))
+    if len(levels) != len(sizes):
+        c.fail("levels", f"{len(levels)} levels, a {w}x{h} texture has {len(sizes)}")
+    for i, lv in enumerate(levels):
+        pre = f"levels[{i}]."
+        got = (c.integer(lv, "level", 0, 64, pre), c.integer(lv, "width", 1, MAX_SIDE, pre),
+               c.integer(lv, "height", 1, MAX_SIDE, pre))
+        if got != (i, *sizes[i]):
+            c.fail(f"levels[{i}]", f"expected level {i} of {sizes[i][0]}x{sizes[i][1]}, got level {got[0]} "
+                                   f"of {got[1]}x{got[2]}")
+    # Frequency sets: the bin list the parameters produce, in row order.
+    fs = c.table(m, "freqsets")
+    tpf = texels_per_frequency(nch)
+    if c.integer(fs, "texels_per_frequency", 1, 3, "freqsets.") != tpf:
+        c.fail("freqsets.texels_per_frequency", f"{fs['texels_per_frequency']} for {nch} channel(s), expected {tpf}")
+    cap = c.integer(fs, "capacity", 0, w * h, "freqsets.")
+    expect = [(a, L, S) for L in range(params.fourier_from_level, len(sizes)) for S in range(L + 1)
+              for a in range(params.angles)]
+    bins_raw = c.array(fs, "bins", "freqsets.", max_len=len(expect))
+    if len(bins_raw) != len(expect):
+        c.fail("freqsets.bins", f"{len(bins_raw)} bins, the parameters give {len(expect)}")
+    counts = []
+    for r, b in enumerate(bins_raw):
+        pre = f"freqsets.bins[{r}]."
+        got = (c.integer(b, "row", 0, len(expect), pre), c.integer(b, "angle_sector", 0, params.angles - 1, pre),
+               c.integer(b, "level", 0, len(sizes) - 1, pre), c.integer(b, "sub_level", 0, len(sizes) - 1, pre))
+        if got != (r, *expect[r]):
+            c.fail(f"freqsets.bins[{r}]", f"expected row {r} = (angle_sector, level, sub_level) {expect[r]}, "
+                                          f"got row {got[0]} = {got[1:]}")
+        counts.append(c.integer(b, "count", 0, cap, pre))
+    size = c.array(fs, "image_size", "freqsets.")
+    want = [cap * tpf, len(expect)]
+    if size != want:
+        c.fail("freqsets.image_size", f"expected {want} (capacity x texels, bins), got {_show(size)}")
+    mem = c.table(m, "memory")
+    for k in ("original_bytes", "mip_bytes", "sets_bytes", "mip_multiple", "sets_multiple", "total_multiple"):
+        c.number(mem, k, "memory.", lo=0)
+    files = c.table(m, "files")
+    c.file_name(files, "mip", "files.")
+    c.file_name(files, "freqsets", "files.")
+    if "normals" in files:
+        c.file_name(files, "normals", "files.")
+    c.table(m, "identity", optional=True)
+    return params, sizes, expect, counts
+
+
+def validate_mip_levels(specs: list, sizes: list, channels: int, path) -> None:
+    """Check the MIP levels' headers of ``mip.exr`` (``specs``: one ImageSpec a level) against the manifest."""
+    if len(specs) != len(sizes):
+        raise FormatError(f"{len(specs)} MIP levels, the manifest lists {len(sizes)}", path)
+    for i, (spec, (w, h)) in enumerate(zip(specs, sizes)):
+        if (spec.width, spec.height, spec.nchannels) != (w, h, channels):
+            raise FormatError(f"{spec.width}x{spec.height} with {spec.nchannels} channel(s), the manifest says "
+                              f"{w}x{h} with {channels}", path, f"level {i}")
+
+
+def validate_freqsets_spec(spec, rows: int, texels: int, path) -> None:
+    """Check ``freqsets.exr``'s header: ``rows`` x ``texels`` RGBA (one row per bin)."""
+    if (spec.width, spec.height, spec.nchannels) != (texels, rows, 4):
+        raise FormatError(f"{spec.width}x{spec.height} with {spec.nchannels} channel(s), expected {texels}x{rows} "
+                          f"RGBA (capacity x texels per frequency, one row per bin)", path)
+
+
+def validate_freqsets_values(kx, ky, coef, counts, width: int, height: int, path) -> None:
+    """Stored frequencies are integers of the signed range, coefficients finite, padding zero."""
+    if not np.all(np.isfinite(coef)):
+        raise FormatError("non-finite coefficients", path)
+    used = np.arange(kx.shape[1])[None, :] < np.asarray(counts)[:, None]
+    if np.any(np.abs(kx[used]) > width // 2) or np.any(np.abs(ky[used]) > height // 2):
+        raise FormatError(f"frequencies outside the signed range of a {width}x{height} texture", path)
+    if np.any(kx[~used]) or np.any(ky[~used]) or np.any(coef[~used]):
+        raise FormatError("non-zero padding after a row's count of entries", path)
+
+
+# --------------------------------------------------------------------------- SBM files
+
+SBM_ARRAYS = {"direction": 3, "weight": None, "spread": None, "covariance": 3}
+
+
+def validate_sbm_header(header: dict, path, file_size: int, data_start: int, *, versions=(1, 2)) -> list:
+    """Check an SBM header against the file: returns, per level, ``{name: (offset, shape)}``.
+
+    Raises
+    ------
+    FormatError
+        Naming ``path``, the key and the reason.
+    """
+    c = _Check(path)
+    if c.string(header, "format") != "fourtex-sbm":
+        c.fail("format", f"expected 'fourtex-sbm', got {_show(header['format'])}")
+    version = c.integer(header, "version", 0, 1 << 30)
+    if version not in versions:
+        c.fail("version", f"{version} not supported (this reads {', '.join(map(str, versions))})")
+    if c.string(header, "byte_order", optional=True) not in (None, "little"):
+        c.fail("byte_order", "only 'little' is supported")
+    if "alignment" in header:
+        c.integer(header, "alignment", 1, 1 << 20)
+    c.table(header, "source", optional=True)
+    params = c.table(header, "params", optional=True)
+    if "vectors" in params:
+        v = params["vectors"]
+        if v != "auto" and (isinstance(v, bool) or not isinstance(v, int) or not 1 <= v <= MAX_VECTORS):
+            c.fail("params.vectors", f"expected 'auto' or 1..{MAX_VECTORS}, got {_show(v)}")
+    levels = c.array(header, "levels", max_len=64)
+    if not levels:
+        c.fail("levels", "no levels")
+    w0 = c.integer(levels[0], "width", 1, MAX_SIDE, "levels[0].")
+    h0 = c.integer(levels[0], "height", 1, MAX_SIDE, "levels[0].")
+    if w0 * h0 > default_max_pixels():
+        c.fail("levels[0]", f"{w0}x{h0} exceeds the pixel limit of {default_max_pixels():,}")
+    for key, val in (("width", w0), ("height", h0)):
+        if key in header and header[key] != val:
+            c.fail(key, f"{_show(header[key])} differs from level 0's {val}")
+    sizes = level_sizes(w0, h0)
+    if len(levels) > len(sizes):
+        c.fail("levels", f"{len(levels)} levels, a {w0}x{h0} map has at most {len(sizes)}")
+    names = [n for n in SBM_ARRAYS if version >= 2 or n != "covariance"]
+    out, spans = [], []
+    for i, lv in enumerate(levels):
+        pre = f"levels[{i}]."
+        if c.integer(lv, "level", 0, 64, pre) != i:
+            c.fail(pre + "level", f"expected {i}, got {lv['level']}")
+        wl, hl = c.integer(lv, "width", 1, MAX_SIDE, pre), c.integer(lv, "height", 1, MAX_SIDE, pre)
+        if (wl, hl) != sizes[i]:
+            c.fail(f"levels[{i}]", f"{wl}x{hl}, level {i} of a {w0}x{h0} map is {sizes[i][0]}x{sizes[i][1]}")
+        k = c.integer(lv, "k", 1, MAX_VECTORS, pre)
+        arrays = c.table(lv, "arrays", pre)
+        got = {}
+        for name in names:
+            ap = f"{pre}arrays.{name}."
+            spec = c.table(arrays, name, f"{pre}arrays.")
+            if c.string(spec, "dtype", ap) != "<f4":
+                c.fail(ap + "dtype", f"expected '<f4', got {_show(spec['dtype'])}")
+            shape = [hl, wl, k] + ([SBM_ARRAYS[name]] if SBM_ARRAYS[name] else [])
+            if c.array(spec, "shape", ap, max_len=4) != shape:
+                c.fail(ap + "shape", f"expected {shape}, got {_show(spec['shape'])}")
+            nbytes = 4 * math.prod(shape)
+            if c.integer(spec, "nbytes", 0, file_size, ap) != nbytes:
+                c.fail(ap + "nbytes", f"expected {nbytes} for shape {shape}, got {spec['nbytes']}")
+            off = c.integer(spec, "offset", data_start, file_size, ap)
+            if off + nbytes > file_size:
+                c.fail(ap + "offset", f"array ends at byte {off + nbytes:,}, past the end of the "
+                                      f"{file_size:,}-byte file (truncated?)")
+            spans.append((off, off + nbytes, ap.rstrip(".")))
+            got[name] = (off, tuple(shape))
+        out.append(got)
+    spans.sort()
+    for (a0, a1, an), (b0, b1, bn) in zip(spans, spans[1:]):
+        if b0 < a1 and b1 > b0:
+            c.fail(bn, f"overlaps {an}")
+    return out
+
+
+def validate_sbm_level(i: int, direction, weight, spread, covariance, path) -> None:
+    """Values of one SBM level: finite, unit directions, weights in [0, 1] summing to 1, spreads in [0, 1]."""
+    key = f"levels[{i}]"
+    for name, a in (("direction", direction), ("weight", weight), ("spread", spread), ("covariance", covariance)):
+        if a is not None and not np.all(np.isfinite(a)):
+            raise FormatError(f"non-finite {name} values", path, key)
+    norm = np.sqrt(np.sum(np.asarray(direction, np.float64) ** 2, axis=-1))
+    if np.any(np.abs(norm - 1.0) > UNIT_TOLERANCE):
+        raise FormatError("direction vectors are not unit length", path, key)
+    if np.any(weight < 0) or np.any(weight > 1 + WEIGHT_SUM_TOLERANCE):
+        raise FormatError("weights outside [0, 1]", path, key)
+    if np.any(np.abs(np.sum(weight, axis=-1, dtype=np.float64) - 1.0) > WEIGHT_SUM_TOLERANCE):
+        raise FormatError("a texel's weights do not sum to 1", path, key)
+    if np.any(spread < 0) or np.any(spread > 1 + UNIT_TOLERANCE):
+        raise FormatError("spreads outside [0, 1]", path, key)
