@@ -54,17 +54,30 @@ BIN_WIDTH_RANGE = (1e-6, 1.0)
 
 
 def _int(value, name: str, low: int, high: int) -> int:
-    if (isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value)
-            or int(value) != value):
-        raise ValueError(f"{name} must be an integer in {low}..{high}, got {value!r}")
+    if (isinstance(value, bool) or not isinstance(value, (int, float))
+            or (isinstance(value, float) and (not math.isfinite(value) or int(value) != value))):
+        raise ValueError(f"{name} must be an integer in {low}..{high}, got {_short(value)}")
     if not low <= value <= high:
-        raise ValueError(f"{name} must be in {low}..{high}, got {value!r}")
+        raise ValueError(f"{name} must be in {low}..{high}, got {_short(value)}")
     return int(value)
+
+
+def _short(value) -> str:
+    if isinstance(value, int) and not isinstance(value, bool) and abs(value) > 10**30:
+        return f"an integer of about {int(abs(value).bit_length() * 0.30103) + 1} digits"
+    r = repr(value)
+    return r if len(r) <= 40 else r[:37] + "..."
 
 
 def _real(value, name: str, low: float, high: float, *, low_open: bool = False) -> float:
     """A finite real in ``[low, high]`` (``(low, high]`` with ``low_open``); ValueError naming it."""
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ValueError(f"{name} must be a finite number, got {_short(value)}")
+    try:
+        value = float(value)
+    except OverflowError:
+        raise ValueError(f"{name} must be in [{low:g}, {high:g}], got {_short(value)}") from None
+    if not math.isfinite(value):
         raise ValueError(f"{name} must be a finite number, got {value!r}")
     if not ((value > low) if low_open else (value >= low)) or not value <= high:
         raise ValueError(f"{name} must be in {'(' if low_open else '['}{low:g}, {high:g}], got {value!r}")
@@ -268,8 +281,8 @@ class SBMParams(_Fields):
         put("max_samples", int(self.max_samples))
         for name, lo, lo_open in (("alpha", 0.0, True), ("alpha_decay", 0.0, True), ("neighbourhood", 0.0, False)):
             x = getattr(self, name)
-            if isinstance(x, bool) or not isinstance(x, (int, float)) or not math.isfinite(x):
-                raise ValueError(f"{name} must be a finite number, got {x!r}")
+            if isinstance(x, bool) or not isinstance(x, (int, float)) or not math.isfinite(float(x)):
+                raise ValueError(f"{name} must be a finite number, got {_short(x)}")
             if not ((x > lo) if lo_open else (x >= lo)) or not x < 1.0:
                 raise ValueError(f"{name} must be in {'(' if lo_open else '['}0, 1), got {x}")
             put(name, float(x))
