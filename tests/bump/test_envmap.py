@@ -98,3 +98,20 @@ def test_bad_environment(bad):
     img[1, 2, 0] = bad
     with pytest.raises(ValueError):
         build_envmap(img)
+
+
+def test_level_sizes_capped_by_the_blur_for_any_shape():
+    import time
+
+    from fourtex.bump.envmap import BLUR_TEXELS, build_envmap
+
+    t0 = time.perf_counter()
+    env = build_envmap(np.random.default_rng(0).random((1, 100000, 1)))
+    assert time.perf_counter() - t0 < 60  # was quadratic: > 300 s
+    for j in range(1, env.n_levels - 1):
+        sigma = 1.0 / np.sqrt(env.kappas[j])
+        assert env.widths[j] <= max(8, np.ceil(BLUR_TEXELS * 2 * np.pi / sigma))
+    # A 2:1 map keeps W >> (j - 1) by H >> (j - 1): the cap never bites there.
+    env = build_envmap(np.ones((32, 64, 1)))
+    for j in range(1, env.n_levels - 1):
+        assert (env.widths[j], env.heights[j]) == (max(8, 64 >> (j - 1)), max(4, 32 >> (j - 1)))
