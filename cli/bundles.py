@@ -96,6 +96,7 @@ def inspect(bundle, as_json):
 
         hdr = read_sbm_header(Path(bundle) / m["files"]["normals"])
         ks = " ".join(f"{lv['width']}x{lv['height']}:k={lv['k']}" for lv in hdr["levels"])
-        click.echo(f"  normals    SBM v{hdr['version']} {m['files']['normals']} (vectors={hdr['params'].get('vectors')}, "
-                   f"replaced normals {hdr['source'].get('replaced_normals')})")
+        click.echo(f"  normals    SBM v{hdr['version']} {m['files']['normals']} "
+                   f"(vectors={(hdr.get('params') or {}).get('vectors')}, "
+                   f"replaced normals {(hdr.get('source') or {}).get('replaced_normals')})")
         click.echo(f"    levels   {ks}")

@@ -359,13 +359,15 @@ def test_cli_exit_2_on_bad_scene_or_usage(tmp_path, args, edit):
             or "object[0]" in res.output
 
 
-def test_cli_missing_scene_exit_2_and_unwritable_output_exit_1(tmp_path):
+def test_cli_missing_scene_exit_2_and_unwritable_output_exit_2_before_rendering(tmp_path):
     res = CliRunner().invoke(render_preview, [str(tmp_path / "nope.toml"), "-o", str(tmp_path / "o.png")])
     assert res.exit_code == 2 and "not found" in res.output
     scene = _flat_scene_file(tmp_path)
     (tmp_path / "file").write_text("x")
+    # An output that cannot be written is a usage error found up front (issue 14), not a failed render.
     res = CliRunner().invoke(render_preview, [str(scene), "-o", str(tmp_path / "file" / "o.png")])
-    assert res.exit_code == 1, res.output
+    assert res.exit_code == 2 and "is not a folder" in res.output, res.output
+    assert (tmp_path / "file").read_text() == "x"
 
 
 def test_cli_filter_and_frequencies_reach_the_filter(tmp_path, tex):
