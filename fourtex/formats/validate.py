@@ -3,7 +3,7 @@
 Loaders call these before reading any array, so a corrupt or hostile file is refused
 with one error type, :class:`FormatError`, naming the file, the key and the reason --
 never a KeyError, a TypeError, a RecursionError, an inf pixel at render time or a 4 GiB
-allocation. What is checked (docs/robustness.md, "Files read back"):
+allocation. What is checked (docs/robustness.md, "Files read back (bundles, SBM files)"):
 
 - types: every key the readers use has the right JSON type (integers are not booleans,
   numbers are finite);
