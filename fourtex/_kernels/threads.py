@@ -10,6 +10,8 @@ from __future__ import annotations
 import os
 from concurrent.futures import ThreadPoolExecutor
 
+import numba
+
 #: Below this many rows one call is cheaper than starting threads.
 MIN_PARALLEL_ROWS = 8192
 
@@ -29,9 +31,12 @@ def for_row_blocks(run, n: int, *, workers: int | None = None) -> None:
     Eight blocks per worker, taken as threads free up: the cost of a pixel varies by
     orders of magnitude (grazing footprints sit together near the horizon), so equal
     halves would leave one core idle. ``run`` must only write rows ``start:stop`` of
-    its outputs and call a ``nogil`` kernel; exceptions propagate.
+    its outputs and call a ``nogil`` kernel; exceptions propagate. ``workers`` defaults
+    to ``numba.get_num_threads()`` (all cores unless ``NUMBA_NUM_THREADS`` or
+    ``numba.set_num_threads`` says otherwise), so one setting limits these threads
+    and the ``parallel=True`` kernels alike.
     """
-    workers = workers or os.cpu_count() or 1
+    workers = workers or numba.get_num_threads() or os.cpu_count() or 1
     if workers <= 1 or n < MIN_PARALLEL_ROWS:
         run(0, n)
         return

@@ -49,8 +49,8 @@ from fourtex.core.errors import FourtexError
 from fourtex.sampling.filters.common import check_coords
 from fourtex.sampling.footprint import wrap_unit
 
-__all__ = ["find_maketx", "build_tx", "sample_oiio", "OIIO_PEERS", "read_tx_levels",
-           "MAKETX_ARGS"]
+__all__ = ["find_maketx", "build_tx", "sample_oiio", "oiio_arguments", "OIIO_PEERS",
+           "read_tx_levels", "MAKETX_ARGS"]
 
 #: maketx options: float texels, periodic wrap, the box filter (maketx's default).
 MAKETX_ARGS = ("-d", "float", "--wrap", "periodic", "--filter", "box")
@@ -168,6 +168,37 @@ def _options(mode: str, anisotropic: int):
     return opt
 
 
+def oiio_arguments(s, t, J, width: int, height: int, *, sigma: float = 0.5):
+    """The ``texture()`` arguments of each row, as :func:`sample_oiio` passes them.
+
+    Parameters
+    ----------
+    s, t : ndarray (N,) float64
+        Normalised coordinates.
+    J : ndarray (N, 2, 2) float64
+        Footprint Jacobians in level-0 texels per pixel.
+    width, height : int
+        Level-0 size of the ``.tx`` in texels.
+    sigma : float
+        Pixel-filter standard deviation (derivatives are scaled by ``2 sigma``).
+
+    Returns
+    -------
+    ok : ndarray (N,) bool
+        Rows with finite s, t and J (the others are not looked up; their output is 0).
+    args : tuple of six ndarray (N,) float64
+        ``s, t, dsdx, dtdx, dsdy, dtdy`` in the order of ``texture()``'s arguments
+        (coordinates wrapped into [0, 1]; invalid rows hold zeros). OpenImageIO
+        receives them rounded to float32.
+    """
+    ok = np.isfinite(s) & np.isfinite(t) & np.isfinite(J).all(axis=(1, 2))
+    k = 2.0 * sigma
+    Jz = np.where(ok[:, None, None], J, 0.0)
+    return ok, (np.where(ok, wrap_unit(s), 0.0), np.where(ok, wrap_unit(t), 0.0),
+                k * Jz[:, 0, 0] / width, k * Jz[:, 1, 0] / height,
+                k * Jz[:, 0, 1] / width, k * Jz[:, 1, 1] / height)
+
+
 def sample_oiio(tx_path, s, t, J, *, mode: str = "trilinear", sigma: float = 0.5,
                 anisotropic: int = 16) -> np.ndarray:
     """OpenImageIO ``TextureSystem`` lookups, one ``texture()`` call per pixel.
@@ -204,15 +235,8 @@ def sample_oiio(tx_path, s, t, J, *, mode: str = "trilinear", sigma: float = 0.5
     if spec is None or spec.width == 0:
         raise FourtexError(f"TextureSystem cannot read it: {ts.geterror()}", path)
     W, H, C = spec.full_width, spec.full_height, spec.nchannels
-    ok = np.isfinite(s) & np.isfinite(t) & np.isfinite(J).all(axis=(1, 2))
-    k = 2.0 * sigma
-    ss = np.where(ok, wrap_unit(s), 0.0).tolist()
-    tt = np.where(ok, wrap_unit(t), 0.0).tolist()
-    Jz = np.where(ok[:, None, None], J, 0.0)
-    dsdx = (k * Jz[:, 0, 0] / W).tolist()
-    dsdy = (k * Jz[:, 0, 1] / W).tolist()
-    dtdx = (k * Jz[:, 1, 0] / H).tolist()
-    dtdy = (k * Jz[:, 1, 1] / H).tolist()
+    ok, args = oiio_arguments(s, t, J, W, H, sigma=sigma)
+    ss, tt, dsdx, dtdx, dsdy, dtdy = (a.tolist() for a in args)
     okl = ok.tolist()
     opt = _options(mode, anisotropic)
     tex = ts.texture

@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from fourtex.sampling.filters import sample
-from fourtex.sampling.oiio_peer import OIIO_PEERS, build_tx, find_maketx, read_tx_levels, sample_oiio
+from fourtex.sampling.oiio_peer import (OIIO_PEERS, build_tx, find_maketx, oiio_arguments, read_tx_levels,
+                                       sample_oiio)
 from fourtex.sampling.texture import Texture
 
 
@@ -114,3 +115,19 @@ def test_bad_arguments(tmp_path):
         sample_oiio(tx, z, z, np.zeros((2, 2, 2)), sigma=-1)
     with pytest.raises(ValueError, match="J must"):
         sample_oiio(tx, z, z, np.zeros((3, 2, 2)))
+
+
+def test_oiio_arguments_are_the_derivatives_in_st_units():
+    # texture(s, t, dsdx, dtdx, dsdy, dtdy): J columns are d/dX and d/dY, rows u and v.
+    J = np.array([[[1.0, 2.0], [3.0, 4.0]], [[np.nan, 0.0], [0.0, 1.0]]])
+    s = np.array([1.25, 0.5])
+    t = np.array([-0.25, 0.5])
+    ok, (ss, tt, dsdx, dtdx, dsdy, dtdy) = oiio_arguments(s, t, J, 8, 16, sigma=1.0)
+    assert ok.tolist() == [True, False]
+    np.testing.assert_array_equal(ss, [0.25, 0.0])
+    np.testing.assert_array_equal(tt, [0.75, 0.0])
+    k = 2.0  # 2 sigma
+    np.testing.assert_array_equal(dsdx, [k * 1 / 8, 0])
+    np.testing.assert_array_equal(dsdy, [k * 2 / 8, 0])
+    np.testing.assert_array_equal(dtdx, [k * 3 / 16, 0])
+    np.testing.assert_array_equal(dtdy, [k * 4 / 16, 0])
