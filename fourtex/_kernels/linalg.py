@@ -89,6 +89,35 @@ def svd2(a, b, c, d):
     return math.ldexp(l1, ex), math.ldexp(l2, ex), ex1, ey1, vx, vy, sgn
 
 
+@njit(cache=True, inline="always")
+def major_axis(a, b, c, d):
+    """``svd2(a, b, c, d)[0]`` alone: the same operations, so the same bits, for half the work.
+
+    For kernels that need only the level of detail (trilinear's ``log2(l1)``):
+    no singular vectors and no error-free determinant.
+    """
+    amax = max(max(abs(a), abs(b)), max(abs(c), abs(d)))
+    if amax == 0.0:
+        return 0.0
+    ex = math.frexp(amax)[1]
+    if -1000 < ex < 1000:
+        k = math.ldexp(1.0, -ex)
+        a *= k
+        b *= k
+        c *= k
+        d *= k
+    else:
+        a = math.ldexp(a, -ex)
+        b = math.ldexp(b, -ex)
+        c = math.ldexp(c, -ex)
+        d = math.ldexp(d, -ex)
+    E = 0.5 * (a + d)
+    F = 0.5 * (a - d)
+    G = 0.5 * (c + b)
+    H = 0.5 * (c - b)
+    return math.ldexp(math.sqrt(E * E + H * H) + math.sqrt(F * F + G * G), ex)
+
+
 @njit(cache=True)
 def sym_eig(p, q, r):
     """Eigen-decomposition of [[p, q], [q, r]]: (lam1 >= lam2, unit vector of lam1)."""
