@@ -24,6 +24,7 @@ COMMANDS = {
     "render-preview": ("render", "render_preview"),
     "compare": ("compare", "compare"),
     "sbm": ("sbm", "sbm"),
+    "shader": ("shader", "shader"),
 }
 
 

@@ -64,6 +64,7 @@ __all__ = [
     "default_rows",
     "register_rows",
     "unregister_rows",
+    "row_notes",
     "compare_scene",
     "write_report",
     "rmse",
@@ -177,26 +178,44 @@ def _builtin_rows(stored: int, quick: bool) -> list[RowSpec]:
 
 #: name -> provider(stored, quick) -> list of RowSpec; see :func:`register_rows`.
 _ROW_PROVIDERS: dict[str, Callable] = {"builtin": _builtin_rows}
+#: name -> notes(rows) -> list of markdown lines, for the texture suite's report.
+_ROW_NOTES: dict[str, Callable] = {}
 
 
-def register_rows(name: str, provider: Callable, *, replace: bool = False) -> None:
+def register_rows(name: str, provider: Callable, *, notes: Callable | None = None, replace: bool = False) -> None:
     """Add rows to :func:`default_rows` (e.g. from a bump-mapping feature).
 
     ``provider(stored: int, quick: bool) -> list[RowSpec]``: ``stored`` is the number
     of frequencies stored per bin, ``quick`` asks for a reduced set. Providers run in
-    registration order after the built-in rows.
+    registration order after the built-in rows. ``notes(rows: list[Row]) -> list[str]``,
+    if given, adds markdown lines to the texture suite's report (:func:`row_notes`),
+    e.g. which device ran the rows or why there are none.
     """
     if not callable(provider):
         raise ValueError(f"provider must be callable, got {provider!r}")
+    if notes is not None and not callable(notes):
+        raise ValueError(f"notes must be callable, got {notes!r}")
     if name in _ROW_PROVIDERS and not replace:
         raise ValueError(f"a row provider named {name!r} is already registered")
     _ROW_PROVIDERS[name] = provider
+    _ROW_NOTES.pop(name, None)
+    if notes is not None:
+        _ROW_NOTES[name] = notes
 
 
 def unregister_rows(name: str) -> None:
     """Remove a row provider (no error if absent; the built-in rows stay)."""
     if name != "builtin":
         _ROW_PROVIDERS.pop(name, None)
+        _ROW_NOTES.pop(name, None)
+
+
+def row_notes(rows) -> list[str]:
+    """Every row provider's notes on these measured rows, in registration order."""
+    out: list[str] = []
+    for notes in list(_ROW_NOTES.values()):
+        out.extend(notes(rows))
+    return out
 
 
 def default_rows(*, stored: int = DEFAULT_STORED, quick: bool = False) -> list[RowSpec]:
@@ -620,8 +639,11 @@ def _fmt(x: float, digits: int = 5) -> str:
 
 
 def markdown(rows: list[Row], *, scene_name: str = "", runs: int = 3, frames: int = 4,
-             reference_runs: int | None = 1) -> str:
-    """The report: a table of every row and notes (timing, OIIO caveat, precision, sweeps)."""
+             reference_runs: int | None = 1, notes=()) -> str:
+    """The report: a table of every row and notes (timing, OIIO caveat, precision, sweeps).
+
+    ``notes``: further markdown lines for the notes section (e.g. :func:`row_notes`).
+    """
     ref = rows[0]
     H, W = ref.image.shape[:2]
     lines = [f"# fourtex compare: {scene_name}", "",
@@ -669,6 +691,7 @@ def markdown(rows: list[Row], *, scene_name: str = "", runs: int = 3, frames: in
                          f"{twin.rmse:.5g} → {r.rmse:.5g}; time {twin.seconds:.4g} s → {r.seconds:.4g} s")
     if pairs:
         lines += ["- **float32 versus float64** (same filter and options):"] + pairs
+    lines += list(notes)
     sweep_notes = _sweep_notes(rows)
     if sweep_notes:
         lines += ["", "## Sweeps", ""] + sweep_notes
@@ -706,8 +729,10 @@ def _sweep_notes(rows: list[Row]) -> list[str]:
 
 
 def write_report(rows: list[Row], out_dir, *, scene_name: str = "", runs: int = 3, frames: int = 4,
-                 reference_runs: int | None = 1) -> list[Path]:
+                 reference_runs: int | None = 1, notes=()) -> list[Path]:
     """Write ``results.json``, ``results.md``, ``contact_sheet.png``, heat maps, ``pareto.png``.
+
+    ``notes`` are further markdown lines for ``results.md`` (see :func:`markdown`).
 
     Every file goes to a temporary name in ``out_dir`` and is renamed into place.
     Returns the paths written.
@@ -730,7 +755,7 @@ def write_report(rows: list[Row], out_dir, *, scene_name: str = "", runs: int = 
     p = out / "results.md"
     with atomic_path(p) as tmp:
         tmp.write_text(markdown(rows, scene_name=scene_name, runs=runs, frames=frames,
-                                reference_runs=reference_runs), encoding="utf-8")
+                                reference_runs=reference_runs, notes=notes), encoding="utf-8")
     written.append(p)
     p = out / "contact_sheet.png"
     save_png(p, contact_sheet(rows))
@@ -747,18 +772,21 @@ def write_report(rows: list[Row], out_dir, *, scene_name: str = "", runs: int = 
 
 @dataclass
 class TextureComparison:
-    """The texture suite's result: the measured rows, reference first."""
+    """The texture suite's result: the measured rows, reference first, and the row providers' notes."""
 
     rows: list
+    notes: list = field(default_factory=list)
 
 
 def _run_texture_suite(scene, *, runs: int, frames: int, quick: bool) -> TextureComparison:
     rows = default_rows(stored=stored_frequencies(scene), quick=quick)
-    return TextureComparison(compare_scene(scene, rows=rows, runs=runs, frames=frames, progress=None))
+    measured = compare_scene(scene, rows=rows, runs=runs, frames=frames, progress=None)
+    return TextureComparison(measured, row_notes(measured))
 
 
 def _write_texture_suite(result: TextureComparison, out_dir, *, scene_name: str, runs: int, frames: int):
-    return write_report(result.rows, out_dir, scene_name=scene_name, runs=runs, frames=frames)
+    return write_report(result.rows, out_dir, scene_name=scene_name, runs=runs, frames=frames,
+                        notes=result.notes)
 
 
 SUITES.register("texture", Suite("texture", 0, lambda scene: True, _run_texture_suite, _write_texture_suite))

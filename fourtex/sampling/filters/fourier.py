@@ -38,13 +38,16 @@ from fourtex.sampling.filters.registry import FILTERS
 from fourtex.sampling.filters.trilinear import trilinear_kernel
 from fourtex.sampling.footprint import footprint, wrap_unit
 
-__all__ = ["sample_fourier", "band_terms"]
+__all__ = ["sample_fourier", "band_terms", "fourier_data"]
 
 _PREPROCESS_KEYS = ("harshness", "fourier_from_level", "angles", "rank", "dft")
 
 
-def _fourier_data(texture, options):
-    """The bundle or in-memory pre-processing this call asks for.
+def fourier_data(texture, options: dict):
+    """The bundle or in-memory pre-processing a ``fourier`` call with ``options`` uses.
+
+    Pops the pre-processing options (``harshness``, ``fourier_from_level``, ``angles``,
+    ``rank``, ``dft``, ``stored``) from ``options``; the GL filter shares this rule.
 
     With no pre-processing options, the texture's bundle (if any) or the defaults
     with every frequency stored up to 256 per bin (``frequencies`` then chooses how
@@ -142,7 +145,7 @@ def sample_fourier(texture, s, t, J, *, sigma: float = 0.5, precision: str = "fl
         raise ValueError(f"frequencies must be a non-negative integer, got {frequencies!r}")
     s, t, J = check_coords(s, t, J)
     opts = dict(options)
-    data = _fourier_data(texture, opts)
+    data = fourier_data(texture, opts)
     if opts:
         raise ValueError(f"unknown fourier option(s): {', '.join(sorted(opts))}")
     n_levels = len(data.levels)

@@ -1,0 +1,62 @@
+"""Compare rows of the OpenGL filters (gl-trilinear, gl-aniso, gl-fourier), present when a GL context can be made (docs/gpu.md).
+
+The rows name the filters by their registry names, so this module does not import
+:mod:`fourtex.gpu` (a peer layer): the lazily registered filter is looked up, and its
+``device()`` says which renderer runs it -- or raises, and the reason goes into the
+report instead of the rows.
+"""
+
+from __future__ import annotations
+
+import fourtex.sampling.filters as F
+from fourtex.analysis.compare import RowSpec, register_rows
+
+__all__ = ["GL_FILTER_NAMES", "GL_N_SWEEP", "gl_status", "gl_rows", "gl_notes"]
+
+GL_FILTER_NAMES = ("gl-trilinear", "gl-aniso", "gl-fourier")
+#: Frequencies per set of the gl-fourier rows (capped by what is stored); --quick keeps 64.
+GL_N_SWEEP = (8, 64, 256)
+
+_STATUS: dict = {}
+
+
+def gl_status() -> tuple[str | None, str]:
+    """``(renderer, "")`` when the GL filters can run, else ``(None, reason)``; probed once per process."""
+    if "status" not in _STATUS:
+        try:
+            _STATUS["status"] = (str(F.get_filter("gl-fourier").device()), "")
+        except (ValueError, RuntimeError) as e:  # extra missing / no context
+            _STATUS["status"] = (None, " ".join(str(e).split()))
+    return _STATUS["status"]
+
+
+def gl_rows(stored: int, quick: bool) -> list[RowSpec]:
+    """The GL rows, or none when no context can be made."""
+    renderer, _ = gl_status()
+    if renderer is None:
+        return []
+    ns = [n for n in GL_N_SWEEP if n <= stored] or [stored]
+    if quick:
+        ns = [64 if 64 <= stored else ns[-1]]
+    rows = [RowSpec("gl-trilinear", "gl-trilinear", precision="float32", sweeps=("gl",)),
+            RowSpec("gl-aniso", "gl-aniso", precision="float32", sweeps=("gl",))]
+    rows += [RowSpec(f"gl-fourier n={n}", "gl-fourier", {"frequencies": n}, "float32", ("gl",)) for n in ns]
+    return rows
+
+
+def gl_notes(rows) -> list[str]:
+    """Which GL renderer ran the rows, or why there are none."""
+    renderer, reason = gl_status()
+    if renderer is None:
+        return [f"- **OpenGL rows** (`gl-trilinear`, `gl-aniso`, `gl-fourier`): none, {reason}."]
+    ran = [r.label for r in rows if r.spec.filter_name in GL_FILTER_NAMES]
+    if not ran:
+        return []
+    return [f"- **OpenGL rows** ({', '.join(f'`{x}`' for x in ran)}) ran on the GL renderer `{renderer}`: "
+            "deferred texturing, the same lookups uploaded as float textures (Jacobian, integer texel, "
+            "fraction), one full-screen fragment pass, read back. Their seconds include that upload and the "
+            "read-back; the bundle's textures are uploaded in the untimed warm-up. float32 on the GPU. "
+            "On a software renderer (llvmpipe) the times show the shaders' cost structure, not a GPU's."]
+
+
+register_rows("gl", gl_rows, notes=gl_notes)

@@ -1,0 +1,349 @@
+"""Filters ``gl-fourier``, ``gl-trilinear`` and ``gl-aniso``: deferred texturing through OpenGL (docs/gpu.md).
+
+The CPU traces the scene as for every filter (``s, t, J`` per lookup, from
+:func:`fourtex.preview.pipeline.trace_scene`); the lookups are packed into a grid of
+G-buffer textures -- the Jacobian (RGBA32F), the integer level-0 texel (RG32I) and
+its fraction (RG32F), split from ``s, t`` in float64 -- and one full-screen fragment
+pass filters every lookup; the result is read back. Invalid rows (non-finite s, t or
+J) are not sent and return 0, as on the CPU.
+
+* ``gl-fourier``: ``fourtex_fourier_texel`` (shaders/fourtex_fourier.glsl) on the
+  harsh pyramid and the frequency sets -- the CPU ``fourier`` filter's rules, in
+  float32 with exact integer phases. Options as for ``fourier`` (``frequencies``,
+  ``harshness``, ``fourier_from_level``, ``angles``, ``rank``, ``dft``, ``stored``),
+  plus ``glsl="450"|"es300"`` (which shader dialect runs) and ``coordinates="texel"|"st"``
+  (``"st"`` runs the float-st entry point, which loses precision at large coordinates:
+  a demonstration, not a mode to render with).
+* ``gl-trilinear`` / ``gl-aniso``: ``textureGrad`` on the box pyramid with derivatives
+  ``2 sigma J / (W, H)``, the GL sampler trilinear or anisotropic
+  (``max_anisotropy``, default 16, capped by the driver's limit). On llvmpipe each
+  gl-aniso lookup fills a 4x4 block of fragments one pixel apart (``(u, v) + J (i, j)``),
+  as on a screen: Mesa's anisotropic filter takes its footprint from neighbouring
+  fragments and ignores textureGrad's derivatives (:func:`aniso_block`).
+
+``precision`` is accepted for the common filter signature; the GPU computes in float32.
+:func:`deferred_pass` is the same pass with its stages timed (upload, draw, read-back),
+for ``benchmarks/gpu.py``.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from fourtex.gpu.context import build_program, context_cache, gl_context, gl_info
+from fourtex.gpu.upload import upload_bundle, upload_pyramid, uniform_block
+from fourtex.sampling.filters.common import check_coords, check_precision, check_sigma
+from fourtex.sampling.filters.fourier import fourier_data
+
+__all__ = ["sample_gl_fourier", "sample_gl_trilinear", "sample_gl_aniso", "deferred_pass", "split_coords",
+           "GL_FILTERS", "device", "aniso_block"]
+
+#: Width of the G-buffer grid (lookups fill it row by row).
+GRID_WIDTH = 256
+#: Texel indices sent to the shader are reduced modulo the largest multiple of the
+#: texture size below 2^30: exact (the texture is periodic) and the shader's own
+#: reduction still sees coordinates in the hundreds of millions.
+_INDEX_RANGE = 1 << 30
+_LINEAR, _LINEAR_MIPMAP_LINEAR, _NEAREST = 0x2601, 0x2703, 0x2600
+_VERT = ("fullscreen.vert",)
+
+
+def device() -> str:
+    """The GL renderer the filters run on (raises :class:`fourtex.gpu.context.GLUnavailable`)."""
+    return gl_info().renderer
+
+
+def split_coords(s, t, width: int, height: int):
+    """Level-0 texel coordinates ``u = s W - 0.5``, ``v = t H - 0.5`` split in float64.
+
+    Returns ``texel`` (N, 2) int32 (reduced modulo a multiple of the size below 2^30)
+    and ``fraction`` (N, 2) float32 in [0, 1).
+    """
+    out_i = np.empty((s.shape[0], 2), np.int32)
+    out_f = np.empty((s.shape[0], 2), np.float32)
+    for k, (x, n) in enumerate(((s, width), (t, height))):
+        u = np.asarray(x, np.float64) * n - 0.5
+        fl = np.floor(u)
+        frac = (u - fl).astype(np.float32)
+        up = frac >= 1.0  # float32 rounding of a fraction just below 1
+        frac[up] = 0.0
+        m = n * (_INDEX_RANGE // n)
+        out_i[:, k] = np.mod(fl + up, m).astype(np.int64)
+        out_f[:, k] = frac
+    return out_i, out_f
+
+
+def _gl_cache(texture) -> dict:
+    """GL objects of this texture on the current context (dropped when the context changes)."""
+    ctx = gl_context()
+    cache = texture.__dict__.setdefault("_fourtex_gl", {})
+    if cache.get("ctx") is not ctx:
+        cache.clear()
+        cache["ctx"] = ctx
+    return cache
+
+
+def _bundle_on_gpu(texture, data, timings):
+    cache = _gl_cache(texture)
+    key = ("bundle", id(data))
+    if key not in cache:
+        t0 = time.perf_counter()
+        glb = upload_bundle(cache["ctx"], data)
+        cache[key] = (data, glb, cache["ctx"].buffer(reserve=16 * 3 + 4 * glb.max_rows))
+        timings["texture_upload"] = timings.get("texture_upload", 0.0) + time.perf_counter() - t0
+    return cache[key][1], cache[key][2]
+
+
+def _box_on_gpu(texture, timings):
+    cache = _gl_cache(texture)
+    levels = texture.box_levels()
+    hit = cache.get("box")
+    if hit is None or hit[0] is not levels:
+        t0 = time.perf_counter()
+        tex = upload_pyramid(cache["ctx"], levels, filter=(_LINEAR_MIPMAP_LINEAR, _LINEAR))
+        hit = cache["box"] = (levels, tex)
+        timings["texture_upload"] = timings.get("texture_upload", 0.0) + time.perf_counter() - t0
+    return hit[1]
+
+
+def _sampler(anisotropy: float):
+    """A trilinear, REPEAT sampler with this max anisotropy (cached per context)."""
+    cache = context_cache().setdefault("samplers", {})
+    key = float(anisotropy)
+    if key not in cache:
+        cache[key] = gl_context().sampler(repeat_x=True, repeat_y=True, filter=(_LINEAR_MIPMAP_LINEAR, _LINEAR),
+                                          anisotropy=key)
+    return cache[key]
+
+
+def _gbuffer(ctx, w: int, h: int):
+    """G-buffer textures and the output framebuffer of a ``w x h`` grid (cached by size)."""
+    cache = context_cache().setdefault("gbuffers", {})
+    if (w, h) not in cache:
+        jac = ctx.texture((w, h), 4, dtype="f4")
+        texel = ctx.texture((w, h), 2, dtype="i4")
+        frac = ctx.texture((w, h), 2, dtype="f4")
+        for tex in (jac, texel, frac):
+            tex.filter = (_NEAREST, _NEAREST)
+        out = ctx.texture((w, h), 4, dtype="f4")
+        fbo = ctx.framebuffer(color_attachments=[out])
+        cache[(w, h)] = (jac, texel, frac, fbo)
+    return cache[(w, h)]
+
+
+def _layout(s, t, J, texture_size, block: int):
+    """Per-fragment (s, t, J), the grid size and the fragment that holds each lookup's result.
+
+    With ``block = 1`` lookup k is fragment k of a row-major grid. With ``block = B`` it
+    fills a B x B block of fragments one pixel apart, ``(u, v) + J (i, j)``, as on a
+    screen, so derivatives a driver takes from neighbouring fragments equal the
+    explicit ones; the result is the block's first fragment.
+    """
+    n = s.shape[0]
+    if block == 1:
+        w = min(GRID_WIDTH, n)
+        return s, t, J, (w, -(-n // w)), np.arange(n)
+    qw = min(GRID_WIDTH // block, n)
+    qh = -(-n // qw)
+    k = np.arange(n)
+    qx, qy = k % qw, k // qw
+    w, h = block * qw, block * qh
+    S, T = np.zeros(w * h), np.zeros(w * h)
+    JJ = np.zeros((w * h, 2, 2))
+    tw, th = texture_size
+    for j in range(block):
+        for i in range(block):
+            f = (block * qy + j) * w + block * qx + i
+            S[f] = s + (i * J[:, 0, 0] + j * J[:, 0, 1]) / tw
+            T[f] = t + (i * J[:, 1, 0] + j * J[:, 1, 1]) / th
+            JJ[f] = J
+    return S, T, JJ, (w, h), (block * qy) * w + block * qx
+
+
+def deferred_pass(program, textures: dict, texture_size, s, t, J, *, ubo=None, uniforms=None, block: int = 1,
+                  timings: dict | None = None) -> np.ndarray:
+    """Run one deferred-texturing pass over lookups ``(s, t, J)`` (all valid); returns (N, 4) float64.
+
+    Parameters
+    ----------
+    program : moderngl.Program
+        Built from ``fullscreen.vert`` and a ``deferred_*.frag``.
+    textures : dict
+        Sampler uniform name -> texture, or -> (texture, sampler).
+    texture_size : (W, H)
+        Level-0 size the texel coordinates refer to.
+    ubo : moderngl.Buffer, optional
+        Bound to the ``FourtexBundle`` block.
+    uniforms : dict, optional
+        Other uniforms (name -> value).
+    block : int
+        Give each lookup a ``block x block`` square of fragments one pixel apart (for a
+        driver that takes derivatives from neighbouring fragments); 1: one fragment.
+    timings : dict, optional
+        Adds seconds under ``upload`` (G-buffer), ``draw`` (the pass, finished) and
+        ``readback``.
+    """
+    ctx = gl_context()
+    timings = {} if timings is None else timings
+    n = s.shape[0]
+    if n == 0:
+        return np.zeros((0, 4))
+    t0 = time.perf_counter()
+    s, t, J, (w, h), result = _layout(s, t, J, texture_size, int(block))
+    jac, texel, frac, fbo = _gbuffer(ctx, w, h)
+    m = s.shape[0]
+    pad = w * h - m
+    ij, fr = split_coords(s, t, *texture_size)
+    jv = np.ascontiguousarray(J, np.float64).reshape(m, 4)[:, [0, 2, 1, 3]].astype(np.float32)
+    jac.write(np.concatenate([jv, np.zeros((pad, 4), np.float32)]).tobytes())
+    texel.write(np.concatenate([ij, np.zeros((pad, 2), np.int32)]).tobytes())
+    frac.write(np.concatenate([fr, np.zeros((pad, 2), np.float32)]).tobytes())
+    t1 = time.perf_counter()
+    unit = 0
+    for name, tex in textures.items():
+        tex, sampler = tex if isinstance(tex, tuple) else (tex, None)
+        tex.use(unit)
+        if sampler is not None:
+            sampler.use(unit)
+        else:
+            ctx.clear_samplers(unit, unit + 1)
+        program[name].value = unit
+        unit += 1
+    for name, tex in (("gb_jacobian", jac), ("gb_texel", texel), ("gb_fraction", frac)):
+        ctx.clear_samplers(unit, unit + 1)
+        tex.use(unit)
+        program[name].value = unit
+        unit += 1
+    for name, value in (uniforms or {}).items():
+        program[name].value = value
+    if ubo is not None:
+        program["FourtexBundle"].binding = 0
+        ubo.bind_to_uniform_block(0)
+    fbo.use()
+    fbo.viewport = (0, 0, w, h)
+    vao = ctx.vertex_array(program, [])
+    vao.render(ctx.TRIANGLES, vertices=3)
+    ctx.finish()
+    t2 = time.perf_counter()
+    out = np.frombuffer(fbo.read(components=4, dtype="f4"), np.float32).reshape(h * w, 4)[result]
+    vao.release()
+    t3 = time.perf_counter()
+    for k, v in (("upload", t1 - t0), ("draw", t2 - t1), ("readback", t3 - t2)):
+        timings[k] = timings.get(k, 0.0) + v
+    return out.astype(np.float64)
+
+
+def _valid(s, t, J):
+    return np.isfinite(s) & np.isfinite(t) & np.isfinite(J).all(axis=(1, 2))
+
+
+def _check(sigma, precision, s, t, J):
+    check_precision(precision)
+    sigma = check_sigma(sigma)
+    s, t, J = check_coords(s, t, J)
+    return sigma, s, t, J
+
+
+def sample_gl_fourier(texture, s, t, J, *, sigma: float = 0.5, precision: str = "float64",
+                      frequencies: int | None = None, glsl: str = "450", coordinates: str = "texel",
+                      timings: dict | None = None, **options):
+    """Fourier texture filtering on the GPU (``fourtex_fourier.glsl``); arguments as for ``fourier``.
+
+    Returns
+    -------
+    ndarray (N, C) float64
+        Rows with non-finite s, t or J are 0.
+
+    Raises
+    ------
+    fourtex.gpu.context.GLUnavailable
+        No OpenGL context.
+    fourtex.FourtexError
+        A bundle whose layout the shader does not read.
+    ValueError
+        Bad options.
+    """
+    sigma, s, t, J = _check(sigma, precision, s, t, J)
+    if frequencies is not None and (int(frequencies) != frequencies or frequencies < 0):
+        raise ValueError(f"frequencies must be a non-negative integer, got {frequencies!r}")
+    if coordinates not in ("texel", "st"):
+        raise ValueError(f"coordinates must be 'texel' or 'st', got {coordinates!r}")
+    opts = dict(options)
+    data = fourier_data(texture, opts)
+    if opts:
+        raise ValueError(f"unknown gl-fourier option(s): {', '.join(sorted(opts))}")
+    timings = {} if timings is None else timings
+    glb, ubo = _bundle_on_gpu(texture, data, timings)
+    n_use = int(glb.counts.max(initial=0)) if frequencies is None else int(frequencies)
+    defines = {"FOURTEX_MAX_ROWS": glb.max_rows} if glb.max_rows != 1024 else {}
+    if coordinates == "st":
+        defines["FOURTEX_DEFERRED_ST"] = None
+    program = build_program(_VERT, ("fourtex_fourier.glsl", "deferred_fourier.frag"), version=glsl, defines=defines)
+    ubo.write(uniform_block(glb, sigma=sigma, frequencies=n_use))
+    ok = _valid(s, t, J)
+    out = np.zeros((s.shape[0], glb.channels))
+    res = deferred_pass(program, {"ftx_harsh": glb.harsh, "ftx_sets": glb.sets}, (glb.width, glb.height),
+                        s[ok], t[ok], J[ok], ubo=ubo, timings=timings)
+    out[ok] = res[:, : glb.channels]
+    return out
+
+
+def aniso_block(block="auto") -> int:
+    """Fragments per side each gl-aniso lookup fills: ``"auto"`` is 4 on llvmpipe, else 1.
+
+    Mesa's llvmpipe (22.x) takes the anisotropic filter's footprint from the
+    derivatives across its 4x4 fragment blocks and ignores textureGrad's; one lookup per
+    4x4 block, its fragments one pixel apart, makes the two agree. Drivers that honour
+    textureGrad need 1.
+    """
+    if block == "auto":
+        return 4 if gl_info().renderer.startswith("llvmpipe") else 1
+    if int(block) != block or block < 1:
+        raise ValueError(f"block must be 'auto' or a positive integer, got {block!r}")
+    return int(block)
+
+
+def _box(texture, s, t, J, sigma, anisotropy, glsl, timings, block=1):
+    timings = {} if timings is None else timings
+    tex = _box_on_gpu(texture, timings)
+    program = build_program(_VERT, ("fourtex_trilinear.glsl", "deferred_box.frag"), version=glsl)
+    ok = _valid(s, t, J)
+    out = np.zeros((s.shape[0], texture.channels))
+    res = deferred_pass(program, {"ftx_box": (tex, _sampler(anisotropy))}, (texture.width, texture.height),
+                        s[ok], t[ok], J[ok], uniforms={"ftx_sigma": sigma}, block=block, timings=timings)
+    out[ok] = res[:, : texture.channels]
+    return out
+
+
+def sample_gl_trilinear(texture, s, t, J, *, sigma: float = 0.5, precision: str = "float64", glsl: str = "450",
+                        timings: dict | None = None):
+    """GL trilinear filtering (``textureGrad``, max anisotropy 1) of ``texture.box_levels()``.
+
+    Same arguments and return as :func:`fourtex.sampling.filters.trilinear.sample_trilinear`.
+    The GPU's LOD is log2 of the longer derivative vector, not the major singular
+    value: lower by at most 0.5 for unequal axes (docs/gpu.md).
+    """
+    sigma, s, t, J = _check(sigma, precision, s, t, J)
+    return _box(texture, s, t, J, sigma, 1.0, glsl, timings)
+
+
+def sample_gl_aniso(texture, s, t, J, *, sigma: float = 0.5, precision: str = "float64",
+                    max_anisotropy: float = 16.0, block="auto", glsl: str = "450", timings: dict | None = None):
+    """The GPU's anisotropic filtering (``textureGrad``, max anisotropy 16 unless given) of the box pyramid.
+
+    ``block``: fragments per side of each lookup (:func:`aniso_block`).
+    """
+    sigma, s, t, J = _check(sigma, precision, s, t, J)
+    block = aniso_block(block)
+    if not (float(max_anisotropy) >= 1.0):
+        raise ValueError(f"max_anisotropy must be >= 1, got {max_anisotropy!r}")
+    limit = gl_info().max_anisotropy
+    return _box(texture, s, t, J, sigma, min(float(max_anisotropy), max(limit, 1.0)), glsl, timings, block)
+
+
+#: The GL filters, by registry name.
+GL_FILTERS = {"gl-fourier": sample_gl_fourier, "gl-trilinear": sample_gl_trilinear, "gl-aniso": sample_gl_aniso}
+for _fn in GL_FILTERS.values():
+    _fn.device = device  # what compare's GL rows report as the renderer
