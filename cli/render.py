@@ -30,7 +30,7 @@ class SceneProblem(click.ClickException):
               help="Output image: .png (8-bit sRGB) or .exr (linear float).")
 @click.option("--filter", "filter_name", metavar="NAME", help="Use this filter for every object.")
 @click.option("--frequencies", type=click.IntRange(min=0, max=MAX_STORED_ENTRIES), metavar="N",
-              help="Frequencies per bin for the fourier filter (passes frequencies=N).")
+              help="Frequencies per bin for the fourier and gl-fourier filters (passes frequencies=N).")
 @click.option("--size", callback=parse_size, metavar="WxH", help="Override the scene's image size.")
 @click.option("--precision", type=click.Choice(["float32", "float64"]), default="float64",
               show_default=True, help="Precision of the filter kernels.")
@@ -59,7 +59,8 @@ def render_preview(scene, output, filter_name, frequencies, size, precision, sho
         if known is not None and filter_name not in known:
             raise click.BadParameter(f"unknown filter {filter_name!r} (one of: {', '.join(known)})",
                                      param_hint="'--filter'")
-    options = {"fourier": {"frequencies": frequencies}} if frequencies is not None else None
+    options = ({f: {"frequencies": frequencies} for f in ("fourier", "gl-fourier")}
+               if frequencies is not None else None)
     try:
         sc = load_scene(scene, size=size)
         result = render(sc, filter=filter_name, options=options, precision=precision)

@@ -1,13 +1,16 @@
 """Shared test helpers: deterministic textures and image files. Tests import them from here (never from conftest)."""
 
+import atexit
+import os
 import shutil
 import tempfile
-import atexit
 from pathlib import Path
 
 import numpy as np
 import OpenImageIO as oiio
+import pytest
 
+from fourtex.gpu.context import probe
 from fourtex.io.images import write_image
 
 #: The repository root and its bundled samples (textures, normals, scenes, environment).
@@ -71,3 +74,17 @@ def memory_tmpdir(fallback):
     d = Path(tempfile.mkdtemp(prefix="fourtex-test-", dir="/dev/shm"))
     atexit.register(shutil.rmtree, str(d), True)
     return d
+
+
+def gl_or_skip():
+    """The GL context's info, or skip the test with the reason none can be made.
+
+    With ``FOURTEX_REQUIRE_GL=1`` (set in CI, where llvmpipe is installed) a missing
+    context fails the test instead.
+    """
+    info, reason = probe()
+    if info is None:
+        if os.environ.get("FOURTEX_REQUIRE_GL") == "1":
+            pytest.fail(f"FOURTEX_REQUIRE_GL=1 but {reason}")
+        pytest.skip(reason)
+    return info

@@ -1,0 +1,179 @@
+"""gl-fourier, gl-trilinear and gl-aniso through a headless OpenGL context, checked against the CPU filters."""
+
+import functools
+
+import numpy as np
+import pytest
+
+from fourtex.analysis.compare import RowSpec, compare_scene
+from fourtex.preview.pipeline import trace_scene
+from fourtex.preview.scene import load_scene
+from fourtex.sampling.filters import FILTERS, sample
+from fourtex.sampling.filters.common import packed_levels
+from fourtex.sampling.filters.trilinear import trilinear_kernel
+from fourtex.sampling.footprint import footprint, wrap_unit
+from helpers import SAMPLES, gl_or_skip
+
+SIZE = (40, 40)
+SCENES = ("slope", "tiled", "cube")
+#: Lookups scaled by 1/16 (uv_scale / 16): a magnified view where pixels read level 0,
+#: so K = 0 and K = 1 differ.
+ZOOMS = (1.0, 1.0 / 16)
+
+
+@pytest.fixture(autouse=True)
+def _gl():
+    return gl_or_skip()
+
+
+@functools.lru_cache(maxsize=None)
+def _lookup(name):
+    """(texture, s, t, J) of the scene's first textured object; one Texture per file, so pre-processing is shared."""
+    lk = trace_scene(load_scene(SAMPLES / "scenes" / f"{name}.toml", size=SIZE)).lookups[0]
+    return _TEXTURES.setdefault(lk.texture.name, lk.texture), lk.s, lk.t, lk.J
+
+
+_TEXTURES = {}
+
+
+def _zoomed(name, zoom):
+    tex, s, t, J = _lookup(name)
+    return tex, s * zoom, t * zoom, J * zoom
+
+
+@pytest.mark.parametrize("n", [0, 8, 64])
+@pytest.mark.parametrize("K", [0, 1])
+@pytest.mark.parametrize("zoom", ZOOMS)
+@pytest.mark.parametrize("scene", SCENES)
+def test_gl_fourier_matches_cpu_fourier_float32(scene, zoom, K, n):
+    tex, s, t, J = _zoomed(scene, zoom)
+    opts = {"frequencies": n, "fourier_from_level": K}
+    gl = sample("gl-fourier", tex, s, t, J, precision="float32", **opts)
+    cpu = sample("fourier", tex, s, t, J, precision="float32", **opts)
+    span = np.ptp(tex.pixels)
+    d = gl - cpu
+    assert np.sqrt(np.mean(d ** 2)) <= 1e-4 * span
+    assert np.abs(d).max() <= 2e-3 * span
+
+
+@pytest.mark.parametrize("scene", SCENES)
+def test_zoomed_lookups_read_level_0_so_K_matters(scene):
+    tex, s, t, J = _zoomed(scene, ZOOMS[1])
+    assert (footprint(J, n_levels=9).lod < 1).any()
+    a = sample("gl-fourier", tex, s, t, J, frequencies=8, fourier_from_level=0)
+    b = sample("gl-fourier", tex, s, t, J, frequencies=8, fourier_from_level=1)
+    assert np.abs(a - b).max() > 1e-3
+
+
+@pytest.mark.parametrize("scene", SCENES)
+def test_gl_fourier_large_coordinates_sample_as_near_the_origin(scene):
+    tex, s, t, J = _lookup(scene)
+    s0, t0 = wrap_unit(s), wrap_unit(t)  # tiled's own coordinates are already ~1e6
+    near = sample("gl-fourier", tex, s0, t0, J, frequencies=64)
+    far = sample("gl-fourier", tex, s0 + 1e6, t0 + 1e6, J, frequencies=64)
+    assert np.abs(far - near).max() <= 1e-4
+    # The float-st entry point cannot: s = 1e6 in float32 is known to 1/16 (the test discriminates).
+    st_far = sample("gl-fourier", tex, s0 + 1e6, t0 + 1e6, J, frequencies=64, coordinates="st")
+    assert np.abs(st_far - near).max() > 1e-2
+
+
+def test_es300_shaders_give_the_same_result():
+    tex, s, t, J = _lookup("cube")
+    a = sample("gl-fourier", tex, s, t, J, frequencies=64)
+    b = sample("gl-fourier", tex, s, t, J, frequencies=64, glsl="es300")
+    assert np.abs(a - b).max() <= 1e-6
+    a = sample("gl-trilinear", tex, s, t, J)
+    b = sample("gl-trilinear", tex, s, t, J, glsl="es300")
+    assert np.abs(a - b).max() <= 1e-6
+
+
+def test_invalid_rows_are_zero_and_leave_the_others_alone():
+    tex, s, t, J = _lookup("slope")
+    s, t, J = s[:300].copy(), t[:300].copy(), J[:300].copy()
+    good = {f: sample(f, tex, s, t, J) for f in ("gl-fourier", "gl-trilinear", "gl-aniso")}
+    s[3], t[5] = np.nan, np.inf
+    J[7, 0, 1] = np.nan
+    for f, want in good.items():
+        got = sample(f, tex, s, t, J)
+        bad = [3, 5, 7]
+        assert np.all(got[bad] == 0)
+        keep = np.setdiff1d(np.arange(300), bad)
+        assert np.abs(got[keep] - want[keep]).max() <= 1e-6, f
+
+
+def _cpu_trilinear_at(tex, s, t, lod):
+    p = packed_levels(tex)
+    fs = np.zeros((len(p.widths), 4))
+    fs[:, 0], fs[:, 1], fs[:, 2], fs[:, 3] = p.widths, p.heights, 0.5, 1.0
+    out = np.zeros((s.shape[0], p.data.shape[1]))
+    lod = np.clip(lod, 0, len(p.widths) - 1)
+    trilinear_kernel(p.data, p.offsets, p.widths, p.heights, fs, wrap_unit(s), wrap_unit(t), lod,
+                     np.ones(s.shape[0], bool), out)
+    return out
+
+
+def _fast_log2(x):
+    m, e = np.frexp(x)  # x = m 2^e, m in [0.5, 1): exact at powers of two, linear between
+    return (e - 1) + (2 * m - 1)
+
+
+@pytest.mark.parametrize("scene", SCENES)
+def test_gl_trilinear_is_cpu_trilinear_with_gl_level_rule(scene, _gl):
+    """The only difference is the LOD: GL takes the longer derivative vector, not the major axis.
+
+    GL's rho is the longer column of 2 sigma J, so l1 / sqrt(2) <= rho <= l1: its LOD is
+    0 to 0.5 below the CPU's. llvmpipe evaluates log2(rho) as 0.5 fast_log2(rho^2)
+    (piecewise linear, up to 0.086 low); with that rule the CPU kernel reproduces it.
+    """
+    tex, s, t, J = _lookup(scene)
+    gl = sample("gl-trilinear", tex, s, t, J)
+    lod_cpu = footprint(J, n_levels=len(tex.box_levels())).lod
+    rho2 = np.max(np.sum(J ** 2, axis=1), axis=1)
+    if _gl.renderer.startswith("llvmpipe"):
+        emu = _cpu_trilinear_at(tex, s, t, 0.5 * _fast_log2(rho2))
+        assert np.abs(gl - emu).max() <= 1e-5
+    # Any renderer: within the values CPU trilinear takes for LOD in [lod - 0.6, lod] (trilinear is
+    # piecewise linear in the LOD, so the extremes are at the ends or at whole levels).
+    lo, hi = lod_cpu - 0.6, lod_cpu
+    cands = [_cpu_trilinear_at(tex, s, t, lo), _cpu_trilinear_at(tex, s, t, hi)]
+    for L in range(int(np.floor(lo.min())), int(np.ceil(hi.max())) + 1):
+        inside = (L > lo) & (L < hi)
+        cands.append(np.where(inside[:, None], _cpu_trilinear_at(tex, s, t, np.full_like(lo, L)), cands[0]))
+    env = np.stack(cands)
+    assert np.all(gl >= env.min(axis=0) - 1e-5) and np.all(gl <= env.max(axis=0) + 1e-5)
+    cpu = sample("trilinear", tex, s, t, J)
+    assert np.sqrt(np.mean((gl - cpu) ** 2)) <= 5e-3  # measured 1.6e-3 .. 2.8e-3 at 40x40 (docs/gpu.md)
+
+
+def test_gl_aniso_does_not_depend_on_lookup_order():
+    """llvmpipe takes the anisotropic footprint from neighbouring fragments: each lookup has its own block."""
+    tex, s, t, J = _lookup("slope")
+    a = sample("gl-aniso", tex, s, t, J)
+    perm = np.random.default_rng(3).permutation(s.shape[0])
+    b = np.empty_like(a)
+    b[perm] = sample("gl-aniso", tex, s[perm], t[perm], J[perm])
+    assert np.abs(a - b).max() <= 1e-6
+
+
+def test_gl_aniso_rows_are_finite_and_measured_like_every_row():
+    """A compare row against the reference, and the same lookups against the exact-ray reference."""
+    sc = load_scene(SAMPLES / "scenes" / "slope.toml", size=(24, 24))
+    rows = [RowSpec("gl-aniso", "gl-aniso", precision="float32"), RowSpec("trilinear", "trilinear")]
+    ref, aniso, tri = compare_scene(sc, rows=rows, runs=1, frames=2)
+    assert aniso.label == "gl-aniso"
+    for v in (aniso.rmse, aniso.max_error, aniso.flicker, aniso.seconds):
+        assert np.isfinite(v)
+    assert np.isfinite(aniso.image).all()
+    assert 0 < aniso.rmse < 1.5 * tri.rmse  # hardware-style anisotropic: not perfect, not much worse
+    lk = trace_scene(sc).lookups[0]
+    exact = sample("reference", lk.texture, lk.s, lk.t, lk.J, exact=True, ray_uv=lk.ray_uv(0))
+    got = sample("gl-aniso", lk.texture, lk.s, lk.t, lk.J)
+    cpu = sample("trilinear", lk.texture, lk.s, lk.t, lk.J)
+    e_aniso = np.sqrt(np.mean((got - exact) ** 2))
+    assert np.isfinite(e_aniso) and 0 < e_aniso < 1.5 * np.sqrt(np.mean((cpu - exact) ** 2))
+
+
+def test_gl_filters_are_registered_and_scenes_may_name_them():
+    for name in ("gl-fourier", "gl-trilinear", "gl-aniso"):
+        assert name in FILTERS
+        assert callable(FILTERS.get(name))
