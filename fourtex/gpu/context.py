@@ -11,7 +11,6 @@ shader file and line (:func:`fourtex.gpu.source.format_log`).
 
 from __future__ import annotations
 
-import os
 from dataclasses import dataclass
 
 from fourtex.gpu.source import Assembled, assemble, format_log
@@ -22,9 +21,6 @@ __all__ = ["GLUnavailable", "ShaderBuildError", "GLInfo", "gl_context", "gl_info
 #: OpenGL version the shaders need (4.5 core: texelFetch on every level, fma, precise).
 REQUIRED_GL = 450
 INSTALL_HINT = "pip install 'fourtex[gpu]'"
-#: llvmpipe computes one LOD per 2x2 quad for explicit derivatives unless told otherwise;
-#: the deferred pass packs unrelated lookups side by side, so every fragment needs its own.
-_MESA_PER_PIXEL_LOD = ("GALLIVM_PERF", "no_quad_lod")
 
 
 class GLUnavailable(RuntimeError):
@@ -57,9 +53,6 @@ def _create():
         import moderngl  # deferred: the optional extra fourtex[gpu]; only the GL filters need it
     except ImportError:
         raise GLUnavailable(f"no OpenGL context: moderngl is not installed ({INSTALL_HINT})") from None
-    key, value = _MESA_PER_PIXEL_LOD
-    if key not in os.environ:
-        os.environ[key] = value  # read by Mesa when its first context is made; other drivers ignore it
     errors = []
     for kwargs in ({"backend": "egl"}, {}):
         try:
