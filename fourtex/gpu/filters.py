@@ -40,8 +40,10 @@ from fourtex.sampling.filters.fourier import fourier_data
 __all__ = ["sample_gl_fourier", "sample_gl_trilinear", "sample_gl_aniso", "deferred_pass", "split_coords",
            "GL_FILTERS", "device", "aniso_block"]
 
-#: Width of the G-buffer grid (lookups fill it row by row).
-GRID_WIDTH = 256
+#: Width of the G-buffer grid (lookups fill it row by row) and most rows of one pass;
+#: more lookups than one grid holds run as several passes.
+GRID_WIDTH = 1024
+GRID_ROWS = 4096
 #: Texel indices sent to the shader are reduced modulo the largest multiple of the
 #: texture size below 2^30: exact (the texture is periodic) and the shader's own
 #: reduction still sees coordinates in the hundreds of millions.
@@ -185,13 +187,19 @@ def deferred_pass(program, textures: dict, texture_size, s, t, J, *, ubo=None, u
         Adds seconds under ``upload`` (G-buffer), ``draw`` (the pass, finished) and
         ``readback``.
     """
-    ctx = gl_context()
     timings = {} if timings is None else timings
     n = s.shape[0]
+    block = int(block)
+    per_pass = (GRID_WIDTH // block) * (GRID_ROWS // block)
+    if n > per_pass:
+        return np.concatenate([deferred_pass(program, textures, texture_size, s[i:i + per_pass], t[i:i + per_pass],
+                                             J[i:i + per_pass], ubo=ubo, uniforms=uniforms, block=block,
+                                             timings=timings) for i in range(0, n, per_pass)])
     if n == 0:
         return np.zeros((0, 4))
+    ctx = gl_context()
     t0 = time.perf_counter()
-    s, t, J, (w, h), result = _layout(s, t, J, texture_size, int(block))
+    s, t, J, (w, h), result = _layout(s, t, J, texture_size, block)
     jac, texel, frac, fbo = _gbuffer(ctx, w, h)
     m = s.shape[0]
     pad = w * h - m

@@ -5,6 +5,7 @@ import functools
 import numpy as np
 import pytest
 
+import fourtex.gpu.filters as glf
 from fourtex.analysis.compare import RowSpec, compare_scene
 from fourtex.preview.pipeline import trace_scene
 from fourtex.preview.scene import load_scene
@@ -177,3 +178,14 @@ def test_gl_filters_are_registered_and_scenes_may_name_them():
     for name in ("gl-fourier", "gl-trilinear", "gl-aniso"):
         assert name in FILTERS
         assert callable(FILTERS.get(name))
+
+
+def test_more_lookups_than_one_grid_run_as_several_passes(monkeypatch):
+    tex, s, t, J = _lookup("cube")
+    one = {f: sample(f, tex, s, t, J, frequencies=8) if f == "gl-fourier" else sample(f, tex, s, t, J)
+           for f in ("gl-fourier", "gl-trilinear", "gl-aniso")}
+    monkeypatch.setattr(glf, "GRID_WIDTH", 32)
+    monkeypatch.setattr(glf, "GRID_ROWS", 8)  # 256 lookups a pass (16 for 4x4 blocks)
+    for f, want in one.items():
+        got = sample(f, tex, s, t, J, frequencies=8) if f == "gl-fourier" else sample(f, tex, s, t, J)
+        assert np.array_equal(got, want), f
