@@ -135,8 +135,8 @@ def _gbuffer(ctx, w: int, h: int):
     return cache[(w, h)]
 
 
-def _layout(s, t, J, texture_size, block: int):
-    """Per-fragment (s, t, J), the grid size and the fragment that holds each lookup's result.
+def _gbuffer_data(s, t, J, texture_size, block: int):
+    """G-buffer contents (Jacobian, texel, fraction) of the grid and the fragment holding each result.
 
     With ``block = 1`` lookup k is fragment k of a row-major grid. With ``block = B`` it
     fills a B x B block of fragments one pixel apart, ``(u, v) + J (i, j)``, as on a
@@ -144,24 +144,23 @@ def _layout(s, t, J, texture_size, block: int):
     explicit ones; the result is the block's first fragment.
     """
     n = s.shape[0]
-    if block == 1:
-        w = min(GRID_WIDTH, n)
-        return s, t, J, (w, -(-n // w)), np.arange(n)
-    qw = min(GRID_WIDTH // block, n)
-    qh = -(-n // qw)
+    cols = min(GRID_WIDTH // block, n)
     k = np.arange(n)
-    qx, qy = k % qw, k // qw
-    w, h = block * qw, block * qh
-    S, T = np.zeros(w * h), np.zeros(w * h)
-    JJ = np.zeros((w * h, 2, 2))
+    qx, qy = k % cols, k // cols
+    w, h = block * cols, block * (-(-n // cols))
+    jac = np.zeros((w * h, 4), np.float32)
+    texel = np.zeros((w * h, 2), np.int32)
+    frac = np.zeros((w * h, 2), np.float32)
+    jv = np.ascontiguousarray(J, np.float64).reshape(n, 4)[:, [0, 2, 1, 3]].astype(np.float32)
     tw, th = texture_size
     for j in range(block):
         for i in range(block):
             f = (block * qy + j) * w + block * qx + i
-            S[f] = s + (i * J[:, 0, 0] + j * J[:, 0, 1]) / tw
-            T[f] = t + (i * J[:, 1, 0] + j * J[:, 1, 1]) / th
-            JJ[f] = J
-    return S, T, JJ, (w, h), (block * qy) * w + block * qx
+            si = s + (i * J[:, 0, 0] + j * J[:, 0, 1]) / tw if (i or j) else s
+            ti = t + (i * J[:, 1, 0] + j * J[:, 1, 1]) / th if (i or j) else t
+            texel[f], frac[f] = split_coords(si, ti, tw, th)
+            jac[f] = jv
+    return (jac, texel, frac), (w, h), (block * qy) * w + block * qx
 
 
 def deferred_pass(program, textures: dict, texture_size, s, t, J, *, ubo=None, uniforms=None, block: int = 1,
@@ -199,15 +198,10 @@ def deferred_pass(program, textures: dict, texture_size, s, t, J, *, ubo=None, u
         return np.zeros((0, 4))
     ctx = gl_context()
     t0 = time.perf_counter()
-    s, t, J, (w, h), result = _layout(s, t, J, texture_size, block)
+    data, (w, h), result = _gbuffer_data(s, t, J, texture_size, block)
     jac, texel, frac, fbo = _gbuffer(ctx, w, h)
-    m = s.shape[0]
-    pad = w * h - m
-    ij, fr = split_coords(s, t, *texture_size)
-    jv = np.ascontiguousarray(J, np.float64).reshape(m, 4)[:, [0, 2, 1, 3]].astype(np.float32)
-    jac.write(np.concatenate([jv, np.zeros((pad, 4), np.float32)]).tobytes())
-    texel.write(np.concatenate([ij, np.zeros((pad, 2), np.int32)]).tobytes())
-    frac.write(np.concatenate([fr, np.zeros((pad, 2), np.float32)]).tobytes())
+    for tex, values in zip((jac, texel, frac), data):
+        tex.write(values.tobytes())
     t1 = time.perf_counter()
     unit = 0
     for name, tex in textures.items():
