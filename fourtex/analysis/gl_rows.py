@@ -1,4 +1,4 @@
-"""Compare rows of the OpenGL filters (gl-trilinear, gl-aniso, gl-fourier), present when a GL context can be made (docs/gpu.md).
+"""Compare rows of the OpenGL filters (gl-trilinear, gl-aniso, gl-fourier) when a context can be made (docs/gpu.md).
 
 The rows name the filters by their registry names, so this module does not import
 :mod:`fourtex.gpu` (a peer layer): the lazily registered filter is looked up, and its

@@ -1,4 +1,4 @@
-"""GPU side of the bundle: GLSL shaders for Fourier and trilinear filtering, a headless OpenGL context, bundle upload and deferred-texturing filters (docs/gpu.md).
+"""GPU side of the bundle: GLSL shaders, a headless OpenGL context, bundle upload and the GL filters (docs/gpu.md).
 
 ``fourtex.gpu.source`` (the shader files) needs nothing beyond the standard library;
 ``context``, ``upload`` and ``filters`` need the optional extra ``fourtex[gpu]``

@@ -1,4 +1,4 @@
-"""A headless OpenGL context for the GL filters: made once per process, with the renderer's name or the reason it cannot be made.
+"""A headless OpenGL context for the GL filters: made once per process, or the reason it cannot be.
 
 :func:`gl_context` returns the process's context (EGL, no display server: on this
 project's machines Mesa's llvmpipe, on a machine with a GPU the vendor's driver). When

@@ -33,7 +33,7 @@ import time
 import numpy as np
 
 from fourtex.gpu.context import build_program, context_cache, gl_context, gl_info
-from fourtex.gpu.upload import upload_bundle, upload_pyramid, uniform_block
+from fourtex.gpu.upload import uniform_block, upload_bundle, upload_pyramid
 from fourtex.sampling.filters.common import check_coords, check_precision, check_sigma
 from fourtex.sampling.filters.fourier import fourier_data
 

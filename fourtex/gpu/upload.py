@@ -1,4 +1,4 @@
-"""A bundle on the GPU: the harsh pyramid as a mipmapped float texture, the frequency sets as a float RGBA texture, one uniform block (docs/gpu.md).
+"""A bundle on the GPU: harsh pyramid and frequency sets as float textures, one uniform block (docs/gpu.md).
 
 Everything is uploaded exactly as a bundle stores it (docs/formats.md): every level of
 ``mip.exr`` as the matching MIP level (float32, ``C`` components, wrap REPEAT; the

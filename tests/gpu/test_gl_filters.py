@@ -27,7 +27,7 @@ def _gl():
     return gl_or_skip()
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _lookup(name):
     """(texture, s, t, J) of the scene's first textured object; one Texture per file, so pre-processing is shared."""
     lk = trace_scene(load_scene(SAMPLES / "scenes" / f"{name}.toml", size=SIZE)).lookups[0]
@@ -160,7 +160,7 @@ def test_gl_aniso_rows_are_finite_and_measured_like_every_row():
     """A compare row against the reference, and the same lookups against the exact-ray reference."""
     sc = load_scene(SAMPLES / "scenes" / "slope.toml", size=(24, 24))
     rows = [RowSpec("gl-aniso", "gl-aniso", precision="float32"), RowSpec("trilinear", "trilinear")]
-    ref, aniso, tri = compare_scene(sc, rows=rows, runs=1, frames=2)
+    _, aniso, tri = compare_scene(sc, rows=rows, runs=1, frames=2)
     assert aniso.label == "gl-aniso"
     for v in (aniso.rmse, aniso.max_error, aniso.flicker, aniso.seconds):
         assert np.isfinite(v)
