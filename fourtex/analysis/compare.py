@@ -729,13 +729,14 @@ def _sweep_notes(rows: list[Row]) -> list[str]:
 
 
 def write_report(rows: list[Row], out_dir, *, scene_name: str = "", runs: int = 3, frames: int = 4,
-                 reference_runs: int | None = 1, notes=()) -> list[Path]:
+                 reference_runs: int | None = 1, notes=(), markdown_text: str | None = None) -> list[Path]:
     """Write ``results.json``, ``results.md``, ``contact_sheet.png``, heat maps, ``pareto.png``.
 
     ``notes`` are further markdown lines for ``results.md`` (see :func:`markdown`).
 
     Every file goes to a temporary name in ``out_dir`` and is renamed into place.
-    Returns the paths written.
+    ``markdown_text``: a suite's own ``results.md`` (default: :func:`markdown`, the
+    texture filters' table and notes). Returns the paths written.
     """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -754,8 +755,9 @@ def write_report(rows: list[Row], out_dir, *, scene_name: str = "", runs: int = 
     written.append(p)
     p = out / "results.md"
     with atomic_path(p) as tmp:
-        tmp.write_text(markdown(rows, scene_name=scene_name, runs=runs, frames=frames,
-                                reference_runs=reference_runs, notes=notes), encoding="utf-8")
+        text = markdown_text if markdown_text is not None else markdown(
+            rows, scene_name=scene_name, runs=runs, frames=frames, reference_runs=reference_runs, notes=notes)
+        tmp.write_text(text, encoding="utf-8")
     written.append(p)
     p = out / "contact_sheet.png"
     save_png(p, contact_sheet(rows))

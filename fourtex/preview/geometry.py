@@ -32,6 +32,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from fourtex._kernels import raycast
+
 __all__ = [
     "Camera",
     "Plane",
@@ -40,6 +42,11 @@ __all__ = [
     "Hits",
     "rotation_matrix",
     "trace",
+    "trace_layers",
+    "PackedScene",
+    "pack_primitives",
+    "cast",
+    "hits_at",
     "exact_st",
     "surface_differentials",
 ]
@@ -604,6 +611,168 @@ def trace(camera: Camera, primitives, X, Y, *, t_min=0.0, chunk=1 << 16) -> Hits
             out.st[g], out.dst[g], out.position[g], out.normal[g] = st, dst, P, nrm
     with np.errstate(invalid="ignore"):
         out.valid = (out.obj >= 0) & np.isfinite(out.st).all(axis=1) & np.isfinite(out.dst).all(axis=(1, 2))
+    return out
+
+
+def _empty_hits(n: int) -> Hits:
+    return Hits(
+        obj=np.full(n, -1, dtype=np.int32),
+        face=np.zeros(n, dtype=np.int8),
+        dist=np.full(n, np.inf),
+        st=np.full((n, 2), np.nan),
+        dst=np.full((n, 2, 2), np.nan),
+        position=np.full((n, 3), np.nan),
+        normal=np.full((n, 3), np.nan),
+        valid=np.zeros(n, dtype=bool),
+    )
+
+
+@dataclass(frozen=True)
+class PackedScene:
+    """Primitives packed for the compiled ray caster (:mod:`fourtex._kernels.raycast`).
+
+    Attributes
+    ----------
+    kind : ndarray (P,) int64
+        0 plane, 1 box, 2 sphere.
+    params : ndarray (P, 16)
+    """
+
+    kind: np.ndarray
+    params: np.ndarray
+
+    def __len__(self) -> int:
+        return int(self.kind.shape[0])
+
+
+def pack_primitives(primitives) -> PackedScene:
+    """Pack Plane / Box / Sphere objects for :func:`cast` (ValueError for anything else)."""
+    kind = np.zeros(len(primitives), dtype=np.int64)
+    prm = np.zeros((len(primitives), raycast.PARAMS))
+    for i, p in enumerate(primitives):
+        if isinstance(p, Plane):
+            kind[i] = raycast.PLANE
+            prm[i, 0:3], prm[i, 3:6], prm[i, 6:9], prm[i, 9:12] = p.origin, p.normal, p._A, p._B
+            prm[i, 12] = 1.0 if p.infinite else 0.0
+        elif isinstance(p, Box):
+            kind[i] = raycast.BOX
+            prm[i, 0:3], prm[i, 3:12], prm[i, 12:15] = p.center, p.R.ravel(), p.half
+        elif isinstance(p, Sphere):
+            kind[i] = raycast.SPHERE
+            prm[i, 0:3], prm[i, 3] = p.center, p.radius
+        else:
+            raise ValueError(f"cannot pack primitive {p!r} (Plane, Box or Sphere)")
+    return PackedScene(kind, prm)
+
+
+def cast(packed: PackedScene, origins, directions, *, layers: int = 1, workers: int | None = None):
+    """The first ``layers`` front surfaces of many rays: ``(obj, face, dist)`` each (N, layers).
+
+    The compiled counterpart of the primitives' ``intersect`` (see :func:`trace_layers`
+    for the ordering); ``origins`` is one (3,) point or (N, 3), ``directions`` (N, 3).
+    ``obj`` is -1 and ``dist`` +inf beyond a ray's last surface.
+    """
+    return raycast.cast(packed.kind, packed.params, origins, directions, layers=layers, workers=workers)
+
+
+def hits_at(primitives, origins, directions, obj, face, dist, d_dX, d_dY) -> Hits:
+    """Exact coordinates and differentials of rays whose surface and distance are known.
+
+    ``origins`` (3,) or (N, 3); ``directions`` (N, 3); ``obj``, ``face``, ``dist`` (N,)
+    (``obj = -1``: no surface). Completes what :func:`cast` finds into :class:`Hits`.
+    """
+    n = obj.shape[0]
+    h = _empty_hits(n)
+    h.obj[:], h.face[:], h.dist[:] = obj, face, dist
+    o = np.asarray(origins, dtype=np.float64)
+    for k, prim in enumerate(primitives):
+        m = np.flatnonzero(obj == k)
+        if m.size == 0:
+            continue
+        om = o if o.ndim == 1 else o[m]
+        st, dst, P, nrm = surface_differentials(prim, om, directions[m], h.dist[m], h.face[m], d_dX, d_dY)
+        h.st[m], h.dst[m], h.position[m], h.normal[m] = st, dst, P, nrm
+    with np.errstate(invalid="ignore"):
+        h.valid = (h.obj >= 0) & np.isfinite(h.st).all(axis=1) & np.isfinite(h.dst).all(axis=(1, 2))
+    return h
+
+
+def trace_layers(camera: Camera, primitives, X, Y, *, layers: int, first: Hits | None = None,
+                 differentials: bool = True, packed: PackedScene | None = None,
+                 workers: int | None = None) -> list[Hits]:
+    """The first ``layers`` surfaces along each primary ray: depth peeling, front faces only.
+
+    Every primitive is convex, so a ray meets its visible (front) surface at most once:
+    the hit ``intersect`` returns (the entry point, or the exit point of a camera
+    inside a box or sphere). A closed primitive's far side is hidden behind its near
+    side from every viewpoint outside it, so peeling skips it, as back-face culling
+    does for a rasteriser. Layer ``k`` is the ``k``-th nearest of those hits; ties keep
+    the earlier object, and a horizon hit (+inf) counts after every finite one.
+
+    Layer 0 is :func:`trace` itself (or ``first``, its result for these rays), bit for
+    bit. The deeper layers come from the compiled caster (:func:`cast`): the same
+    surfaces as the numpy intersections, distances to the rounding of a dot product.
+
+    Parameters
+    ----------
+    camera : Camera
+    primitives : sequence of Plane, Box, Sphere
+    X, Y : array_like (N,)
+        Screen coordinates in pixels.
+    layers : int
+        Surfaces kept per ray, >= 1.
+    first : Hits, optional
+        Layer 0 already traced (``trace(camera, primitives, X, Y)``).
+    differentials : bool
+        Compute texture coordinates and differentials of the deeper layers (else only
+        ``obj``, ``face``, ``dist``; the other fields are read-only NaN / False views).
+    packed : PackedScene, optional
+        ``primitives`` packed (built if not given).
+    workers : int, optional
+        Threads of the caster; the result is the same for any number.
+
+    Returns
+    -------
+    list of Hits
+        ``layers`` entries, nearest first; a ray with fewer surfaces has ``obj = -1``
+        in the deeper layers.
+    """
+    layers = int(layers)
+    if layers < 1:
+        raise ValueError(f"layers must be >= 1, got {layers}")
+    X = np.asarray(X, dtype=np.float64).ravel()
+    Y = np.asarray(Y, dtype=np.float64).ravel()
+    if X.shape != Y.shape:
+        raise ValueError(f"X and Y must have the same shape, got {X.shape} and {Y.shape}")
+    n = X.shape[0]
+    h0 = first if first is not None else trace(camera, primitives, X, Y)
+    if h0.obj.shape[0] != n:
+        raise ValueError(f"first must have {n} rows, got {h0.obj.shape[0]}")
+    out = [h0]
+    if layers == 1:
+        return out
+    packed = packed if packed is not None else pack_primitives(primitives)
+    d = camera.directions(X, Y)
+    obj, face, dist = cast(packed, camera.position, d, layers=layers, workers=workers)
+    # Drop layer 0's primitive from the caster's list (where the two disagree at an
+    # exact tie, drop the caster's last entry instead); nothing lies beyond a miss.
+    match = obj == h0.obj[:, None]
+    col = np.where(match, layers, np.arange(layers)[None, :])
+    keep = np.argsort(col, axis=1, kind="stable")[:, : layers - 1]
+    rows = np.arange(n)[:, None]
+    obj, face, dist = obj[rows, keep], face[rows, keep], dist[rows, keep]
+    miss = h0.obj < 0
+    obj[miss], dist[miss] = -1, np.inf
+    for k in range(layers - 1):
+        if differentials:
+            out.append(hits_at(primitives, camera.position, d, obj[:, k], face[:, k], dist[:, k],
+                               camera.d_dX, camera.d_dY))
+        else:
+            # Read-only NaN views: no memory for what was not asked for.
+            out.append(Hits(obj[:, k].copy(), face[:, k].copy(), dist[:, k].copy(),
+                            np.broadcast_to(np.nan, (n, 2)), np.broadcast_to(np.nan, (n, 2, 2)),
+                            np.broadcast_to(np.nan, (n, 3)), np.broadcast_to(np.nan, (n, 3)),
+                            np.broadcast_to(False, (n,))))
     return out
 
 

@@ -300,6 +300,9 @@ class RenderResult:
         Per textured object, its valid pixels, in scene order: time any filter "over
         the same pixels" with ``(lookup.s, lookup.t, lookup.J)``.
     stats : RenderStats
+    data : dict
+        What stages handed on (``ctx.data``), e.g. ``data["dof"]``: the depth-of-field
+        stage's method, lens, A-buffer and convergence report.
     """
 
     image: np.ndarray | None
@@ -313,6 +316,7 @@ class RenderResult:
     camera: Camera
     hits: Hits
     background: np.ndarray
+    data: dict = field(default_factory=dict)
 
     def compose(self, colors: dict) -> np.ndarray:
         """Assemble an image from per-object filter outputs (e.g. a peer's lookups).
@@ -443,7 +447,8 @@ def _result(ctx: RenderContext) -> RenderResult:
         J[lk.index] = lk.J
     image = None if ctx.image is None else ctx.image.reshape(H, W, ctx.channels)
     return RenderResult(image, h.obj.reshape(H, W), h.valid.reshape(H, W), h.st.reshape(H, W, 2),
-                        J.reshape(H, W, 2, 2), ctx.lookups, ctx.stats, ctx.scene, cam, h, ctx.background)
+                        J.reshape(H, W, 2, 2), ctx.lookups, ctx.stats, ctx.scene, cam, h, ctx.background,
+                        ctx.data)
 
 
 def _settings(filter, options, precision, progress, chunk) -> RenderSettings:

@@ -43,9 +43,9 @@ from fourtex.core.errors import FourtexError
 from fourtex.core.params import MAX_HEIGHT_SCALE, MAX_VECTORS
 from fourtex.preview.pipeline import register_stage
 from fourtex.preview.scene import SceneError, choice_parser, number, register_key
-from fourtex.preview.stages.lighting import object_frames, scene_shading
+from fourtex.preview.stages.lighting import hit_frames, scene_shading
 
-__all__ = ["bump_objects", "BumpStage", "BUMP_KEYS"]
+__all__ = ["bump_objects", "bump_radiance", "warn_capped", "BumpStage", "BUMP_KEYS"]
 
 
 def _parse_normal_map(value, key, ctx):
@@ -131,30 +131,48 @@ class BumpStage:
         return any(k in o.extra for o in scene.objects for k in BUMP_KEYS)
 
     def run(self, ctx) -> None:
-        _check_scene(ctx.scene)
-        model = scene_shading(ctx.scene)
-        rad = ctx.data.setdefault("radiance", {})
-        stats = BumpStats()
-        for obj in bump_objects(ctx.scene):
-            nm = obj.extra["normal_map"]
-            idx, frames = object_frames(ctx, obj)
-            dst = ctx.hits.dst[idx]
-            J = dst * np.array([nm.width, nm.height], np.float64)[None, :, None]
-            st = ctx.hits.st[idx]
-            try:
-                rad[obj.index] = (idx, shade_bump(
-                    nm, obj.extra.get("bump", "sbm"), model, st[:, 0], st[:, 1], J, frames,
-                    sigma=ctx.scene.sigma, pixel_angle=ctx.camera.pixel_scale,
-                    vectors=obj.extra.get("vectors"), bump_scale=obj.extra.get("bump_scale", 1.0),
-                    max_samples=obj.extra.get("bump_max_samples", REFERENCE_MAX_SAMPLES),
-                    taps=obj.extra.get("bump_taps", DEFAULT_TAPS),
-                    reference_spacing=obj.extra.get("bump_reference_spacing", REFERENCE_SPACING), stats=stats))
-            except FourtexError as e:
-                raise SceneError(e.reason, f"{obj.key}.normal_map") from None
+        rad, stats = bump_radiance(ctx.scene, ctx.camera, ctx.hits)
+        ctx.data.setdefault("radiance", {}).update(rad)
         ctx.data["bump_stats"] = stats
-        if stats.reference_capped:
-            warnings.warn(f"{stats.reference_capped} reference bump pixels hit the sample cap",
-                          BumpSampleCapWarning, stacklevel=2)
+        warn_capped(stats)
+
+
+def bump_radiance(scene, camera, hits, origins=None):
+    """Reflected radiance of every hit on an object with a normal map.
+
+    Returns ``(radiance, stats)``: object index -> ``(rows of hits, radiance)`` (what
+    :func:`fourtex.preview.stages.lighting.apply_lighting` multiplies in) and the
+    :class:`~fourtex.bump.shading.BumpStats`. ``origins (N, 3)``: per-row ray origins
+    (lens rays), default the camera.
+    """
+    _check_scene(scene)
+    model = scene_shading(scene)
+    rad = {}
+    stats = BumpStats()
+    for obj in bump_objects(scene):
+        nm = obj.extra["normal_map"]
+        idx, frames = hit_frames(camera, hits, obj, origins)
+        dst = hits.dst[idx]
+        J = dst * np.array([nm.width, nm.height], np.float64)[None, :, None]
+        st = hits.st[idx]
+        try:
+            rad[obj.index] = (idx, shade_bump(
+                nm, obj.extra.get("bump", "sbm"), model, st[:, 0], st[:, 1], J, frames,
+                sigma=scene.sigma, pixel_angle=camera.pixel_scale,
+                vectors=obj.extra.get("vectors"), bump_scale=obj.extra.get("bump_scale", 1.0),
+                max_samples=obj.extra.get("bump_max_samples", REFERENCE_MAX_SAMPLES),
+                taps=obj.extra.get("bump_taps", DEFAULT_TAPS),
+                reference_spacing=obj.extra.get("bump_reference_spacing", REFERENCE_SPACING), stats=stats))
+        except FourtexError as e:
+            raise SceneError(e.reason, f"{obj.key}.normal_map") from None
+    return rad, stats
+
+
+def warn_capped(stats) -> None:
+    """The warning a render gives when reference bump pixels hit their sample cap."""
+    if stats.reference_capped:
+        warnings.warn(f"{stats.reference_capped} reference bump pixels hit the sample cap",
+                      BumpSampleCapWarning, stacklevel=3)
 
 
 register_key("object", "normal_map", _parse_normal_map)

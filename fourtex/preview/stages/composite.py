@@ -2,8 +2,17 @@
 
 from __future__ import annotations
 
+import numpy as np
+
 from fourtex.preview.pipeline import RenderContext, register_stage
 from fourtex.preview.scene import Scene
+
+__all__ = ["CompositeStage", "composite"]
+
+
+def composite(color: np.ndarray, alpha: np.ndarray, background: np.ndarray) -> np.ndarray:
+    """``color + (1 - alpha) * background``: premultiplied colour (N, C) over a (C,) background."""
+    return color + (1.0 - alpha)[:, None] * background
 
 
 class CompositeStage:
@@ -16,7 +25,7 @@ class CompositeStage:
         return True
 
     def run(self, ctx: RenderContext) -> None:
-        ctx.image = ctx.color + (1.0 - ctx.alpha)[:, None] * ctx.background
+        ctx.image = composite(ctx.color, ctx.alpha, ctx.background)
 
 
 register_stage(CompositeStage())

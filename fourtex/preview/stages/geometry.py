@@ -4,9 +4,34 @@ from __future__ import annotations
 
 import numpy as np
 
-from fourtex.preview.geometry import trace
+from fourtex.preview.geometry import Hits, trace
 from fourtex.preview.pipeline import Lookup, RenderContext, register_stage, resolve_filter
 from fourtex.preview.scene import Scene
+
+__all__ = ["GeometryStage", "object_lookups"]
+
+
+def object_lookups(scene: Scene, settings, camera, hits: Hits, X, Y) -> list[Lookup]:
+    """The texture lookups of every textured object over a set of hits.
+
+    Row ``i`` of ``hits`` is the ray through screen point ``(X[i], Y[i])``; a lookup's
+    ``index`` selects rows of ``hits`` (pixels for the primary rays, fragments or lens
+    rays for depth of field), so the texture stage fills colour buffers of that length.
+    """
+    lookups = []
+    for obj in scene.objects:
+        if obj.texture is None:
+            continue
+        idx = np.flatnonzero((hits.obj == obj.index) & hits.valid)
+        dst = hits.dst[idx]
+        J = dst * np.array([obj.texture.width, obj.texture.height], dtype=np.float64)[None, :, None]
+        f, _, opts = resolve_filter(settings, obj)
+        lookups.append(Lookup(
+            object=obj.index, index=idx, s=hits.st[idx, 0].copy(), t=hits.st[idx, 1].copy(),
+            J=J, dst=dst, face=hits.face[idx], pixel_xy=np.stack([X[idx], Y[idx]], axis=-1),
+            filter=f, options=opts, texture=obj.texture, primitive=obj.primitive, camera=camera,
+        ))
+    return lookups
 
 
 class GeometryStage:
@@ -29,19 +54,7 @@ class GeometryStage:
         st.misses = st.pixels - st.hits
         st.invalid = int(inv.sum())
         st.invalid_by_object = {o.index: int((inv & (hits.obj == o.index)).sum()) for o in ctx.scene.objects}
-        ctx.lookups = []
-        for obj in ctx.scene.objects:
-            if obj.texture is None:
-                continue
-            idx = np.flatnonzero((hits.obj == obj.index) & hits.valid)
-            dst = hits.dst[idx]
-            J = dst * np.array([obj.texture.width, obj.texture.height], dtype=np.float64)[None, :, None]
-            f, _, opts = resolve_filter(ctx.settings, obj)
-            ctx.lookups.append(Lookup(
-                object=obj.index, index=idx, s=hits.st[idx, 0].copy(), t=hits.st[idx, 1].copy(),
-                J=J, dst=dst, face=hits.face[idx], pixel_xy=np.stack([X[idx], Y[idx]], axis=-1),
-                filter=f, options=opts, texture=obj.texture, primitive=obj.primitive, camera=cam,
-            ))
+        ctx.lookups = object_lookups(ctx.scene, ctx.settings, cam, hits, X, Y)
 
 
 register_stage(GeometryStage())

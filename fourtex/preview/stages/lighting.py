@@ -27,7 +27,7 @@ from fourtex.preview.geometry import tangent_frames
 from fourtex.preview.pipeline import register_stage
 from fourtex.preview.scene import SceneError, choice_parser, number, register_key
 
-__all__ = ["scene_shading", "object_frames", "LightingStage"]
+__all__ = ["scene_shading", "hit_frames", "object_frames", "apply_lighting", "LightingStage"]
 
 #: Largest Blinn-Phong exponent: the lobe is then narrower than 0.1 degree, below any
 #: pixel's footprint of normals; larger ones only risk float overflow in the lobe width.
@@ -106,14 +106,44 @@ def scene_shading(scene) -> ShadingModel:
     return ShadingModel(1, None, d / np.linalg.norm(d), col, float(light["exponent"]))
 
 
-def object_frames(ctx, obj):
-    h = ctx.hits
-    idx = np.flatnonzero((h.obj == obj.index) & h.valid)
-    P = h.position[idx]
-    V = ctx.camera.position - P
+def hit_frames(camera, hits, obj, origins=None):
+    """Tangent frames and view vectors of ``obj``'s valid hits.
+
+    Returns ``(idx, (T, B, N, V))``: the rows of ``hits`` on the object and their
+    frames (:func:`fourtex.preview.geometry.tangent_frames`). The view vector points
+    from the hit to the ray's origin: the camera, or ``origins (N, 3)`` per row (lens
+    rays start on the lens).
+    """
+    idx = np.flatnonzero((hits.obj == obj.index) & hits.valid)
+    P = hits.position[idx]
+    V = (camera.position if origins is None else origins[idx]) - P
     V /= np.linalg.norm(V, axis=1, keepdims=True)
-    T, B, N = tangent_frames(obj.primitive, P, h.face[idx], V)
+    T, B, N = tangent_frames(obj.primitive, P, hits.face[idx], V)
     return idx, (T, B, N, V)
+
+
+def object_frames(ctx, obj):
+    """:func:`hit_frames` of the render's primary hits."""
+    return hit_frames(ctx.camera, ctx.hits, obj)
+
+
+def apply_lighting(scene, camera, hits, color, channels: int, radiance: dict, origins=None) -> None:
+    """Multiply the surface colour of every hit by its reflected radiance.
+
+    ``color (N, channels)`` is indexed like ``hits``; ``radiance``: object index ->
+    ``(rows, radiance)`` from the bump stage (:func:`fourtex.preview.stages.bump.bump_radiance`);
+    the other objects reflect about their geometric normal.
+    """
+    model = scene_shading(scene)
+    for obj in scene.objects:
+        if obj.index in radiance:
+            idx, L = radiance[obj.index]
+        else:
+            idx, frames = hit_frames(camera, hits, obj, origins)
+            ones = np.zeros((idx.shape[0], 2, 2))
+            L = shade_bump(flat_normal_map(), "average", model, np.zeros(idx.shape[0]), np.zeros(idx.shape[0]),
+                           ones, frames, sigma=scene.sigma, pixel_angle=camera.pixel_scale)
+        color[idx] *= radiance_to_channels(L, channels)
 
 
 class LightingStage:
@@ -126,17 +156,7 @@ class LightingStage:
         return "shading" in scene.extra or any("normal_map" in o.extra for o in scene.objects)
 
     def run(self, ctx) -> None:
-        model = scene_shading(ctx.scene)
-        rad = ctx.data.get("radiance", {})
-        for obj in ctx.scene.objects:
-            if obj.index in rad:
-                idx, L = rad[obj.index]
-            else:
-                idx, frames = object_frames(ctx, obj)
-                ones = np.zeros((idx.shape[0], 2, 2))
-                L = shade_bump(flat_normal_map(), "average", model, np.zeros(idx.shape[0]), np.zeros(idx.shape[0]),
-                               ones, frames, sigma=ctx.scene.sigma, pixel_angle=ctx.camera.pixel_scale)
-            ctx.color[idx] *= radiance_to_channels(L, ctx.channels)
+        apply_lighting(ctx.scene, ctx.camera, ctx.hits, ctx.color, ctx.channels, ctx.data.get("radiance", {}))
 
 
 register_key("scene", "shading", choice_parser(SHADING_MODELS))
