@@ -36,3 +36,10 @@ def rand_below(state, n):
     if j >= n:
         j = n - 1
     return j
+
+
+@njit(cache=True)
+def uniform(state):
+    """Uniform float in [0, 1) (53 bits) from the splitmix64 stream in state[0]."""
+    state[0] += _GOLDEN
+    return (mix64(state[0]) >> _S11) * _INV53

@@ -1,0 +1,195 @@
+"""Stage ``dof`` (order 90) and the camera keys of depth of field: a thin lens in front of the camera.
+
+Camera keys (docs/dof.md)::
+
+    aperture = 0.08                # lens diameter, scene units, >= 0; absent or 0 = pinhole
+                                   # (then no depth-of-field stage runs)
+    focus_distance = 6.0           # view depth of the plane of focus, > 0 (required when
+                                   # aperture > 0)
+    dof = "layered"                # "layered" (A-buffer / b-buffers), "gather" (single-layer
+                                   # baseline) or "reference" (thin-lens ray tracing)
+    dof_layers = 4                 # layered: surfaces peeled per ray, 1..16
+    dof_order = "depth"            # layered: accumulation order, "depth" or "thesis"
+    dof_samples = 256              # reference: lens rays per pixel, 2..65536
+    dof_seed = 0                   # reference: lens-sample seed, integer >= 0
+
+The stage runs after compositing, on the finished pinhole frame: ``gather`` blurs it,
+``layered`` adds the deeper layers and sub-pixel fragments (shaded by the same
+texture, bump and lighting functions as layer 0: :func:`shade_hits`) and recombines
+them through the b-buffers, ``reference`` re-traces the frame through the lens. It
+leaves ``ctx.data["dof"]`` (method, lens, timings, the A-buffer or the reference's
+convergence), which :attr:`fourtex.preview.pipeline.RenderResult.data` hands on.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from fourtex.preview.dof.bbuffer import DEFAULT_ORDER, ORDERS, recombine
+from fourtex.preview.dof.coc import Lens
+from fourtex.preview.dof.gather import gather
+from fourtex.preview.dof.layers import build_abuffer
+from fourtex.preview.dof.lens import render_reference
+from fourtex.preview.geometry import pack_primitives, trace_layers
+from fourtex.preview.pipeline import STAGES, flat_colors, register_stage
+from fourtex.preview.scene import SceneError, choice_parser, number, register_key
+from fourtex.preview.stages.bump import bump_radiance, warn_capped
+from fourtex.preview.stages.composite import composite
+from fourtex.preview.stages.geometry import object_lookups
+from fourtex.preview.stages.lighting import apply_lighting
+from fourtex.preview.stages.texture import filter_lookups, warn_nonfinite
+
+__all__ = ["DofStage", "DofSettings", "dof_settings", "shade_hits", "METHODS", "DEFAULT_LAYERS", "MAX_LAYERS",
+           "DEFAULT_SAMPLES", "MAX_SAMPLES"]
+
+METHODS = ("layered", "gather", "reference")
+DEFAULT_LAYERS = 4
+MAX_LAYERS = 16
+DEFAULT_SAMPLES = 256
+MAX_SAMPLES = 1 << 16
+DOF_KEYS = ("aperture", "focus_distance", "dof", "dof_layers", "dof_order", "dof_samples", "dof_seed")
+
+
+def _int(value, key, lo, hi):
+    if isinstance(value, bool) or not isinstance(value, int) or not lo <= value <= hi:
+        raise SceneError(f"expected an integer in {lo}..{hi}, got {value!r}", key)
+    return int(value)
+
+
+def _parse_aperture(value, key, ctx):
+    return number(value, key, ge=0.0)
+
+
+def _parse_focus(value, key, ctx):
+    return number(value, key, gt=0.0)
+
+
+def _parse_layers(value, key, ctx):
+    return _int(value, key, 1, MAX_LAYERS)
+
+
+def _parse_samples(value, key, ctx):
+    return _int(value, key, 2, MAX_SAMPLES)
+
+
+def _parse_seed(value, key, ctx):
+    return _int(value, key, 0, (1 << 63) - 1)
+
+
+@dataclass(frozen=True)
+class DofSettings:
+    """The validated depth-of-field keys of a scene's camera."""
+
+    aperture: float
+    focus_distance: float
+    method: str = "layered"
+    layers: int = DEFAULT_LAYERS
+    order: str = DEFAULT_ORDER
+    samples: int = DEFAULT_SAMPLES
+    seed: int = 0
+
+    def lens(self, camera) -> Lens:
+        return Lens.for_camera(camera, self.aperture, self.focus_distance)
+
+
+def dof_settings(scene) -> DofSettings | None:
+    """The scene's depth-of-field settings, None for a pinhole (SceneError naming a missing key)."""
+    ex = scene.camera.extra
+    a = float(ex.get("aperture", 0.0))
+    if not a > 0:
+        return None
+    if "focus_distance" not in ex:
+        raise SceneError("required when camera.aperture > 0", "camera.focus_distance")
+    return DofSettings(a, float(ex["focus_distance"]), ex.get("dof", "layered"), ex.get("dof_layers", DEFAULT_LAYERS),
+                       ex.get("dof_order", DEFAULT_ORDER), ex.get("dof_samples", DEFAULT_SAMPLES),
+                       ex.get("dof_seed", 0))
+
+
+def shade_hits(ctx, hits, X, Y, origins=None) -> np.ndarray:
+    """Composited colour (M, C) of arbitrary hits, shaded exactly as the pipeline shades its pixels.
+
+    Runs the same functions as the ``texture`` (20), ``flat`` (25), ``bump`` (30),
+    ``lighting`` (40) and ``composite`` (80) stages, each only when the scene asks for
+    it, on ``hits`` (row ``i``: the ray through screen point ``(X[i], Y[i])``, from the
+    camera or from ``origins[i]``): a surface shaded here has the value the pinhole
+    render gives it wherever it is the first surface.
+    """
+    scene, cam, C = ctx.scene, ctx.camera, ctx.channels
+    n = hits.obj.shape[0]
+    color = np.zeros((n, C))
+    alpha = np.zeros(n)
+    lookups = object_lookups(scene, ctx.settings, cam, hits, X, Y)
+    if origins is not None:
+        for lk in lookups:
+            if lk.filter == "reference" and lk.options.get("exact"):
+                raise SceneError("the reference filter's exact-ray mode casts from the camera, not from "
+                                 "lens points: not available with dof = \"reference\"",
+                                 f"{scene.objects[lk.object].key}.options.reference.exact")
+    if STAGES.get("texture").applies(scene):
+        bad = filter_lookups(scene, ctx.settings, lookups, color, alpha, C)
+        ctx.stats.filter_nonfinite += bad
+        warn_nonfinite(bad)
+    if STAGES.get("flat").applies(scene):
+        flat_colors(scene, hits, color, alpha, C)
+    radiance = {}
+    if STAGES.get("bump").applies(scene):
+        radiance, stats = bump_radiance(scene, cam, hits, origins)
+        warn_capped(stats)
+    if STAGES.get("lighting").applies(scene):
+        apply_lighting(scene, cam, hits, color, C, radiance, origins)
+    return composite(color, alpha, ctx.background)
+
+
+class DofStage:
+    """Order 90: the depth-of-field frame of a camera with a lens."""
+
+    name = "dof"
+    order = 90.0
+
+    def applies(self, scene) -> bool:
+        return float(scene.camera.extra.get("aperture", 0.0)) > 0.0
+
+    def run(self, ctx) -> None:
+        cfg = dof_settings(ctx.scene)
+        cam = ctx.camera
+        lens = cfg.lens(cam)
+        prims = ctx.scene.primitives
+        packed = pack_primitives(prims)
+        info = {"method": cfg.method, "lens": lens, "settings": cfg}
+        t0 = time.perf_counter()
+        if cfg.method == "gather":
+            depth = ctx.hits.dist
+            ctx.image = gather(ctx.image, depth, lens.signed_coc(depth), cam.width, cam.height)
+            info["seconds"] = {"gather": time.perf_counter() - t0}
+        elif cfg.method == "layered":
+            X, Y = cam.pixel_centers()
+            centre = trace_layers(cam, prims, X, Y, layers=cfg.layers, first=ctx.hits, differentials=False,
+                                  packed=packed)
+            t1 = time.perf_counter()
+            ab = build_abuffer(cam, prims, lens, centre, ctx.image, ctx.background,
+                               lambda h, x, y: shade_hits(ctx, h, x, y), packed=packed)
+            t2 = time.perf_counter()
+            ctx.image, binfo = recombine(ab, ctx.background, order=cfg.order)
+            t3 = time.perf_counter()
+            info.update(abuffer=ab, bbuffer=binfo,
+                        seconds={"peel": t1 - t0, "abuffer": t2 - t1, "bbuffer": t3 - t2})
+        else:
+            ctx.image, conv = render_reference(cam, lens, prims, packed,
+                                               lambda h, x, y, o: shade_hits(ctx, h, x, y, o),
+                                               samples=cfg.samples, seed=cfg.seed, channels=ctx.channels,
+                                               progress=ctx.settings.progress)
+            info.update(convergence=conv, seconds={"reference": time.perf_counter() - t0})
+        ctx.data["dof"] = info
+
+
+register_key("camera", "aperture", _parse_aperture)
+register_key("camera", "focus_distance", _parse_focus)
+register_key("camera", "dof", choice_parser(METHODS))
+register_key("camera", "dof_layers", _parse_layers)
+register_key("camera", "dof_order", choice_parser(ORDERS))
+register_key("camera", "dof_samples", _parse_samples)
+register_key("camera", "dof_seed", _parse_seed)
+register_stage(DofStage())
