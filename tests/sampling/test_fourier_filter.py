@@ -153,7 +153,8 @@ def test_property_finite_and_bounded_and_wrapped(s, t, j):
     # s + 10^6 (and t + 10^6) gives the same value: phases come from wrapped coordinates
     if abs(s) < 1e6 and abs(t) < 1e6:
         moved = sample("fourier", TEXTURE, np.array([s + 1e6]), np.array([t - 1e6]), J)[0]
-        wrap_err = abs((s + 1e6) - 1e6 - s) * 24 * 2 * np.pi * 12  # representation error of s + 1e6
+        # Representation errors of s + 1e6 and t - 1e6 (both coordinates move).
+        wrap_err = (abs((s + 1e6) - 1e6 - s) + abs((t - 1e6) + 1e6 - t)) * 24 * 2 * np.pi * 12
         assert np.all(np.abs(moved - out) <= 1e-9 + BOUND * wrap_err)
 
 
