@@ -4,9 +4,10 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from scipy.special import j1
 
 import fourtex.preview.dof.bbuffer as bb
-from fourtex.preview.dof.bbuffer import level_shares, level_variance, level_variances, recombine
+from fourtex.preview.dof.bbuffer import DISK_SIGMA, level_shares, level_variance, level_variances, recombine
 from fourtex.preview.dof.layers import ABuffer
 
 
@@ -40,6 +41,17 @@ def _point_over(W, H, p, coc_point, value=1000.0, behind_coc=0.0):
     return _abuffer(W, H, pixel, rank, coc, color)
 
 
+def test_disk_sigma_is_the_l2_closest_gaussian_to_the_disk_over_natural_images():
+    # Minimise the transfer-function error against a disk of radius 1 over a 1/w^2 spectrum.
+    w = np.linspace(1e-4, 60.0, 200001)
+    hd = 2 * j1(w) / w
+    sig = np.linspace(0.45, 0.7, 251)
+    cost = [np.trapezoid((hd - np.exp(-0.5 * (s * w) ** 2)) ** 2 / w, w) for s in sig]
+    assert sig[int(np.argmin(cost))] == pytest.approx(DISK_SIGMA, abs=0.002)
+    # The disk's own variance (sigma = R / 2) is not the optimum.
+    assert min(cost) < 0.8 * cost[int(np.argmin(abs(sig - 0.5)))]
+
+
 def test_level_variances_grow_fourfold_and_extrapolate_exactly():
     v = level_variances(12)
     assert v[0] == 0.0
@@ -60,24 +72,25 @@ def test_level_variances_grow_fourfold_and_extrapolate_exactly():
 
 @given(c=st.floats(0.0, 5000.0))
 @settings(max_examples=200, deadline=None)
-def test_level_shares_mix_to_the_disks_variance(c):
+def test_level_shares_mix_to_the_matched_gaussians_variance(c):
     var = level_variances(10)
     lev, share = level_shares(np.array([c, -c]), var)
     assert lev[0] == lev[1] and share[0] == share[1]
     L, t = int(lev[0]), float(share[0])
     assert 0.0 <= t <= 1.0
-    if c * c / 16 >= var[-1]:
+    target = (0.5 * DISK_SIGMA * c) ** 2
+    if target >= var[-1]:
         assert L == 9 and t == 0.0  # clamped at the coarsest level
     elif c < 1e-6:
         assert L == 0 and t == 0.0
     else:
         mix = (1 - t) * var[L] + t * var[L + 1]
-        assert mix == pytest.approx(c * c / 16, rel=1e-9, abs=1e-12)
+        assert mix == pytest.approx(target, rel=1e-9, abs=1e-12)
 
 
 @pytest.mark.parametrize("coc", [-0.7, -3.0, -9.5, -40.0, 2.5, 17.0])
 @pytest.mark.parametrize("order", ["depth", "thesis"])
-def test_a_blurred_point_conserves_mass_and_has_the_disks_variance(coc, order):
+def test_a_blurred_point_conserves_mass_and_has_the_matched_gaussians_variance(coc, order):
     W = H = 128
     p = 64 * W + 61
     # A point in front of the focus over an in-focus black layer: nothing competes with
@@ -93,7 +106,7 @@ def test_a_blurred_point_conserves_mass_and_has_the_disks_variance(coc, order):
     mx, my = (img * x).sum() / m, (img * y).sum() / m
     assert (mx, my) == pytest.approx((61.0, 64.0), abs=0.5)
     var = (img * ((x - mx) ** 2)).sum() / m
-    assert var == pytest.approx(coc * coc / 16, rel=0.1, abs=0.05)
+    assert var == pytest.approx((0.5 * DISK_SIGMA * coc) ** 2, rel=0.1, abs=0.05)
 
 
 def test_in_focus_fragments_come_back_bit_for_bit(rng):

@@ -1,9 +1,9 @@
 """The b-buffers: two Gaussian pyramids (in front of and behind the plane of focus) and their front-to-back recombination.
 
 Every fragment of the A-buffer (:mod:`fourtex.preview.dof.layers`) is blurred by the
-disk its circle of confusion ``c`` describes, approximated by the Gaussian of the
-same variance, ``sigma^2 = c^2 / 16`` per axis (a disk of radius ``r`` has
-``r^2 / 4``). The pyramid realises a few blurs cheaply (docs/dof.md "The b-buffers"):
+disk its circle of confusion ``c`` describes, approximated by the Gaussian closest to
+that disk over natural images: ``sigma = DISK_SIGMA * c / 2`` (:data:`DISK_SIGMA`). The
+pyramid realises a few blurs cheaply (docs/dof.md "The b-buffers"):
 
 * **Levels** ``L = 0 .. Lmax`` of the frame (sizes from :func:`fourtex.core.levels.level_sizes`);
   texel ``i`` of level ``L`` is centred on full-resolution pixel coordinate
@@ -32,8 +32,10 @@ same variance, ``sigma^2 = c^2 / 16`` per axis (a disk of radius ``r`` has
 
 Two orders (``order=``): ``"thesis"`` -- for each A-buffer layer in turn, its front
 levels near to far (most blurred first) then its back levels near to far; ``"depth"``
--- strictly by depth: every layer's items of one level together, levels near to far,
-layers in order within a level. docs/dof.md measures both; ``"depth"`` is the default.
+-- strictly by depth: fragments binned by the pyramid interval their blur falls in
+(between level ``L`` and ``L + 1``), bins near to far, layers in order within a bin, and
+a fragment's two level parts together. docs/dof.md measures both; ``"depth"`` is the
+default.
 """
 
 from __future__ import annotations
@@ -48,11 +50,17 @@ from fourtex._kernels.threads import for_row_blocks
 from fourtex.core.levels import level_sizes
 from fourtex.preview.dof.coc import FOCUS_EPS
 
-__all__ = ["ORDERS", "DEFAULT_ORDER", "SPLAT_SIGMA", "level_variance", "level_variances", "level_shares",
+__all__ = ["ORDERS", "DEFAULT_ORDER", "DISK_SIGMA", "SPLAT_SIGMA", "level_variance", "level_variances", "level_shares",
            "recombine"]
 
 ORDERS = ("depth", "thesis")
 DEFAULT_ORDER = "depth"
+#: Gaussian standard deviation per unit disk radius. The Gaussian of a disk's variance has
+#: ``0.5``; it matches the disk's transfer function only at zero frequency and keeps too
+#: much of the mid frequencies the disk removes. 0.560 minimises
+#: ``int |H_disk(w) - H_gauss(w)|^2 S(w) w dw`` for a natural-image power spectrum
+#: ``S ~ 1/w^2`` (``H_disk = 2 J1(R w) / (R w)``; 0.579 for ``1/w``, 0.551 for ``1/w^2.5``).
+DISK_SIGMA = 0.560
 #: Standard deviation of the splat kernel, in texels of the level splatted into.
 SPLAT_SIGMA = 0.5
 
@@ -124,11 +132,11 @@ def level_shares(coc, variances: np.ndarray):
     """Pyramid levels and shares of blurs ``coc`` (pixels, diameter): ``(level (N,), share (N,))``.
 
     A fragment goes ``1 - share`` to ``level`` and ``share`` to ``level + 1``, the
-    mixture having variance ``coc^2 / 16``; ``share`` is 0 in focus and at the coarsest
-    level.
+    mixture having the variance ``(DISK_SIGMA * coc / 2)^2`` of the matched Gaussian;
+    ``share`` is 0 in focus and at the coarsest level.
     """
     c = np.abs(np.asarray(coc, dtype=np.float64))
-    target = c * c / 16.0
+    target = (0.5 * DISK_SIGMA * c) ** 2
     top = variances.shape[0] - 1
     lev = np.clip(np.searchsorted(variances, target, side="right") - 1, 0, top)
     share = np.zeros_like(target)
@@ -378,7 +386,10 @@ def recombine(ab, background: np.ndarray, *, order: str = DEFAULT_ORDER, workers
     if order == "thesis":
         key = (rank * 2 + side) * nl + near_to_far
     else:
-        key = (side * nl + near_to_far) * K + rank
+        # The depth bin of a part is its fragment's (the lower of its two levels): both
+        # parts of a fragment stay together, before anything farther.
+        bin_ntf = np.where(side == 0, top - lev[f_idx], lev[f_idx])
+        key = ((side * nl + bin_ntf) * K + rank) * nl + near_to_far
     srt = np.lexsort((ab.pixel[f_idx], key))
     f_idx, p_lev, p_w, key = f_idx[srt], p_lev[srt], p_w[srt], key[srt]
     cov = ab.coverage[f_idx] * p_w
