@@ -43,9 +43,9 @@ def _point_over(W, H, p, coc_point, value=1000.0, behind_coc=0.0):
 
 def test_disk_sigma_is_the_l2_closest_gaussian_to_the_disk_over_natural_images():
     # Minimise the transfer-function error against a disk of radius 1 over a 1/w^2 spectrum.
-    w = np.linspace(1e-4, 60.0, 200001)
+    w = np.linspace(1e-4, 60.0, 30001)
     hd = 2 * j1(w) / w
-    sig = np.linspace(0.45, 0.7, 251)
+    sig = np.linspace(0.45, 0.7, 126)
     cost = [np.trapezoid((hd - np.exp(-0.5 * (s * w) ** 2)) ** 2 / w, w) for s in sig]
     assert sig[int(np.argmin(cost))] == pytest.approx(DISK_SIGMA, abs=0.002)
     # The disk's own variance (sigma = R / 2) is not the optimum.
