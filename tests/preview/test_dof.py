@@ -1,7 +1,6 @@
 """The depth-of-field stage: scene keys, pinhole equality, energy, hard cases, determinism, accuracy against the reference, effects combined."""
 
 import dataclasses
-import os
 
 import numpy as np
 import pytest
@@ -272,10 +271,20 @@ def test_one_layer_cannot_see_through_an_occluder_more_can():
 def test_the_same_frame_for_any_thread_count(monkeypatch, method):
     sc = with_cam(load_scene(SCENES / "dof_fence.toml", size=(40, 30)), dof=method, dof_samples=8)
     monkeypatch.setattr(threads, "MIN_PARALLEL_ROWS", 1)
+    used = set()
+    real_pool = threads._pool
+
+    def pool(workers):
+        used.add(workers)
+        return real_pool(workers)
+
+    monkeypatch.setattr(threads, "_pool", pool)
     frames = []
-    for cpus in (1, 2, 3, 7):
-        monkeypatch.setattr(os, "cpu_count", lambda c=cpus: c)
+    for n in (1, 2, 3, 7):
+        # for_row_blocks takes its worker count from numba's thread setting.
+        monkeypatch.setattr(threads.numba, "get_num_threads", lambda n=n: n)
         frames.append(render(sc, progress=False).image)
+    assert used == {2, 3, 7}  # the kernels really ran on that many threads
     for f in frames[1:]:
         np.testing.assert_array_equal(f, frames[0])
 
