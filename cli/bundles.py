@@ -9,8 +9,10 @@ import click
 import numpy as np
 
 from fourtex.analysis.reconstruct import reconstruct as rebuild
-from fourtex.cli.common import check_output_file, handle_errors
+from fourtex.cli.common import IMAGE_OUTPUT_EXTENSIONS, check_extension, check_output_file, handle_errors
+from fourtex.core.errors import FourtexError
 from fourtex.formats.bundle import load_bundle, read_manifest
+from fourtex.formats.integrity import verify_bundle
 from fourtex.formats.sbmfile import read_sbm_header
 from fourtex.io.images import read_image, write_image
 
@@ -32,6 +34,7 @@ def reconstruct(bundle, level, out):
     Example:
       fourtex reconstruct out/brick.ftex --level 3 -o brick_L3.exr
     """
+    check_extension(out, IMAGE_OUTPUT_EXTENSIONS, "'-o' / '--output'")
     check_output_file(out)
     b = load_bundle(bundle)
     if level >= len(b.levels):
@@ -58,17 +61,20 @@ def reconstruct(bundle, level, out):
 @click.option("--json", "as_json", is_flag=True, help="Print the manifest as JSON.")
 @handle_errors
 def inspect(bundle, as_json):
-    """Summarise a bundle: levels, bins, bytes and memory multiples.
+    """Summarise a bundle: levels, bins, bytes and memory multiples; verify its files.
+
+    Every file is checked against the size and SHA-256 the manifest records. Exit
+    status: 0 intact, 1 damaged (the summary is still printed) or unreadable.
 
     \b
     Example:
       fourtex inspect out/brick.ftex
     """
-
-
     m = read_manifest(bundle)
+    check = verify_bundle(bundle)
     if as_json:
         click.echo(json.dumps(m, indent=1))
+        _exit_if_damaged(bundle, check)
         return
     p = m["params"]
     src = m["source"]
@@ -92,11 +98,30 @@ def inspect(bundle, as_json):
                f"({mem['mip_multiple']:.3f}x); sets {mem['sets_bytes']:,} B ({mem['sets_multiple']:.3f}x); "
                f"total {mem['total_multiple']:.3f}x")
     if "normals" in m["files"]:
-
-
-        hdr = read_sbm_header(Path(bundle) / m["files"]["normals"])
+        try:
+            hdr = read_sbm_header(Path(bundle) / m["files"]["normals"])
+        except FourtexError as e:
+            hdr = None
+            click.echo(f"  normals    unreadable ({e.reason})")
+    if "normals" in m["files"] and hdr is not None:
         ks = " ".join(f"{lv['width']}x{lv['height']}:k={lv['k']}" for lv in hdr["levels"])
         click.echo(f"  normals    SBM v{hdr['version']} {m['files']['normals']} "
                    f"(vectors={(hdr.get('params') or {}).get('vectors')}, "
                    f"replaced normals {(hdr.get('source') or {}).get('replaced_normals')})")
         click.echo(f"    levels   {ks}")
+    records = m.get("integrity") or {}
+    if check.ok and check.verified:
+        click.echo(f"  integrity  intact: {len(records)} files, {sum(r['size'] for r in records.values()):,} B "
+                   f"(sizes and SHA-256 as recorded)")
+    elif check.ok:
+        click.echo("  integrity  unverified: no integrity records (written before bundle format 2)")
+    else:
+        click.echo(f"  integrity  DAMAGED: {check.describe()}")
+    _exit_if_damaged(bundle, check)
+
+
+def _exit_if_damaged(bundle, check) -> None:
+    if not check.ok:
+        click.echo(f"error: {bundle}: damaged bundle ({check.describe()}); run fourtex preprocess again "
+                   f"to rebuild it", err=True)
+        raise SystemExit(1)

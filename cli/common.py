@@ -195,3 +195,20 @@ max_pixels_option = click.option(
     "--max-pixels", type=click.IntRange(1), default=None, metavar="N",
     help="Refuse images of more pixels, checked from the header before decoding "
          "[default: what this machine's memory holds, about memory / 256 B; or $FOURTEX_MAX_PIXELS].")
+
+
+#: Image files fourtex writes, by extension (``fourtex.io.images.write_image`` decides the encoding).
+IMAGE_OUTPUT_EXTENSIONS = (".png", ".exr", ".tif", ".tiff")
+
+
+def check_extension(path, allowed, option: str) -> None:
+    """Usage error (exit 2) unless ``path`` ends in one of ``allowed``: checked before any work."""
+    if Path(path).suffix.lower() not in allowed:
+        raise click.BadParameter(f"{path}: unsupported extension {Path(path).suffix or '(none)'!r} "
+                                 f"(use {', '.join(allowed)})", param_hint=option)
+
+
+def check_report_path(path) -> None:
+    """A ``--report`` path must be ``*.json``, a file (not a folder), and writable: checked before any work."""
+    check_extension(path, (".json",), "'--report'")
+    check_output_file(path, "'--report'")

@@ -25,6 +25,7 @@ COMMANDS = {
     "compare": ("compare", "compare"),
     "sbm": ("sbm", "sbm"),
     "shader": ("shader", "shader"),
+    "verify": ("verify", "verify"),
 }
 
 

@@ -1,29 +1,17 @@
-"""``fourtex preprocess``: textures → bundles, in batch."""
+"""``fourtex preprocess``: textures → bundles, in batch (the engine is :mod:`fourtex.batch.engine`)."""
 
 from __future__ import annotations
 
-import sys
+import functools
 
 import click
-from tqdm import tqdm
 
-from fourtex.batch.discover import discover
-from fourtex.batch.jobs import run_batch
-from fourtex.batch.report import write_report
-from fourtex.cli.common import (
-    FrequenciesType,
-    ParamField,
-    check_output_dir,
-    check_output_file,
-    fail,
-    interactive,
-    max_pixels_option,
-    set_max_pixels,
-)
-from fourtex.core.constants import COLORSPACES
-from fourtex.core.errors import FourtexError
+from fourtex.batch.incremental import bundle_identity, plan_bundle
+from fourtex.batch.job import Job
+from fourtex.cli.batching import batch_options, run_command
+from fourtex.cli.common import FrequenciesType, ParamField, check_output_dir, max_pixels_option, set_max_pixels
+from fourtex.core.constants import BUNDLE_COMPRESSIONS, COLORSPACES, DEFAULT_BUNDLE_COMPRESSION
 from fourtex.core.params import DEFAULTS, MAX_ANGLES, SIGMA_RANGE, PreprocessParams, SBMParams
-from fourtex.formats.bundle import COMPRESSIONS, DEFAULT_COMPRESSION
 
 
 @click.command("preprocess")
@@ -53,71 +41,56 @@ from fourtex.formats.bundle import COMPRESSIONS, DEFAULT_COMPRESSION
                    "no colour decoding, plus an SBM file in the bundle.")
 @click.option("--vectors", default="auto", show_default=True,
               help="SBM exemplars per texel for normal maps: 'auto' (level + 1) or an integer.")
-@click.option("--compression", type=click.Choice(COMPRESSIONS), default=DEFAULT_COMPRESSION,
+@click.option("--compression", type=click.Choice(BUNDLE_COMPRESSIONS), default=DEFAULT_BUNDLE_COMPRESSION,
               show_default=True, help="EXR compression of the bundle images (none: fastest, zip: smallest).")
-@click.option("-j", "--jobs", type=click.IntRange(1), default=None, help="Worker processes [default: all cores].")
-@click.option("--force", is_flag=True, help="Redo textures whose bundle is up to date.")
-@click.option("-q", "--quiet", is_flag=True,
-              help="No progress bar and no summary (both are shown only on a terminal anyway).")
-@click.option("--report", "report", type=click.Path(dir_okay=False), default=None,
-              help="Write a JSON report, one row per texture.")
 @max_pixels_option
+@batch_options
 def preprocess(paths, out, dft, harshness, fourier_from_level, angles, frequencies, rank, sigma, colorspace,
-               normal_globs, vectors, compression, jobs, force, quiet, report, max_pixels):
-    """Pre-process textures (files or folders) into bundles.
+               normal_globs, vectors, compression, max_pixels, jobs, force, keep_extension, executor, scheduler, shard,
+               quiet, report):
+    """Pre-process textures (files or folders, searched recursively) into bundles.
 
     Each texture becomes OUT/<relative path>/<stem>.ftex/ with manifest.json,
-    mip.exr (harsh MIP pyramid, TextureSystem-ready) and freqsets.exr.
+    mip.exr (harsh MIP pyramid, TextureSystem-ready) and freqsets.exr; the manifest
+    records every file's size and SHA-256. A texture whose bundle is up to date (same
+    source, parameters and fourtex version, files intact) is skipped; a damaged one is
+    rebuilt. Two inputs that map to one bundle are a usage error (see --keep-extension).
+
     Exit status: 0 all done, 1 some texture failed (the others are written),
-    2 usage error.
+    2 usage error (nothing done), 130 interrupted (after the textures in progress).
 
     \b
-    Example:
+    Examples:
       fourtex preprocess samples/textures -o out --jobs 2 --report out/report.json
+      fourtex preprocess lib -o out --shard 2/4
+      fourtex preprocess lib -o /shared/out --executor dask --scheduler tcp://10.0.0.5:8786
     """
     check_output_dir(out)
-    if report:
-        check_output_file(report, "'--report'")
     set_max_pixels(max_pixels)
-    sbm_checked = _sbm_params(vectors)
-    try:
-        tasks = discover(paths, out, normal_globs=normal_globs)
-    except FourtexError as e:
-        fail(str(e), 2)
-    if not tasks:
-        fail("no images found in " + ", ".join(paths), 2)
     params = PreprocessParams(dft=dft, harshness=harshness, fourier_from_level=fourier_from_level,
                               angles=angles, frequencies=frequencies, rank=rank, sigma=sigma)
-    sbm_params = sbm_checked if any(t.normal_map for t in tasks) else None
-    bar = tqdm(total=len(tasks), unit="tex", disable=quiet or not interactive(), dynamic_ncols=True)
+    sbm = _sbm_params(vectors)
+    job = Job("preprocess", {"params": params.to_dict(), "colorspace": colorspace, "sbm": sbm,
+                             "compression": compression})
+    identity = functools.partial(bundle_identity, params, colorspace=colorspace, sbm=sbm, compression=compression)
 
-    def progress(row):
-        bar.update(1)
-        if row["status"] == "failed":
-            bar.write(f"error: {row['error'].splitlines()[0]}", file=sys.stderr)
+    def plan(task, *, force):
+        return plan_bundle(task, identity(normal_map=task.normal_map), force=force)
 
-    try:
-        rows = run_batch(tasks, params, jobs=jobs, colorspace=colorspace, force=force, progress=progress,
-                         sbm_params=sbm_params, compression=compression)
-    finally:
-        bar.close()
-    if report:
-        write_report(report, rows, params=params.to_dict())
-    failed = [r for r in rows if r["status"] == "failed"]
-    if not quiet and interactive():  # like maketx: nothing but errors when piped
-        ok = sum(r["status"] == "ok" for r in rows)
-        skipped = sum(r["status"] == "skipped" for r in rows)
-        click.echo(f"{ok} written, {skipped} up to date, {len(failed)} failed -> {out}", err=True)
-    sys.exit(1 if failed else 0)
+    report_params = {**params.to_dict(), "colorspace": colorspace, "compression": compression,
+                     "vectors": sbm["vectors"], "normal_maps": list(normal_globs), "keep_extension": keep_extension}
+    run_command("preprocess", paths, out, suffix=".ftex", job=job, plan=plan, params=report_params,
+                normal_globs=normal_globs, keep_extension=keep_extension, jobs=jobs, force=force, quiet=quiet,
+                report=report, executor=executor, scheduler=scheduler, shard_spec=shard)
 
 
 def _sbm_params(vectors: str) -> dict:
-    if vectors == "auto":
+    if str(vectors).strip().lower() == "auto":
         return {"vectors": "auto"}
     try:
         k = int(vectors)
     except ValueError:
-        raise click.BadParameter(f"{vectors!r} is neither 'auto' nor an integer", param_hint="--vectors")
+        raise click.BadParameter(f"{vectors!r} is neither 'auto' nor an integer", param_hint="--vectors") from None
     try:
         return {"vectors": SBMParams.check("vectors", k)}
     except ValueError as e:

@@ -1,80 +1,126 @@
-"""Executors: how a batch runs its per-texture jobs (in this process, or in a pool of worker processes).
+"""Executors: where a batch runs its per-texture jobs.
 
-An executor is ``run(fn, items, *, jobs, progress) -> list`` of results in item order;
-``fn(item, threads)`` must be picklable and must never raise for bad input (jobs
-return failed rows). Executors register in :data:`EXECUTORS` (docs/architecture.md,
-"Adding an executor").
+An executor is a class registered in :data:`EXECUTORS`, built as
+``factory(jobs=None, scheduler=None)``, with
+
+- ``start(count, out_dir=None, source=None)``: get ready for about ``count`` textures
+  writing under ``out_dir`` (spawn workers, connect, check the workers can see the
+  output folder and the ``source`` of one texture); may be called early, while the
+  parent still checks which outputs are up to date, and more than once;
+- ``run(job, items, *, progress, on_crash, stop, hard_stop) -> list``: ``(row,
+  attempts)`` per item in item order, None for items never started (interrupted).
+  ``job(item, threads) -> row`` is a picklable :class:`fourtex.batch.job.Job`;
+  ``progress(index, row, attempts)`` is called in the parent as each finishes;
+  ``on_crash(item, message) -> row`` builds the failed row of a texture whose worker
+  died too often; ``stop`` / ``hard_stop`` are events (finish the running textures /
+  stop now);
+- ``close()``.
+
+``local`` (the default) runs jobs in this process (one job) or in a pool of spawned
+worker processes (:mod:`fourtex.batch.pool`); ``dask`` runs one task per texture on a
+Dask cluster (:mod:`fourtex.batch.dask_executor`, optional extra ``fourtex[dask]``,
+registered lazily). See docs/batch.md.
 """
 
 from __future__ import annotations
 
-import multiprocessing
 import os
-from concurrent.futures import ProcessPoolExecutor, as_completed
 
-import numba
-
+from fourtex.batch.pool import ProcessPool
+from fourtex.core.errors import FourtexError
 from fourtex.core.registry import Registry
 
-#: name -> executor function (signature in the module docstring).
+#: name -> executor class (interface in the module docstring).
 EXECUTORS: Registry = Registry("executor")
 
 
-def _init_worker(threads: int) -> None:
-    numba.set_num_threads(max(1, min(threads, numba.config.NUMBA_NUM_THREADS)))
+class ExecutorUnavailable(FourtexError):
+    """An executor cannot start (unreachable cluster, workers that cannot see the files): no work was done."""
 
 
-def run_local(fn, items: list, *, jobs: int | None = None, progress=None, on_crash=None) -> list:
-    """Run ``fn(item, threads)`` for every item: in this process (``jobs == 1``) or in a process pool.
+def cores() -> int:
+    """Cores this process may use (its CPU affinity where the platform tells it)."""
+    try:
+        return len(os.sched_getaffinity(0)) or 1
+    except (AttributeError, OSError):
+        return os.cpu_count() or 1
+
+
+class LocalExecutor:
+    """Jobs on this machine: in this process for one job at a time, else in worker processes.
 
     Parameters
     ----------
-    fn : picklable callable
-        ``fn(item, threads) -> result``; ``threads`` is each job's share of the cores.
-    items : list
     jobs : int, optional
-        Concurrent jobs (default: all cores), at most one per item.
-    progress : callable, optional
-        Called with each finished result, in completion order.
-    on_crash : callable, optional
-        ``on_crash(item, exc) -> result`` for an item whose worker process died (e.g.
-        killed for memory); without it the exception propagates.
-
-    Returns
-    -------
-    list
-        One result per item, in item order.
+        Concurrent jobs (default: all cores), at most one per texture. Each job gets an
+        equal share of the cores as threads.
+    scheduler : None
+        Not used (a usage error if given).
     """
-    cores = os.cpu_count() or 1
-    jobs = cores if jobs is None else max(1, int(jobs))
-    jobs = min(jobs, max(1, len(items)))
-    threads = max(1, cores // jobs)
-    results: list = [None] * len(items)
-    if jobs == 1:
+
+    name = "local"
+
+    def __init__(self, *, jobs: int | None = None, scheduler: str | None = None):
+        if scheduler is not None:
+            raise ValueError("--scheduler is for --executor dask")
+        self.jobs = cores() if jobs is None else max(1, int(jobs))
+        self._pool: ProcessPool | None = None
+
+    def workers_for(self, count: int) -> int:
+        return max(1, min(self.jobs, count))
+
+    def start(self, count: int, out_dir=None, source: str | None = None) -> None:
+        workers = self.workers_for(count)
+        if workers > 1 and self._pool is None:
+            self._pool = ProcessPool(workers, max(1, cores() // workers))
+            self._pool.start()
+
+    def run(self, job, items: list, *, progress=None, on_crash=None, stop=None, hard_stop=None) -> list:
+        if not items:
+            return []
+        self.start(len(items))
+        if self._pool is not None:
+            return self._pool.run(job, items, progress=progress, on_crash=on_crash, stop=stop, hard_stop=hard_stop)
+        results: list = [None] * len(items)
+        threads = cores()
         for i, item in enumerate(items):
-            results[i] = fn(item, threads)
-            if progress:
-                progress(results[i])
-        return results
-    # spawn, not fork: a parent that already ran a numba parallel kernel holds an
-    # OpenMP runtime that must not be forked. Not forkserver either: on Python 3.11 its
-    # server ignores the parent's sys.path and imports from the current folder, where
-    # a source checkout's fourtex/ would shadow the installed package.
-    ctx = multiprocessing.get_context("spawn")
-    with ProcessPoolExecutor(max_workers=jobs, mp_context=ctx, initializer=_init_worker,
-                             initargs=(threads,)) as pool:
-        futures = {pool.submit(fn, item, threads): i for i, item in enumerate(items)}
-        for fut in as_completed(futures):
-            i = futures[fut]
+            if stop is not None and stop.is_set():
+                break
             try:
-                results[i] = fut.result()
-            except Exception as e:  # the worker itself died
-                if on_crash is None:
-                    raise
-                results[i] = on_crash(items[i], e)
+                row = job(item, threads)
+            except Exception as e:  # noqa: BLE001 - a job must never raise; report the bug instead
+                row = on_crash(item, f"job raised {type(e).__name__}: {e}")
+            results[i] = (row, 1)
             if progress:
-                progress(results[i])
-    return results
+                progress(i, row, 1)
+        return results
+
+    def close(self) -> None:
+        if self._pool is not None:
+            self._pool.close()
+            self._pool = None
 
 
-EXECUTORS.register("local", run_local)
+EXECUTORS.register("local", LocalExecutor)
+EXECUTORS.register_lazy("dask", "fourtex.batch.dask_executor:DaskExecutor",
+                        hint="install the extra: pip install 'fourtex[dask]'")
+
+
+def run_local(fn, items: list, *, jobs: int | None = None, progress=None, on_crash=None) -> list:
+    """Run ``fn(item, threads)`` for every item with the local executor; results in item order.
+
+    ``progress(result)`` is called as each finishes; ``on_crash(item, message)`` gives the
+    result of an item whose worker died twice (default: an exception is raised).
+    """
+    def crash(item, message):
+        if on_crash is None:
+            raise RuntimeError(message)
+        return on_crash(item, message)
+
+    ex = LocalExecutor(jobs=jobs)
+    try:
+        out = ex.run(fn, list(items), progress=(lambda i, r, a: progress(r)) if progress else None,
+                     on_crash=crash)
+    finally:
+        ex.close()
+    return [r for r, _ in out]

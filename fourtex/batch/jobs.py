@@ -3,35 +3,60 @@
 Each job is a pure function of plain picklable values (a task and parameters) that
 returns one report row and never raises for bad input, so any executor
 (:mod:`fourtex.batch.executors`) can run it. A failing texture returns a ``failed``
-row; it never stops the others.
+row; it never stops the others. Whether a job runs at all (its output may be up to
+date) is decided before, by :mod:`fourtex.batch.incremental`; the batch entry points
+:func:`preprocess_task` and :func:`sbm_task` are the :data:`fourtex.batch.job.JOBS`.
 """
 
 from __future__ import annotations
 
-import functools
 import os
 import time
 import traceback
+from contextlib import contextmanager
 from pathlib import Path
+
+import numba
+import OpenImageIO as oiio
 
 from fourtex import __version__
 from fourtex.batch.discover import Task
-from fourtex.batch.executors import EXECUTORS
-from fourtex.bump.normals import load_normal_input
+from fourtex.batch.incremental import bundle_identity, sbm_header_params, sbm_job_params
+from fourtex.bump.normals import load_normal_input, plausibility_warning
 from fourtex.bump.sbm import sbm_pyramid
+from fourtex.core.constants import DEFAULT_BUNDLE_COMPRESSION
 from fourtex.core.errors import FourtexError
-from fourtex.core.params import DEFAULT_MAX_CYCLES, DEFAULT_MAX_SAMPLES, PreprocessParams, SBMParams
-from fourtex.formats.bundle import DEFAULT_COMPRESSION, FORMAT_VERSION, read_manifest, write_bundle
-from fourtex.formats.sbmfile import VERSION as SBM_VERSION
+from fourtex.core.params import PreprocessParams, SBMParams
+from fourtex.formats.bundle import write_bundle
+from fourtex.formats.integrity import INTEGRITY_KEY, sbm_arrays_sha256
 from fourtex.formats.sbmfile import write_sbm, write_sbm_text
 from fourtex.io.hashing import sha256_file
 from fourtex.io.images import read_image
 from fourtex.preprocess.pipeline import preprocess_image
 
+#: Defaults of the `sbm_job` parameters (also the CLI defaults).
+JOB_DEFAULTS = sbm_job_params()
 
-def preprocess_job(task: Task, params: PreprocessParams, *, colorspace: str = "auto", force: bool = False,
-                   workers: int | None = None, sbm_params: dict | None = None,
-                   compression: str | None = None) -> dict:
+
+@contextmanager
+def threads_for_job(threads: int | None):
+    """numba and OpenImageIO use ``threads`` threads for the block (this thread's numba setting)."""
+    if not threads:
+        yield
+        return
+    before = numba.get_num_threads()
+    oiio_before = oiio.get_int_attribute("threads", 0)
+    numba.set_num_threads(max(1, min(int(threads), numba.config.NUMBA_NUM_THREADS)))
+    oiio.attribute("threads", int(threads))
+    try:
+        yield
+    finally:
+        numba.set_num_threads(before)
+        oiio.attribute("threads", oiio_before)
+
+
+def preprocess_job(task: Task, params: PreprocessParams, *, colorspace: str = "auto", workers: int | None = None,
+                   sbm_params: dict | None = None, compression: str | None = None) -> dict:
     """Pre-process one texture into its bundle; never raises for bad input.
 
     Parameters
@@ -40,8 +65,6 @@ def preprocess_job(task: Task, params: PreprocessParams, *, colorspace: str = "a
         Source image and bundle path.
     params : PreprocessParams
     colorspace : {"auto", "srgb", "linear"}
-    force : bool
-        Rebuild even when the bundle is up to date.
     workers : int, optional
         Threads for this texture's FFTs and kernels.
     sbm_params : dict, optional
@@ -52,30 +75,20 @@ def preprocess_job(task: Task, params: PreprocessParams, *, colorspace: str = "a
     Returns
     -------
     dict
-        One report row: ``source``, ``bundle``, ``status`` ("ok" | "skipped" |
-        "failed"), ``seconds``, ``width``, ``height``, ``channels``,
-        ``memory_multiple``, ``timings`` and ``error`` (text, for failures).
+        One job row: ``status`` ("ok" | "failed"), ``seconds``, ``width``, ``height``,
+        ``channels``, ``memory_multiple``, ``normal_map``, ``timings`` and ``error``
+        (text, for failures).
     """
     t0 = time.perf_counter()
-    row = {"source": task.source, "bundle": task.bundle, "status": "failed", "seconds": 0.0,
-           "width": None, "height": None, "channels": None, "memory_multiple": None,
-           "normal_map": task.normal_map, "timings": {}, "error": None}
+    row = {"status": "failed", "seconds": 0.0, "width": None, "height": None, "channels": None,
+           "memory_multiple": None, "normal_map": task.normal_map, "timings": {}, "error": None}
     try:
         p = params if isinstance(params, PreprocessParams) else PreprocessParams.from_dict(params)
-        compression = compression or DEFAULT_COMPRESSION
-        digest = sha256_file(task.source)
-        wanted = _identity(p, colorspace, task.normal_map, sbm_params, compression)
-        if not force and Path(task.bundle, "manifest.json").exists():
-            try:
-                old = read_manifest(task.bundle)
-                if old["source"].get("sha256") == digest and old.get("identity") == wanted:
-                    row.update(status="skipped", width=old["width"], height=old["height"],
-                               channels=old["channels"],
-                               memory_multiple=old["memory"]["total_multiple"])
-                    return row
-            except FourtexError:
-                pass  # unreadable old bundle: rebuild it
+        compression = compression or DEFAULT_BUNDLE_COMPRESSION
+        identity = bundle_identity(p, colorspace=colorspace, normal_map=task.normal_map, sbm=sbm_params,
+                                   compression=compression)
         t_read = time.perf_counter()
+        digest = sha256_file(task.source)
         image = read_image(task.source, colorspace=colorspace, data=task.normal_map)
         row["timings"]["read"] = time.perf_counter() - t_read
         result = preprocess_image(image.pixels, params=p, alpha_channel=image.alpha_channel, workers=workers)
@@ -86,10 +99,10 @@ def preprocess_job(task: Task, params: PreprocessParams, *, colorspace: str = "a
                   "channel_names": list(image.channel_names)}
         extra = {}
         if task.normal_map:
-            extra = _sbm_writer(task.source, sbm_params or {})
+            extra = _sbm_writer(task.source, {k: v for k, v in (sbm_params or {}).items() if k != "text"})
         t_write = time.perf_counter()
-        manifest = write_bundle(result, task.bundle, source=source, extra_files=extra,
-                                identity=wanted, compression=compression)
+        manifest = write_bundle(result, task.output, source=source, extra_files=extra,
+                                identity=identity, compression=compression)
         row["timings"]["write"] = time.perf_counter() - t_write
         row.update(status="ok", width=result.width, height=result.height, channels=result.channels,
                    memory_multiple=manifest["memory"]["total_multiple"])
@@ -104,14 +117,6 @@ def preprocess_job(task: Task, params: PreprocessParams, *, colorspace: str = "a
     return row
 
 
-def _identity(params: PreprocessParams, colorspace: str, normal_map: bool, sbm_params, compression: str) -> dict:
-    """What must match for an existing bundle to be reused (besides the source hash)."""
-    return {"params": params.to_dict(), "colorspace": colorspace, "normal_map": normal_map,
-            "sbm": dict(sbm_params or {}) if normal_map else None,
-            "sbm_version": SBM_VERSION if normal_map else None,
-            "compression": compression, "format_version": FORMAT_VERSION, "tool": __version__}
-
-
 def _sbm_writer(source: str, sbm_params: dict) -> dict:
     """The bundle's ``normals.sbm`` writer: the same job as ``fourtex sbm``."""
     def write(path):
@@ -120,12 +125,6 @@ def _sbm_writer(source: str, sbm_params: dict) -> dict:
             raise FourtexError(f"SBM pre-processing failed: {row['error']}", source)
 
     return {"normals.sbm": write}
-
-
-#: Defaults of the `sbm_job` parameters (also the CLI defaults).
-JOB_DEFAULTS = {"vectors": "auto", "seed": 0, "max_cycles": DEFAULT_MAX_CYCLES,
-                "max_samples": DEFAULT_MAX_SAMPLES, "input": "auto", "height_scale": 1.0,
-                "text": False}
 
 
 def sbm_job(path, out_path, params: dict | None = None) -> dict:
@@ -147,35 +146,30 @@ def sbm_job(path, out_path, params: dict | None = None) -> dict:
     -------
     dict
         A report row: ``input``, ``output``, ``status`` ("ok" or "failed"), ``seconds``,
-        ``error`` (None or the message), and when ok ``kind``, ``width``, ``height``,
-        ``levels``, ``k`` (slots per level), ``replaced_normals``, ``sha256``,
-        ``text_output`` and ``level_stats``. Bad input (a `FourtexError`) and write errors
-        give a failed row; programming errors propagate.
+        ``error`` (None or the message), ``warnings`` (list of text), and when ok
+        ``kind``, ``width``, ``height``, ``levels``, ``k`` (slots per level),
+        ``replaced_normals``, ``sha256``, ``text_output`` and ``level_stats``. Bad input
+        (a `FourtexError`) and write errors give a failed row; programming errors
+        propagate.
     """
     t0 = time.perf_counter()
-    p = dict(JOB_DEFAULTS)
-    unknown = set(params or {}) - set(JOB_DEFAULTS)
-    if unknown:
-        raise ValueError(f"unknown sbm_job parameters {sorted(unknown)}")
-    p.update(params or {})
-    row = {"input": str(path), "output": str(out_path), "status": "failed", "seconds": 0.0, "error": None}
+    p = sbm_job_params(params)
+    row = {"input": str(path), "output": str(out_path), "status": "failed", "seconds": 0.0, "error": None,
+           "warnings": []}
     try:
         src = load_normal_input(path, input=p["input"], height_scale=p["height_scale"])
         learn = SBMParams(vectors=p["vectors"], seed=p["seed"], max_cycles=p["max_cycles"],
                           max_samples=p["max_samples"])
         result = sbm_pyramid(src.normals, params=learn)
-        params_out = result.params.to_dict()
-        params_out["input"] = p["input"]
-        if src.kind == "height":
-            params_out["height_scale"] = float(p["height_scale"])
         meta = {
             "fourtex_version": __version__,
             "source": {"name": os.path.basename(str(path)), "sha256": src.sha256, "kind": src.kind,
                        "channels": src.channels, "format": src.source_format,
                        "replaced_normals": src.n_replaced},
-            "params": params_out,
+            "params": sbm_header_params(p, src.kind),
             "learning": [{k: s[k] for k in ("level", "cycles_mean", "cycles_max", "capped")}
                          for s in result.stats],
+            INTEGRITY_KEY: {"arrays_sha256": sbm_arrays_sha256(result.levels)},
         }
         write_sbm(out_path, result.levels, meta)
         text_out = None
@@ -188,6 +182,12 @@ def sbm_job(path, out_path, params: dict | None = None) -> dict:
         row["error"] = f"{out_path}: cannot write ({e.strerror or e})"
     else:
         h, w = src.normals.shape[:2]
+        if src.n_replaced:
+            row["warnings"].append(f"{path}: {src.n_replaced} zero or non-finite normals replaced by (0, 0, 1)")
+        if p["input"] == "auto":
+            warning = plausibility_warning(src.stats, str(path))
+            if warning:
+                row["warnings"].append(warning)
         row.update({"status": "ok", "kind": src.kind, "width": w, "height": h, "levels": len(result.levels),
                     "k": [lv.k for lv in result.levels], "replaced_normals": src.n_replaced,
                     "sha256": src.sha256, "text_output": text_out,
@@ -196,22 +196,28 @@ def sbm_job(path, out_path, params: dict | None = None) -> dict:
     return row
 
 
-def _preprocess_call(task: Task, threads: int, **kwargs) -> dict:
-    return preprocess_job(task, workers=threads, **kwargs)
+def preprocess_task(task: Task, threads: int, *, params: dict, colorspace: str = "auto", sbm: dict | None = None,
+                    compression: str | None = None) -> dict:
+    """The ``preprocess`` batch job: :func:`preprocess_job` with ``threads`` threads."""
+    with threads_for_job(threads):
+        return preprocess_job(task, PreprocessParams.from_dict(params), colorspace=colorspace, workers=threads,
+                              sbm_params=sbm, compression=compression)
 
 
-def _crashed_row(task: Task, exc: BaseException) -> dict:
-    return {"source": task.source, "bundle": task.bundle, "status": "failed", "seconds": 0.0,
-            "error": f"{task.source}: worker failed: {exc!r}"}
+def sbm_task(task: Task, threads: int, *, params: dict) -> dict:
+    """The ``sbm`` batch job: :func:`sbm_job` with ``threads`` threads; never raises.
 
-
-def run_batch(tasks: list[Task], params: PreprocessParams, *, jobs: int | None = None, colorspace: str = "auto",
-              force: bool = False, progress=None, sbm_params: dict | None = None,
-              compression: str | None = None, executor: str = "local") -> list[dict]:
-    """Pre-process every task with an executor (default: ``jobs`` worker processes); rows in task order.
-
-    ``progress`` is called with each finished row (for a progress bar).
+    A stale text export (``<output>.txt`` of an older SBM file) is removed when the SBM
+    file is rewritten without ``text``.
     """
-    fn = functools.partial(_preprocess_call, params=params, colorspace=colorspace, force=force,
-                           sbm_params=sbm_params, compression=compression)
-    return EXECUTORS.get(executor)(fn, tasks, jobs=jobs, progress=progress, on_crash=_crashed_row)
+    with threads_for_job(threads):
+        try:
+            row = sbm_job(task.source, task.output, params)
+        except Exception as e:  # keep going: one bad file must not stop the batch
+            return {"status": "failed", "error": f"{task.source}: internal error {type(e).__name__}: {e}\n"
+                                                 f"{traceback.format_exc()}"}
+    row.pop("input", None)
+    text = Path(task.output + ".txt")
+    if row["status"] == "ok" and not sbm_job_params(params)["text"] and text.is_file():
+        text.unlink()
+    return row

@@ -34,6 +34,16 @@ ZERO_LENGTH = 0.01
 
 INPUT_KINDS = ("auto", "height", "normal")
 
+#: A tangent-space normal map stores unit vectors: the mean of ``| |2c - 1| - 1 |`` is about
+#: 0.004 for 8-bit quantisation and stays below 0.05 with lossy compression; a photograph's
+#: mid-tones decode to short vectors (0.5 or more).
+PLAUSIBLE_LENGTH_ERROR = 0.1
+#: Tangent-space normals point out of the surface (z >= 0); a photograph's blue channel is
+#: below mid-grey (z < 0) for a large share of its texels.
+PLAUSIBLE_INWARD_FRACTION = 0.05
+#: Texels sampled (a regular stride) for the plausibility statistics.
+_STAT_SAMPLES = 1 << 18
+
 FLAT = np.array([0.0, 0.0, 1.0])
 
 
@@ -76,6 +86,8 @@ class NormalInput:
     sha256 : str
         SHA-256 of the file's bytes (hex).
     path : str
+    stats : dict or None
+        For normal maps, `normal_map_statistics` of the decoded vectors.
     """
 
     normals: np.ndarray
@@ -85,6 +97,49 @@ class NormalInput:
     source_format: str
     sha256: str
     path: str
+    stats: dict | None = None
+
+
+def normal_map_statistics(encoded) -> dict:
+    """How much an image looks like a tangent-space normal map.
+
+    Parameters
+    ----------
+    encoded : array_like, shape (H, W, C), C >= 3
+        Stored values in [0, 1]; channels 0..2 are x, y, z.
+
+    Returns
+    -------
+    dict
+        ``length_error``: mean of ``| |2c - 1| - 1 |`` over texels that are not zero
+        vectors (0 for a perfect unit normal map); ``inward``: fraction of them with
+        ``z < 0`` (pointing into the surface). At most ``2^18`` texels, on a regular
+        stride, are looked at.
+    """
+    c = np.asarray(encoded)
+    flat = c.reshape(-1, c.shape[-1])
+    step = max(1, flat.shape[0] // _STAT_SAMPLES)
+    v = 2.0 * np.asarray(flat[::step, :3], dtype=np.float64) - 1.0
+    length = np.sqrt(np.sum(v * v, axis=1))
+    use = np.isfinite(length) & (length >= ZERO_LENGTH)
+    if not np.any(use):
+        return {"length_error": 1.0, "inward": 0.0}
+    return {"length_error": float(np.mean(np.abs(length[use] - 1.0))),
+            "inward": float(np.mean(v[use, 2] < 0.0))}
+
+
+def plausibility_warning(stats: dict | None, name: str) -> str | None:
+    """A warning when `normal_map_statistics` say the image is no tangent-space normal map, else None."""
+    if not stats:
+        return None
+    bad_length = stats["length_error"] > PLAUSIBLE_LENGTH_ERROR
+    inward = stats["inward"] > PLAUSIBLE_INWARD_FRACTION
+    if not (bad_length or inward):
+        return None
+    return (f"{name}: does not look like a tangent-space normal map (mean | |2c-1| - 1 | = "
+            f"{stats['length_error']:.2f}, a normal map has about 0; {100 * stats['inward']:.0f}% of texels "
+            f"point into the surface); it was read as one -- pass --input normal if that is right, "
+            f"or --input height for a height map")
 
 
 def clean_normals(vectors) -> CleanNormals:
@@ -230,6 +285,7 @@ def load_normal_input(path, *, input: str = "auto", height_scale: float = 1.0) -
     px, fmt = read_data_image(path)
     nch = px.shape[2]
     kind = input
+    stats = None
     if kind == "auto":
         if nch == 1:
             kind = "height"
@@ -251,6 +307,8 @@ def load_normal_input(path, *, input: str = "auto", height_scale: float = 1.0) -
             raise FourtexError("a 1-channel image cannot be a normal map", str(path))
         clean = decode_normals(px)
         normals, n_replaced = clean.normals, clean.n_replaced
-    return NormalInput(normals, kind, n_replaced, nch, fmt, sha256_file(path), str(path))
+        if nch >= 3:
+            stats = normal_map_statistics(px)
+    return NormalInput(normals, kind, n_replaced, nch, fmt, sha256_file(path), str(path), stats)
 
 

@@ -21,9 +21,11 @@ import numpy as np
 import OpenImageIO as oiio
 
 from fourtex import __version__
+from fourtex.core.constants import BUNDLE_COMPRESSIONS, BUNDLE_FORMAT, BUNDLE_FORMAT_VERSION, DEFAULT_BUNDLE_COMPRESSION
 from fourtex.core.errors import FourtexError
 from fourtex.core.params import PreprocessParams
 from fourtex.formats.gpu_layout import FrequencySets, from_gpu_image, texels_per_frequency, to_gpu_image
+from fourtex.formats.integrity import INTEGRITY_KEY, record_files
 from fourtex.formats.validate import (
     MAX_JSON_BYTES,
     FormatError,
@@ -37,8 +39,8 @@ from fourtex.io.atomic import atomic_dir
 from fourtex.io.files import open_regular
 from fourtex.io.images import verify_written, write_levels
 
-FORMAT_NAME = "fourtex-bundle"
-FORMAT_VERSION = 1
+FORMAT_NAME = BUNDLE_FORMAT
+FORMAT_VERSION = BUNDLE_FORMAT_VERSION
 TILE = 64
 _CHANNEL_NAMES = {1: ["Y"], 2: ["Y", "A"], 3: ["R", "G", "B"], 4: ["R", "G", "B", "A"]}
 
@@ -142,11 +144,9 @@ def memory_report(levels_shapes: list, sets_shape: tuple, channels: int) -> dict
     }
 
 
-#: EXR compressions offered for bundles. Float32 texels of real textures compress
-#: poorly: zip level 1 saves about 20% of the bytes for about 3x the write time of
-#: ``none`` (measured on 1024x1024 RGB: 0.22 s / 13.1 MB versus 0.07 s / 16.4 MB).
-COMPRESSIONS = ("zip:1", "zip", "none", "rle", "piz")
-DEFAULT_COMPRESSION = "zip:1"
+#: EXR compressions offered for bundles (see fourtex.core.constants).
+COMPRESSIONS = BUNDLE_COMPRESSIONS
+DEFAULT_COMPRESSION = DEFAULT_BUNDLE_COMPRESSION
 
 
 def write_mip_exr(path, levels: list, *, compression: str = DEFAULT_COMPRESSION) -> None:
@@ -207,6 +207,8 @@ def write_bundle(result, bundle_dir, *, source: dict, extra_files: dict | None =
 
     ``extra_files`` maps a file name inside the bundle to a callable
     ``writer(path)`` (used for the SBM file of normal maps); the manifest lists them.
+    The manifest's ``integrity`` records the size and SHA-256 of every file beside it
+    (:mod:`fourtex.formats.integrity`), so a damaged bundle is told from a good one.
     """
     bundle_dir = Path(bundle_dir)
     manifest = build_manifest(result, source=source)
@@ -219,6 +221,7 @@ def write_bundle(result, bundle_dir, *, source: dict, extra_files: dict | None =
         for name, writer in (extra_files or {}).items():
             writer(tmp / name)
             manifest["files"][Path(name).stem] = name
+        manifest[INTEGRITY_KEY] = record_files(tmp, sorted(manifest["files"].values()))
         (tmp / "manifest.json").write_text(json.dumps(manifest, indent=1, allow_nan=False) + "\n")
     return manifest
 

@@ -35,6 +35,7 @@ from fourtex.core.limits import MAX_PIXELS_ENV, default_max_pixels
 from fourtex.io.atomic import atomic_path
 from fourtex.io.colour import linear_to_srgb, srgb_to_linear
 from fourtex.io.files import check_regular
+from fourtex.io.quiet import captured_stderr
 
 #: Display-encoded integer types: the type to read codes as, and the largest code.
 _INTEGER_TYPES = {
@@ -150,9 +151,10 @@ def _open_checked(path: str, max_pixels: int):
     # premultiplication; OpenImageIO would otherwise premultiply encoded values.
     config = oiio.ImageSpec()
     config.attribute("oiio:UnassociatedAlpha", 1)
-    inp = oiio.ImageInput.open(path, config)
+    with captured_stderr() as noise:  # codec libraries print their own errors to fd 2
+        inp = oiio.ImageInput.open(path, config)
     if inp is None:
-        raise FourtexError(f"not a readable image ({_oiio_error()})", path)
+        raise FourtexError(f"not a readable image ({_oiio_error() or _noise(noise)})", path)
     try:
         spec = inp.spec()
         w, h, nch = spec.width, spec.height, spec.nchannels
@@ -181,17 +183,18 @@ def _read_pixels(inp, spec, path: str):
     """
     base = spec.format.basetype
     nch = spec.nchannels
-    if base in _INTEGER_TYPES:
-        raw = inp.read_image(0, 0, 0, nch, _INTEGER_TYPES[base][0])
-        codes, kind = raw, "display"
-    else:
-        raw = inp.read_image(0, 0, 0, nch, oiio.TypeDesc("double"))
-        codes = None
-        kind = "float" if base in (oiio.HALF, oiio.FLOAT, oiio.DOUBLE) else (
-            "signed" if base in _SIGNED else "unsigned")
+    with captured_stderr() as noise:  # codec libraries print their own errors to fd 2
+        if base in _INTEGER_TYPES:
+            raw = inp.read_image(0, 0, 0, nch, _INTEGER_TYPES[base][0])
+            codes, kind = raw, "display"
+        else:
+            raw = inp.read_image(0, 0, 0, nch, oiio.TypeDesc("double"))
+            codes = None
+            kind = "float" if base in (oiio.HALF, oiio.FLOAT, oiio.DOUBLE) else (
+                "signed" if base in _SIGNED else "unsigned")
     err = inp.geterror() if hasattr(inp, "geterror") else ""
     if raw is None or err:
-        raise FourtexError(f"could not read pixels ({err or _oiio_error() or 'truncated?'})", path)
+        raise FourtexError(f"could not read pixels ({err or _oiio_error() or _noise(noise) or 'truncated?'})", path)
     return raw, codes, kind
 
 
@@ -358,6 +361,11 @@ def verify_written(path, levels: list, *, name: str | None = None, dtype: str = 
                 raise FourtexError("written file reads back different pixels (disk full?)", name)
     finally:
         inp.close()
+
+
+def _noise(captured) -> str:
+    """What a codec library printed, on one line (used when OpenImageIO itself said nothing)."""
+    return "; ".join(line.strip() for line in captured.text.splitlines() if line.strip())
 
 
 def _oiio_error() -> str:

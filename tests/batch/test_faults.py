@@ -18,8 +18,6 @@ import numpy as np
 import psutil
 import pytest
 
-pytestmark = pytest.mark.xfail(strict=True, reason="issue 13: reproduces a defect (fixed in a later commit)")
-
 from fourtex import load_bundle
 from fourtex.io.images import write_image
 

@@ -15,8 +15,6 @@ from fourtex.bump.normals import encode_normals
 from fourtex.cli.main import main
 from fourtex.io.images import write_image
 
-pytestmark = pytest.mark.xfail(strict=True, reason="issue 13: reproduces a defect (fixed in a later commit)")
-
 FOURTEX = Path(sys.executable).parent / "fourtex"
 
 

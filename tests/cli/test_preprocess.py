@@ -49,7 +49,7 @@ def test_batch_layout_manifest_and_report(tmp_path, rng):
     assert m["memory"]["mip_multiple"] == pytest.approx(
         sum(lv["width"] * lv["height"] for lv in m["levels"]) / (127 * 61))
     rep = json.loads((tmp_path / "rep.json").read_text())
-    assert rep["summary"] == {"ok": 2, "skipped": 0, "failed": 0}
+    assert rep["summary"] == {"ok": 2, "rebuilt": 0, "skipped": 0, "failed": 0, "interrupted": 0}
     assert all(row["seconds"] > 0 and row["memory_multiple"] > 1 for row in rep["textures"])
 
 
@@ -260,7 +260,12 @@ def test_workers_import_the_installed_package_not_the_current_folder(tmp_path, r
     assert (tmp_path / "out" / "t1.ftex" / "manifest.json").exists()
 
 
-def test_quiet_when_piped(tmp_path, rng):
+def test_piped_run_prints_only_the_summary_line(tmp_path, rng):
+    # not a terminal: no bar, but one summary line so that a CI log shows the run (issue 13); -q: nothing
     write_image(tmp_path / "a.png", rng.random((8, 8, 3)))
     r = CliRunner().invoke(main, ["preprocess", str(tmp_path / "a.png"), "-o", str(tmp_path / "o")])
-    assert r.exit_code == 0 and r.output == ""  # not a terminal: no bar, no summary
+    assert r.exit_code == 0
+    assert r.output.startswith("preprocess: 1 ok, 0 rebuilt, 0 skipped, 0 failed in ")
+    assert r.output.endswith(f" s -> {tmp_path / 'o'}\n") and r.output.count("\n") == 1
+    r = CliRunner().invoke(main, ["preprocess", str(tmp_path / "a.png"), "-o", str(tmp_path / "o"), "-q"])
+    assert r.exit_code == 0 and r.output == ""

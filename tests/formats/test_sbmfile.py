@@ -245,8 +245,8 @@ def test_cli_batch_folder_report_and_text(tmp_path, rng):
     assert r.exit_code == 0, r.output
     assert sorted(p.name for p in out.iterdir()) == ["a_normal.sbm", "a_normal.sbm.txt", "b_n.sbm", "b_n.sbm.txt"]
     doc = json.loads(rep.read_text())
-    assert doc["summary"] == {"ok": 2, "failed": 0, "skipped": 0}
-    assert all(row["status"] == "ok" and row["error"] is None and row["seconds"] >= 0 for row in doc["rows"])
+    assert doc["summary"] == {"ok": 2, "rebuilt": 0, "skipped": 0, "failed": 0, "interrupted": 0}
+    assert all(row["status"] == "ok" and row["error"] is None and row["seconds"] >= 0 for row in doc["textures"])
     assert all(lv.k <= 2 for lv in load_sbm(out / "a_normal.sbm"))
 
 
@@ -256,13 +256,16 @@ def test_cli_bad_file_fails_others_written(tmp_path, rng):
     bad.write_bytes(b"\x89PNG\r\n\x1a\n" + b"\0" * 20)
     missing = tmp_path / "missing.png"
     rep = tmp_path / "r.json"
-    r = run([bad, good, missing, "-o", tmp_path / "out", "--report", rep])
+    r = run([bad, good, "-o", tmp_path / "out", "--report", rep])
     assert r.exit_code == 1
     assert (tmp_path / "out" / "good.sbm").exists() and not (tmp_path / "out" / "bad.sbm").exists()
-    rows = {row["input"]: row for row in json.loads(rep.read_text())["rows"]}
+    rows = {row["source"]: row for row in json.loads(rep.read_text())["textures"]}
     assert rows[str(good)]["status"] == "ok"
     assert rows[str(bad)]["status"] == "failed" and str(bad) in rows[str(bad)]["error"]
-    assert rows[str(missing)]["status"] == "failed" and "no such" in rows[str(missing)]["error"]
+    # a missing input is a usage error found before any work, as for preprocess (one batch engine)
+    r = run([good, missing, "-o", tmp_path / "out2", "--report", tmp_path / "r2.json"])
+    assert r.exit_code == 2 and str(missing) in r.output and "no such" in r.output
+    assert not (tmp_path / "out2").exists() and not (tmp_path / "r2.json").exists()
 
 
 @pytest.mark.parametrize("args", [["--vectors", "0"], ["--vectors", "lots"], ["--max-cycles", "0"],
@@ -278,16 +281,24 @@ def test_cli_missing_output_is_usage_error(tmp_path, rng):
     assert run([normal_png(tmp_path / "a.png", rng)]).exit_code == 2
 
 
-def test_cli_skip_existing_then_force(tmp_path, rng):
+def test_cli_skip_up_to_date_rebuild_damaged_then_force(tmp_path, rng):
+    # An existing file is skipped only when it is up to date and intact (issue 13): a file that
+    # is not an SBM file is rebuilt, a good one skipped untouched, and --force redoes it.
     src = normal_png(tmp_path / "a.png", rng)
-    out = tmp_path / "out"
+    out, rep = tmp_path / "out", tmp_path / "r.json"
     out.mkdir()
     (out / "a.sbm").write_bytes(b"keep me")
-    r = run([src, "-o", out, "--report", tmp_path / "r.json"])
-    assert r.exit_code == 0 and (out / "a.sbm").read_bytes() == b"keep me"
-    assert json.loads((tmp_path / "r.json").read_text())["rows"][0]["status"] == "skipped"
-    r = run([src, "-o", out, "--force"])
+    r = run([src, "-o", out, "--report", rep])
     assert r.exit_code == 0 and load_sbm(out / "a.sbm")[0].width == 20
+    row = json.loads(rep.read_text())["textures"][0]
+    assert row["status"] == "rebuilt" and "bad magic" in row["reason"]
+    stamp = (out / "a.sbm").stat().st_mtime_ns
+    r = run([src, "-o", out, "--report", rep])
+    assert r.exit_code == 0 and (out / "a.sbm").stat().st_mtime_ns == stamp
+    assert json.loads(rep.read_text())["textures"][0]["status"] == "skipped"
+    r = run([src, "-o", out, "--force", "--report", rep])
+    assert r.exit_code == 0 and load_sbm(out / "a.sbm")[0].width == 20
+    assert json.loads(rep.read_text())["textures"][0]["status"] == "ok"
 
 
 def test_cli_quiet_is_silent_and_jobs_do_not_change_bytes(tmp_path, rng):
@@ -299,14 +310,17 @@ def test_cli_quiet_is_silent_and_jobs_do_not_change_bytes(tmp_path, rng):
     assert (tmp_path / "o1" / "a.sbm").read_bytes() == (tmp_path / "o2" / "a.sbm").read_bytes()
 
 
-def test_cli_name_collision_fails_second(tmp_path, rng):
+def test_cli_name_collision_fails_up_front(tmp_path, rng):
+    # both inputs map to x.sbm: a usage error before any work (issue 13), naming both and the output
     a = normal_png(tmp_path / "x.png", rng)
     b = tmp_path / "x.tif"
     write_png(b, oiio.ImageBuf(str(a)).get_pixels(oiio.UINT8), "uint8")
     r = run([a, b, "-o", tmp_path / "out", "--report", tmp_path / "r.json"])
-    assert r.exit_code == 1
-    rows = json.loads((tmp_path / "r.json").read_text())["rows"]
-    assert [row["status"] for row in rows] == ["ok", "failed"] and "x.sbm" in rows[1]["error"]
+    assert r.exit_code == 2
+    assert str(a) in r.output and str(b) in r.output and str(tmp_path / "out" / "x.sbm") in r.output
+    assert not (tmp_path / "out").exists() and not (tmp_path / "r.json").exists()
+    r = run([a, b, "-o", tmp_path / "out", "--keep-extension"])
+    assert r.exit_code == 0 and sorted(p.name for p in (tmp_path / "out").iterdir()) == ["x.png.sbm", "x.tif.sbm"]
 
 
 def test_cli_two_channel_needs_input_flag(tmp_path, rng):

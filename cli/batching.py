@@ -1,0 +1,115 @@
+"""What ``fourtex preprocess`` and ``fourtex sbm`` share: batch options, the run, its output and exit codes.
+
+Output conventions (docs/batch.md): a progress bar only on a terminal; ``error:`` and
+``warning:`` lines always; one summary line on stderr at the end of every run unless
+``-q``. Exit status: 0 every texture done, 1 some texture failed (the others are
+written), 2 a usage error found before any work (bad option, no inputs, an output
+claimed twice, an unusable executor), 130 stopped by SIGINT/SIGTERM after the textures
+in progress.
+"""
+
+from __future__ import annotations
+
+import sys
+
+import click
+from tqdm import tqdm
+
+from fourtex.batch.discover import discover, parse_shard, shard
+from fourtex.batch.engine import run_batch
+from fourtex.batch.executors import EXECUTORS, ExecutorUnavailable
+from fourtex.batch.report import interrupted_line, summary_line, write_report
+from fourtex.cli.common import check_report_path, fail, interactive
+from fourtex.core.errors import FourtexError
+
+#: Exit status of a run stopped by a signal (after the textures in progress).
+EXIT_INTERRUPTED = 130
+
+
+def _shard(ctx, param, value):
+    if value is None:
+        return None
+    try:
+        return parse_shard(value)
+    except ValueError as e:
+        raise click.BadParameter(str(e)) from None
+
+
+def batch_options(fn):
+    """The options every batch command has (applied below the command's own)."""
+    options = [
+        click.option("-j", "--jobs", type=click.IntRange(1), default=None,
+                     help="Textures processed at once (worker processes) [default: all cores]; the output "
+                          "does not depend on it."),
+        click.option("--force", is_flag=True, help="Redo textures whose output is up to date."),
+        click.option("--keep-extension", is_flag=True,
+                     help="Name outputs <name>.<ext><suffix> (gravel.png.ftex), so that gravel.png and "
+                          "gravel.jpg can share a folder."),
+        click.option("--executor", type=click.Choice(EXECUTORS.names()), default="local", show_default=True,
+                     help="local: worker processes on this machine; dask: one task per texture on a Dask "
+                          "cluster (--scheduler; the workers must share the file system)."),
+        click.option("--scheduler", metavar="tcp://HOST:PORT", default=None,
+                     help="The Dask scheduler's address (with --executor dask)."),
+        click.option("--shard", callback=_shard, metavar="I/N", default=None,
+                     help="Process only shard I of N: a deterministic split of the inputs by output path "
+                          "(for CI matrices; the union of 1/N..N/N is the whole batch)."),
+        click.option("-q", "--quiet", is_flag=True, help="No progress bar and no summary line."),
+        click.option("--report", type=click.Path(dir_okay=False), default=None, metavar="FILE.json",
+                     help="Write a JSON report: one row per texture (status, reason, seconds, ...)."),
+    ]
+    for option in reversed(options):
+        fn = option(fn)
+    return fn
+
+
+def run_command(command: str, paths, out, *, suffix: str, job, plan, params: dict, normal_globs=(),
+                keep_extension: bool, jobs, force: bool, quiet: bool, report, executor: str, scheduler,
+                shard_spec):
+    """Discover, run, report and exit (never returns)."""
+    if report:
+        check_report_path(report)
+    if scheduler and executor != "dask":
+        fail("--scheduler needs --executor dask", 2)
+    try:
+        tasks = discover(paths, out, suffix=suffix, keep_extension=keep_extension, normal_globs=normal_globs)
+    except FourtexError as e:
+        fail(str(e), 2)
+    if not tasks:
+        fail("no images found in " + ", ".join(map(str, paths)), 2)
+    if shard_spec:
+        tasks = shard(tasks, *shard_spec)
+    bar = tqdm(total=len(tasks), unit="tex", disable=quiet or not interactive(), dynamic_ncols=True,
+               file=sys.stderr)
+
+    def say(text):
+        bar.write(text, file=sys.stderr)
+
+    def progress(row):
+        bar.update(1)
+        if row["status"] == "failed":
+            say(f"error: {row['error'].splitlines()[0]}")
+        elif row["status"] == "rebuilt":
+            say(f"warning: {row['output']} was {row['reason']}; rebuilt")
+        for w in row.get("warnings") or ():
+            say(f"warning: {w}")
+
+    try:
+        result = run_batch(command, tasks, job, plan, force=force, executor=executor, jobs=jobs,
+                           scheduler=scheduler, out_dir=out, progress=progress)
+    except (ValueError, ExecutorUnavailable) as e:  # a bad option or an executor that cannot start
+        fail(str(e), 2)
+    except FourtexError as e:
+        fail(str(e), 1)
+    finally:
+        bar.close()
+    if report:
+        write_report(report, result, params=params, output=out, executor=executor, shard=shard_spec)
+    if result.interrupted:
+        click.echo(f"{command}: {interrupted_line(result)}", err=True)
+        if not quiet:
+            click.echo(summary_line(result, out, shard=shard_spec), err=True)
+        sys.exit(EXIT_INTERRUPTED)
+    if not quiet:
+        click.echo(summary_line(result, out, shard=shard_spec), err=True)
+    sys.exit(1 if result.failed else 0)
+

@@ -1,0 +1,169 @@
+"""The Dask executor: one task per texture on an existing Dask cluster (optional extra ``fourtex[dask]``).
+
+``fourtex preprocess DIR -o OUT --executor dask --scheduler tcp://HOST:PORT`` connects to a
+running ``dask scheduler`` and its ``dask worker`` processes (docs/batch.md shows how to
+start them). The workers must see the same file system as this machine, at the same
+paths: they read the sources and write the outputs themselves, with the same atomic
+writes, so a killed worker leaves no partial output (its temporary is removed at the
+end of the run). Before any work every worker is asked to read a probe file written into
+OUT and to report its fourtex version; a worker that cannot see it (no shared file
+system) or runs another fourtex fails the run up front.
+
+Scheduling: at most one task per worker thread is in flight, the next is submitted as
+one finishes, so a stop (Ctrl-C, SIGTERM) waits only for the textures in progress. A
+task whose worker dies is rescheduled by Dask itself (up to its ``allowed-failures``);
+a task that raises is retried once (``retries=1``). Rows are identical to the local
+executor's but for their timings.
+"""
+
+from __future__ import annotations
+
+import os
+import socket
+import uuid
+from dataclasses import replace
+from pathlib import Path
+
+import distributed
+from distributed import Client, get_worker
+
+from fourtex import __version__
+from fourtex.batch.executors import ExecutorUnavailable
+
+#: Seconds to wait for the scheduler (and for its first worker).
+CONNECT_TIMEOUT = 30
+#: Seconds between looks at the stop flags while tasks run.
+POLL = 0.2
+
+
+def _worker_threads() -> int:
+    """Threads one task may use: the worker machine's cores shared among its task slots."""
+    try:
+        slots = get_worker().state.nthreads
+    except (ValueError, AttributeError):
+        slots = 1
+    return max(1, (os.cpu_count() or 1) // max(1, slots))
+
+
+def run_on_worker(job, task):
+    """What one Dask task runs: ``job(task, threads)`` on the worker."""
+    return job(task, _worker_threads())
+
+
+def probe_worker(probe: str, token: str, source: str | None) -> dict:
+    """Runs on every worker before a batch: can it see the output folder (and a source)?"""
+    try:
+        sees = Path(probe).read_text() == token
+    except OSError:
+        sees = False
+    return {"sees_output": sees, "sees_source": source is None or os.path.isfile(source),
+            "fourtex": __version__, "host": socket.gethostname()}
+
+
+class DaskExecutor:
+    """Tasks on a Dask cluster (interface in :mod:`fourtex.batch.executors`).
+
+    Parameters
+    ----------
+    jobs : int, optional
+        Tasks in flight at once (default: the cluster's worker threads).
+    scheduler : str
+        The scheduler's address, ``tcp://HOST:PORT``.
+    """
+
+    name = "dask"
+
+    def __init__(self, *, jobs: int | None = None, scheduler: str | None = None):
+        if not scheduler:
+            raise ValueError("--executor dask needs --scheduler tcp://HOST:PORT (a running `dask scheduler`)")
+        self.scheduler = scheduler
+        self.jobs = jobs
+        self.client: Client | None = None
+        self._checked: set = set()
+        self._run_id = uuid.uuid4().hex[:12]
+
+    def _connect(self) -> Client:
+        if self.client is None:
+            try:
+                self.client = Client(self.scheduler, timeout=CONNECT_TIMEOUT, set_as_default=False)
+                self.client.wait_for_workers(1, timeout=CONNECT_TIMEOUT)
+            except (OSError, TimeoutError, distributed.TimeoutError) as e:
+                if self.client is not None:
+                    self.client.close()
+                    self.client = None
+                raise ExecutorUnavailable(f"cannot use the Dask cluster ({type(e).__name__}: {e})", self.scheduler) from None
+        return self.client
+
+    def start(self, count: int, out_dir=None, source: str | None = None) -> None:
+        client = self._connect()
+        if out_dir is None or str(out_dir) in self._checked:
+            return
+        out = Path(out_dir).resolve()
+        out.mkdir(parents=True, exist_ok=True)
+        token = uuid.uuid4().hex
+        probe = out / f".fourtex-probe.{token[:8]}.tmp"
+        probe.write_text(token)
+        try:
+            answers = client.run(probe_worker, str(probe), token, source)
+        finally:
+            probe.unlink(missing_ok=True)
+        blind = [f"{w} ({a['host']})" for w, a in answers.items() if not a["sees_output"]]
+        if blind:
+            raise ExecutorUnavailable(f"Dask workers cannot see the output folder {out}: {', '.join(blind)}; the workers "
+                               f"must share this machine's file system at the same paths (docs/batch.md)",
+                               self.scheduler)
+        versions = {w: a["fourtex"] for w, a in answers.items() if a["fourtex"] != __version__}
+        if versions:
+            raise ExecutorUnavailable(f"Dask workers run another fourtex than this {__version__}: "
+                               + ", ".join(f"{w} has {v}" for w, v in versions.items()), self.scheduler)
+        self._checked.add(str(out_dir))
+
+    def run(self, job, items: list, *, progress=None, on_crash=None, stop=None, hard_stop=None) -> list:
+        if not items:
+            return []
+        client = self._connect()
+        results: list = [None] * len(items)
+        slots = self.jobs or max(1, sum(client.nthreads().values()))
+        tasks = [replace(t, source=os.path.abspath(t.source), output=os.path.abspath(t.output)) for t in items]
+        pending: dict = {}
+        nxt = 0
+
+        def submit(i):
+            fut = client.submit(run_on_worker, job, tasks[i], key=f"fourtex-{job.name}-{self._run_id}-{i}",
+                                retries=1, pure=False)
+            pending[fut] = i
+
+        while True:
+            stopping = stop is not None and stop.is_set()
+            while not stopping and nxt < len(items) and len(pending) < slots:
+                submit(nxt)
+                nxt += 1
+            if not pending:
+                break
+            if hard_stop is not None and hard_stop.is_set():
+                client.cancel(list(pending))
+                break
+            try:
+                done = distributed.wait(list(pending), timeout=POLL, return_when="FIRST_COMPLETED").done
+            except (TimeoutError, distributed.TimeoutError):
+                continue
+            for fut in done:
+                i = pending.pop(fut)
+                if fut.status == "finished":
+                    row = fut.result()
+                elif fut.status == "cancelled":
+                    continue
+                else:
+                    exc = fut.exception()
+                    why = ("its worker died while processing it, too often" if type(exc).__name__ == "KilledWorker"
+                           else f"task raised {type(exc).__name__}: {exc}")
+                    row = on_crash(items[i], f"{why} (Dask)")
+                results[i] = (row, 1)
+                if progress:
+                    progress(i, row, 1)
+        return results
+
+    def close(self) -> None:
+        if self.client is not None:
+            self.client.close()
+            self.client = None

@@ -1,0 +1,205 @@
+"""Incremental runs: whether an existing output is up to date, or why it must be (re)built.
+
+An output is *up to date* when it records the same source SHA-256, the same identity --
+the parameters (the frozen dataclasses' ``to_dict``), the options that change its
+bytes, the format version and the fourtex version -- and passes its integrity check
+(:mod:`fourtex.formats.integrity`). The cheap tests come first: an output that is
+missing or stale is never hashed. A damaged output (a file missing, truncated or
+overwritten) is rebuilt with the status ``rebuilt`` and the reason; a stale one gets
+``ok`` and the reason (``source changed``, ``parameters changed: harshness``).
+
+This runs in the batch's parent process, before any worker starts: it reads JSON and
+hashes bytes, and imports nothing of the pre-processing stack, so a rerun over an
+up-to-date library starts no worker at all.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from fourtex import __version__
+from fourtex.batch.discover import Task
+from fourtex.core.constants import BUNDLE_FORMAT_VERSION
+from fourtex.core.errors import FourtexError
+from fourtex.core.params import DEFAULT_MAX_CYCLES, DEFAULT_MAX_SAMPLES, PreprocessParams, SBMParams
+from fourtex.formats.integrity import read_manifest_json, verify_bundle, verify_sbm
+from fourtex.formats.sbmfile import VERSION as SBM_VERSION
+from fourtex.formats.sbmfile import read_sbm_header
+from fourtex.io.hashing import sha256_file
+
+#: The options of one SBM job (``fourtex sbm``'s, and the SBM file in a normal-map bundle).
+SBM_JOB_DEFAULTS = {"vectors": "auto", "seed": 0, "max_cycles": DEFAULT_MAX_CYCLES,
+                    "max_samples": DEFAULT_MAX_SAMPLES, "input": "auto", "height_scale": 1.0,
+                    "text": False}
+
+
+@dataclass(frozen=True)
+class Plan:
+    """What a batch does with one task.
+
+    Attributes
+    ----------
+    todo : bool
+        Whether the output is (re)built.
+    status : str
+        ``"skipped"`` (up to date); otherwise the status a successful build reports:
+        ``"ok"`` (new, stale or forced) or ``"rebuilt"`` (the old output was damaged).
+    reason : str
+        Why, in words: ``"new"``, ``"forced"``, ``"up to date"``, ``"source changed"``,
+        ``"parameters changed: harshness"``, ``"damaged: mip.exr: missing"``.
+    info : dict
+        Row fields of a skipped output, read from its manifest or header.
+    """
+
+    todo: bool
+    status: str
+    reason: str
+    info: dict = field(default_factory=dict)
+
+
+def sbm_job_params(params: dict | None = None) -> dict:
+    """Every option of an SBM job: `SBM_JOB_DEFAULTS` updated by ``params`` (ValueError for unknown keys)."""
+    unknown = set(params or {}) - set(SBM_JOB_DEFAULTS)
+    if unknown:
+        raise ValueError(f"unknown sbm_job parameters {sorted(unknown)}")
+    return {**SBM_JOB_DEFAULTS, **(params or {})}
+
+
+def sbm_header_params(params: dict, kind: str) -> dict:
+    """The ``params`` an SBM file records for job options ``params`` and input ``kind``.
+
+    `SBMParams.to_dict` of the learning options, plus ``input``, plus ``height_scale``
+    for height maps (normal maps do not use it, so changing it leaves them up to date).
+    """
+    p = sbm_job_params(params)
+    out = SBMParams(vectors=p["vectors"], seed=p["seed"], max_cycles=p["max_cycles"],
+                    max_samples=p["max_samples"]).to_dict()
+    out["input"] = p["input"]
+    if kind == "height":
+        out["height_scale"] = float(p["height_scale"])
+    return out
+
+
+def bundle_identity(params: PreprocessParams, *, colorspace: str, normal_map: bool, sbm: dict | None,
+                    compression: str) -> dict:
+    """What an existing bundle must record (``identity``) to be reused, besides the source hash."""
+    sbm_id = None
+    if normal_map:
+        p = sbm_job_params({k: v for k, v in (sbm or {}).items() if k != "text"})
+        sbm_id = {**sbm_header_params(p, "height"), "format_version": SBM_VERSION}
+    return {"params": params.to_dict(), "colorspace": colorspace, "normal_map": normal_map,
+            "sbm": sbm_id, "compression": compression, "format_version": BUNDLE_FORMAT_VERSION,
+            "tool": __version__}
+
+
+def _changed(old, new) -> list[str]:
+    """Names of the entries of two identity dicts that differ (nested with dots)."""
+    if not isinstance(old, dict) or not isinstance(new, dict):
+        return [] if old == new else ["identity"]
+    out = []
+    for k in sorted(set(old) | set(new), key=str):
+        a, b = old.get(k), new.get(k)
+        if isinstance(a, dict) and isinstance(b, dict):
+            out.extend(f"{k}.{sub}" if sub != "identity" else k for sub in _changed(a, b))
+        elif a != b:
+            out.append(str(k))
+    return out
+
+
+def _stale(names: list[str]) -> str:
+    for key, words in (("tool", "written by another fourtex version"),
+                       ("format_version", "written in another format version")):
+        if names == [key]:
+            return words
+    short = [n.removeprefix("params.") for n in names]
+    return "parameters changed: " + ", ".join(short[:6]) + (", ..." if len(short) > 6 else "")
+
+
+def _source_digest(task: Task) -> str | None:
+    try:
+        return sha256_file(task.source)
+    except (OSError, FourtexError):
+        return None  # the job reports the unreadable (or not regular) source
+
+
+def plan_bundle(task: Task, identity: dict, *, force: bool = False) -> Plan:
+    """Whether ``task``'s bundle is up to date with ``identity`` (see the module docstring)."""
+    out = Path(task.output)
+    if not out.exists():
+        return Plan(True, "ok", "new")
+    if force:
+        return Plan(True, "ok", "forced")
+    try:
+        manifest = read_manifest_json(out)
+    except FourtexError as e:
+        return Plan(True, "rebuilt", f"damaged: manifest.json: {e.reason}")
+    source = manifest.get("source") if isinstance(manifest.get("source"), dict) else {}
+    digest = _source_digest(task)
+    if digest is None or source.get("sha256") != digest:
+        return Plan(True, "ok", "source changed")
+    changed = _changed(manifest.get("identity"), identity)
+    if changed:
+        return Plan(True, "ok", _stale(changed))
+    check = verify_bundle(out)
+    if check.problems:
+        return Plan(True, "rebuilt", "damaged: " + check.describe())
+    if not check.verified:
+        return Plan(True, "ok", "no integrity records")
+    try:
+        info = {"width": manifest["width"], "height": manifest["height"], "channels": manifest["channels"],
+                "memory_multiple": manifest["memory"]["total_multiple"]}
+    except (KeyError, TypeError):
+        return Plan(True, "rebuilt", "damaged: manifest.json: incomplete")
+    return Plan(False, "skipped", "up to date", info)
+
+
+def _text_export_matches(path: Path, header: dict) -> bool:
+    """Whether an SBM text export was written from the SBM file with this header (its comment lines)."""
+    try:
+        with open(path, encoding="utf-8") as f:
+            head = [f.readline() for _ in range(3)]
+    except (OSError, UnicodeDecodeError):
+        return False
+    src = header.get("source") or {}
+    params = json.dumps(header.get("params", {}), sort_keys=True, separators=(",", ":"))
+    return (head[1].strip() == f"# source: {src.get('name', '?')} sha256 {src.get('sha256', '?')}"
+            and head[2].strip() == f"# params: {params}")
+
+
+def plan_sbm(task: Task, params: dict, *, force: bool = False) -> Plan:
+    """Whether ``task``'s SBM file is up to date with the job options ``params``."""
+    out = Path(task.output)
+    if not out.exists():
+        return Plan(True, "ok", "new")
+    if force:
+        return Plan(True, "ok", "forced")
+    try:
+        header = read_sbm_header(out)
+    except FourtexError as e:
+        return Plan(True, "rebuilt", f"damaged: {e.reason}")
+    source = header.get("source") if isinstance(header.get("source"), dict) else {}
+    digest = _source_digest(task)
+    if digest is None or source.get("sha256") != digest:
+        return Plan(True, "ok", "source changed")
+    if header.get("version") != SBM_VERSION:
+        return Plan(True, "ok", "written in another format version")
+    if header.get("fourtex_version") != __version__:
+        return Plan(True, "ok", "written by another fourtex version")
+    changed = _changed(header.get("params"), sbm_header_params(params, source.get("kind")))
+    if changed:
+        return Plan(True, "ok", _stale(changed))
+    check = verify_sbm(out)
+    if check.problems:
+        return Plan(True, "rebuilt", "damaged: " + check.describe())
+    if not check.verified:
+        return Plan(True, "ok", "no integrity record")
+    text = Path(str(out) + ".txt")
+    if sbm_job_params(params)["text"] and not _text_export_matches(text, header):
+        return Plan(True, "ok", "text export missing or stale")
+    levels = header.get("levels") or []
+    info = {"kind": source.get("kind"), "width": header.get("width"), "height": header.get("height"),
+            "levels": len(levels), "k": [lv.get("k") for lv in levels],
+            "replaced_normals": source.get("replaced_normals"), "sha256": source.get("sha256")}
+    return Plan(False, "skipped", "up to date", info)

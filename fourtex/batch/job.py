@@ -1,0 +1,37 @@
+"""A batch job by name: the per-texture function every executor runs, resolved where it runs.
+
+:data:`JOBS` maps a name to ``fn(task, threads, **options) -> row``. The entries are
+registered lazily (``"module:attribute"``), so the batch's parent process -- which only
+discovers, checks, schedules and reports -- never imports the pre-processing stack;
+each worker imports the job's module when it runs its first texture.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from fourtex.core.registry import Registry
+
+#: name -> ``fn(task, threads, **options) -> row`` (see :mod:`fourtex.batch.jobs`).
+JOBS: Registry = Registry("batch job")
+JOBS.register_lazy("preprocess", "fourtex.batch.jobs:preprocess_task")
+JOBS.register_lazy("sbm", "fourtex.batch.jobs:sbm_task")
+
+
+@dataclass(frozen=True)
+class Job:
+    """A job name and its options: a small, picklable callable ``job(task, threads) -> row``.
+
+    Attributes
+    ----------
+    name : str
+        A :data:`JOBS` entry.
+    options : dict
+        Plain keyword options (parameters as dicts), the same for every texture.
+    """
+
+    name: str
+    options: dict = field(default_factory=dict)
+
+    def __call__(self, task, threads: int) -> dict:
+        return JOBS.get(self.name)(task, threads, **self.options)
