@@ -3,7 +3,9 @@
 import atexit
 import os
 import shutil
+import signal
 import tempfile
+import time
 from pathlib import Path
 
 import numpy as np
@@ -88,3 +90,21 @@ def gl_or_skip():
             pytest.fail(f"FOURTEX_REQUIRE_GL=1 but {reason}")
         pytest.skip(reason)
     return info
+def pool_job(item, threads):
+    """A job for executor tests, run in worker processes (importable there: tests/ is on sys.path).
+
+    ``item`` is a dict: ``value`` (returned as ``{"status": "ok", "value": v, "pid": ...}``),
+    ``die`` (``"once"``: SIGKILL its own worker the first time, marked by the file ``marker``;
+    ``"always"``), ``raise`` (raise RuntimeError) and ``hold`` (wait until that file exists).
+    """
+    if item.get("hold"):
+        end = time.monotonic() + 120
+        while not os.path.exists(item["hold"]) and time.monotonic() < end:
+            time.sleep(0.01)
+    if item.get("die") == "always" or (item.get("die") == "once" and not os.path.exists(item["marker"])):
+        if item.get("marker"):
+            open(item["marker"], "w").close()
+        os.kill(os.getpid(), signal.SIGKILL)
+    if item.get("raise"):
+        raise RuntimeError("a bug in the job")
+    return {"status": "ok", "value": item["value"], "pid": os.getpid(), "threads": threads}

@@ -19,6 +19,7 @@ executor's but for their timings.
 from __future__ import annotations
 
 import os
+import queue
 import socket
 import uuid
 from dataclasses import replace
@@ -125,13 +126,15 @@ class DaskExecutor:
         results: list = [None] * len(items)
         slots = self.jobs or max(1, sum(client.nthreads().values()))
         tasks = [replace(t, source=os.path.abspath(t.source), output=os.path.abspath(t.output)) for t in items]
-        pending: dict = {}
+        pending: dict = {}  # key -> (future, index)
+        finished: queue.Queue = queue.Queue()  # futures, put by Dask's callback thread when done
         nxt = 0
 
         def submit(i):
             fut = client.submit(run_on_worker, job, tasks[i], key=f"fourtex-{job.name}-{self._run_id}-{i}",
                                 retries=1, pure=False)
-            pending[fut] = i
+            pending[fut.key] = (fut, i)
+            fut.add_done_callback(finished.put)
 
         while True:
             stopping = stop is not None and stop.is_set()
@@ -141,29 +144,31 @@ class DaskExecutor:
             if not pending:
                 break
             if hard_stop is not None and hard_stop.is_set():
-                client.cancel(list(pending))
+                client.cancel([f for f, _ in pending.values()])
                 break
             try:
-                done = distributed.wait(list(pending), timeout=POLL, return_when="FIRST_COMPLETED").done
-            except (TimeoutError, distributed.TimeoutError):
+                fut = finished.get(timeout=POLL)
+            except queue.Empty:
                 continue
-            for fut in done:
-                i = pending.pop(fut)
-                if fut.status == "finished":
-                    row = fut.result()
-                elif fut.status == "cancelled":
-                    continue
-                else:
-                    exc = fut.exception()
-                    why = ("its worker died while processing it, too often" if type(exc).__name__ == "KilledWorker"
-                           else f"task raised {type(exc).__name__}: {exc}")
-                    row = on_crash(items[i], f"{why} (Dask)")
-                results[i] = (row, 1)
-                if progress:
-                    progress(i, row, 1)
+            if fut.key not in pending:
+                continue
+            i = pending.pop(fut.key)[1]
+            if fut.status == "finished":
+                row = fut.result()
+            elif fut.status == "cancelled":
+                continue
+            else:
+                exc = fut.exception()
+                why = ("its worker died while processing it, too often" if type(exc).__name__ == "KilledWorker"
+                       else f"task raised {type(exc).__name__}: {exc}")
+                row = on_crash(items[i], f"{why} (Dask)")
+            results[i] = (row, 1)
+            if progress:
+                progress(i, row, 1)
         return results
 
-    def close(self) -> None:
+    def close(self, kill: bool = False) -> None:
+        """Disconnect; tasks already running on workers finish there (Dask cannot stop them)."""
         if self.client is not None:
             self.client.close()
             self.client = None

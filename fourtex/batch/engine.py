@@ -31,6 +31,7 @@ from fourtex.batch.cleanup import remove_temporaries
 from fourtex.batch.discover import Task
 from fourtex.batch.executors import EXECUTORS
 from fourtex.batch.incremental import Plan
+from fourtex.batch.job import JOB_FIELDS
 
 #: Row statuses, in report order. ``interrupted``: never started (the run was stopped).
 STATUSES = ("ok", "rebuilt", "skipped", "failed", "interrupted")
@@ -76,7 +77,8 @@ class BatchResult:
 
 
 class Stop:
-    """Stop flags set by signals: ``stop`` after the current textures, ``hard`` at once."""
+    """Stop flags set by signals: ``stop`` after the current textures; a second signal sets
+    ``hard`` and raises KeyboardInterrupt, which abandons the textures in progress."""
 
     def __init__(self):
         self.stop = threading.Event()
@@ -86,15 +88,15 @@ class Stop:
     def __call__(self, signum, frame):
         if self.stop.is_set():
             self.hard.set()
-        else:
-            self.signal = signal.Signals(signum).name
-            self.stop.set()
+            raise KeyboardInterrupt
+        self.signal = signal.Signals(signum).name
+        self.stop.set()
 
 
 @contextmanager
-def stop_on_signals():
-    """Catch SIGINT and SIGTERM for the block (main thread only) into a `Stop`."""
-    flags = Stop()
+def stop_on_signals(flags: Stop | None = None):
+    """Catch SIGINT and SIGTERM for the block (main thread only) into a `Stop` (yielded)."""
+    flags = flags if flags is not None else Stop()
     if threading.current_thread() is not threading.main_thread():
         yield flags
         return
@@ -111,8 +113,8 @@ def base_row(task: Task, plan: Plan) -> dict:
             "seconds": 0.0, "attempts": 0, "error": None, "warnings": [], "timings": {}}
 
 
-def _final_row(task: Task, plan: Plan, row: dict, attempts: int) -> dict:
-    out = base_row(task, plan)
+def _final_row(task: Task, plan: Plan, row: dict, attempts: int, fields=()) -> dict:
+    out = {**base_row(task, plan), **dict.fromkeys(fields)}
     out.update({k: v for k, v in row.items() if k not in ("source", "output", "status", "reason")})
     out["attempts"] = attempts
     if row.get("status") != "ok":
@@ -159,29 +161,32 @@ def run_batch(command: str, tasks: list[Task], job, plan, *, force: bool = False
     """
     t0 = time.perf_counter()
     started = time.time()
+    fields = JOB_FIELDS.get(getattr(job, "name", None), ())
     outputs = [t.output for t in tasks]
     cleaned = [str(p) for p in remove_temporaries(outputs, older_than=started)]
     ex = EXECUTORS.get(executor)(jobs=jobs, scheduler=scheduler)
     rows: list = [None] * len(tasks)
+    plans: list = []
+    flags = Stop()
     try:
-        with stop_on_signals() as flags:
+        with stop_on_signals(flags):
             missing = sum(not Path(o).exists() for o in outputs)
             if missing >= 2:  # certainly work to do: let the workers start while we check the rest
                 ex.start(len(tasks), out_dir, tasks[0].source)
             with ThreadPoolExecutor(PLAN_THREADS) as pool:
-                plans = list(pool.map(lambda t: plan(t, force=force), tasks))
+                plans = list(pool.map(lambda t: _plan(plan, t, force), tasks))
             todo = []
             for i, (t, p) in enumerate(zip(tasks, plans)):
                 if p.todo:
                     todo.append(i)
                 else:
-                    rows[i] = {**base_row(t, p), **p.info}
+                    rows[i] = {**base_row(t, p), **dict.fromkeys(fields), **p.info}
                     if progress:
                         progress(rows[i])
 
             def done(k, row, attempts):
                 i = todo[k]
-                rows[i] = _final_row(tasks[i], plans[i], row, attempts)
+                rows[i] = _final_row(tasks[i], plans[i], row, attempts, fields)
                 if progress:
                     progress(rows[i])
 
@@ -189,12 +194,23 @@ def run_batch(command: str, tasks: list[Task], job, plan, *, force: bool = False
                 ex.start(len(todo), out_dir, tasks[todo[0]].source)
                 ex.run(job, [tasks[i] for i in todo], progress=done, on_crash=crashed_row,
                        stop=flags.stop, hard_stop=flags.hard)
-            interrupted = flags.signal
+    except KeyboardInterrupt:  # a second signal: abandon the textures in progress
+        if not flags.hard.is_set():
+            raise
+        ex.close(kill=True)
     finally:
         ex.close()
         remove_temporaries(outputs, newer_than=started)  # what this run's killed workers left
     for i, t in enumerate(tasks):
         if rows[i] is None:
-            rows[i] = {**base_row(t, plans[i] if i < len(plans) else Plan(True, "ok", "")),
+            rows[i] = {**base_row(t, plans[i] if plans else Plan(True, "ok", "")), **dict.fromkeys(fields),
                        "status": "interrupted", "reason": "the run was stopped before this texture started"}
-    return BatchResult(command, rows, time.perf_counter() - t0, interrupted, cleaned)
+    return BatchResult(command, rows, time.perf_counter() - t0, flags.signal, cleaned)
+
+
+def _plan(plan, task: Task, force: bool) -> Plan:
+    """``plan(task)``; an output that cannot even be checked is rebuilt (the job reports any real problem)."""
+    try:
+        return plan(task, force=force)
+    except OSError as e:
+        return Plan(True, "ok", f"could not check the old output ({e.strerror or e})")

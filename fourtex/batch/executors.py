@@ -14,7 +14,8 @@ An executor is a class registered in :data:`EXECUTORS`, built as
   ``on_crash(item, message) -> row`` builds the failed row of a texture whose worker
   died too often; ``stop`` / ``hard_stop`` are events (finish the running textures /
   stop now);
-- ``close()``.
+- ``close(kill=False)``: release the workers (``kill``: at once, abandoning textures in
+  progress).
 
 ``local`` (the default) runs jobs in this process (one job) or in a pool of spawned
 worker processes (:mod:`fourtex.batch.pool`); ``dask`` runs one task per texture on a
@@ -95,9 +96,9 @@ class LocalExecutor:
                 progress(i, row, 1)
         return results
 
-    def close(self) -> None:
+    def close(self, kill: bool = False) -> None:
         if self._pool is not None:
-            self._pool.close()
+            self._pool.close(kill=kill)
             self._pool = None
 
 

@@ -149,7 +149,7 @@ def plan_bundle(task: Task, identity: dict, *, force: bool = False) -> Plan:
         return Plan(True, "ok", "no integrity records")
     try:
         info = {"width": manifest["width"], "height": manifest["height"], "channels": manifest["channels"],
-                "memory_multiple": manifest["memory"]["total_multiple"]}
+                "memory_multiple": manifest["memory"]["total_multiple"], "normal_map": task.normal_map}
     except (KeyError, TypeError):
         return Plan(True, "rebuilt", "damaged: manifest.json: incomplete")
     return Plan(False, "skipped", "up to date", info)

@@ -17,6 +17,13 @@ JOBS: Registry = Registry("batch job")
 JOBS.register_lazy("preprocess", "fourtex.batch.jobs:preprocess_task")
 JOBS.register_lazy("sbm", "fourtex.batch.jobs:sbm_task")
 
+#: The fields a job adds to the report rows (None where a row has no value: a skipped,
+#: failed or interrupted texture), so that every row of a report has the same keys.
+JOB_FIELDS = {
+    "preprocess": ("width", "height", "channels", "memory_multiple", "normal_map"),
+    "sbm": ("kind", "width", "height", "levels", "k", "replaced_normals", "sha256", "text_output", "level_stats"),
+}
+
 
 @dataclass(frozen=True)
 class Job:

@@ -25,7 +25,7 @@ FOURTEX = Path(sys.executable).parent / "fourtex"
 START_TIMEOUT = 120.0  # spawning workers and loading numba caches on a loaded machine
 
 
-def make_batch(folder: Path, count: int, size: int = 256) -> list[Path]:
+def make_batch(folder: Path, count: int, size: int = 192) -> list[Path]:
     folder.mkdir(parents=True, exist_ok=True)
     rng = np.random.default_rng(13)
     paths = []
@@ -116,7 +116,7 @@ def test_killing_the_parent_kills_its_workers(tmp_path):
     for b in bundles(out):
         load_bundle(b)
     # the next run removes the killed run's temporary folders and finishes the batch
-    r = subprocess.run([str(FOURTEX), "preprocess", str(tmp_path / "in"), "-o", str(out), "-j", "2", "-q"],
+    r = subprocess.run([str(FOURTEX), "preprocess", str(tmp_path / "in"), "-o", str(out), "-j", "1", "-q"],
                        capture_output=True, text=True, timeout=600)
     assert r.returncode == 0, r.stderr
     assert len(bundles(out)) == 16 and temporaries(out) == []

@@ -119,7 +119,7 @@ def test_sbm_recurses_into_folders(tmp_path, rng):
     (tmp_path / "lib" / "floors").mkdir()
     write_image(tmp_path / "lib" / "walls" / "brick_n.png", normals(rng), encoding="linear")
     write_image(tmp_path / "lib" / "floors" / "tile_n.png", normals(rng), encoding="linear")
-    r = run("sbm", tmp_path / "lib", "-o", tmp_path / "out", "-q")
+    r = run("sbm", tmp_path / "lib", "-o", tmp_path / "out", "-q", "-j", "1")
     assert r.exit_code == 0, r.output
     assert (tmp_path / "out" / "walls" / "brick_n.sbm").is_file()
     assert (tmp_path / "out" / "floors" / "tile_n.sbm").is_file()

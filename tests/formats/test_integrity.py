@@ -1,0 +1,151 @@
+"""Integrity records of bundles and SBM files, and their verification."""
+
+import hashlib
+import json
+import struct
+
+import numpy as np
+import pytest
+
+from fourtex.batch.jobs import preprocess_job, sbm_job
+from fourtex.batch.discover import Task
+from fourtex.bump.normals import encode_normals
+from fourtex.core.params import PreprocessParams
+from fourtex.formats.integrity import (
+    file_record,
+    read_manifest_json,
+    record_files,
+    verify_bundle,
+    verify_records,
+    verify_sbm,
+)
+from fourtex.formats.sbmfile import read_sbm_header
+from fourtex.io.images import write_image
+
+
+@pytest.fixture
+def bundle(tmp_path, rng):
+    write_image(tmp_path / "t.png", rng.random((20, 24, 3)))
+    row = preprocess_job(Task(str(tmp_path / "t.png"), str(tmp_path / "t.ftex")), PreprocessParams())
+    assert row["status"] == "ok", row["error"]
+    return tmp_path / "t.ftex"
+
+
+@pytest.fixture
+def sbm(tmp_path, rng):
+    n = rng.normal(0, 0.3, (12, 10, 3))
+    n[:, :, 2] = 1
+    write_image(tmp_path / "w_n.png", encode_normals(n / np.linalg.norm(n, axis=2, keepdims=True)),
+                encoding="linear")
+    assert sbm_job(tmp_path / "w_n.png", tmp_path / "w.sbm")["status"] == "ok"
+    return tmp_path / "w.sbm"
+
+
+def test_manifest_records_every_file_independently_hashed(bundle):
+    m = json.loads((bundle / "manifest.json").read_text())
+    assert m["format_version"] == 2
+    assert sorted(m["integrity"]) == sorted(m["files"].values()) == ["freqsets.exr", "mip.exr"]
+    for name, rec in m["integrity"].items():
+        data = (bundle / name).read_bytes()
+        assert rec == {"size": len(data), "sha256": hashlib.sha256(data).hexdigest()}
+    assert verify_bundle(bundle).status == "valid" and verify_bundle(bundle).problems == []
+
+
+@pytest.mark.parametrize("damage, problem", [
+    ("delete", "mip.exr: missing"),
+    ("truncate", "mip.exr: {n} bytes, the manifest records {size}"),
+    ("junk", "freqsets.exr: content differs from its recorded SHA-256"),
+    ("flip", "mip.exr: content differs from its recorded SHA-256"),
+    ("manifest", "manifest.json: unreadable manifest"),
+])
+def test_each_damage_is_named(bundle, damage, problem):
+    size = (bundle / "mip.exr").stat().st_size
+    if damage == "delete":
+        (bundle / "mip.exr").unlink()
+    elif damage == "truncate":
+        (bundle / "mip.exr").write_bytes((bundle / "mip.exr").read_bytes()[:100])
+    elif damage == "junk":
+        p = bundle / "freqsets.exr"
+        p.write_bytes(b"\0" * p.stat().st_size)
+    elif damage == "flip":
+        raw = bytearray((bundle / "mip.exr").read_bytes())
+        raw[len(raw) // 2] ^= 1
+        (bundle / "mip.exr").write_bytes(bytes(raw))
+    else:
+        (bundle / "manifest.json").write_text("{ not json")
+    check = verify_bundle(bundle)
+    assert check.status == "damaged"
+    assert check.problems[0].startswith(problem.format(n=100, size=size)), check.problems
+
+
+def test_a_version_1_bundle_is_unverified_not_damaged(bundle):
+    m = json.loads((bundle / "manifest.json").read_text())
+    del m["integrity"]
+    m["format_version"] = 1
+    (bundle / "manifest.json").write_text(json.dumps(m))
+    check = verify_bundle(bundle)
+    assert check.status == "unverified" and check.problems == []
+    (bundle / "mip.exr").unlink()
+    assert verify_bundle(bundle).problems == ["mip.exr: missing"]
+
+
+def test_records_and_verify_records(tmp_path):
+    (tmp_path / "a").write_bytes(b"abc")
+    rec = record_files(tmp_path, ["a"])
+    assert rec == {"a": file_record(tmp_path / "a")} and rec["a"]["size"] == 3
+    assert verify_records(tmp_path, rec) == []
+    assert verify_records(tmp_path, {"a": {"size": "3"}}) == ["a: malformed integrity record"]
+
+
+def test_newer_or_foreign_manifests_are_refused(bundle):
+    m = json.loads((bundle / "manifest.json").read_text())
+    for change, words in (({"format_version": 99}, "not one this fourtex reads"), ({"format": "x"}, "not a fourtex")):
+        (bundle / "manifest.json").write_text(json.dumps({**m, **change}))
+        with pytest.raises(Exception, match=words):
+            read_manifest_json(bundle)
+
+
+def _arrays_bytes(path):
+    """The SBM file's array bytes in header order, read with struct and json only."""
+    raw = path.read_bytes()
+    (n,) = struct.unpack("<I", raw[8:12])
+    header = json.loads(raw[12:12 + n])
+    out = b""
+    for entry in header["levels"]:
+        for name in ("direction", "weight", "spread", "covariance"):
+            a = entry["arrays"][name]
+            out += raw[a["offset"]:a["offset"] + a["nbytes"]]
+    return header, out
+
+
+def test_sbm_header_records_its_arrays_hash(sbm):
+    header, arrays = _arrays_bytes(sbm)
+    assert header["integrity"] == {"arrays_sha256": hashlib.sha256(arrays).hexdigest()}
+    assert verify_sbm(sbm).status == "valid"
+
+
+@pytest.mark.parametrize("damage", ["truncate", "flip", "append", "junk"])
+def test_sbm_damage_is_found(sbm, damage):
+    raw = bytearray(sbm.read_bytes())
+    if damage == "truncate":
+        raw = raw[:-8]
+    elif damage == "flip":
+        raw[-5] ^= 0x40  # inside the last array
+    elif damage == "append":
+        raw += b"\0" * 64
+    else:
+        raw = bytearray(b"\0" * len(raw))
+    sbm.write_bytes(bytes(raw))
+    check = verify_sbm(sbm)
+    assert check.status == "damaged", check.problems
+
+
+def test_sbm_without_record_is_unverified(sbm):
+    raw = sbm.read_bytes()
+    header = read_sbm_header(sbm)
+    (n,) = struct.unpack("<I", raw[8:12])
+    text = raw[12:12 + n].decode()
+    stripped = text.replace('"integrity":{"arrays_sha256":"' + header["integrity"]["arrays_sha256"] + '"},', "")
+    sbm.write_bytes(raw[:12] + (stripped + " " * (n - len(stripped))).encode() + raw[12 + n:])
+    assert "integrity" not in read_sbm_header(sbm)
+    assert verify_sbm(sbm).status == "unverified"
