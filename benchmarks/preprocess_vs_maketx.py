@@ -6,13 +6,18 @@ What a CI job sees: a folder of 32 RGB 1024x1024 textures. Median wall time of
     fourtex preprocess DIR -o OUT --jobs 2          (defaults)
     maketx IN -o OUT.tx                            (defaults), two at a time
 
-with the two alternating run by run, printed with their ratio (target <= 2.0).
-Then, for one 1024x1024 texture: ``--dft direct`` versus ``fft`` time and their
+with the two alternating run by run, printed with their ratio (target <= 2.0, aim 1.25);
+the same for a small batch of the first 8 textures, where worker start-up weighs most
+(target <= 1.5); then ``--executor dask`` on a Dask LocalCluster (127.0.0.1, 2 worker
+processes of 1 thread) against the process pool on the large batch: its first run
+(workers import fourtex) and warm runs, as seconds per texture over the pool (target
+<= 10%). Then, for one 1024x1024 texture: ``--dft direct`` versus ``fft`` time and their
 largest coefficient difference; the single-texture wall time split into start-up,
 read, transform, pyramid, sets and writing; and the peak memory of a 4096x4096
-RGB texture (target below 3 GiB).
+RGB texture (target below 3 GiB). maketx is the OpenImageIO wheel's (beside this
+Python) or the first on PATH (Debian: openimageio-tools).
 
-Usage: python benchmarks/preprocess_vs_maketx.py [--runs 3] [--count 32] [--size 1024]
+Usage: python benchmarks/preprocess_vs_maketx.py [--runs 3] [--count 32] [--small 8] [--size 1024] [--no-dask]
 """
 
 from __future__ import annotations
@@ -70,11 +75,47 @@ def make_textures(folder: Path, count: int, size: int) -> list[Path]:
     return paths
 
 
-def time_fourtex(src: Path, out: Path) -> float:
+def time_fourtex(src, out: Path, *extra) -> float:
     shutil.rmtree(out, ignore_errors=True)
+    srcs = [str(p) for p in src] if isinstance(src, list) else [str(src)]
     t0 = time.perf_counter()
-    subprocess.run([tool("fourtex"), "preprocess", str(src), "-o", str(out), "--jobs", "2", "-q"], check=True)
+    subprocess.run([tool("fourtex"), "preprocess", *srcs, "-o", str(out), "--jobs", "2", "-q", *extra], check=True)
     return time.perf_counter() - t0
+
+
+def compare_batch(label: str, src, paths: list, work: Path, runs: int, target: float) -> float:
+    """Median wall times of fourtex and maketx on one batch, alternating; returns fourtex's median."""
+    ft, mk = [], []
+    for r in range(runs):
+        ft.append(time_fourtex(src, work / "out"))
+        mk.append(time_maketx(paths, work / "tx"))
+        print(f"  {label} run {r + 1}: fourtex {ft[-1]:.2f} s, maketx {mk[-1]:.2f} s")
+    mf, mm = statistics.median(ft), statistics.median(mk)
+    n = len(paths)
+    print(f"{label}: median wall time: fourtex preprocess --jobs 2 {mf:.2f} s ({n / mf:.1f} tex/s), "
+          f"maketx x2 {mm:.2f} s ({n / mm:.1f} tex/s); ratio fourtex/maketx = {mf / mm:.2f} (target <= {target})")
+    return mf
+
+
+def dask_overhead(src: Path, count: int, work: Path, runs: int, pool_median: float) -> None:
+    """--executor dask on a LocalCluster against the process pool (same batch)."""
+    try:
+        from distributed import LocalCluster
+    except ImportError:
+        print("dask: not installed (pip install 'fourtex[dask]'); skipped")
+        return
+    import logging
+
+    logging.getLogger("distributed").setLevel(logging.ERROR)
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
+                      dashboard_address=None) as cluster:
+        addr = cluster.scheduler_address
+        cold = time_fourtex(src, work / "dask", "--executor", "dask", "--scheduler", addr)
+        warm = [time_fourtex(src, work / "dask", "--executor", "dask", "--scheduler", addr) for _ in range(runs)]
+    mw = statistics.median(warm)
+    for label, t in (("first run (workers import fourtex)", cold), ("warm workers, median", mw)):
+        print(f"dask LocalCluster {label}: {t:.2f} s, {(t - pool_median) / count * 1000:+.0f} ms per texture "
+              f"over the process pool ({100 * (t / pool_median - 1):+.1f}%, target <= +10%)")
 
 
 def time_maketx(paths: list[Path], out: Path) -> float:
@@ -95,6 +136,8 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--runs", type=int, default=3)
     ap.add_argument("--count", type=int, default=32)
+    ap.add_argument("--small", type=int, default=8, help="size of the small batch (0: skip)")
+    ap.add_argument("--no-dask", action="store_true", help="skip the Dask LocalCluster comparison")
     ap.add_argument("--size", type=int, default=1024)
     ap.add_argument("--big", type=int, default=4096, help="size of the peak-memory texture (0: skip)")
     ap.add_argument("--skip-direct", action="store_true")
@@ -108,15 +151,11 @@ def main(argv=None) -> int:
         # warm-up: numba caches, page cache
         time_fourtex(src, work / "warm")
         time_maketx(paths[:2], work / "warm_tx")
-        ft, mk = [], []
-        for r in range(args.runs):
-            ft.append(time_fourtex(src, work / "out"))
-            mk.append(time_maketx(paths, work / "tx"))
-            print(f"  run {r + 1}: fourtex {ft[-1]:.2f} s, maketx {mk[-1]:.2f} s")
-        mf, mm = statistics.median(ft), statistics.median(mk)
-        print(f"median wall time: fourtex preprocess --jobs 2 {mf:.2f} s ({args.count / mf:.1f} tex/s), "
-              f"maketx x2 {mm:.2f} s ({args.count / mm:.1f} tex/s); ratio fourtex/maketx = {mf / mm:.2f} "
-              f"(target <= 2.0)")
+        mf = compare_batch(f"{args.count} textures", src, paths, work, args.runs, 2.0)
+        if args.small and args.small < args.count:
+            compare_batch(f"{args.small} textures", paths[:args.small], paths[:args.small], work, args.runs, 1.5)
+        if not args.no_dask:
+            dask_overhead(src, args.count, work, args.runs, mf)
 
         # single texture: stages
         one = paths[0]
