@@ -126,9 +126,9 @@ def test_killing_the_parent_kills_its_workers(tmp_path):
                          ids=["ctrl-c", "sigterm"])
 def test_a_signal_stops_after_the_current_textures(tmp_path, to_group, sig):
     make_batch(tmp_path / "in", 16)
-    out = tmp_path / "out"
+    out, rep = tmp_path / "out", tmp_path / "r.json"
     # Ctrl-C on a terminal signals the whole foreground process group, workers included
-    proc = start(["preprocess", tmp_path / "in", "-o", out, "-j", "2"], start_new_session=True)
+    proc = start(["preprocess", tmp_path / "in", "-o", out, "-j", "2", "--report", rep], start_new_session=True)
     kids = workers_of(proc)
     wait_for(lambda: bundles(out), START_TIMEOUT, "the first bundle", proc)
     if to_group:
@@ -141,6 +141,8 @@ def test_a_signal_stops_after_the_current_textures(tmp_path, to_group, sig):
     assert 1 <= written < 16
     assert f"{written} written" in err, err
     assert temporaries(out) == []
+    summary = json.loads(rep.read_text())["summary"]
+    assert summary == {"ok": written, "rebuilt": 0, "skipped": 0, "failed": 0, "interrupted": 16 - written}
     assert psutil.wait_procs(kids, timeout=30)[1] == []
     for b in bundles(out):
         load_bundle(b)
