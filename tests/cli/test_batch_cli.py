@@ -1,6 +1,7 @@
 """The batch commands' shared surface: shards, --keep-extension, the report format, verify, messages."""
 
 import json
+import os
 import re
 from pathlib import Path
 
@@ -65,8 +66,9 @@ def test_an_empty_shard_is_no_error(tmp_path, rng):
 
 
 def test_keep_extension_and_its_hint(tmp_path, rng):
-    for ext in ("jpg", "png"):
-        write_image(tmp_path / f"gravel.{ext}", rng.random((8, 8, 3)))
+    for ext in ("jpg", "png"):  # PNG bytes under both names (a JPEG would not read back exactly)
+        write_image(tmp_path / "g.png", rng.random((8, 8, 3)))
+        os.replace(tmp_path / "g.png", tmp_path / f"gravel.{ext}")
     r = run("preprocess", tmp_path, "-o", tmp_path / "out")
     assert r.exit_code == 2 and "--keep-extension" in r.output
     r = run("preprocess", tmp_path, "-o", tmp_path / "out", "--keep-extension", "-q", "-j", "1")

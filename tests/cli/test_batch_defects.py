@@ -41,8 +41,9 @@ def no_outputs(folder):
 def test_collision_in_a_folder_fails_up_front_naming_both(tmp_path, rng):
     same = tmp_path / "same"
     same.mkdir()
-    write_image(same / "gravel.jpg", rng.random((8, 8, 3)))
     write_image(same / "gravel.png", rng.random((8, 8, 3)))
+    write_image(same / "g.png", rng.random((8, 8, 3)))
+    os.replace(same / "g.png", same / "gravel.jpg")  # PNG bytes: a JPEG would not read back exactly
     r = run("preprocess", same, "-o", tmp_path / "out")
     assert r.exit_code == 2, r.output
     assert "gravel.jpg" in r.output and "gravel.png" in r.output and "gravel.ftex" in r.output
