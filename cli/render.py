@@ -8,8 +8,8 @@ from pathlib import Path
 import click
 
 from fourtex.cli.common import check_output_file, parse_size
-from fourtex.core.params import MAX_STORED_ENTRIES
 from fourtex.core.errors import FourtexError
+from fourtex.core.params import MAX_STORED_ENTRIES
 from fourtex.io.images import write_image
 from fourtex.preview.pipeline import render
 from fourtex.preview.scene import known_filters, load_scene

@@ -11,6 +11,17 @@ from dataclasses import dataclass
 
 import numpy as np
 
+#: Version of the frequency-set layout (row order, texels per entry) that the shaders read
+#: (``FOURTEX_LAYOUT_VERSION``). It is not the bundle's ``format_version``: format 2 added
+#: integrity records to the manifest and kept layout 1.
+LAYOUT_VERSION = 1
+_LAYOUT_OF_FORMAT = {1: 1, 2: 1}
+
+
+def layout_of_format(format_version) -> int | None:
+    """The frequency-set layout version of bundle format ``format_version`` (None if unknown)."""
+    return _LAYOUT_OF_FORMAT.get(format_version) if isinstance(format_version, int) else None
+
 
 @dataclass
 class FrequencySets:

@@ -18,7 +18,7 @@ import numpy as np
 
 from fourtex.core.errors import FourtexError
 from fourtex.formats.bundle import FORMAT_VERSION
-from fourtex.formats.gpu_layout import texels_per_frequency, to_gpu_image
+from fourtex.formats.gpu_layout import layout_of_format, texels_per_frequency, to_gpu_image
 from fourtex.gpu.source import layout_version, shader_source
 from fourtex.preprocess.freqsets import bin_list
 
@@ -61,10 +61,11 @@ def check_layout(data) -> int:
     """
     manifest = getattr(data, "manifest", None)
     known = layout_version()
-    version = int(manifest.get("format_version", 0)) if manifest is not None else FORMAT_VERSION
+    fmt = manifest.get("format_version") if manifest is not None else FORMAT_VERSION
+    version = layout_of_format(fmt)
     if version != known:
-        raise FourtexError(f"bundle layout version {version} is not the one the shader reads "
-                           f"(FOURTEX_LAYOUT_VERSION {known})", _name(data))
+        raise FourtexError(f"bundle format version {fmt!r} has layout version {version} and the shader "
+                           f"reads layout version {known} (FOURTEX_LAYOUT_VERSION)", _name(data))
     h, w, nch = data.levels[0].shape
     if manifest is not None:
         tpf = (manifest.get("freqsets") or {}).get("texels_per_frequency")

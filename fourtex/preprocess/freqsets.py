@@ -27,7 +27,6 @@ from fourtex.formats.gpu_layout import FrequencySets
 from fourtex.preprocess.pyramid import band_limit, level_harshness
 from fourtex.preprocess.spectrum import signed_freq
 
-
 # Rec. 709 luminance weights: the amplitude that ranks a colour frequency is how
 # strongly it changes perceived brightness.
 _LUMA = np.array([0.2126, 0.7152, 0.0722])

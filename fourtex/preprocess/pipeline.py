@@ -17,7 +17,6 @@ from fourtex.preprocess.freqsets import FrequencySets, candidates, frequency_set
 from fourtex.preprocess.pyramid import harsh_pyramid
 from fourtex.preprocess.spectrum import dft2
 
-
 #: Largest accepted |texel|: bundles store float32 (largest finite 3.4e38). Coefficients
 #: ``2 F_k / (W H)`` stay below twice the largest |texel| and a band-limited level below
 #: it times the 2-D Lebesgue constant of the Dirichlet kernel, below ((4 / pi^2) ln N + 2)^2

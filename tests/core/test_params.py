@@ -51,9 +51,10 @@ def test_standalone_bounds():
 
 
 def test_estimate_counts_what_frequency_sets_store():
+    import numpy as np
+
     from fourtex.preprocess.freqsets import candidates, frequency_sets
     from fourtex.preprocess.spectrum import dft2
-    import numpy as np
 
     for h, w in [(8, 12), (7, 5), (1, 9), (16, 16)]:
         t = np.random.default_rng(h * w).random((h, w, 1))

@@ -7,8 +7,8 @@ import struct
 import numpy as np
 import pytest
 
-from fourtex.batch.jobs import preprocess_job, sbm_job
 from fourtex.batch.discover import Task
+from fourtex.batch.jobs import preprocess_job, sbm_job
 from fourtex.bump.normals import encode_normals
 from fourtex.core.params import PreprocessParams
 from fourtex.formats.integrity import (

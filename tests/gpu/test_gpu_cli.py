@@ -11,7 +11,9 @@ import fourtex.gpu.context as glctx
 from fourtex import FourtexError, load_bundle
 from fourtex.cli.compare import compare
 from fourtex.cli.main import main
+from fourtex.core.constants import BUNDLE_FORMAT_VERSION
 from fourtex.formats.bundle import write_bundle
+from fourtex.formats.gpu_layout import LAYOUT_VERSION
 from fourtex.gpu.context import GLUnavailable, ShaderBuildError, build_program, gl_context
 from fourtex.gpu.source import LIBRARY_FILES, assemble, layout_version, shader_source
 from fourtex.gpu.upload import DEFAULT_MAX_ROWS, check_layout, upload_bundle
@@ -35,12 +37,16 @@ def _bundle(tmp_path, **params):
 
 def test_upload_refuses_a_layout_version_the_shader_does_not_know(tmp_path):
     b = _bundle(tmp_path)
+    assert check_layout(b) == layout_version() == LAYOUT_VERSION
+    assert b.manifest["format_version"] == BUNDLE_FORMAT_VERSION
+    b.manifest["format_version"] = 1   # format 1 lacks integrity records, same layout
     assert check_layout(b) == layout_version()
-    b.manifest["format_version"] = layout_version() + 1
-    with pytest.raises(FourtexError, match="layout version") as e:
-        check_layout(b)
-    assert "t.ftex" in str(e.value)
-    b.manifest["format_version"] = layout_version()
+    for unknown in (BUNDLE_FORMAT_VERSION + 1, 0, "2", None):
+        b.manifest["format_version"] = unknown
+        with pytest.raises(FourtexError, match="layout version") as e:
+            check_layout(b)
+        assert "t.ftex" in str(e.value)
+    b.manifest["format_version"] = BUNDLE_FORMAT_VERSION
     b.manifest["freqsets"]["texels_per_frequency"] = 3
     with pytest.raises(FourtexError, match="texels_per_frequency"):
         check_layout(b)

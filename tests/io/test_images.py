@@ -7,8 +7,8 @@ import pytest
 
 from fourtex.core.errors import FourtexError
 from fourtex.core.limits import MAX_PIXELS_ENV
-from fourtex.io.hashing import sha256_file
 from fourtex.io.colour import linear_to_srgb, srgb_to_linear
+from fourtex.io.hashing import sha256_file
 from fourtex.io.images import read_image, write_image
 from helpers import bad_files, write_raw
 

@@ -6,8 +6,7 @@ import numpy as np
 import pytest
 
 from fourtex.sampling.filters import sample
-from fourtex.sampling.oiio_peer import (OIIO_PEERS, build_tx, find_maketx, oiio_arguments, read_tx_levels,
-                                       sample_oiio)
+from fourtex.sampling.oiio_peer import OIIO_PEERS, build_tx, find_maketx, oiio_arguments, read_tx_levels, sample_oiio
 from fourtex.sampling.texture import Texture
 
 
