@@ -124,29 +124,50 @@ def _source_digest(task: Task) -> str | None:
         return None  # the job reports the unreadable (or not regular) source
 
 
-def plan_bundle(task: Task, identity: dict, *, force: bool = False) -> Plan:
-    """Whether ``task``'s bundle is up to date with ``identity`` (see the module docstring)."""
+def _read_record(task: Task, force: bool, read, damaged: str) -> tuple[Plan | None, dict, dict]:
+    """The cheap first tests of an output: ``(plan, record, source)``, ``plan`` None if they pass.
+
+    ``plan`` is ``new`` (no output), ``forced``, ``damaged: {damaged}{reason}`` (``read``
+    raised FourtexError) or ``source changed`` (the recorded source SHA-256 is not the
+    source's); otherwise ``record`` is what ``read(output)`` returned and ``source`` its
+    ``source`` entry (``{}`` if not a table).
+    """
     out = Path(task.output)
     if not out.exists():
-        return Plan(True, "ok", "new")
+        return Plan(True, "ok", "new"), {}, {}
     if force:
-        return Plan(True, "ok", "forced")
+        return Plan(True, "ok", "forced"), {}, {}
     try:
-        manifest = read_manifest_json(out)
+        record = read(out)
     except FourtexError as e:
-        return Plan(True, "rebuilt", f"damaged: manifest.json: {e.reason}")
-    source = manifest.get("source") if isinstance(manifest.get("source"), dict) else {}
+        return Plan(True, "rebuilt", f"damaged: {damaged}{e.reason}"), {}, {}
+    source = record.get("source") if isinstance(record.get("source"), dict) else {}
     digest = _source_digest(task)
     if digest is None or source.get("sha256") != digest:
-        return Plan(True, "ok", "source changed")
-    changed = _changed(manifest.get("identity"), identity)
-    if changed:
-        return Plan(True, "ok", _stale(changed))
-    check = verify_bundle(out)
+        return Plan(True, "ok", "source changed"), record, source
+    return None, record, source
+
+
+def _integrity_plan(check, unverified: str) -> Plan | None:
+    """``damaged`` for an integrity check with problems, ``unverified`` for one without records, else None."""
     if check.problems:
         return Plan(True, "rebuilt", "damaged: " + check.describe())
     if not check.verified:
-        return Plan(True, "ok", "no integrity records")
+        return Plan(True, "ok", unverified)
+    return None
+
+
+def plan_bundle(task: Task, identity: dict, *, force: bool = False) -> Plan:
+    """Whether ``task``'s bundle is up to date with ``identity`` (see the module docstring)."""
+    plan, manifest, _ = _read_record(task, force, read_manifest_json, "manifest.json: ")
+    if plan is not None:
+        return plan
+    changed = _changed(manifest.get("identity"), identity)
+    if changed:
+        return Plan(True, "ok", _stale(changed))
+    plan = _integrity_plan(verify_bundle(Path(task.output)), "no integrity records")
+    if plan is not None:
+        return plan
     try:
         info = {"width": manifest["width"], "height": manifest["height"], "channels": manifest["channels"],
                 "memory_multiple": manifest["memory"]["total_multiple"], "normal_map": task.normal_map}
@@ -170,19 +191,9 @@ def _text_export_matches(path: Path, header: dict) -> bool:
 
 def plan_sbm(task: Task, params: dict, *, force: bool = False) -> Plan:
     """Whether ``task``'s SBM file is up to date with the job options ``params``."""
-    out = Path(task.output)
-    if not out.exists():
-        return Plan(True, "ok", "new")
-    if force:
-        return Plan(True, "ok", "forced")
-    try:
-        header = read_sbm_header(out)
-    except FourtexError as e:
-        return Plan(True, "rebuilt", f"damaged: {e.reason}")
-    source = header.get("source") if isinstance(header.get("source"), dict) else {}
-    digest = _source_digest(task)
-    if digest is None or source.get("sha256") != digest:
-        return Plan(True, "ok", "source changed")
+    plan, header, source = _read_record(task, force, read_sbm_header, "")
+    if plan is not None:
+        return plan
     if header.get("version") != SBM_VERSION:
         return Plan(True, "ok", "written in another format version")
     if header.get("fourtex_version") != __version__:
@@ -190,11 +201,10 @@ def plan_sbm(task: Task, params: dict, *, force: bool = False) -> Plan:
     changed = _changed(header.get("params"), sbm_header_params(params, source.get("kind")))
     if changed:
         return Plan(True, "ok", _stale(changed))
-    check = verify_sbm(out)
-    if check.problems:
-        return Plan(True, "rebuilt", "damaged: " + check.describe())
-    if not check.verified:
-        return Plan(True, "ok", "no integrity record")
+    out = Path(task.output)
+    plan = _integrity_plan(verify_sbm(out), "no integrity record")
+    if plan is not None:
+        return plan
     text = Path(str(out) + ".txt")
     if sbm_job_params(params)["text"] and not _text_export_matches(text, header):
         return Plan(True, "ok", "text export missing or stale")
