@@ -79,29 +79,6 @@ def parse_size(ctx, param, value):
     return w, h
 
 
-class ParamField(click.ParamType):
-    """A number validated by one field of a parameter dataclass (``PreprocessParams.check``).
-
-    The bound lives with the parameter (:mod:`fourtex.core.params`); the CLI turns its
-    ValueError into a usage error (exit 2) before any work. NaN and infinities are refused.
-    """
-
-    def __init__(self, params_cls, field: str, kind=float, metavar: str | None = None):
-        self.params_cls, self.field, self.kind = params_cls, field, kind
-        self.name = metavar or ("integer" if kind is int else "number")
-
-    def convert(self, value, param, ctx):
-        if isinstance(value, str):
-            try:
-                value = self.kind(value.strip())
-            except ValueError:
-                self.fail(f"{value!r} is not {'an integer' if self.kind is int else 'a number'}", param, ctx)
-        try:
-            return self.params_cls.check(self.field, value)
-        except ValueError as e:
-            self.fail(str(e), param, ctx)
-
-
 class Bounded(click.ParamType):
     """A number checked by ``check(value)`` (a bound from :mod:`fourtex.core.params`); usage error otherwise."""
 
@@ -118,6 +95,19 @@ class Bounded(click.ParamType):
             return self.check(value)
         except ValueError as e:
             self.fail(str(e), param, ctx)
+
+
+class ParamField(Bounded):
+    """A number validated by one field of a parameter dataclass (``PreprocessParams.check``).
+
+    The bound lives with the parameter (:mod:`fourtex.core.params`); the CLI turns its
+    ValueError into a usage error (exit 2) before any work. NaN and infinities are refused.
+    """
+
+    def __init__(self, params_cls, field: str, kind=float, metavar: str | None = None):
+        super().__init__(functools.partial(params_cls.check, field), kind,
+                         metavar or ("integer" if kind is int else "number"))
+        self.params_cls, self.field = params_cls, field
 
 
 def int_range(low: int, high: int, name: str):
@@ -148,6 +138,17 @@ def _probe_writable(folder: Path) -> str | None:
     return None
 
 
+def _check_writable(path: Path, folder: Path, option: str) -> None:
+    """click.BadParameter naming ``path`` unless ``folder``, or its nearest existing ancestor when it is
+    missing, is a folder in which a file can be created."""
+    base = _nearest_existing(folder)
+    if not base.is_dir():
+        raise click.BadParameter(f"{path}: {base} is not a folder", param_hint=option)
+    why = _probe_writable(base)
+    if why:
+        raise click.BadParameter(f"{path}: cannot write in {base} ({why})", param_hint=option)
+
+
 def check_output_dir(path, option: str = "'-o' / '--output'") -> Path:
     """Up-front check of an output folder: a folder (or creatable) where files can be written.
 
@@ -157,12 +158,7 @@ def check_output_dir(path, option: str = "'-o' / '--output'") -> Path:
     path = Path(path)
     if os.path.lexists(path) and not path.is_dir():
         raise click.BadParameter(f"{path} exists and is not a folder", param_hint=option)
-    base = _nearest_existing(path)
-    if not base.is_dir():
-        raise click.BadParameter(f"{path}: {base} is not a folder", param_hint=option)
-    why = _probe_writable(base)
-    if why:
-        raise click.BadParameter(f"{path}: cannot write in {base} ({why})", param_hint=option)
+    _check_writable(path, path, option)
     return path
 
 
@@ -175,12 +171,7 @@ def check_output_file(path, option: str = "'-o' / '--output'") -> Path:
     path = Path(path)
     if os.path.lexists(path) and not path.is_file():
         raise click.BadParameter(f"{path} exists and is not a regular file", param_hint=option)
-    base = _nearest_existing(path.parent)
-    if not base.is_dir():
-        raise click.BadParameter(f"{path}: {base} is not a folder", param_hint=option)
-    why = _probe_writable(base)
-    if why:
-        raise click.BadParameter(f"{path}: cannot write in {base} ({why})", param_hint=option)
+    _check_writable(path, path.parent, option)
     return path
 
 
