@@ -21,6 +21,24 @@ def two_product(a, b):
     return p, e
 
 
+@njit(cache=True, inline="always")
+def _unit_scale(amax, a, b, c, d):
+    """``(ex, a, b, c, d)``: the entries times ``2**-ex``, ``ex`` the exponent of ``amax > 0`` (entries <= 1)."""
+    ex = math.frexp(amax)[1]
+    if -1000 < ex < 1000:
+        k = math.ldexp(1.0, -ex)  # exact power of two: scaling loses nothing
+        a *= k
+        b *= k
+        c *= k
+        d *= k
+    else:  # 2**-ex itself would over/underflow
+        a = math.ldexp(a, -ex)
+        b = math.ldexp(b, -ex)
+        c = math.ldexp(c, -ex)
+        d = math.ldexp(d, -ex)
+    return ex, a, b, c, d
+
+
 @njit(cache=True)
 def svd2(a, b, c, d):
     """Closed-form SVD of the finite 2x2 matrix ``M = [[a, b], [c, d]]``.
@@ -41,18 +59,7 @@ def svd2(a, b, c, d):
     amax = max(max(abs(a), abs(b)), max(abs(c), abs(d)))
     if amax == 0.0:
         return 0.0, 0.0, 1.0, 0.0, 1.0, 0.0, 1.0
-    ex = math.frexp(amax)[1]
-    if -1000 < ex < 1000:
-        k = math.ldexp(1.0, -ex)  # exact power of two: scaling loses nothing
-        a *= k
-        b *= k
-        c *= k
-        d *= k
-    else:  # 2**-ex itself would over/underflow
-        a = math.ldexp(a, -ex)
-        b = math.ldexp(b, -ex)
-        c = math.ldexp(c, -ex)
-        d = math.ldexp(d, -ex)
+    ex, a, b, c, d = _unit_scale(amax, a, b, c, d)
     E = 0.5 * (a + d)
     F = 0.5 * (a - d)
     G = 0.5 * (c + b)
@@ -99,18 +106,7 @@ def major_axis(a, b, c, d):
     amax = max(max(abs(a), abs(b)), max(abs(c), abs(d)))
     if amax == 0.0:
         return 0.0
-    ex = math.frexp(amax)[1]
-    if -1000 < ex < 1000:
-        k = math.ldexp(1.0, -ex)
-        a *= k
-        b *= k
-        c *= k
-        d *= k
-    else:
-        a = math.ldexp(a, -ex)
-        b = math.ldexp(b, -ex)
-        c = math.ldexp(c, -ex)
-        d = math.ldexp(d, -ex)
+    ex, a, b, c, d = _unit_scale(amax, a, b, c, d)
     E = 0.5 * (a + d)
     F = 0.5 * (a - d)
     G = 0.5 * (c + b)
