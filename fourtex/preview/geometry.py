@@ -212,6 +212,17 @@ class _Primitive:
     def dst(self, dab: np.ndarray) -> np.ndarray:
         return self.uv_scale[:, None] * dab
 
+    def _check_uv(self) -> None:
+        """Validate and store ``uv_scale`` and ``uv_offset`` (frozen dataclass fields)."""
+        object.__setattr__(self, "uv_scale", _vec2(self.uv_scale, "uv_scale"))
+        object.__setattr__(self, "uv_offset", _vec2(self.uv_offset, "uv_offset"))
+
+    def _check_pose(self) -> None:
+        """Validate and store ``rotate`` and the uv transform; set ``R = rotation_matrix(rotate)``."""
+        object.__setattr__(self, "rotate", _vec3(self.rotate, "rotate"))
+        self._check_uv()
+        object.__setattr__(self, "R", rotation_matrix(self.rotate))
+
 
 @dataclass(frozen=True, eq=False)
 class Plane(_Primitive):
@@ -232,8 +243,7 @@ class Plane(_Primitive):
     def __post_init__(self):
         for name in ("origin", "edge_u", "edge_v"):
             object.__setattr__(self, name, _vec3(getattr(self, name), name))
-        object.__setattr__(self, "uv_scale", _vec2(self.uv_scale, "uv_scale"))
-        object.__setattr__(self, "uv_offset", _vec2(self.uv_offset, "uv_offset"))
+        self._check_uv()
         n = np.cross(self.edge_u, self.edge_v)
         nn = _dot(n, n)
         scale = _dot(self.edge_u, self.edge_u) * _dot(self.edge_v, self.edge_v)
@@ -324,10 +334,7 @@ class Box(_Primitive):
         if not np.all(size > 0):
             raise ValueError(f"box size must be positive, got {size}")
         object.__setattr__(self, "size", size)
-        object.__setattr__(self, "rotate", _vec3(self.rotate, "rotate"))
-        object.__setattr__(self, "uv_scale", _vec2(self.uv_scale, "uv_scale"))
-        object.__setattr__(self, "uv_offset", _vec2(self.uv_offset, "uv_offset"))
-        object.__setattr__(self, "R", rotation_matrix(self.rotate))
+        self._check_pose()
         object.__setattr__(self, "half", 0.5 * size)
 
     def _local(self, o, d):
@@ -418,10 +425,7 @@ class Sphere(_Primitive):
         if not (r > 0 and math.isfinite(r)):
             raise ValueError(f"sphere radius must be positive and finite, got {self.radius!r}")
         object.__setattr__(self, "radius", r)
-        object.__setattr__(self, "rotate", _vec3(self.rotate, "rotate"))
-        object.__setattr__(self, "uv_scale", _vec2(self.uv_scale, "uv_scale"))
-        object.__setattr__(self, "uv_offset", _vec2(self.uv_offset, "uv_offset"))
-        object.__setattr__(self, "R", rotation_matrix(self.rotate))
+        self._check_pose()
 
     def _roots(self, o, d):
         oc = o - self.center
