@@ -26,7 +26,7 @@ Extra files: ``bump_sweeps.json`` and ``bump_sweeps.md``.
 from __future__ import annotations
 
 import dataclasses
-import json
+import functools
 import math
 import warnings
 from dataclasses import dataclass, field
@@ -37,6 +37,7 @@ from tqdm import tqdm
 
 from fourtex.analysis.compare import RowSpec, check_counts, measured_row, write_report
 from fourtex.analysis.metrics import rmse
+from fourtex.analysis.report_files import save_figure, style_sweep_axes, write_json
 from fourtex.analysis.suites import SUITES, Suite
 from fourtex.bump.shading import BumpSampleCapWarning
 from fourtex.core.errors import FourtexError
@@ -269,11 +270,7 @@ def _plots(result: BumpComparison, out: Path) -> list[Path]:
         a1.set_title("error versus k")
         a2.set_title("cost versus k")
         fig.tight_layout()
-        p = out / "error_vs_k.png"
-        with atomic_path(p) as tmp:
-            fig.savefig(tmp, format="png", metadata={"Software": None})
-        plt.close(fig)
-        written.append(p)
+        written.append(save_figure(fig, out / "error_vs_k.png"))
     if result.scale_sweep:
         fig, (a1, a2) = plt.subplots(1, 2, figsize=(10, 4), dpi=110)
         labels = list(dict.fromkeys(d["label"] for d in result.scale_sweep))
@@ -288,22 +285,14 @@ def _plots(result: BumpComparison, out: Path) -> list[Path]:
         a1.set_title(f"error versus scale ({result.crop}x{result.crop} centre crop)")
         a2.set_title("cost versus scale")
         fig.tight_layout()
-        p = out / "error_vs_scale.png"
-        with atomic_path(p) as tmp:
-            fig.savefig(tmp, format="png", metadata={"Software": None})
-        plt.close(fig)
-        written.append(p)
+        written.append(save_figure(fig, out / "error_vs_scale.png"))
     return written
 
 
 def _sweep_axes(a_err, a_time, xlabel: str) -> None:
     """Common styling of the error / cost sweep plots (log2 x axis)."""
-    for a, yl in ((a_err, "RMSE vs reference (linear)"), (a_time, "bump + lighting seconds")):
-        a.set_xscale("log", base=2)
-        a.set_xlabel(xlabel)
-        a.set_ylabel(yl)
-        a.grid(True, which="both", alpha=0.3)
-        a.legend(fontsize=8)
+    style_sweep_axes(a_err, xlabel, "RMSE vs reference (linear)")
+    style_sweep_axes(a_time, xlabel, "bump + lighting seconds")
 
 
 def write_bump_report(result: BumpComparison, out_dir, *, scene_name: str = "", runs: int = 3,
@@ -312,10 +301,7 @@ def write_bump_report(result: BumpComparison, out_dir, *, scene_name: str = "", 
     out = Path(out_dir)
     written = write_report(result.rows, out, scene_name=scene_name, runs=runs, frames=frames)
     data = {"k_sweep": result.k_sweep, "scale_sweep": result.scale_sweep, "crop": result.crop}
-    p = out / "bump_sweeps.json"
-    with atomic_path(p) as tmp:
-        tmp.write_text(json.dumps(data, indent=2, allow_nan=True) + "\n")
-    written.append(p)
+    written.append(write_json(out / "bump_sweeps.json", data))
     lines = [f"# Bump sweeps: {scene_name}", "", "## SBM error versus k", "",
              "| k | RMSE | seconds |", "|---:|---:|---:|"]
     lines += [f"| {d['k']} | {d['rmse']:.5f} | {d['seconds']:.4f} |" for d in result.k_sweep]
@@ -337,8 +323,5 @@ def write_bump_report(result: BumpComparison, out_dir, *, scene_name: str = "", 
     return written
 
 
-def _run_bump_suite(scene, *, runs: int, frames: int, quick: bool) -> BumpComparison:
-    return compare_bump_scene(scene, runs=runs, frames=frames, quick=quick, progress=None)
-
-
-SUITES.register("bump", Suite("bump", 10, is_bump_scene, _run_bump_suite, write_bump_report))
+SUITES.register("bump", Suite("bump", 10, is_bump_scene, functools.partial(compare_bump_scene, progress=None),
+                              write_bump_report))

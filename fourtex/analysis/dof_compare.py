@@ -28,7 +28,7 @@ contact sheet, heat maps, Pareto plot) with a depth-of-field ``results.md``, plu
 from __future__ import annotations
 
 import dataclasses
-import json
+import functools
 import math
 import time
 import warnings
@@ -41,9 +41,9 @@ from tqdm import tqdm
 from fourtex.analysis.compare import RowSpec, check_counts, measured_row, write_report
 from fourtex.analysis.metrics import max_error, psnr, rmse
 from fourtex.analysis.plots import save_png
+from fourtex.analysis.report_files import save_figure, style_sweep_axes, write_json
 from fourtex.analysis.suites import SUITES, Suite
 from fourtex.core.errors import FourtexError
-from fourtex.io.atomic import atomic_path
 from fourtex.preview.dof.layers import see_through_mask
 from fourtex.preview.pipeline import pan_shift, render
 from fourtex.preview.stages.dof import dof_settings
@@ -346,18 +346,10 @@ def _plots(result: DofComparison, out: Path) -> list[Path]:
             ax.axhline(by["gather"].rmse, color="tab:blue", ls="--", label="gather, frame")
             if by["gather"].extra.get("rmse_mask") is not None:
                 ax.axhline(by["gather"].extra["rmse_mask"], color="tab:purple", ls=":", label="gather, mask")
-        ax.set_xscale("log", base=2)
-        ax.set_xlabel("A-buffer layers")
-        ax.set_ylabel("RMSE vs reference (linear)")
+        style_sweep_axes(ax, "A-buffer layers", "RMSE vs reference (linear)")
         ax.set_title("error versus layers")
-        ax.grid(True, which="both", alpha=0.3)
-        ax.legend(fontsize=8)
         fig.tight_layout()
-        p = out / "error_vs_layers.png"
-        with atomic_path(p) as tmp:
-            fig.savefig(tmp, format="png", metadata={"Software": None})
-        plt.close(fig)
-        written.append(p)
+        written.append(save_figure(fig, out / "error_vs_layers.png"))
     if result.aperture_sweep:
         fig, ax = plt.subplots(figsize=(6, 4.2), dpi=110)
         for lab, c in (("gather", "tab:blue"), ("layered 4", "tab:orange")):
@@ -365,18 +357,10 @@ def _plots(result: DofComparison, out: Path) -> list[Path]:
             xs = [d["aperture"] for d in pts]
             ax.plot(xs, [d["rmse"] for d in pts], "o-", color=c, label=f"{lab}, frame")
             ax.plot(xs, [_nan(d["rmse_mask"]) for d in pts], "s--", color=c, label=f"{lab}, mask")
-        ax.set_xscale("log", base=2)
-        ax.set_xlabel("aperture (scene units)")
-        ax.set_ylabel("RMSE vs reference (linear)")
+        style_sweep_axes(ax, "aperture (scene units)", "RMSE vs reference (linear)")
         ax.set_title("error versus aperture")
-        ax.grid(True, which="both", alpha=0.3)
-        ax.legend(fontsize=8)
         fig.tight_layout()
-        p = out / "error_vs_aperture.png"
-        with atomic_path(p) as tmp:
-            fig.savefig(tmp, format="png", metadata={"Software": None})
-        plt.close(fig)
-        written.append(p)
+        written.append(save_figure(fig, out / "error_vs_aperture.png"))
     return written
 
 
@@ -386,12 +370,9 @@ def write_dof_report(result: DofComparison, out_dir, *, scene_name: str = "", ru
     out = Path(out_dir)
     written = write_report(result.rows, out, scene_name=scene_name, runs=runs, frames=frames,
                            markdown_text=dof_markdown(result, scene_name=scene_name, runs=runs, frames=frames))
-    p = out / "dof_sweeps.json"
     data = {"layer_sweep": result.layer_sweep, "aperture_sweep": result.aperture_sweep,
             "mask_pixels": int(result.mask.sum()), "reference": result.reference}
-    with atomic_path(p) as tmp:
-        tmp.write_text(json.dumps(data, indent=2, allow_nan=True) + "\n")
-    written.append(p)
+    written.append(write_json(out / "dof_sweeps.json", data))
     p = out / "see_through_mask.png"
     m = np.where(result.mask, 255, 0).astype(np.uint8)
     save_png(p, np.repeat(m[:, :, None], 3, axis=2))
@@ -400,8 +381,5 @@ def write_dof_report(result: DofComparison, out_dir, *, scene_name: str = "", ru
     return written
 
 
-def _run_dof_suite(scene, *, runs: int, frames: int, quick: bool) -> DofComparison:
-    return compare_dof_scene(scene, runs=runs, frames=frames, quick=quick, progress=None)
-
-
-SUITES.register("dof", Suite("dof", 20, is_dof_scene, _run_dof_suite, write_dof_report))
+SUITES.register("dof", Suite("dof", 20, is_dof_scene, functools.partial(compare_dof_scene, progress=None),
+                             write_dof_report))
