@@ -92,45 +92,41 @@ class Lookups:
         return self.trace.compose(outs)
 
 
+def _time_objects(lk: Lookups, call, runs: int):
+    """Median wall and CPU seconds over ``runs`` passes of ``call(o)`` over every object (only the calls
+    timed); and the last pass's outputs, ``{object: call(o)}``."""
+    walls, cpus, outs = [], [], None
+    for _ in range(runs):
+        w = c = 0.0
+        res = {}
+        for o in lk.objects:
+            t0, c0 = time.perf_counter(), time.process_time()
+            res[o.object] = call(o)
+            w += time.perf_counter() - t0
+            c += time.process_time() - c0
+        walls.append(w)
+        cpus.append(c)
+        outs = res
+    return float(np.median(walls)), float(np.median(cpus)), outs
+
+
 def time_fourtex(lk: Lookups, name, options, precision, threads: int, runs: int):
     """Median wall and CPU seconds over ``runs`` filterings of every lookup; and the outputs."""
     fn = get_filter(name)
     numba.set_num_threads(threads)
     for o in lk.objects:  # compile and pre-process, untimed
         fn(o.texture, o.s[:16], o.t[:16], o.J[:16], sigma=lk.sigma, precision=precision, **options)
-    walls, cpus, outs = [], [], None
-    for _ in range(runs):
-        w = c = 0.0
-        res = {}
-        for o in lk.objects:
-            t0, c0 = time.perf_counter(), time.process_time()
-            res[o.object] = fn(o.texture, o.s, o.t, o.J, sigma=lk.sigma, precision=precision, **options)
-            w += time.perf_counter() - t0
-            c += time.process_time() - c0
-        walls.append(w)
-        cpus.append(c)
-        outs = res
+    timed = _time_objects(
+        lk, lambda o: fn(o.texture, o.s, o.t, o.J, sigma=lk.sigma, precision=precision, **options), runs)
     numba.set_num_threads(numba.config.NUMBA_NUM_THREADS)
-    return float(np.median(walls)), float(np.median(cpus)), outs
+    return timed
 
 
 def time_python_peer(lk: Lookups, mode: str, runs: int):
     txs = {o.object: build_tx(o.texture) for o in lk.objects}
     for o in lk.objects:  # warm the binding's tile cache with one full pass
         sample_oiio(txs[o.object], o.s, o.t, o.J, mode=mode, sigma=lk.sigma)
-    walls, cpus, outs = [], [], None
-    for _ in range(runs):
-        w = c = 0.0
-        res = {}
-        for o in lk.objects:
-            t0, c0 = time.perf_counter(), time.process_time()
-            res[o.object] = sample_oiio(txs[o.object], o.s, o.t, o.J, mode=mode, sigma=lk.sigma)
-            w += time.perf_counter() - t0
-            c += time.process_time() - c0
-        walls.append(w)
-        cpus.append(c)
-        outs = res
-    return float(np.median(walls)), float(np.median(cpus)), outs
+    return _time_objects(lk, lambda o: sample_oiio(txs[o.object], o.s, o.t, o.J, mode=mode, sigma=lk.sigma), runs)
 
 
 def write_native_rows(lk: Lookups, rows_dir: Path) -> dict:
