@@ -1,6 +1,7 @@
-"""Shared test helpers: deterministic textures and image files. Tests import them from here (never from conftest)."""
+"""Shared test helpers: deterministic textures, image files and scene text. Tests import them from here (never from conftest)."""
 
 import atexit
+import json
 import os
 import shutil
 import signal
@@ -67,6 +68,47 @@ def bad_files(tmp_path):
     files["inf"] = inf
     files["missing"] = tmp_path / "missing.png"
     return files
+
+
+def toml_value(value) -> str:
+    """``value`` as TOML text: a str or path quoted, a bool ``true``/``false``, a sequence (or array) an
+    array, a number by ``repr`` of the Python int or float (numpy scalars included)."""
+    if isinstance(value, (bool, np.bool_)):
+        return "true" if value else "false"
+    if isinstance(value, (int, np.integer)):
+        return str(int(value))
+    if isinstance(value, (float, np.floating)):
+        return repr(float(value))
+    if isinstance(value, (str, os.PathLike)):
+        return json.dumps(os.fspath(value))  # a JSON string is a TOML basic string
+    return "[" + ", ".join(toml_value(v) for v in value) + "]"
+
+
+def toml_table(header: str, keys: dict) -> str:
+    """``header`` (``[camera]``, ``[[object]]``) and a ``key = value`` line per entry; a None value is left out."""
+    return "".join(f"{line}\n" for line in [header] + [f"{k} = {toml_value(v)}" for k, v in keys.items()
+                                                      if v is not None])
+
+
+#: plane_scene's camera: 1 above the origin looking down the -z axis at the plane, 8x8 pixels.
+CAMERA = {"position": (0.0, 1.0, 0.0), "look_at": (0.0, 0.0, -2.0), "size": (8, 8)}
+#: plane_object's corners: a 2x2 square in y = 0 from (-1, 0, -3), s along +x and t along +z.
+PLANE = {"origin": (-1.0, 0.0, -3.0), "edge_u": (2.0, 0.0, 0.0), "edge_v": (0.0, 0.0, 2.0)}
+#: An infinite ground plane y = 0 (s along +x, t along +z): corners for plane_object.
+GROUND_PLANE = {"origin": (0.0, 0.0, 0.0), "edge_u": (1.0, 0.0, 0.0), "edge_v": (0.0, 0.0, 1.0), "infinite": True}
+
+
+def plane_object(*, more: str = "", **keys) -> str:
+    """TOML text of one ``[[object]]`` plane: `PLANE` updated by ``keys`` (texture, normal_map, filter...),
+    then the raw TOML ``more`` (further keys, the plane's sub-tables, further objects)."""
+    return toml_table("[[object]]", {"type": "plane", **PLANE, **keys}) + more
+
+
+def plane_scene(*, top: str = "", camera: dict | None = None, more: str = "", **plane) -> str:
+    """TOML text of a scene with one plane: the raw TOML ``top`` (scene keys, ``[light]``), the
+    ``[camera]`` (`CAMERA` updated by ``camera``), then ``plane_object(more=more, **plane)``.
+    A None value leaves a default key out."""
+    return f"{top}\n" + toml_table("[camera]", {**CAMERA, **(camera or {})}) + plane_object(more=more, **plane)
 
 
 def memory_tmpdir(fallback):

@@ -29,7 +29,7 @@ from fourtex.cli.compare import compare
 from fourtex.core.errors import FourtexError
 from fourtex.preview.pipeline import trace_scene
 from fourtex.preview.scene import load_scene, loads_scene
-from helpers import SAMPLES
+from helpers import GROUND_PLANE, SAMPLES, plane_scene
 
 SCENES = SAMPLES / "scenes"
 SLOPE = SCENES / "slope.toml"
@@ -281,21 +281,9 @@ def test_compare_bad_arguments():
         compare_scene(sc, rows=[RowSpec("x", "ewa"), RowSpec("x", "trilinear")], size=(4, 4))
 
 
-NO_TEXTURE_IN_VIEW = f"""
-[camera]
-position = [0.0, 1.0, 0.0]
-look_at = [0.0, 5.0, 0.0]
-up = [0.0, 0.0, -1.0]
-fov = 40.0
-size = [8, 8]
-[[object]]
-type = "plane"
-origin = [0.0, 0.0, 0.0]
-edge_u = [1.0, 0.0, 0.0]
-edge_v = [0.0, 0.0, 1.0]
-infinite = true
-texture = "{(SCENES.parent / 'textures' / 'brick.png').as_posix()}"
-"""
+NO_TEXTURE_IN_VIEW = plane_scene(camera={"position": (0.0, 1.0, 0.0), "look_at": (0.0, 5.0, 0.0), "up": (0.0, 0.0, -1.0),
+                                         "fov": 40.0},
+                                 **GROUND_PLANE, texture=(SCENES.parent / "textures" / "brick.png").as_posix())
 
 
 def test_compare_nothing_textured_in_view_is_an_error():

@@ -14,7 +14,7 @@ from fourtex.preview.geometry import tangent_frames
 from fourtex.preview.pipeline import build_pipeline, render
 from fourtex.preview.scene import SceneError, load_scene, loads_scene
 from fourtex.preview.stages.lighting import scene_shading
-from helpers import ROOT
+from helpers import GROUND_PLANE, ROOT, plane_scene
 
 SCENES = ROOT / "samples" / "scenes"
 CROP = 32
@@ -237,27 +237,18 @@ BAD = [
 ]
 
 
-def _scene_text(obj_lines="", top=""):
-    return f"""
-{top}
-[camera]
-position = [0, 1, 1.5]
-look_at = [0, 0, 0]
-size = [8, 8]
-[[object]]
-type = "plane"
-origin = [-1, 0, -1]
-edge_u = [2, 0, 0]
-edge_v = [0, 0, 2]
-normal_map = "{ROOT / 'samples' / 'normals' / 'grid_normal.png'}"
-{obj_lines}
-"""
+GRID_NORMALS = ROOT / "samples" / "normals" / "grid_normal.png"
+
+
+def _scene_text(obj_lines="", top="", normal_map=GRID_NORMALS):
+    """An 8x8 view of a plane with ``normal_map`` (None: none), then the raw ``obj_lines`` of the plane."""
+    return plane_scene(top=top, camera={"position": (0, 1, 1.5), "look_at": (0, 0, 0)}, origin=(-1, 0, -1),
+                       normal_map=normal_map, more=obj_lines + "\n")
 
 
 @pytest.mark.parametrize("key,value,path", BAD)
 def test_bad_bump_keys(key, value, path):
-    text = _scene_text(f"{key} = {value}").replace(
-        f'normal_map = "{ROOT / "samples" / "normals" / "grid_normal.png"}"\nnormal_map', "normal_map")
+    text = _scene_text(f"{key} = {value}", normal_map=None if key == "normal_map" else GRID_NORMALS)
     with pytest.raises(SceneError) as e:
         loads_scene(text, base_dir=ROOT)
     assert e.value.key == path
@@ -279,8 +270,7 @@ def test_envmap_without_environment_and_bump_without_map():
     with pytest.raises(SceneError) as e:
         render(sc)
     assert e.value.key == "environment"
-    text = _scene_text('bump = "toksvig"').replace(
-        f'normal_map = "{ROOT / "samples" / "normals" / "grid_normal.png"}"', "")
+    text = _scene_text('bump = "toksvig"', normal_map=None)
     with pytest.raises(SceneError) as e:
         render(loads_scene(text, base_dir=ROOT))
     assert e.value.key == "object[0].bump"
@@ -354,24 +344,10 @@ def test_tiny_and_odd_maps_to_the_horizon(tmp_path, shape, method):
     px = rng.integers(0, 256, shape + (3,), dtype=np.uint8)
     px[..., 2] = np.maximum(px[..., 2], 140)
     Image.fromarray(px).save(tmp_path / "n.png")
-    text = f"""
-shading = "envmap"
-environment = "{SCENES.parent / 'env' / 'sky.exr'}"
-[camera]
-position = [0, 1, 0]
-look_at = [0, 0.2, -3]
-size = [12, 10]
-[[object]]
-type = "plane"
-origin = [0, 0, 0]
-edge_u = [1, 0, 0]
-edge_v = [0, 0, 1]
-infinite = true
-normal_map = "{tmp_path / 'n.png'}"
-bump = "{method}"
-uv_scale = 3.0
-bump_max_samples = 4096
-"""
+    sky = SCENES.parent / "env" / "sky.exr"
+    text = plane_scene(top=f'shading = "envmap"\nenvironment = "{sky}"',
+                       camera={"position": (0, 1, 0), "look_at": (0, 0.2, -3), "size": (12, 10)}, **GROUND_PLANE,
+                       normal_map=tmp_path / "n.png", bump=method, uv_scale=3.0, bump_max_samples=4096)
     r = render(loads_scene(text, base_dir=tmp_path))
     assert np.all(np.isfinite(r.image)) and r.image.min() >= 0
     assert r.stats.misses > 0 and r.stats.hits > 0  # sky above the horizon, plane below

@@ -22,7 +22,7 @@ import pytest
 from click.testing import CliRunner
 
 from fourtex.cli.main import main
-from helpers import SAMPLES, write_raw
+from helpers import SAMPLES, plane_scene, write_raw
 
 FOURTEX = str(Path(sys.executable).with_name("fourtex"))
 BRICK = SAMPLES / "textures" / "brick.png"
@@ -224,39 +224,23 @@ def test_bad_option_values_are_usage_errors_before_any_work(tmp_path, args, hint
 
 # --------------------------------------------------------------------------- scene values
 
-_SCENE = """
-{top}
-[camera]
-position = [0.0, 1.0, 0.0]
-look_at = [0.0, 0.0, -2.0]
-size = {size}
-[[object]]
-type = "plane"
-origin = [-1.0, 0.0, -3.0]
-edge_u = [2.0, 0.0, 0.0]
-edge_v = [0.0, 0.0, 2.0]
-texture = "{brick}"
-{obj}
-"""
-
-
 @pytest.mark.parametrize("top, size, obj, key", [
-    ("", "[8, 8]", f'normal_map = "{SAMPLES}/normals/grid_normal.png"\nbump = "reference"\n'
-                   "bump_reference_spacing = 1e-300", "object[0].bump_reference_spacing"),
-    ("", "[8, 8]", f'normal_map = "{SAMPLES}/normals/grid_normal.png"\nbump_max_samples = 1' + "0" * 400,
+    ("", (8, 8), f'normal_map = "{SAMPLES}/normals/grid_normal.png"\nbump = "reference"\n'
+                 "bump_reference_spacing = 1e-300", "object[0].bump_reference_spacing"),
+    ("", (8, 8), f'normal_map = "{SAMPLES}/normals/grid_normal.png"\nbump_max_samples = 1' + "0" * 400,
      "object[0].bump_max_samples"),
-    ("", "[8, 8]", f'normal_map = "{SAMPLES}/normals/grid_normal.png"\nbump_scale = 1e300', "object[0].bump_scale"),
-    ("description = " + "[" * 5000 + "]" * 5000, "[8, 8]", "", "<toml>"),
-    ("", "[65536, 65536]", "", "camera.size"),
-    ("sigma = 1e-300", "[8, 8]", "", "sigma"),
-    ("", "[8, 8]", 'filter = "fourier"\n[object.options.fourier]\nfrequencies = 1' + "0" * 30,
+    ("", (8, 8), f'normal_map = "{SAMPLES}/normals/grid_normal.png"\nbump_scale = 1e300', "object[0].bump_scale"),
+    ("description = " + "[" * 5000 + "]" * 5000, (8, 8), "", "<toml>"),
+    ("", (65536, 65536), "", "camera.size"),
+    ("sigma = 1e-300", (8, 8), "", "sigma"),
+    ("", (8, 8), 'filter = "fourier"\n[object.options.fourier]\nfrequencies = 1' + "0" * 30,
      "object[0].options.fourier.frequencies"),
-    ("", "[8, 8]", 'filter = "fourier"\n[object.options.fourier]\nbogus = 1', "object[0].options.fourier"),
-    ("", "[8, 8]", 'filter = "fourier"\n[object.options.fourier]\nfrequencies = -5', "object[0].options.fourier"),
+    ("", (8, 8), 'filter = "fourier"\n[object.options.fourier]\nbogus = 1', "object[0].options.fourier"),
+    ("", (8, 8), 'filter = "fourier"\n[object.options.fourier]\nfrequencies = -5', "object[0].options.fourier"),
 ])
 def test_bad_scene_values_exit_2_naming_file_and_key(tmp_path, top, size, obj, key):
     scene = tmp_path / "s.toml"
-    scene.write_text(_SCENE.format(top=top, size=size, obj=obj, brick=BRICK))
+    scene.write_text(plane_scene(top=top, camera={"size": size}, texture=BRICK, more=obj + "\n"))
     t0 = time.monotonic()
     r = invoke(["render-preview", scene, "-o", tmp_path / "x.png", "--filter", "trilinear"]
                if "options" not in key else ["render-preview", scene, "-o", tmp_path / "x.png"])
@@ -271,8 +255,7 @@ def test_long_thin_environment_renders_in_seconds(tmp_path):
     env = tmp_path / "thin.exr"
     write_raw(env, np.random.default_rng(0).random((1, 100000, 3)).astype(np.float32), "float")
     scene = tmp_path / "s.toml"
-    scene.write_text(_SCENE.format(top=f'shading = "envmap"\nenvironment = "{env}"', size="[8, 8]", obj="",
-                                   brick=BRICK))
+    scene.write_text(plane_scene(top=f'shading = "envmap"\nenvironment = "{env}"', camera={"size": (8, 8)}, texture=BRICK))
     r = run(["render-preview", scene, "-o", tmp_path / "x.exr", "--filter", "trilinear"])
     assert r.returncode == 0, r.stderr
     assert r.seconds < LIMIT

@@ -26,7 +26,7 @@ from fourtex.io.images import write_levels
 from fourtex.preprocess.pipeline import preprocess_image
 from fourtex.preview.pipeline import render
 from fourtex.preview.scene import SceneError, loads_scene
-from helpers import cosine_texture
+from helpers import cosine_texture, plane_scene
 
 FUZZ = settings(max_examples=40, deadline=None, derandomize=True, database=None,
                 suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
@@ -63,36 +63,11 @@ def _copy(src, dst):
 
 
 def _bundle_scene(bundle, size=4):
-    return f"""
-[camera]
-position = [0.0, 1.0, 0.0]
-look_at = [0.0, 0.0, -2.0]
-size = [{size}, {size}]
-[[object]]
-type = "plane"
-origin = [-1.0, 0.0, -3.0]
-edge_u = [2.0, 0.0, 0.0]
-edge_v = [0.0, 0.0, 2.0]
-texture = "{bundle}"
-filter = "fourier"
-"""
+    return plane_scene(camera={"size": (size, size)}, texture=bundle, filter="fourier")
 
 
 def _sbm_scene(sbm, size=4):
-    return f"""
-shading = "phong"
-[camera]
-position = [0.0, 1.0, 0.0]
-look_at = [0.0, 0.0, -2.0]
-size = [{size}, {size}]
-[[object]]
-type = "plane"
-origin = [-1.0, 0.0, -3.0]
-edge_u = [2.0, 0.0, 0.0]
-edge_v = [0.0, 0.0, 2.0]
-normal_map = "{sbm}"
-bump = "sbm"
-"""
+    return plane_scene(top='shading = "phong"', camera={"size": (size, size)}, normal_map=sbm, bump="sbm")
 
 
 def _renders_finite(text):

@@ -13,7 +13,7 @@ from fourtex.preview.dof.coc import Lens
 from fourtex.preview.dof.layers import see_through_mask
 from fourtex.preview.pipeline import render
 from fourtex.preview.scene import SceneError, load_scene, loads_scene
-from helpers import SAMPLES
+from helpers import SAMPLES, plane_object
 
 SCENES = SAMPLES / "scenes"
 TEX = (SAMPLES / "textures").as_posix()
@@ -53,16 +53,10 @@ color = {color}
 {more}"""
 
 
-WALL = f"""
-[[object]]
-type = "plane"
-name = "wall"
-origin = [-3.0, 3.0, -6.0]
-edge_u = [6.0, 0.0, 0.0]
-edge_v = [0.0, -6.0, 0.0]
-texture = "{TEX}/brick.png"
-filter = "ewa"
-"""
+#: A 6x6 brick wall at depth 6 facing the camera.
+WALL_KEYS = {"name": "wall", "origin": (-3.0, 3.0, -6.0), "edge_u": (6.0, 0.0, 0.0), "edge_v": (0.0, -6.0, 0.0),
+             "texture": f"{TEX}/brick.png", "filter": "ewa"}
+WALL = plane_object(**WALL_KEYS)
 
 BAR = """
 [[object]]
@@ -134,16 +128,7 @@ def test_focus_exactly_on_a_plane_is_the_pinhole_render_bit_for_bit(method, keys
     u /= np.linalg.norm(u)
     v = np.cross(fwd, u)
     origin = pos + zf * fwd
-    plane = f"""
-[[object]]
-type = "plane"
-origin = {_vec(origin)}
-edge_u = {_vec(u)}
-edge_v = {_vec(v)}
-infinite = true
-texture = "{TEX}/brick.png"
-filter = "ewa"
-"""
+    plane = plane_object(origin=origin, edge_u=u, edge_v=v, infinite=True, texture=f"{TEX}/brick.png", filter="ewa")
     sc = _scene(plane, lens=f"aperture = 0.4\nfocus_distance = {zf}\ndof = \"{method}\"", fov=50.0,
                 position=_vec(pos), look=_vec(tgt), size=(40, 36))
     sc = with_cam(sc, **keys)
@@ -347,21 +332,9 @@ def test_the_reference_is_converged_within_its_reported_error():
 # --------------------------------------------------------------------------- effects combined
 
 
-BUMP_WALL = f"""
-[[object]]
-type = "plane"
-name = "wall"
-origin = [-3.0, 3.0, -6.0]
-edge_u = [6.0, 0.0, 0.0]
-edge_v = [0.0, -6.0, 0.0]
-texture = "{TEX}/brick.png"
-uv_scale = 2.0
-filter = "fourier"
-normal_map = "{(SAMPLES / 'normals').as_posix()}/grid_normal.png"
-bump = "sbm"
-[object.options.fourier]
-frequencies = 16
-"""
+BUMP_WALL = plane_object(**{**WALL_KEYS, "uv_scale": 2.0, "filter": "fourier"},
+                         normal_map=f"{(SAMPLES / 'normals').as_posix()}/grid_normal.png", bump="sbm",
+                         more="[object.options.fourier]\nfrequencies = 16\n")
 
 
 def test_dof_over_fourier_textures_and_sbm_bump_shading():

@@ -21,7 +21,7 @@ from fourtex.preview.pipeline import (
 )
 from fourtex.preview.scene import SceneError, load_scene, loads_scene, register_key, unregister_key
 from fourtex.sampling.filters import FILTERS
-from helpers import SAMPLES
+from helpers import GROUND_PLANE, SAMPLES, plane_object
 
 
 def bilinear(texture, s, t, J, *, sigma=0.5, precision="float64", **options):
@@ -57,15 +57,7 @@ def _scene_text(objects, *, size=(32, 32), background="[0.1, 0.2, 0.3]", camera=
     return f"sigma = 0.5\nbackground = {background}\n[camera]\n{cam}\nsize = [{size[0]}, {size[1]}]\n" + objects
 
 
-GROUND = """
-[[object]]
-type = "plane"
-origin = [0.0, 0.0, 0.0]
-edge_u = [1.0, 0.0, 0.0]
-edge_v = [0.0, 0.0, 1.0]
-infinite = true
-texture = "TEX"
-"""
+GROUND = plane_object(**GROUND_PLANE, texture="TEX")
 
 FLAT_BOX = """
 [[object]]
@@ -419,15 +411,8 @@ def test_reference_exact_rays_through_the_renderer(tmp_path, tex):
         pytest.skip("reference filter not available")
     # Fronto-parallel plane: the screen-to-texture map is affine, so exact rays and
     # the Jacobian give the same samples; the chunk offset of ray_uv must be right.
-    front = """
-[[object]]
-type = "plane"
-origin = [-4.0, 5.0, -3.0]
-edge_u = [8.0, 0.0, 0.0]
-edge_v = [0.0, -8.0, 0.0]
-texture = "TEX"
-uv_scale = 3.0
-"""
+    front = plane_object(origin=(-4.0, 5.0, -3.0), edge_u=(8.0, 0.0, 0.0), edge_v=(0.0, -8.0, 0.0), texture="TEX",
+                         uv_scale=3.0)
     cam = 'position = [0.0, 1.0, 2.0]\nlook_at = [0.0, 1.0, -1.0]\nfov = 60.0'
     sc = _scene(tmp_path, tex, front, size=(9, 8), camera=cam)
     affine = render(sc, filter="reference").image

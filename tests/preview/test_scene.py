@@ -8,7 +8,7 @@ from fourtex.core.errors import FourtexError
 from fourtex.io.images import write_image
 from fourtex.preview.geometry import Box, Plane, Sphere
 from fourtex.preview.scene import DEFAULT_FILTER, SceneError, load_scene, loads_scene, register_key, unregister_key
-from helpers import SAMPLES
+from helpers import SAMPLES, plane_scene
 
 
 @pytest.fixture
@@ -24,24 +24,9 @@ def texdir(tmp_path):
     return d
 
 
-BASE = """
-sigma = 0.5
-background = [0.1, 0.2, 0.3]
-
-[camera]
-position = [0.0, 1.0, 3.0]
-look_at = [0.0, 0.0, 0.0]
-fov = 45.0
-size = [32, 24]
-
-[[object]]
-type = "plane"
-origin = [-1.0, 0.0, -1.0]
-edge_u = [2.0, 0.0, 0.0]
-edge_v = [0.0, 0.0, 2.0]
-texture = "tex/rgb.png"
-uv_scale = [2.0, 3.0]
-
+BASE = plane_scene(top="sigma = 0.5\nbackground = [0.1, 0.2, 0.3]",
+                   camera={"position": (0.0, 1.0, 3.0), "look_at": (0.0, 0.0, 0.0), "fov": 45.0, "size": (32, 24)},
+                   origin=(-1.0, 0.0, -1.0), texture="tex/rgb.png", uv_scale=(2.0, 3.0), more="""
 [[object]]
 type = "box"
 center = [0.0, 0.5, 0.0]
@@ -54,7 +39,7 @@ type = "sphere"
 center = [1.0, 0.5, 0.0]
 radius = 0.5
 texture = "tex/rgb.png"
-"""
+""")
 
 
 def _write(tmp_path, text, name="scene.toml"):
