@@ -218,11 +218,16 @@ def test_1x1_map():
     assert lv.k == 1 and lv.weight[0, 0, 0] == 1
 
 
-def test_well_separated_clusters_are_recovered_exactly(rng):
+def _three_clusters(rng, sizes):
+    """Three well-separated clusters of unit normals of ``sizes`` each: the clusters and their shuffled union."""
     centres = unit([[1, 0, 0.3], [0, 1, 0.3], [-1, -1, 0.5]])
-    sizes = [30, 20, 14]
     parts = [unit(c + 0.05 * rng.normal(size=(m, 3))) for c, m in zip(centres, sizes)]
-    block = np.concatenate(parts)[rng.permutation(sum(sizes))]
+    return parts, np.concatenate(parts)[rng.permutation(sum(sizes))]
+
+
+def test_well_separated_clusters_are_recovered_exactly(rng):
+    sizes = [30, 20, 14]
+    parts, block = _three_clusters(rng, sizes)
     d, w, q, cycles = learn_block(block, 3, seed=11)
     assert cycles > 0
     np.testing.assert_allclose(w, np.array(sizes) / sum(sizes), atol=1e-7)
@@ -233,10 +238,8 @@ def test_well_separated_clusters_are_recovered_exactly(rng):
 
 
 def test_large_block_learns_on_a_sample_but_groups_everything(rng):
-    centres = unit([[1, 0, 0.3], [0, 1, 0.3], [-1, -1, 0.5]])
     sizes = [3000, 2000, 1000]
-    parts = [unit(c + 0.05 * rng.normal(size=(m, 3))) for c, m in zip(centres, sizes)]
-    block = np.concatenate(parts)[rng.permutation(sum(sizes))]
+    parts, block = _three_clusters(rng, sizes)
     d, w, q, _ = learn_block(block, 3, max_samples=256)
     np.testing.assert_allclose(w, np.array(sizes) / sum(sizes), atol=1e-7)
     for j, p in enumerate(parts):

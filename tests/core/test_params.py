@@ -10,6 +10,15 @@ from fourtex.core.params import PreprocessParams, SBMParams, check_bin_width, ch
 BAD = [math.nan, math.inf, -math.inf, 1e300, -1, 0, 10**400, True, "1", None]
 
 
+def _check_bounds(params_cls, field, good, bad):
+    """``params_cls.check`` accepts every ``good`` value of ``field`` and refuses every ``bad`` one, naming it."""
+    for v in good:
+        params_cls.check(field, v)
+    for v in bad:
+        with pytest.raises(ValueError, match=field):
+            params_cls.check(field, v)
+
+
 @pytest.mark.parametrize("field, good, bad", [
     ("harshness", [1e-9, 0.5, 1.0], [math.nan, math.inf, 0.0, 1.0000001, -0.1, True, "0.5"]),
     ("angles", [1, 4, P.MAX_ANGLES], [0, P.MAX_ANGLES + 1, 10000, 10**6, 1.5, math.nan, math.inf, True]),
@@ -18,11 +27,7 @@ BAD = [math.nan, math.inf, -math.inf, 1e300, -1, 0, 10**400, True, "1", None]
     ("sigma", [P.SIGMA_RANGE[0], 0.5, P.SIGMA_RANGE[1]], [math.nan, math.inf, 0.0, 1e-300, 1e300, 16.01, -0.5]),
 ])
 def test_preprocess_bounds(field, good, bad):
-    for v in good:
-        PreprocessParams.check(field, v)
-    for v in bad:
-        with pytest.raises(ValueError, match=field):
-            PreprocessParams.check(field, v)
+    _check_bounds(PreprocessParams, field, good, bad)
 
 
 @pytest.mark.parametrize("field, good, bad", [
@@ -33,11 +38,7 @@ def test_preprocess_bounds(field, good, bad):
     ("seed", [0, 2**64 - 1], [-1, 2**64, math.nan]),
 ])
 def test_sbm_bounds(field, good, bad):
-    for v in good:
-        SBMParams.check(field, v)
-    for v in bad:
-        with pytest.raises(ValueError, match=field):
-            SBMParams.check(field, v)
+    _check_bounds(SBMParams, field, good, bad)
 
 
 def test_standalone_bounds():
