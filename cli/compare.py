@@ -76,8 +76,16 @@ def compare(scene, out_dir, runs, frames, size, quick):
             written = suite.write(result, out_dir, scene_name=scene.name, runs=runs, frames=frames)
     except (OSError, FourtexError) as e:
         _error(f"cannot write {out_dir}: {e}", 1)
-    click.echo(f"{'row':<28s} {'seconds':>9s} {'RMSE':>9s} {'PSNR':>7s} {'flicker':>9s}")
+    truths = list(getattr(result.rows[0], "truths", {}) or {})[1:]
+    click.echo(f"{'row':<28s} {'seconds':>9s} {'RMSE':>9s} {'PSNR':>7s} {'flicker':>9s}"
+               + "".join(f" {'RMSE ' + t[:9]:>15s}" for t in truths))
     for r in result.rows:
         ps = "inf" if r.psnr == float("inf") else f"{r.psnr:.2f}"
-        click.echo(f"{r.label:<28s} {r.seconds:9.4f} {r.rmse:9.5f} {ps:>7s} {r.flicker:9.5f}")
+        click.echo(f"{r.label:<28s} {r.seconds:9.4f} {r.rmse:9.5f} {ps:>7s} {r.flicker:9.5f}"
+                   + "".join(f" {r.metric('rmse', t):15.5f}" for t in truths))
+    for r in result.rows:
+        extra = getattr(r, "extra", {}) or {}
+        if "noise_floor" in extra:
+            click.echo(f"noise floor ({extra['truth']}): {extra['noise_floor']:.3g} RMS, "
+                       f"{extra.get('unconverged', 0)} unconverged pixel(s)")
     click.echo(f"wrote {len(written)} files to {out_dir}")

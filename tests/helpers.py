@@ -150,3 +150,43 @@ def pool_job(item, threads):
     if item.get("raise"):
         raise RuntimeError("a bug in the job")
     return {"status": "ok", "value": item["value"], "pid": os.getpid(), "threads": threads}
+
+
+def bandlimited_sum(texture, s, t, J, sigma=0.5):
+    """The band-limited truth by brute force, from numpy's FFT alone (docs/design.md §1, §2).
+
+    ``sum_k w_k F_k / (W H) S_k(J) exp(i omega_k . (u, v))`` over every frequency of the
+    extended grid ``kx in [-floor(W/2), floor(W/2)]`` (likewise ky), with ``w = 1/2`` at
+    each end of an even axis (the symmetric Nyquist split; the corner gets 1/4), so it
+    depends on nothing in fourtex. ``texture`` (H, W, C); returns (N, C).
+    """
+    t3 = np.asarray(texture, dtype=np.float64)
+    h, w, nch = t3.shape
+    F = np.fft.fft2(t3, axes=(0, 1)) / (w * h)
+
+    def axis(n):
+        k = np.arange(-(n // 2), n // 2 + 1)
+        wt = np.ones(k.size)
+        if n % 2 == 0:
+            wt[0] = wt[-1] = 0.5
+        return k, wt
+
+    kx, wx = axis(w)
+    ky, wy = axis(h)
+    KY, KX = np.meshgrid(ky, kx, indexing="ij")
+    coef = F[KY % h, KX % w, :] * (wy[:, None] * wx[None, :])[:, :, None]
+    ox, oy = (2 * np.pi * KX / w).ravel(), (2 * np.pi * KY / h).ravel()
+    coef = coef.reshape(-1, nch)
+    s, t = np.asarray(s, np.float64), np.asarray(t, np.float64)
+    J = np.asarray(J, np.float64)
+    u = np.mod(s * w - 0.5, w)
+    v = np.mod(t * h - 0.5, h)
+    out = np.zeros((s.size, nch))
+    for a in range(0, s.size, 256):
+        b = slice(a, a + 256)
+        p = J[b, 0, 0, None] * ox + J[b, 1, 0, None] * oy
+        q = J[b, 0, 1, None] * ox + J[b, 1, 1, None] * oy
+        S = np.exp(-0.5 * sigma * sigma * (p * p + q * q))
+        e = S * np.exp(1j * (u[b, None] * ox + v[b, None] * oy))
+        out[b] = (e @ coef).real
+    return out

@@ -171,7 +171,7 @@ def rank_frequencies(image: np.ndarray, *, alpha_channel: int | None = None,
         raise ValueError(f"alpha_channel must be -1 or in 0..{nch - 1}, got {alpha_channel}")
     start = time.perf_counter()
     spec = dft2(t, workers=workers)
-    cands = candidates(spec, w, alpha_channel=alpha_channel)
+    cands = candidates(spec, w, alpha_channel=alpha_channel, split_nyquist=False)
     kx, ky = cands.kx, cands.ky
     order = np.lexsort((ky, kx, kx * kx + ky * ky, -cands.amp))
     rows, cols = cands.rows[order], cands.cols[order]

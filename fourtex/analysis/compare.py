@@ -4,7 +4,10 @@
 filter name, its options, a precision and a label) runs the filter over exactly the
 same texture lookups ``(s, t, J)`` of the scene's textured objects, times only those
 filter calls (median of ``runs``), composes the image and measures it against the
-``reference`` row (the brute-force Gaussian integral, docs/design.md §7):
+ground truths (docs/ground-truths.md): the ``reference`` filter with
+``reconstruction="bilinear"`` (the primary truth, what EWA and hardware filters
+reconstruct) and ``reconstruction="bandlimited"`` (the trigonometric interpolant,
+what the Fourier terms assume). Each row is measured against both:
 
 * ``rmse``, ``psnr`` (peak 1) and ``max_error`` in linear light over the textured
   pixels (background pixels are identical in every row and would only dilute them);
@@ -12,6 +15,12 @@ filter calls (median of ``runs``), composes the image and measures it against th
   (:func:`fourtex.preview.pipeline.pan_shift`), the RMS over pixels of the per-pixel temporal
   standard deviation of ``render - reference of that frame``. A constant error does
   not flicker; an error that changes sign from frame to frame does.
+
+The band-limited metrics carry the suffix ``_bandlimited``. Each truth reports its
+own convergence (a per-pixel error estimate); the RMS of that estimate over the
+textured pixels is the truth's **noise floor**, and two rows whose RMSEs differ by
+less than twice it are flagged as tied under that truth (by the triangle inequality
+either could be the better one against the exact truth).
 
 Rows are data (:class:`RowSpec`). :func:`default_rows` lists the standard set and
 every provider added with :func:`register_rows`, so a later feature (e.g. GL
@@ -45,7 +54,7 @@ from tqdm import tqdm
 
 import fourtex.sampling.filters as F
 from fourtex.analysis.metrics import flicker, max_error, psnr, rmse
-from fourtex.analysis.plots import HEAT_SCALE, heat_image, label_font, pareto_plot, save_png, to_srgb8
+from fourtex.analysis.plots import HEAT_SCALE, heat_panels, label_font, pareto_plot, save_png, to_srgb8
 from fourtex.analysis.suites import SUITES, Suite
 from fourtex.core.errors import FourtexError
 from fourtex.io.atomic import atomic_path
@@ -57,6 +66,9 @@ __all__ = [
     "RowSpec",
     "Row",
     "REFERENCE_ROW",
+    "BANDLIMITED_ROW",
+    "TRUTHS",
+    "TruthMetrics",
     "N_SWEEP",
     "HARSHNESS_SWEEP",
     "HEAT_SCALE",
@@ -130,8 +142,16 @@ class RowSpec:
         return p
 
 
-#: The ground truth every other row is measured against.
+#: The primary ground truth: the bilinear reconstruction under the Gaussian (docs/ground-truths.md).
 REFERENCE_ROW = RowSpec("reference", "reference", {}, "float64", ("reference",))
+#: The second ground truth: the trigonometric interpolant under the same Gaussian.
+BANDLIMITED_ROW = RowSpec("reference bandlimited", "reference", {"reconstruction": "bandlimited"}, "float64",
+                          ("reference",))
+#: Truth name -> its reference row, primary first. A suite with other truths (e.g. bump
+#: shading) passes its own names to :func:`measured_row`.
+TRUTHS = {"bilinear": REFERENCE_ROW, "bandlimited": BANDLIMITED_ROW}
+#: Two rows whose RMSEs differ by less than this many noise floors are reported as tied.
+TIE_FLOORS = 2.0
 
 
 def _fourier_row(n, *, precision="float64", sweeps=(), **pre) -> RowSpec:
@@ -294,6 +314,16 @@ def _prepare(spec: RowSpec, texture):
 # --------------------------------------------------------------------------- results
 
 
+@dataclass(frozen=True)
+class TruthMetrics:
+    """A row's error against one ground truth (linear light, over the textured pixels)."""
+
+    rmse: float
+    psnr: float
+    max_error: float
+    flicker: float
+
+
 @dataclass
 class Row:
     """One measured row.
@@ -316,7 +346,13 @@ class Row:
     mask : ndarray (H, W) bool
         The textured pixels the metrics cover.
     extra : dict
-        E.g. the reference's sample statistics.
+        E.g. the reference's sample statistics; a truth row also holds its
+        ``noise_floor`` (RMS of the per-pixel error estimate over the textured pixels),
+        ``max_error_estimate`` and ``unconverged`` pixels.
+    truths : dict
+        Truth name -> :class:`TruthMetrics`, the primary truth (``rmse`` ... above) first.
+    errors : dict
+        Truth name -> (H, W) ``max_c |image - that truth|``.
     """
 
     spec: RowSpec
@@ -331,10 +367,18 @@ class Row:
     error: np.ndarray
     mask: np.ndarray
     extra: dict = field(default_factory=dict)
+    truths: dict = field(default_factory=dict)
+    errors: dict = field(default_factory=dict)
 
     @property
     def label(self) -> str:
         return self.spec.label
+
+    def metric(self, name: str, truth: str | None = None) -> float:
+        """``rmse``/``psnr``/``max_error``/``flicker`` against ``truth`` (default the primary)."""
+        if truth is None or truth not in self.truths:
+            return getattr(self, name)
+        return getattr(self.truths[truth], name)
 
     def to_json(self) -> dict:
         """The row as JSON-ready data (``psnr`` null when infinite)."""
@@ -349,6 +393,10 @@ class Row:
             "psnr": self.psnr if math.isfinite(self.psnr) else None,
             "max_error": self.max_error,
             "flicker": self.flicker,
+            **{f"{k}_{name}": (v if math.isfinite(v) else None) if k == "psnr" else v
+               for name, m in list(self.truths.items())[1:]
+               for k, v in (("rmse", m.rmse), ("psnr", m.psnr), ("max_error", m.max_error),
+                            ("flicker", m.flicker))},
             "pixels": self.pixels,
             **({"extra": _jsonable(self.extra)} if self.extra else {}),
         }
@@ -385,8 +433,15 @@ def _trace(scene, shift):
 
 
 def _filter_frame(fns, frame: _Frame, spec: RowSpec, sigma: float, stats: dict | None):
-    """Run the row's filter over every lookup of a frame; returns ({obj: out}, seconds)."""
+    """Run the row's filter over every lookup of a frame; returns ({obj: out}, seconds).
+
+    For a reference row with ``stats``, ``stats["error_image"]`` is the (H, W) per-pixel
+    error estimate the reference reports.
+    """
     out, total = {}, 0.0
+    if spec.filter == "reference" and stats is not None:
+        cam = frame.trace.camera
+        stats["error_image"] = err_img = np.zeros(cam.width * cam.height)
     for lk in frame.trace.lookups:
         if len(lk) == 0:
             out[lk.object] = np.zeros((0, lk.texture.channels))
@@ -398,12 +453,17 @@ def _filter_frame(fns, frame: _Frame, spec: RowSpec, sigma: float, stats: dict |
         out[lk.object] = fns[lk.object](lk.s, lk.t, lk.J, sigma=sigma, precision=spec.precision, **opts)
         total += time.perf_counter() - t0
         if spec.filter == "reference" and stats is not None:
+            e = st.get("error")
+            if e is not None:
+                err_img[lk.index] = np.nan_to_num(np.asarray(e, dtype=np.float64), nan=0.0)
             for k, v in st.items():
                 if not isinstance(v, (int, np.integer)):
                     continue
                 # Per-object counts add up; the per-pixel maximum is a maximum.
                 agg = max if k == "max_samples_per_pixel" else (lambda a, b: a + b)
                 stats[k] = agg(stats.get(k, 0), int(v))
+    if spec.filter == "reference" and stats is not None:
+        stats["error_image"] = err_img.reshape(frame.trace.camera.height, frame.trace.camera.width)
     return out, total
 
 
@@ -432,20 +492,35 @@ def stored_frequencies(scene) -> int:
     return stored
 
 
+def truth_metrics(imgs: np.ndarray, ref_frames: np.ndarray, mask: np.ndarray, pan_mask: np.ndarray):
+    """(:class:`TruthMetrics`, (H, W) error image) of frames ``imgs`` against one truth's frames."""
+    ref = ref_frames[0]
+    m = TruthMetrics(rmse(imgs[0], ref, mask=mask), psnr(imgs[0], ref, mask=mask),
+                     max_error(imgs[0], ref, mask=mask), flicker(imgs, ref_frames, mask=pan_mask))
+    return m, np.max(np.abs(imgs[0] - ref), axis=-1) * mask
+
+
 def measured_row(spec, times, imgs: np.ndarray, ref_frames: np.ndarray, mask: np.ndarray,
-                 pan_mask: np.ndarray, *, pixels: int, extra: dict | None = None) -> Row:
+                 pan_mask: np.ndarray, *, pixels: int, extra: dict | None = None,
+                 truths: dict | None = None, primary: str = "reference") -> Row:
     """A :class:`Row` from a row's timings and frames, measured against the reference frames.
 
     ``imgs`` and ``ref_frames`` are (F, H, W, C): frame 0 is the timed frame; the
     metrics cover ``mask`` (H, W) and the flicker ``pan_mask`` (pixels measured in
-    every frame).
+    every frame). ``ref_frames`` is the primary truth, named ``primary``; ``truths``
+    (name -> frames) adds further truths, each measured the same way (the extension
+    point of a suite with more than one ground truth; the texture suite passes
+    ``{"bandlimited": ...}``).
     """
-    ref = ref_frames[0]
+    m, err = truth_metrics(imgs, ref_frames, mask, pan_mask)
+    metrics, errors = {primary: m}, {primary: err}
+    for name, frames in (truths or {}).items():
+        if name != primary:
+            metrics[name], errors[name] = truth_metrics(imgs, frames, mask, pan_mask)
     return Row(spec=spec, seconds=float(np.median(times)), run_seconds=[float(x) for x in times],
-               rmse=rmse(imgs[0], ref, mask=mask), psnr=psnr(imgs[0], ref, mask=mask),
-               max_error=max_error(imgs[0], ref, mask=mask), flicker=flicker(imgs, ref_frames, mask=pan_mask),
-               pixels=int(pixels), image=imgs[0], error=np.max(np.abs(imgs[0] - ref), axis=-1) * mask,
-               mask=mask, extra=dict(extra or {}))
+               rmse=m.rmse, psnr=m.psnr, max_error=m.max_error, flicker=m.flicker,
+               pixels=int(pixels), image=imgs[0], error=err, mask=mask, extra=dict(extra or {}),
+               truths=metrics, errors=errors)
 
 
 def check_counts(runs, frames) -> tuple[int, int]:
@@ -458,10 +533,11 @@ def check_counts(runs, frames) -> tuple[int, int]:
     return runs, frames
 
 
-def _row_specs(scene, rows, reference: RowSpec) -> list[RowSpec]:
-    """The rows to run: the reference first, then ``rows`` (default :func:`default_rows`), de-duplicated."""
+def _row_specs(scene, rows, truth_rows: list) -> list[RowSpec]:
+    """The rows to run: the truths first, then ``rows`` (default :func:`default_rows`), de-duplicated."""
     specs = list(default_rows(stored=stored_frequencies(scene)) if rows is None else rows)
-    return _dedupe([reference] + [r for r in specs if r.key != reference.key])
+    keys = {r.key for r in truth_rows}
+    return _dedupe(list(truth_rows) + [r for r in specs if r.key not in keys])
 
 
 def _pan_frames(scene, frames: int, pan):
@@ -510,16 +586,16 @@ def _run_row(spec: RowSpec, textures: dict, traced: list, sigma: float, runs: in
 
 
 def compare_scene(scene, *, rows=None, runs: int = 3, frames: int = 4, size=None,
-                  reference: RowSpec = REFERENCE_ROW, reference_runs: int | None = 1,
-                  pan=(1.0, 1.0), progress: bool | None = False) -> list[Row]:
-    """Measure every row against the reference on one scene.
+                  reference: RowSpec = REFERENCE_ROW, truths: dict | None = None,
+                  reference_runs: int | None = 1, pan=(1.0, 1.0), progress: bool | None = False) -> list[Row]:
+    """Measure every row against the ground truths on one scene.
 
     Parameters
     ----------
     scene : fourtex.preview.scene.Scene
     rows : list of RowSpec, optional
         Default :func:`default_rows` (capped at the frequencies the textures store).
-        The reference row is added first if missing; duplicates are dropped.
+        The truth rows are added first; duplicates are dropped.
     runs : int
         Timed runs per row; ``seconds`` is their median. Only the filter calls over
         the scene's lookups are timed (geometry is traced once and shared; numba
@@ -530,9 +606,13 @@ def compare_scene(scene, *, rows=None, runs: int = 3, frames: int = 4, size=None
     size : (W, H), optional
         Override the scene's image size.
     reference : RowSpec
-        The ground truth (default: the ``reference`` filter with its defaults).
+        The primary ground truth (default: the ``reference`` filter, bilinear); its
+        metrics are the plain ``rmse``, ``psnr``, ``max_error``, ``flicker``.
+    truths : dict, optional
+        Further truths, name -> RowSpec (default ``{"bandlimited": BANDLIMITED_ROW}``;
+        ``{}`` for the primary only). Every row is measured against each.
     reference_runs : int or None
-        Timed runs of the reference (default 1: it is by far the slowest row);
+        Timed runs of each truth row (default 1: they are by far the slowest rows);
         None uses ``runs``.
     pan : (float, float)
         Pan direction in pixels over the whole sequence (see :func:`fourtex.preview.pipeline.pan_shift`).
@@ -542,7 +622,7 @@ def compare_scene(scene, *, rows=None, runs: int = 3, frames: int = 4, size=None
     Returns
     -------
     list of Row
-        The reference first, then the rows in order.
+        The truths first (primary, then the others), then the rows in order.
 
     Raises
     ------
@@ -554,28 +634,58 @@ def compare_scene(scene, *, rows=None, runs: int = 3, frames: int = 4, size=None
     runs, frames = check_counts(runs, frames)
     if size is not None:
         scene = scene.with_size(size)
-    specs = _row_specs(scene, rows, reference)
+    extra_truths = {"bandlimited": BANDLIMITED_ROW} if truths is None else dict(truths)
+    primary = next((n for n, r in TRUTHS.items() if r.key == reference.key), "reference")
+    truth_rows = {primary: reference, **{n: r for n, r in extra_truths.items() if r.key != reference.key}}
+    specs = _row_specs(scene, rows, list(truth_rows.values()))
+    truth_of = {r.key: n for n, r in truth_rows.items()}
     traced, textures, pan_mask = _pan_frames(scene, frames, pan)
     f0 = traced[0]
-    n_runs = {id(s): (runs if (s is not reference or reference_runs is None) else int(reference_runs))
+    n_runs = {id(s): (runs if (s.key not in truth_of or reference_runs is None) else int(reference_runs))
               for s in specs}
     bar = _bar(sum(n_runs[id(s)] + frames - 1 for s in specs), progress)
     results: list[Row] = []
+    truth_frames: dict = {}
     try:
-        ref_frames = None
         for spec in specs:
             if bar is not None:
                 bar.set_description(spec.label[:24])
             times, stats, imgs = _run_row(spec, textures, traced, float(scene.sigma), n_runs[id(spec)], bar)
-            if ref_frames is None:
-                ref_frames = imgs
-            results.append(measured_row(spec, times, imgs, ref_frames, f0.mask, pan_mask,
-                                        pixels=sum(len(lk) for lk in f0.trace.lookups),
-                                        extra={"reference_samples": stats} if stats else {}))
+            extra = {}
+            if spec.key in truth_of:
+                truth_frames[truth_of[spec.key]] = imgs
+                extra = _truth_extra(stats or {}, f0.mask, truth_of[spec.key])
+            elif stats:
+                stats.pop("error_image", None)
+                extra = {"reference_samples": stats}
+            others = {n: f for n, f in truth_frames.items() if n != primary}
+            results.append(measured_row(spec, times, imgs, truth_frames[primary], f0.mask, pan_mask,
+                                        pixels=sum(len(lk) for lk in f0.trace.lookups), extra=extra,
+                                        truths=others, primary=primary))
     finally:
         if bar is not None:
             bar.close()
+    # A truth row measured before a later truth existed: measure its own frames against it now.
+    for row in results:
+        own = row.extra.get("truth")
+        for name, frames_ in truth_frames.items():
+            if name not in row.truths and own is not None:
+                row.truths[name], row.errors[name] = truth_metrics(truth_frames[own], frames_, f0.mask, pan_mask)
+        row.truths = {n: row.truths[n] for n in truth_frames if n in row.truths}
+        row.errors = {n: row.errors[n] for n in truth_frames if n in row.errors}
     return results
+
+
+def _truth_extra(stats: dict, mask: np.ndarray, name: str) -> dict:
+    """A truth row's convergence report: its noise floor over ``mask`` and its counts."""
+    err = stats.pop("error_image", None)
+    floor = float(np.sqrt(np.mean(err[mask] ** 2))) if err is not None and mask.any() else math.nan
+    out = {"reference_samples": {k: v for k, v in stats.items()}}
+    out["noise_floor"] = floor
+    out["max_error_estimate"] = float(np.max(err[mask])) if err is not None and mask.any() else math.nan
+    out["unconverged"] = int(stats.get("unconverged", 0))
+    out["truth"] = name
+    return out
 
 
 def _bar(total, progress):
@@ -638,33 +748,154 @@ def _fmt(x: float, digits: int = 5) -> str:
     return f"{x:.{digits}g}"
 
 
+def truth_names(rows: list[Row]) -> list[str]:
+    """The truths every row was measured against, primary first."""
+    return list(rows[0].truths) if rows and rows[0].truths else []
+
+
+def noise_floors(rows: list[Row]) -> dict:
+    """Truth name -> noise floor (RMS per-pixel error estimate of that truth's reference row)."""
+    out = {}
+    for r in rows:
+        name = r.extra.get("truth")
+        if name is not None:
+            out[name] = float(r.extra.get("noise_floor", math.nan))
+    return out
+
+
+def ties(rows: list[Row], truth: str, floor: float) -> dict:
+    """Row index -> indices of the other rows whose RMSE (against ``truth``) is within ``TIE_FLOORS * floor``.
+
+    Truth rows are left out (their own RMSE is 0 by definition).
+    """
+    if not (floor > 0 and math.isfinite(floor)):
+        return {}
+    idx = [i for i, r in enumerate(rows) if "truth" not in r.extra]
+    out = {}
+    for i in idx:
+        near = [j for j in idx if j != i and abs(rows[i].metric("rmse", truth) - rows[j].metric("rmse", truth))
+                < TIE_FLOORS * floor]
+        if near:
+            out[i] = near
+    return out
+
+
+#: Short names of the truths in table headers.
+_SHORT = {"bilinear": "bil", "bandlimited": "bl"}
+
+
+def key_rows(rows: list[Row]) -> list[Row]:
+    """The rows a conclusion is about: baselines, peers, the default fourier row and the best fourier row per truth."""
+    names = truth_names(rows) or [None]
+    plain = [r for r in rows if "truth" not in r.extra]
+    key = [r for r in plain if {"baseline", "peer"} & set(r.spec.sweeps)]
+    four = [r for r in plain if r.spec.filter_name == "fourier" and r.spec.precision == "float64"]
+    key += [r for r in four if r.spec.options.get("frequencies") == SWEEP_N and len(r.spec.options) == 1]
+    for t in names:
+        if four:
+            key.append(min(four, key=lambda r: r.metric("rmse", t)))
+    return list({id(r): r for r in key}.values())
+
+
+def conclusions(rows: list[Row]) -> str:
+    """One line: the RMSE ranking of the key rows under each truth, and which orders hold under both.
+
+    Two rows closer than ``TIE_FLOORS`` noise floors of a truth are tied under it (``≈``).
+    """
+    names = truth_names(rows)
+    if len(names) < 2:
+        return ""
+    floors = noise_floors(rows)
+    key = key_rows(rows)
+
+    def order(a, b, t):
+        ra, rb = a.metric("rmse", t), b.metric("rmse", t)
+        return "≈" if abs(ra - rb) < TIE_FLOORS * floors.get(t, 0.0) else ("<" if ra < rb else ">")
+
+    ranks = []
+    for t in names:
+        srt = sorted(key, key=lambda r: r.metric("rmse", t))
+        txt = srt[0].label + f" {srt[0].metric('rmse', t):.3g}" if srt else ""
+        for a, b in zip(srt, srt[1:]):
+            txt += f" {'≈' if order(a, b, t) == '≈' else '<'} {b.label} {b.metric('rmse', t):.3g}"
+        ranks.append(f"{t}: {txt}")
+    differ = []
+    for i, a in enumerate(key):
+        for b in key[i + 1:]:
+            o = [order(a, b, t) for t in names]
+            if len(set(o)) > 1:
+                differ.append(f"{a.label} vs {b.label} (" + ", ".join(f"{t} {x}" for t, x in zip(names, o)) + ")")
+    tail = ("every pairwise order holds under both truths" if not differ else
+            "orders that hold under only one truth or tie under one: " + "; ".join(differ))
+    return "**Conclusions** (RMSE, key rows) — " + "; ".join(ranks) + ". " + tail[0].upper() + tail[1:] + "."
+
+
 def markdown(rows: list[Row], *, scene_name: str = "", runs: int = 3, frames: int = 4,
              reference_runs: int | None = 1, notes=()) -> str:
-    """The report: a table of every row and notes (timing, OIIO caveat, precision, sweeps).
+    """The report: a table of every row against every truth, the truths' noise floors and notes.
 
     ``notes``: further markdown lines for the notes section (e.g. :func:`row_notes`).
     """
     ref = rows[0]
     H, W = ref.image.shape[:2]
+    names = truth_names(rows)
+    extra_truths = names[1:]
+    floors = noise_floors(rows)
+    tied = {t: ties(rows, t, floors.get(t, math.nan)) for t in names}
+    head = "| # | row | filter | params | seconds | ×ref time | RMSE | PSNR dB | max error | flicker |"
+    rule = "|---:|---|---|---|---:|---:|---:|---:|---:|---:|"
+    for t in extra_truths:
+        sh = _SHORT.get(t, t)
+        head += f" RMSE {sh} | PSNR {sh} | max {sh} | flicker {sh} |"
+        rule += "---:|---:|---:|---:|"
+    if floors:
+        head += " ≈ (tied within the noise floor) |"
+        rule += "---|"
     lines = [f"# fourtex compare: {scene_name}", "",
              f"{W}x{H} pixels, {ref.pixels} textured lookups per frame, {runs} timed run(s) per row "
-             f"(reference: {reference_runs or runs}), flicker over {frames} frame(s) of a sub-pixel pan.", "",
-             "| # | row | filter | params | seconds | ×ref time | RMSE | PSNR dB | max error | flicker |",
-             "|---:|---|---|---|---:|---:|---:|---:|---:|---:|"]
+             f"(reference: {reference_runs or runs}), flicker over {frames} frame(s) of a sub-pixel pan.", ""]
+    if len(names) > 1:
+        lines += [f"Every row is measured against {len(names)} ground truths (docs/ground-truths.md): "
+                  f"plain columns against **{names[0]}** (`reference`), "
+                  + ", ".join(f"*{_SHORT.get(t, t)}* columns against **{t}**" for t in extra_truths) + ".", ""]
+    line = conclusions(rows)
+    if line:
+        lines += [line, ""]
+    lines += [head, rule]
     for i, r in enumerate(rows):
         params = ", ".join(f"{k}={v}" for k, v in r.spec.params().items())
         rel = r.seconds / ref.seconds if ref.seconds > 0 else math.nan
-        lines.append(f"| {i} | {r.label} | {r.spec.filter_name} | {params} | {r.seconds:.4g} | {rel:.3g} | "
-                     f"{_fmt(r.rmse)} | {_fmt(r.psnr, 4)} | {_fmt(r.max_error)} | {_fmt(r.flicker)} |")
-    lines += ["", "## Notes", "",
-              "- **Timing** covers only the filter calls over the scene's texture lookups: the same "
+        cells = (f"| {i} | {r.label} | {r.spec.filter_name} | {params} | {r.seconds:.4g} | {rel:.3g} | "
+                 f"{_fmt(r.rmse)} | {_fmt(r.psnr, 4)} | {_fmt(r.max_error)} | {_fmt(r.flicker)} |")
+        for t in extra_truths:
+            cells += (f" {_fmt(r.metric('rmse', t))} | {_fmt(r.metric('psnr', t), 4)} | "
+                      f"{_fmt(r.metric('max_error', t))} | {_fmt(r.metric('flicker', t))} |")
+        if floors:
+            marks = [f"{_SHORT.get(t, t)}: {','.join(map(str, tied[t][i]))}" for t in names if i in tied[t]]
+            cells += f" {'; '.join(marks)} |"
+        lines.append(cells)
+    lines += ["", "## Notes", ""]
+    for t in names:
+        truth_row = next((r for r in rows if r.extra.get("truth") == t), None)
+        if truth_row is None:
+            continue
+        fl = floors.get(t, math.nan)
+        lines.append(f"- **Noise floor ({t})**: {_fmt(fl, 3)} RMS (max {_fmt(truth_row.extra.get('max_error_estimate'), 3)}) "
+                     f"— the `{truth_row.label}` row's own per-pixel error estimate over the textured pixels, "
+                     f"{truth_row.extra.get('unconverged', 0)} pixel(s) unconverged. Rows whose RMSEs differ by "
+                     f"less than {TIE_FLOORS:g}x the floor are marked ≈: their order under this truth is not "
+                     "measured (docs/ground-truths.md).")
+    lines += ["- **Timing** covers only the filter calls over the scene's texture lookups: the same "
               "(s, t, J) of the same pixels for every row. Geometry is traced once and shared; numba "
               "compilation, in-memory Fourier pre-processing and `maketx` run in an untimed warm-up. "
-              "`seconds` is the median of the timed runs (the reference is timed "
-              f"{reference_runs or runs} time(s): it is by far the slowest row).",
+              "`seconds` is the median of the timed runs (the references are timed "
+              f"{reference_runs or runs} time(s): they are by far the slowest rows).",
               "- **Metrics** are in linear light (peak 1 for PSNR) over the textured pixels only "
-              "(background is identical in every row). The reference is the brute-force Gaussian "
-              "integral (`reference` filter) with the same sigma; its own error is 0 by definition.",
+              "(background is identical in every row). `reference` is the brute-force Gaussian "
+              "integral of the bilinear reconstruction (`reference` filter) with the same sigma"
+              + ("; `reference bandlimited` the trigonometric interpolant under the same Gaussian "
+                 "(`reconstruction=\"bandlimited\"`)" if "bandlimited" in names else "")
+              + ". A truth's error against itself is 0 by definition.",
               "- **Flicker**: for each frame of the pan, error = render − that frame's reference; the "
               "per-pixel temporal standard deviation of the error, RMS over the pixels textured in every frame.",
               "- **OpenImageIO peers** (`oiio-trilinear`, `oiio-aniso`) sample a `maketx` texture of the same "
@@ -674,9 +905,12 @@ def markdown(rows: list[Row], *, scene_name: str = "", runs: int = 3, frames: in
               "C++ renderer; OIIO always computes in float32.",
               f"- **Heat maps** (`error_NN_*.png`): max over channels of |render − reference| per pixel, "
               f"linear light, colour map *inferno* on the fixed scale 0 (black) to {HEAT_SCALE} (yellow); "
-              "larger errors saturate. Background pixels are 0.",
+              "larger errors saturate. Background pixels are 0."
+              + (" One panel per truth, left to right: " + ", ".join(names) + "." if len(names) > 1 else ""),
               "- **Contact sheet**: each row's frame, sRGB; the label shows the row and its RMSE.",
-              "- **Pareto plot**: RMSE versus seconds, log axes; the reference is the dashed vertical line."]
+              "- **Pareto plot**: RMSE versus seconds, log axes"
+              + (", one panel per truth" if len(names) > 1 else "")
+              + "; the references are the dashed vertical lines."]
     # float32 vs float64 pairs.
     pairs = []
     for r in rows:
@@ -702,15 +936,22 @@ def markdown(rows: list[Row], *, scene_name: str = "", runs: int = 3, frames: in
 def _sweep_notes(rows: list[Row]) -> list[str]:
     out = []
     fr = [r for r in rows if r.spec.filter_name == "fourier" and r.spec.precision == "float64"]
+    names = truth_names(rows) or [None]
+
+    def both(r, m, digits=4):
+        return " / ".join(f"{r.metric(m, t):.{digits}g}" for t in names)
 
     def line(title, sel, key):
         if len(sel) < 2:
             return
-        best = min(sel, key=lambda r: r.rmse)
-        calm = min(sel, key=lambda r: r.flicker)
-        vals = "; ".join(f"{key(r)}: RMSE {r.rmse:.4g}, flicker {r.flicker:.4g}, {r.seconds:.3g} s" for r in sel)
-        out.append(f"- **{title}** — {vals}. Lowest RMSE: {key(best)}; lowest flicker: {key(calm)}.")
+        vals = "; ".join(f"{key(r)}: RMSE {both(r, 'rmse')}, flicker {both(r, 'flicker')}, {r.seconds:.3g} s"
+                         for r in sel)
+        bests = " / ".join(key(min(sel, key=lambda r: r.metric("rmse", t))) for t in names)
+        calms = " / ".join(key(min(sel, key=lambda r: r.metric("flicker", t))) for t in names)
+        out.append(f"- **{title}** — {vals}. Lowest RMSE: {bests}; lowest flicker: {calms}.")
 
+    if len(names) > 1:
+        out.append("Values are given as " + " / ".join(names) + " truth.")
     line("frequencies n", [r for r in fr if "n" in r.spec.sweeps], lambda r: f"n={r.spec.options['frequencies']}")
     line("harshness c", [r for r in fr if "harshness" in r.spec.sweeps],
          lambda r: f"c={r.spec.options.get('harshness', FOURIER_DEFAULTS['harshness'])}")
@@ -724,7 +965,8 @@ def _sweep_notes(rows: list[Row]) -> list[str]:
          lambda r: r.spec.options.get("rank", FOURIER_DEFAULTS["rank"]))
     base = {r.label: r for r in rows}
     if "trilinear" in base and "ewa" in base:
-        out.append(f"- **baselines** — trilinear RMSE {base['trilinear'].rmse:.4g}, EWA {base['ewa'].rmse:.4g}.")
+        out.append(f"- **baselines** — trilinear RMSE {both(base['trilinear'], 'rmse')}, "
+                   f"EWA {both(base['ewa'], 'rmse')}.")
     return out
 
 
@@ -742,6 +984,7 @@ def write_report(rows: list[Row], out_dir, *, scene_name: str = "", runs: int = 
     out.mkdir(parents=True, exist_ok=True)
     written = []
     meta = {"scene": scene_name, "size": list(rows[0].image.shape[1::-1]), "runs": runs, "frames": frames,
+            "truths": truth_names(rows), "noise_floors": noise_floors(rows), "tie_floors": TIE_FLOORS,
             "reference_runs": reference_runs or runs, "heat_scale": HEAT_SCALE,
             "machine": {"cpus": os.cpu_count(), "python": platform.python_version()}}
     data = [dict(r.to_json(), heat_map=heat_filename(i, r)) for i, r in enumerate(rows)]
@@ -762,12 +1005,14 @@ def write_report(rows: list[Row], out_dir, *, scene_name: str = "", runs: int = 
     p = out / "contact_sheet.png"
     save_png(p, contact_sheet(rows))
     written.append(p)
+    names = truth_names(rows)
     for i, r in enumerate(rows):
         p = out / heat_filename(i, r)
-        save_png(p, heat_image(r.error))
+        panels = [r.errors[t] for t in names if t in r.errors] if len(names) > 1 else [r.error]
+        save_png(p, heat_panels(panels, names if len(panels) > 1 else None))
         written.append(p)
     p = out / "pareto.png"
-    pareto_plot(rows, p)
+    pareto_plot(rows, p, truths=names if len(names) > 1 else None)
     written.append(p)
     return written
 

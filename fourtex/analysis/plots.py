@@ -5,12 +5,12 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
-from PIL import Image, ImageFont
+from PIL import Image, ImageDraw, ImageFont
 
 from fourtex.io.atomic import atomic_path
 from fourtex.io.colour import linear_to_srgb
 
-__all__ = ["HEAT_SCALE", "to_srgb8", "heat_image", "save_png", "label_font", "pareto_plot"]
+__all__ = ["HEAT_SCALE", "to_srgb8", "heat_image", "heat_panels", "save_png", "label_font", "pareto_plot"]
 
 #: Heat maps show ``|render - reference|`` (max over channels, linear light) on a fixed
 #: scale ``[0, HEAT_SCALE]`` (matplotlib "inferno"); larger errors saturate.
@@ -40,6 +40,31 @@ def heat_image(error: np.ndarray, scale: float = HEAT_SCALE) -> np.ndarray:
     return np.clip(np.rint(rgb * 255.0), 0, 255).astype(np.uint8)
 
 
+def heat_panels(errors: list, labels: list | None = None, scale: float = HEAT_SCALE, gap: int = 4) -> np.ndarray:
+    """Heat maps of several (H, W) error images side by side (RGB uint8), one panel per truth.
+
+    A single image gives exactly :func:`heat_image`. With ``labels`` each panel gets its
+    label in its top-left corner (white on a dark strip); panels are ``gap`` pixels apart.
+    """
+    imgs = [heat_image(e, scale) for e in errors]
+    if len(imgs) == 1:
+        return imgs[0]
+    h, w = imgs[0].shape[:2]
+    out = np.full((h, len(imgs) * w + (len(imgs) - 1) * gap, 3), 255, dtype=np.uint8)
+    for i, im in enumerate(imgs):
+        out[:, i * (w + gap): i * (w + gap) + w] = im
+    if labels:
+        pil = Image.fromarray(out, "RGB")
+        draw = ImageDraw.Draw(pil)
+        font = label_font(max(8, min(12, h // 4)))
+        for i, lab in enumerate(labels[: len(imgs)]):
+            x = i * (w + gap) + 1
+            draw.rectangle([x, 0, x + 6 * len(lab) + 2, 12], fill=(0, 0, 0))
+            draw.text((x + 1, 0), lab, fill=(255, 255, 255), font=font)
+        out = np.asarray(pil)
+    return out
+
+
 def save_png(path: Path, rgb8: np.ndarray) -> None:
     """Write an RGB uint8 image as PNG, atomically."""
     with atomic_path(path) as tmp:
@@ -54,37 +79,47 @@ def label_font(size: int):
         return ImageFont.load_default()
 
 
-def pareto_plot(rows: list, path: Path) -> None:
+def pareto_plot(rows: list, path: Path, *, truths: list | None = None) -> None:
     """Error (RMSE) versus filtering time, log axes, one labelled point per row.
 
     ``rows``: measured rows (:class:`fourtex.analysis.compare.Row`): ``label``, ``seconds``,
-    ``rmse`` and ``spec`` (filter name, precision). A row with RMSE 0 (the reference) is
-    drawn as a dashed vertical line.
+    ``rmse`` and ``spec`` (filter name, precision); with ``truths`` (names), one panel per
+    truth, each plotting ``row.metric("rmse", truth)``. A row with RMSE 0 (that panel's
+    reference) is drawn as a dashed vertical line; the other references as dotted lines.
     """
     import matplotlib  # deferred: matplotlib costs 0.5 s to import and only plots need it
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(figsize=(8, 6), dpi=110)
-    pts = [r for r in rows if r.rmse > 0 and r.seconds > 0]
+    panels = list(truths) if truths else [None]
+    fig, axes = plt.subplots(1, len(panels), figsize=(8 * len(panels), 6), dpi=110, squeeze=False)
     colours = {"trilinear": "tab:blue", "ewa": "tab:green", "fourier": "tab:orange"}
-    for i, r in enumerate(pts):
-        c = colours.get(r.spec.filter_name, "tab:purple" if r.spec.filter_name.startswith("oiio") else "tab:gray")
-        ax.scatter([r.seconds], [r.rmse], color=c, s=22, marker="s" if r.spec.precision == "float32" else "o")
-        ax.annotate(r.label, (r.seconds, r.rmse), textcoords="offset points", xytext=(4, 3 if i % 2 == 0 else -9), fontsize=7)
-    for r in rows:
-        if r.rmse == 0 and r.seconds > 0:
-            ax.axvline(r.seconds, color="black", lw=0.8, ls="--")
-            ax.annotate(f"{r.label} (ground truth)", (r.seconds, 1), xycoords=("data", "axes fraction"),
-                        xytext=(-4, -12), textcoords="offset points", fontsize=7, ha="right", rotation=90,
-                        va="top")
-    ax.set_xscale("log")
-    ax.set_yscale("log")
-    ax.set_xlabel("filtering time over the scene's lookups, s (median)")
-    ax.set_ylabel("RMSE vs reference (linear light)")
-    ax.set_title("error versus time (squares: float32)")
-    ax.grid(True, which="both", alpha=0.3)
+    for ax, truth in zip(axes[0], panels):
+        def err(r, truth=truth):
+            return r.rmse if truth is None else r.metric("rmse", truth)
+
+        is_ref = [r for r in rows if getattr(r, "extra", {}).get("truth") is not None]
+        pts = [r for r in rows if err(r) > 0 and r.seconds > 0 and r not in is_ref]
+        for i, r in enumerate(pts):
+            name = r.spec.filter_name
+            c = colours.get(name, "tab:purple" if name.startswith("oiio") else "tab:gray")
+            ax.scatter([r.seconds], [err(r)], color=c, s=22, marker="s" if r.spec.precision == "float32" else "o")
+            ax.annotate(r.label, (r.seconds, err(r)), textcoords="offset points", xytext=(4, 3 if i % 2 == 0 else -9),
+                        fontsize=7)
+        for r in rows:
+            if r.seconds > 0 and (err(r) == 0 or r in is_ref):
+                own = err(r) == 0
+                ax.axvline(r.seconds, color="black", lw=0.8, ls="--" if own else ":")
+                ax.annotate(f"{r.label}" + (" (ground truth)" if own else f" (RMSE {err(r):.3g})"),
+                            (r.seconds, 1), xycoords=("data", "axes fraction"), xytext=(-4, -12),
+                            textcoords="offset points", fontsize=7, ha="right", rotation=90, va="top")
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        ax.set_xlabel("filtering time over the scene's lookups, s (median)")
+        ax.set_ylabel("RMSE vs reference (linear light)" if truth is None else f"RMSE vs the {truth} truth (linear light)")
+        ax.set_title("error versus time (squares: float32)" + ("" if truth is None else f" — {truth} truth"))
+        ax.grid(True, which="both", alpha=0.3)
     fig.tight_layout()
     with atomic_path(path) as tmp:
         fig.savefig(tmp, format="png", metadata={"Software": None})

@@ -48,12 +48,12 @@ def terms_to_image(kx, ky, coef, width: int, height: int) -> np.ndarray:
     jx, iy = np.mod(kx, width), np.mod(ky, height)
     jx_m, iy_m = np.mod(-kx, width), np.mod(-ky, height)
     # Re(c e^{i phi}) = (c e^{i phi} + conj(c) e^{-i phi}) / 2: half of c*WH at k and
-    # its conjugate at -k; a self-conjugate frequency is its own partner.
-    self_conj = (jx == jx_m) & (iy == iy_m)
+    # its conjugate at -k. A self-conjugate frequency is its own partner (both halves
+    # land in one cell: Re(c) WH), and the two halves of a split Nyquist frequency
+    # (docs/ground-truths.md) land in the same cells as each other, so they add.
     f = coef * (0.5 * width * height)
     np.add.at(full, (iy, jx), f)
     np.add.at(full, (iy_m, jx_m), np.conj(f))
-    full[iy[self_conj], jx[self_conj]] = coef[self_conj] * (width * height)
     return scipy.fft.ifft2(full, axes=(0, 1), workers=-1).real
 
 

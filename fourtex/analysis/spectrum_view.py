@@ -155,7 +155,7 @@ def radial_profile(image: np.ndarray, *, bin_width: float | None = None, method:
     if alpha_channel is None:
         alpha_channel = nch - 1 if nch in (2, 4) else -1
     spec = _spectrum(t, spectrum, method, workers)
-    cands = candidates(spec, w, alpha_channel=alpha_channel)
+    cands = candidates(spec, w, alpha_channel=alpha_channel, split_nyquist=False)
     f = np.sqrt((cands.kx / w) ** 2 + (cands.ky / h) ** 2)
     idx = np.floor(f / bin_width + 0.5).astype(np.int64)
     nbins = int(idx.max()) + 1
@@ -187,7 +187,7 @@ def strongest_frequencies(image: np.ndarray, count: int = 8, *, include_dc: bool
     if alpha_channel is None:
         alpha_channel = nch - 1 if nch in (2, 4) else -1
     spec = _spectrum(t, spectrum, "fft", workers)
-    c = candidates(spec, w, alpha_channel=alpha_channel)
+    c = candidates(spec, w, alpha_channel=alpha_channel, split_nyquist=False)
     keep = np.ones(c.size, dtype=bool) if include_dc else (c.kx != 0) | (c.ky != 0)
     sel = np.flatnonzero(keep)
     kx, ky = c.kx[sel], c.ky[sel]

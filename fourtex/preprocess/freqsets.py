@@ -10,6 +10,17 @@ each pair ``{k, -k}`` stands for both, with coefficient ``2 F_k / (W H)``
 (``F_k / (W H)`` for the self-conjugate ones). Such a term evaluates at level-0
 coordinate ``(u, v)`` as ``Re * cos(phi) - Im * sin(phi)`` with
 ``phi = 2 pi (kx u / W + ky v / H)``.
+
+Even sizes follow the symmetric Nyquist convention of docs/design.md §1 (see
+docs/ground-truths.md): a DFT coefficient at ``kx = -W/2`` is split equally
+between ``-W/2`` and ``+W/2`` (likewise ``ky``; the corner four ways), so the sum
+of the terms is the standard real band-limited interpolant between texel centres
+too. A split frequency is two candidates, ``(-W/2, ky)`` and ``(+W/2, ky)`` (or
+``(kx, -H/2)`` and ``(kx, +H/2)``), each with half the coefficient; each gets its
+own Gaussian response ``S_k(J)`` in the filter. At texel centres the two halves
+add up to the unsplit term, so nothing changes there. Purely axial Nyquist
+frequencies (``(-W/2, 0)``, ``(0, -H/2)``) need no split: their two halves are one
+real cosine with the same ``|J^T omega|``.
 """
 
 from __future__ import annotations
@@ -78,7 +89,8 @@ def amplitude_weights(channels: int, alpha_channel: int = -1) -> np.ndarray:
     return w
 
 
-def candidates(spectrum: np.ndarray, width: int, *, alpha_channel: int = -1) -> Candidates:
+def candidates(spectrum: np.ndarray, width: int, *, alpha_channel: int = -1,
+               split_nyquist: bool = True) -> Candidates:
     """All canonical frequencies of a half spectrum, with their ranking amplitudes.
 
     Parameters
@@ -88,6 +100,11 @@ def candidates(spectrum: np.ndarray, width: int, *, alpha_channel: int = -1) -> 
     width : int
     alpha_channel : int
         Channel excluded from the ranking amplitude (-1 for none).
+    split_nyquist : bool
+        Split every non-axial even-size Nyquist frequency into its two symmetric
+        halves (module docstring; default). ``False`` keeps one entry per DFT pair,
+        for callers that count DFT coefficients or evaluate only at texel centres
+        (``approximate``, ``spectrum``), where the two are the same function.
     """
     h, nh, nch = spectrum.shape
     w = width
@@ -107,7 +124,31 @@ def candidates(spectrum: np.ndarray, width: int, *, alpha_channel: int = -1) -> 
     for c in np.flatnonzero(weights):
         amp += weights[c] * np.abs(spectrum[:, :, c][keep])
     amp *= factor
+    if split_nyquist:
+        kx, ky, amp, rows, cols, factor = _split_nyquist(kx, ky, amp, rows, cols, factor, w, h)
     return Candidates(kx, ky, amp, rows, cols, factor, spectrum, w, h)
+
+
+def _split_nyquist(kx, ky, amp, rows, cols, factor, w, h):
+    """Halve every non-axial even-size Nyquist candidate and append its mirror twin.
+
+    ``kx = -W/2`` with ``ky != 0`` (the corner included) gets the twin ``kx = +W/2``;
+    ``ky = -H/2`` with ``kx`` neither 0 nor ``-W/2`` gets ``ky = +H/2``. The twin
+    reads the same DFT coefficient (the frequencies are equal modulo the size).
+    """
+    sx = (w % 2 == 0) & (kx == -(w // 2)) & (ky != 0) if w > 1 else np.zeros(kx.shape, bool)
+    sy = ((h % 2 == 0) & (ky == -(h // 2)) & (kx != 0) & ~sx) if h > 1 else np.zeros(kx.shape, bool)
+    split = sx | sy
+    if not split.any():
+        return kx, ky, amp, rows, cols, factor
+    factor = np.where(split, 0.5 * factor, factor)
+    amp = np.where(split, 0.5 * amp, amp)
+    idx = np.flatnonzero(split)
+    tx = np.where(sx[idx], -kx[idx], kx[idx])
+    ty = np.where(sy[idx], -ky[idx], ky[idx])
+    return (np.concatenate([kx, tx]), np.concatenate([ky, ty]), np.concatenate([amp, amp[idx]]),
+            np.concatenate([rows, rows[idx]]), np.concatenate([cols, cols[idx]]),
+            np.concatenate([factor, factor[idx]]))
 
 
 def bin_list(n_levels: int, *, angles: int, fourier_from_level: int) -> list[tuple[int, int, int]]:

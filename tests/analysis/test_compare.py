@@ -12,6 +12,7 @@ from hypothesis.extra import numpy as hnp
 
 import fourtex.sampling.filters as F
 from fourtex.analysis.compare import (
+    BANDLIMITED_ROW,
     REFERENCE_ROW,
     RowSpec,
     compare_scene,
@@ -22,6 +23,8 @@ from fourtex.analysis.compare import (
     psnr,
     register_rows,
     rmse,
+    ties,
+    truth_metrics,
     unregister_rows,
     write_report,
 )
@@ -34,7 +37,8 @@ from helpers import GROUND_PLANE, SAMPLES, plane_scene
 SCENES = SAMPLES / "scenes"
 SLOPE = SCENES / "slope.toml"
 SIZE = (48, 48)
-REQUIRED_KEYS = {"filter", "params", "seconds", "rmse", "psnr", "max_error", "flicker", "label", "pixels"}
+REQUIRED_KEYS = {"filter", "params", "seconds", "rmse", "psnr", "max_error", "flicker", "label", "pixels",
+                 "rmse_bandlimited", "psnr_bandlimited", "max_error_bandlimited", "flicker_bandlimited"}
 
 SLOPE_ROWS = [
     RowSpec("trilinear", "trilinear"),
@@ -175,11 +179,18 @@ def slope_rows():
 
 
 def test_rows_reference_first_and_exact(slope_rows):
-    ref = slope_rows[0]
-    assert ref.spec == REFERENCE_ROW
+    ref, bl = slope_rows[0], slope_rows[1]
+    assert ref.spec == REFERENCE_ROW and bl.spec == BANDLIMITED_ROW
     assert ref.rmse == 0.0 and ref.max_error == 0.0 and ref.flicker == 0.0 and ref.psnr == math.inf
-    assert [r.label for r in slope_rows[1:]] == [r.label for r in SLOPE_ROWS]
+    m = bl.truths["bandlimited"]
+    assert m.rmse == 0.0 and m.max_error == 0.0 and m.flicker == 0.0 and m.psnr == math.inf
+    assert [r.label for r in slope_rows[2:]] == [r.label for r in SLOPE_ROWS]
+    # The two truths differ (the reconstruction between texels) and each is measured against the other.
+    assert bl.rmse > 0 and ref.truths["bandlimited"].rmse == pytest.approx(bl.rmse, rel=1e-12)
     for r in slope_rows:
+        assert list(r.truths) == ["bilinear", "bandlimited"]
+        assert r.truths["bandlimited"].rmse == pytest.approx(rmse(r.image, bl.image, mask=r.mask), rel=1e-12)
+        assert r.truths["bandlimited"].max_error == pytest.approx(float(r.errors["bandlimited"].max()), rel=1e-12)
         assert r.image.shape == (SIZE[1], SIZE[0], 3) and np.isfinite(r.image).all()
         assert r.pixels == int(r.mask.sum()) > 0
         assert np.all(r.error[~r.mask] == 0)
@@ -249,8 +260,15 @@ def test_write_report_writes_every_file(slope_rows, tmp_path):
 
     sheet = Image.open(out / "contact_sheet.png")
     assert sheet.mode == "RGB" and sheet.size[0] >= 4 * SIZE[0]
-    heat = Image.open(out / heat_filename(1, slope_rows[1]))
-    assert heat.size == SIZE
+    heat = Image.open(out / heat_filename(2, slope_rows[2]))
+    assert heat.size == (2 * SIZE[0] + 4, SIZE[1])  # one panel per truth, 4 px apart
+    # The right panel is the band-limited error, the left the bilinear one.
+    from fourtex.analysis.plots import heat_image
+
+    right = np.asarray(heat)[14:, SIZE[0] + 4:]
+    assert np.array_equal(right, heat_image(slope_rows[2].errors["bandlimited"])[14:])
+    assert "Noise floor (bilinear)" in md and "Noise floor (bandlimited)" in md and "**Conclusions**" in md
+    assert data[1]["label"] == "reference bandlimited" and data[1]["rmse_bandlimited"] == 0.0
     # Heat maps and contact sheet do not depend on timings: same rows, same bytes.
     again = write_report(slope_rows, tmp_path / "again", scene_name="slope.toml", runs=1, frames=2)
     for p in again:
@@ -266,7 +284,8 @@ def test_compare_is_deterministic_except_timings():
     for x, y in zip(a, b):
         np.testing.assert_array_equal(x.image, y.image)
         assert (x.rmse, x.max_error, x.flicker) == (y.rmse, y.max_error, y.flicker)
-    assert len(b[1].run_seconds) == 2 and len(a[0].run_seconds) == 1
+    # The truths are timed once (reference_runs=1), the other rows ``runs`` times.
+    assert len(b[2].run_seconds) == 2 and len(a[0].run_seconds) == 1 and len(b[1].run_seconds) == 1
 
 
 def test_compare_bad_arguments():
@@ -300,12 +319,14 @@ def test_cli_quick_writes_report(tmp_path):
     res = CliRunner().invoke(compare, [str(SLOPE), "-o", str(out), "--size", "16x12", "--quick"])
     assert res.exit_code == 0, res.output
     data = json.loads((out / "results.json").read_text())
-    assert [r["filter"] for r in data][:3] == ["reference", "trilinear", "ewa"]
+    assert [r["filter"] for r in data][:4] == ["reference", "reference", "trilinear", "ewa"]
+    assert data[1]["params"]["reconstruction"] == "bandlimited"
     assert {"oiio-trilinear", "oiio-aniso"} <= {r["filter"] for r in data}
     for name in ("results.md", "contact_sheet.png", "pareto.png"):
         assert (out / name).is_file()
     assert len(list(out.glob("error_*.png"))) == len(data)
     assert "reference" in res.output
+    assert "noise floor" in res.output and "bandlimited" in res.output
     assert "%|" not in res.output  # no progress bar off a terminal
 
 
@@ -341,3 +362,32 @@ def test_cli_other_failure_exits_1(tmp_path, monkeypatch):
     monkeypatch.setattr("fourtex.analysis.compare.compare_scene", boom)
     res = CliRunner().invoke(compare, [str(SLOPE), "-o", str(tmp_path / "o"), "--size", "8x8"])
     assert res.exit_code == 1 and "error: compare failed: RuntimeError: kaboom" in res.output
+
+
+def test_truth_rows_report_their_noise_floor(slope_rows):
+    for r, name in zip(slope_rows[:2], ("bilinear", "bandlimited")):
+        assert r.extra["truth"] == name
+        fl = r.extra["noise_floor"]
+        assert 0 < fl <= r.extra["max_error_estimate"]
+    assert slope_rows[1].extra["noise_floor"] <= 1e-6  # the band-limited bound
+    assert slope_rows[1].extra["unconverged"] == 0
+    assert slope_rows[0].extra["noise_floor"] <= 1e-3  # the bilinear tolerance bounds converged pixels
+
+
+def test_ties_flag_rows_closer_than_twice_the_floor():
+    rng = np.random.default_rng(3)
+    ref = rng.random((1, 6, 6, 1))
+    mask = np.ones((6, 6), bool)
+
+    def row(label, img, truth=None):
+        from fourtex.analysis.compare import Row
+
+        m, err = truth_metrics(img, ref, mask, mask)
+        r = Row(RowSpec(label, "ewa"), 1.0, [1.0], m.rmse, m.psnr, m.max_error, m.flicker, 36, img[0], err, mask,
+                extra={"truth": truth, "noise_floor": 0.01} if truth else {}, truths={"bilinear": m},
+                errors={"bilinear": err})
+        return r
+
+    rows = [row("ref", ref, "bilinear"), row("a", ref + 0.100), row("b", ref + 0.115), row("c", ref + 0.3)]
+    assert ties(rows, "bilinear", 0.01) == {1: [2], 2: [1]}  # |0.1 - 0.115| < 0.02; c is far
+    assert ties(rows, "bilinear", 0.005) == {}

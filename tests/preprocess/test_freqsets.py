@@ -34,7 +34,15 @@ def brute_force_sets(t, n, *, rank="footprint", harshness=0.8, K=1, angles=4, si
         y, x, k = min(members, key=lambda m: (m[1] if m[1] <= w // 2 else w, m[0] if m[1] in (0, w // 2) and m[0] <= h // 2 else h))
         selfc = len(members) == 1 and ((-k[0]) % w, (-k[1]) % h) == (x, y)
         c = full[y, x] * (1.0 if selfc else 2.0) / (w * h)
-        kx.append(k[0]); ky.append(k[1]); amp.append(float(np.dot(weights, np.abs(c))))
+        a = float(np.dot(weights, np.abs(c)))
+        # Symmetric Nyquist convention: an even-size Nyquist frequency that is not purely
+        # axial is two terms, the Nyquist coordinate mirrored, each with half the amplitude.
+        if w % 2 == 0 and k[0] == -(w // 2) and k[1] != 0:
+            kx += [k[0], -k[0]]; ky += [k[1], k[1]]; amp += [a / 2, a / 2]
+        elif h % 2 == 0 and k[1] == -(h // 2) and k[0] != 0:
+            kx += [k[0], k[0]]; ky += [k[1], -k[1]]; amp += [a / 2, a / 2]
+        else:
+            kx.append(k[0]); ky.append(k[1]); amp.append(a)
     kx, ky, amp = np.array(kx), np.array(ky), np.array(amp)
     sizes = [(hl, wl) for wl, hl in level_sizes(w, h)]
     out = {}
@@ -75,10 +83,23 @@ def test_selection_equals_brute_force_ranking(shape, rank, K, rng):
 def test_candidate_count_and_self_conjugates():
     for h, w in [(1, 1), (4, 4), (5, 7), (6, 9), (61, 127)]:
         t = np.random.default_rng(0).random((h, w, 1))
-        c = candidates(dft2(t), w)
+        spec = dft2(t)
         n_self = (1 + (h % 2 == 0)) * (1 + (w % 2 == 0))
-        assert c.size == (h * w + n_self) // 2
+        pairs = (h * w + n_self) // 2
+        assert candidates(spec, w, split_nyquist=False).size == pairs
+        c = candidates(spec, w)
+        # Split twins: column -W/2 with ky != 0 (H // 2 of them), row -H/2 with kx
+        # neither 0 nor -W/2 ((W - 1) // 2 of them).
+        twins = (w % 2 == 0 and w > 1) * (h // 2) + (h % 2 == 0 and h > 1) * ((w - 1) // 2)
+        assert c.size == pairs + twins
         assert len(set(zip(c.kx, c.ky))) == c.size
+        assert c.kx.max(initial=0) <= w // 2 and c.ky.max(initial=0) <= h // 2
+        # The two halves of a split frequency carry the same coefficient, half the old one.
+        coef = c.coef(np.arange(c.size))
+        for i in np.flatnonzero(np.abs(c.kx) * 2 == w)[:5]:
+            j = np.flatnonzero((c.kx == -c.kx[i]) & (c.ky == c.ky[i]))
+            if c.ky[i] != 0:
+                assert j.size == 1 and coef[j[0], 0] == coef[i, 0]
 
 
 @pytest.mark.parametrize("rank", ["magnitude", "footprint"])

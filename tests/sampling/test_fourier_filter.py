@@ -11,21 +11,12 @@ from fourtex.preprocess.pipeline import preprocess_image
 from fourtex.preprocess.spectrum import dft2
 from fourtex.sampling.filters import sample
 from fourtex.sampling.texture import Texture
+from helpers import bandlimited_sum, cosine_texture
 
 
 def analytic(t, s, tt, J, sigma=0.5):
-    """sum_k a_k cos(omega_k . (u, v) + phi_k) S_k(J): every frequency, exact Gaussian response."""
-    h, w, _ = t.shape
-    c = candidates(dft2(t), w)
-    coef = c.coef(np.arange(c.size))
-    u = np.mod(s * w - 0.5, w)
-    v = np.mod(tt * h - 0.5, h)
-    ox, oy = 2 * np.pi * c.kx / w, 2 * np.pi * c.ky / h
-    p = J[:, 0, 0, None] * ox + J[:, 1, 0, None] * oy
-    q = J[:, 0, 1, None] * ox + J[:, 1, 1, None] * oy
-    S = np.exp(-0.5 * sigma * sigma * (p * p + q * q))
-    phi = u[:, None] * ox + v[:, None] * oy
-    return (S * np.cos(phi)) @ coef.real - (S * np.sin(phi)) @ coef.imag
+    """The all-frequency ideal, built from numpy's FFT (independent of ``candidates()``)."""
+    return bandlimited_sum(t, s, tt, J, sigma)
 
 
 def random_footprints(rng, n, lo=-4, hi=6):
@@ -36,7 +27,7 @@ def random_footprints(rng, n, lo=-4, hi=6):
 @pytest.mark.parametrize("K", [0, 1])
 @pytest.mark.parametrize("sigma", [0.5, 0.8])
 def test_all_frequencies_equal_the_analytic_sum_in_memory(K, sigma, rng):
-    t = rng.random((24, 40, 3))
+    t = rng.random((24, 40, 3))  # both sizes even: every Nyquist case, the corner included
     tex = Texture(t, bundle=preprocess_image(t, frequencies="all", fourier_from_level=K, sigma=sigma))
     s, tt, J = random_footprints(rng, 200)
     got = sample("fourier", tex, s, tt, J, sigma=sigma, band="exact")
@@ -169,3 +160,51 @@ def test_property_float32_within_documented_bound(s, t, j):
     a = sample("fourier", TEXTURE, np.array([s]), np.array([t]), j[None])[0]
     b = sample("fourier", TEXTURE, np.array([s]), np.array([t]), j[None], precision="float32")[0]
     assert np.all(np.abs(a - b) <= FLOAT32_BOUND * BOUND.max())
+
+
+@pytest.mark.parametrize("shape", [(24, 40), (17, 30), (16, 15), (9, 7)])
+def test_all_frequencies_equal_the_numpy_sum_odd_and_even(shape, rng):
+    h, w = shape
+    t = rng.random((h, w, 2))
+    tex = Texture(t, bundle=preprocess_image(t, frequencies="all", fourier_from_level=0))
+    s, tt, J = random_footprints(rng, 150, lo=-6, hi=3)
+    got = sample("fourier", tex, s, tt, J, band="exact")
+    ref = analytic(t, s, tt, J)
+    assert np.max(np.abs(got - ref)) <= 1e-12 * np.max(np.abs(ref))
+
+
+#: Issue 9's reproduction: a cosine at (kx, ky) = (-32, 5) on a 64x64 texture, read between
+#: texel centres (u = 3.5) with a footprint thin along u. The symmetric interpolant is
+#: cos(pi u) cos(2 pi 5 v / 64 + 0.3) + 0.5, and cos(3.5 pi) = 0: the value is 0.5.
+NYQ_X = np.arange(64.0)
+NYQ_T = (np.cos(np.pi * NYQ_X[None, :] + 2 * np.pi * 5 * NYQ_X[:, None] / 64 + 0.3) + 0.5)[:, :, None]
+NYQ_ARGS = (np.array([4 / 64]), np.array([7.5 / 64]), np.diag([0.01, 2.0])[None])
+
+
+@pytest.mark.parametrize("K", [0, 1])
+def test_nyquist_reproduction_gives_half(K):
+    tex = Texture(NYQ_T, bundle=preprocess_image(NYQ_T, frequencies="all", fourier_from_level=K))
+    got = sample("fourier", tex, *NYQ_ARGS, band="exact")
+    assert abs(got[0, 0] - 0.5) < 1e-12
+    assert abs(analytic(NYQ_T, *NYQ_ARGS)[0, 0] - 0.5) < 1e-12
+
+
+def test_split_nyquist_terms_are_unchanged_at_texel_centres(rng):
+    # Zero footprint at texel centres: the split halves add up to the texel, for even sizes.
+    t = rng.random((8, 6, 1))
+    tex = Texture(t, bundle=preprocess_image(t, frequencies="all", fourier_from_level=0))
+    y, x = np.mgrid[0:8, 0:6]
+    got = sample("fourier", tex, ((x + 0.5) / 6).ravel(), ((y + 0.5) / 8).ravel(), np.zeros((48, 2, 2)),
+                 band="exact")
+    np.testing.assert_allclose(got, t.reshape(-1, 1), atol=1e-12)
+
+
+def test_split_nyquist_between_centres_is_cos_pi_u():
+    # A pure Nyquist column pattern (-1)^u ky = 3: between centres the symmetric interpolant is
+    # cos(pi u) cos(2 pi 3 v / H), so at u = x + 0.5 it vanishes; with zero footprint the
+    # Fourier filter (every term, exact band) returns the mean.
+    t = cosine_texture(8, 16, 8, 3, amp=0.25, phase=0.0, dc=0.5)
+    tex = Texture(t, bundle=preprocess_image(t, frequencies="all", fourier_from_level=0))
+    s = (np.arange(16) + 1.0) / 16  # u = x + 0.5
+    got = sample("fourier", tex, s, np.full(16, 0.3), np.zeros((16, 2, 2)), band="exact")
+    np.testing.assert_allclose(got, 0.5, atol=1e-12)

@@ -1,4 +1,4 @@
-"""Texture filters behind one registry: point, bilinear, trilinear, EWA, Fourier, the brute-force reference and the GL filters.
+"""Texture filters behind one registry: point, bilinear, trilinear, EWA, Fourier, the two ground truths and the GL filters.
 
 The call signature is documented in :mod:`fourtex.sampling.filters.registry`. Each
 module below registers its filters when imported; a new filter module joins by
@@ -6,6 +6,8 @@ being added to this list (docs/architecture.md, "Adding a filter").
 """
 
 from fourtex.sampling.filters import bilinear, ewa, fourier, reference, trilinear  # noqa: E402,F401
+# truth registers the ``reference`` entry point (both reconstructions, converged) over the single pass.
+from fourtex.sampling.filters import truth  # noqa: E402,F401
 from fourtex.sampling.filters.reference import SampleCapWarning  # noqa: E402
 from fourtex.sampling.filters.registry import FILTERS, filter_names, get_filter, sample
 

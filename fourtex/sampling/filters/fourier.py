@@ -184,9 +184,27 @@ def sample_fourier(texture, s, t, J, *, sigma: float = 0.5, precision: str = "fl
     n_use = count.max(initial=0) if frequencies is None else int(frequencies)
     if rows.size and omega.shape[1] and n_use > 0:
         _terms_kernel(omega, re, im, count, rows, min(n_use, omega.shape[1]), fp.sector, L0, L1, S0, S1,
-                      frac.astype(dtype), u.astype(dtype), v.astype(dtype), J.astype(dtype),
+                      frac.astype(dtype), u.astype(dtype), v.astype(dtype), _kernel_jacobian(J, dtype),
                       dtype(0.5 * sigma * sigma), K, ok, out)
     return out.astype(np.float64)
+
+
+def _kernel_jacobian(J, dtype):
+    """J in the kernel dtype, clamped so that ``J^T omega`` never overflows into ``inf - inf``.
+
+    An entry of ``|J| >= JACOBIAN_CLAMP`` already suppresses every term it touches to
+    exactly 0 (``S_k = exp(-(sigma^2/2)(1e37 * 2 pi / 65536)^2)`` underflows), so clamping
+    changes no value; without it a float32 cast of 3.4e38 becomes ``inf`` and ``0 * inf``
+    or ``inf - inf`` give NaN. The clamp keeps ``|p|, |q| <= 2 * clamp * pi`` finite.
+    """
+    lim = JACOBIAN_CLAMP[np.dtype(dtype).str]
+    return np.clip(J, -lim, lim).astype(dtype)
+
+
+#: Largest |J| entry the terms kernel sees, per dtype: max / 16 (two products of at most
+#: clamp * pi each stay finite; their squares may overflow to inf, which exp(-inf) = 0 handles).
+JACOBIAN_CLAMP = {np.dtype(np.float32).str: float(np.finfo(np.float32).max) / 16,
+                  np.dtype(np.float64).str: float(np.finfo(np.float64).max) / 16}
 
 
 def _exact_band(data, out, u, v, J, sigma, L0, L1, frac, ok, dtype):
