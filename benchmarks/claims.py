@@ -2,8 +2,8 @@
 
 Usage: python benchmarks/claims.py [--size 128] [--frames 3] [-o docs/claims.md] [--quick]
 
-Writes ``docs/claims.md`` (and prints it): each claim of the 2008 thesis that
-docs/design.md §13 lists, the thesis's figure, our number against the bilinear and the
+Writes ``docs/claims.md`` (and prints it): each quantitative claim of the 2008 thesis
+(the list issue 9 gives), the thesis's figure, our number against the bilinear and the
 band-limited truth (docs/ground-truths.md), a verdict (confirmed, refuted or changed)
 and the command that reproduces it. Everything is deterministic except timings; the
 sizes are small so that the whole run takes minutes on 2 cores (``--size`` and

@@ -159,8 +159,9 @@ def _ewa_kernel(data, offs, ws, hs, pyr_var, W0, H0, s, t, J, sigma, max_aniso,
         if L0 >= nl - 1:
             L0 = nl - 1
             f = 0.0
-        sw = s[n] - math.floor(s[n])
-        tw = t[n] - math.floor(t[n])
+        # np.floor stays float64: numba's math.floor returns int64, which overflows for |s| >= 2^63.
+        sw = s[n] - np.floor(s[n])
+        tw = t[n] - np.floor(t[n])
         for k in range(2):
             L = L0 + k
             wl = (1.0 - f) if k == 0 else f
