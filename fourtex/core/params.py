@@ -201,9 +201,13 @@ class PreprocessParams(_Fields):
         sizes = level_sizes(width, height)
         rows = self.angles * sum(level + 1 for level in range(self.fourier_from_level, len(sizes)))
         # One candidate per real cosine pair: the half spectrum less the mirrored halves of
-        # its Hermitian columns (0, and W/2 for even W), as fourtex.preprocess.freqsets counts.
+        # its Hermitian columns (0, and W/2 for even W), as fourtex.preprocess.freqsets counts,
+        # plus the second halves of the split Nyquist frequencies (docs/ground-truths.md):
+        # column -W/2 with ky != 0, and row -H/2 with kx neither 0 nor -W/2.
         edge = 1 + (width % 2 == 0 and width > 1)
         candidates = height * (width // 2 + 1) - edge * (height - height // 2 - 1)
+        candidates += (width % 2 == 0 and width > 1) * (height // 2)
+        candidates += (height % 2 == 0 and height > 1) * ((width - 1) // 2)
         capacity = candidates if self.frequencies is None else min(self.frequencies, candidates)
         entries = rows * capacity
         working = width * height * PREPROCESS_BYTES_PER_PIXEL

@@ -37,10 +37,14 @@ FUZZ = settings(max_examples=40, deadline=None, derandomize=True, database=None,
 
 @pytest.fixture(scope="module")
 def bundle_dir(tmp_path_factory):
-    """A small RGB bundle: 12x8, 2 angle sectors, 24 frequencies a bin (level-0 rows padded)."""
+    """A small RGB bundle: 12x8, 2 angle sectors, 28 frequencies a bin (level-0 rows padded).
+
+    Level 0 has 27 out-of-band candidates (18 cosine pairs and 9 split Nyquist halves,
+    docs/ground-truths.md), so 28 leaves its rows one entry short.
+    """
     d = tmp_path_factory.mktemp("bundle")
     t = cosine_texture(8, 12, 3, 1, channels=3) + cosine_texture(8, 12, 1, 2, amp=0.1, channels=3)
-    r = preprocess_image(t, angles=2, frequencies=24, fourier_from_level=0)
+    r = preprocess_image(t, angles=2, frequencies=28, fourier_from_level=0)
     write_bundle(r, d / "t.ftex", source={"path": str(d / "t.png"), "sha256": "0" * 64, "colorspace": "linear",
                                           "alpha": "none", "format": "float"})
     return d / "t.ftex"
