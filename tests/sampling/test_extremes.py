@@ -5,13 +5,15 @@ import warnings
 import numpy as np
 import pytest
 
-from fourtex.sampling.filters import SampleCapWarning, filter_names, sample
+from fourtex.sampling.filters import FILTERS, SampleCapWarning, filter_names, sample
 from fourtex.sampling.texture import Texture
 
 TEX = Texture(np.random.default_rng(11).random((12, 10, 3)))
 MEAN = TEX.pixels.reshape(-1, 3).mean(axis=0)
-#: Options that make each filter what the renderer runs (the reference also in its band-limited form).
-CASES = [(name, {}) for name in filter_names()] + [("reference", {"reconstruction": "bandlimited"})]
+#: Every CPU filter (the GL filters of the optional extra, registered lazily, have their own
+#: tests under tests/gpu), the reference also in its band-limited form.
+CASES = [(name, {}) for name in filter_names() if FILTERS.is_loaded(name)] + [
+    ("reference", {"reconstruction": "bandlimited"})]
 PRECISIONS = ["float64", "float32"]
 #: Filters whose widest footprint gives exactly the texture mean (harsh 1x1 level, DC term,
 #: the reference's limit); the box pyramid's 1x1 level of an odd-sized texture is not the
