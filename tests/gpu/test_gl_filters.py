@@ -160,7 +160,7 @@ def test_gl_aniso_rows_are_finite_and_measured_like_every_row():
     """A compare row against the reference, and the same lookups against the exact-ray reference."""
     sc = load_scene(SAMPLES / "scenes" / "slope.toml", size=(24, 24))
     rows = [RowSpec("gl-aniso", "gl-aniso", precision="float32"), RowSpec("trilinear", "trilinear")]
-    _, aniso, tri = compare_scene(sc, rows=rows, runs=1, frames=2)
+    _, _, aniso, tri = compare_scene(sc, rows=rows, runs=1, frames=2)  # the two truths first
     assert aniso.label == "gl-aniso"
     for v in (aniso.rmse, aniso.max_error, aniso.flicker, aniso.seconds):
         assert np.isfinite(v)
