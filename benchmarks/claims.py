@@ -35,8 +35,6 @@ import sys
 import time
 from pathlib import Path
 
-import numpy as np
-
 from fourtex.analysis.approximate import approximate
 from fourtex.analysis.compare import RowSpec, compare_scene
 from fourtex.core.levels import level_sizes

@@ -5,9 +5,9 @@ module below registers its filters when imported; a new filter module joins by
 being added to this list (docs/architecture.md, "Adding a filter").
 """
 
-from fourtex.sampling.filters import bilinear, ewa, fourier, reference, trilinear  # noqa: E402,F401
-# truth registers the ``reference`` entry point (both reconstructions, converged) over the single pass.
-from fourtex.sampling.filters import truth  # noqa: E402,F401
+# truth (imported after reference, as listed) registers the ``reference`` entry point (both
+# reconstructions, converged) over the single pass.
+from fourtex.sampling.filters import bilinear, ewa, fourier, reference, trilinear, truth  # noqa: E402,F401
 from fourtex.sampling.filters.reference import SampleCapWarning  # noqa: E402
 from fourtex.sampling.filters.registry import FILTERS, filter_names, get_filter, sample
 
