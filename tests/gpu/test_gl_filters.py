@@ -7,12 +7,14 @@ import pytest
 
 import fourtex.gpu.filters as glf
 from fourtex.analysis.compare import RowSpec, compare_scene
+from fourtex.preprocess.pipeline import preprocess_image
 from fourtex.preview.pipeline import trace_scene
 from fourtex.preview.scene import load_scene
 from fourtex.sampling.filters import FILTERS, sample
 from fourtex.sampling.filters.common import packed_levels
 from fourtex.sampling.filters.trilinear import trilinear_kernel
 from fourtex.sampling.footprint import footprint, wrap_unit
+from fourtex.sampling.texture import Texture
 from helpers import SAMPLES, gl_or_skip
 
 SIZE = (40, 40)
@@ -55,6 +57,40 @@ def test_gl_fourier_matches_cpu_fourier_float32(scene, zoom, K, n):
     d = gl - cpu
     assert np.sqrt(np.mean(d ** 2)) <= 1e-4 * span
     assert np.abs(d).max() <= 2e-3 * span
+
+
+#: Issue 9's reproduction (tests/sampling/test_fourier_filter.py has the CPU side): a cosine at
+#: (kx, ky) = (-32, 5) on 64x64, read between texel centres (u = 3.5) with a footprint thin
+#: along u. Split into (-32, 5) and (+32, 5) the interpolant there is 0.5; one representative
+#: (the old convention, or a shader that wraps kx into [-W/2, W/2)) gives 0.996.
+NYQ_X = np.arange(64.0)
+NYQ_T = (np.cos(np.pi * NYQ_X[None, :] + 2 * np.pi * 5 * NYQ_X[:, None] / 64 + 0.3) + 0.5)[:, :, None]
+NYQ_ARGS = (np.array([4 / 64]), np.array([7.5 / 64]), np.diag([0.01, 2.0])[None])
+
+
+@pytest.mark.parametrize("K", [0, 1])
+def test_gl_fourier_nyquist_reproduction_gives_half(K):
+    tex = Texture(NYQ_T, bundle=preprocess_image(NYQ_T, frequencies="all", fourier_from_level=K))
+    gl = sample("gl-fourier", tex, *NYQ_ARGS)
+    cpu = sample("fourier", tex, *NYQ_ARGS, precision="float32")
+    assert abs(gl[0, 0] - 0.5) <= 1e-5
+    assert abs(gl[0, 0] - cpu[0, 0]) <= 1e-5
+
+
+def test_gl_fourier_split_nyquist_terms_match_cpu(rng):
+    # Both sizes even (every Nyquist case, the corner included), every frequency stored, K = 0:
+    # small sheared footprints between texel centres, where the +N/2 and -N/2 halves differ
+    # in phase and in S_k.
+    t = rng.random((24, 40, 3))
+    tex = Texture(t, bundle=preprocess_image(t, frequencies="all", fourier_from_level=0))
+    n = 300
+    s, tt = rng.uniform(-2, 2, n), rng.uniform(-2, 2, n)
+    J = rng.normal(0, 0.3, (n, 2, 2))
+    gl = sample("gl-fourier", tex, s, tt, J)
+    cpu = sample("fourier", tex, s, tt, J, precision="float32")
+    exact = sample("fourier", tex, s, tt, J)
+    assert np.abs(gl - cpu).max() <= 1e-4
+    assert np.abs(gl - exact).max() <= 1e-4
 
 
 @pytest.mark.parametrize("scene", SCENES)
@@ -189,3 +225,4 @@ def test_more_lookups_than_one_grid_run_as_several_passes(monkeypatch):
     for f, want in one.items():
         got = sample(f, tex, s, t, J, frequencies=8) if f == "gl-fourier" else sample(f, tex, s, t, J)
         assert np.array_equal(got, want), f
+

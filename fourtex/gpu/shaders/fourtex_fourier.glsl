@@ -43,6 +43,11 @@
 // Gaussian response exp(-(sigma^2 / 2) |J^T omega|^2), omega = 2 pi (kx / W, ky / H).
 // Phases are exact modular products: (kx * (texel mod W)) mod W in integers, plus the
 // fraction's part, reduced to [-0.5, 0.5] turns before the cosine (W, H <= 32768).
+// Even sizes follow the symmetric Nyquist convention (fourtex docs/ground-truths.md): the
+// bundle stores a split Nyquist frequency as two entries, kx = -W/2 and kx = +W/2 (or
+// ky = -H/2 and +H/2) with half the coefficient each, and they are read as stored. Never
+// wrap k into [-W/2, W/2): the halves differ in the fraction's phase and in S_k, and between
+// texel centres only their sum is the band-limited interpolant.
 
 #define FOURTEX_LAYOUT_VERSION 1
 
@@ -176,7 +181,7 @@ vec4 fourtex_terms(sampler2D sets, int row, int m, float wgt, mat2 J, ivec2 texe
     vec4 acc = vec4(0.0);
     for (int i = 0; i < m; ++i) {
         vec4 t0 = texelFetch(sets, ivec2(i * tpf, row), 0);
-        int kx = int(t0.x), ky = int(t0.y);  // stored exactly (|k| <= W / 2 < 2^24)
+        int kx = int(t0.x), ky = int(t0.y);  // stored exactly (|k| <= W / 2 < 2^24), signs kept
         // Phase in turns: integer part by exact modular products, fraction part in float.
         int mx = ((kx < 0 ? kx + W : kx) * texel.x) % W;
         int my = ((ky < 0 ? ky + H : ky) * texel.y) % H;
