@@ -28,7 +28,7 @@ from numba import njit
 
 from fourtex._kernels.linalg import svd2
 
-__all__ = ["Footprint", "footprint", "svd2", "wrap_unit", "texel_coords", "MIN_AXIS"]
+__all__ = ["Footprint", "footprint", "svd2", "wrap_unit", "texel_coords", "bounded_columns", "MIN_AXIS"]
 
 #: Smallest axis length in level-0 texels (docs/design.md §6): zero or tiny axes clamp to it.
 MIN_AXIS = 1e-6
@@ -179,6 +179,27 @@ def footprint(J, *, n_levels: int, n_angles: int = 4, max_anisotropy: float | No
     return Footprint(l1=l1, l2=l2, e1=e1, e2=e2, v1=v1, v2=v2, theta=theta, lod=lod,
                      sub=sub, sector=sector, valid=valid, n_levels=int(n_levels),
                      n_angles=int(n_angles))
+
+
+def bounded_columns(J, limit: float) -> np.ndarray:
+    """J (N, 2, 2) float64 with every column scaled by a power of two so its entries are at most ``limit``.
+
+    A column ``(dU/dX, dV/dX)`` (or ``d/dY``) whose largest entry exceeds ``limit`` is
+    multiplied by ``2^-e``, the smallest such power: exact, and it keeps the column's
+    direction, so ``J^T omega`` stays zero where it was zero (a footprint of ``1e39``
+    texels along ``(1, 2)`` still passes the frequencies orthogonal to it) and stays
+    beyond any Gaussian response elsewhere. Clipping each entry instead would turn
+    ``(1e39, 2e39)`` into ``(limit, limit)``: another direction. Other columns, and
+    non-finite ones, are returned unchanged.
+    """
+    J = np.array(J, dtype=np.float64)
+    big = np.abs(J).max(axis=-2)  # (N, 2): the largest entry of each column
+    over = np.isfinite(big) & (big > limit)
+    if over.any():
+        _, e = np.frexp(big[over] / limit)  # big / limit = m 2^e, m in [0.5, 1)
+        n, j = np.nonzero(over)
+        J[n, :, j] = np.ldexp(J[n, :, j], -e[:, None])
+    return J
 
 
 def wrap_unit(x) -> np.ndarray:

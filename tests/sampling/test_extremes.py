@@ -5,6 +5,7 @@ import warnings
 import numpy as np
 import pytest
 
+from fourtex.preprocess.pipeline import preprocess_image
 from fourtex.sampling.filters import FILTERS, SampleCapWarning, filter_names, sample
 from fourtex.sampling.texture import Texture
 
@@ -72,3 +73,25 @@ def test_jacobian_entries_at_the_float32_limit_and_beyond(case, precision, scale
         np.testing.assert_allclose(got, run(name, opts, s, t, J / scale * 1e8, precision), rtol=0, atol=tol)
     else:
         np.testing.assert_allclose(got, run(name, opts, s, t, np.zeros_like(J), precision), rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize("precision", PRECISIONS)
+@pytest.mark.parametrize("column", [(1.0, 2.0), (1.0, 1.0), (1.0, 0.5)])
+def test_fourier_huge_column_keeps_its_direction(column, precision):
+    # A footprint 1e39 texels long along (1, 2) still passes the frequencies orthogonal to
+    # it (kx = -2 ky on a square texture), so the value at 1e39 or 1e300 is the value at
+    # 1e30 (past every level and every other S_k). Clipping each entry at the float32 limit
+    # turned (1e39, 2e39) into (c, c) and passed (k, -k) instead: float32 off by 0.08.
+    rng = np.random.default_rng(3)
+    t = rng.random((16, 16, 1))
+    tex = Texture(t, bundle=preprocess_image(t, frequencies="all", fourier_from_level=0))
+    s, tt = rng.random(4), rng.random(4)
+
+    def J(big):
+        return np.array([[[big * column[0], 0.6], [big * column[1], 0.0]]]).repeat(4, 0)
+
+    want = sample("fourier", tex, s, tt, J(1e30))
+    assert np.abs(want - t.mean()).max() > 1e-2  # the orthogonal terms matter
+    tol = 1e-12 if precision == "float64" else F32
+    for big in (1e39, 1e300):
+        np.testing.assert_allclose(sample("fourier", tex, s, tt, J(big), precision=precision), want, rtol=0, atol=tol)

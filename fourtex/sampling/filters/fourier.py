@@ -36,7 +36,7 @@ from fourtex.preprocess.spectrum import dft2
 from fourtex.sampling.filters.common import check_coords, check_precision, check_sigma, pack_levels
 from fourtex.sampling.filters.registry import FILTERS
 from fourtex.sampling.filters.trilinear import trilinear_kernel
-from fourtex.sampling.footprint import footprint, wrap_unit
+from fourtex.sampling.footprint import bounded_columns, footprint, wrap_unit
 
 __all__ = ["sample_fourier", "band_terms", "fourier_data"]
 
@@ -190,15 +190,18 @@ def sample_fourier(texture, s, t, J, *, sigma: float = 0.5, precision: str = "fl
 
 
 def _kernel_jacobian(J, dtype):
-    """J in the kernel dtype, clamped so that ``J^T omega`` never overflows into ``inf - inf``.
+    """J in the kernel dtype, its columns bounded so that ``J^T omega`` never overflows into ``inf - inf``.
 
-    An entry of ``|J| >= JACOBIAN_CLAMP`` already suppresses every term it touches to
-    exactly 0 (``S_k = exp(-(sigma^2/2)(1e37 * 2 pi / 65536)^2)`` underflows), so clamping
-    changes no value; without it a float32 cast of 3.4e38 becomes ``inf`` and ``0 * inf``
-    or ``inf - inf`` give NaN. The clamp keeps ``|p|, |q| <= 2 * clamp * pi`` finite.
+    A column with an entry above ``JACOBIAN_CLAMP`` is scaled by a power of two
+    (:func:`fourtex.sampling.footprint.bounded_columns`): such a footprint already
+    suppresses every term whose ``omega`` is not orthogonal to the column to exactly 0
+    (``S_k = exp(-(sigma^2/2)(1e37 * 2 pi / 65536)^2)`` underflows), and the scaling keeps
+    the orthogonal ones orthogonal, so no value changes; without it a float32 cast of
+    3.4e38 becomes ``inf`` and ``0 * inf`` or ``inf - inf`` give NaN. (Clipping each entry
+    instead changed a column's direction: float32 values off by 0.08 at ``(1e39, 2e39)``.)
     """
     lim = JACOBIAN_CLAMP[np.dtype(dtype).str]
-    return np.clip(J, -lim, lim).astype(dtype)
+    return bounded_columns(J, lim).astype(dtype)
 
 
 #: Largest |J| entry the terms kernel sees, per dtype: max / 16 (two products of at most
