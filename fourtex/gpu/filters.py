@@ -36,6 +36,7 @@ from fourtex.gpu.context import build_program, context_cache, gl_context, gl_inf
 from fourtex.gpu.upload import uniform_block, upload_bundle, upload_pyramid
 from fourtex.sampling.filters.common import check_coords, check_precision, check_sigma
 from fourtex.sampling.filters.fourier import fourier_data
+from fourtex.sampling.footprint import bounded_columns, wrap_unit
 
 __all__ = ["sample_gl_fourier", "sample_gl_trilinear", "sample_gl_aniso", "deferred_pass", "split_coords",
            "GL_FILTERS", "device", "aniso_block"]
@@ -48,6 +49,14 @@ GRID_ROWS = 4096
 #: texture size below 2^30: exact (the texture is periodic) and the shader's own
 #: reduction still sees coordinates in the hundreds of millions.
 _INDEX_RANGE = 1 << 30
+#: Largest |J| entry the shaders see (columns scaled by a power of two, keeping their
+#: direction: fourtex.sampling.footprint.bounded_columns). 2^48 texels per pixel is past
+#: every LOD (W, H <= 32768: at most 16 levels) and every Gaussian response of a non-zero
+#: frequency (S_k = exp(-(sigma^2/2)(2^48 2 pi / 32768)^2) = 0 in float32 for sigma >= 1e-9),
+#: while the squares a driver takes of the derivatives (2 sigma J)^2 stay below float32's
+#: 3.4e38 for sigma < 2^15. Without it gl-fourier gave NaN at |J| = 3.4e38 and llvmpipe's
+#: textureGrad read level 0 for any |J| >= 2^64.
+GL_JACOBIAN_LIMIT = 2.0 ** 48
 _LINEAR, _LINEAR_MIPMAP_LINEAR, _NEAREST = 0x2601, 0x2703, 0x2600
 _VERT = ("fullscreen.vert",)
 
@@ -60,19 +69,27 @@ def device() -> str:
 def split_coords(s, t, width: int, height: int):
     """Level-0 texel coordinates ``u = s W - 0.5``, ``v = t H - 0.5`` split in float64.
 
-    Returns ``texel`` (N, 2) int32 (reduced modulo a multiple of the size below 2^30)
+    The whole periods of ``s`` and its wrapped part (``wrap_unit``, exact) are split
+    first, ``u = (floor(s) mod M) W + (wrap(s) W - 0.5)``: the texel keeps the periods
+    (reduced modulo ``M = 2^30 // W`` of them, so the float-st entry point still sees
+    large coordinates) and the half texel is never lost. ``s W - 0.5`` in one step drops
+    it for ``|s| >= 2^52 / W`` (at 2^63 every lookup read half a texel off).
+
+    Returns ``texel`` (N, 2) int32 (a multiple of the size below 2^30, plus the texel)
     and ``fraction`` (N, 2) float32 in [0, 1).
     """
     out_i = np.empty((s.shape[0], 2), np.int32)
     out_f = np.empty((s.shape[0], 2), np.float32)
     for k, (x, n) in enumerate(((s, width), (t, height))):
-        u = np.asarray(x, np.float64) * n - 0.5
+        x = np.asarray(x, np.float64)
+        periods = _INDEX_RANGE // n
+        u = wrap_unit(x) * n - 0.5  # in [-0.5, n - 0.5]
         fl = np.floor(u)
         frac = (u - fl).astype(np.float32)
         up = frac >= 1.0  # float32 rounding of a fraction just below 1
         frac[up] = 0.0
-        m = n * (_INDEX_RANGE // n)
-        out_i[:, k] = np.mod(fl + up, m).astype(np.int64)
+        whole = np.mod(np.floor(x), periods) * n  # exact: an integer below 2^30
+        out_i[:, k] = np.mod(whole + fl + up, n * periods).astype(np.int64)
         out_f[:, k] = frac
     return out_i, out_f
 
@@ -151,13 +168,16 @@ def _gbuffer_data(s, t, J, texture_size, block: int):
     jac = np.zeros((w * h, 4), np.float32)
     texel = np.zeros((w * h, 2), np.int32)
     frac = np.zeros((w * h, 2), np.float32)
-    jv = np.ascontiguousarray(J, np.float64).reshape(n, 4)[:, [0, 2, 1, 3]].astype(np.float32)
+    J = bounded_columns(J, GL_JACOBIAN_LIMIT)
+    jv = np.ascontiguousarray(J).reshape(n, 4)[:, [0, 2, 1, 3]].astype(np.float32)
     tw, th = texture_size
+    ws, wt = (wrap_unit(s), wrap_unit(t)) if block > 1 else (s, t)
     for j in range(block):
         for i in range(block):
             f = (block * qy + j) * w + block * qx + i
-            si = s + (i * J[:, 0, 0] + j * J[:, 0, 1]) / tw if (i or j) else s
-            ti = t + (i * J[:, 1, 0] + j * J[:, 1, 1]) / th if (i or j) else t
+            # Offsets from the wrapped coordinate: at |s| >= 2^53 / W a pixel's step would vanish.
+            si = ws + (i * J[:, 0, 0] + j * J[:, 0, 1]) / tw if (i or j) else s
+            ti = wt + (i * J[:, 1, 0] + j * J[:, 1, 1]) / th if (i or j) else t
             texel[f], frac[f] = split_coords(si, ti, tw, th)
             jac[f] = jv
     return (jac, texel, frac), (w, h), (block * qy) * w + block * qx

@@ -226,3 +226,58 @@ def test_more_lookups_than_one_grid_run_as_several_passes(monkeypatch):
         got = sample(f, tex, s, t, J, frequencies=8) if f == "gl-fourier" else sample(f, tex, s, t, J)
         assert np.array_equal(got, want), f
 
+
+#: The extremes of tests/sampling/test_extremes.py for the GL filters (float32 only on the GPU).
+EXT_TEX = Texture(np.random.default_rng(11).random((12, 10, 3)))
+GL_NAMES = ("gl-fourier", "gl-trilinear", "gl-aniso")
+
+
+@pytest.mark.parametrize("name", GL_NAMES)
+@pytest.mark.parametrize("big", [2.0 ** 63, -(2.0 ** 63), 2.0 ** 64 + 2.0 ** 12, 1e300, -1e300])
+def test_gl_huge_integer_coordinates_wrap_to_zero(name, big):
+    # Every float64 this large is an integer: it wraps to s = 0 exactly. (Before the wrap in
+    # split_coords, s W - 0.5 lost its half texel and every lookup read half a texel off.)
+    J = np.array([[[0.7, 0.2], [-0.1, 0.9]], [[3.0, 0.0], [0.0, 0.5]], [[0.0, 0.0], [0.0, 0.0]]])
+    s0, t0, zero = np.zeros(3), np.array([0.3, 0.55, 0.8]), np.zeros(3)
+    for s, t, want in ((s0 + big, t0, (s0, t0)), (s0, zero + big, (s0, zero)), (s0 + big, zero + big, (s0, zero))):
+        got = sample(name, EXT_TEX, s, t, J)
+        assert np.all(np.isfinite(got))
+        np.testing.assert_allclose(got, sample(name, EXT_TEX, *want, J), rtol=0, atol=1e-6)
+
+
+@pytest.mark.parametrize("scale", [3.4e38, np.finfo(np.float32).max, 1e39, 1e300])
+def test_gl_jacobian_entries_at_the_float32_limit_and_beyond(scale):
+    J = scale * np.array([[[1.0, 0.5], [-0.25, 1.0]], [[1.0, 0.0], [0.0, 1.0]], [[0.0, 1.0], [1.0, 0.0]],
+                          [[1.0, 0.5], [0.25, 1.0]]])
+    s, t = np.array([0.1, 0.4, 0.6, 0.9]), np.array([0.2, 0.5, 0.3, 0.7])
+    px = EXT_TEX.pixels.reshape(-1, 3)
+    # gl-fourier: NaN before the columns were bounded; every full-rank footprint is the mean.
+    got = sample("gl-fourier", EXT_TEX, s, t, J)
+    np.testing.assert_allclose(got, np.repeat(px.mean(axis=0)[None], 4, 0), rtol=0, atol=2e-5)
+    # gl-trilinear: llvmpipe read level 0 for |J| >= 2^64; now the 1x1 level, as the CPU filter.
+    got = sample("gl-trilinear", EXT_TEX, s, t, J)
+    np.testing.assert_allclose(got, sample("trilinear", EXT_TEX, s, t, J, precision="float32"), rtol=0, atol=1e-5)
+    # gl-aniso takes its derivatives from neighbouring fragments of wrapped coordinates, so a
+    # footprint wider than the texture reads no fixed level; it stays a texel average.
+    got = sample("gl-aniso", EXT_TEX, s, t, J)
+    assert np.all(np.isfinite(got))
+    assert np.all((got >= px.min(axis=0) - 1e-6) & (got <= px.max(axis=0) + 1e-6))
+
+
+@pytest.mark.parametrize("column", [(1.0, 2.0), (1.0, 1.0), (1.0, 0.5)])
+def test_gl_fourier_huge_column_keeps_its_direction(column):
+    # Frequencies orthogonal to a 1e39-texel column still pass (see the CPU test in
+    # tests/sampling/test_extremes.py): the GL value at 1e39 is the one at 1e12 (both past
+    # every level and every other S_k), which differs between directions.
+    rng = np.random.default_rng(3)
+    t = rng.random((16, 16, 1))
+    tex = Texture(t, bundle=preprocess_image(t, frequencies="all", fourier_from_level=0))
+    s, tt = rng.random(4), rng.random(4)
+
+    def J(big):
+        return np.array([[[big * column[0], 0.6], [big * column[1], 0.0]]]).repeat(4, 0)
+
+    got = sample("gl-fourier", tex, s, tt, J(1e39))
+    np.testing.assert_allclose(got, sample("gl-fourier", tex, s, tt, J(1e12)), rtol=0, atol=1e-5)
+    np.testing.assert_allclose(got, sample("fourier", tex, s, tt, J(1e39)), rtol=0, atol=1e-5)
+    assert np.abs(got - t.mean()).max() > 1e-2  # the orthogonal terms matter
