@@ -16,7 +16,14 @@ from fourtex.batch.job import Job
 from fourtex.bump.normals import INPUT_KINDS
 from fourtex.cli.batching import batch_options, run_command
 from fourtex.cli.common import Bounded, ParamField, check_output_dir, max_pixels_option, set_max_pixels
-from fourtex.core.params import DEFAULT_MAX_CYCLES, DEFAULT_MAX_SAMPLES, MAX_VECTORS, SBMParams, check_height_scale
+from fourtex.core.params import (
+    DEFAULT_MAX_CYCLES,
+    DEFAULT_MAX_SAMPLES,
+    LEARN_FROM,
+    MAX_VECTORS,
+    SBMParams,
+    check_height_scale,
+)
 
 
 class _Vectors(click.ParamType):
@@ -56,11 +63,15 @@ class _Vectors(click.ParamType):
 @click.option("--max-samples", type=ParamField(SBMParams, "max_samples", int), default=None,
               help="Learning-set cap per block; larger blocks learn on a seeded sample "
                    "(all vectors are grouped) [default: 1024].")
+@click.option("--learn-from", type=click.Choice(LEARN_FROM), default="continuous", show_default=True,
+              help="Learn each block from the bilinear field of its normals (sub-texel samples, what the "
+                   "shade-averaging reference sees) or from the texel-centre normals only (the thesis).")
 @click.option("--seed", type=click.IntRange(min=0, max=2**64 - 1), default=0, show_default=True,
               help="Seed of the per-texel generators.")
 @max_pixels_option
 @batch_options
-def sbm(inputs, out_dir, vectors, text, input_kind, height_scale, max_cycles, max_samples, seed, max_pixels, jobs,
+def sbm(inputs, out_dir, vectors, text, input_kind, height_scale, max_cycles, max_samples, learn_from, seed,
+        max_pixels, jobs,
         force, keep_extension, executor, scheduler, shard, quiet, report):
     """Pre-process normal maps (or height maps) into Super Bump Mapping pyramids.
 
@@ -82,7 +93,8 @@ def sbm(inputs, out_dir, vectors, text, input_kind, height_scale, max_cycles, ma
     params = sbm_job_params({"vectors": vectors, "seed": seed,
                              "max_cycles": DEFAULT_MAX_CYCLES if max_cycles is None else max_cycles,
                              "max_samples": DEFAULT_MAX_SAMPLES if max_samples is None else max_samples,
-                             "input": input_kind, "height_scale": height_scale, "text": text})
+                             "learn_from": learn_from, "input": input_kind, "height_scale": height_scale,
+                             "text": text})
     run_command("sbm", inputs, out_dir, suffix=".sbm", job=Job("sbm", {"params": params}),
                 plan=functools.partial(plan_sbm, params=params), params={**params, "keep_extension": keep_extension},
                 keep_extension=keep_extension, jobs=jobs, force=force, quiet=quiet, report=report,

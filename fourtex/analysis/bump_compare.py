@@ -12,7 +12,10 @@ the thesis's figures 177-178:
   ``seconds`` is the median over ``runs`` of the ``bump`` + ``lighting`` stage times of
   the full-size frame (geometry and compositing are shared and not counted);
   ``rmse`` / ``psnr`` / ``max_error`` over the bump-mapped pixels, ``flicker`` over
-  ``frames`` frames of the sub-pixel pan;
+  ``frames`` frames of the sub-pixel pan. The reference is the converged one
+  (:mod:`fourtex.bump.reference`): its RMS per-pixel error estimate is the **noise
+  floor** (printed, in ``results.md`` and ``results_meta.json``), and rows whose RMSEs
+  differ by less than twice it are marked ``≈`` (docs/ground-truths.md);
 * ``error_vs_k.png``: RMSE and seconds of SBM versus k, with average and Toksvig as
   horizontal lines;
 * ``error_vs_scale.png``: RMSE and seconds of each swept method versus the scale (the
@@ -187,7 +190,7 @@ def compare_bump_scene(scene, *, rows=None, runs: int = 3, frames: int = 4, size
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", BumpSampleCapWarning)
             for spec in specs:
-                times, imgs, masks = _render_row(scene, spec, 1 if spec is REFERENCE else runs, shifts, bar)
+                times, imgs, masks, refs = _render_row(scene, spec, 1 if spec is REFERENCE else runs, shifts, bar)
                 if mask0 is None:
                     mask0 = masks[0]
                     if not mask0.any():
@@ -196,8 +199,9 @@ def compare_bump_scene(scene, *, rows=None, runs: int = 3, frames: int = 4, size
                 if ref_frames is None:
                     ref_frames = imgs
                     pan_mask = np.logical_and.reduce(masks)
+                extra = _reference_extra(refs, scene, mask0) if spec is REFERENCE else None
                 out.append(measured_row(spec.spec(), times, imgs, ref_frames, mask0, pan_mask,
-                                        pixels=int(mask0.sum())))
+                                        pixels=int(mask0.sum()), extra=extra))
             k_sweep = [{"k": int(s.vectors), "rmse": r.rmse, "seconds": r.seconds}
                        for s, r in zip(specs, out) if s.method == "sbm" and isinstance(s.vectors, int)]
             scale_sweep = _scale_sweep(crop_scene(full, crop), [s for s in specs[1:] if "scale" in s.sweeps],
@@ -211,7 +215,8 @@ def compare_bump_scene(scene, *, rows=None, runs: int = 3, frames: int = 4, size
 def _render_row(scene, spec: BumpRow, runs: int, shifts, bar):
     """Warm up, time ``runs`` renders of frame 0, render the other pan frames.
 
-    Returns ``(shading seconds per run, frames (F, H, W, C), bump masks per frame)``.
+    Returns ``(shading seconds per run, frames (F, H, W, C), bump masks per frame,
+    frame 0's converged-reference reports)``.
     """
     sc = with_bump(scene, spec.method, spec.vectors, taps=spec.taps)
     render(sc, size=(2, 2), progress=False)  # warm-up: numba, pyramids, env levels
@@ -228,7 +233,32 @@ def _render_row(scene, spec: BumpRow, runs: int, shifts, bar):
         masks.append(_mask(r, sc))
         if bar is not None:
             bar.update(1)
-    return times, np.stack(imgs), masks
+    return times, np.stack(imgs), masks, (r0.data.get("bump_reference") or {}, r0.hits.obj.shape[0])
+
+
+def _reference_extra(refs, scene, mask) -> dict:
+    """The reference row's convergence report: noise floor (RMS per-pixel error estimate
+    over the bump-mapped pixels), largest estimate and unconverged pixels.
+
+    The estimate is of the reflected radiance; the frame multiplies it by the object's
+    colour, so each pixel's estimate is scaled by its object's largest colour channel.
+    """
+    reports, n = refs
+    if not reports:
+        return {}
+    err = np.zeros(n)
+    unconverged = capped = samples = 0
+    tints = {o.index: float(np.max(o.color)) for o in scene.objects}
+    for obj, (idx, rep) in reports.items():
+        err[idx] = rep.error * tints.get(obj, 1.0)
+        unconverged += int(rep.unconverged.sum())
+        capped += int(rep.capped.sum())
+        samples += rep.samples
+    e = err.reshape(mask.shape)[mask]
+    tol = next(iter(reports.values()))[1].tolerance
+    return {"truth": "reference", "noise_floor": float(np.sqrt(np.mean(e ** 2))) if e.size else math.nan,
+            "max_error_estimate": float(e.max()) if e.size else math.nan, "unconverged": unconverged,
+            "reference_samples": {"capped": capped, "samples": samples, "tolerance": tol}}
 
 
 def _scale_sweep(small, swept: list, scales) -> list[dict]:

@@ -31,7 +31,7 @@ from fourtex.io.hashing import sha256_file
 
 #: The options of one SBM job (``fourtex sbm``'s, and the SBM file in a normal-map bundle).
 SBM_JOB_DEFAULTS = {"vectors": "auto", "seed": 0, "max_cycles": DEFAULT_MAX_CYCLES,
-                    "max_samples": DEFAULT_MAX_SAMPLES, "input": "auto", "height_scale": 1.0,
+                    "max_samples": DEFAULT_MAX_SAMPLES, "learn_from": "continuous", "input": "auto", "height_scale": 1.0,
                     "text": False}
 
 
@@ -75,7 +75,7 @@ def sbm_header_params(params: dict, kind: str) -> dict:
     """
     p = sbm_job_params(params)
     out = SBMParams(vectors=p["vectors"], seed=p["seed"], max_cycles=p["max_cycles"],
-                    max_samples=p["max_samples"]).to_dict()
+                    max_samples=p["max_samples"], learn_from=p["learn_from"]).to_dict()
     out["input"] = p["input"]
     if kind == "height":
         out["height_scale"] = float(p["height_scale"])

@@ -139,7 +139,7 @@ def sbm_job(path, out_path, params: dict | None = None) -> dict:
         ``params["text"]`` the text export goes to ``out_path + ".txt"``.
     params : dict, optional
         Any of `JOB_DEFAULTS`: ``vectors`` ("auto" or int), ``seed``, ``max_cycles``,
-        ``max_samples``, ``input`` ("auto" | "height" | "normal"), ``height_scale``,
+        ``max_samples``, ``learn_from``, ``input`` ("auto" | "height" | "normal"), ``height_scale``,
         ``text`` (bool).
 
     Returns
@@ -159,7 +159,7 @@ def sbm_job(path, out_path, params: dict | None = None) -> dict:
     try:
         src = load_normal_input(path, input=p["input"], height_scale=p["height_scale"])
         learn = SBMParams(vectors=p["vectors"], seed=p["seed"], max_cycles=p["max_cycles"],
-                          max_samples=p["max_samples"])
+                          max_samples=p["max_samples"], learn_from=p["learn_from"])
         result = sbm_pyramid(src.normals, params=learn)
         meta = {
             "fourtex_version": __version__,

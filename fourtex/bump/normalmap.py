@@ -80,14 +80,28 @@ class NormalMap:
         asks for its own ``vectors`` and ``bump_scale = 1``.
     file_levels : list of SBMLevel or None
     file_vectors : "auto" or int or None
+    learn_from : {"continuous", "texels"} or None
+        What in-memory SBM learning learns from (SBMParams.learn_from); None: the
+        default, and an SBM file's own levels are used when they fit.
     """
 
     path: Path
     kind: str
     file_levels: list | None = None
     file_vectors: object = None
+    learn_from: str | None = None
     _normals: dict = field(default_factory=dict, repr=False)
     _cache: dict = field(default_factory=dict, repr=False)
+    _variants: dict = field(default_factory=dict, repr=False)
+
+    def learning(self, learn_from: str | None) -> "NormalMap":
+        """This map with SBM learnt from ``learn_from`` (shares the normals; cached)."""
+        if learn_from == self.learn_from:
+            return self
+        if learn_from not in self._variants:
+            self._variants[learn_from] = NormalMap(self.path, self.kind, self.file_levels, self.file_vectors,
+                                                   learn_from, self._normals)
+        return self._variants[learn_from]
 
     @classmethod
     def from_normals(cls, normals, name: str = "<array>") -> "NormalMap":
@@ -132,11 +146,11 @@ class NormalMap:
             vectors = self.file_vectors if self.kind == "sbm" else "auto"
         key = ("sbm", vectors, float(bump_scale))
         if key not in self._cache:
-            if self.kind == "sbm" and bump_scale == 1.0 and vectors == self.file_vectors:
+            if self.kind == "sbm" and bump_scale == 1.0 and vectors == self.file_vectors and self.learn_from is None:
                 levels = self.file_levels
             else:
-
-                levels = sbm_pyramid(self.normals(bump_scale), vectors=vectors).levels
+                learn = {} if self.learn_from is None else {"learn_from": self.learn_from}
+                levels = sbm_pyramid(self.normals(bump_scale), vectors=vectors, **learn).levels
             self._cache[key] = _pack(levels)
         return self._cache[key]
 

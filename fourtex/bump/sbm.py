@@ -45,7 +45,10 @@ Learning (per texel, all texels of a level in one numba call)
    (0 when Q = 0). Slots are ordered by decreasing weight (ties by exemplar index);
    unused slots hold weight 0, Q 0, covariance 0 and direction (0, 0, 1).
 
-Level 0 is the input normals themselves (one slot, weight 1, Q 0).
+Level 0 is the input normals themselves (one slot, weight 1, Q 0). With
+``learn_from = "continuous"`` (the default since issue 9) the "block vectors" of levels
+>= 1 are the bilinear field on P x P equal sub-cells per texel of the block
+(:mod:`fourtex.bump.continuous`), so weights are area shares of the continuous field.
 """
 
 from __future__ import annotations
@@ -58,6 +61,7 @@ from numba import njit, prange
 
 from fourtex._kernels.frames import frame
 from fourtex._kernels.rng import mix64, rand_below
+from fourtex.bump.continuous import bilinear_field, field_subsamples
 from fourtex.bump.normals import clean_normals
 from fourtex.core.levels import block_bounds, level_sizes
 from fourtex.core.params import DEFAULT_MAX_CYCLES, DEFAULT_MAX_SAMPLES, SBMParams
@@ -515,7 +519,9 @@ def sbm_pyramid(normals, *, params: SBMParams | None = None, progress=None, **ov
         Individual :class:`~fourtex.core.params.SBMParams` fields over ``params``:
         ``vectors`` ("auto": ``k_L = L + 1``, thesis table 29; an int fixes k for every
         level >= 1), ``seed``, ``max_cycles``, ``max_samples`` (>= MAX_VECTORS),
-        ``alpha``, ``alpha_decay``, ``neighbourhood``.
+        ``alpha``, ``alpha_decay``, ``neighbourhood``, ``learn_from`` ("continuous":
+        levels >= 1 learn from the bilinear field on ``learn_subsamples^2`` sub-cells per
+        texel, :mod:`fourtex.bump.continuous`; "texels": from the texel centres).
     progress : callable, optional
         Called as ``progress(level, n_levels)`` after each level.
 
@@ -541,9 +547,11 @@ def sbm_pyramid(normals, *, params: SBMParams | None = None, progress=None, **ov
               "cycles_mean": 0.0, "cycles_max": 0, "capped": 0}]
     if progress is not None:
         progress(0, len(sizes))
+    # The vectors each level's blocks learn from: the continuous field or the texels.
+    learn = bilinear_field(n, field_subsamples(w, h, p.subsamples))
     for level in range(1, len(sizes)):
         t0 = time.perf_counter()
-        lv, cycles = sbm_level(n, level, p.k_for_level(level), seed=p.seed, max_cycles=p.max_cycles,
+        lv, cycles = sbm_level(learn, level, p.k_for_level(level), seed=p.seed, max_cycles=p.max_cycles,
                                max_samples=p.max_samples, alpha=p.alpha, alpha_decay=p.alpha_decay,
                                neighbourhood=p.neighbourhood, size=sizes[level])
         levels.append(lv)

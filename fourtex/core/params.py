@@ -44,6 +44,13 @@ DEFAULT_MAX_SAMPLES = 1024
 #: cycle visits the whole learning set) and learning-set cap (2^24 normals per block).
 MAX_CYCLES = 100_000
 MAX_SAMPLES = 1 << 24
+#: What SBM learns from (docs/bump-reference.md): the bilinear field on P x P sub-cells per
+#: texel ("continuous", what the shade-averaging reference sees) or the texel centres.
+LEARN_FROM = ("continuous", "texels")
+#: Sub-cells per texel axis of the continuous field (measured: 4 vs 2 changes SBM's error by
+#: < 1e-3 on the reeded frame; 1 is the texel centres), and the most allowed.
+DEFAULT_LEARN_SUBSAMPLES = 4
+MAX_LEARN_SUBSAMPLES = 16
 #: Largest height-map scale (texels of displacement per unit height; SBM ``--height-scale``
 #: and the scene's ``bump_scale``): beyond 1e6 every non-flat slope is vertical to float64
 #: precision, and the squared slopes of a larger one can overflow.
@@ -250,6 +257,13 @@ class SBMParams(_Fields):
         Initial learning rate and its factor when the quantisation error stalls.
     neighbourhood : float in [0, 1)
         Strength of the neighbourhood update (0 disables it).
+    learn_from : {"continuous", "texels"}
+        Learn each block from the renormalised bilinear field of its normals on
+        ``learn_subsamples^2`` equal sub-cells per texel (what the shade-averaging
+        reference sees; :mod:`fourtex.bump.continuous`), or from the texel-centre normals
+        alone (the thesis; before issue 9).
+    learn_subsamples : int in 1..MAX_LEARN_SUBSAMPLES
+        Sub-cells per texel axis for ``continuous`` (fewer on maps too large for it).
     """
 
     vectors: str | int = "auto"
@@ -259,6 +273,8 @@ class SBMParams(_Fields):
     alpha: float = 0.25
     alpha_decay: float = 0.5
     neighbourhood: float = 0.1
+    learn_from: str = "continuous"
+    learn_subsamples: int = DEFAULT_LEARN_SUBSAMPLES
 
     def __post_init__(self):
         def put(name, value):
@@ -290,6 +306,17 @@ class SBMParams(_Fields):
             if not ((x > lo) if lo_open else (x >= lo)) or not x < 1.0:
                 raise ValueError(f"{name} must be in {'(' if lo_open else '['}0, 1), got {x}")
             put(name, float(x))
+        if self.learn_from not in LEARN_FROM:
+            raise ValueError(f"learn_from must be one of {LEARN_FROM}, got {_short(self.learn_from)}")
+        if not _is_integer(self.learn_subsamples) or not 1 <= self.learn_subsamples <= MAX_LEARN_SUBSAMPLES:
+            raise ValueError(f"learn_subsamples must be an integer in 1..{MAX_LEARN_SUBSAMPLES}, "
+                             f"got {self.learn_subsamples!r}")
+        put("learn_subsamples", int(self.learn_subsamples))
+
+    @property
+    def subsamples(self) -> int:
+        """Sub-cells per texel axis requested (1 for ``texels``)."""
+        return self.learn_subsamples if self.learn_from == "continuous" else 1
 
     @classmethod
     def from_dict(cls, params: dict | None = None, **overrides) -> "SBMParams":

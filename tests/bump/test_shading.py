@@ -1,6 +1,7 @@
 """Bump shading: SBM / Toksvig / averaging against the shade-averaging reference (fourtex.bump.shading)."""
 
 import dataclasses
+import json
 import math
 
 import numpy as np
@@ -10,6 +11,7 @@ from click.testing import CliRunner
 import fourtex.bump.shading as S
 from fourtex.batch.jobs import sbm_job
 from fourtex.bump.normalmap import NormalMap, load_normal_map
+from fourtex.bump.sbm import sbm_pyramid
 from fourtex.preview.geometry import tangent_frames
 from fourtex.preview.pipeline import build_pipeline, render
 from fourtex.preview.scene import SceneError, load_scene, loads_scene
@@ -52,7 +54,8 @@ def errors(name, scale=16.0):
     key = (name, scale)
     if key not in _ERRORS:
         sc = crop(load_scene(SCENES / f"bump_{name}.toml"))
-        ref = render(variant(sc, scale, bump="reference", bump_reference_spacing=CLAIM_SPACING)).image
+        ref = render(variant(sc, scale, bump="reference", bump_reference_spacing=CLAIM_SPACING,
+                             bump_reference_converge=False)).image
         out = {"reference": ref}
         for m in ("average", "toksvig"):
             out[m] = rmse(render(variant(sc, scale, bump=m)).image, ref)
@@ -80,7 +83,8 @@ def test_reference_converges_with_its_spacing(name):
     """Halving the reference's sample spacing changes it less each time (a converging
     sum), and the quarter-texel reference the claims use is within 0.01 of the eighth."""
     sc = crop(load_scene(SCENES / f"bump_{name}.toml"), 12)
-    refs = [render(variant(sc, 16.0, bump="reference", bump_reference_spacing=h)).image for h in (0.5, 0.25, 0.125)]
+    refs = [render(variant(sc, 16.0, bump="reference", bump_reference_spacing=h, bump_reference_converge=False)).image
+            for h in (0.5, 0.25, 0.125)]
     d1, d2 = rmse(refs[0], refs[1]), rmse(refs[1], refs[2])
     # Measured: reeded 0.0056 then 0.0041 (slow: the reeds' V creases and the sun's rim
     # are discontinuities under the lattice); grid converges faster.
@@ -106,8 +110,11 @@ def test_isotropic_lobes_lose_on_reeds():
 def test_sbm_one_vector_is_toksvig_at_texel_centres(name, model):
     """With k = 1 each texel's single group is its whole block: at an integer LOD and a
     level texel centre (one tap, no blend) SBM with isotropic lobes (``taps = 1``) and
-    Toksvig shade the same lobe (float32); SBM's covariance is all that differs."""
-    nm = load_normal_map(ROOT / "samples" / "normals" / f"{name}_normal.png")
+    Toksvig shade the same lobe (float32); SBM's covariance is all that differs. Both
+    summarise the texel-centre normals: SBM learnt with ``learn_from = "texels"`` (the
+    default continuous field has the wider spread of the bilinear field between them)."""
+    img = load_normal_map(ROOT / "samples" / "normals" / f"{name}_normal.png")
+    nm = NormalMap(img.path, "sbm", sbm_pyramid(img.normals(), vectors=1, learn_from="texels").levels, 1)
     sc = load_scene(SCENES / f"bump_{name}.toml")
     if model == "phong":
         sc = dataclasses.replace(sc, extra={"shading": "phong"})
@@ -139,12 +146,13 @@ def test_enough_vectors_approach_the_reference():
     # each reed's V crease) -- a cross-check of frames, lobes and the reference sum.
     # Stated, as when first written, for the thesis's isotropic lobes (bump_taps = 1)
     # against the default half-texel reference. (Anisotropic k = 4..8 arcs now do better
-    # than k = 16: they fill in that continuum -- see the claims tests.)
+    # than k = 16: they fill in that continuum -- see the claims tests.) Texel-centre
+    # learning (``sbm_learn_from = "texels"``) and the single half-texel lattice, as then.
     sc = crop(load_scene(SCENES / "bump_reeded.toml"))
-    ref = render(variant(sc, 16.0, bump="reference")).image
+    ref = render(variant(sc, 16.0, bump="reference", bump_reference_converge=False)).image
     e = {m: rmse(render(variant(sc, 16.0, bump=m)).image, ref) for m in ("average", "toksvig")}
     for k in (1, 2, 4, 8, 16, 32):
-        e[k] = rmse(render(variant(sc, 16.0, bump="sbm", vectors=k, bump_taps=1)).image, ref)
+        e[k] = rmse(render(variant(sc, 16.0, bump="sbm", vectors=k, bump_taps=1, sbm_learn_from="texels")).image, ref)
     others = min(e["average"], e["toksvig"], e[1], e[2], e[4], e[8])
     assert e[16] < 0.25 * others and e[32] < 0.25 * others, e
     assert abs(e[16] - e[32]) < 1e-4  # no more groups to learn
@@ -234,6 +242,10 @@ BAD = [
     ("bump_taps", "true", "object[0].bump_taps"),
     ("bump_reference_spacing", "0.0", "object[0].bump_reference_spacing"),
     ("bump_reference_spacing", "0.75", "object[0].bump_reference_spacing"),
+    ("bump_reference_converge", '"yes"', "object[0].bump_reference_converge"),
+    ("bump_reference_tolerance", "0.0", "object[0].bump_reference_tolerance"),
+    ("bump_reference_tolerance", "2.0", "object[0].bump_reference_tolerance"),
+    ("sbm_learn_from", '"edges"', "object[0].sbm_learn_from"),
 ]
 
 
@@ -329,6 +341,13 @@ def test_bump_compare_rows_and_plots(tmp_path):
     written = {p.name for p in write_bump_report(res, tmp_path, scene_name="bump_grid")}
     assert {"results.json", "results.md", "pareto.png", "contact_sheet.png", "error_vs_k.png",
             "error_vs_scale.png", "bump_sweeps.json", "bump_sweeps.md"} <= written
+    # The converged reference's noise floor: reported, and rows within 2x of it tied (≈).
+    ex = by["reference"].extra
+    assert ex["truth"] == "reference" and 0 < ex["noise_floor"] <= ex["max_error_estimate"]
+    md = (tmp_path / "results.md").read_text(encoding="utf-8")
+    assert "Noise floor (reference)" in md and "≈" in md
+    meta = json.loads((tmp_path / "results_meta.json").read_text())
+    assert meta["noise_floors"]["reference"] == pytest.approx(ex["noise_floor"])
     with pytest.raises(Exception):
         compare_bump_scene(dataclasses.replace(sc, objects=(dataclasses.replace(sc.objects[0], extra={}),)))
 

@@ -10,14 +10,20 @@ Object keys::
     bump_scale = 1.0                   # (0, 1e6]: height maps: texels of displacement per unit
                                        # height; normal maps: factor on the tangent tilt
     bump_max_samples = 262144          # reference: texels / samples per pixel cap (counted), 64..2^24
+    sbm_learn_from = "continuous"      # sbm learnt in memory from the bilinear field or
+                                       # "texels" (centres only; SBMParams.learn_from)
     bump_taps = 16                     # sbm: most shading taps along an elongated lobe
                                        # (1..256; 1 = isotropic lobes, the thesis's model)
     bump_reference_spacing = 0.5       # reference: sample spacing, level-0 texels [1/64, 0.5]
+    bump_reference_converge = true     # reference: refine per pixel until estimates agree
+                                       # (fourtex.bump.reference; false: one lattice)
+    bump_reference_tolerance = 0.01    # reference: agreement wanted, linear radiance (0, 1]
 
 The normal map shares the object's texture coordinates (``uv_scale`` repeats it, like
 the texture). The methods are described in :mod:`fourtex.bump.shading`; the stage
 leaves ``ctx.data["radiance"][object] = (pixel indices, radiance)`` for the lighting
-stage and ``ctx.data["bump_stats"]``.
+stage, ``ctx.data["bump_stats"]`` and, for converged references,
+``ctx.data["bump_reference"][object] = (pixel indices, ReferenceReport)``.
 """
 
 from __future__ import annotations
@@ -27,6 +33,7 @@ import warnings
 import numpy as np
 
 from fourtex.bump.normalmap import load_normal_map
+from fourtex.bump.reference import DEFAULT_TOLERANCE, converged_reference
 from fourtex.bump.shading import (
     BUMP_METHODS,
     DEFAULT_TAPS,
@@ -40,7 +47,7 @@ from fourtex.bump.shading import (
     shade_bump,
 )
 from fourtex.core.errors import FourtexError
-from fourtex.core.params import MAX_HEIGHT_SCALE, MAX_VECTORS
+from fourtex.core.params import LEARN_FROM, MAX_HEIGHT_SCALE, MAX_VECTORS
 from fourtex.preview.pipeline import register_stage
 from fourtex.preview.scene import SceneError, choice_parser, number, register_key
 from fourtex.preview.stages.lighting import hit_frames, scene_shading
@@ -97,6 +104,19 @@ def _parse_spacing(value, key, ctx):
     return v
 
 
+def _parse_bool(value, key, ctx):
+    if not isinstance(value, bool):
+        raise SceneError(f"expected true or false, got {value!r}", key)
+    return value
+
+
+def _parse_tolerance(value, key, ctx):
+    v = number(value, key, gt=0.0)
+    if v > 1.0:
+        raise SceneError(f"must be in (0, 1], got {value!r}", key)
+    return v
+
+
 def _parse_taps(value, key, ctx):
     if isinstance(value, bool) or not isinstance(value, int) or not 1 <= value <= MAX_TAPS:
         raise SceneError(f"expected an integer in 1..{MAX_TAPS}, got {value!r}", key)
@@ -108,8 +128,8 @@ def bump_objects(scene) -> list:
     return [o for o in scene.objects if "normal_map" in o.extra]
 
 
-BUMP_KEYS = ("normal_map", "bump", "vectors", "bump_scale", "bump_max_samples", "bump_taps",
-              "bump_reference_spacing")
+BUMP_KEYS = ("normal_map", "bump", "vectors", "bump_scale", "bump_max_samples", "bump_taps", "sbm_learn_from",
+              "bump_reference_spacing", "bump_reference_converge", "bump_reference_tolerance")
 
 
 def _check_scene(scene) -> None:
@@ -131,31 +151,44 @@ class BumpStage:
         return any(k in o.extra for o in scene.objects for k in BUMP_KEYS)
 
     def run(self, ctx) -> None:
-        rad, stats = bump_radiance(ctx.scene, ctx.camera, ctx.hits)
+        rad, stats = bump_radiance(ctx.scene, ctx.camera, ctx.hits,
+                                   reports=ctx.data.setdefault("bump_reference", {}))
         ctx.data.setdefault("radiance", {}).update(rad)
         ctx.data["bump_stats"] = stats
         warn_capped(stats)
 
 
-def bump_radiance(scene, camera, hits, origins=None):
+def bump_radiance(scene, camera, hits, origins=None, reports: dict | None = None):
     """Reflected radiance of every hit on an object with a normal map.
 
     Returns ``(radiance, stats)``: object index -> ``(rows of hits, radiance)`` (what
     :func:`fourtex.preview.stages.lighting.apply_lighting` multiplies in) and the
     :class:`~fourtex.bump.shading.BumpStats`. ``origins (N, 3)``: per-row ray origins
-    (lens rays), default the camera.
+    (lens rays), default the camera. ``reports``: filled with object index -> ``(rows,
+    ReferenceReport)`` for objects shaded by the converged reference.
     """
     _check_scene(scene)
     model = scene_shading(scene)
     rad = {}
     stats = BumpStats()
     for obj in bump_objects(scene):
-        nm = obj.extra["normal_map"]
+        nm = obj.extra["normal_map"].learning(obj.extra.get("sbm_learn_from"))
         idx, frames = hit_frames(camera, hits, obj, origins)
         dst = hits.dst[idx]
         J = dst * np.array([nm.width, nm.height], np.float64)[None, :, None]
         st = hits.st[idx]
         try:
+            if obj.extra.get("bump") == "reference" and obj.extra.get("bump_reference_converge", True):
+                out, rep = converged_reference(
+                    nm, model, st[:, 0], st[:, 1], J, frames, sigma=scene.sigma, pixel_angle=camera.pixel_scale,
+                    bump_scale=obj.extra.get("bump_scale", 1.0),
+                    max_samples=obj.extra.get("bump_max_samples", REFERENCE_MAX_SAMPLES),
+                    spacing=obj.extra.get("bump_reference_spacing", REFERENCE_SPACING),
+                    tolerance=obj.extra.get("bump_reference_tolerance", DEFAULT_TOLERANCE), stats=stats)
+                rad[obj.index] = (idx, out)
+                if reports is not None:
+                    reports[obj.index] = (idx, rep)
+                continue
             rad[obj.index] = (idx, shade_bump(
                 nm, obj.extra.get("bump", "sbm"), model, st[:, 0], st[:, 1], J, frames,
                 sigma=scene.sigma, pixel_angle=camera.pixel_scale,
@@ -182,4 +215,7 @@ register_key("object", "bump_scale", _parse_bump_scale)
 register_key("object", "bump_max_samples", _parse_max_samples)
 register_key("object", "bump_taps", _parse_taps)
 register_key("object", "bump_reference_spacing", _parse_spacing)
+register_key("object", "sbm_learn_from", choice_parser(LEARN_FROM))
+register_key("object", "bump_reference_converge", _parse_bool)
+register_key("object", "bump_reference_tolerance", _parse_tolerance)
 register_stage(BumpStage())
