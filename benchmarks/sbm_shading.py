@@ -5,7 +5,8 @@ their own 256x256 size) every method -- average, toksvig, sbm at k = 1, 2, 4, 8,
 and auto, and the shade-averaging reference -- renders the frame; the time is the median
 over ``--repeat`` renders of the ``bump`` + ``lighting`` stages (numba compiled, normal
 pyramids learned and environment levels built beforehand, so only shading is timed),
-the RMSE/PSNR are against the reference over the bump-mapped pixels.
+the RMSE/PSNR are against the converged reference over the bump-mapped pixels, whose
+noise floor (RMS per-pixel error estimate, fourtex.bump.reference) is printed.
 
     python benchmarks/sbm_shading.py [--size 256] [--repeat 3] [--json out.json] [SCENE ...]
 """
@@ -50,7 +51,12 @@ def main(argv=None) -> int:
                   f"{r.rmse:9.5f} {ps:>8s}")
             rows.append({"label": r.label, "seconds": r.seconds, "run_seconds": r.run_seconds, "rmse": r.rmse,
                          "psnr": None if r.psnr == float("inf") else r.psnr, "pixels": r.pixels})
-        out["scenes"][path.name] = {"size": [W, H], "rows": rows}
+        ex = res.rows[0].extra
+        if "noise_floor" in ex:
+            print(f"reference noise floor {ex['noise_floor']:.4f} RMS (max {ex['max_error_estimate']:.3g}), "
+                  f"{ex['unconverged']} unconverged pixel(s); RMSEs within {2 * ex['noise_floor']:.4f} are tied")
+        out["scenes"][path.name] = {"size": [W, H], "rows": rows, "noise_floor": ex.get("noise_floor"),
+                                    "unconverged": ex.get("unconverged")}
     if args.json:
         args.json.write_text(json.dumps(out, indent=2) + "\n")
     return 0
