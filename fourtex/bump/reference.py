@@ -5,12 +5,14 @@ renormalised bilinear normals on one lattice of ``reference_spacing`` texels ins
 pixel's footprint (at most ``max_samples`` points). This driver calls it on pixel subsets
 with finer lattices, like the bilinear texture reference (docs/ground-truths.md):
 
-1. every pixel is shaded at the scene's spacing ``h`` (cap ``c``), at ``h / sqrt 2``
-   (cap ``2 c``) and at ``h / 2`` (cap ``4 c``): each lattice twice the samples of the last;
+1. every pixel is shaded at the scene's spacing ``h``, at ``h / sqrt 2`` and at ``h / 2``
+   (each lattice twice the samples of the last), all with the cap ``bump_max_samples``;
 2. where some channel of either of the last two successive pairs differs by more than
    ``tolerance`` (linear radiance), the pixel is shaded again with the spacing divided
-   by ``sqrt 2`` and the cap doubled (at most ``MAX_CAP``), up to ``refinements`` more
-   times or until its last *two* pairs agree. One agreeing pair is not enough: two
+   by ``sqrt 2``, up to ``refinements`` more times or until its last *two* pairs agree.
+   Pixels at the cap (huge footprints near the horizon, which sample every step-th
+   lattice point) are not refined further -- a finer spacing would only raise their
+   step; they are reported as ``capped``, and ``bump_max_samples`` raises their cap. One agreeing pair is not enough: two
    lattices can both miss a sun highlight narrower than their spacing and agree by
    chance (measured: 1.4273 and 1.4275 at 0.5 and 0.35 texel, 1.193 at 1/32). The
    disagreeing pixels are where the shading varies fastest under the footprint -- in
@@ -44,7 +46,7 @@ from fourtex.bump.shading import (
 )
 from fourtex.sampling.footprint import footprint
 
-__all__ = ["DEFAULT_TOLERANCE", "DEFAULT_REFINEMENTS", "MAX_CAP", "REFINE_FACTOR", "ReferenceReport",
+__all__ = ["DEFAULT_TOLERANCE", "DEFAULT_REFINEMENTS", "REFINE_FACTOR", "ReferenceReport",
            "converged_reference", "capped_pixels"]
 
 #: Agreement wanted between successive estimates, linear radiance per channel. The sky's
@@ -56,8 +58,6 @@ DEFAULT_TOLERANCE = 1e-2
 DEFAULT_REFINEMENTS = 5
 #: Spacing divisor per step: sqrt 2 doubles the samples (as the texture reference does).
 REFINE_FACTOR = math.sqrt(2.0)
-#: Most samples per pixel a refinement may raise the cap to (2^22: ~4 s per pixel).
-MAX_CAP = 1 << 22
 
 
 @dataclass
@@ -74,7 +74,7 @@ class ReferenceReport:
     unconverged : ndarray (N,) bool
         ``error > tolerance`` after the last refinement.
     capped : ndarray (N,) bool
-        The pixel's finest lattice hit its (raised) sample cap.
+        The pixel's finest lattice hit the sample cap (it was not refined past it).
     tolerance : float
     passes : int
         Shading passes run (3 + refinements that had pixels left).
@@ -135,7 +135,7 @@ def converged_reference(normal_map, shading, s, t, J, frames, *, sigma: float = 
     normal_map, shading, s, t, J, frames, sigma, pixel_angle, bump_scale :
         As :func:`fourtex.bump.shading.shade_bump`.
     max_samples : int
-        The first pass's sample cap per pixel; each finer lattice doubles it (at most MAX_CAP).
+        Sample cap per pixel of every lattice.
     spacing : float
         The first pass's spacing, level-0 texels, in (0, 0.5].
     tolerance : float
@@ -175,33 +175,32 @@ def converged_reference(normal_map, shading, s, t, J, frames, *, sigma: float = 
     est = shade(every, h, cap)
     diffs = []
     for _ in range(2):
-        h, cap = h / REFINE_FACTOR, min(2 * cap, MAX_CAP)
+        h = h / REFINE_FACTOR
         new = shade(every, h, cap)
         diffs.append(np.max(np.abs(new - est), axis=1) if n else np.zeros(0))
         est = new
     d_prev, d_last = diffs
     finest = np.full(n, h)
-    caps = np.full(n, cap, np.int64)
+    # Pixels at the cap sample every step-th lattice point: a finer spacing only raises
+    # the step, so they stop after the first three lattices (reported as capped).
+    capped = capped_pixels(J, sigma=sigma, spacing=h, max_samples=cap)
     passes = 3
-    active = np.flatnonzero((d_last > tolerance) | (d_prev > tolerance))
+    active = np.flatnonzero(((d_last > tolerance) | (d_prev > tolerance)) & ~capped)
     for _ in range(int(refinements)):
         if active.size == 0:
             break
-        h, cap = h / REFINE_FACTOR, min(2 * cap, MAX_CAP)
+        h = h / REFINE_FACTOR
         new = shade(active, h, cap)
         d = np.max(np.abs(new - est[active]), axis=1)
         est[active] = new
         d_prev[active] = d_last[active]
         d_last[active] = d
         finest[active] = h
-        caps[active] = cap
         passes += 1
-        active = active[(d > tolerance) | (d_prev[active] > tolerance)]
+        now_capped = capped_pixels(J[active], sigma=sigma, spacing=h, max_samples=cap)
+        capped[active] = now_capped
+        active = active[((d > tolerance) | (d_prev[active] > tolerance)) & ~now_capped]
     err = np.maximum(d_prev, d_last)
-    capped = np.zeros(n, bool)
-    for hv in np.unique(finest):
-        m = finest == hv
-        capped[m] = capped_pixels(J[m], sigma=sigma, spacing=float(hv), max_samples=int(caps[m][0]))
     report = ReferenceReport(err, finest, err > tolerance, capped, float(tolerance), passes,
                              work.reference_samples)
     if stats is not None:

@@ -37,12 +37,12 @@ def _setup(n=24, seed=3, scale=(3.0, 6.0)):
 
 
 def test_halving_the_spacing_changes_it_less_than_its_estimate():
-    """One more halving of every pixel's finest spacing (and 4x its cap) moves the
+    """One more halving of every pixel's finest spacing moves the
     converged reference by less than its reported RMS error estimate; converged pixels
     move by less than twice the tolerance."""
     nm, model, s, t, J, frames = _setup()
     tol = 2e-2
-    out, rep = converged_reference(nm, model, s, t, J, frames, tolerance=tol, max_samples=1 << 16,
+    out, rep = converged_reference(nm, model, s, t, J, frames, tolerance=tol, max_samples=1 << 20,
                                    pixel_angle=PIXEL_ANGLE)
     assert rep.passes >= 2 and not rep.capped.any()
     finer = np.empty_like(out)
@@ -67,8 +67,7 @@ def test_unconverged_pixels_are_reported():
     nm, model, s, t, J, frames = _setup(n=12, seed=5)
     out, rep = converged_reference(nm, model, s, t, J, frames, tolerance=1e-6, refinements=0)
     hs = [0.5, 0.5 / REFINE_FACTOR, 0.5 / REFINE_FACTOR / REFINE_FACTOR]   # as the driver divides
-    lat = [S.shade_bump(nm, "reference", model, s, t, J, frames, reference_spacing=h,
-                        max_samples=2 ** i * S.REFERENCE_MAX_SAMPLES) for i, h in enumerate(hs)]
+    lat = [S.shade_bump(nm, "reference", model, s, t, J, frames, reference_spacing=h) for h in hs]
     np.testing.assert_array_equal(out, lat[2])
     d = [np.max(np.abs(lat[i + 1] - lat[i]), axis=1) for i in range(2)]
     np.testing.assert_array_equal(rep.error, np.maximum(d[0], d[1]))
@@ -88,8 +87,13 @@ def test_capped_pixels_follow_the_kernel_count():
         pred = capped_pixels(J, sigma=0.5, spacing=h, max_samples=cap)
         assert 0 < pred.sum() < len(s) and pred.sum() == st.reference_capped, (cap, h)
     st = S.BumpStats()
-    _, rep = converged_reference(nm, model, s, t, J, frames, max_samples=64, refinements=1, stats=st)
+    _, rep = converged_reference(nm, model, s, t, J, frames, max_samples=400, refinements=2, stats=st,
+                                 tolerance=1e-6)
     assert rep.capped.any() and st.reference_capped == int(rep.capped.sum()) and st.pixels == len(s)
+    # Pixels capped at the third lattice stop there; the others refine on.
+    third = capped_pixels(J, sigma=0.5, spacing=0.5 / REFINE_FACTOR / REFINE_FACTOR, max_samples=400)
+    assert third.any() and np.all(rep.spacing[third] >= 0.25 - 1e-12) and np.all(rep.capped[third])
+    assert rep.spacing[~third].min() < 0.25 - 1e-12
 
 
 @pytest.mark.parametrize("kw, msg", [({"tolerance": 0.0}, "tolerance"), ({"tolerance": float("nan")}, "tolerance"),
