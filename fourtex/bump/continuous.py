@@ -46,7 +46,8 @@ def bilinear_field(normals: np.ndarray, subsamples: int) -> np.ndarray:
     -------
     ndarray (P H, P W, 3) float64
         Row ``P r + i``, column ``P c + j``: the field at ``(u, v) = (c - 0.5 + (j + 0.5) / P,
-        r - 0.5 + (i + 0.5) / P)``, unit length (a vanishing interpolant gives (0, 0, 1)).
+        r - 0.5 + (i + 0.5) / P)``, unit length (a vanishing interpolant gives (0, 0, 1);
+        between four equal texels exactly their normal).
     """
     n = np.asarray(normals, dtype=np.float64)
     if n.ndim != 3 or n.shape[2] != 3 or n.shape[0] < 1 or n.shape[1] < 1:
@@ -69,11 +70,14 @@ def bilinear_field(normals: np.ndarray, subsamples: int) -> np.ndarray:
     x0, x1, fx = axis(W)
     fx = fx[None, :, None]
     fy = fy[:, None, None]
-    top = n[y0][:, x0] * (1 - fx) + n[y0][:, x1] * fx
-    bot = n[y1][:, x0] * (1 - fx) + n[y1][:, x1] * fx
-    f = top * (1 - fy) + bot * fy
+    n00, n01 = n[y0][:, x0], n[y0][:, x1]
+    n10, n11 = n[y1][:, x0], n[y1][:, x1]
+    f = (n00 * (1 - fx) + n01 * fx) * (1 - fy) + (n10 * (1 - fx) + n11 * fx) * fy
     ln = np.linalg.norm(f, axis=2, keepdims=True)
-    flat = ln[..., 0] == 0.0
     out = f / np.where(ln > 0, ln, 1.0)
-    out[flat] = (0.0, 0.0, 1.0)
+    out[ln[..., 0] == 0.0] = (0.0, 0.0, 1.0)
+    # Where the four texels are one normal the field is that normal exactly (not its
+    # renormalised rounding): flat regions keep Q = 0 exactly.
+    same = np.all((n00 == n01) & (n00 == n10) & (n00 == n11), axis=2)
+    out[same] = n00[same]
     return out

@@ -5,6 +5,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from fourtex._kernels.frames import frame
+from fourtex.bump.continuous import bilinear_field
 from fourtex.bump.normals import decode_normals, encode_normals, height_to_normals
 from fourtex.bump.sbm import learn_block, sbm_level, sbm_pyramid, toksvig_exponent, toksvig_factor, vmf_kappa
 from fourtex.core.levels import block_bounds, level_sizes
@@ -104,7 +105,9 @@ def test_v_groove_texels_in_a_map():
     t = np.radians(30)
     a, b = np.array([np.sin(t), 0, np.cos(t)]), np.array([-np.sin(t), 0, np.cos(t)])
     n = np.where((np.arange(16) % 2 == 0)[None, :, None], a, b) * np.ones((12, 16, 1))
-    res = sbm_pyramid(n, vectors=2)
+    # Texel-centre learning: the blocks hold exactly the two faces (the continuous field
+    # also holds the blends between them; tests/bump/test_continuous.py).
+    res = sbm_pyramid(n, vectors=2, learn_from="texels")
     for lv in res.levels[1:]:
         np.testing.assert_array_equal(lv.weight, 0.5)
         d = lv.direction
@@ -270,17 +273,20 @@ def sample_maps():
             "random8bit_23x37": q8, "row_1x50": random_unit(rng, (1, 50)), "col_31x1": random_unit(rng, (31, 1))}
 
 
+@pytest.mark.parametrize("learn_from", ["continuous", "texels"])
 @pytest.mark.parametrize("name", list(sample_maps()))
 @pytest.mark.parametrize("vectors", ["auto", 3])
-def test_invariants_every_texel_every_level(name, vectors):
+def test_invariants_every_texel_every_level(name, vectors, learn_from):
     n = sample_maps()[name]
-    res = sbm_pyramid(n, vectors=vectors, seed=1)
+    res = sbm_pyramid(n, vectors=vectors, seed=1, learn_from=learn_from)
+    # The vectors the levels >= 1 summarise: the texels, or the bilinear field's sub-cells.
+    learnt = n if learn_from == "texels" else bilinear_field(n, 4)
     sizes = level_sizes(n.shape[1], n.shape[0])
     assert [(lv.width, lv.height) for lv in res.levels] == sizes
     np.testing.assert_array_equal(res.levels[0].direction[:, :, 0], n.astype(np.float32))
     assert res.levels[0].k == 1 and np.all(res.levels[0].weight == 1) and np.all(res.levels[0].spread == 0)
     for lv in res.levels[1:]:
-        check_level_invariants(lv, n, sizes, SBMParams(vectors=vectors).k_for_level(lv.level))
+        check_level_invariants(lv, learnt, sizes, SBMParams(vectors=vectors).k_for_level(lv.level))
         if vectors == "auto":
             assert lv.k == lv.level + 1
 
