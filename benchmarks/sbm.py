@@ -2,7 +2,7 @@
 
 Each measurement runs in a fresh subprocess (so peak memory is that of one job): it
 imports fourtex, warms the numba kernels up on an 8x8 map (loading the on-disk cache, or
-compiling on the very first run), then times `fourtex.bump.sbm.sbm_job` on the test file -
+compiling on the very first run), then times `fourtex.batch.jobs.sbm_job` on the test file -
 read, learn every level, write the .sbm - and reports wall time, time per level and the
 child's peak resident memory (``resource.getrusage(RUSAGE_SELF).ru_maxrss``: everything,
 including numba's allocations, which tracemalloc cannot see).
@@ -28,7 +28,8 @@ import json, resource, sys, time
 t0 = time.perf_counter()
 import numba
 import numpy as np
-from fourtex.bump.sbm import sbm_job, sbm_pyramid
+from fourtex.batch.jobs import sbm_job
+from fourtex.bump.sbm import sbm_pyramid
 t_import = time.perf_counter() - t0
 path, out, vectors, jobs = sys.argv[1], sys.argv[2], sys.argv[3], int(sys.argv[4])
 numba.set_num_threads(min(jobs, numba.config.NUMBA_NUM_THREADS))
