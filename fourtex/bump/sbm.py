@@ -55,6 +55,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit, prange
@@ -108,6 +109,135 @@ class SBMResult:
 # --------------------------------------------------------------------------- kernels
 
 
+class _Learning(NamedTuple):
+    """The learning parameters of one level, as the kernels read them.
+
+    Attributes
+    ----------
+    k : int
+        Exemplar slots per texel (the requested ``k``, at most the largest block).
+    seed : numpy.uint64
+        The pyramid's seed.
+    level : int
+        The level (part of every texel's seed).
+    max_cycles : int
+        Cycle cap per texel.
+    max_samples : int
+        Largest learning set, vectors.
+    alpha : float
+        Initial learning rate.
+    decay : float
+        Factor on the rate when the mean quantisation error stalls.
+    neighbourhood : float
+        Rate factor of the other exemplars: ``alpha * neighbourhood / |j - winner|``.
+    """
+
+    k: int
+    seed: np.uint64
+    level: int
+    max_cycles: int
+    max_samples: int
+    alpha: float
+    decay: float
+    neighbourhood: float
+
+
+class _Block(NamedTuple):
+    """The level-0 texels under one texel (its block).
+
+    Attributes
+    ----------
+    y0, y1 : int
+        Rows ``y0 <= y < y1`` of the level-0 map.
+    x0, x1 : int
+        Columns ``x0 <= x < x1``.
+    """
+
+    y0: int
+    y1: int
+    x0: int
+    x1: int
+
+
+class _Groups(NamedTuple):
+    """Exemplar groups: of a level, shapes ``(H_L, W_L, slots, ...)``; of a texel, ``(slots, ...)``.
+
+    Attributes
+    ----------
+    direction : ndarray (..., slots, 3) float32
+        Unit mean direction; unused slots (0, 0, 1).
+    weight : ndarray (..., slots) float32
+        Share of the block's texels; unused slots 0.
+    spread : ndarray (..., slots) float32
+        ``Q = 1 - |mean|``.
+    covariance : ndarray (..., slots, 3) float32
+        ``(E[(n.t)^2], E[(n.t)(n.b)], E[(n.b)^2])`` in the basis of :func:`frame`.
+    """
+
+    direction: np.ndarray
+    weight: np.ndarray
+    spread: np.ndarray
+    covariance: np.ndarray
+
+
+class _Scratch(NamedTuple):
+    """One thread's work arrays, reused texel after texel (``n``: vectors of the largest
+    block, ``m = min(n, max_samples)``, ``k`` the slots).
+
+    Attributes
+    ----------
+    perm : ndarray (n,) int64
+        Block indices (row-major in the block); the learning set first.
+    sv : ndarray (m, 3) float64
+        The learning-set vectors.
+    order : ndarray (m,) int64
+        Visit order of one cycle.
+    memb : ndarray (m,) int64
+        Each learning vector's exemplar at the last assignment (-1: none yet).
+    ex : ndarray (k, 3) float64
+        The exemplars (unit vectors).
+    cnt : ndarray (k,) int64
+        Wins in a cycle, then members per exemplar.
+    sums : ndarray (k, 3) float64
+        Sum of each group's members.
+    mom : ndarray (k, 6) float64
+        Second moments of each group's members: xx, xy, xz, yy, yz, zz.
+    fv : ndarray (k, 3) float64
+        Each group's first member.
+    used : ndarray (k,) bool
+        Group already written to a slot.
+    same : ndarray (k,) bool
+        Every member of the group equals its first (bit for bit).
+    rates : ndarray (k,) float64
+        Step of an exemplar ``d`` places from the winner (``d = 0``: the winner).
+    state : ndarray (1,) uint64
+        The texel's splitmix64 stream.
+    """
+
+    perm: np.ndarray
+    sv: np.ndarray
+    order: np.ndarray
+    memb: np.ndarray
+    ex: np.ndarray
+    cnt: np.ndarray
+    sums: np.ndarray
+    mom: np.ndarray
+    fv: np.ndarray
+    used: np.ndarray
+    same: np.ndarray
+    rates: np.ndarray
+    state: np.ndarray
+
+
+@njit(cache=True, inline="always")
+def _new_scratch(n, m, k):
+    """Work arrays for blocks of up to ``n`` vectors, learning sets of ``m``, ``k`` exemplars."""
+    return _Scratch(np.empty(n, np.int64), np.empty((m, 3)), np.empty(m, np.int64), np.empty(m, np.int64),
+                    np.empty((k, 3)), np.empty(k, np.int64), np.empty((k, 3)), np.empty((k, 6)),
+                    np.empty((k, 3)), np.empty(k, np.bool_), np.empty(k, np.bool_), np.empty(k),
+                    np.empty(1, np.uint64))
+
+
 @njit(cache=True)
 def _winner(ex, k, vx, vy, vz):
     best = -np.inf
@@ -120,162 +250,200 @@ def _winner(ex, k, vx, vy, vz):
     return w, best
 
 
-@njit(cache=True)
-def _texel(normals, y0, y1, x0, x1, k_req, max_cycles, max_samples, alpha0, decay, nb,
-           perm, sv, order, memb, ex, cnt, sums, mom, fv, used, same, rates, state, odir, ow, oq, oc):
-    """Learn and group one texel's block; write its slots; return the cycles run
-    (negative when the cycle cap stopped it)."""
-    bw = x1 - x0
-    n = (y1 - y0) * bw
-    ns = min(n, max_samples)
+@njit(cache=True, inline="always")
+def _swap(a, i, j):
+    t = a[i]
+    a[i] = a[j]
+    a[j] = t
+
+
+@njit(cache=True, inline="always")
+def _copy3(dst, i, src, j):
+    dst[i, 0] = src[j, 0]
+    dst[i, 1] = src[j, 1]
+    dst[i, 2] = src[j, 2]
+
+
+@njit(cache=True, inline="always")
+def _block_vector(normals, blk, p):
+    """Vector ``p`` of the block (row-major within it)."""
+    bw = blk.x1 - blk.x0
+    r = blk.y0 + p // bw
+    c = blk.x0 + p % bw
+    return normals[r, c, 0], normals[r, c, 1], normals[r, c, 2]
+
+
+@njit(cache=True, inline="always")
+def _is_new(ex, found, vx, vy, vz):
+    """True when v is distinct from the first ``found`` exemplars."""
+    for e in range(found):
+        # "Distinct" as dot products see it: bitwise-different vectors closer
+        # than ~4.5e-8 rad would tie for every vector and never both win.
+        if 1.0 - (ex[e, 0] * vx + ex[e, 1] * vy + ex[e, 2] * vz) <= _INDISTINCT:
+            return False
+    return True
+
+
+@njit(cache=True, inline="always")
+def _seed_exemplars(normals, blk, n, ns, k_req, perm, ex, state):
+    """Step 2: shuffle the block; the first ``k_req`` distinct vectors become the exemplars ``ex``.
+
+    A lazy Fisher-Yates shuffle of ``perm`` (stream ``state``): it stops once the
+    learning-set prefix (``ns`` entries) is shuffled and ``k_req`` distinct vectors were
+    met (they move to the front). Returns the exemplar count ``k <= k_req``.
+    """
     for i in range(n):
         perm[i] = i
-    # Lazy Fisher-Yates: shuffle the learning-set prefix and, on the way, collect the
-    # first k_req distinct vectors (moved to the front) as initial exemplars.
     found = 0
     i = 0
     while i < n and (found < k_req or i < ns):
-        j = i + rand_below(state, n - i)
-        t = perm[i]
-        perm[i] = perm[j]
-        perm[j] = t
+        _swap(perm, i, i + rand_below(state, n - i))
         if found < k_req:
-            p = perm[i]
-            r = y0 + p // bw
-            c = x0 + p % bw
-            vx = normals[r, c, 0]
-            vy = normals[r, c, 1]
-            vz = normals[r, c, 2]
-            new = True
-            for e in range(found):
-                # "Distinct" as dot products see it: bitwise-different vectors closer
-                # than ~4.5e-8 rad would tie for every vector and never both win.
-                if 1.0 - (ex[e, 0] * vx + ex[e, 1] * vy + ex[e, 2] * vz) <= _INDISTINCT:
-                    new = False
-                    break
-            if new:
+            vx, vy, vz = _block_vector(normals, blk, perm[i])
+            if _is_new(ex, found, vx, vy, vz):
                 ex[found, 0] = vx
                 ex[found, 1] = vy
                 ex[found, 2] = vz
-                t = perm[found]
-                perm[found] = perm[i]
-                perm[i] = t
+                _swap(perm, found, i)
                 found += 1
         i += 1
-    k = found
-    cycles = 0
-    if k >= 2:
-        for p in range(ns):
-            q = perm[p]
-            r = y0 + q // bw
-            c = x0 + q % bw
-            sv[p, 0] = normals[r, c, 0]
-            sv[p, 1] = normals[r, c, 1]
-            sv[p, 2] = normals[r, c, 2]
-            memb[p] = -1
-        alpha = alpha0
-        prev_err = np.inf
-        converged = False
-        for _cycle in range(max_cycles):
-            cycles += 1
-            for p in range(ns):
-                order[p] = p
-            for p in range(ns - 1, 0, -1):
-                j = rand_below(state, p + 1)
-                t = order[p]
-                order[p] = order[j]
-                order[j] = t
-            for e in range(k):
-                cnt[e] = 0
-            # rates[d]: step of an exemplar d places away from the winner (d = 0: the winner).
-            rates[0] = alpha
-            for d in range(1, k):
-                rates[d] = alpha * nb / d
-            for q in range(ns):
-                p = order[q]
-                vx = sv[p, 0]
-                vy = sv[p, 1]
-                vz = sv[p, 2]
-                w, _best = _winner(ex, k, vx, vy, vz)
-                cnt[w] += 1
-                for e in range(k):
-                    if e != w and nb == 0.0:
-                        continue
-                    rate = rates[abs(e - w)]
-                    ax = ex[e, 0] + rate * (vx - ex[e, 0])
-                    ay = ex[e, 1] + rate * (vy - ex[e, 1])
-                    az = ex[e, 2] + rate * (vz - ex[e, 2])
-                    l2 = ax * ax + ay * ay + az * az
-                    dl = 1.0 - l2
-                    if abs(dl) < 1e-3:
-                        # Small steps (most of them): 1/sqrt(l2) by its series about 1
-                        # (error < 1e-9) and one Newton step (error < 1e-17), no divide.
-                        inv = 1.0 + dl * (0.5 + 0.375 * dl)
-                        inv = inv * (1.5 - 0.5 * l2 * inv * inv)
-                    elif l2 > 1e-24:
-                        inv = 1.0 / np.sqrt(l2)
-                    else:
-                        continue  # a step onto the antipode would lose the direction
-                    ex[e, 0] = ax * inv
-                    ex[e, 1] = ay * inv
-                    ex[e, 2] = az * inv
-            nrep = 0
-            e = 0
-            while e < k:
-                if cnt[e] != 0:
-                    e += 1
-                    continue
-                worst = 0
-                werr = -np.inf
-                for p in range(ns):
-                    best = -np.inf
-                    for f in range(k):
-                        if f != e:
-                            d = ex[f, 0] * sv[p, 0] + ex[f, 1] * sv[p, 1] + ex[f, 2] * sv[p, 2]
-                            if d > best:
-                                best = d
-                    if 1.0 - best > werr:
-                        werr = 1.0 - best
-                        worst = p
-                nrep += 1
-                if werr > _INDISTINCT:
-                    ex[e, 0] = sv[worst, 0]
-                    ex[e, 1] = sv[worst, 1]
-                    ex[e, 2] = sv[worst, 2]
-                    e += 1
-                else:
-                    # Every vector already matches another exemplar to rounding (e.g. normals
-                    # 1e-31 apart: distinct bits, equal dot products): retire this one.
-                    k -= 1
-                    ex[e, 0] = ex[k, 0]
-                    ex[e, 1] = ex[k, 1]
-                    ex[e, 2] = ex[k, 2]
-                    cnt[e] = cnt[k]
-            for e in range(k):
-                cnt[e] = 0
-            changed = 0
-            err = 0.0
-            for p in range(ns):
-                w, best = _winner(ex, k, sv[p, 0], sv[p, 1], sv[p, 2])
-                cnt[w] += 1
-                err += 1.0 - best
-                if memb[p] != w:
-                    memb[p] = w
-                    changed += 1
-            empty = False
-            for e in range(k):
-                if cnt[e] == 0:
-                    empty = True
-            if changed == 0 and nrep == 0 and not empty:
-                converged = True
-                break
-            err /= ns
-            if not err < prev_err * (1.0 - _STALL):
-                alpha *= decay
-            prev_err = err
-        if not converged:
-            cycles = -cycles
-    # Group every vector of the block by its closest final exemplar.
+    return found
+
+
+@njit(cache=True, inline="always")
+def _learning_set(normals, blk, ns, perm, sv, memb):
+    """Step 3: gather the learning set (the shuffled prefix ``perm`` of the block) into ``sv``;
+    no memberships yet."""
+    for p in range(ns):
+        sv[p, 0], sv[p, 1], sv[p, 2] = _block_vector(normals, blk, perm[p])
+        memb[p] = -1
+
+
+@njit(cache=True, inline="always")
+def _shuffle(order, ns, state):
+    """A fresh seeded visit order of the learning set (Fisher-Yates)."""
+    for p in range(ns):
+        order[p] = p
+    for p in range(ns - 1, 0, -1):
+        _swap(order, p, rand_below(state, p + 1))
+
+
+@njit(cache=True, inline="always")
+def _step_toward(ex, e, rate, vx, vy, vz):
+    """Move exemplar ``e`` by ``rate`` toward v and renormalise it."""
+    ax = ex[e, 0] + rate * (vx - ex[e, 0])
+    ay = ex[e, 1] + rate * (vy - ex[e, 1])
+    az = ex[e, 2] + rate * (vz - ex[e, 2])
+    l2 = ax * ax + ay * ay + az * az
+    dl = 1.0 - l2
+    if abs(dl) < 1e-3:
+        # Small steps (most of them): 1/sqrt(l2) by its series about 1
+        # (error < 1e-9) and one Newton step (error < 1e-17), no divide.
+        inv = 1.0 + dl * (0.5 + 0.375 * dl)
+        inv = inv * (1.5 - 0.5 * l2 * inv * inv)
+    elif l2 > 1e-24:
+        inv = 1.0 / np.sqrt(l2)
+    else:
+        return  # a step onto the antipode would lose the direction
+    ex[e, 0] = ax * inv
+    ex[e, 1] = ay * inv
+    ex[e, 2] = az * inv
+
+
+@njit(cache=True, inline="always")
+def _visit(order, sv, ex, cnt, rates, k, ns, alpha, nb):
+    """Step 4a: visit the learning set ``sv`` in ``order``; winners and neighbours among the
+    exemplars ``ex`` move (steps ``rates``). Counts wins into ``cnt``."""
+    for e in range(k):
+        cnt[e] = 0
+    rates[0] = alpha
+    for d in range(1, k):
+        rates[d] = alpha * nb / d
+    for q in range(ns):
+        p = order[q]
+        vx = sv[p, 0]
+        vy = sv[p, 1]
+        vz = sv[p, 2]
+        w, _best = _winner(ex, k, vx, vy, vz)
+        cnt[w] += 1
+        for e in range(k):
+            if e != w and nb == 0.0:
+                continue
+            _step_toward(ex, e, rates[abs(e - w)], vx, vy, vz)
+
+
+@njit(cache=True, inline="always")
+def _worst_matched(ex, sv, k, ns, skip):
+    """The learning vector farthest (largest ``1 - max dot``) from every exemplar but ``skip``."""
+    worst = 0
+    werr = -np.inf
+    for p in range(ns):
+        best = -np.inf
+        for f in range(k):
+            if f != skip:
+                d = ex[f, 0] * sv[p, 0] + ex[f, 1] * sv[p, 1] + ex[f, 2] * sv[p, 2]
+                if d > best:
+                    best = d
+        if 1.0 - best > werr:
+            werr = 1.0 - best
+            worst = p
+    return worst, werr
+
+
+@njit(cache=True, inline="always")
+def _replace_dead(ex, sv, cnt, k, ns):
+    """Step 4b: an exemplar that won nothing takes the worst-matched vector, or is retired
+    when every vector is matched to rounding. Returns ``(k, replacements)``."""
+    nrep = 0
+    e = 0
+    while e < k:
+        if cnt[e] != 0:
+            e += 1
+            continue
+        worst, werr = _worst_matched(ex, sv, k, ns, e)
+        nrep += 1
+        if werr > _INDISTINCT:
+            _copy3(ex, e, sv, worst)
+            e += 1
+        else:
+            # Every vector already matches another exemplar to rounding (e.g. normals
+            # 1e-31 apart: distinct bits, equal dot products): retire this one.
+            k -= 1
+            _copy3(ex, e, ex, k)
+            cnt[e] = cnt[k]
+    return k, nrep
+
+
+@njit(cache=True, inline="always")
+def _assign(ex, sv, cnt, memb, k, ns):
+    """Step 4c: every learning vector to its closest exemplar (``memb``; counts into ``cnt``).
+
+    Returns ``(changed, error, empty)``: assignments that changed, the summed quantisation
+    error ``1 - dot``, and whether some exemplar got no vector.
+    """
+    for e in range(k):
+        cnt[e] = 0
+    changed = 0
+    err = 0.0
+    for p in range(ns):
+        w, best = _winner(ex, k, sv[p, 0], sv[p, 1], sv[p, 2])
+        cnt[w] += 1
+        err += 1.0 - best
+        if memb[p] != w:
+            memb[p] = w
+            changed += 1
+    empty = False
+    for e in range(k):
+        if cnt[e] == 0:
+            empty = True
+    return changed, err, empty
+
+
+@njit(cache=True, inline="always")
+def _gather_groups(normals, blk, k, ex, cnt, sums, mom, fv, same, used):
+    """Step 5a: every vector of the block to its closest exemplar ``ex``; per group the member
+    count ``cnt``, sum ``sums``, second moments ``mom``, first member ``fv`` and whether all
+    members are one vector (``same``); no group ``used`` yet."""
     for e in range(k):
         cnt[e] = 0
         sums[e, 0] = 0.0
@@ -285,8 +453,8 @@ def _texel(normals, y0, y1, x0, x1, k_req, max_cycles, max_samples, alpha0, deca
             mom[e, m] = 0.0
         same[e] = True
         used[e] = False
-    for r in range(y0, y1):
-        for c in range(x0, x1):
+    for r in range(blk.y0, blk.y1):
+        for c in range(blk.x0, blk.x1):
             vx = normals[r, c, 0]
             vy = normals[r, c, 1]
             vz = normals[r, c, 2]
@@ -309,66 +477,87 @@ def _texel(normals, y0, y1, x0, x1, k_req, max_cycles, max_samples, alpha0, deca
             mom[w, 3] += vy * vy
             mom[w, 4] += vy * vz
             mom[w, 5] += vz * vz
-    nslots = odir.shape[0]
+
+
+@njit(cache=True, inline="always")
+def _group_direction(ex, sums, fv, same, e, members):
+    """Direction and spread Q of group ``e``: the first member when all are one vector (Q = 0),
+    else the normalised mean (the exemplar if the mean vanishes)."""
+    if same[e]:
+        return fv[e, 0], fv[e, 1], fv[e, 2], 0.0
+    sx = sums[e, 0]
+    sy = sums[e, 1]
+    sz = sums[e, 2]
+    s = np.sqrt(sx * sx + sy * sy + sz * sz)
+    if s > 1e-12 * members:
+        dx = sx / s
+        dy = sy / s
+        dz = sz / s
+    else:
+        dx = ex[e, 0]
+        dy = ex[e, 1]
+        dz = ex[e, 2]
+    q = 1.0 - s / members
+    return dx, dy, dz, min(1.0, max(0.0, q))
+
+
+@njit(cache=True, inline="always")
+def _group_covariance(mom, e, members, dx, dy, dz):
+    """Tangent-plane covariance of group ``e`` about d, in d's frame: t^T M t, t^T M b,
+    b^T M b with M the members' mean n n^T (their mean is along d, so these are central
+    moments)."""
+    tx, ty, tz, bx, by, bz = frame(dx, dy, dz)
+    inv = 1.0 / members
+    m0, m1, m2 = mom[e, 0] * inv, mom[e, 1] * inv, mom[e, 2] * inv
+    m3, m4, m5 = mom[e, 3] * inv, mom[e, 4] * inv, mom[e, 5] * inv
+    mtx = m0 * tx + m1 * ty + m2 * tz
+    mty = m1 * tx + m3 * ty + m4 * tz
+    mtz = m2 * tx + m4 * ty + m5 * tz
+    mbx = m0 * bx + m1 * by + m2 * bz
+    mby = m1 * bx + m3 * by + m4 * bz
+    mbz = m2 * bx + m4 * by + m5 * bz
+    return (max(0.0, tx * mtx + ty * mty + tz * mtz), tx * mbx + ty * mby + tz * mbz,
+            max(0.0, bx * mbx + by * mby + bz * mbz))
+
+
+@njit(cache=True, inline="always")
+def _heaviest_unused(used, cnt, k):
+    """The unused group with the most members (lowest index on ties): ``(e, members)``, e = -1 if none."""
+    be = -1
+    bc = 0
+    for e in range(k):
+        if not used[e] and cnt[e] > bc:
+            bc = cnt[e]
+            be = e
+    return be, bc
+
+
+@njit(cache=True, inline="always")
+def _write_groups(sc, k, n, out):
+    """Step 5b: the groups (scratch ``sc``) into the texel's slots ``out`` by decreasing
+    weight; unused slots cleared. Once per texel, so the NamedTuples stay whole here."""
+    ex, cnt, sums, mom, fv, used, same = sc.ex, sc.cnt, sc.sums, sc.mom, sc.fv, sc.used, sc.same
+    odir, ow, oq, oc = out.direction, out.weight, out.spread, out.covariance
     slot = 0
     for _s in range(k):
-        be = -1
-        bc = 0
-        for e in range(k):
-            if not used[e] and cnt[e] > bc:
-                bc = cnt[e]
-                be = e
+        be, bc = _heaviest_unused(used, cnt, k)
         if be < 0:
             break
         used[be] = True
-        if same[be]:
-            dx = fv[be, 0]
-            dy = fv[be, 1]
-            dz = fv[be, 2]
-            q = 0.0
-        else:
-            sx = sums[be, 0]
-            sy = sums[be, 1]
-            sz = sums[be, 2]
-            s = np.sqrt(sx * sx + sy * sy + sz * sz)
-            if s > 1e-12 * bc:
-                dx = sx / s
-                dy = sy / s
-                dz = sz / s
-            else:
-                dx = ex[be, 0]
-                dy = ex[be, 1]
-                dz = ex[be, 2]
-            q = 1.0 - s / bc
-            q = min(1.0, max(0.0, q))
+        dx, dy, dz, q = _group_direction(ex, sums, fv, same, be, bc)
+        c0 = c1 = c2 = 0.0
         if q > 0.0:
-            # Tangent-plane covariance of the members about d, in d's frame: t^T M t,
-            # t^T M b, b^T M b with M the members' mean n n^T (their mean is along d, so
-            # these are central moments).
-            tx, ty, tz, bx, by, bz = frame(dx, dy, dz)
-            inv = 1.0 / bc
-            m0, m1, m2 = mom[be, 0] * inv, mom[be, 1] * inv, mom[be, 2] * inv
-            m3, m4, m5 = mom[be, 3] * inv, mom[be, 4] * inv, mom[be, 5] * inv
-            mtx = m0 * tx + m1 * ty + m2 * tz
-            mty = m1 * tx + m3 * ty + m4 * tz
-            mtz = m2 * tx + m4 * ty + m5 * tz
-            mbx = m0 * bx + m1 * by + m2 * bz
-            mby = m1 * bx + m3 * by + m4 * bz
-            mbz = m2 * bx + m4 * by + m5 * bz
-            oc[slot, 0] = max(0.0, tx * mtx + ty * mty + tz * mtz)
-            oc[slot, 1] = tx * mbx + ty * mby + tz * mbz
-            oc[slot, 2] = max(0.0, bx * mbx + by * mby + bz * mbz)
-        else:
-            oc[slot, 0] = 0.0
-            oc[slot, 1] = 0.0
-            oc[slot, 2] = 0.0
+            c0, c1, c2 = _group_covariance(mom, be, bc, dx, dy, dz)
+        oc[slot, 0] = c0
+        oc[slot, 1] = c1
+        oc[slot, 2] = c2
         odir[slot, 0] = dx
         odir[slot, 1] = dy
         odir[slot, 2] = dz
         ow[slot] = bc / n
         oq[slot] = q
         slot += 1
-    for s2 in range(slot, nslots):
+    for s2 in range(slot, ow.shape[0]):
         odir[s2, 0] = 0.0
         odir[s2, 1] = 0.0
         odir[s2, 2] = 1.0
@@ -377,52 +566,86 @@ def _texel(normals, y0, y1, x0, x1, k_req, max_cycles, max_samples, alpha0, deca
         oc[s2, 0] = 0.0
         oc[s2, 1] = 0.0
         oc[s2, 2] = 0.0
+
+
+@njit(cache=True)
+def _texel(normals, blk, prm, sc, out):
+    """Learn and group one texel's block (module docstring, steps 2-5) into its slots
+    ``out`` (a `_Groups` of one texel); return the cycles run (negative when the cycle cap
+    stopped it). ``sc.state`` must hold the texel's seeded stream.
+
+    The scratch arrays leave their NamedTuple here, and each step gets the ones it uses:
+    an inline step handed the whole `_Scratch` reference-counts all 13 arrays per call
+    (SBM learning ran about 1.1x slower that way).
+    """
+    perm, sv, order, memb, ex, cnt = sc.perm, sc.sv, sc.order, sc.memb, sc.ex, sc.cnt
+    rates, state = sc.rates, sc.state
+    n = (blk.y1 - blk.y0) * (blk.x1 - blk.x0)
+    ns = min(n, prm.max_samples)
+    k = _seed_exemplars(normals, blk, n, ns, prm.k, perm, ex, state)
+    cycles = 0
+    if k >= 2:
+        # Steps 3-4: competitive learning of the k exemplars on the learning set.
+        _learning_set(normals, blk, ns, perm, sv, memb)
+        alpha = prm.alpha
+        prev_err = np.inf
+        done = False
+        for _cycle in range(prm.max_cycles):
+            cycles += 1
+            _shuffle(order, ns, state)
+            _visit(order, sv, ex, cnt, rates, k, ns, alpha, prm.neighbourhood)
+            k, nrep = _replace_dead(ex, sv, cnt, k, ns)
+            changed, err, empty = _assign(ex, sv, cnt, memb, k, ns)
+            if changed == 0 and nrep == 0 and not empty:
+                done = True
+                break
+            err /= ns
+            if not err < prev_err * (1.0 - _STALL):
+                alpha *= prm.decay
+            prev_err = err
+        if not done:
+            cycles = -cycles
+    _gather_groups(normals, blk, k, ex, cnt, sc.sums, sc.mom, sc.fv, sc.same, sc.used)
+    _write_groups(sc, k, n, out)
     return cycles
 
 
+@njit(cache=True, inline="always")
+def _largest_gap(bounds):
+    """Largest ``bounds[i + 1] - bounds[i]``: the longest block side."""
+    m = 0
+    for i in range(bounds.shape[0] - 1):
+        m = max(m, bounds[i + 1] - bounds[i])
+    return m
+
+
 @njit(cache=True, parallel=True)
-def _level_kernel(normals, row_b, col_b, k_req, seed, level, max_cycles, max_samples,
-                  alpha0, decay, nb, out_dir, out_w, out_q, out_c, out_cycles):
+def _level_kernel(normals, row_b, col_b, prm, out, out_cycles):
+    """Every texel of a level: blocks ``row_b`` x ``col_b`` (block_bounds), parameters
+    ``prm`` (`_Learning`), groups into ``out`` (`_Groups` of the level), cycles into
+    ``out_cycles`` (H_L, W_L)."""
     hl = row_b.shape[0] - 1
     wl = col_b.shape[0] - 1
     ntex = hl * wl
-    maxh = 0
-    for i in range(hl):
-        maxh = max(maxh, row_b[i + 1] - row_b[i])
-    maxw = 0
-    for i in range(wl):
-        maxw = max(maxw, col_b[i + 1] - col_b[i])
-    nmax = maxh * maxw
-    smax = min(nmax, max_samples)
+    nmax = _largest_gap(row_b) * _largest_gap(col_b)
+    smax = min(nmax, prm.max_samples)
     # Fixed chunks, each with its own scratch; a texel's result depends only on its own
     # seeded stream, so the chunking and thread count cannot change the output.
     nchunks = min(ntex, 1024)
-    seed_mix = mix64(seed)
-    level_mix = mix64(np.uint64(level) ^ seed_mix)
+    seed_mix = mix64(prm.seed)
+    level_mix = mix64(np.uint64(prm.level) ^ seed_mix)
     for ch in prange(nchunks):
         t0 = ch * ntex // nchunks
         t1 = (ch + 1) * ntex // nchunks
-        perm = np.empty(nmax, np.int64)
-        sv = np.empty((smax, 3))
-        order = np.empty(smax, np.int64)
-        memb = np.empty(smax, np.int64)
-        ex = np.empty((k_req, 3))
-        cnt = np.empty(k_req, np.int64)
-        sums = np.empty((k_req, 3))
-        mom = np.empty((k_req, 6))
-        fv = np.empty((k_req, 3))
-        used = np.empty(k_req, np.bool_)
-        same = np.empty(k_req, np.bool_)
-        rates = np.empty(k_req)
-        state = np.empty(1, np.uint64)
+        sc = _new_scratch(nmax, smax, prm.k)
         for t in range(t0, t1):
             ty = t // wl
             tx = t - ty * wl
-            state[0] = mix64(level_mix + mix64(np.uint64(t)))
-            out_cycles[ty, tx] = _texel(normals, row_b[ty], row_b[ty + 1], col_b[tx], col_b[tx + 1],
-                                        k_req, max_cycles, max_samples, alpha0, decay, nb,
-                                        perm, sv, order, memb, ex, cnt, sums, mom, fv, used, same, rates,
-                                        state, out_dir[ty, tx], out_w[ty, tx], out_q[ty, tx], out_c[ty, tx])
+            sc.state[0] = mix64(level_mix + mix64(np.uint64(t)))
+            blk = _Block(row_b[ty], row_b[ty + 1], col_b[tx], col_b[tx + 1])
+            texel_out = _Groups(out.direction[ty, tx], out.weight[ty, tx], out.spread[ty, tx],
+                                out.covariance[ty, tx])
+            out_cycles[ty, tx] = _texel(normals, blk, prm, sc, texel_out)
 
 
 # --------------------------------------------------------------------------- python API
@@ -468,14 +691,13 @@ def sbm_level(normals: np.ndarray, level: int, k: int, *, seed: int = 0,
     row_b, col_b = block_bounds(h, hl), block_bounds(w, wl)
     biggest = int(np.max(np.diff(row_b)) * np.max(np.diff(col_b)))
     slots = min(k, biggest)
-    out_dir = np.empty((hl, wl, slots, 3), np.float32)
-    out_w = np.empty((hl, wl, slots), np.float32)
-    out_q = np.empty((hl, wl, slots), np.float32)
-    out_c = np.empty((hl, wl, slots, 3), np.float32)
+    out = _Groups(np.empty((hl, wl, slots, 3), np.float32), np.empty((hl, wl, slots), np.float32),
+                  np.empty((hl, wl, slots), np.float32), np.empty((hl, wl, slots, 3), np.float32))
     cycles = np.empty((hl, wl), np.int64)
-    _level_kernel(normals, row_b, col_b, slots, np.uint64(seed), level, int(max_cycles), int(max_samples),
-                  float(alpha), float(alpha_decay), float(neighbourhood), out_dir, out_w, out_q, out_c, cycles)
-    return SBMLevel(level, out_dir, out_w, out_q, out_c), cycles
+    prm = _Learning(slots, np.uint64(seed), level, int(max_cycles), int(max_samples), float(alpha),
+                    float(alpha_decay), float(neighbourhood))
+    _level_kernel(normals, row_b, col_b, prm, out, cycles)
+    return SBMLevel(level, *out), cycles
 
 
 def learn_block(vectors, k: int, *, seed: int = 0, level: int = 1, **options):
