@@ -62,6 +62,7 @@ sub-texel accuracy on large levels); per-pixel set-up is float64.
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
@@ -87,6 +88,100 @@ _GH3_SD = 0.3
 _DDA_FACTOR = 1.5
 # Longest tap Gaussian, in multiples of the level's larger side (bounds memory/time).
 _MAX_PERIODS = 16.0
+
+
+class _EwaSettings(NamedTuple):
+    """The scalar settings of one :func:`sample_ewa` call, as the kernel reads them.
+
+    Attributes
+    ----------
+    width, height : float
+        Level-0 size, texels.
+    sigma : float
+        Pixel-filter standard deviation, pixels.
+    max_aniso : float
+        Anisotropy clamp (``l2 >= l1 / max_aniso``); <= 0 means none.
+    level_texels : float
+        Minor-axis standard deviation, texels of the finer level, that enters a level.
+    radius : float
+        Truncation radius of the Gaussian, standard deviations.
+    """
+
+    width: float
+    height: float
+    sigma: float
+    max_aniso: float
+    level_texels: float
+    radius: float
+
+
+class _Level(NamedTuple):
+    """One level of the packed pyramid ``data`` (P, C): rows ``off : off + w * h``, row-major.
+
+    Scalars only, like :class:`_Rule` and :class:`_Start`: the tap loops get the arrays
+    (``data``; ``cv``, float64 -> data dtype casts; ``acc``, the level's float64 channel
+    totals; the rules' nodes and weights) as arguments of their own, because a NamedTuple
+    holding arrays costs reference counting each time the loops build or read it (EWA
+    ran about 1.2x slower that way).
+
+    Attributes
+    ----------
+    off : int
+        First row of the level.
+    w, h : int
+        Level size, texels.
+    """
+
+    off: int
+    w: int
+    h: int
+
+
+class _Rule(NamedTuple):
+    """A quadrature rule along one axis of the tap Gaussian (see :func:`_axis_rule`); its
+    offsets (texels of the level; unused by long rows) and weights travel beside it as
+    arrays ``nodes, weights`` (>= n_taps,).
+
+    Attributes
+    ----------
+    n_taps : int
+        Taps (long rows: the taps on one side of the centre).
+    kind : int
+        0 single tap, 1 Gauss-Hermite, 2 uniform.
+    sd : float
+        Standard deviation along the axis, texels of the level.
+    long_rows : bool
+        Major axis only: taps one primary texel apart (:func:`_dda_row`).
+    spacing : float
+        Major axis only: ``1 / max(|ex|, |ey|)``, the long rows' tap spacing, texels.
+    """
+
+    n_taps: int
+    kind: int
+    sd: float
+    long_rows: bool
+    spacing: float
+
+
+class _Start(NamedTuple):
+    """The pixel's centre on one level.
+
+    Attributes
+    ----------
+    x, y : float
+        Continuous texel coordinates of the level (texel centres at integers).
+    ix, iy : int
+        ``floor(x), floor(y)`` wrapped into the level.
+    fx, fy : float
+        ``x - floor(x)``, ``y - floor(y)``, in [0, 1).
+    """
+
+    x: float
+    y: float
+    ix: int
+    iy: int
+    fx: float
+    fy: float
 
 
 @njit(cache=True)
@@ -117,48 +212,132 @@ def _axis_rule(sd, radius, h, nodes, wts):
     return 2 * m + 1, 2
 
 
+@njit(cache=True, inline="always")
+def _room(radius, sd):
+    """Rule buffer length that holds the taps of a Gaussian of std ``sd``."""
+    return int(2.0 * radius * max(sd, 1.0)) + 3
+
+
+@njit(cache=True, inline="always")
+def _finite_pixel(s, t, J, n):
+    return (np.isfinite(J[n, 0, 0]) and np.isfinite(J[n, 0, 1]) and np.isfinite(J[n, 1, 0])
+            and np.isfinite(J[n, 1, 1]) and np.isfinite(s[n]) and np.isfinite(t[n]))
+
+
+@njit(cache=True, inline="always")
+def _texture_gaussian(J, n, opt):
+    """Covariance ``Sigma = sigma^2 J J^T`` (level-0 texels^2) after the anisotropy clamp,
+    and its minor-axis standard deviation: ``(sxx, sxy, syy, sigma * l2)``."""
+    l1, l2, e1x, e1y, _vx, _vy, _sg = svd2(J[n, 0, 0], J[n, 0, 1], J[n, 1, 0], J[n, 1, 1])
+    l1 = max(l1, MIN_AXIS)
+    l2 = max(l2, MIN_AXIS)
+    if opt.max_aniso > 0.0:
+        l2 = max(l2, l1 / opt.max_aniso)
+    q1 = (opt.sigma * l1) ** 2
+    q2 = (opt.sigma * l2) ** 2
+    return (q1 * e1x * e1x + q2 * e1y * e1y, (q1 - q2) * e1x * e1y, q1 * e1y * e1y + q2 * e1x * e1x,
+            opt.sigma * l2)
+
+
+@njit(cache=True, inline="always")
+def _level_pair(minor_sd, level_texels, nl):
+    """The finer level ``L0`` and the blend ``f`` towards ``L0 + 1`` (0 on the last level)."""
+    lod = min(max(math.log2(minor_sd / level_texels), 0.0), nl - 1.0)
+    L0 = int(math.floor(lod))
+    f = lod - L0
+    if L0 >= nl - 1:
+        L0 = nl - 1
+        f = 0.0
+    return L0, f
+
+
+@njit(cache=True, inline="always")
+def _level_axes(pyr_var, opt, cov, L, wL, hL):
+    """Standard deviations ``d1 >= d2`` (texels of level L) and major axis ``(ex, ey)`` of
+    the tap Gaussian on level L (variance matching, module docstring)."""
+    sxx, sxy, syy = cov
+    a = opt.width / wL
+    b = opt.height / hL
+    # Covariance on this level's lattice, less what the pyramid and the
+    # bilinear tent of this level already contribute (variance matching):
+    # target tent(1/6) + Sigma = pyr_var + tent(a^2/6) + Sigma_L.
+    pxx = (sxx + (1.0 - a * a) / 6.0 - pyr_var[L, 0]) / (a * a)
+    pyy = (syy + (1.0 - b * b) / 6.0 - pyr_var[L, 1]) / (b * b)
+    pxy = sxy / (a * b)
+    if hL == 1:  # level constant along y: marginal along x
+        lam1, lam2, ex, ey = max(pxx, 0.0), 0.0, 1.0, 0.0
+    elif wL == 1:
+        lam1, lam2, ex, ey = max(pyy, 0.0), 0.0, 0.0, 1.0
+    else:
+        lam1, lam2, ex, ey = sym_eig(pxx, pxy, pyy)
+        lam1 = max(lam1, 0.0)
+        lam2 = max(lam2, 0.0)
+    # A Gaussian this many level-sizes long already averages the (periodic)
+    # level out; the cap bounds the taps when max_anisotropy is None.
+    cap = _MAX_PERIODS * max(wL, hL)
+    d1 = min(math.sqrt(lam1), cap)
+    return d1, min(math.sqrt(lam2), d1), ex, ey
+
+
+@njit(cache=True, inline="always")
+def _major_rule(n1, w1, d1, ex, ey, radius):
+    """The `_Rule` along the major axis, into ``n1, w1``: long rows with one primary
+    texel per tap when the axis is long enough, else a general rule."""
+    hd = 1.0 / max(abs(ex), abs(ey))
+    if _DDA_FACTOR * hd <= d1:
+        m1 = int(math.floor(radius * d1 / hd))
+        for i in range(m1 + 1):
+            w1[i] = math.exp(-0.5 * (i * hd / d1) ** 2)
+        return _Rule(m1, 2, d1, True, hd)
+    m1, kind1 = _axis_rule(d1, radius, min(1.0, d1), n1, w1)
+    return _Rule(m1, kind1, d1, False, hd)
+
+
+@njit(cache=True, inline="always")
+def _level_start(sw, tw, wL, hL):
+    x = sw * wL - 0.5  # continuous texel coordinates on this level
+    y = tw * hL - 0.5
+    xf = math.floor(x)
+    yf = math.floor(y)
+    return _Start(x, y, int(xf) % wL, int(yf) % hL, x - xf, y - yf)
+
+
+@njit(cache=True, inline="always")
+def _add4(acc, C, s0, s1, s2, s3):
+    """acc[:C] += (s0, s1, s2, s3)[:C]."""
+    acc[0] += s0
+    if C > 1:
+        acc[1] += s1
+    if C > 2:
+        acc[2] += s2
+    if C > 3:
+        acc[3] += s3
+
+
 @njit(cache=True, nogil=True)
-def _ewa_kernel(data, offs, ws, hs, pyr_var, W0, H0, s, t, J, sigma, max_aniso,
-                level_texels, radius, out):
+def _ewa_kernel(pyr, pyr_var, opt, s, t, J, out):
     """out[n] = sum over two levels of w_L * EWA_L(n) (module docstring); 0 if invalid.
 
-    data (P, C) float32/64 with offs, ws, hs (n_levels,) int64 (PackedLevels);
-    pyr_var (n_levels, 2) the pyramid's blur per level (boxpyramid.level_variances);
-    s, t (N,) and J (N, 2, 2) float64 as given by the caller; max_aniso <= 0 means
-    no clamp.
+    pyr a PackedLevels (data (P, C) float32/64); pyr_var (n_levels, 2) the pyramid's
+    blur per level (boxpyramid.level_variances); opt an `_EwaSettings`; s, t (N,), J (N, 2, 2)
+    float64. The arrays leave their NamedTuples once, and the general rows' taps stay
+    in this loop: an inline step with array arguments and a loop costs reference counting.
     """
+    data, offs, ws, hs = pyr.data, pyr.offsets, pyr.widths, pyr.heights
     nl = ws.shape[0]
     C = data.shape[1]
     cv = np.empty(8, dtype=data.dtype)  # float64 -> data dtype casts
     acc = np.zeros(C)  # float64 totals of per-row sums (rows sum in the data dtype)
-    n1 = np.empty(256)
-    w1 = np.empty(256, dtype=data.dtype)
-    n2 = np.empty(256)
-    w2 = np.empty(256)
-    r2 = radius * radius
+    n1, w1 = np.empty(256), np.empty(256, dtype=data.dtype)  # major-axis rule
+    n2, w2 = np.empty(256), np.empty(256)  # minor-axis rule
+    r2 = opt.radius * opt.radius
     for n in range(s.shape[0]):
         for c in range(C):
             out[n, c] = 0
-        ja, jb, jc, jd = J[n, 0, 0], J[n, 0, 1], J[n, 1, 0], J[n, 1, 1]
-        if not (np.isfinite(ja) and np.isfinite(jb) and np.isfinite(jc) and np.isfinite(jd)
-                and np.isfinite(s[n]) and np.isfinite(t[n])):
+        if not _finite_pixel(s, t, J, n):
             continue
-        l1, l2, e1x, e1y, _vx, _vy, _sg = svd2(ja, jb, jc, jd)
-        l1 = max(l1, MIN_AXIS)
-        l2 = max(l2, MIN_AXIS)
-        if max_aniso > 0.0:
-            l2 = max(l2, l1 / max_aniso)
-        q1 = (sigma * l1) ** 2
-        q2 = (sigma * l2) ** 2
-        sxx = q1 * e1x * e1x + q2 * e1y * e1y
-        sxy = (q1 - q2) * e1x * e1y
-        syy = q1 * e1y * e1y + q2 * e1x * e1x
-        lod = min(max(math.log2(sigma * l2 / level_texels), 0.0), nl - 1.0)
-        L0 = int(math.floor(lod))
-        f = lod - L0
-        if L0 >= nl - 1:
-            L0 = nl - 1
-            f = 0.0
+        sxx, sxy, syy, minor_sd = _texture_gaussian(J, n, opt)
+        L0, f = _level_pair(minor_sd, opt.level_texels, nl)
         # np.floor stays float64: numba's math.floor returns int64, which overflows for |s| >= 2^63.
         sw = s[n] - np.floor(s[n])
         tw = t[n] - np.floor(t[n])
@@ -167,131 +346,107 @@ def _ewa_kernel(data, offs, ws, hs, pyr_var, W0, H0, s, t, J, sigma, max_aniso,
             wl = (1.0 - f) if k == 0 else f
             if wl <= 0.0:
                 continue
-            wL = ws[L]
-            hL = hs[L]
-            off = offs[L]
-            if wL == 1 and hL == 1:
+            lv = _Level(offs[L], ws[L], hs[L])
+            if lv.w == 1 and lv.h == 1:
                 cv[0] = wl
                 for c in range(C):
-                    out[n, c] += cv[0] * data[off, c]
+                    out[n, c] += cv[0] * data[lv.off, c]
                 continue
-            a = W0 / wL
-            b = H0 / hL
-            # Covariance on this level's lattice, less what the pyramid and the
-            # bilinear tent of this level already contribute (variance matching):
-            # target tent(1/6) + Sigma = pyr_var + tent(a^2/6) + Sigma_L.
-            pxx = (sxx + (1.0 - a * a) / 6.0 - pyr_var[L, 0]) / (a * a)
-            pyy = (syy + (1.0 - b * b) / 6.0 - pyr_var[L, 1]) / (b * b)
-            pxy = sxy / (a * b)
-            if hL == 1:  # level constant along y: marginal along x
-                lam1, lam2, ex, ey = max(pxx, 0.0), 0.0, 1.0, 0.0
-            elif wL == 1:
-                lam1, lam2, ex, ey = max(pyy, 0.0), 0.0, 0.0, 1.0
-            else:
-                lam1, lam2, ex, ey = sym_eig(pxx, pxy, pyy)
-                lam1 = max(lam1, 0.0)
-                lam2 = max(lam2, 0.0)
-            # A Gaussian this many level-sizes long already averages the (periodic)
-            # level out; the cap bounds the taps when max_anisotropy is None.
-            cap = _MAX_PERIODS * max(wL, hL)
-            d1 = min(math.sqrt(lam1), cap)
-            d2 = min(math.sqrt(lam2), d1)
-            lam1 = d1 * d1
-            lam2 = d2 * d2
-            # Rows: quadrature along the minor axis e2 = (-ey, ex).
-            need = int(2.0 * radius * max(d1, 1.0)) + 3
-            if need > n1.shape[0]:
-                n1 = np.empty(2 * need)
-                w1 = np.empty(2 * need, dtype=data.dtype)
-            need = int(2.0 * radius * max(d2, 1.0)) + 3
-            if need > n2.shape[0]:
-                n2 = np.empty(2 * need)
-                w2 = np.empty(2 * need)
-            m2, kind2 = _axis_rule(d2, radius, min(1.0, d2), n2, w2)
-            # Long rows along e1 with one primary texel per tap, or a general rule.
-            hd = 1.0 / max(abs(ex), abs(ey))
-            dda = _DDA_FACTOR * hd <= d1
-            if dda:
-                h1 = hd
-                m1 = int(math.floor(radius * d1 / h1))
-                for i in range(m1 + 1):
-                    w1[i] = math.exp(-0.5 * (i * h1 / d1) ** 2)
-                kind1 = 2
-            else:
-                m1, kind1 = _axis_rule(d1, radius, min(1.0, d1), n1, w1)
-            x = sw * wL - 0.5  # continuous texel coordinates on this level
-            y = tw * hL - 0.5
-            xf = math.floor(x)
-            yf = math.floor(y)
-            ix0 = int(xf) % wL
-            iy0 = int(yf) % hL
-            fx0 = x - xf
-            fy0 = y - yf
+            d1, d2, ex, ey = _level_axes(pyr_var, opt, (sxx, sxy, syy), L, lv.w, lv.h)
+            need1, need2 = _room(opt.radius, d1), _room(opt.radius, d2)
+            if need1 > n1.shape[0]:
+                n1, w1 = np.empty(2 * need1), np.empty(2 * need1, dtype=w1.dtype)
+            if need2 > n2.shape[0]:
+                n2, w2 = np.empty(2 * need2), np.empty(2 * need2)
+            # Rows: quadrature along the minor axis e2 = (-ey, ex), each along e1.
+            m2, kind2 = _axis_rule(d2, opt.radius, min(1.0, d2), n2, w2)
+            major = _major_rule(n1, w1, d1, ex, ey, opt.radius)
+            st = _level_start(sw, tw, lv.w, lv.h)
             for c in range(C):
                 acc[c] = 0
             wsum = 0.0
             for j in range(m2):
                 o2 = n2[j]
                 # Ellipse truncation only where both axes use the uniform rule.
-                lim = r2 - (o2 / d2) ** 2 if kind2 == 2 and kind1 == 2 else r2
-                g2 = w2[j]
-                if dda:
-                    nj = min(int(math.floor(d1 * math.sqrt(max(lim, 0.0)) / h1)), m1)
-                    wsum += _dda_row(data, off, wL, hL, ex, ey, x + o2 * -ey, y + o2 * ex,
-                                     nj, g2, w1, cv, acc)
+                lim = r2 - (o2 / d2) ** 2 if kind2 == 2 and major.kind == 2 else r2
+                if major.long_rows:
+                    nj = min(int(math.floor(d1 * math.sqrt(max(lim, 0.0)) / major.spacing)), major.n_taps)
+                    wsum += _dda_row(data, cv, acc, lv, ex, ey, st.x + o2 * -ey, st.y + o2 * ex, nj, w2[j], w1)
                 else:
-                    cv[0] = fx0 - o2 * ey
-                    cv[1] = fy0 + o2 * ex
+                    cv[0] = st.fx - o2 * ey
+                    cv[1] = st.fy + o2 * ex
                     cv[2] = ex
                     cv[3] = ey
-                    cv[4] = g2
+                    cv[4] = w2[j]
                     rx, ry, cex, cey, g2c = cv[0], cv[1], cv[2], cv[3], cv[4]
                     s0 = s1 = s2 = s3 = g2c - g2c
-                    for i in range(m1):
+                    for i in range(major.n_taps):
                         o1 = n1[i]
-                        if kind1 == 2 and (o1 / d1) ** 2 > lim + 1e-9:
+                        if major.kind == 2 and (o1 / major.sd) ** 2 > lim + 1e-9:
                             continue
                         cv[0] = o1
                         o1c = cv[0]
                         wt = g2c * w1[i]
-                        v0, v1, v2, v3 = tap4(data, off, wL, hL, ix0, iy0, rx + o1c * cex,
-                                              ry + o1c * cey, wt)
+                        v0, v1, v2, v3 = tap4(data, lv.off, lv.w, lv.h, st.ix, st.iy, rx + o1c * cex, ry + o1c * cey, wt)
                         s0 += v0
                         s1 += v1
                         s2 += v2
                         s3 += v3
                         wsum += wt
-                    acc[0] += s0
-                    if C > 1:
-                        acc[1] += s1
-                    if C > 2:
-                        acc[2] += s2
-                    if C > 3:
-                        acc[3] += s3
+                    _add4(acc, C, s0, s1, s2, s3)
             cv[0] = wl / wsum
             for c in range(C):
                 out[n, c] += cv[0] * acc[c]
 
 
-@njit(cache=True)
-def _dda_row(data, off, wL, hL, ex, ey, cx, cy, nj, g2, w1, cv, acc):
-    """One long row: taps at (cx, cy) + i h (ex, ey), |i| <= nj, one primary texel apart.
+@njit(cache=True, inline="always")
+def _dda_axes(ex, ey, cx, cy, nj, wL, hL):
+    """Long-row set-up: the primary axis is the texture axis closest to ``(ex, ey)``.
 
-    ``h = 1/max(|ex|, |ey|)``; weights ``g2 * w1[|i|]``. Returns the weight sum.
+    Returns ``(p0, q0, dq, Pp, Pq, Sp, Sq)``: the first tap's primary / secondary
+    coordinates, the secondary step per tap, the level's extents along the two axes and
+    their texel strides.
     """
-    xmajor = abs(ex) >= abs(ey)
-    if xmajor:
+    if abs(ex) >= abs(ey):
         if ex < 0.0:
             ex, ey = -ex, -ey
         dq = ey / ex  # secondary step per tap
-        p0, q0 = cx - nj, cy - nj * dq
-        Pp, Pq, Sp, Sq = wL, hL, 1, wL
-    else:
-        if ey < 0.0:
-            ex, ey = -ex, -ey
-        dq = ex / ey
-        p0, q0 = cy - nj, cx - nj * dq
-        Pp, Pq, Sp, Sq = hL, wL, wL, 1
+        return cx - nj, cy - nj * dq, dq, wL, hL, 1, wL
+    if ey < 0.0:
+        ex, ey = -ex, -ey
+    dq = ex / ey
+    return cy - nj, cx - nj * dq, dq, hL, wL, wL, 1
+
+
+@njit(cache=True, inline="always")
+def _dda_advance(tq, dq, one, iq, iq1, qoff, qoff1, off, Pq, Sq):
+    """Move the secondary coordinate by ``dq`` (|dq| <= 1): fraction ``tq``, texels
+    ``iq, iq1`` and their row offsets ``qoff, qoff1`` (wrapped)."""
+    tq += dq
+    if tq >= one:
+        tq -= one
+        iq = iq1
+        iq1 = iq + 1 if iq + 1 < Pq else 0
+        qoff = qoff1
+        qoff1 = off + iq1 * Sq
+    elif tq < 0:
+        tq += one
+        iq1 = iq
+        iq = iq - 1 if iq > 0 else Pq - 1
+        qoff1 = qoff
+        qoff = off + iq * Sq
+    return tq, iq, iq1, qoff, qoff1
+
+
+@njit(cache=True)
+def _dda_row(data, cv, acc, lv, ex, ey, cx, cy, nj, g2, w1):
+    """One long row: taps at (cx, cy) + i h (ex, ey), |i| <= nj, one primary texel apart.
+
+    ``h = 1/max(|ex|, |ey|)``; weights ``g2 * w1[|i|]``; adds the row to ``acc``.
+    Returns the weight sum.
+    """
+    off = lv.off
+    p0, q0, dq, Pp, Pq, Sp, Sq = _dda_axes(ex, ey, cx, cy, nj, lv.w, lv.h)
     pf = math.floor(p0)
     qf = math.floor(q0)
     ip = int(pf) % Pp
@@ -336,26 +491,8 @@ def _dda_row(data, off, wL, hL, ex, ey, cx, cy, nj, g2, w1, cv, acc):
         # one texel along the primary axis; the secondary moves by dq
         ip = ip1
         ip1 = ip + 1 if ip + 1 < Pp else 0
-        tq += dqc
-        if tq >= one:
-            tq -= one
-            iq = iq1
-            iq1 = iq + 1 if iq + 1 < Pq else 0
-            qoff = qoff1
-            qoff1 = off + iq1 * Sq
-        elif tq < 0:
-            tq += one
-            iq1 = iq
-            iq = iq - 1 if iq > 0 else Pq - 1
-            qoff1 = qoff
-            qoff = off + iq * Sq
-    acc[0] += s0
-    if C > 1:
-        acc[1] += s1
-    if C > 2:
-        acc[2] += s2
-    if C > 3:
-        acc[3] += s3
+        tq, iq, iq1, qoff, qoff1 = _dda_advance(tq, dqc, one, iq, iq1, qoff, qoff1, off, Pq, Sq)
+    _add4(acc, C, s0, s1, s2, s3)
     return wsum
 
 
@@ -405,10 +542,10 @@ def sample_ewa(texture, s, t, J, *, sigma: float = 0.5, precision: str = "float6
     pyr_var = level_variances(W0, H0)
     J = np.ascontiguousarray(J)
 
+    opt = _EwaSettings(float(W0), float(H0), sigma, mx, float(level_texels), float(radius))
+
     def run(a, b):
-        _ewa_kernel(packed.data, packed.offsets, packed.widths, packed.heights, pyr_var, float(W0),
-                    float(H0), s[a:b], t[a:b], J[a:b], sigma, mx, float(level_texels),
-                    float(radius), out[a:b])
+        _ewa_kernel(packed, pyr_var, opt, s[a:b], t[a:b], J[a:b], out[a:b])
 
     for_row_blocks(run, s.shape[0])
     return out.astype(np.float64)

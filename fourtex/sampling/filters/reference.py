@@ -40,13 +40,14 @@ from __future__ import annotations
 
 import math
 import warnings
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
 
 from fourtex._kernels.bilinear import bilerp_acc, tap4
 from fourtex._kernels.threads import for_row_blocks
-from fourtex.sampling.filters.common import check_coords, check_precision, check_sigma
+from fourtex.sampling.filters.common import PackedLevels, check_coords, check_precision, check_sigma
 from fourtex.sampling.filters.registry import FILTERS
 from fourtex.sampling.footprint import footprint, wrap_unit
 
@@ -106,6 +107,75 @@ def reference_grid(J, *, sigma: float = 0.5, density: float = 1.0, spacing: floa
     return n1, n2, capped, c1, c2, fp.v1, fp.v2, fp.valid
 
 
+class _Constants(NamedTuple):
+    """Texture size and one in the data dtype (float32 arithmetic stays float32).
+
+    Attributes
+    ----------
+    width, height : data dtype
+        Level-0 size, texels.
+    one : data dtype
+        1.0.
+    """
+
+    width: float
+    height: float
+    one: float
+
+
+class _AffineGrid(NamedTuple):
+    """Per-pixel integration grids of the affine reference (see :func:`reference_grid`).
+
+    Attributes
+    ----------
+    u0, v0 : ndarray (N,) float64
+        Pixel centre, level-0 texel coordinates (texel centres at integers).
+    c1, c2 : ndarray (N, 2) float64
+        Texture offset (level-0 texels) per pixel of screen offset along ``v1`` / ``v2``.
+    n1, n2 : ndarray (N,) int64
+        Samples along ``v1`` / ``v2`` (>= 2).
+    ok : ndarray (N,) bool
+        Pixels to integrate (others are left as they are).
+    half : float
+        Half-width of the window, pixels (``window * sigma``).
+    sigma : float
+        Pixel-filter standard deviation, pixels.
+    """
+
+    u0: np.ndarray
+    v0: np.ndarray
+    c1: np.ndarray
+    c2: np.ndarray
+    n1: np.ndarray
+    n2: np.ndarray
+    ok: np.ndarray
+    half: float
+    sigma: float
+
+
+class _Samples(NamedTuple):
+    """Exact-mode samples of consecutive pixels, in the data dtype.
+
+    Attributes
+    ----------
+    x, y : ndarray (M,)
+        Level-0 texel coordinates (non-finite: the ray missed).
+    weights : ndarray (M,)
+        Gaussian weights.
+    seg : ndarray (K + 1,) int64
+        Pixel k owns samples ``seg[k] : seg[k + 1]``.
+    cx, cy : ndarray (K,)
+        Pixel centres, read when every sample of a pixel missed.
+    """
+
+    x: np.ndarray
+    y: np.ndarray
+    weights: np.ndarray
+    seg: np.ndarray
+    cx: np.ndarray
+    cy: np.ndarray
+
+
 @njit(cache=True, inline="always")
 def _split(x, n):
     """x (float64, any finite value) wrapped into [0, n): (integer texel, fraction)."""
@@ -116,59 +186,77 @@ def _split(x, n):
     return i, x - i
 
 
+@njit(cache=True, inline="always")
+def _window_weights(m, h, half, sigma, wa):
+    """Gaussian weights of ``m`` samples ``h`` apart across ``[-half, half]`` into ``wa``
+    (data dtype); returns their float64 sum."""
+    wa_sum = 0.0
+    for i in range(m):
+        a = -half + i * h
+        wa[i] = math.exp(-0.5 * (a / sigma) ** 2)
+        wa_sum += wa[i]
+    return wa_sum
+
+
+@njit(cache=True, inline="always")
+def _affine_row(tex, grid, n, b, wb, wa, cv):
+    """One grid row of pixel ``n`` (screen offset ``b`` along v2, weight ``wb``): the
+    per-channel sums of ``wb * wa[i] * bilerp`` along v1, in the data dtype."""
+    data, W, H = tex.data, tex.widths[0], tex.heights[0]
+    half = grid.half
+    m1 = grid.n1[n]
+    h1 = 2.0 * half / (m1 - 1)
+    dx = h1 * grid.c1[n, 0]
+    dy = h1 * grid.c1[n, 1]
+    ix, fx = _split(grid.u0[n] + b * grid.c2[n, 0] - half * grid.c1[n, 0], W)
+    iy, fy = _split(grid.v0[n] + b * grid.c2[n, 1] - half * grid.c1[n, 1], H)
+    cv[0] = wb
+    wbc = cv[0]
+    s0 = s1 = s2 = s3 = wbc - wbc
+    for i in range(m1):
+        qx = fx + i * dx
+        qy = fy + i * dy
+        qxf = math.floor(qx)
+        qyf = math.floor(qy)
+        cv[0] = qx - qxf
+        cv[1] = qy - qyf
+        v0_, v1_, v2_, v3_ = tap4(data, 0, W, H, ix + int(qxf), iy + int(qyf), cv[0], cv[1], wbc * wa[i])
+        s0 += v0_
+        s1 += v1_
+        s2 += v2_
+        s3 += v3_
+    return s0, s1, s2, s3
+
+
 @njit(cache=True, nogil=True)
-def _reference_affine(data, W, H, consts, u0, v0, c1, c2, n1, n2, half, sigma, ok, out):
+def _reference_affine(tex, grid, out):
     """Affine reference: out[n] = sum g(a,b) bilerp(u0 + a c1 + b c2) / sum g.
 
-    u0, v0 level-0 texel coordinates (float64); consts = [1] in the data dtype;
-    half = window * sigma. Sample positions are always float64 (the
-    ground truth must not depend on the precision option); bilinear weights, texel
-    products and per-row sums use the data dtype, pixel totals float64.
+    tex a one-level PackedLevels; grid an `_AffineGrid`. Sample positions are always
+    float64 (the ground truth must not depend on the precision option); bilinear
+    weights, texel products and per-row sums use the data dtype, pixel totals float64.
     """
+    data = tex.data
     cv = np.empty(4, dtype=data.dtype)
     wa = np.empty(64, dtype=data.dtype)
-    zero = consts[0] - consts[0]
     C = data.shape[1]
-    for n in range(u0.shape[0]):
-        if not ok[n]:
+    half, sigma = grid.half, grid.sigma
+    for n in range(grid.u0.shape[0]):
+        if not grid.ok[n]:
             continue
-        m1 = n1[n]
-        m2 = n2[n]
-        h1 = 2.0 * half / (m1 - 1)
-        h2 = 2.0 * half / (m2 - 1)
-        dx = h1 * c1[n, 0]
-        dy = h1 * c1[n, 1]
+        m1 = grid.n1[n]
+        m2 = grid.n2[n]
         if m1 > wa.shape[0]:
             wa = np.empty(2 * m1, dtype=data.dtype)
-        wa_sum = 0.0
-        for i in range(m1):
-            a = -half + i * h1
-            wa[i] = math.exp(-0.5 * (a / sigma) ** 2)
-            wa_sum += wa[i]
+        wa_sum = _window_weights(m1, 2.0 * half / (m1 - 1), half, sigma, wa)
+        h2 = 2.0 * half / (m2 - 1)
         t0 = t1 = t2 = t3 = 0.0
         wsum = 0.0
         for j in range(m2):
             b = -half + j * h2
             wb = math.exp(-0.5 * (b / sigma) ** 2)
             wsum += wb * wa_sum
-            ix, fx = _split(u0[n] + b * c2[n, 0] - half * c1[n, 0], W)
-            iy, fy = _split(v0[n] + b * c2[n, 1] - half * c1[n, 1], H)
-            cv[0] = wb
-            wbc = cv[0]
-            s0 = s1 = s2 = s3 = zero
-            for i in range(m1):
-                qx = fx + i * dx
-                qy = fy + i * dy
-                qxf = math.floor(qx)
-                qyf = math.floor(qy)
-                cv[0] = qx - qxf
-                cv[1] = qy - qyf
-                v0_, v1_, v2_, v3_ = tap4(data, 0, W, H, ix + int(qxf), iy + int(qyf),
-                                          cv[0], cv[1], wbc * wa[i])
-                s0 += v0_
-                s1 += v1_
-                s2 += v2_
-                s3 += v3_
+            s0, s1, s2, s3 = _affine_row(tex, grid, n, b, wb, wa, cv)
             t0 += s0
             t1 += s1
             t2 += s2
@@ -183,32 +271,32 @@ def _reference_affine(data, W, H, consts, u0, v0, c1, c2, n1, n2, half, sigma, o
 
 
 @njit(cache=True)
-def _accumulate_segments(data, W, H, consts, x, y, wts, seg, cx, cy, out):
+def _accumulate_segments(tex, k, smp, out):
     """Per pixel k: out[k] = sum over samples seg[k]:seg[k+1] of w bilerp(x, y) / sum w.
 
-    Samples with non-finite x or y are skipped; a pixel with none left reads
-    (cx[k], cy[k]).
+    tex a one-level PackedLevels; k a `_Constants`; smp the `_Samples`. Samples with
+    non-finite x or y are skipped; a pixel with none left reads (cx[k], cy[k]).
     """
+    data, W, H = tex.data, tex.widths[0], tex.heights[0]
     C = data.shape[1]
     acc = np.zeros(C, dtype=data.dtype)
-    wf, hf, one = consts[0], consts[1], consts[2]
-    for k in range(seg.shape[0] - 1):
+    for p in range(smp.seg.shape[0] - 1):
         for c in range(C):
             acc[c] = 0
         wsum = 0.0
-        for m in range(seg[k], seg[k + 1]):
-            if np.isfinite(x[m]) and np.isfinite(y[m]):
-                bilerp_acc(data, 0, W, H, wf, hf, x[m], y[m], wts[m], acc)
-                wsum += wts[m]
+        for m in range(smp.seg[p], smp.seg[p + 1]):
+            if np.isfinite(smp.x[m]) and np.isfinite(smp.y[m]):
+                bilerp_acc(data, 0, W, H, k.width, k.height, smp.x[m], smp.y[m], smp.weights[m], acc)
+                wsum += smp.weights[m]
         if wsum > 0.0:
             for c in range(C):
-                out[k, c] = acc[c] / wsum
+                out[p, c] = acc[c] / wsum
         else:
             for c in range(C):
                 acc[c] = 0
-            bilerp_acc(data, 0, W, H, wf, hf, cx[k], cy[k], one, acc)
+            bilerp_acc(data, 0, W, H, k.width, k.height, smp.cx[p], smp.cy[p], k.one, acc)
             for c in range(C):
-                out[k, c] = acc[c]
+                out[p, c] = acc[c]
 
 
 def _texel_u(s, n):
@@ -271,8 +359,7 @@ def sample_reference(texture, s, t, J, *, sigma: float = 0.5, precision: str = "
     capped &= ok
     H, W, C = texture.pixels.shape
     data = np.ascontiguousarray(texture.pixels.reshape(-1, C), dtype=dtype)
-    consts = np.ones(1, dtype=dtype)
-    wh = np.array([W, H, 1.0], dtype=dtype)
+    tex = PackedLevels(data, np.array([0, H * W], np.int64), np.array([W], np.int64), np.array([H], np.int64))
     u0 = np.where(ok, _texel_u(s, W), 0.0)
     v0 = np.where(ok, _texel_u(t, H), 0.0)
     N = s.shape[0]
@@ -286,31 +373,40 @@ def sample_reference(texture, s, t, J, *, sigma: float = 0.5, precision: str = "
         todo = ok & ~huge
 
         def run(a, b):
-            _reference_affine(data, W, H, consts, u0[a:b], v0[a:b], c1[a:b], c2[a:b], n1[a:b], n2[a:b],
-                              half, sigma, todo[a:b], out[a:b])
+            grid = _AffineGrid(u0[a:b], v0[a:b], c1[a:b], c2[a:b], n1[a:b], n2[a:b], todo[a:b], half, sigma)
+            _reference_affine(tex, grid, out[a:b])
 
         for_row_blocks(run, N)
         out[huge] = texture.pixels.reshape(-1, C).mean(axis=0)
     else:
-        misses = _reference_exact(data, W, H, wh, s, t, u0, v0, v1, v2, n1, n2, half,
-                                  sigma, ok, ray_uv, int(chunk_samples), out, dtype)
+        grid = _AffineGrid(u0, v0, c1, c2, n1, n2, ok, half, sigma)
+        misses = _reference_exact(tex, grid, v1, v2, ray_uv, int(chunk_samples), out)
+    _report(stats, ok, capped, n1 * n2, misses, max_samples)
+    return out.astype(np.float64)
+
+
+def _report(stats, ok, capped, counts, misses, max_samples):
+    """Fill ``stats`` (when given) and warn when pixels hit the cap (``counts``: samples per pixel)."""
     n_capped = int(capped.sum())
-    counts = np.where(ok, n1 * n2, 0)
+    counts = np.where(ok, counts, 0)
     if stats is not None:
         stats.update(pixels=int(ok.sum()), capped=n_capped, samples=int(counts.sum()),
                      max_samples_per_pixel=int(counts.max(initial=0)), misses=int(misses))
     if n_capped:
         warnings.warn(f"reference: {n_capped} of {int(ok.sum())} pixels hit the cap of "
                       f"{max_samples} samples and were sampled more coarsely",
-                      SampleCapWarning, stacklevel=2)
-    return out.astype(np.float64)
+                      SampleCapWarning, stacklevel=3)
 
 
-def _reference_exact(data, W, H, consts, s, t, u0, v0, v1, v2, n1, n2, half, sigma, ok,
-                     ray_uv, chunk_samples, out, dtype):
-    """Exact-ray reference in chunks; returns the number of missed samples."""
-    idx_ok = np.flatnonzero(ok)
-    counts = (n1 * n2)[idx_ok]
+def _reference_exact(tex, grid, v1, v2, ray_uv, chunk_samples, out):
+    """Exact-ray reference of the ``grid.ok`` pixels in chunks of at most ``chunk_samples``
+    samples (``grid``: sample counts, window and centres; ``v1, v2`` (N, 2) its screen
+    axes); returns the number of missed samples."""
+    W, H = int(tex.widths[0]), int(tex.heights[0])
+    dtype = tex.data.dtype.type
+    consts = _Constants(dtype(W), dtype(H), dtype(1.0))
+    idx_ok = np.flatnonzero(grid.ok)
+    counts = (grid.n1 * grid.n2)[idx_ok]
     misses = 0
     start = 0
     while start < idx_ok.size:
@@ -318,38 +414,53 @@ def _reference_exact(data, W, H, consts, s, t, u0, v0, v1, v2, n1, n2, half, sig
         csum = np.cumsum(counts[start:])
         stop = start + max(1, int(np.searchsorted(csum, chunk_samples, side="right")))
         pix = idx_ok[start:stop]
-        cnt = counts[start:stop]
-        seg = np.zeros(pix.size + 1, dtype=np.int64)
-        seg[1:] = np.cumsum(cnt)
-        rep = np.repeat(np.arange(pix.size), cnt)
-        k = np.arange(seg[-1]) - seg[rep]
-        m1 = n1[pix][rep]
-        m2 = n2[pix][rep]
-        i = k % m1
-        j = k // m1
-        a = -half + i * (2.0 * half / (m1 - 1))
-        b = -half + j * (2.0 * half / (m2 - 1))
-        wts = np.exp(-0.5 * (a * a + b * b) / (sigma * sigma))
-        vp1, vp2 = v1[pix][rep], v2[pix][rep]
-        dX = a * vp1[:, 0] + b * vp2[:, 0]
-        dY = a * vp1[:, 1] + b * vp2[:, 1]
-        ss, tt = ray_uv(pix[rep].astype(np.int64), dX, dY)
-        ss = np.asarray(ss, dtype=np.float64)
-        tt = np.asarray(tt, dtype=np.float64)
-        if ss.shape != dX.shape or tt.shape != dX.shape:
-            raise ValueError(f"ray_uv must return two arrays of shape {dX.shape}, "
-                             f"got {ss.shape} and {tt.shape}")
-        hit = np.isfinite(ss) & np.isfinite(tt)
-        misses += int((~hit).sum())
-        x = np.where(hit, _texel_u(ss, W), np.nan)
-        y = np.where(hit, _texel_u(tt, H), np.nan)
-        res = np.zeros((pix.size, data.shape[1]), dtype=dtype)
-        _accumulate_segments(data, W, H, consts, x.astype(dtype), y.astype(dtype),
-                             wts.astype(dtype), seg, u0[pix].astype(dtype),
-                             v0[pix].astype(dtype), res)
+        seg, rep, wts, dX, dY = _chunk_samples(grid, v1, v2, pix, counts[start:stop])
+        x, y, missed = _ray_hits(ray_uv, pix[rep].astype(np.int64), dX, dY, W, H)
+        misses += missed
+        res = np.zeros((pix.size, tex.data.shape[1]), dtype=dtype)
+        smp = _Samples(x.astype(dtype), y.astype(dtype), wts.astype(dtype), seg, grid.u0[pix].astype(dtype),
+                       grid.v0[pix].astype(dtype))
+        _accumulate_segments(tex, consts, smp, res)
         out[pix] = res
         start = stop
     return misses
+
+
+def _chunk_samples(grid, v1, v2, pix, cnt):
+    """The grid samples of pixels ``pix`` (``cnt`` each, v1 fastest).
+
+    Returns ``seg`` (pixel k owns samples ``seg[k] : seg[k + 1]``), ``rep`` (each
+    sample's position in ``pix``), the Gaussian weights and the screen offsets dX, dY.
+    """
+    half = grid.half
+    seg = np.zeros(pix.size + 1, dtype=np.int64)
+    seg[1:] = np.cumsum(cnt)
+    rep = np.repeat(np.arange(pix.size), cnt)
+    k = np.arange(seg[-1]) - seg[rep]
+    m1 = grid.n1[pix][rep]
+    m2 = grid.n2[pix][rep]
+    i = k % m1
+    j = k // m1
+    a = -half + i * (2.0 * half / (m1 - 1))
+    b = -half + j * (2.0 * half / (m2 - 1))
+    wts = np.exp(-0.5 * (a * a + b * b) / (grid.sigma * grid.sigma))
+    vp1, vp2 = v1[pix][rep], v2[pix][rep]
+    return seg, rep, wts, a * vp1[:, 0] + b * vp2[:, 0], a * vp1[:, 1] + b * vp2[:, 1]
+
+
+def _ray_hits(ray_uv, index, dX, dY, W, H):
+    """Level-0 texel coordinates ``x, y`` of the rays' hits (NaN where a ray missed) and
+    the number of misses."""
+    ss, tt = ray_uv(index, dX, dY)
+    ss = np.asarray(ss, dtype=np.float64)
+    tt = np.asarray(tt, dtype=np.float64)
+    if ss.shape != dX.shape or tt.shape != dX.shape:
+        raise ValueError(f"ray_uv must return two arrays of shape {dX.shape}, "
+                         f"got {ss.shape} and {tt.shape}")
+    hit = np.isfinite(ss) & np.isfinite(tt)
+    x = np.where(hit, _texel_u(ss, W), np.nan)
+    y = np.where(hit, _texel_u(tt, H), np.nan)
+    return x, y, int((~hit).sum())
 
 
 FILTERS.register("reference", sample_reference)
