@@ -25,8 +25,9 @@ def frame(dx, dy, dz):
 
 
 @njit(cache=True, inline="always")
-def to_world(x, y, z, T, B, N, n):
-    """Tangent-space vector (x, y, z) of pixel ``n`` in world space."""
-    return (x * T[n, 0] + y * B[n, 0] + z * N[n, 0],
-            x * T[n, 1] + y * B[n, 1] + z * N[n, 1],
-            x * T[n, 2] + y * B[n, 2] + z * N[n, 2])
+def to_world(x, y, z, t, b, n):
+    """Tangent-space vector (x, y, z) in world space: ``x t + y b + z n`` for the tangent
+    frame ``t, b, n`` (3-tuples of floats)."""
+    return (x * t[0] + y * b[0] + z * n[0],
+            x * t[1] + y * b[1] + z * n[1],
+            x * t[2] + y * b[2] + z * n[2])

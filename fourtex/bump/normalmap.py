@@ -10,6 +10,7 @@ from __future__ import annotations
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 
@@ -19,24 +20,43 @@ from fourtex.core.errors import FourtexError
 from fourtex.core.levels import block_bounds, level_sizes
 from fourtex.formats.sbmfile import SBMLevel, load_sbm, read_sbm_header
 
-__all__ = ["NormalMap", "load_normal_map", "flat_normal_map"]
+__all__ = ["NormalMap", "PackedSBM", "load_normal_map", "flat_normal_map"]
 
 
-@dataclass
-class _Packed:
-    """A pyramid packed into flat arrays for the kernels."""
+class PackedSBM(NamedTuple):
+    """A pyramid of exemplar groups packed into flat arrays for the shading kernels.
 
-    dirs: np.ndarray      # (slots, 3)
-    weights: np.ndarray   # (slots,)
-    spreads: np.ndarray   # (slots,)
-    covs: np.ndarray      # (slots, 3) tangent-plane covariance; zeros: isotropic lobes
-    offsets: np.ndarray   # (levels,) first slot of each level
+    Texel ``(x, y)`` of level ``L`` owns the ``ks[L]`` slots from
+    ``offsets[L] + (y * widths[L] + x) * ks[L]`` on (unused slots have weight 0).
+
+    Attributes
+    ----------
+    dirs : ndarray (slots, 3) float64
+        Group directions, tangent space (the mean-normal pyramid: unnormalised means).
+    weights : ndarray (slots,) float64
+        Group weights (summing to 1 per texel).
+    spreads : ndarray (slots,) float64
+        ``Q = 1 - |mean|``.
+    covs : ndarray (slots, 3) float64
+        Tangent-plane covariance ``(c_tt, c_tb, c_bb)`` (radians^2); zeros: isotropic lobes.
+    offsets : ndarray (levels,) int64
+        First slot of each level.
+    widths, heights, ks : ndarray (levels,) int64
+        Level sizes (texels) and slots per texel.
+    """
+
+    dirs: np.ndarray
+    weights: np.ndarray
+    spreads: np.ndarray
+    covs: np.ndarray
+    offsets: np.ndarray
     widths: np.ndarray
     heights: np.ndarray
     ks: np.ndarray
 
 
-def _pack(levels) -> _Packed:
+def _pack(levels) -> PackedSBM:
+    """Pack SBMLevels (level 0 first) into a :class:`PackedSBM` (float64)."""
     dirs, ws, qs, cs, offs = [], [], [], [], []
     o = 0
     for lv in levels:
@@ -47,10 +67,10 @@ def _pack(levels) -> _Packed:
         cov = getattr(lv, "covariance", None)
         cs.append(np.zeros((ws[-1].shape[0], 3)) if cov is None else np.asarray(cov, np.float64).reshape(-1, 3))
         o += ws[-1].shape[0]
-    return _Packed(np.ascontiguousarray(np.concatenate(dirs)), np.concatenate(ws), np.concatenate(qs),
-                   np.ascontiguousarray(np.concatenate(cs)),
-                   np.array(offs, np.int64), np.array([lv.width for lv in levels], np.int64),
-                   np.array([lv.height for lv in levels], np.int64), np.array([lv.k for lv in levels], np.int64))
+    return PackedSBM(np.ascontiguousarray(np.concatenate(dirs)), np.concatenate(ws), np.concatenate(qs),
+                     np.ascontiguousarray(np.concatenate(cs)),
+                     np.array(offs, np.int64), np.array([lv.width for lv in levels], np.int64),
+                     np.array([lv.height for lv in levels], np.int64), np.array([lv.k for lv in levels], np.int64))
 
 
 def _mean_levels(normals: np.ndarray):
@@ -140,7 +160,7 @@ class NormalMap:
             self._normals[key] = np.ascontiguousarray(n)
         return self._normals[key]
 
-    def sbm(self, vectors=None, bump_scale: float = 1.0) -> _Packed:
+    def sbm(self, vectors=None, bump_scale: float = 1.0) -> PackedSBM:
         """The SBM pyramid packed for the kernels (learned in memory unless the file fits)."""
         if vectors is None:
             vectors = self.file_vectors if self.kind == "sbm" else "auto"
@@ -154,7 +174,7 @@ class NormalMap:
             self._cache[key] = _pack(levels)
         return self._cache[key]
 
-    def means(self, bump_scale: float = 1.0) -> _Packed:
+    def means(self, bump_scale: float = 1.0) -> PackedSBM:
         """The mean-normal pyramid (block means of the level-0 normals) packed for the kernels."""
         key = ("mean", float(bump_scale))
         if key not in self._cache:
