@@ -120,8 +120,9 @@ class BumpSampleCapWarning(UserWarning):
 class _Shader(NamedTuple):
     """The shading model as the kernels read it.
 
-    Flat on purpose: inside a numba loop, taking a NamedTuple of arrays out of another
-    one costs reference counting on every access (measured: 4-15x slower loops).
+    Flat on purpose: numba reference-counts every array of a NamedTuple handed to an
+    inline step, so a NamedTuple of arrays inside another costs that on every access
+    (docs/choices.md, "Kernel arguments: NamedTuples at the entry, plain arrays in the steps (issue 8)").
 
     Attributes
     ----------
