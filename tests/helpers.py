@@ -15,6 +15,8 @@ import pytest
 
 from fourtex.gpu.context import probe
 from fourtex.io.images import write_image
+from fourtex.preprocess.pipeline import preprocess_image
+from fourtex.sampling.texture import Texture
 
 #: The repository root and its bundled samples (textures, normals, scenes, environment).
 ROOT = Path(__file__).resolve().parents[1]
@@ -190,3 +192,21 @@ def bandlimited_sum(texture, s, t, J, sigma=0.5):
         e = S * np.exp(1j * (u[b, None] * ox + v[b, None] * oy))
         out[b] = (e @ coef).real
     return out
+
+
+def huge_column_case(column):
+    """A 16² one-channel texture with every frequency, 4 random (s, t), and ``J(big)``: a
+    footprint whose first column is ``big * column`` (second column (0.6, 0)).
+
+    Returns ``(texels, texture, s, t, J)``; the huge-column tests of the CPU and GL
+    Fourier filters share it.
+    """
+    rng = np.random.default_rng(3)
+    t = rng.random((16, 16, 1))
+    tex = Texture(t, bundle=preprocess_image(t, frequencies="all", fourier_from_level=0))
+    s, tt = rng.random(4), rng.random(4)
+
+    def J(big):
+        return np.array([[[big * column[0], 0.6], [big * column[1], 0.0]]]).repeat(4, 0)
+
+    return t, tex, s, tt, J

@@ -15,7 +15,7 @@ from fourtex.sampling.filters.common import packed_levels
 from fourtex.sampling.filters.trilinear import trilinear_kernel
 from fourtex.sampling.footprint import footprint, wrap_unit
 from fourtex.sampling.texture import Texture
-from helpers import SAMPLES, gl_or_skip
+from helpers import SAMPLES, gl_or_skip, huge_column_case
 
 SIZE = (40, 40)
 SCENES = ("slope", "tiled", "cube")
@@ -269,13 +269,7 @@ def test_gl_fourier_huge_column_keeps_its_direction(column):
     # Frequencies orthogonal to a 1e39-texel column still pass (see the CPU test in
     # tests/sampling/test_extremes.py): the GL value at 1e39 is the one at 1e12 (both past
     # every level and every other S_k), which differs between directions.
-    rng = np.random.default_rng(3)
-    t = rng.random((16, 16, 1))
-    tex = Texture(t, bundle=preprocess_image(t, frequencies="all", fourier_from_level=0))
-    s, tt = rng.random(4), rng.random(4)
-
-    def J(big):
-        return np.array([[[big * column[0], 0.6], [big * column[1], 0.0]]]).repeat(4, 0)
+    t, tex, s, tt, J = huge_column_case(column)
 
     got = sample("gl-fourier", tex, s, tt, J(1e39))
     np.testing.assert_allclose(got, sample("gl-fourier", tex, s, tt, J(1e12)), rtol=0, atol=1e-5)

@@ -5,9 +5,9 @@ import warnings
 import numpy as np
 import pytest
 
-from fourtex.preprocess.pipeline import preprocess_image
 from fourtex.sampling.filters import FILTERS, SampleCapWarning, filter_names, sample
 from fourtex.sampling.texture import Texture
+from helpers import huge_column_case
 
 TEX = Texture(np.random.default_rng(11).random((12, 10, 3)))
 MEAN = TEX.pixels.reshape(-1, 3).mean(axis=0)
@@ -82,13 +82,7 @@ def test_fourier_huge_column_keeps_its_direction(column, precision):
     # it (kx = -2 ky on a square texture), so the value at 1e39 or 1e300 is the value at
     # 1e30 (past every level and every other S_k). Clipping each entry at the float32 limit
     # turned (1e39, 2e39) into (c, c) and passed (k, -k) instead: float32 off by 0.08.
-    rng = np.random.default_rng(3)
-    t = rng.random((16, 16, 1))
-    tex = Texture(t, bundle=preprocess_image(t, frequencies="all", fourier_from_level=0))
-    s, tt = rng.random(4), rng.random(4)
-
-    def J(big):
-        return np.array([[[big * column[0], 0.6], [big * column[1], 0.0]]]).repeat(4, 0)
+    t, tex, s, tt, J = huge_column_case(column)
 
     want = sample("fourier", tex, s, tt, J(1e30))
     assert np.abs(want - t.mean()).max() > 1e-2  # the orthogonal terms matter
