@@ -13,15 +13,22 @@ from numba import njit
 
 
 @njit(cache=True, inline="always")
-def bilerp_acc(data, off, w, h, wf, hf, x, y, wt, acc):
-    """``acc += wt * bilinear(level, x, y)`` at continuous texel coords (any finite x, y).
+def bilerp4(data, off, w, h, wf, hf, x, y, wt, s0, s1, s2, s3):
+    """``(s0, s1, s2, s3) + wt * bilinear(level, x, y)``, channel by channel, for ``|x| <= wf``, ``|y| <= hf``.
 
     ``data[off:off + w*h]`` is the level (``w``, ``h`` ints; ``wf``, ``hf`` the same
     sizes as floats of the data dtype, so float32 arithmetic stays float32); texel
-    centres are at integer (x, y); both axes wrap periodically.
+    centres are at integer (x, y); both axes wrap periodically. Callers whose
+    coordinates are already in range (trilinear's ``s * w - 0.5`` with ``s`` in
+    ``[0, 1]``) skip the division-based wrap of :func:`bilerp_acc`: one conditional
+    add instead. Channels travel in registers (an accumulator array costs a store and
+    a load per channel and tap); channels beyond ``data.shape[1]`` (at most 4) are
+    returned unchanged.
     """
-    x = x - np.floor(x / wf) * wf
-    y = y - np.floor(y / hf) * hf
+    if x < 0:
+        x = x + wf
+    if y < 0:
+        y = y + hf
     fx0 = np.floor(x)
     fy0 = np.floor(y)
     fx = x - fx0
@@ -38,16 +45,45 @@ def bilerp_acc(data, off, w, h, wf, hf, x, y, wt, acc):
     iy1 = iy + 1
     if iy1 == h:
         iy1 = 0
-    r0 = off + iy * w
-    r1 = off + iy1 * w
-    for c in range(data.shape[1]):
-        t00 = data[r0 + ix, c]
-        t01 = data[r0 + ix1, c]
-        t10 = data[r1 + ix, c]
-        t11 = data[r1 + ix1, c]
-        top = t00 + fx * (t01 - t00)
-        bot = t10 + fx * (t11 - t10)
-        acc[c] += wt * (top + fy * (bot - top))
+    a0 = off + iy * w + ix
+    a1 = off + iy * w + ix1
+    b0 = off + iy1 * w + ix
+    b1 = off + iy1 * w + ix1
+    C = data.shape[1]
+    top = data[a0, 0] + fx * (data[a1, 0] - data[a0, 0])
+    bot = data[b0, 0] + fx * (data[b1, 0] - data[b0, 0])
+    s0 += wt * (top + fy * (bot - top))
+    if C > 1:
+        top = data[a0, 1] + fx * (data[a1, 1] - data[a0, 1])
+        bot = data[b0, 1] + fx * (data[b1, 1] - data[b0, 1])
+        s1 += wt * (top + fy * (bot - top))
+        if C > 2:
+            top = data[a0, 2] + fx * (data[a1, 2] - data[a0, 2])
+            bot = data[b0, 2] + fx * (data[b1, 2] - data[b0, 2])
+            s2 += wt * (top + fy * (bot - top))
+            if C > 3:
+                top = data[a0, 3] + fx * (data[a1, 3] - data[a0, 3])
+                bot = data[b0, 3] + fx * (data[b1, 3] - data[b0, 3])
+                s3 += wt * (top + fy * (bot - top))
+    return s0, s1, s2, s3
+
+
+@njit(cache=True, inline="always")
+def bilerp_acc(data, off, w, h, wf, hf, x, y, wt, acc):
+    """``acc += wt * bilinear(level, x, y)`` at continuous texel coords (any finite x, y).
+
+    As :func:`bilerp4` (same arithmetic), after wrapping ``x`` into ``[0, wf]`` with a
+    division; ``acc`` has ``data.shape[1]`` (at most 4) entries. Rounding can leave the
+    wrapped ``x`` a hair below 0 (``x`` just under a multiple of ``wf``):
+    :func:`bilerp4`'s conditional add then brings it back into the level.
+    """
+    x = x - np.floor(x / wf) * wf
+    y = y - np.floor(y / hf) * hf
+    z = wt - wt
+    # 0 + v is v: accumulating afterwards gives the bits of accumulating in place.
+    v = bilerp4(data, off, w, h, wf, hf, x, y, wt, z, z, z, z)
+    for c in range(acc.shape[0]):
+        acc[c] += v[c]
 
 
 @njit(cache=True, inline="always")

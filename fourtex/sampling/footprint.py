@@ -28,7 +28,7 @@ from numba import njit
 
 from fourtex._kernels.linalg import svd2
 
-__all__ = ["Footprint", "footprint", "svd2", "wrap_unit", "texel_coords", "bounded_columns", "MIN_AXIS"]
+__all__ = ["Footprint", "footprint", "footprint_row", "svd2", "wrap_unit", "texel_coords", "bounded_columns", "MIN_AXIS"]
 
 #: Smallest axis length in level-0 texels (docs/design.md §6): zero or tiny axes clamp to it.
 MIN_AXIS = 1e-6
@@ -97,10 +97,33 @@ def as_jacobian(J) -> np.ndarray:
     return J
 
 
+@njit(cache=True, inline="always")
+def footprint_row(a, b, c, d, lmax, n_angles, max_aniso):
+    """The footprint of one finite Jacobian ``[[a, b], [c, d]]`` (see :func:`footprint`).
+
+    Returns ``(l1, l2, ex, ey, vx, vy, sgn, theta, sector, lod, sub)``: the clamped
+    axes, ``e1``, ``v1``, the determinant's sign, the angle in degrees, the sector,
+    LOD and sub-level; ``max_aniso`` 0 for none. One step shared by
+    :func:`footprint` and the kernels that fuse their own set-up (``fourier``).
+    """
+    l1, l2, ex, ey, vx, vy, sgn = svd2(a, b, c, d)
+    l1 = max(l1, MIN_AXIS)
+    l2 = max(l2, MIN_AXIS)
+    if max_aniso > 0.0:
+        l2 = max(l2, l1 / max_aniso)
+    width = 180.0 / n_angles
+    th_deg = math.degrees(math.atan2(ey, ex)) % 180.0
+    if th_deg >= 180.0:  # -tiny % 180 rounds to 180
+        th_deg = 0.0
+    sector = int(math.floor((th_deg + 0.5 * width) / width)) % n_angles
+    lo = min(max(math.log2(l1), 0.0), lmax)
+    sub = min(max(math.log2(l2), 0.0), math.floor(lo))
+    return l1, l2, ex, ey, vx, vy, sgn, th_deg, sector, lo, sub
+
+
 @njit(cache=True)
 def _footprint_kernel(J, st, use_st, lmax, n_angles, max_aniso, l1o, l2o, e1, e2, v1, v2,
                       theta, lod, sub, sector, valid):
-    width = 180.0 / n_angles
     for n in range(J.shape[0]):
         a, b, c, d = J[n, 0, 0], J[n, 0, 1], J[n, 1, 0], J[n, 1, 1]
         ok = (np.isfinite(a) and np.isfinite(b) and np.isfinite(c) and np.isfinite(d))
@@ -109,25 +132,17 @@ def _footprint_kernel(J, st, use_st, lmax, n_angles, max_aniso, l1o, l2o, e1, e2
         valid[n] = ok
         if not ok:  # footprint of the identity keeps downstream arithmetic finite
             a, b, c, d = 1.0, 0.0, 0.0, 1.0
-        l1, l2, ex, ey, vx, vy, sgn = svd2(a, b, c, d)
-        l1 = max(l1, MIN_AXIS)
-        l2 = max(l2, MIN_AXIS)
-        if max_aniso > 0.0:
-            l2 = max(l2, l1 / max_aniso)
+        l1, l2, ex, ey, vx, vy, sgn, th, sec, lo, sb = footprint_row(a, b, c, d, lmax, n_angles, max_aniso)
         l1o[n] = l1
         l2o[n] = l2
         e1[n, 0], e1[n, 1] = ex, ey
         e2[n, 0], e2[n, 1] = -ey, ex
         v1[n, 0], v1[n, 1] = vx, vy
         v2[n, 0], v2[n, 1] = -sgn * vy, sgn * vx
-        th_deg = math.degrees(math.atan2(ey, ex)) % 180.0
-        if th_deg >= 180.0:  # -tiny % 180 rounds to 180
-            th_deg = 0.0
-        theta[n] = th_deg
-        sector[n] = int(math.floor((th_deg + 0.5 * width) / width)) % n_angles
-        lo = min(max(math.log2(l1), 0.0), lmax)
+        theta[n] = th
+        sector[n] = sec
         lod[n] = lo
-        sub[n] = min(max(math.log2(l2), 0.0), math.floor(lo))
+        sub[n] = sb
 
 
 def footprint(J, *, n_levels: int, n_angles: int = 4, max_anisotropy: float | None = None,
@@ -181,7 +196,7 @@ def footprint(J, *, n_levels: int, n_angles: int = 4, max_anisotropy: float | No
                      n_angles=int(n_angles))
 
 
-def bounded_columns(J, limit: float) -> np.ndarray:
+def bounded_columns(J, limit: float, *, return_scale: bool = False):
     """J (N, 2, 2) float64 with every column scaled by a power of two so its entries are at most ``limit``.
 
     A column ``(dU/dX, dV/dX)`` (or ``d/dY``) whose largest entry exceeds ``limit`` is
@@ -191,15 +206,24 @@ def bounded_columns(J, limit: float) -> np.ndarray:
     beyond any Gaussian response elsewhere. Clipping each entry instead would turn
     ``(1e39, 2e39)`` into ``(limit, limit)``: another direction. Other columns, and
     non-finite ones, are returned unchanged.
+
+    With ``return_scale`` also the (N, 2) float64 factors ``2^e`` (1 for unscaled
+    columns): ``J[:, :, j] == bounded[:, :, j] * scale[:, j]``, so a caller can undo the
+    scaling after a product (``(J^T omega)_j = (bounded^T omega)_j * scale_j``, exact
+    until it overflows to the infinity it should be). Without that, a column's small
+    entry is scaled with its huge one: ``(4, 1e308)`` against ``omega = (w, 0)`` gives
+    ``4 w / 16`` instead of ``4 w``.
     """
     J = np.array(J, dtype=np.float64)
     big = np.abs(J).max(axis=-2)  # (N, 2): the largest entry of each column
     over = np.isfinite(big) & (big > limit)
+    scale = np.ones(big.shape)
     if over.any():
         _, e = np.frexp(big[over] / limit)  # big / limit = m 2^e, m in [0.5, 1)
         n, j = np.nonzero(over)
         J[n, :, j] = np.ldexp(J[n, :, j], -e[:, None])
-    return J
+        scale[n, j] = np.ldexp(1.0, e)
+    return (J, scale) if return_scale else J
 
 
 def wrap_unit(x) -> np.ndarray:

@@ -84,6 +84,25 @@ def test_fourier_huge_column_keeps_its_direction(column, precision):
     # turned (1e39, 2e39) into (c, c) and passed (k, -k) instead: float32 off by 0.08.
     t, tex, s, tt, J = huge_column_case(column)
 
+@pytest.mark.parametrize("precision", PRECISIONS)
+def test_fourier_huge_entry_keeps_the_small_one_beside_it(precision):
+    # J = [[0.3, 0.6], [big, 0]]: the first column is (0.3, big). Terms with omega_y = 0
+    # see only 0.3 and 0.6 and pass; every other one is gone from big = 1e30 on. Scaling
+    # the column by a power of two to keep big representable used to scale its 0.3 too
+    # (float32 past 2e37, float64 past 1.1e307), so those terms were under-suppressed.
+    t, tex, s, tt, _ = huge_column_case((1.0, 1.0))
+
+    def J(big):
+        return np.array([[[0.3, 0.6], [big, 0.0]]]).repeat(4, 0)
+
+    want = sample("fourier", tex, s, tt, J(1e30))
+    assert np.abs(want - t.mean()).max() > 1e-2  # the passing terms matter
+    tol = 1e-12 if precision == "float64" else F32
+    for big in (1e39, 1e300, 1e308, -1e308):
+        np.testing.assert_allclose(sample("fourier", tex, s, tt, J(big), precision=precision), want,
+                                   rtol=0, atol=tol, err_msg=f"big={big}")
+
+
     want = sample("fourier", tex, s, tt, J(1e30))
     assert np.abs(want - t.mean()).max() > 1e-2  # the orthogonal terms matter
     tol = 1e-12 if precision == "float64" else F32

@@ -26,17 +26,20 @@ verification mode, not a renderer.
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numba
 import numpy as np
 
+from fourtex._kernels.fastmath import exp_neg, sincos
+from fourtex._kernels.threads import for_row_blocks
 from fourtex.preprocess.freqsets import candidates
 from fourtex.preprocess.pyramid import level_spectrum_to_level0
 from fourtex.preprocess.spectrum import dft2
 from fourtex.sampling.filters.common import check_coords, check_precision, check_sigma, pack_levels
 from fourtex.sampling.filters.registry import FILTERS
 from fourtex.sampling.filters.trilinear import trilinear_kernel
-from fourtex.sampling.footprint import bounded_columns, footprint, wrap_unit
+from fourtex.sampling.footprint import bounded_columns, footprint_row
 
 __all__ = ["sample_fourier", "band_terms", "fourier_data"]
 
@@ -70,16 +73,20 @@ def _packed_harsh(texture, data, dtype):
 
 
 def _packed_sets(texture, data, dtype):
-    """Per-bin arrays for the kernel, cached: omega (B, n, 2) and coef re/im (B, n, C)."""
+    """Per-bin arrays for the kernel, cached: a :class:`_Sets`.
+
+    omega is stored (B, 2, n), the x components of a bin's terms then its y components,
+    so the first pass of :func:`_terms_kernel` reads both as unit-stride rows (vector loads).
+    """
     cache = texture.__dict__.setdefault("_fourtex_packed_sets", {})
     key = (id(data), np.dtype(dtype).str)
     if key not in cache:
         sets = data.sets
         w, h = sets.width, sets.height
         nb, cap = sets.kx.shape
-        omega = np.zeros((nb, cap, 2), dtype=dtype)
-        omega[:, :, 0] = 2.0 * np.pi * sets.kx / w
-        omega[:, :, 1] = 2.0 * np.pi * sets.ky / h
+        omega = np.zeros((nb, 2, cap), dtype=dtype)
+        omega[:, 0, :] = 2.0 * np.pi * sets.kx / w
+        omega[:, 1, :] = 2.0 * np.pi * sets.ky / h
         re = np.ascontiguousarray(sets.coef.real, dtype=dtype)
         im = np.ascontiguousarray(sets.coef.imag, dtype=dtype)
         n_levels = len(data.levels)
@@ -87,7 +94,7 @@ def _packed_sets(texture, data, dtype):
         rows = -np.ones((angles, n_levels, n_levels), dtype=np.int64)
         for r, (a, L, S) in enumerate(sets.bins):
             rows[a, L, S] = r
-        cache[key] = (data, (omega, re, im, sets.count.astype(np.int64), rows))
+        cache[key] = (data, _Sets(omega, re, im, sets.count.astype(np.int64), rows))
     return cache[key][1]
 
 
@@ -149,24 +156,20 @@ def sample_fourier(texture, s, t, J, *, sigma: float = 0.5, precision: str = "fl
     if opts:
         raise ValueError(f"unknown fourier option(s): {', '.join(sorted(opts))}")
     n_levels = len(data.levels)
-    angles = data.params.angles
     K = data.params.fourier_from_level
-    fp = footprint(J * (2.0 * sigma), n_levels=n_levels, n_angles=angles)
-    ok = fp.valid & np.isfinite(s) & np.isfinite(t)
-    lod = np.where(ok, fp.lod, 0.0)
-    # The sub-level of each of the two levels: floor(clamp(log2 l2, 0, L)).
-    sub_raw = np.log2(fp.l2)
-    L0 = np.floor(lod).astype(np.int64)
-    L1 = np.minimum(L0 + 1, n_levels - 1)
-    S0 = np.clip(np.floor(sub_raw), 0, L0).astype(np.int64)
-    S1 = np.clip(np.floor(sub_raw), 0, L1).astype(np.int64)
-    frac = lod - L0
-    sw = np.where(ok, wrap_unit(s), 0.0)
-    tw = np.where(ok, wrap_unit(t), 0.0)
     h, w = data.levels[0].shape[:2]
-    # Level-0 texel coordinates wrapped into [0, W) x [0, H), float64.
-    u = np.mod(sw * w - 0.5, w)
-    v = np.mod(tw * h - 0.5, h)
+    N = s.shape[0]
+    g = _Geometry(np.empty(N, np.bool_), *(np.empty(N, np.int64) for _ in range(5)),
+                  *(np.empty(N) for _ in range(6)))
+    Jc = np.ascontiguousarray(J)
+
+    def run(a, b):
+        _geometry_kernel(s[a:b], t[a:b], Jc[a:b], 2.0 * sigma, n_levels, data.params.angles, w, h,
+                         _Geometry(*(x[a:b] for x in g)))
+
+    for_row_blocks(run, N)
+    ok, lod, frac, sw, tw, u, v = g.ok, g.lod, g.frac, g.sw, g.tw, g.u, g.v
+    L0, L1 = g.L0, g.L1
     nch = data.levels[0].shape[2]
     out = np.zeros((s.shape[0], nch), dtype=dtype)
     if band == "trilinear":
@@ -180,32 +183,123 @@ def sample_fourier(texture, s, t, J, *, sigma: float = 0.5, precision: str = "fl
                           sw.astype(dtype), tw.astype(dtype), lod.astype(dtype), ok, out)
     else:
         _exact_band(data, out, u, v, J, sigma, L0, L1, frac, ok, dtype)
-    omega, re, im, count, rows = _packed_sets(texture, data, dtype)
-    n_use = count.max(initial=0) if frequencies is None else int(frequencies)
-    if rows.size and omega.shape[1] and n_use > 0:
-        _terms_kernel(omega, re, im, count, rows, min(n_use, omega.shape[1]), fp.sector, L0, L1, S0, S1,
-                      frac.astype(dtype), u.astype(dtype), v.astype(dtype), _kernel_jacobian(J, dtype),
-                      dtype(0.5 * sigma * sigma), K, ok, out)
+    sets = _packed_sets(texture, data, dtype)
+    cap = sets.omega.shape[2]
+    n_use = sets.count.max(initial=0) if frequencies is None else int(frequencies)
+    if sets.rows.size and cap and n_use > 0:
+        Jd, widx, Jw, scale = _kernel_jacobian(J, dtype)
+        px = _Pixels(g.sector, L0, L1, g.S0, g.S1, frac.astype(dtype), u.astype(dtype), v.astype(dtype),
+                     Jd, ok, widx, Jw, scale)
+        _terms_kernel(sets, px, _Terms(min(n_use, cap), dtype(0.5 * sigma * sigma), 0.5 * sigma * sigma, K), out)
     return out.astype(np.float64)
 
 
-def _kernel_jacobian(J, dtype):
-    """J in the kernel dtype, its columns bounded so that ``J^T omega`` never overflows into ``inf - inf``.
+class _Geometry(NamedTuple):
+    """Per-pixel geometry of a ``fourier`` lookup, all (N,), float64 unless noted.
 
-    A column with an entry above ``JACOBIAN_CLAMP`` is scaled by a power of two
-    (:func:`fourtex.sampling.footprint.bounded_columns`): such a footprint already
-    suppresses every term whose ``omega`` is not orthogonal to the column to exactly 0
-    (``S_k = exp(-(sigma^2/2)(1e37 * 2 pi / 65536)^2)`` underflows), and the scaling keeps
-    the orthogonal ones orthogonal, so no value changes; without it a float32 cast of
-    3.4e38 becomes ``inf`` and ``0 * inf`` or ``inf - inf`` give NaN. (Clipping each entry
-    instead changed a column's direction: float32 values off by 0.08 at ``(1e39, 2e39)``.)
+    ok : bool, s, t and ``2 sigma J`` finite; sector, L0, L1, S0, S1 : int64 angle
+    sector, the two levels ``floor(lod)`` and ``min(L0 + 1, Lmax)``, and their
+    sub-levels ``clip(floor(log2 l2), 0, L)``; lod : ``clamp(log2 l1, 0, Lmax)``
+    (0 where not ok); frac : ``lod - L0``; sw, tw : ``s - floor(s)``, ``t - floor(t)``
+    (0 where not ok); u, v : level-0 texel coordinates ``sw W - 0.5`` and ``tw H - 0.5``
+    wrapped into [0, W] and [0, H].
+    """
+
+    ok: np.ndarray
+    sector: np.ndarray
+    L0: np.ndarray
+    L1: np.ndarray
+    S0: np.ndarray
+    S1: np.ndarray
+    lod: np.ndarray
+    frac: np.ndarray
+    sw: np.ndarray
+    tw: np.ndarray
+    u: np.ndarray
+    v: np.ndarray
+
+
+@numba.njit(cache=True, nogil=True)
+def _geometry_kernel(s, t, J, k2s, n_levels, n_angles, w, h, g):
+    """Fill the :class:`_Geometry` ``g`` from s, t (N,) and J (N, 2, 2), float64.
+
+    One pass with :func:`fourtex.sampling.footprint.footprint_row` on ``k2s * J``
+    (``k2s = 2 sigma``): the same operations as ``footprint()`` followed by the numpy
+    steps it replaces (about 250 ns of the filter's time in array passes,
+    docs/performance.md), so the same bits. Rows with non-finite J use the identity's
+    footprint, as ``footprint()`` does. Not ``parallel=True``: numba's parfors lose
+    writes into arrays taken from a NamedTuple (found here: ``g`` stayed unwritten), so
+    callers split rows with :func:`fourtex._kernels.threads.for_row_blocks` instead.
+    """
+    ok_, sector_, L0_, L1_, S0_, S1_ = g.ok, g.sector, g.L0, g.L1, g.S0, g.S1
+    lod_, frac_, sw_, tw_, u_, v_ = g.lod, g.frac, g.sw, g.tw, g.u, g.v
+    lmax = float(n_levels - 1)
+    wf = float(w)
+    hf = float(h)
+    for n in range(s.shape[0]):
+        a = J[n, 0, 0] * k2s
+        b = J[n, 0, 1] * k2s
+        c = J[n, 1, 0] * k2s
+        d = J[n, 1, 1] * k2s
+        jok = np.isfinite(a) and np.isfinite(b) and np.isfinite(c) and np.isfinite(d)
+        if not jok:
+            a, b, c, d = 1.0, 0.0, 0.0, 1.0
+        fr = footprint_row(a, b, c, d, lmax, n_angles, 0.0)
+        l2, sec, lo = fr[1], fr[8], fr[9]
+        ok = jok and np.isfinite(s[n]) and np.isfinite(t[n])
+        if not ok:
+            lo = 0.0
+        L0 = int(np.floor(lo))
+        L1 = min(L0 + 1, n_levels - 1)
+        sr = np.floor(math.log2(l2))
+        ok_[n] = ok
+        sector_[n] = sec
+        L0_[n] = L0
+        L1_[n] = L1
+        S0_[n] = int(min(max(sr, 0.0), float(L0)))
+        S1_[n] = int(min(max(sr, 0.0), float(L1)))
+        lod_[n] = lo
+        frac_[n] = lo - L0
+        sw = s[n] - np.floor(s[n]) if ok else 0.0
+        tw = t[n] - np.floor(t[n]) if ok else 0.0
+        sw_[n] = sw
+        tw_[n] = tw
+        x = sw * wf - 0.5
+        y = tw * hf - 0.5
+        u_[n] = x + wf if x < 0 else x  # np.mod(x, W) for x in [-0.5, W)
+        v_[n] = y + hf if y < 0 else y
+
+
+def _kernel_jacobian(J, dtype):
+    """The Jacobians as the terms kernel reads them: ``(Jd, widx, Jw, scale)``.
+
+    ``Jd`` (N, 2, 2) is J in the kernel dtype for the rows whose entries are all at
+    most ``JACOBIAN_CLAMP[dtype]``. The other rows ("wide": a float32 cast of 3.4e38
+    would be ``inf`` and ``0 * inf`` or ``inf - inf`` give NaN) are evaluated in
+    float64: ``widx`` (N,) int64 is their index into ``Jw`` (M, 2, 2) float64 (-1 for
+    the others), ``Jw`` their columns bounded by a power of two to float64's clamp and
+    ``scale`` (M, 2) the factors that undo it after the product
+    (:func:`fourtex.sampling.footprint.bounded_columns`). So ``J^T omega`` is the
+    float64 product, exact until it overflows to an infinity whose ``S_k`` is 0, a
+    column's small entries keep their value next to a huge one (scaling them with it
+    gave ``(4, 1e308) . (w, 0) = w / 4``), and frequencies orthogonal to a huge column
+    still pass (clipping each entry would change its direction: float32 values off by
+    0.08 at ``(1e39, 2e39)``).
     """
     lim = JACOBIAN_CLAMP[np.dtype(dtype).str]
-    return bounded_columns(J, lim).astype(dtype)
+    with np.errstate(invalid="ignore"):
+        wide = np.abs(J).max(axis=(1, 2)) > lim  # NaN rows are not ok: never read
+    widx = np.full(J.shape[0], -1, np.int64)
+    rows = np.flatnonzero(wide)
+    widx[rows] = np.arange(rows.size)
+    Jw, scale = bounded_columns(J[rows], JACOBIAN_CLAMP[np.dtype(np.float64).str], return_scale=True)
+    Jd = np.where(wide[:, None, None], 0.0, J).astype(dtype) if rows.size else J.astype(dtype)
+    return Jd, widx, Jw, scale
 
 
-#: Largest |J| entry the terms kernel sees, per dtype: max / 16 (two products of at most
-#: clamp * pi each stay finite; their squares may overflow to inf, which exp(-inf) = 0 handles).
+#: Largest |J| entry the terms kernel reads in its dtype: max / 16 (two products of at
+#: most clamp * pi each stay finite; their squares may overflow to inf, which
+#: exp(-inf) = 0 handles). Rows beyond it are evaluated in float64 (_kernel_jacobian).
 JACOBIAN_CLAMP = {np.dtype(np.float32).str: float(np.finfo(np.float32).max) / 16,
                   np.dtype(np.float64).str: float(np.finfo(np.float64).max) / 16}
 
@@ -229,41 +323,156 @@ def _exact_band(data, out, u, v, J, sigma, L0, L1, frac, ok, dtype):
             out[chunk] += (wgt[chunk, None] * val).astype(dtype)
 
 
-@numba.njit(cache=True, parallel=True)
-def _terms_kernel(omega, re, im, count, rows, n_use, sector, L0, L1, S0, S1, frac, u, v, J, half_s2, K, ok,
-                  out):
-    """out[n] += sum over the two levels' bins of weight * S_k * (Re cos phi - Im sin phi)."""
+class _Sets(NamedTuple):
+    """The frequency sets as the terms kernel reads them (data dtype unless noted).
+
+    omega : (B, 2, n) angular frequencies of each bin's terms, radians per level-0
+    texel (x row, then y row); re, im : (B, n, C) coefficients; count : (B,) int64
+    terms stored per bin; rows : (A, L, L) int64 bin index of (sector, level,
+    sub-level), -1 where none.
+    """
+
+    omega: np.ndarray
+    re: np.ndarray
+    im: np.ndarray
+    count: np.ndarray
+    rows: np.ndarray
+
+
+class _Pixels(NamedTuple):
+    """Per-pixel inputs of the terms kernel, all (N,) unless noted.
+
+    sector, L0, L1, S0, S1 : int64 angle sector, the two levels and their sub-levels;
+    frac : blend towards L1; u, v : level-0 texel coordinates wrapped into [0, W) and
+    [0, H); J : (N, 2, 2) Jacobians; ok : bool rows to evaluate; widx, Jw, scale :
+    the rows evaluated in float64 (:func:`_kernel_jacobian`). Data dtype except the
+    integers, ok and the float64 rows.
+    """
+
+    sector: np.ndarray
+    L0: np.ndarray
+    L1: np.ndarray
+    S0: np.ndarray
+    S1: np.ndarray
+    frac: np.ndarray
+    u: np.ndarray
+    v: np.ndarray
+    J: np.ndarray
+    ok: np.ndarray
+    widx: np.ndarray
+    Jw: np.ndarray
+    scale: np.ndarray
+
+
+class _Terms(NamedTuple):
+    """Scalars of the terms kernel: terms used per bin, ``sigma^2 / 2`` (data dtype, and
+    float64 for the wide rows) and the hybrid level K (bins below it are skipped: the MIP
+    part holds their full band)."""
+
+    n_use: int
+    half_s2: float
+    half_s2_64: float
+    K: int
+
+
+#: Rows per parallel block of the terms kernel: each block owns one pair of term buffers.
+_TERM_BLOCK = 256
+
+
+@numba.njit(cache=True, parallel=True, error_model="numpy")
+def _terms_kernel(sets, px, tk, out):
+    """out[n] += sum over the two levels' bins of weight * S_k * (Re cos phi - Im sin phi).
+
+    Two passes per bin (docs/performance.md): the first evaluates ``wgt * S_k cos phi_k``
+    and ``wgt * S_k sin phi_k`` for all the bin's terms into two buffers with the
+    branch-free :func:`fourtex._kernels.fastmath.exp_neg` and ``sincos``, a loop LLVM
+    vectorises (``error_model="numpy"`` keeps numba's division guard out of it); the
+    second accumulates the coefficients in the original term order. Against libm's
+    ``exp``/``cos``/``sin`` per term (the previous one-pass loop) the float64 sums
+    differ by at most 2.2e-16 per term (fastmath's bound), float32 by one float32 ulp
+    of a factor (the float64 result rounded once). ``sincos`` is exact to 2.3e-16 for
+    ``|phi| <= 2**20``; beyond (``pi (W + H) > 2**20``) its reduction error grows like
+    the rounding error of ``phi`` itself, ``|phi| 2**-53``.
+    """
+    omega, re, im, count, rows = sets.omega, sets.re, sets.im, sets.count, sets.rows
+    sector, L0, L1, S0, S1, frac = px.sector, px.L0, px.L1, px.S0, px.S1, px.frac
+    u, v, J, ok, widx, Jw, scale = px.u, px.v, px.J, px.ok, px.widx, px.Jw, px.scale
+    n_use, nh, nh64, K = tk.n_use, -tk.half_s2, -tk.half_s2_64, tk.K
     nch = out.shape[1]
-    one = frac.dtype.type(1.0)
-    for n in numba.prange(out.shape[0]):
-        if not ok[n]:
-            continue
-        a = sector[n]
-        for side in range(2):
-            if side == 0:
-                level, sub, wgt = L0[n], S0[n], one - frac[n]
-            else:
-                level, sub, wgt = L1[n], S1[n], frac[n]
-                if wgt <= 0 or level == L0[n]:
-                    continue
-            if level < K or wgt <= 0:
-                continue  # below the hybrid level the MIP has the full band
-            r = rows[a, level, sub]
-            if r < 0:
+    ty = frac.dtype.type
+    one = ty(1.0)
+    N = out.shape[0]
+    for blk in numba.prange((N + _TERM_BLOCK - 1) // _TERM_BLOCK):
+        bc = np.empty(n_use, dtype=frac.dtype)
+        bs = np.empty(n_use, dtype=frac.dtype)
+        for n in range(blk * _TERM_BLOCK, min(N, (blk + 1) * _TERM_BLOCK)):
+            if not ok[n]:
                 continue
-            m = min(count[r], n_use)
-            j00, j01, j10, j11 = J[n, 0, 0], J[n, 0, 1], J[n, 1, 0], J[n, 1, 1]
-            for i in range(m):
-                ox = omega[r, i, 0]
-                oy = omega[r, i, 1]
-                p = j00 * ox + j10 * oy
-                q = j01 * ox + j11 * oy
-                sk = wgt * math.exp(-half_s2 * (p * p + q * q))
-                phi = ox * u[n] + oy * v[n]
-                cp = math.cos(phi) * sk
-                sp = math.sin(phi) * sk
-                for c in range(nch):
-                    out[n, c] += re[r, i, c] * cp - im[r, i, c] * sp
+            a = sector[n]
+            for side in range(2):
+                if side == 0:
+                    level, sub, wgt = L0[n], S0[n], one - frac[n]
+                else:
+                    level, sub, wgt = L1[n], S1[n], frac[n]
+                    if wgt <= 0 or level == L0[n]:
+                        continue
+                if level < K or wgt <= 0:
+                    continue  # below the hybrid level the MIP has the full band
+                r = rows[a, level, sub]
+                if r < 0:
+                    continue
+                m = min(count[r], n_use)
+                un = u[n]
+                vn = v[n]
+                wi = widx[n]
+                if wi < 0:
+                    j00, j01, j10, j11 = J[n, 0, 0], J[n, 0, 1], J[n, 1, 0], J[n, 1, 1]
+                    for i in range(m):  # pass 1: vectorised factors
+                        ox = omega[r, 0, i]
+                        oy = omega[r, 1, i]
+                        p = j00 * ox + j10 * oy
+                        q = j01 * ox + j11 * oy
+                        sk = wgt * ty(exp_neg(np.float64(nh * (p * p + q * q))))
+                        sn, cs = sincos(np.float64(ox * un + oy * vn))
+                        bc[i] = ty(cs) * sk
+                        bs[i] = ty(sn) * sk
+                else:  # a wide row: J^T omega in float64, the bounding undone
+                    w00, w01, w10, w11 = Jw[wi, 0, 0], Jw[wi, 0, 1], Jw[wi, 1, 0], Jw[wi, 1, 1]
+                    c0 = scale[wi, 0]
+                    c1 = scale[wi, 1]
+                    for i in range(m):
+                        ox = omega[r, 0, i]
+                        oy = omega[r, 1, i]
+                        p = (w00 * np.float64(ox) + w10 * np.float64(oy)) * c0
+                        q = (w01 * np.float64(ox) + w11 * np.float64(oy)) * c1
+                        sk = wgt * ty(exp_neg(nh64 * (p * p + q * q)))
+                        sn, cs = sincos(np.float64(ox * un + oy * vn))
+                        bc[i] = ty(cs) * sk
+                        bs[i] = ty(sn) * sk
+                # pass 2: the sums in term order, one register per channel (C <= 4):
+                # independent dependency chains, so the channels' additions overlap
+                z = one - one
+                a0 = out[n, 0]
+                a1 = out[n, 1] if nch > 1 else z
+                a2 = out[n, 2] if nch > 2 else z
+                a3 = out[n, 3] if nch > 3 else z
+                for i in range(m):
+                    cp = bc[i]
+                    sp = bs[i]
+                    a0 += re[r, i, 0] * cp - im[r, i, 0] * sp
+                    if nch > 1:
+                        a1 += re[r, i, 1] * cp - im[r, i, 1] * sp
+                        if nch > 2:
+                            a2 += re[r, i, 2] * cp - im[r, i, 2] * sp
+                            if nch > 3:
+                                a3 += re[r, i, 3] * cp - im[r, i, 3] * sp
+                out[n, 0] = a0
+                if nch > 1:
+                    out[n, 1] = a1
+                    if nch > 2:
+                        out[n, 2] = a2
+                        if nch > 3:
+                            out[n, 3] = a3
 
 
 FILTERS.register("fourier", sample_fourier)

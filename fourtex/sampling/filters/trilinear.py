@@ -12,15 +12,18 @@ with ``mipmap=True`` the nearest texel of level ``round(lod)`` instead.
 
 from __future__ import annotations
 
+import math
 from typing import NamedTuple
 
 import numpy as np
 from numba import njit
 
-from fourtex._kernels.bilinear import bilerp_acc
-from fourtex.sampling.filters.common import PackedLevels, check_coords, check_precision, check_sigma, packed_levels
+from fourtex._kernels.bilinear import bilerp4
+from fourtex._kernels.linalg import major_axis
+from fourtex._kernels.threads import for_row_blocks
+from fourtex.sampling.filters.common import check_coords, check_precision, check_sigma, packed_levels
 from fourtex.sampling.filters.registry import FILTERS
-from fourtex.sampling.footprint import footprint, wrap_unit
+from fourtex.sampling.footprint import MIN_AXIS, footprint, wrap_unit
 
 __all__ = ["sample_trilinear", "sample_point", "trilinear_lod"]
 
@@ -63,45 +66,84 @@ def _level_blend(l, nl):
     return L0, min(L0 + 1, nl - 1), f
 
 
-@njit(cache=True)
-def _trilinear_kernel(pyr, lk, sw, tw, lod, ok, out):
-    """out[n] = lerp(bilerp(level L0), bilerp(level L0 + 1), frac(lod)) for the ``ok`` rows.
+@njit(cache=True, inline="always")
+def _trilinear_at(data, offs, ws, hs, sizes, half, one, sw, tw, l):
+    """Channel sums (4, unused ones 0) of the trilinear lookup at wrapped ``(sw, tw)``
+    in ``[0, 1]`` and LOD ``l`` in ``[0, Lmax]`` (all in the data dtype)."""
+    L0, L1, f = _level_blend(l, ws.shape[0])
+    z = one - one
+    wf = sizes[L0, 0]
+    hf = sizes[L0, 1]
+    s0, s1, s2, s3 = bilerp4(data, offs[L0], ws[L0], hs[L0], wf, hf, sw * wf - half, tw * hf - half,
+                             one - f, z, z, z, z)
+    if f > 0:
+        wf = sizes[L1, 0]
+        hf = sizes[L1, 1]
+        s0, s1, s2, s3 = bilerp4(data, offs[L1], ws[L1], hs[L1], wf, hf, sw * wf - half, tw * hf - half,
+                                 f, s0, s1, s2, s3)
+    return s0, s1, s2, s3
 
-    pyr a PackedLevels; lk a `_Lookup` in the data dtype; sw, tw wrapped normalised
-    coordinates in [0, 1]; lod in [0, Lmax] (all in the data dtype). The arrays are
-    taken out of the NamedTuples once: reading them per pixel costs reference counting
-    (about 25% of the loop).
+
+@njit(cache=True, inline="always")
+def _store(out, n, s0, s1, s2, s3):
+    C = out.shape[1]
+    out[n, 0] = s0
+    if C > 1:
+        out[n, 1] = s1
+        if C > 2:
+            out[n, 2] = s2
+            if C > 3:
+                out[n, 3] = s3
+
+
+@njit(cache=True, nogil=True)
+def _trilinear_fused(pyr, lk, s, t, J, k2s, lmax, out):
+    """The whole ``trilinear`` filter per row: validity, LOD, wrap and the two taps.
+
+    s, t (N,) and J (N, 2, 2) float64 as given; ``k2s = 2 sigma``; ``lmax`` the last
+    level. The LOD is ``clamp(log2(max(l1, MIN_AXIS)), 0, lmax)`` of ``k2s * J`` with
+    ``l1`` from :func:`fourtex._kernels.linalg.major_axis` (the bits of
+    :func:`fourtex.sampling.footprint.footprint`'s ``l1`` without the singular vectors,
+    angle and the 14 arrays trilinear never reads: that setup was two thirds of the
+    filter's time, docs/performance.md). Wrap and LOD are computed in float64, then
+    rounded to the data dtype, exactly as the separate steps did (``np.floor``: numba's
+    ``math.floor`` returns an int64, which overflows from 2**63 on). Invalid rows
+    (non-finite s, t or ``k2s * J``) are left as they are (0).
     """
     data, offs, ws, hs = pyr.data, pyr.offsets, pyr.widths, pyr.heights
     sizes, half, one = lk.sizes, lk.half, lk.one
-    nl = ws.shape[0]
-    C = data.shape[1]
-    tmp = np.zeros(C, dtype=data.dtype)
-    for n in range(sw.shape[0]):
-        if not ok[n]:
+    ty = data.dtype.type
+    for n in range(s.shape[0]):
+        a = J[n, 0, 0] * k2s
+        b = J[n, 0, 1] * k2s
+        c = J[n, 1, 0] * k2s
+        d = J[n, 1, 1] * k2s
+        sn = s[n]
+        tn = t[n]
+        if not (np.isfinite(a) and np.isfinite(b) and np.isfinite(c) and np.isfinite(d)
+                and np.isfinite(sn) and np.isfinite(tn)):
             continue
-        L0, L1, f = _level_blend(lod[n], nl)
-        for c in range(C):
-            tmp[c] = 0
-        wf = sizes[L0, 0]
-        hf = sizes[L0, 1]
-        bilerp_acc(data, offs[L0], ws[L0], hs[L0], wf, hf, sw[n] * wf - half, tw[n] * hf - half, one - f, tmp)
-        if f > 0:
-            wf = sizes[L1, 0]
-            hf = sizes[L1, 1]
-            bilerp_acc(data, offs[L1], ws[L1], hs[L1], wf, hf, sw[n] * wf - half, tw[n] * hf - half, f, tmp)
-        for c in range(C):
-            out[n, c] = tmp[c]
+        l1 = max(major_axis(a, b, c, d), MIN_AXIS)
+        lod = min(max(math.log2(l1), 0.0), lmax)
+        s0, s1, s2, s3 = _trilinear_at(data, offs, ws, hs, sizes, half, one, ty(sn - np.floor(sn)),
+                                       ty(tn - np.floor(tn)), ty(lod))
+        _store(out, n, s0, s1, s2, s3)
 
 
 @njit(cache=True)
 def trilinear_kernel(data, offs, ws, hs, fsizes, sw, tw, lod, ok, out):
-    """:func:`_trilinear_kernel` on flat arrays (the form the ``fourier`` band calls).
+    """out[n] = lerp(bilerp(level L0), bilerp(level L0 + 1), frac(lod)) for the ``ok`` rows
+    (the form the ``fourier`` filter's MIP part calls, with its own LOD).
 
-    fsizes: (n_levels, 4) level sizes as floats of the data dtype, then 0.5 and 1.0.
+    sw, tw wrapped normalised coordinates in [0, 1]; lod in [0, Lmax]; fsizes
+    (n_levels, 4): level sizes as floats of the data dtype, then 0.5 and 1.0.
     """
-    _trilinear_kernel(PackedLevels(data, offs, ws, hs), _Lookup(fsizes, fsizes[0, 2], fsizes[0, 3]),
-                      sw, tw, lod, ok, out)
+    half = fsizes[0, 2]
+    one = fsizes[0, 3]
+    for n in range(sw.shape[0]):
+        if ok[n]:
+            s0, s1, s2, s3 = _trilinear_at(data, offs, ws, hs, fsizes, half, one, sw[n], tw[n], lod[n])
+            _store(out, n, s0, s1, s2, s3)
 
 
 @njit(cache=True)
@@ -156,11 +198,20 @@ def sample_trilinear(texture, s, t, J, *, sigma: float = 0.5, precision: str = "
     ndarray (N, C) float64
         Rows with non-finite s, t or J are 0 (the footprint's ``valid`` is False).
     """
-    dtype, packed, lod, ok, sw, tw = _prepare(texture, s, t, J, sigma, precision)
+    dtype = check_precision(precision)
+    sigma = check_sigma(sigma)
+    s, t, J = check_coords(s, t, J)
+    packed = packed_levels(texture, dtype)
     sizes = np.stack([packed.widths, packed.heights], axis=1).astype(dtype)
     lk = _Lookup(sizes, dtype(0.5), dtype(1.0))
-    out = np.zeros((sw.shape[0], packed.data.shape[1]), dtype=dtype)
-    _trilinear_kernel(packed, lk, sw.astype(dtype), tw.astype(dtype), lod.astype(dtype), ok, out)
+    out = np.zeros((s.shape[0], packed.data.shape[1]), dtype=dtype)
+    J = np.ascontiguousarray(J)
+    lmax = float(len(packed.widths) - 1)
+
+    def run(a, b):
+        _trilinear_fused(packed, lk, s[a:b], t[a:b], J[a:b], 2.0 * sigma, lmax, out[a:b])
+
+    for_row_blocks(run, s.shape[0])
     return out.astype(np.float64)
 
 
