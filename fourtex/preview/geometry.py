@@ -578,16 +578,7 @@ def trace(camera: Camera, primitives, X, Y, *, t_min=0.0, chunk=1 << 16) -> Hits
         raise ValueError(f"X and Y must have the same shape, got {X.shape} and {Y.shape}")
     n = X.shape[0]
     t_min = np.broadcast_to(np.asarray(t_min, dtype=np.float64), (n,))
-    out = Hits(
-        obj=np.full(n, -1, dtype=np.int32),
-        face=np.zeros(n, dtype=np.int8),
-        dist=np.full(n, np.inf),
-        st=np.full((n, 2), np.nan),
-        dst=np.full((n, 2, 2), np.nan),
-        position=np.full((n, 3), np.nan),
-        normal=np.full((n, 3), np.nan),
-        valid=np.zeros(n, dtype=bool),
-    )
+    out = _empty_hits(n)
     o = camera.position
     dX, dY = camera.d_dX, camera.d_dY
     for lo in range(0, n, max(1, int(chunk))):
