@@ -13,6 +13,27 @@ from numba import njit
 
 
 @njit(cache=True, inline="always")
+def _lerp2(data, a0, a1, b0, b1, c, fx, fy):
+    """Channel ``c`` of the bilinear blend of rows a0, a1 (top) and b0, b1 (bottom)."""
+    top = data[a0, c] + fx * (data[a1, c] - data[a0, c])
+    bot = data[b0, c] + fx * (data[b1, c] - data[b0, c])
+    return top + fy * (bot - top)
+
+
+@njit(cache=True, inline="always")
+def store4(out, n, s0, s1, s2, s3):
+    """``out[n, :C] = (s0, s1, s2, s3)[:C]``, C = out.shape[1] <= 4: register channels to a row."""
+    C = out.shape[1]
+    out[n, 0] = s0
+    if C > 1:
+        out[n, 1] = s1
+        if C > 2:
+            out[n, 2] = s2
+            if C > 3:
+                out[n, 3] = s3
+
+
+@njit(cache=True, inline="always")
 def bilerp4(data, off, w, h, wf, hf, x, y, wt, s0, s1, s2, s3):
     """``(s0, s1, s2, s3) + wt * bilinear(level, x, y)``, channel by channel, for ``|x| <= wf``, ``|y| <= hf``.
 
@@ -50,21 +71,13 @@ def bilerp4(data, off, w, h, wf, hf, x, y, wt, s0, s1, s2, s3):
     b0 = off + iy1 * w + ix
     b1 = off + iy1 * w + ix1
     C = data.shape[1]
-    top = data[a0, 0] + fx * (data[a1, 0] - data[a0, 0])
-    bot = data[b0, 0] + fx * (data[b1, 0] - data[b0, 0])
-    s0 += wt * (top + fy * (bot - top))
+    s0 += wt * _lerp2(data, a0, a1, b0, b1, 0, fx, fy)
     if C > 1:
-        top = data[a0, 1] + fx * (data[a1, 1] - data[a0, 1])
-        bot = data[b0, 1] + fx * (data[b1, 1] - data[b0, 1])
-        s1 += wt * (top + fy * (bot - top))
+        s1 += wt * _lerp2(data, a0, a1, b0, b1, 1, fx, fy)
         if C > 2:
-            top = data[a0, 2] + fx * (data[a1, 2] - data[a0, 2])
-            bot = data[b0, 2] + fx * (data[b1, 2] - data[b0, 2])
-            s2 += wt * (top + fy * (bot - top))
+            s2 += wt * _lerp2(data, a0, a1, b0, b1, 2, fx, fy)
             if C > 3:
-                top = data[a0, 3] + fx * (data[a1, 3] - data[a0, 3])
-                bot = data[b0, 3] + fx * (data[b1, 3] - data[b0, 3])
-                s3 += wt * (top + fy * (bot - top))
+                s3 += wt * _lerp2(data, a0, a1, b0, b1, 3, fx, fy)
     return s0, s1, s2, s3
 
 

@@ -31,6 +31,7 @@ from typing import NamedTuple
 import numba
 import numpy as np
 
+from fourtex._kernels.bilinear import store4
 from fourtex._kernels.fastmath import exp_neg, sincos
 from fourtex._kernels.threads import for_row_blocks
 from fourtex.preprocess.freqsets import candidates
@@ -466,13 +467,7 @@ def _terms_kernel(sets, px, tk, out):
                             a2 += re[r, i, 2] * cp - im[r, i, 2] * sp
                             if nch > 3:
                                 a3 += re[r, i, 3] * cp - im[r, i, 3] * sp
-                out[n, 0] = a0
-                if nch > 1:
-                    out[n, 1] = a1
-                    if nch > 2:
-                        out[n, 2] = a2
-                        if nch > 3:
-                            out[n, 3] = a3
+                store4(out, n, a0, a1, a2, a3)
 
 
 FILTERS.register("fourier", sample_fourier)

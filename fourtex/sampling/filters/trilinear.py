@@ -18,7 +18,7 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
-from fourtex._kernels.bilinear import bilerp4
+from fourtex._kernels.bilinear import bilerp4, store4
 from fourtex._kernels.linalg import major_axis
 from fourtex._kernels.threads import for_row_blocks
 from fourtex.sampling.filters.common import check_coords, check_precision, check_sigma, packed_levels
@@ -84,18 +84,6 @@ def _trilinear_at(data, offs, ws, hs, sizes, half, one, sw, tw, l):
     return s0, s1, s2, s3
 
 
-@njit(cache=True, inline="always")
-def _store(out, n, s0, s1, s2, s3):
-    C = out.shape[1]
-    out[n, 0] = s0
-    if C > 1:
-        out[n, 1] = s1
-        if C > 2:
-            out[n, 2] = s2
-            if C > 3:
-                out[n, 3] = s3
-
-
 @njit(cache=True, nogil=True)
 def _trilinear_fused(pyr, lk, s, t, J, k2s, lmax, out):
     """The whole ``trilinear`` filter per row: validity, LOD, wrap and the two taps.
@@ -127,7 +115,7 @@ def _trilinear_fused(pyr, lk, s, t, J, k2s, lmax, out):
         lod = min(max(math.log2(l1), 0.0), lmax)
         s0, s1, s2, s3 = _trilinear_at(data, offs, ws, hs, sizes, half, one, ty(sn - np.floor(sn)),
                                        ty(tn - np.floor(tn)), ty(lod))
-        _store(out, n, s0, s1, s2, s3)
+        store4(out, n, s0, s1, s2, s3)
 
 
 @njit(cache=True)
@@ -143,7 +131,7 @@ def trilinear_kernel(data, offs, ws, hs, fsizes, sw, tw, lod, ok, out):
     for n in range(sw.shape[0]):
         if ok[n]:
             s0, s1, s2, s3 = _trilinear_at(data, offs, ws, hs, fsizes, half, one, sw[n], tw[n], lod[n])
-            _store(out, n, s0, s1, s2, s3)
+            store4(out, n, s0, s1, s2, s3)
 
 
 @njit(cache=True)
