@@ -11,6 +11,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from fourtex._kernels.simd import load4
+
 
 @njit(cache=True, inline="always")
 def _lerp2(data, a0, a1, b0, b1, c, fx, fy):
@@ -101,12 +103,14 @@ def bilerp_acc(data, off, w, h, wf, hf, x, y, wt, acc):
 
 @njit(cache=True, inline="always")
 def tap4(data, off, wL, hL, ix0, iy0, qx, qy, wt):
-    """``wt * bilinear(level, ix0 + qx, iy0 + qy)`` as four channel values.
+    """``wt * bilinear(level, ix0 + qx, iy0 + qy)``, all four lanes of a texel at once.
 
-    The level is ``data[off:off + wL*hL]``; ``(ix0, iy0)`` an integer texel (any
-    int64; wrapped), ``(qx, qy)`` an offset from it (finite, ``|q| < 2**62``) in the
-    data dtype. Keeping the position as integer + small offset preserves float32
-    accuracy on big levels. Both axes wrap; channels beyond ``data.shape[1]`` are 0.
+    ``data`` is (P, 4), channels zero-padded to 4 (``pack_levels(..., lanes=4)``); the
+    level is ``data[off:off + wL*hL]``; ``(ix0, iy0)`` an integer texel (any int64;
+    wrapped), ``(qx, qy)`` an offset from it (finite, ``|q| < 2**62``) in the data dtype.
+    Keeping the position as integer + small offset preserves float32 accuracy on big
+    levels. Both axes wrap. Returns a :class:`fourtex._kernels.simd.Lanes4` whose lanes
+    are the per-channel sums ``w00 t00 + w01 t01 + w10 t10 + w11 t11`` (in that order).
     """
     fx = np.floor(qx)
     fy = np.floor(qy)
@@ -126,20 +130,7 @@ def tap4(data, off, wL, hL, ix0, iy0, qx, qy, wt):
     w00 = wy0 - w01
     w11 = wy1 * tx
     w10 = wy1 - w11
-    b00 = off + jy * wL + jx
-    b01 = off + jy * wL + jx1
-    b10 = off + jy1 * wL + jx
-    b11 = off + jy1 * wL + jx1
-    C = data.shape[1]
-    z = wt - wt
-    v0 = w00 * data[b00, 0] + w01 * data[b01, 0] + w10 * data[b10, 0] + w11 * data[b11, 0]
-    v1 = v2 = v3 = z
-    if C > 1:
-        v1 = w00 * data[b00, 1] + w01 * data[b01, 1] + w10 * data[b10, 1] + w11 * data[b11, 1]
-        if C > 2:
-            v2 = (w00 * data[b00, 2] + w01 * data[b01, 2] + w10 * data[b10, 2]
-                  + w11 * data[b11, 2])
-            if C > 3:
-                v3 = (w00 * data[b00, 3] + w01 * data[b01, 3] + w10 * data[b10, 3]
-                      + w11 * data[b11, 3])
-    return v0, v1, v2, v3
+    r0 = off + jy * wL
+    r1 = off + jy1 * wL
+    return (w00 * load4(data, r0 + jx) + w01 * load4(data, r0 + jx1) + w10 * load4(data, r1 + jx)
+            + w11 * load4(data, r1 + jx1))

@@ -50,32 +50,39 @@ def check_coords(s, t, J=None):
     return s, t, J
 
 
-def pack_levels(levels, dtype=np.float64) -> PackedLevels:
-    """Flatten a list of (H_L, W_L, C) levels into a :class:`PackedLevels`."""
+def pack_levels(levels, dtype=np.float64, lanes=None) -> PackedLevels:
+    """Flatten a list of (H_L, W_L, C) levels into a :class:`PackedLevels`.
+
+    ``lanes`` (>= C), if given, pads the channel axis with zeros to that width: ``data``
+    is then (P, lanes), one texel per SIMD vector for kernels that compute all lanes.
+    """
     if not levels:
         raise ValueError("pack_levels needs at least one level")
     C = levels[0].shape[2]
+    if lanes is not None and lanes < C:
+        raise ValueError(f"lanes must be >= the {C} channels, got {lanes}")
     sizes = [lv.shape[0] * lv.shape[1] for lv in levels]
     offsets = np.zeros(len(levels) + 1, dtype=np.int64)
     offsets[1:] = np.cumsum(sizes)
-    data = np.empty((int(offsets[-1]), C), dtype=dtype)
+    data = np.zeros((int(offsets[-1]), C if lanes is None else lanes), dtype=dtype)
     for L, lv in enumerate(levels):
         if lv.ndim != 3 or lv.shape[2] != C:
             raise ValueError(f"level {L} has shape {lv.shape}, expected (h, w, {C})")
-        data[offsets[L]:offsets[L + 1]] = lv.reshape(-1, C)
+        data[offsets[L]:offsets[L + 1], :C] = lv.reshape(-1, C)
     widths = np.array([lv.shape[1] for lv in levels], dtype=np.int64)
     heights = np.array([lv.shape[0] for lv in levels], dtype=np.int64)
     return PackedLevels(data, offsets, widths, heights)
 
 
-def packed_levels(texture, dtype=np.float64) -> PackedLevels:
-    """The texture's box pyramid packed in ``dtype``, cached on the texture object."""
+def packed_levels(texture, dtype=np.float64, lanes=None) -> PackedLevels:
+    """The texture's box pyramid packed in ``dtype`` (channels padded to ``lanes``, see
+    :func:`pack_levels`), cached on the texture object."""
     cache = texture.__dict__.setdefault("_fourtex_packed_box", {})
-    key = np.dtype(dtype).str
+    key = (np.dtype(dtype).str, lanes)
     levels = texture.box_levels()
     hit = cache.get(key)
     if hit is None or hit[0] is not levels:
-        hit = (levels, pack_levels(levels, dtype))
+        hit = (levels, pack_levels(levels, dtype, lanes))
         cache[key] = hit
     return hit[1]
 

@@ -69,6 +69,7 @@ from numba import njit
 
 from fourtex._kernels.bilinear import tap4
 from fourtex._kernels.linalg import svd2, sym_eig
+from fourtex._kernels.simd import lane, load4, zeros4
 from fourtex._kernels.threads import for_row_blocks
 from fourtex.preprocess.boxpyramid import level_variances
 from fourtex.sampling.filters.common import check_coords, check_precision, check_sigma, packed_levels
@@ -302,18 +303,6 @@ def _level_start(sw, tw, wL, hL):
     return _Start(x, y, int(xf) % wL, int(yf) % hL, x - xf, y - yf)
 
 
-@njit(cache=True, inline="always")
-def _add4(acc, C, s0, s1, s2, s3):
-    """acc[:C] += (s0, s1, s2, s3)[:C]."""
-    acc[0] += s0
-    if C > 1:
-        acc[1] += s1
-    if C > 2:
-        acc[2] += s2
-    if C > 3:
-        acc[3] += s3
-
-
 @njit(cache=True, nogil=True)
 def _ewa_kernel(pyr, pyr_var, opt, s, t, J, out):
     """out[n] = sum over two levels of w_L * EWA_L(n) (module docstring); 0 if invalid.
@@ -325,9 +314,9 @@ def _ewa_kernel(pyr, pyr_var, opt, s, t, J, out):
     """
     data, offs, ws, hs = pyr.data, pyr.offsets, pyr.widths, pyr.heights
     nl = ws.shape[0]
-    C = data.shape[1]
+    C = out.shape[1]
     cv = np.empty(8, dtype=data.dtype)  # float64 -> data dtype casts
-    acc = np.zeros(C)  # float64 totals of per-row sums (rows sum in the data dtype)
+    acc = np.zeros(4)  # float64 totals of per-row sums (rows sum in the data dtype)
     n1, w1 = np.empty(256), np.empty(256, dtype=data.dtype)  # major-axis rule
     n2, w2 = np.empty(256), np.empty(256)  # minor-axis rule
     r2 = opt.radius * opt.radius
@@ -362,7 +351,7 @@ def _ewa_kernel(pyr, pyr_var, opt, s, t, J, out):
             m2, kind2 = _axis_rule(d2, opt.radius, min(1.0, d2), n2, w2)
             major = _major_rule(n1, w1, d1, ex, ey, opt.radius)
             st = _level_start(sw, tw, lv.w, lv.h)
-            for c in range(C):
+            for c in range(4):
                 acc[c] = 0
             wsum = 0.0
             for j in range(m2):
@@ -379,21 +368,23 @@ def _ewa_kernel(pyr, pyr_var, opt, s, t, J, out):
                     cv[3] = ey
                     cv[4] = w2[j]
                     rx, ry, cex, cey, g2c = cv[0], cv[1], cv[2], cv[3], cv[4]
-                    s0 = s1 = s2 = s3 = g2c - g2c
-                    for i in range(major.n_taps):
-                        o1 = n1[i]
-                        if major.kind == 2 and (o1 / major.sd) ** 2 > lim + 1e-9:
-                            continue
-                        cv[0] = o1
+                    # Taps inside the ellipse: |n1[i]| grows monotonically away from the
+                    # centre, so they form one run i0 .. i1 - 1 (no branch per tap).
+                    i0, i1 = 0, major.n_taps
+                    if major.kind == 2:
+                        while i0 < i1 and (n1[i0] / major.sd) ** 2 > lim + 1e-9:
+                            i0 += 1
+                        while i1 > i0 and (n1[i1 - 1] / major.sd) ** 2 > lim + 1e-9:
+                            i1 -= 1
+                    sv = zeros4(g2c)
+                    for i in range(i0, i1):
+                        cv[0] = n1[i]
                         o1c = cv[0]
                         wt = g2c * w1[i]
-                        v0, v1, v2, v3 = tap4(data, lv.off, lv.w, lv.h, st.ix, st.iy, rx + o1c * cex, ry + o1c * cey, wt)
-                        s0 += v0
-                        s1 += v1
-                        s2 += v2
-                        s3 += v3
+                        sv += tap4(data, lv.off, lv.w, lv.h, st.ix, st.iy, rx + o1c * cex, ry + o1c * cey, wt)
                         wsum += wt
-                    _add4(acc, C, s0, s1, s2, s3)
+                    for c in range(4):
+                        acc[c] += lane(sv, c)
             cv[0] = wl / wsum
             for c in range(C):
                 out[n, c] += cv[0] * acc[c]
@@ -419,23 +410,19 @@ def _dda_axes(ex, ey, cx, cy, nj, wL, hL):
 
 
 @njit(cache=True, inline="always")
-def _dda_advance(tq, dq, one, iq, iq1, qoff, qoff1, off, Pq, Sq):
-    """Move the secondary coordinate by ``dq`` (|dq| <= 1): fraction ``tq``, texels
-    ``iq, iq1`` and their row offsets ``qoff, qoff1`` (wrapped)."""
+def _dda_advance(tq, dq, one, q0, q1, qfirst, qlast, Sq):
+    """Move the secondary coordinate by ``dq`` (|dq| <= 1): fraction ``tq`` and the
+    offsets ``q0, q1`` of its two texel lines (wrapped in ``qfirst .. qlast``, stride
+    ``Sq``). Selects, not branches: the crossings are data-dependent (about |dq| per tap)."""
     tq += dq
-    if tq >= one:
-        tq -= one
-        iq = iq1
-        iq1 = iq + 1 if iq + 1 < Pq else 0
-        qoff = qoff1
-        qoff1 = off + iq1 * Sq
-    elif tq < 0:
-        tq += one
-        iq1 = iq
-        iq = iq - 1 if iq > 0 else Pq - 1
-        qoff1 = qoff
-        qoff = off + iq * Sq
-    return tq, iq, iq1, qoff, qoff1
+    up = tq >= one
+    down = tq < 0
+    up1 = q1 + Sq if q1 != qlast else qfirst  # the line after q1
+    down0 = q0 - Sq if q0 != qfirst else qlast  # the line before q0
+    tq = tq - one if up else (tq + one if down else tq)
+    n0 = q1 if up else (down0 if down else q0)
+    n1 = up1 if up else (q0 if down else q1)
+    return tq, n0, n1
 
 
 @njit(cache=True)
@@ -443,7 +430,8 @@ def _dda_row(data, cv, acc, lv, ex, ey, cx, cy, nj, g2, w1):
     """One long row: taps at (cx, cy) + i h (ex, ey), |i| <= nj, one primary texel apart.
 
     ``h = 1/max(|ex|, |ey|)``; weights ``g2 * w1[|i|]``; adds the row to ``acc``.
-    Returns the weight sum.
+    Returns the weight sum. The texels are tracked as offsets into ``data`` (P, 4): the
+    primary column ``a0, a1`` (stride ``Sp``) plus the secondary lines ``q0, q1``.
     """
     off = lv.off
     p0, q0, dq, Pp, Pq, Sp, Sq = _dda_axes(ex, ey, cx, cy, nj, lv.w, lv.h)
@@ -457,42 +445,33 @@ def _dda_row(data, cv, acc, lv, ex, ey, cx, cy, nj, g2, w1):
     cv[3] = g2
     cv[4] = 1.0
     tp, tq, dqc, g2c, one = cv[0], cv[1], cv[2], cv[3], cv[4]
-    ip1 = ip + 1 if ip + 1 < Pp else 0
-    iq1 = iq + 1 if iq + 1 < Pq else 0
-    qoff = off + iq * Sq
-    qoff1 = off + iq1 * Sq
+    alast = (Pp - 1) * Sp
+    qfirst = off
+    qlast = off + (Pq - 1) * Sq
+    a0 = ip * Sp
+    a1 = a0 + Sp if a0 != alast else 0
+    ql0 = off + iq * Sq
+    ql1 = ql0 + Sq if ql0 != qlast else qfirst
     wsum = 0.0
-    C = data.shape[1]
-    # Channel sums in scalars (registers) rather than acc[c]: ~15% faster rows.
-    s0 = s1 = s2 = s3 = one - one
+    # The channel sums stay in one SIMD register (data is (P, 4), zero-padded; simd).
+    sv = zeros4(one)
     for i in range(-nj, nj + 1):
-        wt = g2c * w1[abs(i)]
+        wt = g2c * w1[np.uint64(abs(i))]
         wq1 = wt * tq
         wq0 = wt - wq1
         w01 = wq0 * tp
         w00 = wq0 - w01
         w11 = wq1 * tp
         w10 = wq1 - w11
-        a0 = ip * Sp
-        a1 = ip1 * Sp
-        b00, b01, b10, b11 = qoff + a0, qoff + a1, qoff1 + a0, qoff1 + a1
-        s0 += (w00 * data[b00, 0] + w01 * data[b01, 0] + w10 * data[b10, 0]
-               + w11 * data[b11, 0])
-        if C > 1:
-            s1 += (w00 * data[b00, 1] + w01 * data[b01, 1] + w10 * data[b10, 1]
-                   + w11 * data[b11, 1])
-            if C > 2:
-                s2 += (w00 * data[b00, 2] + w01 * data[b01, 2] + w10 * data[b10, 2]
-                       + w11 * data[b11, 2])
-                if C > 3:
-                    s3 += (w00 * data[b00, 3] + w01 * data[b01, 3] + w10 * data[b10, 3]
-                           + w11 * data[b11, 3])
+        sv += (w00 * load4(data, ql0 + a0) + w01 * load4(data, ql0 + a1) + w10 * load4(data, ql1 + a0)
+               + w11 * load4(data, ql1 + a1))
         wsum += wt
         # one texel along the primary axis; the secondary moves by dq
-        ip = ip1
-        ip1 = ip + 1 if ip + 1 < Pp else 0
-        tq, iq, iq1, qoff, qoff1 = _dda_advance(tq, dqc, one, iq, iq1, qoff, qoff1, off, Pq, Sq)
-    _add4(acc, C, s0, s1, s2, s3)
+        a0 = a1
+        a1 = a1 + Sp if a1 != alast else 0
+        tq, ql0, ql1 = _dda_advance(tq, dqc, one, ql0, ql1, qfirst, qlast, Sq)
+    for c in range(4):
+        acc[c] += lane(sv, c)
     return wsum
 
 
@@ -536,9 +515,9 @@ def sample_ewa(texture, s, t, J, *, sigma: float = 0.5, precision: str = "float6
     mx = 0.0 if max_anisotropy is None else float(max_anisotropy)
     if max_anisotropy is not None and not mx >= 1.0:
         raise ValueError(f"max_anisotropy must be >= 1 or None, got {max_anisotropy!r}")
-    packed = packed_levels(texture, dtype)
+    packed = packed_levels(texture, dtype, lanes=4)
     H0, W0 = texture.pixels.shape[:2]
-    out = np.empty((s.shape[0], packed.data.shape[1]), dtype=dtype)
+    out = np.empty((s.shape[0], texture.channels), dtype=dtype)
     pyr_var = level_variances(W0, H0)
     J = np.ascontiguousarray(J)
 

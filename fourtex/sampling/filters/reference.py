@@ -46,8 +46,9 @@ import numpy as np
 from numba import njit
 
 from fourtex._kernels.bilinear import bilerp_acc, tap4
+from fourtex._kernels.simd import lane, zeros4
 from fourtex._kernels.threads import for_row_blocks
-from fourtex.sampling.filters.common import PackedLevels, check_coords, check_precision, check_sigma
+from fourtex.sampling.filters.common import PackedLevels, check_coords, check_precision, check_sigma, pack_levels
 from fourtex.sampling.filters.registry import FILTERS
 from fourtex.sampling.footprint import footprint, wrap_unit
 
@@ -212,7 +213,7 @@ def _affine_row(tex, grid, n, b, wb, wa, cv):
     iy, fy = _split(grid.v0[n] + b * grid.c2[n, 1] - half * grid.c1[n, 1], H)
     cv[0] = wb
     wbc = cv[0]
-    s0 = s1 = s2 = s3 = wbc - wbc
+    sv = zeros4(wbc)
     for i in range(m1):
         qx = fx + i * dx
         qy = fy + i * dy
@@ -220,12 +221,8 @@ def _affine_row(tex, grid, n, b, wb, wa, cv):
         qyf = math.floor(qy)
         cv[0] = qx - qxf
         cv[1] = qy - qyf
-        v0_, v1_, v2_, v3_ = tap4(data, 0, W, H, ix + int(qxf), iy + int(qyf), cv[0], cv[1], wbc * wa[i])
-        s0 += v0_
-        s1 += v1_
-        s2 += v2_
-        s3 += v3_
-    return s0, s1, s2, s3
+        sv += tap4(data, 0, W, H, ix + int(qxf), iy + int(qyf), cv[0], cv[1], wbc * wa[i])
+    return lane(sv, 0), lane(sv, 1), lane(sv, 2), lane(sv, 3)
 
 
 @njit(cache=True, nogil=True)
@@ -239,7 +236,7 @@ def _reference_affine(tex, grid, out):
     data = tex.data
     cv = np.empty(4, dtype=data.dtype)
     wa = np.empty(64, dtype=data.dtype)
-    C = data.shape[1]
+    C = out.shape[1]
     half, sigma = grid.half, grid.sigma
     for n in range(grid.u0.shape[0]):
         if not grid.ok[n]:
@@ -372,9 +369,11 @@ def sample_reference(texture, s, t, J, *, sigma: float = 0.5, precision: str = "
         huge = ok & (np.maximum(np.abs(c1).max(axis=1), np.abs(c2).max(axis=1)) * half > 1e15)
         todo = ok & ~huge
 
+        tex4 = pack_levels([texture.pixels], dtype, lanes=4)  # tap4 reads 4-lane texels
+
         def run(a, b):
             grid = _AffineGrid(u0[a:b], v0[a:b], c1[a:b], c2[a:b], n1[a:b], n2[a:b], todo[a:b], half, sigma)
-            _reference_affine(tex, grid, out[a:b])
+            _reference_affine(tex4, grid, out[a:b])
 
         for_row_blocks(run, N)
         out[huge] = texture.pixels.reshape(-1, C).mean(axis=0)
