@@ -15,6 +15,13 @@ from fourtex._kernels.simd import load4
 
 
 @njit(cache=True, inline="always")
+def wrap_index(i, n):
+    """``i % n`` (in ``[0, n)``; ``n > 0``), without the integer division when ``i`` is
+    already in range (a 64-bit division costs tens of cycles)."""
+    return i if 0 <= i < n else i % n
+
+
+@njit(cache=True, inline="always")
 def _lerp2(data, a0, a1, b0, b1, c, fx, fy):
     """Channel ``c`` of the bilinear blend of rows a0, a1 (top) and b0, b1 (bottom)."""
     top = data[a0, c] + fx * (data[a1, c] - data[a0, c])
@@ -118,10 +125,8 @@ def tap4(data, off, wL, hL, ix0, iy0, qx, qy, wt):
     ty = qy - fy
     jx = ix0 + int(fx)
     jy = iy0 + int(fy)
-    if jx < 0 or jx >= wL:
-        jx %= wL
-    if jy < 0 or jy >= hL:
-        jy %= hL
+    jx = wrap_index(jx, wL)
+    jy = wrap_index(jy, hL)
     jx1 = jx + 1 if jx + 1 < wL else 0
     jy1 = jy + 1 if jy + 1 < hL else 0
     wy1 = wt * ty

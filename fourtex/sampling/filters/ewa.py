@@ -67,7 +67,7 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
-from fourtex._kernels.bilinear import tap4
+from fourtex._kernels.bilinear import tap4, wrap_index
 from fourtex._kernels.linalg import svd2, sym_eig
 from fourtex._kernels.simd import lane, load4, zeros4
 from fourtex._kernels.threads import for_row_blocks
@@ -206,10 +206,17 @@ def _axis_rule(sd, radius, h, nodes, wts):
         wts[2] = 1.0 / 6.0
         return 3, 1
     m = int(math.floor(radius * sd / h))
-    for i in range(-m, m + 1):
+    if m < 0:  # sd NaN or inf: int() gave INT64_MIN; one tap, as the full loop gives then
+        nodes[0] = m * h
+        wts[0] = math.exp(-0.5 * (nodes[0] / sd) ** 2)
+        return 1, 2
+    for i in range(m + 1):
         x = i * h
-        nodes[i + m] = x
-        wts[i + m] = math.exp(-0.5 * (x / sd) ** 2)
+        nodes[m - i] = -x
+        nodes[m + i] = x  # after -x: the centre node is +0.0
+        # symmetric: (-x / sd)**2 == (x / sd)**2 exactly, one exp per pair
+        wts[m + i] = math.exp(-0.5 * (x / sd) ** 2)
+        wts[m - i] = wts[m + i]
     return 2 * m + 1, 2
 
 
@@ -283,12 +290,14 @@ def _level_axes(pyr_var, opt, cov, L, wL, hL):
 @njit(cache=True, inline="always")
 def _major_rule(n1, w1, d1, ex, ey, radius):
     """The `_Rule` along the major axis, into ``n1, w1``: long rows with one primary
-    texel per tap when the axis is long enough, else a general rule."""
+    texel per tap when the axis is long enough (``w1[m1 + i] = w1[m1 - i]``, the weight
+    of tap ``i``, ``|i| <= m1``, so a row reads its weights in order), else a general rule."""
     hd = 1.0 / max(abs(ex), abs(ey))
     if _DDA_FACTOR * hd <= d1:
         m1 = int(math.floor(radius * d1 / hd))
         for i in range(m1 + 1):
-            w1[i] = math.exp(-0.5 * (i * hd / d1) ** 2)
+            w1[m1 + i] = math.exp(-0.5 * (i * hd / d1) ** 2)
+            w1[m1 - i] = w1[m1 + i]
         return _Rule(m1, 2, d1, True, hd)
     m1, kind1 = _axis_rule(d1, radius, min(1.0, d1), n1, w1)
     return _Rule(m1, kind1, d1, False, hd)
@@ -300,7 +309,7 @@ def _level_start(sw, tw, wL, hL):
     y = tw * hL - 0.5
     xf = math.floor(x)
     yf = math.floor(y)
-    return _Start(x, y, int(xf) % wL, int(yf) % hL, x - xf, y - yf)
+    return _Start(x, y, wrap_index(int(xf), wL), wrap_index(int(yf), hL), x - xf, y - yf)
 
 
 @njit(cache=True, nogil=True)
@@ -360,7 +369,7 @@ def _ewa_kernel(pyr, pyr_var, opt, s, t, J, out):
                 lim = r2 - (o2 / d2) ** 2 if kind2 == 2 and major.kind == 2 else r2
                 if major.long_rows:
                     nj = min(int(math.floor(d1 * math.sqrt(max(lim, 0.0)) / major.spacing)), major.n_taps)
-                    wsum += _dda_row(data, cv, acc, lv, ex, ey, st.x + o2 * -ey, st.y + o2 * ex, nj, w2[j], w1)
+                    wsum += _dda_row(data, cv, acc, lv, ex, ey, st.x + o2 * -ey, st.y + o2 * ex, nj, w2[j], w1, major.n_taps - nj)
                 else:
                     cv[0] = st.fx - o2 * ey
                     cv[1] = st.fy + o2 * ex
@@ -409,67 +418,59 @@ def _dda_axes(ex, ey, cx, cy, nj, wL, hL):
     return cy - nj, cx - nj * dq, dq, hL, wL, wL, 1
 
 
-@njit(cache=True, inline="always")
-def _dda_advance(tq, dq, one, q0, q1, qfirst, qlast, Sq):
-    """Move the secondary coordinate by ``dq`` (|dq| <= 1): fraction ``tq`` and the
-    offsets ``q0, q1`` of its two texel lines (wrapped in ``qfirst .. qlast``, stride
-    ``Sq``). Selects, not branches: the crossings are data-dependent (about |dq| per tap)."""
-    tq += dq
-    up = tq >= one
-    down = tq < 0
-    up1 = q1 + Sq if q1 != qlast else qfirst  # the line after q1
-    down0 = q0 - Sq if q0 != qfirst else qlast  # the line before q0
-    tq = tq - one if up else (tq + one if down else tq)
-    n0 = q1 if up else (down0 if down else q0)
-    n1 = up1 if up else (q0 if down else q1)
-    return tq, n0, n1
-
-
 @njit(cache=True)
-def _dda_row(data, cv, acc, lv, ex, ey, cx, cy, nj, g2, w1):
+def _dda_row(data, cv, acc, lv, ex, ey, cx, cy, nj, g2, w1, k0):
     """One long row: taps at (cx, cy) + i h (ex, ey), |i| <= nj, one primary texel apart.
 
-    ``h = 1/max(|ex|, |ey|)``; weights ``g2 * w1[|i|]``; adds the row to ``acc``.
-    Returns the weight sum. The texels are tracked as offsets into ``data`` (P, 4): the
-    primary column ``a0, a1`` (stride ``Sp``) plus the secondary lines ``q0, q1``.
+    ``h = 1/max(|ex|, |ey|)``; weights ``g2 * w1[k0 + i + nj]``; adds the row to ``acc``.
+    Returns the weight sum. The texels are offsets into ``data`` (P, 4): the primary
+    column ``a0`` (stride ``Sp``) plus the secondary line ``q0`` (stride ``Sq``); the
+    next column and line (``a1``, ``q1``) are derived per tap, with their wrap-around.
+    The secondary fraction ``tq`` moves by ``dq`` (|dq| <= 1) per tap.
     """
     off = lv.off
     p0, q0, dq, Pp, Pq, Sp, Sq = _dda_axes(ex, ey, cx, cy, nj, lv.w, lv.h)
     pf = math.floor(p0)
     qf = math.floor(q0)
-    ip = int(pf) % Pp
-    iq = int(qf) % Pq
+    ip = wrap_index(int(pf), Pp)
+    iq = wrap_index(int(qf), Pq)
     cv[0] = p0 - pf
     cv[1] = q0 - qf
     cv[2] = dq
     cv[3] = g2
     cv[4] = 1.0
     tp, tq, dqc, g2c, one = cv[0], cv[1], cv[2], cv[3], cv[4]
+    zero = one - one
     alast = (Pp - 1) * Sp
     qfirst = off
     qlast = off + (Pq - 1) * Sq
     a0 = ip * Sp
-    a1 = a0 + Sp if a0 != alast else 0
     ql0 = off + iq * Sq
-    ql1 = ql0 + Sq if ql0 != qlast else qfirst
     wsum = 0.0
     # The channel sums stay in one SIMD register (data is (P, 4), zero-padded; simd).
     sv = zeros4(one)
-    for i in range(-nj, nj + 1):
-        wt = g2c * w1[np.uint64(abs(i))]
+    for k in range(np.uint64(k0), np.uint64(k0 + 2 * nj + 1)):
+        wt = g2c * w1[k]
         wq1 = wt * tq
         wq0 = wt - wq1
         w01 = wq0 * tp
         w00 = wq0 - w01
         w11 = wq1 * tp
         w10 = wq1 - w11
+        a1 = a0 + Sp if a0 != alast else 0
+        ql1 = ql0 + Sq if ql0 != qlast else qfirst
         sv += (w00 * load4(data, ql0 + a0) + w01 * load4(data, ql0 + a1) + w10 * load4(data, ql1 + a0)
                + w11 * load4(data, ql1 + a1))
         wsum += wt
-        # one texel along the primary axis; the secondary moves by dq
+        # one texel along the primary axis; the secondary moves by dq (selects, not
+        # branches: the crossings are data-dependent, about |dq| per tap)
         a0 = a1
-        a1 = a1 + Sp if a1 != alast else 0
-        tq, ql0, ql1 = _dda_advance(tq, dqc, one, ql0, ql1, qfirst, qlast, Sq)
+        tq += dqc
+        up = tq >= one
+        down = tq < zero
+        before = ql0 - Sq if ql0 != qfirst else qlast
+        tq = tq - one if up else (tq + one if down else tq)
+        ql0 = ql1 if up else (before if down else ql0)
     for c in range(4):
         acc[c] += lane(sv, c)
     return wsum
