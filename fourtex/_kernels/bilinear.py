@@ -137,5 +137,5 @@ def tap4(data, off, wL, hL, ix0, iy0, qx, qy, wt):
     w10 = wy1 - w11
     r0 = off + jy * wL
     r1 = off + jy1 * wL
-    return (w00 * load4(data, r0 + jx) + w01 * load4(data, r0 + jx1) + w10 * load4(data, r1 + jx)
-            + w11 * load4(data, r1 + jx1))
+    return (w00 * load4(data, 4 * (r0 + jx)) + w01 * load4(data, 4 * (r0 + jx1)) + w10 * load4(data, 4 * (r1 + jx))
+            + w11 * load4(data, 4 * (r1 + jx1)))

@@ -5,7 +5,7 @@ so four scalar multiply-adds over a texel's channels stay four scalar instructio
 :class:`Lanes4` is a numba type whose machine form is an LLVM ``<4 x double>`` or
 ``<4 x float>`` vector: :func:`load4` reads a texel of a ``(P, 4)`` C-contiguous
 array (channels zero-padded to 4, :func:`fourtex.sampling.filters.common.pack_levels`)
-in one load, ``w * v`` (a scalar of the lanes' dtype times a vector) and ``u + v``
+in one load (``load4(data, 4 * row)``), ``w * v`` (a scalar of the lanes' dtype times a vector) and ``u + v``
 work lane by lane, :func:`lane` reads one lane back.
 
 Each lane sees exactly the IEEE operations (no fast-math flags, no fused multiply-add)
@@ -43,21 +43,22 @@ def _float(ty):
 
 
 @intrinsic
-def load4(typingctx, data, row):
-    """``data[row, 0:4]`` as a :class:`Lanes4`: ``data`` (P, 4) C-contiguous float32/64
-    (4 columns assumed, not checked), ``0 <= row < P`` (not checked, no negative-index
-    wrap-around)."""
+def load4(typingctx, data, k):
+    """``data[k // 4, 0:4]`` as a :class:`Lanes4`, for ``k = 4 * row``: ``data`` (P, 4)
+    C-contiguous float32/64 (4 columns assumed, not checked), ``0 <= row < P`` (not
+    checked, no negative-index wrap-around). ``k`` is the texel's first element, so
+    loops that step through texels keep their offsets in elements and the load's
+    address needs no multiplication."""
     if not (isinstance(data, types.Array) and data.ndim == 2 and data.layout == "C" and _float(data.dtype)
-            and isinstance(row, types.Integer)):
+            and isinstance(k, types.Integer)):
         return None
-    sig = Lanes4(data.dtype)(data, row)
+    sig = Lanes4(data.dtype)(data, k)
 
     def codegen(context, builder, signature, args):
         ary = context.make_array(signature.args[0])(context, builder, args[0])
-        idx = context.cast(builder, args[1], signature.args[1], types.intp)
-        # rows are 4 elements: element 4 * row, one vector load (alignment of one element)
-        ptr = builder.gep(ary.data, [builder.shl(idx, ir.Constant(idx.type, 2))])
+        ptr = builder.gep(ary.data, [context.cast(builder, args[1], signature.args[1], types.intp)])
         vty = context.get_value_type(signature.return_type)
+        # alignment of one element: the (P, 4) buffer's start need not be vector-aligned
         return builder.load(builder.bitcast(ptr, vty.as_pointer()), align=context.get_abi_sizeof(ptr.type.pointee))
 
     return sig, codegen
@@ -131,3 +132,4 @@ def _ov_mul(w, v):
     if isinstance(v, Lanes4) and w == v.dtype:
         return lambda w, v: _scale(w, v)
     return None
+

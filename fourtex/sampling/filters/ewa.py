@@ -152,7 +152,7 @@ class _Rule(NamedTuple):
     sd : float
         Standard deviation along the axis, texels of the level.
     long_rows : bool
-        Major axis only: taps one primary texel apart (:func:`_dda_row`).
+        Major axis only: taps one primary texel apart (the kernel's long-row loop, :class:`_Row`).
     spacing : float
         Major axis only: ``1 / max(|ex|, |ey|)``, the long rows' tap spacing, texels.
     """
@@ -183,6 +183,34 @@ class _Start(NamedTuple):
     iy: int
     fx: float
     fy: float
+
+
+class _Row(NamedTuple):
+    """A long row's first tap (:func:`_row_start`): offsets in elements of the (P, 4)
+    ``data`` (4 per texel), so a load needs no multiplication.
+
+    Attributes
+    ----------
+    tp, tq : float
+        Bilinear fractions along the primary and secondary axes (tp is the row's).
+    dq : float
+        Secondary step per tap, |dq| <= 1.
+    a0, Sp, alast : int
+        Primary column offset, its stride and the last column's offset (then 0).
+    q0, Sq, qfirst, qlast : int
+        Secondary line offset, its stride, the first and the last line's offsets.
+    """
+
+    tp: float
+    tq: float
+    dq: float
+    a0: int
+    Sp: int
+    alast: int
+    q0: int
+    Sq: int
+    qfirst: int
+    qlast: int
 
 
 @njit(cache=True)
@@ -325,6 +353,9 @@ def _ewa_kernel(pyr, pyr_var, opt, s, t, J, out):
     nl = ws.shape[0]
     C = out.shape[1]
     cv = np.empty(8, dtype=data.dtype)  # float64 -> data dtype casts
+    cv[0] = 1.0
+    one = cv[0]
+    zero = one - one
     acc = np.zeros(4)  # float64 totals of per-row sums (rows sum in the data dtype)
     n1, w1 = np.empty(256), np.empty(256, dtype=data.dtype)  # major-axis rule
     n2, w2 = np.empty(256), np.empty(256)  # minor-axis rule
@@ -369,7 +400,45 @@ def _ewa_kernel(pyr, pyr_var, opt, s, t, J, out):
                 lim = r2 - (o2 / d2) ** 2 if kind2 == 2 and major.kind == 2 else r2
                 if major.long_rows:
                     nj = min(int(math.floor(d1 * math.sqrt(max(lim, 0.0)) / major.spacing)), major.n_taps)
-                    wsum += _dda_row(data, cv, acc, lv, ex, ey, st.x + o2 * -ey, st.y + o2 * ex, nj, w2[j], w1, major.n_taps - nj)
+                    # The taps of a long row: weights w2[j] * w1[k], k = n_taps - nj ..
+                    # n_taps + nj; the column advances one texel per tap, the secondary
+                    # coordinate by dq. In this loop, not a step of its own: a call with
+                    # array arguments costs atomic reference counts per row.
+                    rw = _row_start(lv, ex, ey, st.x + o2 * -ey, st.y + o2 * ex, nj)
+                    cv[0] = rw.tp
+                    cv[1] = rw.tq
+                    cv[2] = rw.dq
+                    cv[3] = w2[j]
+                    tp, tq, dq, g2c = cv[0], cv[1], cv[2], cv[3]
+                    a0, Sp, alast = rw.a0, rw.Sp, rw.alast
+                    q0, Sq, qfirst, qlast = rw.q0, rw.Sq, rw.qfirst, rw.qlast
+                    rsum = 0.0
+                    sv = zeros4(one)  # the channel sums in one SIMD register
+                    for k in range(np.uint64(major.n_taps - nj), np.uint64(major.n_taps + nj + 1)):
+                        wt = g2c * w1[k]
+                        wq1 = wt * tq
+                        wq0 = wt - wq1
+                        w01 = wq0 * tp
+                        w00 = wq0 - w01
+                        w11 = wq1 * tp
+                        w10 = wq1 - w11
+                        a1 = a0 + Sp if a0 != alast else 0
+                        q1 = q0 + Sq if q0 != qlast else qfirst
+                        sv += (w00 * load4(data, q0 + a0) + w01 * load4(data, q0 + a1)
+                               + w10 * load4(data, q1 + a0) + w11 * load4(data, q1 + a1))
+                        rsum += wt
+                        # next column; the secondary fraction moves by dq and may cross a line
+                        a0 = a1
+                        tq += dq
+                        if tq >= one:
+                            tq -= one
+                            q0 = q1
+                        elif tq < zero:
+                            tq += one
+                            q0 = q0 - Sq if q0 != qfirst else qlast
+                    for c in range(4):
+                        acc[c] += lane(sv, c)
+                    wsum += rsum
                 else:
                     cv[0] = st.fx - o2 * ey
                     cv[1] = st.fy + o2 * ex
@@ -418,62 +487,18 @@ def _dda_axes(ex, ey, cx, cy, nj, wL, hL):
     return cy - nj, cx - nj * dq, dq, hL, wL, wL, 1
 
 
-@njit(cache=True)
-def _dda_row(data, cv, acc, lv, ex, ey, cx, cy, nj, g2, w1, k0):
-    """One long row: taps at (cx, cy) + i h (ex, ey), |i| <= nj, one primary texel apart.
-
-    ``h = 1/max(|ex|, |ey|)``; weights ``g2 * w1[k0 + i + nj]``; adds the row to ``acc``.
-    Returns the weight sum. The texels are offsets into ``data`` (P, 4): the primary
-    column ``a0`` (stride ``Sp``) plus the secondary line ``q0`` (stride ``Sq``); the
-    next column and line (``a1``, ``q1``) are derived per tap, with their wrap-around.
-    The secondary fraction ``tq`` moves by ``dq`` (|dq| <= 1) per tap.
-    """
-    off = lv.off
+@njit(cache=True, inline="always")
+def _row_start(lv, ex, ey, cx, cy, nj):
+    """The `_Row` of the long row with taps at (cx, cy) + i h (ex, ey), |i| <= nj, one
+    primary texel apart (``h = 1/max(|ex|, |ey|)``); its taps run in the kernel."""
     p0, q0, dq, Pp, Pq, Sp, Sq = _dda_axes(ex, ey, cx, cy, nj, lv.w, lv.h)
     pf = math.floor(p0)
     qf = math.floor(q0)
     ip = wrap_index(int(pf), Pp)
     iq = wrap_index(int(qf), Pq)
-    cv[0] = p0 - pf
-    cv[1] = q0 - qf
-    cv[2] = dq
-    cv[3] = g2
-    cv[4] = 1.0
-    tp, tq, dqc, g2c, one = cv[0], cv[1], cv[2], cv[3], cv[4]
-    zero = one - one
-    alast = (Pp - 1) * Sp
-    qfirst = off
-    qlast = off + (Pq - 1) * Sq
-    a0 = ip * Sp
-    ql0 = off + iq * Sq
-    wsum = 0.0
-    # The channel sums stay in one SIMD register (data is (P, 4), zero-padded; simd).
-    sv = zeros4(one)
-    for k in range(np.uint64(k0), np.uint64(k0 + 2 * nj + 1)):
-        wt = g2c * w1[k]
-        wq1 = wt * tq
-        wq0 = wt - wq1
-        w01 = wq0 * tp
-        w00 = wq0 - w01
-        w11 = wq1 * tp
-        w10 = wq1 - w11
-        a1 = a0 + Sp if a0 != alast else 0
-        ql1 = ql0 + Sq if ql0 != qlast else qfirst
-        sv += (w00 * load4(data, ql0 + a0) + w01 * load4(data, ql0 + a1) + w10 * load4(data, ql1 + a0)
-               + w11 * load4(data, ql1 + a1))
-        wsum += wt
-        # one texel along the primary axis; the secondary moves by dq (selects, not
-        # branches: the crossings are data-dependent, about |dq| per tap)
-        a0 = a1
-        tq += dqc
-        up = tq >= one
-        down = tq < zero
-        before = ql0 - Sq if ql0 != qfirst else qlast
-        tq = tq - one if up else (tq + one if down else tq)
-        ql0 = ql1 if up else (before if down else ql0)
-    for c in range(4):
-        acc[c] += lane(sv, c)
-    return wsum
+    qfirst = 4 * lv.off
+    return _Row(p0 - pf, q0 - qf, dq, 4 * ip * Sp, 4 * Sp, 4 * (Pp - 1) * Sp, qfirst + 4 * iq * Sq, 4 * Sq, qfirst,
+                qfirst + 4 * (Pq - 1) * Sq)
 
 
 def sample_ewa(texture, s, t, J, *, sigma: float = 0.5, precision: str = "float64",
