@@ -68,6 +68,7 @@ import numpy as np
 from numba import njit
 
 from fourtex._kernels.bilinear import tap4, wrap_index
+from fourtex._kernels.fastmath import exp_neg
 from fourtex._kernels.linalg import svd2, sym_eig
 from fourtex._kernels.simd import lane, load4, zeros4
 from fourtex._kernels.threads import for_row_blocks
@@ -242,10 +243,22 @@ def _axis_rule(sd, radius, h, nodes, wts):
         x = i * h
         nodes[m - i] = -x
         nodes[m + i] = x  # after -x: the centre node is +0.0
-        # symmetric: (-x / sd)**2 == (x / sd)**2 exactly, one exp per pair
-        wts[m + i] = math.exp(-0.5 * (x / sd) ** 2)
-        wts[m - i] = wts[m + i]
+    _half_gaussian(wts, m, h, sd)
     return 2 * m + 1, 2
+
+
+@njit(cache=True, error_model="numpy")
+def _half_gaussian(w, m, h, sd):
+    """``w[m + i] = w[m - i] = exp(-(i h / sd)**2 / 2)`` for ``i = 0 .. m`` (``m >= 0``).
+
+    One exp per symmetric pair ((-x / sd)**2 == (x / sd)**2 exactly), from the
+    branch-free :func:`fourtex._kernels.fastmath.exp_neg`, so the loop vectorises
+    (``error_model="numpy"``: no zero-division guard); within 1 ulp of ``math.exp``.
+    """
+    for i in range(m + 1):
+        w[m + i] = exp_neg(-0.5 * (i * h / sd) ** 2)
+    for i in range(1, m + 1):
+        w[m - i] = w[m + i]
 
 
 @njit(cache=True, inline="always")
@@ -323,9 +336,7 @@ def _major_rule(n1, w1, d1, ex, ey, radius):
     hd = 1.0 / max(abs(ex), abs(ey))
     if _DDA_FACTOR * hd <= d1:
         m1 = int(math.floor(radius * d1 / hd))
-        for i in range(m1 + 1):
-            w1[m1 + i] = math.exp(-0.5 * (i * hd / d1) ** 2)
-            w1[m1 - i] = w1[m1 + i]
+        _half_gaussian(w1, m1, hd, d1)
         return _Rule(m1, 2, d1, True, hd)
     m1, kind1 = _axis_rule(d1, radius, min(1.0, d1), n1, w1)
     return _Rule(m1, kind1, d1, False, hd)
