@@ -5,8 +5,10 @@ so four scalar multiply-adds over a texel's channels stay four scalar instructio
 :class:`Lanes4` is a numba type whose machine form is an LLVM ``<4 x double>`` or
 ``<4 x float>`` vector: :func:`load4` reads a texel of a ``(P, 4)`` C-contiguous
 array (channels zero-padded to 4, :func:`fourtex.sampling.filters.common.pack_levels`)
-in one load (``load4(data, 4 * row)``), ``w * v`` (a scalar of the lanes' dtype times a vector) and ``u + v``
-work lane by lane, :func:`lane` reads one lane back.
+in one load (``load4(data, 4 * row)``), :func:`splat4` copies a scalar into all
+lanes, ``u + v``, ``u - v``, ``u * v`` and ``w * v`` (``w`` a scalar of the lanes'
+dtype) work lane by lane, :func:`lane` reads one lane back (lane 0 costs nothing: it
+is the scalar register).
 
 Each lane sees exactly the IEEE operations (no fast-math flags, no fused multiply-add)
 that the same expression on scalars performs, so a kernel written with these vectors
@@ -21,7 +23,7 @@ from llvmlite import ir
 from numba import types
 from numba.extending import intrinsic, models, overload, register_model
 
-__all__ = ["Lanes4", "load4", "lane", "zeros4"]
+__all__ = ["Lanes4", "load4", "lane", "splat4", "zeros4"]
 
 
 class Lanes4(types.Type):
@@ -89,14 +91,36 @@ def lane(typingctx, v, i):
 
 
 @intrinsic
-def _add(typingctx, u, v):
-    if not (isinstance(u, Lanes4) and u == v):
+def splat4(typingctx, x):
+    """The float scalar ``x`` in all four lanes."""
+    if not _float(x):
         return None
 
     def codegen(context, builder, signature, args):
-        return builder.fadd(args[0], args[1])
+        vty = context.get_value_type(signature.return_type)
+        v = builder.insert_element(ir.Constant(vty, ir.Undefined), args[0], ir.Constant(ir.IntType(32), 0))
+        return builder.shuffle_vector(v, ir.Constant(vty, ir.Undefined), ir.Constant(ir.VectorType(ir.IntType(32), 4), None))
 
-    return u(u, v), codegen
+    return Lanes4(x)(x), codegen
+
+
+def _lanewise(op):
+    @intrinsic
+    def impl(typingctx, u, v):
+        if not (isinstance(u, Lanes4) and u == v):
+            return None
+
+        def codegen(context, builder, signature, args):
+            return getattr(builder, op)(args[0], args[1])
+
+        return u(u, v), codegen
+
+    return impl
+
+
+_add = _lanewise("fadd")
+_sub = _lanewise("fsub")
+_mul = _lanewise("fmul")
 
 
 @intrinsic
@@ -127,9 +151,25 @@ def _ov_iadd(u, v):
     return None
 
 
+@overload(operator.sub, inline="always")
+def _ov_sub(u, v):
+    if isinstance(u, Lanes4) and u == v:
+        return lambda u, v: _sub(u, v)
+    return None
+
+
+@overload(operator.isub, inline="always")
+def _ov_isub(u, v):
+    if isinstance(u, Lanes4) and u == v:
+        return lambda u, v: _sub(u, v)
+    return None
+
+
 @overload(operator.mul, inline="always")
 def _ov_mul(w, v):
     if isinstance(v, Lanes4) and w == v.dtype:
         return lambda w, v: _scale(w, v)
+    if isinstance(v, Lanes4) and w == v:
+        return lambda w, v: _mul(w, v)
     return None
 

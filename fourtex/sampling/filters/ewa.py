@@ -70,7 +70,7 @@ from numba import njit
 from fourtex._kernels.bilinear import tap4, wrap_index
 from fourtex._kernels.fastmath import exp_neg
 from fourtex._kernels.linalg import svd2, sym_eig
-from fourtex._kernels.simd import lane, load4, zeros4
+from fourtex._kernels.simd import lane, load4, splat4, zeros4
 from fourtex._kernels.threads import for_row_blocks
 from fourtex.preprocess.boxpyramid import level_variances
 from fourtex.sampling.filters.common import check_coords, check_precision, check_sigma, packed_levels
@@ -367,6 +367,7 @@ def _ewa_kernel(pyr, pyr_var, opt, s, t, J, out):
     cv[0] = 1.0
     one = cv[0]
     zero = one - one
+    ones = splat4(one)
     acc = np.zeros(4)  # float64 totals of per-row sums (rows sum in the data dtype)
     n1, w1 = np.empty(256), np.empty(256, dtype=data.dtype)  # major-axis rule
     n2, w2 = np.empty(256), np.empty(256)  # minor-axis rule
@@ -420,13 +421,15 @@ def _ewa_kernel(pyr, pyr_var, opt, s, t, J, out):
                     cv[1] = rw.tq
                     cv[2] = rw.dq
                     cv[3] = w2[j]
-                    tp, tq, dq, g2c = cv[0], cv[1], cv[2], cv[3]
+                    # The bilinear weights are computed in all four lanes too (the same
+                    # operations in each), so no weight needs a broadcast per texel.
+                    tp, tq, dq, g2 = splat4(cv[0]), splat4(cv[1]), splat4(cv[2]), splat4(cv[3])
                     a0, Sp, alast = rw.a0, rw.Sp, rw.alast
                     q0, Sq, qfirst, qlast = rw.q0, rw.Sq, rw.qfirst, rw.qlast
                     rsum = 0.0
                     sv = zeros4(one)  # the channel sums in one SIMD register
                     for k in range(np.uint64(major.n_taps - nj), np.uint64(major.n_taps + nj + 1)):
-                        wt = g2c * w1[k]
+                        wt = g2 * splat4(w1[k])
                         wq1 = wt * tq
                         wq0 = wt - wq1
                         w01 = wq0 * tp
@@ -437,15 +440,15 @@ def _ewa_kernel(pyr, pyr_var, opt, s, t, J, out):
                         q1 = q0 + Sq if q0 != qlast else qfirst
                         sv += (w00 * load4(data, q0 + a0) + w01 * load4(data, q0 + a1)
                                + w10 * load4(data, q1 + a0) + w11 * load4(data, q1 + a1))
-                        rsum += wt
+                        rsum += lane(wt, 0)
                         # next column; the secondary fraction moves by dq and may cross a line
                         a0 = a1
                         tq += dq
-                        if tq >= one:
-                            tq -= one
+                        if lane(tq, 0) >= one:
+                            tq -= ones
                             q0 = q1
-                        elif tq < zero:
-                            tq += one
+                        elif lane(tq, 0) < zero:
+                            tq += ones
                             q0 = q0 - Sq if q0 != qfirst else qlast
                     for c in range(4):
                         acc[c] += lane(sv, c)
