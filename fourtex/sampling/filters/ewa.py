@@ -426,6 +426,7 @@ def _ewa_kernel(pyr, pyr_var, opt, s, t, J, out):
                     tp, tq, dq, g2 = splat4(cv[0]), splat4(cv[1]), splat4(cv[2]), splat4(cv[3])
                     a0, Sp, alast = rw.a0, rw.Sp, rw.alast
                     q0, Sq, qfirst, qlast = rw.q0, rw.Sq, rw.qfirst, rw.qlast
+                    q1 = q0 + Sq if q0 != qlast else qfirst  # the next line, carried
                     rsum = 0.0
                     sv = zeros4(one)  # the channel sums in one SIMD register
                     for k in range(np.uint64(major.n_taps - nj), np.uint64(major.n_taps + nj + 1)):
@@ -437,7 +438,6 @@ def _ewa_kernel(pyr, pyr_var, opt, s, t, J, out):
                         w11 = wq1 * tp
                         w10 = wq1 - w11
                         a1 = a0 + Sp if a0 != alast else 0
-                        q1 = q0 + Sq if q0 != qlast else qfirst
                         sv += (w00 * load4(data, q0 + a0) + w01 * load4(data, q0 + a1)
                                + w10 * load4(data, q1 + a0) + w11 * load4(data, q1 + a1))
                         rsum += lane(wt, 0)
@@ -447,8 +447,10 @@ def _ewa_kernel(pyr, pyr_var, opt, s, t, J, out):
                         if lane(tq, 0) >= one:
                             tq -= ones
                             q0 = q1
+                            q1 = q1 + Sq if q1 != qlast else qfirst
                         elif lane(tq, 0) < zero:
                             tq += ones
+                            q1 = q0
                             q0 = q0 - Sq if q0 != qfirst else qlast
                     for c in range(4):
                         acc[c] += lane(sv, c)
