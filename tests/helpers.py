@@ -16,6 +16,8 @@ import pytest
 from fourtex.gpu.context import probe
 from fourtex.io.images import write_image
 from fourtex.preprocess.pipeline import preprocess_image
+from fourtex.preview.pipeline import trace_scene
+from fourtex.preview.scene import load_scene
 from fourtex.sampling.texture import Texture
 
 #: The repository root and its bundled samples (textures, normals, scenes, environment).
@@ -210,3 +212,61 @@ def huge_column_case(column):
         return np.array([[[big * column[0], 0.6], [big * column[1], 0.0]]]).repeat(4, 0)
 
     return t, tex, s, tt, J
+
+
+def ewa_regression_cases():
+    """Inputs on which the EWA filter's output is pinned (tests/sampling/data/ewa_previous.npz).
+
+    Returns ``{name: (texture, s, t, J, options)}``: the slope scene's lookups at 128x128
+    (every 4th), random footprints (every angle, 1e-3..1e4 texels, anisotropy up to
+    1000) on 1-4 channel and odd-sized textures, the hard cases (coordinates of 2^63 and
+    1e300, Jacobians at the float32 limit and beyond, rank-1, zero, NaN and inf) and
+    non-default options. Deterministic; the .npz was written from these inputs by the
+    kernel before issue 12's optimisations (main at 29a9e48).
+    """
+    lk = trace_scene(load_scene(SAMPLES / "scenes" / "slope.toml", size=(128, 128))).lookups[0]
+    cases = {"slope": (lk.texture, lk.s[::4], lk.t[::4], lk.J[::4], {})}
+    rng = np.random.default_rng(5)
+    n = 600
+    th, ph = rng.uniform(0, 2 * np.pi, n), rng.uniform(0, 2 * np.pi, n)
+    l1 = 10 ** rng.uniform(-3, 4, n)
+    l2 = l1 / 10 ** rng.uniform(0, 3, n)
+
+    def rot(a):
+        return np.stack([np.stack([np.cos(a), -np.sin(a)], -1), np.stack([np.sin(a), np.cos(a)], -1)], -2)
+
+    J = rot(th) @ (np.eye(2) * np.stack([l1, l2], -1)[:, None, :]) @ rot(ph)
+    s, t = rng.uniform(-3, 3, n), rng.uniform(-3, 3, n)
+    textures = {"brick": lk.texture, "odd3": Texture(np.random.default_rng(11).random((12, 10, 3))),
+                "c1": Texture(np.random.default_rng(12).random((64, 48, 1))),
+                "c2": Texture(np.random.default_rng(13).random((32, 32, 2))),
+                "c4": Texture(np.random.default_rng(14).random((40, 64, 4))),
+                "thin": Texture(np.random.default_rng(15).random((4, 64, 3)))}
+    for name, tex in textures.items():
+        cases[f"random-{name}"] = (tex, s, t, J, {})
+    cases["random-noclamp"] = (lk.texture, s[:200], t[:200], J[:200] / 100, {"max_anisotropy": None})
+    cases["random-options"] = (lk.texture, s[:200], t[:200], J[:200], {"radius": 5.0, "level_texels": 1.5,
+                                                                        "sigma": 1.3, "max_anisotropy": 4.0})
+    big = [2.0 ** 63, -(2.0 ** 63), 2.0 ** 64 + 2.0 ** 12, 1e300, -1e300, 12345.678, -0.0, 0.999999999999]
+    Jh = [[[0.7, 0.2], [-0.1, 0.9]], [[3.0, 0.0], [0.0, 0.5]], [[0.0, 0.0], [0.0, 0.0]], [[30.0, 29.9], [0.0, 0.01]]]
+    hs, ht, hJ = [], [], []
+    for b in big:
+        for j in Jh:
+            for a, c in ((b, 0.3), (0.3, b), (b, b)):
+                hs.append(a)
+                ht.append(c)
+                hJ.append(j)
+    for scale in (3.4e38, float(np.finfo(np.float32).max), 1e39, 1e300, 1e-300, 5e-324):
+        for j in ([[1.0, 0.5], [-0.25, 1.0]], [[0.0, 1.0], [1.0, 0.0]], [[1.0, 1.0], [1.0, 1.0]], [[1.0, 0.0], [0.0, 0.0]]):
+            hs.append(0.37)
+            ht.append(0.61)
+            hJ.append((scale * np.array(j)).tolist())
+    for bad in (np.nan, np.inf, -np.inf):
+        hs += [bad, 0.2, 0.2]
+        ht += [0.2, bad, 0.2]
+        hJ += [Jh[0], Jh[0], (np.array(Jh[0]) * bad).tolist()]
+    hs, ht, hJ = np.array(hs), np.array(ht), np.array(hJ)
+    for name in ("brick", "odd3", "c4", "thin"):
+        cases[f"hard-{name}"] = (textures[name], hs, ht, hJ, {})
+    cases["hard-noclamp"] = (lk.texture, hs, ht, hJ, {"max_anisotropy": None})
+    return cases
