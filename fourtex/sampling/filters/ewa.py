@@ -355,10 +355,11 @@ def _level_start(sw, tw, wL, hL):
 def _ewa_kernel(pyr, pyr_var, opt, s, t, J, out):
     """out[n] = sum over two levels of w_L * EWA_L(n) (module docstring); 0 if invalid.
 
-    pyr a PackedLevels (data (P, C) float32/64); pyr_var (n_levels, 2) the pyramid's
+    pyr a PackedLevels (data (P, 4) float32/64, channels zero-padded to 4 lanes); pyr_var (n_levels, 2) the pyramid's
     blur per level (boxpyramid.level_variances); opt an `_EwaSettings`; s, t (N,), J (N, 2, 2)
-    float64. The arrays leave their NamedTuples once, and the general rows' taps stay
-    in this loop: an inline step with array arguments and a loop costs reference counting.
+    float64; out (N, C). The arrays leave their NamedTuples once, and the tap loops of
+    both kinds of row stay in this loop: a step with array arguments costs reference
+    counting per call (atomic, per row).
     """
     data, offs, ws, hs = pyr.data, pyr.offsets, pyr.widths, pyr.heights
     nl = ws.shape[0]
@@ -412,7 +413,7 @@ def _ewa_kernel(pyr, pyr_var, opt, s, t, J, out):
                 lim = r2 - (o2 / d2) ** 2 if kind2 == 2 and major.kind == 2 else r2
                 if major.long_rows:
                     nj = min(int(math.floor(d1 * math.sqrt(max(lim, 0.0)) / major.spacing)), major.n_taps)
-                    # The taps of a long row: weights w2[j] * w1[k], k = n_taps - nj ..
+                    # The taps of a long row: weights w2[j] * w1[kt], kt = n_taps - nj ..
                     # n_taps + nj; the column advances one texel per tap, the secondary
                     # coordinate by dq. In this loop, not a step of its own: a call with
                     # array arguments costs atomic reference counts per row.
@@ -429,8 +430,8 @@ def _ewa_kernel(pyr, pyr_var, opt, s, t, J, out):
                     q1 = q0 + Sq if q0 != qlast else qfirst  # the next line, carried
                     rsum = 0.0
                     sv = zeros4(one)  # the channel sums in one SIMD register
-                    for k in range(np.uint64(major.n_taps - nj), np.uint64(major.n_taps + nj + 1)):
-                        wt = g2 * splat4(w1[k])
+                    for kt in range(np.uint64(major.n_taps - nj), np.uint64(major.n_taps + nj + 1)):
+                        wt = g2 * splat4(w1[kt])
                         wq1 = wt * tq
                         wq0 = wt - wq1
                         w01 = wq0 * tp
