@@ -118,7 +118,7 @@ class _EwaSettings(NamedTuple):
 
 
 class _Level(NamedTuple):
-    """One level of the packed pyramid ``data`` (P, C): rows ``off : off + w * h``, row-major.
+    """One level of the packed pyramid ``data`` (P, 4): rows ``off : off + w * h``, row-major.
 
     Scalars only, like :class:`_Rule` and :class:`_Start`: the tap loops get the arrays
     (``data``; ``cv``, float64 -> data dtype casts; ``acc``, the level's float64 channel
