@@ -47,7 +47,7 @@ from fourtex.core.errors import FourtexError
 from fourtex.io.atomic import atomic_path
 from fourtex.preview.pipeline import pan_shift, render
 
-__all__ = ["K_SWEEP", "SCALES", "QUICK_SCALES", "BumpRow", "BumpComparison", "is_bump_scene", "bump_rows",
+__all__ = ["K_SWEEP", "SCALES", "QUICK_SCALES", "QUICK_REFERENCE", "BumpRow", "BumpComparison", "is_bump_scene", "bump_rows",
            "with_bump", "crop_scene", "compare_bump_scene", "write_bump_report"]
 
 #: SBM exemplar counts swept (the thesis's hardware went to 32).
@@ -55,6 +55,10 @@ K_SWEEP = (1, 2, 4, 8, 16, 32)
 #: Pattern repeats per surface swept (thesis appendix F: 1 to 32); ``quick`` uses QUICK_SCALES.
 SCALES = (1, 2, 4, 8, 16, 32)
 QUICK_SCALES = (1, 4, 16)
+#: ``quick``'s reference (unless the scene sets these keys): converged to 0.05 (linear
+#: radiance; the full-frame rows differ by 0.01-0.6) with at most 2^16 samples per pixel.
+#: It still reports its noise floor, so rows closer than twice it are marked ``≈``.
+QUICK_REFERENCE = {"bump_reference_tolerance": 0.05, "bump_max_samples": 1 << 16}
 
 
 @dataclass(frozen=True)
@@ -160,7 +164,7 @@ def compare_bump_scene(scene, *, rows=None, runs: int = 3, frames: int = 4, size
         Image size override for the rows (the scale sweep always uses the scene's own
         resolution, on its central ``crop`` x ``crop`` pixels).
     quick : bool
-        Fewer rows and scales (QUICK_SCALES).
+        Fewer rows and scales (QUICK_SCALES), and a looser reference (QUICK_REFERENCE).
     scales : sequence of float, optional
         Scales swept (default SCALES, or QUICK_SCALES with ``quick``); ``()`` skips the sweep.
     crop : int
@@ -180,6 +184,7 @@ def compare_bump_scene(scene, *, rows=None, runs: int = 3, frames: int = 4, size
     if size is not None:
         scene = scene.with_size(size)
     specs = [REFERENCE] + list(bump_rows(quick=quick) if rows is None else rows)
+    ref_scene = _quick_reference(scene) if quick else scene
     shifts = [pan_shift(f, frames, pan) for f in range(frames)]
     total = sum((1 if r is REFERENCE else runs) + frames - 1 for r in specs)
     bar = None
@@ -190,7 +195,8 @@ def compare_bump_scene(scene, *, rows=None, runs: int = 3, frames: int = 4, size
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", BumpSampleCapWarning)
             for spec in specs:
-                times, imgs, masks, refs = _render_row(scene, spec, 1 if spec is REFERENCE else runs, shifts, bar)
+                times, imgs, masks, refs = _render_row(ref_scene if spec is REFERENCE else scene, spec,
+                                                       1 if spec is REFERENCE else runs, shifts, bar)
                 if mask0 is None:
                     mask0 = masks[0]
                     if not mask0.any():
@@ -204,8 +210,9 @@ def compare_bump_scene(scene, *, rows=None, runs: int = 3, frames: int = 4, size
                                         pixels=int(mask0.sum()), extra=extra))
             k_sweep = [{"k": int(s.vectors), "rmse": r.rmse, "seconds": r.seconds}
                        for s, r in zip(specs, out) if s.method == "sbm" and isinstance(s.vectors, int)]
-            scale_sweep = _scale_sweep(crop_scene(full, crop), [s for s in specs[1:] if "scale" in s.sweeps],
-                                       scales) if scales else []
+            small = crop_scene(full, crop)
+            scale_sweep = _scale_sweep(small, [s for s in specs[1:] if "scale" in s.sweeps], scales,
+                                       _quick_reference(small) if quick else small) if scales else []
     finally:
         if bar is not None:
             bar.close()
@@ -261,11 +268,20 @@ def _reference_extra(refs, scene, mask) -> dict:
             "reference_samples": {"capped": capped, "samples": samples, "tolerance": tol}}
 
 
-def _scale_sweep(small, swept: list, scales) -> list[dict]:
-    """RMSE and seconds of the swept rows against the reference at each pattern scale (central crop)."""
+def _quick_reference(scene):
+    """The scene with QUICK_REFERENCE's keys on every normal-mapped object that does not set them."""
+    return dataclasses.replace(scene, objects=tuple(
+        dataclasses.replace(o, extra={**QUICK_REFERENCE, **o.extra}) if "normal_map" in o.extra else o
+        for o in scene.objects))
+
+
+def _scale_sweep(small, swept: list, scales, ref_scene=None) -> list[dict]:
+    """RMSE and seconds of the swept rows against the reference (rendered from ``ref_scene``,
+    default ``small``) at each pattern scale (central crop)."""
     out = []
+    ref_scene = small if ref_scene is None else ref_scene
     for scale in scales:
-        ref_r = render(with_bump(small, "reference", scale=scale), progress=False)
+        ref_r = render(with_bump(ref_scene, "reference", scale=scale), progress=False)
         m = _mask(ref_r, small)
         out.append({"scale": float(scale), "label": "reference", "rmse": 0.0, "seconds": _shade_seconds(ref_r)})
         for s in swept:

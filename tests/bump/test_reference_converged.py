@@ -4,8 +4,9 @@ import numpy as np
 import pytest
 
 import fourtex.bump.shading as S
+from fourtex.bump.envmap import sample_env
 from fourtex.bump.normalmap import load_normal_map
-from fourtex.bump.reference import REFINE_FACTOR, capped_pixels, converged_reference
+from fourtex.bump.reference import REFINE_FACTOR, capped_pixels, cone_bound, converged_reference, max_mip
 from fourtex.preview.scene import load_scene
 from fourtex.preview.stages.lighting import scene_shading
 from helpers import ROOT
@@ -36,46 +37,124 @@ def _setup(n=24, seed=3, scale=(3.0, 6.0)):
     return nm, model, s, t, J, frames
 
 
-def test_halving_the_spacing_changes_it_less_than_its_estimate():
-    """One more halving of every pixel's finest spacing moves the
-    converged reference by less than its reported RMS error estimate; converged pixels
-    move by less than twice the tolerance."""
+def _lattice_reference(nm, model, s, t, J, frames, dx, dy, pixel_angle=0.0, sigma=0.5, offset=0.0):
+    """Independent numpy shade averaging: the Gaussian pixel filter over |J^-1 (p - p0)| <= 3 sigma
+    on the texel lattice ((qx + offset) dx, (qy + offset) dy), renormalised bilinear normals,
+    mirrored about the view vector and read from the environment at the pixel ray's own blur."""
+    N = nm.normals(1.0)
+    H, W = N.shape[:2]
+    T, B, Nn, V = frames
+    out = np.empty((len(s), model.channels))
+    for i in range(len(s)):
+        u0 = (s[i] % 1.0) * W - 0.5
+        w0 = (t[i] % 1.0) * H - 0.5
+        Ji = np.linalg.inv(J[i])
+        R = 3.0 * sigma
+        hu = R * np.hypot(J[i, 0, 0], J[i, 0, 1])
+        hv = R * np.hypot(J[i, 1, 0], J[i, 1, 1])
+        qx = (np.arange(np.ceil((u0 - hu) / dx) - 1, np.floor((u0 + hu) / dx) + 1) + offset) * dx
+        qy = (np.arange(np.ceil((w0 - hv) / dy) - 1, np.floor((w0 + hv) / dy) + 1) + offset) * dy
+        u, v = np.meshgrid(qx, qy)
+        XY = np.einsum("ij,jn->in", Ji, np.stack([u.ravel() - u0, v.ravel() - w0]))
+        q = np.sum(XY ** 2, axis=0)
+        keep = q <= R * R
+        u, v, g = u.ravel()[keep], v.ravel()[keep], np.exp(-q[keep] / (2 * sigma ** 2))
+        x0, y0 = np.floor(u), np.floor(v)
+        fx, fy = (u - x0)[:, None], (v - y0)[:, None]
+        ix, iy = x0.astype(int) % W, y0.astype(int) % H
+        n = ((1 - fx) * (1 - fy) * N[iy, ix] + fx * (1 - fy) * N[iy, (ix + 1) % W]
+             + (1 - fx) * fy * N[(iy + 1) % H, ix] + fx * fy * N[(iy + 1) % H, (ix + 1) % W])
+        n /= np.linalg.norm(n, axis=1, keepdims=True)
+        wn = n[:, :1] * T[i] + n[:, 1:2] * B[i] + n[:, 2:] * Nn[i]
+        wn /= np.linalg.norm(wn, axis=1, keepdims=True)
+        r = 2 * (wn @ V[i])[:, None] * wn - V[i]
+        ray_var = (sigma * pixel_angle) ** 2
+        rad = sample_env(model.env, r, 1.0 / ray_var if ray_var > 0 else np.inf)
+        out[i] = g @ rad / g.sum()
+    return out
+
+
+def test_converged_reference_is_within_its_estimate_of_the_exact_one():
+    """The reeded map's normals do not vary along t, so a lattice of 1/256 texel along s and
+    1/2 along t (the Gaussian is >= 1.5 texels wide: its lattice sum is exact) is the exact
+    reference. The converged one is within its RMS error estimate of it; converged pixels
+    within twice the tolerance; tiled (wide) and per-pixel (narrow) footprints both occur,
+    and the sun's streak made some tiled pixels split their nodes."""
     nm, model, s, t, J, frames = _setup()
+    assert np.all(np.diff(nm.normals(1.0), axis=0) == 0)
     tol = 2e-2
-    out, rep = converged_reference(nm, model, s, t, J, frames, tolerance=tol, max_samples=1 << 20,
-                                   pixel_angle=PIXEL_ANGLE)
-    assert rep.passes >= 2 and not rep.capped.any()
-    finer = np.empty_like(out)
-    for h in np.unique(rep.spacing):
-        m = np.flatnonzero(rep.spacing == h)
-        finer[m] = S.shade_bump(nm, "reference", model, s[m], t[m], J[m], tuple(f[m] for f in frames),
-                                reference_spacing=h / 2, max_samples=1 << 22, pixel_angle=PIXEL_ANGLE)
-    change = np.max(np.abs(finer - out), axis=1)
+    out, rep = converged_reference(nm, model, s, t, J, frames, tolerance=tol, pixel_angle=PIXEL_ANGLE)
+    exact = _lattice_reference(nm, model, s, t, J, frames, 1 / 256, 0.5, pixel_angle=PIXEL_ANGLE)
+    change = np.max(np.abs(exact - out), axis=1)
     assert np.sqrt(np.mean(change ** 2)) < np.sqrt(np.mean(rep.error ** 2)), (change, rep.error)
     ok = ~rep.unconverged
-    assert ok.sum() >= len(s) // 2
+    assert ok.sum() >= len(s) // 2 and not rep.capped.any()
     assert np.all(change[ok] < 2 * tol), (change[ok], rep.error[ok])
-    # It refined: some pixels went past the first pair, and the last pair of each agrees.
-    assert (rep.spacing < 0.5 / REFINE_FACTOR - 1e-12).any()
+    tiled = rep.spacing < 0.5 / 2 - 1e-12          # the tiled levels reach h / 4 along the axis
+    assert 0 < tiled.sum() < len(s)
+    assert (rep.spacing < 0.5 / 16 - 1e-12).any()  # split at least once
     assert np.all(rep.error[ok] <= tol)
 
 
 def test_unconverged_pixels_are_reported():
-    """With no refinement and a tolerance below what the first lattices reach, the
-    unconverged pixels are exactly those where either successive pair of the three
-    single lattices differs by more than it, and the result is the finest of them."""
+    """With no refinement and a tolerance below what the first levels reach, a tiled pixel's
+    estimate is the midpoint lattice of h / 4 along s and h along t (the reeded map turns
+    along s only: every node's axis), a per-pixel one the third single lattice h / 2; the
+    unconverged pixels are exactly those whose estimate exceeds the tolerance."""
     nm, model, s, t, J, frames = _setup(n=12, seed=5)
     out, rep = converged_reference(nm, model, s, t, J, frames, tolerance=1e-6, refinements=0)
+    tiled = rep.spacing < 0.25 - 1e-12
+    assert 0 < tiled.sum() < 12
+    m = np.flatnonzero(tiled)
+    lat = _lattice_reference(nm, model, s[m], t[m], J[m], tuple(f[m] for f in frames), 0.125, 0.5, offset=0.5)
+    np.testing.assert_allclose(out[m], lat, rtol=0, atol=1e-12)
+    m = np.flatnonzero(~tiled)
     hs = [0.5, 0.5 / REFINE_FACTOR, 0.5 / REFINE_FACTOR / REFINE_FACTOR]   # as the driver divides
-    lat = [S.shade_bump(nm, "reference", model, s, t, J, frames, reference_spacing=h) for h in hs]
-    np.testing.assert_array_equal(out, lat[2])
-    d = [np.max(np.abs(lat[i + 1] - lat[i]), axis=1) for i in range(2)]
-    np.testing.assert_array_equal(rep.error, np.maximum(d[0], d[1]))
+    sub = tuple(f[m] for f in frames)
+    lats = [S.shade_bump(nm, "reference", model, s[m], t[m], J[m], sub, reference_spacing=h) for h in hs]
+    np.testing.assert_array_equal(out[m], lats[2])
+    d = [np.max(np.abs(lats[i + 1] - lats[i]), axis=1) for i in range(2)]
+    np.testing.assert_array_equal(rep.error[m], np.maximum(d[0], d[1]))
     np.testing.assert_array_equal(rep.unconverged, rep.error > 1e-6)
     assert rep.unconverged.sum() > 0 and rep.passes == 3
     summ = rep.summary()
     assert summ["unconverged"] == int(rep.unconverged.sum()) and summ["pixels"] == 12
     assert summ["rms_error_estimate"] == pytest.approx(np.sqrt(np.mean(rep.error ** 2)))
+
+
+def test_max_mip_bounds_every_reading_in_a_cone():
+    """The max mip holds 2 x 2 maxima down to 1 x 1, and every level-0 reading (bilinear, max
+    channel) inside a cone is at most its bound; away from the sun the bound is below it."""
+    sc = load_scene(SCENES / "bump_reeded.toml")
+    env = scene_shading(sc).env
+    data, offs, ws, hs = max_mip(env)
+    lv0 = env.level(0).max(axis=2)
+    assert ws[0] == lv0.shape[1] and hs[0] == lv0.shape[0] and ws[-1] == 1 and hs[-1] == 1
+    assert data[offs[-1]] == lv0.max()
+    # Level 1 texel (i, j) is the max of level 0's 2 x 2 block.
+    l1 = data[offs[1]:offs[1] + ws[1] * hs[1]].reshape(hs[1], ws[1])
+    np.testing.assert_array_equal(l1, lv0.reshape(hs[1], 2, ws[1], 2).max(axis=(1, 3)))
+    # Cones of 1e-3..0.3 rad around random axes (some through the sun, the poles, the seam).
+    rng = np.random.default_rng(0)
+    axes = rng.normal(size=(200, 3))
+    axes[:20] = [0.0, 1.0, 0.0]
+    sun = np.unravel_index(lv0.argmax(), lv0.shape)
+    th, ph = (sun[0] + 0.5) / hs[0] * np.pi, ((sun[1] + 0.5) / ws[0] - 0.5) * 2 * np.pi
+    axes[20:40] = [np.sin(th) * np.sin(ph), np.cos(th), -np.sin(th) * np.cos(ph)]
+    axes[40:60] = [0.0, 0.3, 1.0]                                  # phi = pi: the seam
+    axes /= np.linalg.norm(axes, axis=1, keepdims=True)
+    axes[20:40] += rng.normal(scale=0.03, size=(20, 3))
+    axes /= np.linalg.norm(axes, axis=1, keepdims=True)
+    rho = 10 ** rng.uniform(-3, -0.5, 200)
+    bound = cone_bound(env, axes, rho)
+    for a, r, b in zip(axes, rho, bound):
+        e = rng.normal(size=(2000, 3))
+        e -= (e @ a)[:, None] * a
+        e /= np.linalg.norm(e, axis=1, keepdims=True)
+        ang = r * np.sqrt(rng.random(2000))
+        d = np.cos(ang)[:, None] * a + np.sin(ang)[:, None] * e
+        assert sample_env(env, d).max() <= b + 1e-12
+    assert bound.min() < 0.5 * lv0.max() and (bound == lv0.max()).sum() >= 10   # tight away from the sun
 
 
 def test_capped_pixels_follow_the_kernel_count():
