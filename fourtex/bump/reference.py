@@ -152,7 +152,8 @@ SELECT = 0.25
 #: A node has seen the brightest environment its cones can read once a sample reached
 #: SEEN times it (a bilinear texel's peak is only met at its centre); until then the
 #: shortfall counts as a possible hidden highlight. Measured on 300 full-frame reeded
-#: pixels: 0.25 caps 116 of them at 2^18 samples, 0.1 none (and stays 0.0012 RMS from exact).
+#: pixels against the exact reference: 0 leaves 2 pixels off by > 2 tol while reported
+#: converged; 0.03 none (0.0014 RMS, 8 % slower); 0.1 0.0004 RMS but 1.5x slower.
 SEEN = 0.03
 #: Leaves whose weighted change passes OUTLIER times their share count with |change| in
 #: the pixel's error estimate; the rest sum with their signs (quadrature noise cancels).
