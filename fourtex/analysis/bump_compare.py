@@ -55,10 +55,12 @@ K_SWEEP = (1, 2, 4, 8, 16, 32)
 #: Pattern repeats per surface swept (thesis appendix F: 1 to 32); ``quick`` uses QUICK_SCALES.
 SCALES = (1, 2, 4, 8, 16, 32)
 QUICK_SCALES = (1, 4, 16)
-#: ``quick``'s reference (unless the scene sets these keys): converged to 0.05 (linear
-#: radiance; the full-frame rows differ by 0.01-0.6) with at most 2^16 samples per pixel.
-#: It still reports its noise floor, so rows closer than twice it are marked ``≈``.
-QUICK_REFERENCE = {"bump_reference_tolerance": 0.05, "bump_max_samples": 1 << 16}
+#: ``quick``'s reference (unless the scene sets these keys): tolerance 0.05 (linear
+#: radiance) and at most 2^14 samples per pixel. At quick's 128² a plate pixel covers
+#: ~900 texels², so its lattices are thinned to the cap (about 1.6 min of CPU per frame
+#: instead of ~18 min converged; estimated from 300 sampled pixels). It still reports its
+#: noise floor, so rows closer than twice it are marked ``≈``.
+QUICK_REFERENCE = {"bump_reference_tolerance": 0.05, "bump_max_samples": 1 << 14}
 
 
 @dataclass(frozen=True)
