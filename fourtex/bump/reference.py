@@ -48,18 +48,18 @@ from numba import njit
 from fourtex._kernels.frames import to_world
 from fourtex.bump.envmap import CUT
 from fourtex.bump.shading import (
-    _Frames,
-    _bilinear_normal,
-    _lattice_form,
-    _pixel,
-    _shade_iso,
+    MAX_REFERENCE_SPACING,
     REFERENCE_MAX_SAMPLES,
     REFERENCE_MIN_SAMPLES,
-    MAX_REFERENCE_SPACING,
     REFERENCE_SPACING,
     TEXEL_SUM_MIN_STD,
     WINDOW,
     BumpStats,
+    _bilinear_normal,
+    _Frames,
+    _lattice_form,
+    _pixel,
+    _shade_iso,
     shade_bump,
 )
 from fourtex.sampling.footprint import footprint
