@@ -109,6 +109,20 @@ def bilerp_acc(data, off, w, h, wf, hf, x, y, wt, acc):
 
 
 @njit(cache=True, inline="always")
+def split_weights(wt, tx, ty):
+    """``wt`` split into the bilinear weights ``(w00, w01, w10, w11)`` of fractions ``tx``
+    (across) and ``ty`` (down), by differences so the four add up to ``wt`` to rounding.
+    The same operations for scalars and :class:`fourtex._kernels.simd.Lanes4` lanes."""
+    wy1 = wt * ty
+    wy0 = wt - wy1
+    w01 = wy0 * tx
+    w00 = wy0 - w01
+    w11 = wy1 * tx
+    w10 = wy1 - w11
+    return w00, w01, w10, w11
+
+
+@njit(cache=True, inline="always")
 def tap4(data, off, wL, hL, ix0, iy0, qx, qy, wt):
     """``wt * bilinear(level, ix0 + qx, iy0 + qy)``, all four lanes of a texel at once.
 
@@ -129,12 +143,7 @@ def tap4(data, off, wL, hL, ix0, iy0, qx, qy, wt):
     jy = wrap_index(jy, hL)
     jx1 = jx + 1 if jx + 1 < wL else 0
     jy1 = jy + 1 if jy + 1 < hL else 0
-    wy1 = wt * ty
-    wy0 = wt - wy1
-    w01 = wy0 * tx
-    w00 = wy0 - w01
-    w11 = wy1 * tx
-    w10 = wy1 - w11
+    w00, w01, w10, w11 = split_weights(wt, tx, ty)
     r0 = off + jy * wL
     r1 = off + jy1 * wL
     return (w00 * load4(data, 4 * (r0 + jx)) + w01 * load4(data, 4 * (r0 + jx1)) + w10 * load4(data, 4 * (r1 + jx))

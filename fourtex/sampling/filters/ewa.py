@@ -67,7 +67,7 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
-from fourtex._kernels.bilinear import tap4, wrap_index
+from fourtex._kernels.bilinear import split_weights, tap4, wrap_index
 from fourtex._kernels.fastmath import exp_neg
 from fourtex._kernels.linalg import svd2, sym_eig
 from fourtex._kernels.simd import lane, load4, splat4, zeros4
@@ -432,12 +432,7 @@ def _ewa_kernel(pyr, pyr_var, opt, s, t, J, out):
                     sv = zeros4(one)  # the channel sums in one SIMD register
                     for kt in range(np.uint64(major.n_taps - nj), np.uint64(major.n_taps + nj + 1)):
                         wt = g2 * splat4(w1[kt])
-                        wq1 = wt * tq
-                        wq0 = wt - wq1
-                        w01 = wq0 * tp
-                        w00 = wq0 - w01
-                        w11 = wq1 * tp
-                        w10 = wq1 - w11
+                        w00, w01, w10, w11 = split_weights(wt, tp, tq)
                         a1 = a0 + Sp if a0 != alast else 0
                         sv += (w00 * load4(data, q0 + a0) + w01 * load4(data, q0 + a1)
                                + w10 * load4(data, q1 + a0) + w11 * load4(data, q1 + a1))
