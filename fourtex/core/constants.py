@@ -34,3 +34,9 @@ BUNDLE_FORMAT_VERSION = 2
 #: ``none`` (measured on 1024x1024 RGB: 0.22 s / 13.1 MB versus 0.07 s / 16.4 MB).
 BUNDLE_COMPRESSIONS = ("zip:1", "zip", "none", "rle", "piz")
 DEFAULT_BUNDLE_COMPRESSION = "zip:1"
+
+#: Elongation classes of the spline scheme's bins (docs/spline.md §3): ``floor(log2(l1 / l2))``
+#: clamped to 0..4, i.e. l1 / l2 in [1, 2), [2, 4), [4, 8), [8, 16), [16, inf). Measured on
+#: the slope at 256²: merging the last two classes costs 6% more error, a sixth class gains
+#: under 1%.
+SPLINE_ELONGATIONS = 5

@@ -11,11 +11,29 @@ import math
 from dataclasses import asdict, dataclass, fields, replace
 from typing import ClassVar
 
+from fourtex.core.constants import SPLINE_ELONGATIONS
 from fourtex.core.levels import level_sizes
 from fourtex.core.limits import PREPROCESS_BYTES_PER_PIXEL, memory_budget
 
 METHODS = ("fft", "direct")
 RANKS = ("footprint", "magnitude")
+#: Fourier schemes (docs/spline.md): the thesis's harsh pyramid with fixed-size sets, or the
+#: B-spline base with residual-ranked sets sized to a memory budget.
+SCHEMES = ("thesis", "spline")
+#: Spline-scheme fields, with their bounds (docs/spline.md §5). "auto" picks a value per texture.
+#: gamma: prefilter widths (standard deviations of gamma h / 2 texels; beyond 4 a level is
+#: blurred past its own octave); lod_shift: 0 (the thesis's log2) to 2 octaves; budget:
+#: memory multiple of base plus sets over the float32 texture (the base alone is 1.33x;
+#: 16x is past any measured gain); probes along the major axis (1: isotropic base; each
+#: costs 32 taps a lookup) and the elongation they take on.
+SPLINE_FIELDS = ("gamma0", "gamma", "lod_shift", "budget", "terms", "probes", "anisotropy")
+#: Fields only the thesis scheme reads (left out of a spline manifest).
+THESIS_FIELDS = ("harshness", "fourier_from_level", "frequencies", "rank")
+GAMMA_RANGE = (0.05, 4.0)
+LOD_SHIFT_RANGE = (0.0, 2.0)
+BUDGET_RANGE = (1.0, 16.0)
+MAX_PROBES = 16
+ANISOTROPY_RANGE = (1.0, 64.0)
 
 # Bounds (docs/robustness.md): every value is checked against them when a parameter
 # object is built, so the CLI refuses a bad option (exit 2) before any work.
@@ -91,6 +109,15 @@ def _real(value, name: str, low: float, high: float, *, low_open: bool = False) 
     return float(value)
 
 
+def _real_or_auto(value, name: str, low: float, high: float):
+    """``"auto"`` or a finite real in ``[low, high]``; ValueError naming it."""
+    if isinstance(value, str):
+        if value.strip().lower() == "auto":
+            return "auto"
+        raise ValueError(f"{name} must be 'auto' or a number in [{low:g}, {high:g}], got {_short(value)}")
+    return _real(value, name, low, high)
+
+
 def check_height_scale(value) -> float:
     """A height-map scale in [0, MAX_HEIGHT_SCALE]; ValueError otherwise."""
     return _real(value, "height_scale", 0.0, MAX_HEIGHT_SCALE)
@@ -136,6 +163,22 @@ class PreprocessParams(_Fields):
         Candidate ranking: amplitude times footprint attenuation, or amplitude.
     sigma : float in SIGMA_RANGE
         Gaussian pixel filter in pixels (for the footprint ranking).
+    scheme : {"thesis", "spline"}
+        The Fourier scheme (docs/spline.md); the fields below apply to ``spline`` only
+        and are left out of :meth:`to_dict` for ``thesis``.
+    gamma0, gamma : float in GAMMA_RANGE, or "auto"
+        Prefilter width of level 0 and of the other levels.
+    lod_shift : float in LOD_SHIFT_RANGE, or "auto"
+        Shift of the LOD map (1: level L serves footprints of 2^(L+1) texels).
+    budget : float in BUDGET_RANGE, "auto", or None
+        Memory multiple of base plus sets over the float32 texture; None ("all") keeps
+        every entry that ``terms`` allows (verification on small textures).
+    terms : int in 1..MAX_STORED_ENTRIES, or None
+        Most entries a bin keeps (None: "all").
+    probes : int in 1..MAX_PROBES
+        Most probes along a footprint's major axis (1: an isotropic base).
+    anisotropy : float in ANISOTROPY_RANGE
+        Elongation the probes take on before the minor axis is widened.
 
     Raises
     ------
@@ -150,9 +193,17 @@ class PreprocessParams(_Fields):
     frequencies: int | None = 64
     rank: str = "footprint"
     sigma: float = 0.5
+    scheme: str = "thesis"
+    gamma0: float | str = 0.9
+    gamma: float | str = 1.4
+    lod_shift: float | str = 1.0
+    budget: float | str = 2.0
+    terms: int | None = 128
+    probes: int = 6
+    anisotropy: float = 4.0
 
     #: Allowed values of the string parameters (the CLI's choices).
-    CHOICES: ClassVar[dict] = {"dft": METHODS, "rank": RANKS}
+    CHOICES: ClassVar[dict] = {"dft": METHODS, "rank": RANKS, "scheme": SCHEMES}
 
     def __post_init__(self):
         def put(name, value):
@@ -171,6 +222,15 @@ class PreprocessParams(_Fields):
         else:
             put("frequencies", _int(f, "frequencies", 1, MAX_STORED_ENTRIES))
         put("sigma", _real(self.sigma, "sigma", *SIGMA_RANGE))
+        if self.scheme not in SCHEMES:
+            raise ValueError(f"scheme must be one of {SCHEMES}, got {_short(self.scheme)}")
+        for name, bounds in (("gamma0", GAMMA_RANGE), ("gamma", GAMMA_RANGE), ("lod_shift", LOD_SHIFT_RANGE)):
+            put(name, _real_or_auto(getattr(self, name), name, *bounds))
+        put("budget", None if self.budget in ("all", None) else _real_or_auto(self.budget, "budget", *BUDGET_RANGE))
+        n = self.terms
+        put("terms", None if n in ("all", None) else _int(n, "terms", 1, MAX_STORED_ENTRIES))
+        put("probes", _int(self.probes, "probes", 1, MAX_PROBES))
+        put("anisotropy", _real(self.anisotropy, "anisotropy", *ANISOTROPY_RANGE))
 
     @classmethod
     def from_dict(cls, params: dict | None = None, **overrides) -> "PreprocessParams":
@@ -189,9 +249,18 @@ class PreprocessParams(_Fields):
         return replace(self, **changes)
 
     def to_dict(self) -> dict:
-        """JSON form, as manifests store it (``frequencies`` None is written ``"all"``)."""
+        """JSON form, as manifests store it (``frequencies`` and ``terms`` None are written ``"all"``).
+
+        Each scheme writes only the fields it reads: the thesis scheme leaves out
+        ``scheme`` and the spline fields, so its manifests (and bundle identities) are
+        what they were before the spline scheme existed.
+        """
         d = asdict(self)
         d["frequencies"] = "all" if d["frequencies"] is None else d["frequencies"]
+        d["terms"] = "all" if d["terms"] is None else d["terms"]
+        d["budget"] = "all" if d["budget"] is None else d["budget"]
+        for name in (("scheme",) + SPLINE_FIELDS if self.scheme == "thesis" else THESIS_FIELDS):
+            del d[name]
         return d
 
     def estimate(self, width: int, height: int, channels: int) -> dict:
@@ -201,12 +270,15 @@ class PreprocessParams(_Fields):
         -------
         dict
             ``rows`` (bins), ``capacity`` (entries per bin, at most), ``entries``
-            (rows x capacity) and ``bytes``: the peak working set (texels, spectrum,
+            (rows x capacity; for the spline scheme also at most what its budget holds) and ``bytes``: the peak working set (texels, spectrum,
             pyramid: ``PREPROCESS_BYTES_PER_PIXEL`` per pixel) plus the sets (complex128
             coefficients and two int64 frequencies per entry and channel).
         """
         sizes = level_sizes(width, height)
-        rows = self.angles * sum(level + 1 for level in range(self.fourier_from_level, len(sizes)))
+        if self.scheme == "spline":  # bins (a, L, E) for every level; at most `terms` entries each
+            rows = self.angles * len(sizes) * SPLINE_ELONGATIONS
+        else:
+            rows = self.angles * sum(level + 1 for level in range(self.fourier_from_level, len(sizes)))
         # One candidate per real cosine pair: the half spectrum less the mirrored halves of
         # its Hermitian columns (0, and W/2 for even W), as fourtex.preprocess.freqsets counts,
         # plus the second halves of the split Nyquist frequencies (docs/ground-truths.md):
@@ -215,8 +287,12 @@ class PreprocessParams(_Fields):
         candidates = height * (width // 2 + 1) - edge * (height - height // 2 - 1)
         candidates += (width % 2 == 0 and width > 1) * (height // 2)
         candidates += (height % 2 == 0 and height > 1) * ((width - 1) // 2)
-        capacity = candidates if self.frequencies is None else min(self.frequencies, candidates)
+        per_bin = self.terms if self.scheme == "spline" else self.frequencies
+        capacity = candidates if per_bin is None else min(per_bin, candidates)
         entries = rows * capacity
+        if self.scheme == "spline" and isinstance(self.budget, float):  # the budget bounds the sets' bytes
+            tpf = -(-(2 + 2 * channels) // 4)
+            entries = min(entries, int(self.budget * width * height * channels * 4 // (16 * tpf)))
         working = width * height * PREPROCESS_BYTES_PER_PIXEL
         return {"rows": rows, "capacity": capacity, "entries": entries,
                 "bytes": working + entries * (16 * channels + 16)}
