@@ -270,3 +270,96 @@ def ewa_regression_cases():
         cases[f"hard-{name}"] = (textures[name], hs, ht, hJ, {})
     cases["hard-noclamp"] = (lk.texture, hs, ht, hJ, {"max_anisotropy": None})
     return cases
+
+
+def spline_filter_reference(data, s, t, J, sigma=0.5, frequencies=None):
+    """The spline scheme's filter re-derived from docs/spline.md with numpy and scipy only.
+
+    Independent of fourtex's kernels: B-spline coefficients by ``scipy.ndimage.spline_filter``
+    (periodic), the base by ``scipy.ndimage.map_coordinates`` on them, footprints by
+    ``numpy.linalg.svd``, probe weights, responses and terms from their formulas.
+    ``data`` is a spline bundle or in-memory result. Returns (N, C).
+    """
+    import scipy.ndimage as ndi
+
+    lv0 = data.levels[0]
+    h, w, nch = lv0.shape
+    sp = data.spline
+    n_levels = len(data.levels)
+    A = data.params.angles
+    coefs = [np.stack([ndi.spline_filter(lv[:, :, c], order=3, mode="grid-wrap") for c in range(nch)], -1)
+             for lv in data.levels]
+
+    def resp(L, kx, ky):
+        wl, hl = data.levels[L].shape[1], data.levels[L].shape[0]
+        out = np.ones(np.shape(kx))
+        for k, n, nl in ((kx, w, wl), (ky, h, hl)):
+            lim = int(np.ceil(nl / 2 - 1e-9)) - 1
+            xi = 2 * np.pi * k / nl
+            b = np.sinc(xi / (2 * np.pi)) ** 4
+            a = (2416 + 2382 * np.cos(xi) + 240 * np.cos(2 * xi) + 2 * np.cos(3 * xi)) / 5040
+            g = np.exp(-0.5 * (sp.gammas[L] * (n / nl) / 2) ** 2 * (2 * np.pi * k / n) ** 2)
+            out = out * np.where(np.abs(k) <= lim, g * b * b / a, 0.0)
+        return out
+
+    def lod_map(x):
+        lg = np.log2(x)
+        lod = lg / 2 if lg < 2 * sp.lod_shift else lg - sp.lod_shift
+        return min(max(lod, 0.0), n_levels - 1.0)
+
+    offsets = np.concatenate([[0], np.cumsum(data.sets.count)])
+    row = {b: r for r, b in enumerate(data.sets.bins)}
+    out = np.zeros((len(s), nch))
+    for n in range(len(s)):
+        Jn = np.asarray(J[n], np.float64)
+        if not (np.all(np.isfinite(Jn)) and np.isfinite(s[n]) and np.isfinite(t[n])):
+            continue
+        U, sv, _ = np.linalg.svd(2 * sigma * Jn)
+        l1, l2 = max(sv[0], 1e-6), max(sv[1], 1e-6)
+        e1 = U[:, 0]
+        theta = np.degrees(np.arctan2(e1[1], e1[0])) % 180.0
+        sector = int(np.floor((theta + 90.0 / A) / (180.0 / A))) % A
+        E = int(min(max(np.floor(np.log2(l1 / l2)), 0), sp.elongations - 1))
+        lod = lod_map(max(l2, l1 / sp.anisotropy))
+        L0 = min(int(np.floor(lod)), n_levels - 1)
+        L1 = min(L0 + 1, n_levels - 1)
+        f = lod - L0 if L1 != L0 else 0.0
+        var = [((sp.gammas[L] * w / data.levels[L].shape[1]) / 2) ** 2 * e1[0] ** 2
+               + ((sp.gammas[L] * h / data.levels[L].shape[0]) / 2) ** 2 * e1[1] ** 2 for L in (L0, L1)]
+        vb = (1 - f) * var[0] + f * var[1]
+        extra = (l1 / 2) ** 2 - vb
+        count, spacing = 1, 0.0
+        if extra > 0 and sp.probes > 1 and vb > 0 and L0 < n_levels - 1 and np.isfinite(extra):
+            half = 1.5 * np.sqrt(extra)
+            count = min(sp.probes, int(np.ceil(2 * half / (2 * np.sqrt(vb)))) + 1)
+            spacing = 2 * half / (count - 1) if count > 1 else 0.0
+        offs = (np.arange(count) - (count - 1) / 2) * spacing
+        wts = np.exp(-offs ** 2 / (2 * extra)) if count > 1 else np.ones(1)
+        wts /= wts.sum()
+        u = np.mod(s[n] * w - 0.5, w)
+        v = np.mod(t[n] * h - 0.5, h)
+        for L, wl_ in ((L0, 1 - f), (L1, f)):
+            if wl_ == 0:
+                continue
+            hl, wl = data.levels[L].shape[:2]
+            pu, pv = u + offs * e1[0], v + offs * e1[1]
+            x = (pu + 0.5) * wl / w - 0.5
+            y = (pv + 0.5) * hl / h - 0.5
+            for c in range(nch):
+                vals = ndi.map_coordinates(coefs[L][:, :, c], [y, x], order=3, mode="grid-wrap", prefilter=False)
+                out[n, c] += wl_ * np.dot(wts, vals)
+        r = row.get((sector, L0, E))
+        if r is None:
+            continue
+        a, b = offsets[r], offsets[r + 1]
+        if frequencies is not None:
+            b = min(b, a + frequencies)
+        kx, ky, cf = data.sets.kx[a:b], data.sets.ky[a:b], data.sets.coef[a:b]
+        ox, oy = 2 * np.pi * kx / w, 2 * np.pi * ky / h
+        jt = Jn.T @ np.stack([ox, oy])
+        S = np.exp(-0.5 * sigma * sigma * (jt ** 2).sum(0))
+        Q = (wts[:, None] * np.cos(offs[:, None] * (e1[0] * ox + e1[1] * oy)[None, :])).sum(0)
+        fac = S - ((1 - f) * resp(L0, kx, ky) + f * resp(L1, kx, ky)) * Q
+        phi = u * ox + v * oy
+        out[n] += (fac * np.cos(phi)) @ cf.real - (fac * np.sin(phi)) @ cf.imag
+    return out

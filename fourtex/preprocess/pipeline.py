@@ -13,9 +13,11 @@ import numpy as np
 
 from fourtex.core.params import PreprocessParams
 from fourtex.core.validate import texture_array
+from fourtex.formats.spline_layout import SplineBase
 from fourtex.preprocess.freqsets import FrequencySets, candidates, frequency_sets
 from fourtex.preprocess.pyramid import harsh_pyramid
 from fourtex.preprocess.spectrum import dft2
+from fourtex.preprocess.spline_pipeline import spline_parts
 
 #: Largest accepted |texel|: bundles store float32 (largest finite 3.4e38). Coefficients
 #: ``2 F_k / (W H)`` stay below twice the largest |texel| and a band-limited level below
@@ -39,6 +41,9 @@ class PreprocessResult:
     timings : dict
         Seconds spent in ``transform``, ``pyramid`` and ``sets``.
     alpha_channel : int
+    spline : SplineBase or None
+        The spline scheme's resolved parameters (``levels`` are then its knot values and
+        ``sets`` a :class:`~fourtex.formats.spline_layout.SplineSets`; docs/spline.md).
     """
 
     levels: list
@@ -46,6 +51,7 @@ class PreprocessResult:
     params: PreprocessParams
     timings: dict = field(default_factory=dict)
     alpha_channel: int = -1
+    spline: SplineBase | None = None
 
     @property
     def width(self) -> int:
@@ -104,6 +110,10 @@ def preprocess_image(image: np.ndarray, *, params: PreprocessParams | None = Non
     spectrum = dft2(t, method=p.dft, workers=workers)
     t1 = time.perf_counter()
     timings["transform"] = t1 - t0
+    if p.scheme == "spline":
+        levels, sets, base = spline_parts(t, spectrum, p, alpha_channel=alpha_channel, workers=workers,
+                                          timings=timings)
+        return PreprocessResult(levels, sets, p, timings, alpha_channel, base)
     levels = harsh_pyramid(t, spectrum, harshness=p.harshness,
                            fourier_from_level=p.fourier_from_level, workers=workers)
     t2 = time.perf_counter()

@@ -38,13 +38,14 @@ from fourtex.preprocess.freqsets import candidates
 from fourtex.preprocess.pyramid import level_spectrum_to_level0
 from fourtex.preprocess.spectrum import dft2
 from fourtex.sampling.filters.common import check_coords, check_precision, check_sigma, pack_levels
+from fourtex.sampling.filters.fourier_spline import SPLINE_OPTIONS, sample_fourier_spline
 from fourtex.sampling.filters.registry import FILTERS
 from fourtex.sampling.filters.trilinear import trilinear_kernel
 from fourtex.sampling.footprint import bounded_columns, footprint_row
 
 __all__ = ["sample_fourier", "band_terms", "fourier_data"]
 
-_PREPROCESS_KEYS = ("harshness", "fourier_from_level", "angles", "rank", "dft")
+_PREPROCESS_KEYS = ("harshness", "fourier_from_level", "angles", "rank", "dft") + SPLINE_OPTIONS
 
 
 def fourier_data(texture, options: dict):
@@ -156,6 +157,9 @@ def sample_fourier(texture, s, t, J, *, sigma: float = 0.5, precision: str = "fl
     data = fourier_data(texture, opts)
     if opts:
         raise ValueError(f"unknown fourier option(s): {', '.join(sorted(opts))}")
+    if getattr(data, "spline", None) is not None:  # a spline-scheme bundle (docs/spline.md §4)
+        return sample_fourier_spline(texture, data, s, t, J, sigma=sigma, dtype=dtype, frequencies=frequencies,
+                                     band=band, jacobian=_kernel_jacobian(J, dtype))
     n_levels = len(data.levels)
     K = data.params.fourier_from_level
     h, w = data.levels[0].shape[:2]

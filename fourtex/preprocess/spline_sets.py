@@ -1,0 +1,361 @@
+"""The spline scheme's frequency sets: residual-ranked, one bin per footprint class, sized to a memory budget (docs/spline.md §3).
+
+A pixel reads the base of :func:`fourtex.preprocess.spline.probe_config` -- levels
+``L0, L1`` blended by ``f``, ``count`` probes along its major axis -- whose response to
+frequency ``k`` is ``Rb(k) Q(p_k)``, ``Rb = (1 - f) R_L0 + f R_L1`` and ``Q`` the probes'
+(docs/spline.md §2). Its one bin ``(a, L0, E)`` (angle sector, base level, elongation
+class) adds the stored terms weighted by ``S_k(J) - Rb(k) Q(p_k)``, so a candidate is
+worth what it leaves out: its **score** in bin ``b`` is
+
+    amp_k^2 * mean_q (S_k(J_q) - Rb_q(k) Q_q(p_k))^2
+
+over the bin's 27 sample footprints ``J_q`` (3 angles across the sector x 3 base LODs
+across the level x 3 elongations across the class). Every canonical frequency is a
+candidate, inside the band and out. Each bin keeps its best ``terms``; then one global
+threshold keeps the best entries of all bins that fit the memory ``budget``.
+
+Selection is exact (the top of the full ranking, tested against brute force) without
+scoring every candidate in every bin: candidates are grouped in rings of ``|omega|``,
+by descending amplitude inside a ring, and a bin merges the rings by the bound
+``amp^2 beta_b(ring)``, ``beta_b = max(S_max, G_max)^2`` (the squared residual is at
+most the larger of the footprint's and the base's attenuation, both decreasing in
+``|omega|``); it stops when the best bound left is below its worst kept score.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+
+from fourtex._kernels.fastmath import exp_neg, sincos
+from fourtex._kernels.heap import better, sift_down, sift_up
+from fourtex.core.levels import level_sizes
+from fourtex.formats.gpu_layout import texels_per_frequency
+from fourtex.formats.spline_layout import SplineBase, SplineSets, row_layout, spline_bins
+from fourtex.preprocess.spline import (
+    inverse_lod_map,
+    level_variances,
+    probe_config,
+    probe_response,
+    response_tables,
+)
+
+__all__ = ["bin_samples", "spline_sets", "budget_entries", "score_all", "SAMPLES", "SCORE_FLOOR"]
+
+#: Sample footprints per bin: 3 angles x 3 base LODs x 3 elongations.
+SAMPLES = 27
+#: Offsets of the samples inside a bin: fractions of the sector width, of the level's LOD
+#: octave and of the elongation octave (midpoints of thirds).
+_THIRDS = (1.0 / 6.0, 0.5, 5.0 / 6.0)
+#: Elongations sampled in the last (open) class, in octaves above its lower bound.
+_LAST_CLASS = (0.5, 1.5, 3.0)
+#: Scores below this fraction of the largest squared amplitude are not stored: such a term
+#: changes no pixel by more than 1e-10 of the strongest frequency's amplitude (well below
+#: float32 rounding), and without a floor a bin whose candidates all score 0 in float64
+#: (the top levels) would scan every candidate.
+SCORE_FLOOR = 1e-20
+#: Rings of |omega| the selection merges (more: tighter bounds, more bookkeeping).
+_RINGS = 64
+
+
+class _Samples:
+    """The sample footprints of every bin and the base each reads (arrays (B, SAMPLES), coef (B, SAMPLES, P))."""
+
+    def __init__(self, nb, probes):
+        z = lambda *s: np.zeros((nb, SAMPLES) + s)  # noqa: E731
+        self.c, self.s, self.a1, self.a2, self.f = z(), z(), z(), z(), z()
+        self.count = np.zeros((nb, SAMPLES), np.int64)
+        self.half_spacing = z()
+        self.coef = z(probes)
+        self.l2min = np.zeros(nb)
+
+
+def bin_samples(width: int, height: int, angles: int, base: SplineBase) -> _Samples:
+    """The 27 sample footprints of every bin and their bases (docs/spline.md §3).
+
+    Sample ``(i, j, m)`` of bin ``(a, L, E)``: major-axis angle ``(a + (i - 1) / 3) 180 / A``
+    degrees; base LOD ``L + {1/6, 1/2, 5/6}[j]`` (the widened minor axis
+    ``l2w = inverse_lod_map(lod)``); elongation ``rho = 2^(E + {1/6, 1/2, 5/6}[m])``
+    (last class: ``2^(E + {0.5, 1.5, 3})``); axes ``l1 = rho l2w, l2 = l2w`` when
+    ``rho <= anisotropy``, else ``l1 = anisotropy l2w, l2 = l1 / rho``.
+    """
+    n_levels = len(level_sizes(width, height))
+    bins = spline_bins(n_levels, angles, base.elongations)
+    var = level_variances(width, height, base.gammas)
+    smp = _Samples(len(bins), base.probes)
+    coef = np.zeros(base.probes)
+    weights = np.zeros(base.probes)
+    for r, (a, L, E) in enumerate(bins):
+        q = 0
+        fes = _THIRDS if E < base.elongations - 1 else _LAST_CLASS
+        for dth in (-1.0 / 3.0, 0.0, 1.0 / 3.0):
+            th = math.pi * (a + dth) / angles
+            for fl in _THIRDS:
+                l2w = inverse_lod_map(L + fl, base.lod_shift)
+                for fe in fes:
+                    rho = 2.0 ** (E + fe)
+                    if rho <= base.anisotropy:
+                        l1, l2 = rho * l2w, l2w
+                    else:
+                        l1 = base.anisotropy * l2w
+                        l2 = l1 / rho
+                    c, s = math.cos(th), math.sin(th)
+                    L0, L1, f, count, spacing = probe_config(l1, l2, c, s, base.lod_shift, var, base.anisotropy,
+                                                             base.probes, coef, weights)
+                    if L0 != L and not (L == n_levels - 1 and L0 == L):
+                        raise AssertionError(f"sample of bin {(a, L, E)} reads level {L0}")
+                    smp.c[r, q], smp.s[r, q] = c, s
+                    smp.a1[r, q], smp.a2[r, q] = 0.5 * l1, 0.5 * l2
+                    smp.f[r, q] = f
+                    smp.count[r, q] = count
+                    smp.half_spacing[r, q] = 0.5 * spacing
+                    smp.coef[r, q] = coef
+                    q += 1
+        smp.l2min[r] = smp.a2[r].min()
+    return smp
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _residual2(ox, oy, r0, r1, c, s, a1, a2, f, count, half_spacing, coef):
+    """``mean_q (S_q - ((1 - f_q) r0 + f_q r1) Q_q)^2`` of one frequency over one bin's samples."""
+    acc = 0.0
+    nq = c.shape[0]
+    for q in range(nq):
+        p = c[q] * ox + s[q] * oy
+        qq = -s[q] * ox + c[q] * oy
+        sk = exp_neg(-0.5 * (a1[q] * a1[q] * p * p + a2[q] * a2[q] * qq * qq))
+        if count[q] > 1:
+            _, cx = sincos(half_spacing[q] * p)
+            qr = probe_response(coef[q], count[q], cx)
+        else:
+            qr = 1.0
+        res = sk - ((1.0 - f[q]) * r0 + f[q] * r1) * qr
+        acc += res * res
+    return acc / nq
+
+
+@numba.njit(cache=True)
+def _select(kx, ky, ox, oy, amp2, ring_start, ring_lo, cand_x, cand_y, rx, ry, bin_level, n_levels,
+            min_var, c, s, a1, a2, f, count, half_spacing, coef, l2min, cap, floor):
+    """Top-``cap`` candidates of every bin by score, best first (module docstring).
+
+    Candidates are in ring order (``ring_start`` (R+1,) offsets, ``ring_lo`` (R,) the
+    rings' inner radii), descending ``amp2`` inside a ring. Returns ``out`` (B, cap)
+    candidate indices, ``scores`` (B, cap) and ``counts`` (B,).
+    """
+    nb = bin_level.shape[0]
+    nr = ring_lo.shape[0]
+    out = np.zeros((nb, cap), np.int64)
+    scores = np.zeros((nb, cap))
+    counts = np.zeros(nb, np.int64)
+    evals = np.zeros(nb, np.int64)
+    ksq = kx * kx + ky * ky
+    heap_i = np.empty(cap, np.int64)
+    heap_s = np.empty(cap)
+    ptr = np.empty(nr, np.int64)
+    beta = np.empty(nr)
+    rkey = np.empty(nr)  # max-heap of rings by bound (stored negated in a min-heap order below)
+    ridx = np.empty(nr, np.int64)
+    for b in range(nb):
+        L = bin_level[b]
+        L1 = min(L + 1, n_levels - 1)
+        vmin = min(min_var[L], min_var[L1])
+        sa = l2min[b]
+        for r in range(nr):
+            rho2 = ring_lo[r] * ring_lo[r]
+            bound = max(math.exp(-0.5 * sa * sa * rho2), math.exp(-0.5 * vmin * rho2))
+            beta[r] = min(1.0, bound * bound)
+            ptr[r] = ring_start[r]
+        # Ring heap (max bound at the root).
+        nh = 0
+        for r in range(nr):
+            if ptr[r] < ring_start[r + 1]:
+                ridx[nh] = r
+                rkey[nh] = amp2[ptr[r]] * beta[r]
+                j = nh
+                nh += 1
+                while j > 0:
+                    p = (j - 1) // 2
+                    if rkey[p] < rkey[j]:
+                        rkey[p], rkey[j] = rkey[j], rkey[p]
+                        ridx[p], ridx[j] = ridx[j], ridx[p]
+                        j = p
+                    else:
+                        break
+        size = 0
+        while nh > 0:
+            if rkey[0] < floor or (size == cap and rkey[0] < heap_s[0]):
+                break
+            r = ridx[0]
+            i = ptr[r]
+            ptr[r] += 1
+            # Re-key the root ring (or drop it) and sift it down.
+            if ptr[r] < ring_start[r + 1]:
+                rkey[0] = amp2[ptr[r]] * beta[r]
+            else:
+                nh -= 1
+                rkey[0] = rkey[nh]
+                ridx[0] = ridx[nh]
+            j = 0
+            while True:
+                lch = 2 * j + 1
+                if lch >= nh:
+                    break
+                big = lch
+                if lch + 1 < nh and rkey[lch + 1] > rkey[lch]:
+                    big = lch + 1
+                if rkey[big] > rkey[j]:
+                    rkey[big], rkey[j] = rkey[j], rkey[big]
+                    ridx[big], ridx[j] = ridx[j], ridx[big]
+                    j = big
+                else:
+                    break
+            evals[b] += 1
+            r0 = rx[L, cand_x[i]] * ry[L, cand_y[i]]
+            r1 = rx[L1, cand_x[i]] * ry[L1, cand_y[i]]
+            sc = amp2[i] * _residual2(ox[i], oy[i], r0, r1, c[b], s[b], a1[b], a2[b], f[b], count[b],
+                                      half_spacing[b], coef[b])
+            if sc < floor:
+                continue
+            if size < cap:
+                heap_i[size] = i
+                heap_s[size] = sc
+                size += 1
+                sift_up(heap_i, heap_s, size - 1, ksq, kx, ky)
+            elif better(sc, i, heap_s[0], heap_i[0], ksq, kx, ky):
+                heap_i[0] = i
+                heap_s[0] = sc
+                sift_down(heap_i, heap_s, size, ksq, kx, ky)
+        counts[b] = size
+        n = size
+        while n > 0:
+            out[b, n - 1] = heap_i[0]
+            scores[b, n - 1] = heap_s[0]
+            n -= 1
+            heap_i[0] = heap_i[n]
+            heap_s[0] = heap_s[n]
+            sift_down(heap_i, heap_s, n, ksq, kx, ky)
+    return out, scores, counts, evals
+
+
+def budget_entries(width: int, height: int, channels: int, budget: float) -> int:
+    """Most entries whose packed image keeps base plus sets within ``budget`` times the float32 texture.
+
+    The base is a full pyramid (``sum W_L H_L`` texels); each image texel is 16 bytes
+    and a row of the packed image is padded to whole entries (:func:`row_layout`).
+    """
+    original = width * height * channels * 4
+    base = sum(w * h for w, h in level_sizes(width, height)) * channels * 4
+    entry = 16 * texels_per_frequency(channels)
+    room = budget * original - base
+    if room < entry:
+        return 0
+    m = int(room // entry)
+    while m > 0:  # padding: one entry short per row at most
+        per_row, rows = row_layout(m)
+        if per_row * rows * entry <= room:
+            return m
+        m -= 1
+    return 0
+
+
+def _ringed(cands, width, height):
+    """Candidate order for the selection: rings of ``|omega|``, descending amplitude inside a ring."""
+    ox = 2.0 * np.pi * cands.kx / width
+    oy = 2.0 * np.pi * cands.ky / height
+    amp2 = cands.amp * cands.amp
+    live = np.flatnonzero(amp2 > 0)
+    rad = np.sqrt(ox[live] ** 2 + oy[live] ** 2)
+    step = max(float(rad.max(initial=0.0)), 1e-300) / _RINGS * (1.0 + 1e-12)
+    ring = np.minimum((rad / step).astype(np.int64), _RINGS - 1)
+    order = live[np.lexsort((-amp2[live], ring))]
+    ring_sorted = np.minimum((np.sqrt(ox[order] ** 2 + oy[order] ** 2) / step).astype(np.int64), _RINGS - 1)
+    ring_start = np.searchsorted(ring_sorted, np.arange(_RINGS + 1)).astype(np.int64)
+    ring_lo = np.arange(_RINGS) * step
+    return order, ox, oy, amp2, ring_start, ring_lo
+
+
+def spline_sets(cands, *, base: SplineBase, angles: int, budget: float, terms: int | None) -> SplineSets:
+    """Rank every candidate in every bin and keep what the budget allows (module docstring).
+
+    Parameters
+    ----------
+    cands : fourtex.preprocess.freqsets.Candidates
+        Every canonical frequency (the split Nyquist halves included).
+    base : SplineBase
+        Resolved base parameters (the ``budget`` and ``terms`` fields are not read).
+    angles : int
+        Angle sectors A.
+    budget : float
+        Memory multiple of base plus sets (``inf``: no limit).
+    terms : int or None
+        Most entries per bin. None with an infinite budget keeps every candidate in every
+        bin; otherwise scores below ``SCORE_FLOOR`` times the largest squared amplitude
+        are not stored.
+
+    Returns
+    -------
+    SplineSets
+        Entries best first within each bin, with their scores.
+    """
+    w, h = cands.width, cands.height
+    nch = cands.spectrum.shape[2]
+    n_levels = len(level_sizes(w, h))
+    bins = spline_bins(n_levels, angles, base.elongations)
+    smp = bin_samples(w, h, angles, base)
+    rx, ry = response_tables(w, h, base.gammas)
+    var = level_variances(w, h, base.gammas)
+    order, ox, oy, amp2, ring_start, ring_lo = _ringed(cands, w, h)
+    kx, ky = cands.kx[order], cands.ky[order]
+    cap = order.size if terms is None else min(int(terms), order.size)
+    bin_level = np.array([L for _, L, _ in bins], np.int64)
+    # No floor when everything is asked for: every frequency in every bin, the verification
+    # mode whose sum is the band-limited truth (a pixel outside its bin's samples may need
+    # a term whose sampled score underflowed to 0).
+    floor = 0.0 if terms is None and not math.isfinite(budget) else SCORE_FLOOR * float(amp2.max(initial=0.0))
+    if cap == 0 or not bins:
+        sel = np.zeros((len(bins), 0), np.int64)
+        scores = np.zeros((len(bins), 0))
+        counts = np.zeros(len(bins), np.int64)
+    else:
+        sel, scores, counts, evals = _select(kx, ky, ox[order], oy[order], amp2[order], ring_start, ring_lo,
+                                      np.mod(kx, w), np.mod(ky, h), rx, ry, bin_level, n_levels,
+                                      var.min(axis=1), smp.c, smp.s, smp.a1, smp.a2, smp.f, smp.count,
+                                      smp.half_spacing, smp.coef, smp.l2min, cap, floor)
+    keep = np.arange(sel.shape[1])[None, :] < counts[:, None]
+    limit = budget_entries(w, h, nch, budget) if math.isfinite(budget) else None
+    if limit is not None and keep.sum() > limit:
+        # One global threshold: the best `limit` scores of all bins (ties: bin order, then rank).
+        flat = np.flatnonzero(keep.ravel())
+        best = flat[np.argsort(-scores.ravel()[flat], kind="stable")[:limit]]
+        keep = np.zeros(keep.size, bool)
+        keep[best] = True
+        keep = keep.reshape(sel.shape)
+    counts = keep.sum(axis=1).astype(np.int64)
+    chosen = order[sel[keep]]  # row-major: bin after bin, best first (a bin keeps a prefix)
+    coef = cands.coef(chosen) if chosen.size else np.zeros((0, nch), complex)
+    return SplineSets(bins, counts, cands.kx[chosen], cands.ky[chosen], coef, w, h, scores[keep], evals)
+
+
+def score_all(cands, *, base: SplineBase, angles: int):
+    """Every candidate's score in every bin, brute force: ``(B, M)`` (a cross-check of :func:`spline_sets`)."""
+    w, h = cands.width, cands.height
+    n_levels = len(level_sizes(w, h))
+    bins = spline_bins(n_levels, angles, base.elongations)
+    smp = bin_samples(w, h, angles, base)
+    rx, ry = response_tables(w, h, base.gammas)
+    ox = 2.0 * np.pi * cands.kx / w
+    oy = 2.0 * np.pi * cands.ky / h
+    amp2 = cands.amp ** 2
+    out = np.zeros((len(bins), cands.size))
+    cx, cy = np.mod(cands.kx, w), np.mod(cands.ky, h)
+    for b, (_, L, _) in enumerate(bins):
+        L1 = min(L + 1, n_levels - 1)
+        for i in range(cands.size):
+            r0 = rx[L, cx[i]] * ry[L, cy[i]]
+            r1 = rx[L1, cx[i]] * ry[L1, cy[i]]
+            out[b, i] = amp2[i] * _residual2(ox[i], oy[i], r0, r1, smp.c[b], smp.s[b], smp.a1[b], smp.a2[b],
+                                             smp.f[b], smp.count[b], smp.half_spacing[b], smp.coef[b])
+    return out
