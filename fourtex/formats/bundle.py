@@ -26,6 +26,7 @@ from fourtex.core.errors import FourtexError
 from fourtex.core.params import PreprocessParams
 from fourtex.formats.gpu_layout import FrequencySets, from_gpu_image, texels_per_frequency, to_gpu_image
 from fourtex.formats.integrity import INTEGRITY_KEY, record_files
+from fourtex.formats.spline_layout import SplineBase, from_spline_image, spline_freqsets_manifest, to_spline_image
 from fourtex.formats.validate import (
     MAX_JSON_BYTES,
     FormatError,
@@ -34,6 +35,7 @@ from fourtex.formats.validate import (
     validate_freqsets_values,
     validate_manifest,
     validate_mip_levels,
+    validate_spline_values,
 )
 from fourtex.io.atomic import atomic_dir
 from fourtex.io.files import open_regular
@@ -61,6 +63,9 @@ class Bundle:
         The pre-processing parameters (``frequencies`` None means all).
     sbm_path : Path or None
         The Super Bump Mapping file of a normal-map bundle.
+    spline : SplineBase or None
+        A spline-scheme bundle's resolved parameters (``levels`` are then the spline's
+        knot values and ``sets`` a :class:`~fourtex.formats.spline_layout.SplineSets`).
     """
 
     path: Path
@@ -70,6 +75,7 @@ class Bundle:
     params: PreprocessParams
     sbm_path: Path | None = None
     timings: dict = field(default_factory=dict)
+    spline: SplineBase | None = None
 
     @property
     def width(self) -> int:
@@ -97,6 +103,8 @@ def build_manifest(result, *, source: dict) -> dict:
     gpu_shape = (len(sets.bins), sets.capacity * texels_per_frequency(result.channels))
     shapes = [lv.shape[:2] for lv in result.levels]
     params = result.params.to_dict()
+    if getattr(result, "spline", None) is not None:  # the spline scheme (docs/formats.md, "Spline bundles")
+        return _spline_manifest(result, source, params, shapes)
     return {
         "format": FORMAT_NAME,
         "format_version": FORMAT_VERSION,
@@ -116,6 +124,27 @@ def build_manifest(result, *, source: dict) -> dict:
             "bins": [{"row": r, "angle_sector": a, "level": L, "sub_level": S, "count": int(sets.count[r])}
                      for r, (a, L, S) in enumerate(sets.bins)],
         },
+        "memory": memory_report(shapes, gpu_shape, result.channels),
+        "files": {"mip": "mip.exr", "freqsets": "freqsets.exr"},
+    }
+
+
+def _spline_manifest(result, source: dict, params: dict, shapes: list) -> dict:
+    """The manifest of a spline-scheme result: its resolved parameters and packed sets."""
+    freqsets, gpu_shape = spline_freqsets_manifest(result.sets, result.channels)
+    return {
+        "format": FORMAT_NAME,
+        "format_version": FORMAT_VERSION,
+        "tool": f"fourtex {__version__}",
+        "source": source,
+        "width": result.width,
+        "height": result.height,
+        "channels": result.channels,
+        "alpha_channel": result.alpha_channel,
+        "params": params,
+        "spline": result.spline.to_dict(),
+        "levels": [{"level": i, "width": w, "height": h} for i, (h, w) in enumerate(shapes)],
+        "freqsets": freqsets,
         "memory": memory_report(shapes, gpu_shape, result.channels),
         "files": {"mip": "mip.exr", "freqsets": "freqsets.exr"},
     }
@@ -216,7 +245,7 @@ def write_bundle(result, bundle_dir, *, source: dict, extra_files: dict | None =
         manifest["identity"] = identity  # what an incremental run compares
     with atomic_dir(bundle_dir) as tmp:
         write_mip_exr(tmp / "mip.exr", result.levels, compression=compression)
-        gpu = to_gpu_image(result.sets)
+        gpu = to_spline_image(result.sets) if getattr(result, "spline", None) is not None else to_gpu_image(result.sets)
         write_plain_exr(tmp / "freqsets.exr", gpu, compression=compression)
         for name, writer in (extra_files or {}).items():
             writer(tmp / name)
@@ -338,6 +367,15 @@ def load_bundle(path) -> Bundle:
     files = manifest["files"]
     levels = _read_levels(path / files["mip"], sizes, nch)
     fs = manifest["freqsets"]
+    sbm = files.get("normals")
+    if "spline" in manifest:  # the spline scheme: packed sets (docs/formats.md, "Spline bundles")
+        width, rows = fs["image_size"]
+        gpu = _read_freqsets(path / files["freqsets"], rows, width)
+        sets = from_spline_image(gpu, bins, counts, nch, manifest["width"], manifest["height"])
+        validate_spline_values(sets.kx, sets.ky, sets.coef, gpu, sets.entries, fs["texels_per_frequency"],
+                               manifest["width"], manifest["height"], str(path / files["freqsets"]))
+        return Bundle(path, manifest, levels, sets, params, sbm_path=(path / sbm) if sbm else None,
+                      spline=SplineBase.from_dict(manifest["spline"]))
     texels = fs["capacity"] * fs["texels_per_frequency"]
     if bins:
         gpu = _read_freqsets(path / files["freqsets"], len(bins), texels)
@@ -346,5 +384,4 @@ def load_bundle(path) -> Bundle:
     sets = from_gpu_image(gpu, bins, counts, nch, manifest["width"], manifest["height"])
     validate_freqsets_values(sets.kx, sets.ky, sets.coef, sets.count, manifest["width"], manifest["height"],
                              str(path / files["freqsets"]))
-    sbm = files.get("normals")
     return Bundle(path, manifest, levels, sets, params, sbm_path=(path / sbm) if sbm else None)

@@ -26,11 +26,22 @@ import numpy as np
 from fourtex.core.errors import FourtexError
 from fourtex.core.levels import level_sizes
 from fourtex.core.limits import MAX_SIDE, default_max_pixels
-from fourtex.core.params import MAX_VECTORS, PreprocessParams
+from fourtex.core.constants import SPLINE_ELONGATIONS
+from fourtex.core.params import (
+    ANISOTROPY_RANGE,
+    BUDGET_RANGE,
+    GAMMA_RANGE,
+    LOD_SHIFT_RANGE,
+    MAX_PROBES,
+    MAX_STORED_ENTRIES,
+    MAX_VECTORS,
+    PreprocessParams,
+)
 from fourtex.formats.gpu_layout import texels_per_frequency
+from fourtex.formats.spline_layout import MAX_ENTRIES_PER_ROW, row_layout, spline_bins
 
 __all__ = ["FormatError", "parse_json", "validate_manifest", "validate_mip_levels", "validate_freqsets_spec",
-           "validate_freqsets_values", "validate_sbm_header", "validate_sbm_level", "MAX_JSON_BYTES"]
+           "validate_freqsets_values", "validate_spline_values", "validate_sbm_header", "validate_sbm_level", "MAX_JSON_BYTES"]
 
 #: Largest manifest or SBM header read (a bundle at the parameter bounds needs ~2 MB).
 MAX_JSON_BYTES = 64 << 20
@@ -184,6 +195,10 @@ def validate_manifest(m: dict, path) -> tuple:
         if got != (i, *sizes[i]):
             c.fail(f"levels[{i}]", f"expected level {i} of {sizes[i][0]}x{sizes[i][1]}, got level {got[0]} "
                                    f"of {got[1]}x{got[2]}")
+    if params.scheme == "spline":
+        bins, counts = _validate_spline(c, m, params, len(sizes), nch)
+        _validate_tail(c, m)
+        return params, sizes, bins, counts
     # Frequency sets: the bin list the parameters produce, in row order.
     fs = c.table(m, "freqsets")
     tpf = texels_per_frequency(nch)
@@ -208,6 +223,12 @@ def validate_manifest(m: dict, path) -> tuple:
     want = [cap * tpf, len(expect)]
     if size != want:
         c.fail("freqsets.image_size", f"expected {want} (capacity x texels, bins), got {_show(size)}")
+    _validate_tail(c, m)
+    return params, sizes, expect, counts
+
+
+def _validate_tail(c: "_Check", m: dict) -> None:
+    """The memory report, the files and the identity (both schemes)."""
     mem = c.table(m, "memory")
     for k in ("original_bytes", "mip_bytes", "sets_bytes", "mip_multiple", "sets_multiple", "total_multiple"):
         c.number(mem, k, "memory.", lo=0)
@@ -217,7 +238,79 @@ def validate_manifest(m: dict, path) -> tuple:
     if "normals" in files:
         c.file_name(files, "normals", "files.")
     c.table(m, "identity", optional=True)
-    return params, sizes, expect, counts
+
+
+def _validate_spline(c: "_Check", m: dict, params, n_levels: int, nch: int) -> tuple:
+    """A spline manifest's ``spline`` and ``freqsets`` sections; returns ``(bins [(a, L, E)], counts)``."""
+    sp = c.table(m, "spline")
+    gammas = c.array(sp, "gammas", "spline.", max_len=n_levels)
+    if len(gammas) != n_levels:
+        c.fail("spline.gammas", f"{len(gammas)} values, the texture has {n_levels} levels")
+    for i in range(n_levels):
+        g = c.number({"g": gammas[i]}, "g", f"spline.gammas[{i}]", lo=GAMMA_RANGE[0])
+        if g > GAMMA_RANGE[1]:
+            c.fail(f"spline.gammas[{i}]", f"must be in [{GAMMA_RANGE[0]:g}, {GAMMA_RANGE[1]:g}], got {g!r}")
+    shift = c.number(sp, "lod_shift", "spline.", lo=LOD_SHIFT_RANGE[0])
+    aniso = c.number(sp, "anisotropy", "spline.", lo=ANISOTROPY_RANGE[0])
+    probes = c.integer(sp, "probes", 1, MAX_PROBES, "spline.")
+    if shift > LOD_SHIFT_RANGE[1] or aniso > ANISOTROPY_RANGE[1]:
+        c.fail("spline", f"lod_shift {shift!r} or anisotropy {aniso!r} out of range")
+    if c.integer(sp, "elongations", 1, 64, "spline.") != SPLINE_ELONGATIONS:
+        c.fail("spline.elongations", f"{sp['elongations']}, this fourtex reads {SPLINE_ELONGATIONS} classes")
+    budget = c.get(sp, "budget", "spline.")
+    if budget != "all":
+        c.number(sp, "budget", "spline.", lo=BUDGET_RANGE[0])
+    terms = c.get(sp, "terms", "spline.")
+    if terms != "all":
+        c.integer(sp, "terms", 1, MAX_STORED_ENTRIES, "spline.")
+    for name, got in (("lod_shift", shift), ("anisotropy", aniso), ("probes", probes)):
+        want = getattr(params, name)
+        if want != "auto" and got != want:
+            c.fail(f"spline.{name}", f"{got!r} differs from params.{name} {want!r}")
+    fs = c.table(m, "freqsets")
+    tpf = texels_per_frequency(nch)
+    if c.integer(fs, "texels_per_frequency", 1, 3, "freqsets.") != tpf:
+        c.fail("freqsets.texels_per_frequency", f"{fs['texels_per_frequency']} for {nch} channel(s), expected {tpf}")
+    expect = spline_bins(n_levels, params.angles, SPLINE_ELONGATIONS)
+    bins_raw = c.array(fs, "bins", "freqsets.", max_len=len(expect))
+    if len(bins_raw) != len(expect):
+        c.fail("freqsets.bins", f"{len(bins_raw)} bins, the parameters give {len(expect)}")
+    entries = c.integer(fs, "entries", 0, MAX_STORED_ENTRIES, "freqsets.")
+    counts, offset = [], 0
+    for r, b in enumerate(bins_raw):
+        pre = f"freqsets.bins[{r}]."
+        got = (c.integer(b, "row", 0, len(expect), pre), c.integer(b, "angle_sector", 0, params.angles - 1, pre),
+               c.integer(b, "level", 0, n_levels - 1, pre),
+               c.integer(b, "elongation", 0, SPLINE_ELONGATIONS - 1, pre))
+        if got != (r, *expect[r]):
+            c.fail(f"freqsets.bins[{r}]", f"expected row {r} = (angle_sector, level, elongation) {expect[r]}, "
+                                          f"got row {got[0]} = {got[1:]}")
+        if c.integer(b, "offset", 0, entries, pre) != offset:
+            c.fail(pre + "offset", f"expected {offset} (the counts of the bins before), got {b['offset']}")
+        counts.append(c.integer(b, "count", 0, entries - offset, pre))
+        offset += counts[-1]
+    if offset != entries:
+        c.fail("freqsets.entries", f"{entries}, the bins' counts add up to {offset}")
+    per_row, rows = row_layout(entries)
+    if c.integer(fs, "entries_per_row", 1, MAX_ENTRIES_PER_ROW, "freqsets.") != per_row:
+        c.fail("freqsets.entries_per_row", f"{fs['entries_per_row']}, {entries} entries are packed {per_row} a row")
+    if c.array(fs, "image_size", "freqsets.") != [per_row * tpf, rows]:
+        c.fail("freqsets.image_size", f"expected {[per_row * tpf, rows]} (entries per row x texels, rows), "
+                                      f"got {_show(fs['image_size'])}")
+    return expect, counts
+
+
+def validate_spline_values(kx, ky, coef, image, entries: int, tpf: int, width: int, height: int, path) -> None:
+    """Packed spline entries: integer frequencies of the signed range, finite coefficients, zero padding."""
+    if not np.all(np.isfinite(image)):
+        raise FormatError("non-finite values", path)
+    if np.any(np.abs(kx) > width // 2) or np.any(np.abs(ky) > height // 2):
+        raise FormatError(f"frequencies outside the signed range of a {width}x{height} texture", path)
+    flat = np.asarray(image).reshape(-1, 4 * tpf)
+    if np.any(flat[entries:]) or np.any(flat[:entries, 2 + 2 * coef.shape[1]:]):
+        raise FormatError("non-zero padding after the last entry or after an entry's channels", path)
+    if np.any(np.rint(flat[:entries, :2]) != flat[:entries, :2]):
+        raise FormatError("non-integer frequencies", path)
 
 
 def validate_mip_levels(specs: list, sizes: list, channels: int, path) -> None:
