@@ -149,6 +149,14 @@ def response_tables(width: int, height: int, gammas):
     return rx, ry
 
 
+def _band_factors(n: int, n_level: int, gamma: float, k: np.ndarray, values: bool) -> np.ndarray:
+    """Per-axis factor of the band frequencies ``k`` (signed ints): ``G b / A`` (``values``: times ``V``)."""
+    xi = 2.0 * np.pi * k / n_level
+    omega = 2.0 * np.pi * k / n
+    f = np.exp(-0.5 * (0.5 * gamma * n / n_level) ** 2 * omega * omega) * bspline_hat(xi) / bspline_gram(xi)
+    return f * _knot_transfer(xi) if values else f
+
+
 def _level_spectrum(spectrum, width, level_shape, gamma, values: bool):
     """Half spectrum of one level's coefficients (``values``: of its knot values), level-sized."""
     h = spectrum.shape[0]
@@ -156,19 +164,15 @@ def _level_spectrum(spectrum, width, level_shape, gamma, values: bool):
     mx, my = band_limit(wl, 1.0), band_limit(hl, 1.0)
     ky = np.arange(-my, my + 1)
     kx = np.arange(0, mx + 1)
-    multx, _ = axis_response(width, wl, gamma)
-    multy, _ = axis_response(h, hl, gamma)
-    fx, fy = multx[kx], multy[ky % h]
-    if values:
-        fx = fx * _knot_transfer(2.0 * np.pi * kx / wl)
-        fy = fy * _knot_transfer(2.0 * np.pi * ky / hl)
-    # Level-L knots sit at level-0 coordinate u_i = i (W / W_L) + off_x (docs/design.md §4).
+    # Level-L knots sit at level-0 coordinate u_i = i (W / W_L) + off_x (docs/design.md §4): a
+    # phase ramp, separable like the factors.
     off_x = 0.5 * width / wl - 0.5
     off_y = 0.5 * h / hl - 0.5
-    ramp = np.exp(2j * np.pi * (ky[:, None] * (off_y / h) + kx[None, :] * (off_x / width)))
     scale = (wl * hl) / (width * h)
+    fx = _band_factors(width, wl, gamma, kx, values) * np.exp(2j * np.pi * kx * (off_x / width)) * scale
+    fy = _band_factors(h, hl, gamma, ky, values) * np.exp(2j * np.pi * ky * (off_y / h))
     g = np.zeros((hl, wl // 2 + 1, spectrum.shape[2]), dtype=np.complex128)
-    g[ky % hl, : mx + 1] = spectrum[ky % h, : mx + 1] * (ramp * (fy[:, None] * fx[None, :]) * scale)[:, :, None]
+    g[ky % hl, : mx + 1] = spectrum[ky % h, : mx + 1] * (fy[:, None] * fx[None, :])[:, :, None]
     return g
 
 

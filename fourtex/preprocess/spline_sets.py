@@ -164,6 +164,47 @@ def _residual2(ox, oy, r0, r1, c, s, a1, a2, f, half_spacing, coef):
     return acc / nq
 
 
+#: Candidates a bin scores together (their loops over a sample vectorise).
+_BATCH = 16
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _residual2_batch(ox, oy, r0, r1, n, c, s, a1, a2, f, half_spacing, coef, buf, out):
+    """:func:`_residual2` of ``n`` frequencies at once (arrays of ``_BATCH``), into ``out``.
+
+    The same arithmetic in the same order per frequency (so the same bits), one sample at
+    a time over the batch: each inner loop runs over the frequencies and vectorises.
+    """
+    P = coef.shape[1]
+    nq = c.shape[0]
+    sk, cx, t0, t1, qr = buf[0], buf[1], buf[2], buf[3], buf[4]
+    for i in range(n):
+        out[i] = 0.0
+    for q in range(nq):
+        cq, sq, a1q, a2q, fq, hq = c[q], s[q], a1[q], a2[q], f[q], half_spacing[q]
+        for i in range(n):
+            p = cq * ox[i] + sq * oy[i]
+            pp = -sq * ox[i] + cq * oy[i]
+            sk[i] = exp_neg(-0.5 * (a1q * a1q * p * p + a2q * a2q * pp * pp))
+            _, x = sincos(hq * p)
+            cx[i] = x
+            t0[i] = 1.0
+            t1[i] = x
+            qr[i] = coef[q, 0] + coef[q, 1] * x if P > 1 else coef[q, 0]
+        for m in range(2, P):
+            cm = coef[q, m]
+            for i in range(n):
+                tn = 2.0 * cx[i] * t1[i] - t0[i]
+                qr[i] += cm * tn
+                t0[i] = t1[i]
+                t1[i] = tn
+        for i in range(n):
+            res = sk[i] - ((1.0 - fq) * r0[i] + fq * r1[i]) * qr[i]
+            out[i] += res * res
+    for i in range(n):
+        out[i] /= nq
+
+
 @numba.njit(cache=True, inline="always")
 def _min_abs_trig(lo, hi, sine):
     """``min |cos x|`` (``sine``: ``min |sin x|``) over ``x in [lo, hi]``, ``hi - lo < pi``."""
@@ -224,6 +265,13 @@ def _select(kx, ky, ox, oy, amp2, cell_start, cell_rho, cell_phi, cand_x, cand_y
     beta = np.empty(nc)
     rkey = np.empty(nc)  # max-heap of cells by bound
     ridx = np.empty(nc, np.int64)
+    bidx = np.empty(_BATCH, np.int64)
+    box = np.empty(_BATCH)
+    boy = np.empty(_BATCH)
+    br0 = np.empty(_BATCH)
+    br1 = np.empty(_BATCH)
+    bres = np.empty(_BATCH)
+    buf = np.empty((5, _BATCH))
     for b in range(nb):
         L = bin_level[b]
         L1 = min(L + 1, n_levels - 1)
@@ -248,46 +296,60 @@ def _select(kx, ky, ox, oy, amp2, cell_start, cell_rho, cell_phi, cand_x, cand_y
         while nh > 0 and evals[b] < max_evals:
             if rkey[0] < floor or (size == cap and rkey[0] < heap_s[0]):
                 break
-            r = ridx[0]
-            i = ptr[r]
-            ptr[r] += 1
-            # Re-key the root cell (or drop it) and sift it down.
-            if ptr[r] < cell_start[r + 1]:
-                rkey[0] = amp2[ptr[r]] * beta[r]
-            else:
-                nh -= 1
-                rkey[0] = rkey[nh]
-                ridx[0] = ridx[nh]
-            j = 0
-            while True:
-                lch = 2 * j + 1
-                if lch >= nh:
+            # Pop a batch in bound order (the first is the one the test above admitted).
+            nb_ = 0
+            while nh > 0 and nb_ < _BATCH and evals[b] + nb_ < max_evals:
+                if nb_ > 0 and (rkey[0] < floor or (size == cap and rkey[0] < heap_s[0])):
                     break
-                big = lch
-                if lch + 1 < nh and rkey[lch + 1] > rkey[lch]:
-                    big = lch + 1
-                if rkey[big] > rkey[j]:
-                    rkey[big], rkey[j] = rkey[j], rkey[big]
-                    ridx[big], ridx[j] = ridx[j], ridx[big]
-                    j = big
+                r = ridx[0]
+                i = ptr[r]
+                ptr[r] += 1
+                bidx[nb_] = i
+                nb_ += 1
+                # Re-key the root cell (or drop it) and sift it down.
+                if ptr[r] < cell_start[r + 1]:
+                    rkey[0] = amp2[ptr[r]] * beta[r]
                 else:
-                    break
-            evals[b] += 1
-            r0 = rx[L, cand_x[i]] * ry[L, cand_y[i]]
-            r1 = rx[L1, cand_x[i]] * ry[L1, cand_y[i]]
-            sc = amp2[i] * _residual2(ox[i], oy[i], r0, r1, smp_c[b], smp_s[b], a1[b], a2[b], f[b],
-                                      half_spacing[b], coef[b])
-            if sc < floor:
-                continue
-            if size < cap:
-                heap_i[size] = i
-                heap_s[size] = sc
-                size += 1
-                sift_up(heap_i, heap_s, size - 1, ksq, kx, ky)
-            elif better(sc, i, heap_s[0], heap_i[0], ksq, kx, ky):
-                heap_i[0] = i
-                heap_s[0] = sc
-                sift_down(heap_i, heap_s, size, ksq, kx, ky)
+                    nh -= 1
+                    rkey[0] = rkey[nh]
+                    ridx[0] = ridx[nh]
+                j = 0
+                while True:
+                    lch = 2 * j + 1
+                    if lch >= nh:
+                        break
+                    big = lch
+                    if lch + 1 < nh and rkey[lch + 1] > rkey[lch]:
+                        big = lch + 1
+                    if rkey[big] > rkey[j]:
+                        rkey[big], rkey[j] = rkey[j], rkey[big]
+                        ridx[big], ridx[j] = ridx[j], ridx[big]
+                        j = big
+                    else:
+                        break
+            for k in range(nb_):
+                i = bidx[k]
+                box[k] = ox[i]
+                boy[k] = oy[i]
+                br0[k] = rx[L, cand_x[i]] * ry[L, cand_y[i]]
+                br1[k] = rx[L1, cand_x[i]] * ry[L1, cand_y[i]]
+            _residual2_batch(box, boy, br0, br1, nb_, smp_c[b], smp_s[b], a1[b], a2[b], f[b], half_spacing[b],
+                             coef[b], buf, bres)
+            evals[b] += nb_
+            for k in range(nb_):
+                i = bidx[k]
+                sc = amp2[i] * bres[k]
+                if sc < floor:
+                    continue
+                if size < cap:
+                    heap_i[size] = i
+                    heap_s[size] = sc
+                    size += 1
+                    sift_up(heap_i, heap_s, size - 1, ksq, kx, ky)
+                elif better(sc, i, heap_s[0], heap_i[0], ksq, kx, ky):
+                    heap_i[0] = i
+                    heap_s[0] = sc
+                    sift_down(heap_i, heap_s, size, ksq, kx, ky)
         counts[b] = size
         n = size
         while n > 0:
@@ -322,26 +384,39 @@ def budget_entries(width: int, height: int, channels: int, budget: float) -> int
 
 
 @numba.njit(cache=True)
-def _sort_cells(order, amp2, cell_start):
-    """Sort each cell's slice of ``order`` by descending ``amp2``, stably (ties keep the scan order)."""
+def _sort_cells(order, amp2, cell_start, depth):
+    """Put the ``depth`` largest ``amp2`` of each cell's slice of ``order`` first, sorted descending.
+
+    Stable (ties keep the scan order), and the rest of a cell stays unsorted behind them: a
+    bin scores at most ``depth`` candidates, so it never reads that far into a cell.
+    """
     for c in range(cell_start.shape[0] - 1):
         a, b = cell_start[c], cell_start[c + 1]
-        if b - a > 1:
-            seg = order[a:b].copy()
-            rank = np.argsort(-amp2[seg], kind="mergesort")
-            order[a:b] = seg[rank]
+        n = b - a
+        if n <= 1:
+            continue
+        seg = order[a:b].copy()
+        vals = -amp2[seg]
+        if n > depth:
+            thr = np.partition(vals, depth - 1)[depth - 1]  # the depth-th largest amp2
+            top = np.flatnonzero(vals <= thr)
+            rest = np.flatnonzero(vals > thr)
+            order[a:a + top.size] = seg[top[np.argsort(vals[top], kind="mergesort")]]
+            order[a + top.size:b] = seg[rest]
+        else:
+            order[a:b] = seg[np.argsort(vals, kind="mergesort")]
 
 
-def _celled(cands, width, height, floor):
+def _celled(cands, width, height, floor, depth):
     """Candidate order for the selection: polar cells of the frequency half-plane, descending amplitude inside a cell.
 
     The scores are even in omega (``p^2``, ``q^2`` and cosines of ``p``), so a cell covers an
     angle interval of ``[0, pi)`` and its mirror. Candidates below ``floor`` (``amp^2``) are
     left out: no score of theirs reaches it. Returns the order, ``omega``, ``amp2`` and the
     cells' offsets, inner radii and angle intervals. Grouping is a radix sort of the cell
-    index and each cell is sorted on its own (a stable sort of all candidates by amplitude
-    costs 3x as much, and an unstable one need not order equal amplitudes alike on every
-    machine).
+    index and only the first ``depth`` candidates of each cell are sorted (a stable sort of
+    all candidates by amplitude costs 3x as much, and an unstable one need not order equal
+    amplitudes alike on every machine).
     """
     ox = 2.0 * np.pi * cands.kx / width
     oy = 2.0 * np.pi * cands.ky / height
@@ -360,8 +435,9 @@ def _celled(cands, width, height, floor):
                         _SECTORS - 1)
     cell = (ring * _SECTORS + sector).astype(np.int16)
     order = live[np.argsort(cell, kind="stable")]  # a radix sort for 16-bit keys
-    cell_start = np.searchsorted(np.sort(cell, kind="stable"), np.arange(_RINGS * _SECTORS + 1)).astype(np.int64)
-    _sort_cells(order, amp2, cell_start)
+    cell_start = np.zeros(_RINGS * _SECTORS + 1, np.int64)
+    np.cumsum(np.bincount(cell, minlength=_RINGS * _SECTORS), out=cell_start[1:])
+    _sort_cells(order, amp2, cell_start, depth)
     edges = np.concatenate([[0.0], lo * ratio ** np.arange(_RINGS - 1)])
     cells = np.arange(_RINGS * _SECTORS)
     cell_rho = edges[cells // _SECTORS]
@@ -405,9 +481,11 @@ def spline_sets(cands, *, base: SplineBase, angles: int, budget: float, terms: i
     # mode whose sum is the band-limited truth (a pixel outside its bin's samples may need
     # a term whose sampled score underflowed to 0).
     floor = 0.0 if terms is None and not math.isfinite(budget) else SCORE_FLOOR * amp_max2
-    order, ox, oy, amp2, cell_start, cell_rho, cell_phi = _celled(cands, w, h, floor)
+    n_live = int(np.count_nonzero(cands.amp * cands.amp >= floor)) if floor > 0 else int(np.count_nonzero(cands.amp))
+    cap = n_live if terms is None else min(int(terms), n_live)
+    max_evals = n_live if terms is None else max(EVAL_FACTOR * cap, MIN_EVALS)
+    order, ox, oy, amp2, cell_start, cell_rho, cell_phi = _celled(cands, w, h, floor, max(max_evals, 1))
     kx, ky = cands.kx[order], cands.ky[order]
-    cap = order.size if terms is None else min(int(terms), order.size)
     bin_level = np.array([L for _, L, _ in bins], np.int64)
     if cap == 0 or not bins:
         sel = np.zeros((len(bins), 0), np.int64)
@@ -419,7 +497,7 @@ def spline_sets(cands, *, base: SplineBase, angles: int, budget: float, terms: i
                                              cell_phi, np.mod(kx, w), np.mod(ky, h), rx, ry, bin_level, n_levels,
                                              var.min(axis=1), smp.c, smp.s, smp.a1, smp.a2, smp.f, smp.count,
                                              smp.half_spacing, smp.coef, smp.l1min, smp.l2min, smp.theta, cap, floor,
-                                             max(EVAL_FACTOR * cap, MIN_EVALS))
+                                             max_evals)
     keep = np.arange(sel.shape[1])[None, :] < counts[:, None]
     limit = budget_entries(w, h, nch, budget) if math.isfinite(budget) else None
     if limit is not None and keep.sum() > limit:
