@@ -194,10 +194,10 @@ class PreprocessParams(_Fields):
     rank: str = "footprint"
     sigma: float = 0.5
     scheme: str = "thesis"
-    gamma0: float | str = 0.9
+    gamma0: float | str = 1.0
     gamma: float | str = 1.4
-    lod_shift: float | str = 1.0
-    budget: float | str = 2.0
+    lod_shift: float | str = 0.5
+    budget: float | str | None = "auto"
     terms: int | None = 128
     probes: int = 6
     anisotropy: float = 4.0

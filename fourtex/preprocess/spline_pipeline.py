@@ -17,6 +17,7 @@ from fourtex.core.params import PreprocessParams
 from fourtex.formats.spline_layout import SplineBase
 from fourtex.preprocess.freqsets import candidates
 from fourtex.preprocess.spline import ELONGATIONS, level_gammas, spline_pyramid
+from fourtex.preprocess.spline_auto import choose_parameters
 from fourtex.preprocess.spline_sets import spline_sets
 
 __all__ = ["spline_parts", "resolve_base"]
@@ -62,11 +63,14 @@ def spline_parts(texture: np.ndarray, spectrum: np.ndarray, params: PreprocessPa
     h, w = texture.shape[:2]
     t0 = time.perf_counter()
     cands = candidates(spectrum, w, alpha_channel=alpha_channel)
-    base = resolve_base(params, w, h, None)
+    auto = any(getattr(params, k) == "auto" for k in ("gamma0", "gamma", "lod_shift", "budget"))
+    choice = choose_parameters(cands, params) if auto else None
+    base = resolve_base(params, w, h, choice)
     t1 = time.perf_counter()
     levels = spline_pyramid(spectrum, w, base.gammas, values=True, workers=workers)
     t2 = time.perf_counter()
-    sets = spline_sets(cands, base=base, angles=params.angles, budget=base.budget, terms=base.terms)
+    sets = spline_sets(cands, base=base, angles=params.angles, budget=base.budget, terms=base.terms,
+                       bin_floor=None if choice is None else choice["bin_floor"])
     t3 = time.perf_counter()
     timings["pyramid"] = timings.get("pyramid", 0.0) + (t2 - t1)
     timings["sets"] = timings.get("sets", 0.0) + (t1 - t0) + (t3 - t2)

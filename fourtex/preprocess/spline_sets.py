@@ -44,7 +44,7 @@ from fourtex.preprocess.spline import (
     response_tables,
 )
 
-__all__ = ["bin_samples", "spline_sets", "budget_entries", "score_all", "SAMPLES", "SCORE_FLOOR"]
+__all__ = ["bin_samples", "class_samples", "spline_sets", "budget_entries", "score_all", "SAMPLES", "SCORE_FLOOR"]
 
 #: Sample footprints per bin: 2 angles x 2 base LODs x 2 elongations at the Gauss-Legendre
 #: nodes of each interval (27, three of each at the thirds' midpoints, ranked 1-4% better
@@ -88,6 +88,39 @@ class _Samples:
         self.theta = np.zeros((nb, 2))
 
 
+def _fill_bin(smp, r, a, L, E, n_levels, angles, base, var, coef, weights):
+    """Row ``r`` of ``smp``: the 8 sample footprints of bin ``(a, L, E)`` and the base each reads."""
+    q = 0
+    fes = _NODES if E < base.elongations - 1 else _LAST_CLASS
+    for dth in _ANGLES:
+        th = math.pi * (a + dth) / angles
+        c, s = math.cos(th), math.sin(th)
+        for fl in _NODES:
+            l2w = inverse_lod_map(L + fl, base.lod_shift)
+            for fe in fes:
+                rho = 2.0 ** (E + fe)
+                if rho <= base.anisotropy:
+                    l1, l2 = rho * l2w, l2w
+                else:
+                    l1 = base.anisotropy * l2w
+                    l2 = l1 / rho
+                L0, L1, f, count, spacing = probe_config(l1, l2, c, s, base.lod_shift, var, base.anisotropy,
+                                                         base.probes, coef, weights)
+                if L0 != L:
+                    raise AssertionError(f"sample of bin {(a, L, E)} reads level {L0}")
+                smp.c[r, q], smp.s[r, q] = c, s
+                smp.a1[r, q], smp.a2[r, q] = 0.5 * l1, 0.5 * l2
+                smp.f[r, q] = f
+                smp.count[r, q] = count
+                smp.half_spacing[r, q] = 0.5 * spacing
+                smp.coef[r, q] = coef
+                q += 1
+    smp.l2min[r] = smp.a2[r].min()
+    smp.l1min[r] = smp.a1[r].min()
+    th = np.arctan2(smp.s[r], smp.c[r])
+    smp.theta[r] = th.min(), th.max()
+
+
 def bin_samples(width: int, height: int, angles: int, base: SplineBase) -> _Samples:
     """The 8 sample footprints of every bin and their bases (docs/spline.md §3).
 
@@ -104,36 +137,17 @@ def bin_samples(width: int, height: int, angles: int, base: SplineBase) -> _Samp
     coef = np.zeros(base.probes)
     weights = np.zeros(base.probes)
     for r, (a, L, E) in enumerate(bins):
-        q = 0
-        fes = _NODES if E < base.elongations - 1 else _LAST_CLASS
-        for dth in _ANGLES:
-            th = math.pi * (a + dth) / angles
-            for fl in _NODES:
-                l2w = inverse_lod_map(L + fl, base.lod_shift)
-                for fe in fes:
-                    rho = 2.0 ** (E + fe)
-                    if rho <= base.anisotropy:
-                        l1, l2 = rho * l2w, l2w
-                    else:
-                        l1 = base.anisotropy * l2w
-                        l2 = l1 / rho
-                    c, s = math.cos(th), math.sin(th)
-                    L0, L1, f, count, spacing = probe_config(l1, l2, c, s, base.lod_shift, var, base.anisotropy,
-                                                             base.probes, coef, weights)
-                    if L0 != L and not (L == n_levels - 1 and L0 == L):
-                        raise AssertionError(f"sample of bin {(a, L, E)} reads level {L0}")
-                    smp.c[r, q], smp.s[r, q] = c, s
-                    smp.a1[r, q], smp.a2[r, q] = 0.5 * l1, 0.5 * l2
-                    smp.f[r, q] = f
-                    smp.count[r, q] = count
-                    smp.half_spacing[r, q] = 0.5 * spacing
-                    smp.coef[r, q] = coef
-                    q += 1
-        smp.l2min[r] = smp.a2[r].min()
-        smp.l1min[r] = smp.a1[r].min()
-        th = np.arctan2(smp.s[r], smp.c[r])
-        smp.theta[r] = th.min(), th.max()
+        _fill_bin(smp, r, a, L, E, n_levels, angles, base, var, coef, weights)
     return smp
+
+
+def class_samples(width: int, height: int, angles: int, base: SplineBase, level: int, elongation: int) -> list:
+    """Bin ``(0, level, elongation)``'s samples as the arrays ``_residual2`` reads: ``c, s, a1, a2, f, half_spacing, coef``."""
+    n_levels = len(level_sizes(width, height))
+    smp = _Samples(1, base.probes)
+    _fill_bin(smp, 0, 0, level, elongation, n_levels, angles, base, level_variances(width, height, base.gammas),
+              np.zeros(base.probes), np.zeros(base.probes))
+    return [smp.c[0], smp.s[0], smp.a1[0], smp.a2[0], smp.f[0], smp.half_spacing[0], np.ascontiguousarray(smp.coef[0])]
 
 
 @numba.njit(cache=True, error_model="numpy")
@@ -241,7 +255,7 @@ def _cell_bounds(cell_rho, cell_phi, theta, a1min, a2min, vmin, beta):
 
 @numba.njit(cache=True)
 def _select(kx, ky, ox, oy, amp2, cell_start, cell_rho, cell_phi, cand_x, cand_y, rx, ry, bin_level, n_levels,
-            min_var, smp_c, smp_s, a1, a2, f, count, half_spacing, coef, a1min, a2min, theta, cap, floor,
+            min_var, smp_c, smp_s, a1, a2, f, count, half_spacing, coef, a1min, a2min, theta, cap, floors,
             max_evals):
     """Top-``cap`` candidates of every bin by score, best first (module docstring).
 
@@ -250,7 +264,7 @@ def _select(kx, ky, ox, oy, amp2, cell_start, cell_rho, cell_phi, cand_x, cand_y
     inside a cell. A bin merges the cells by the bound ``amp2 * beta`` (a max-heap of
     cells) and stops when the best bound left is below its worst kept score. Returns
     ``out`` (B, cap) candidate indices, ``scores`` (B, cap), ``counts`` (B,) and
-    ``evals`` (B,), the candidates scored.
+    ``evals`` (B,), the candidates scored. ``floors`` (B,): the smallest score a bin keeps.
     """
     nb = bin_level.shape[0]
     nc = cell_rho.shape[0]
@@ -275,6 +289,7 @@ def _select(kx, ky, ox, oy, amp2, cell_start, cell_rho, cell_phi, cand_x, cand_y
     for b in range(nb):
         L = bin_level[b]
         L1 = min(L + 1, n_levels - 1)
+        floor = floors[b]
         _cell_bounds(cell_rho, cell_phi, theta[b], a1min[b], a2min[b], min(min_var[L], min_var[L1]), beta)
         nh = 0
         for r in range(nc):
@@ -446,7 +461,8 @@ def _celled(cands, width, height, floor, depth):
     return order, ox, oy, amp2, cell_start, cell_rho, cell_phi
 
 
-def spline_sets(cands, *, base: SplineBase, angles: int, budget: float, terms: int | None) -> SplineSets:
+def spline_sets(cands, *, base: SplineBase, angles: int, budget: float, terms: int | None,
+                bin_floor: np.ndarray | None = None) -> SplineSets:
     """Rank every candidate in every bin and keep what the budget allows (module docstring).
 
     Parameters
@@ -463,6 +479,9 @@ def spline_sets(cands, *, base: SplineBase, angles: int, budget: float, terms: i
         Most entries per bin. None with an infinite budget keeps every candidate in every
         bin; otherwise scores below ``SCORE_FLOOR`` times the largest squared amplitude
         are not stored.
+    bin_floor : ndarray (n_levels, elongations), optional
+        The smallest score a bin of each (level, elongation) keeps, on top of that floor
+        (``budget="auto"``, :mod:`fourtex.preprocess.spline_auto`).
 
     Returns
     -------
@@ -487,6 +506,9 @@ def spline_sets(cands, *, base: SplineBase, angles: int, budget: float, terms: i
     order, ox, oy, amp2, cell_start, cell_rho, cell_phi = _celled(cands, w, h, floor, max(max_evals, 1))
     kx, ky = cands.kx[order], cands.ky[order]
     bin_level = np.array([L for _, L, _ in bins], np.int64)
+    floors = np.full(len(bins), floor)
+    if bin_floor is not None:  # each bin's own least worthwhile score (budget "auto")
+        floors = np.maximum(floors, np.array([bin_floor[L, E] for _, L, E in bins]))
     if cap == 0 or not bins:
         sel = np.zeros((len(bins), 0), np.int64)
         scores = np.zeros((len(bins), 0))
@@ -496,7 +518,7 @@ def spline_sets(cands, *, base: SplineBase, angles: int, budget: float, terms: i
         sel, scores, counts, evals = _select(kx, ky, ox[order], oy[order], amp2[order], cell_start, cell_rho,
                                              cell_phi, np.mod(kx, w), np.mod(ky, h), rx, ry, bin_level, n_levels,
                                              var.min(axis=1), smp.c, smp.s, smp.a1, smp.a2, smp.f, smp.count,
-                                             smp.half_spacing, smp.coef, smp.l1min, smp.l2min, smp.theta, cap, floor,
+                                             smp.half_spacing, smp.coef, smp.l1min, smp.l2min, smp.theta, cap, floors,
                                              max_evals)
     keep = np.arange(sel.shape[1])[None, :] < counts[:, None]
     limit = budget_entries(w, h, nch, budget) if math.isfinite(budget) else None
