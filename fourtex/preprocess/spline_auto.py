@@ -21,9 +21,9 @@ prior-weighted sum of what is left.
 ``gamma0`` only enters level 0's classes, so it is chosen on them; then ``gamma`` and the
 LOD map's shift on the first ``SCORED_LEVELS`` levels (the prior's pixels); each the
 best of a short grid. ``budget="auto"`` keeps in every bin only the entries worth at
-least ``AUTO_FRACTION`` of its class's predicted residual, within ``AUTO_BUDGET_MAX``:
-a texture whose energy is spread over many frequencies (a zone plate) stores few terms,
-and its lookups cost little more than the base.
+least ``AUTO_FRACTION`` of its class's predicted residual on level 0, within
+``AUTO_BUDGET_MAX``: a texture whose energy is spread over many frequencies (a zone
+plate) stores few level-0 terms, and its near-1:1 lookups cost little more than the base.
 """
 
 from __future__ import annotations
@@ -51,10 +51,9 @@ START = {"gamma0": 1.0, "gamma": 1.4, "lod_shift": 0.5}
 #: Candidates drawn for the estimates, and the strongest scored exactly for the terms' share.
 SAMPLE_CANDIDATES = 512
 STRONGEST = 256
-#: ``budget="auto"``: the smallest share of its class's predicted residual an entry must take back
-#: (measured, docs/spline.md §5: 1e-3 keeps the zone plate's lookups at the base's cost and
-#: costs the stripes 40% more error than 1e-4, which keeps every brick slope's level-0 terms
-#: and runs 1.5x slower there).
+#: ``budget="auto"``: the smallest share of its level-0 class's predicted residual an entry must
+#: take back (measured, docs/spline.md §6: 1e-3 keeps the zone plate's lookups at the base's
+#: cost, 226 ns against 690 ns with every term, for no change in its error).
 AUTO_FRACTION = 1e-3
 #: ... and the largest memory multiple the sets may use.
 AUTO_BUDGET_MAX = 2.0
@@ -236,7 +235,12 @@ def choose_parameters(cands, params) -> dict:
     if params.budget == "auto":
         before, _ = predicted_residuals(cands, base_of(cur), angles=params.angles, terms=terms, draw=draw)
         out["budget"] = AUTO_BUDGET_MAX
-        out["bin_floor"] = AUTO_FRACTION * before
+        # Level 0 only: there EWA is nearly a bilinear lookup, so a term must earn its time; from
+        # level 1 on, EWA's cost grows with the footprint and the stripes' many small harmonics
+        # pay (a floor on every level cost them 40% more error).
+        floor = np.zeros_like(before)
+        floor[0] = AUTO_FRACTION * before[0]
+        out["bin_floor"] = floor
         report["budget"] = {"max": AUTO_BUDGET_MAX, "fraction": AUTO_FRACTION}
     out["report"] = report
     return out

@@ -86,7 +86,8 @@ def test_budget_auto_floors_each_bin_by_its_class(rng):
     off = sets.offsets
     for r, (a, L, E) in enumerate(sets.bins):
         assert np.all(sets.score[off[r]:off[r + 1]] >= choice["bin_floor"][L, E])
-    assert np.all(choice["bin_floor"] == AUTO_FRACTION * predicted_residuals(c, base, angles=4)[0])
+    before = predicted_residuals(c, base, angles=4)[0]
+    assert np.all(choice["bin_floor"][0] == AUTO_FRACTION * before[0]) and np.all(choice["bin_floor"][1:] == 0)
 
 
 def test_budget_auto_stores_nothing_where_energy_is_spread(rng):
