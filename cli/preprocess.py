@@ -10,6 +10,7 @@ from fourtex.batch.incremental import bundle_identity, plan_bundle
 from fourtex.batch.job import Job
 from fourtex.cli.batching import batch_options, run_command
 from fourtex.cli.common import FrequenciesType, ParamField, check_output_dir, max_pixels_option, set_max_pixels
+from fourtex.cli.spline_options import spline_options
 from fourtex.core.constants import BUNDLE_COMPRESSIONS, COLORSPACES, DEFAULT_BUNDLE_COMPRESSION
 from fourtex.core.params import DEFAULTS, MAX_ANGLES, SIGMA_RANGE, PreprocessParams, SBMParams
 
@@ -44,10 +45,11 @@ from fourtex.core.params import DEFAULTS, MAX_ANGLES, SIGMA_RANGE, PreprocessPar
 @click.option("--compression", type=click.Choice(BUNDLE_COMPRESSIONS), default=DEFAULT_BUNDLE_COMPRESSION,
               show_default=True, help="EXR compression of the bundle images (none: fastest, zip: smallest).")
 @max_pixels_option
+@spline_options
 @batch_options
 def preprocess(paths, out, dft, harshness, fourier_from_level, angles, frequencies, rank, sigma, colorspace,
                normal_globs, vectors, compression, max_pixels, jobs, force, keep_extension, executor, scheduler, shard,
-               quiet, report):
+               quiet, report, spline):
     """Pre-process textures (files or folders, searched recursively) into bundles.
 
     Each texture becomes OUT/<relative path>/<stem>.ftex/ with manifest.json,
@@ -68,7 +70,7 @@ def preprocess(paths, out, dft, harshness, fourier_from_level, angles, frequenci
     check_output_dir(out)
     set_max_pixels(max_pixels)
     params = PreprocessParams(dft=dft, harshness=harshness, fourier_from_level=fourier_from_level,
-                              angles=angles, frequencies=frequencies, rank=rank, sigma=sigma)
+                              angles=angles, frequencies=frequencies, rank=rank, sigma=sigma, **spline)
     sbm = _sbm_params(vectors)
     job = Job("preprocess", {"params": params.to_dict(), "colorspace": colorspace, "sbm": sbm,
                              "compression": compression})
