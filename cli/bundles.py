@@ -89,10 +89,14 @@ def inspect(bundle, as_json):
     per_level = {}
     for b in bins:
         per_level.setdefault(b["level"], []).append(b["count"])
-    click.echo(f"  bins       {len(bins)} rows x {fs['capacity']} entries "
-               f"({fs['texels_per_frequency']} texels each); image {fs['image_size'][0]}x{fs['image_size'][1]}")
+    if "spline" in m:
+        _echo_spline(m)
+    else:
+        click.echo(f"  bins       {len(bins)} rows x {fs['capacity']} entries "
+                   f"({fs['texels_per_frequency']} texels each); image {fs['image_size'][0]}x{fs['image_size'][1]}")
     for level, counts in sorted(per_level.items()):
-        click.echo(f"    level {level:2d}: {len(counts)} bins, {min(counts)}..{max(counts)} entries")
+        click.echo(f"    level {level:2d}: {len(counts)} bins, {min(counts)}..{max(counts)} entries"
+                   + (f", {sum(counts)} in all" if "spline" in m else ""))
     mem = m["memory"]
     click.echo(f"  memory     original {mem['original_bytes']:,} B; MIP {mem['mip_bytes']:,} B "
                f"({mem['mip_multiple']:.3f}x); sets {mem['sets_bytes']:,} B ({mem['sets_multiple']:.3f}x); "
@@ -118,6 +122,20 @@ def inspect(bundle, as_json):
     else:
         click.echo(f"  integrity  DAMAGED: {check.describe()}")
     _exit_if_damaged(bundle, check)
+
+
+def _echo_spline(m: dict) -> None:
+    """The spline scheme's resolved parameters and packed sets (docs/formats.md, "Spline bundles")."""
+    sp, fs = m["spline"], m["freqsets"]
+    gammas = sp["gammas"]
+    g = f"gamma0 {gammas[0]:g}" + (f", gamma {gammas[1]:g}" if len(gammas) > 1 else "")
+    chose = [f"{k}={v['chosen']}" for k, v in sp.get("auto", {}).items() if "chosen" in v]
+    click.echo(f"  spline     {g}, lod_shift {sp['lod_shift']:g}, probes {sp['probes']} (anisotropy "
+               f"{sp['anisotropy']:g}), budget {sp['budget']}, terms {sp['terms']}"
+               + (f"; auto chose {', '.join(chose)}" if chose else ""))
+    click.echo(f"  bins       {len(fs['bins'])} (angle sector, level, elongation), {fs['entries']} entries packed "
+               f"{fs['entries_per_row']} a row ({fs['texels_per_frequency']} texels each); "
+               f"image {fs['image_size'][0]}x{fs['image_size'][1]}")
 
 
 def _exit_if_damaged(bundle, check) -> None:
