@@ -33,6 +33,7 @@ import time
 import numpy as np
 
 from fourtex.gpu.context import build_program, context_cache, gl_context, gl_info
+from fourtex.gpu.spline import sample_gl_spline
 from fourtex.gpu.upload import uniform_block, upload_bundle, upload_pyramid
 from fourtex.sampling.filters.common import check_coords, check_precision, check_sigma
 from fourtex.sampling.filters.fourier import fourier_data
@@ -297,6 +298,11 @@ def sample_gl_fourier(texture, s, t, J, *, sigma: float = 0.5, precision: str = 
     if opts:
         raise ValueError(f"unknown gl-fourier option(s): {', '.join(sorted(opts))}")
     timings = {} if timings is None else timings
+    if getattr(data, "spline", None) is not None:  # a spline-scheme bundle (docs/gpu.md, "Spline bundles")
+        if coordinates != "texel":
+            raise ValueError("coordinates='st' exists for the thesis scheme's shader only")
+        return sample_gl_spline(texture, data, s, t, J, sigma=sigma, frequencies=frequencies, glsl=glsl,
+                                timings=timings, deferred_pass=deferred_pass, valid=_valid, cache_of=_gl_cache)
     glb, ubo = _bundle_on_gpu(texture, data, timings)
     n_use = int(glb.counts.max(initial=0)) if frequencies is None else int(frequencies)
     defines = {"FOURTEX_MAX_ROWS": glb.max_rows} if glb.max_rows != 1024 else {}

@@ -21,9 +21,9 @@ __all__ = ["LIBRARY_FILES", "PASS_FILES", "SHADER_FILES", "shader_source", "layo
            "assemble", "format_log", "write_shaders", "VERSIONS"]
 
 #: Shaders an engine includes.
-LIBRARY_FILES = ("fourtex_fourier.glsl", "fourtex_trilinear.glsl")
+LIBRARY_FILES = ("fourtex_fourier.glsl", "fourtex_trilinear.glsl", "fourtex_spline.glsl")
 #: fourtex's deferred-texturing pass (also examples of using the libraries).
-PASS_FILES = ("fullscreen.vert", "deferred_fourier.frag", "deferred_box.frag")
+PASS_FILES = ("fullscreen.vert", "deferred_fourier.frag", "deferred_box.frag", "deferred_spline.frag")
 SHADER_FILES = LIBRARY_FILES + PASS_FILES
 
 #: ``#version`` lines: OpenGL 4.5 core, and OpenGL ES 3.0 (the same sources compile as both).
