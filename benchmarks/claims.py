@@ -209,6 +209,7 @@ def needed_claim(size) -> dict:
 CORE_ROWS = [RowSpec("trilinear", "trilinear"), RowSpec("ewa", "ewa"),
              RowSpec("fourier n=64", "fourier", {"frequencies": 64}),
              RowSpec("fourier n=256", "fourier", {"frequencies": 256}),
+             RowSpec("fourier spline", "fourier", {"scheme": "spline"}),
              RowSpec("oiio-aniso", "oiio-aniso", precision="float32")]
 
 
@@ -267,6 +268,27 @@ def detail_claim(runs: dict) -> dict:
             "verdict": "; ".join(verdict), "command": f"`{CMD}` (claim 5)"}
 
 
+def spline_claim(runs: dict, frames) -> dict:
+    """Not a thesis claim: where issue 20's spline scheme (docs/spline.md) stands against EWA and the thesis scheme."""
+    bits, beats, calmer = [], {t: [] for t in TRUTHS}, {t: [] for t in TRUTHS}
+    for name, by in runs.items():
+        sp, e, f = by["fourier spline"], by["ewa"], by["fourier n=64"]
+        vals = []
+        for t in TRUTHS:
+            a, b, c = sp.metric("rmse", t), e.metric("rmse", t), f.metric("rmse", t)
+            beats[t].append(a <= b)
+            calmer[t].append(sp.metric("flicker", t) <= f.metric("flicker", t))
+            vals.append(f"{t} {fmt(a)} vs EWA {fmt(b)} ({a / b:.2g}x) and Fourier n=64 {fmt(c)}, flicker "
+                        f"{fmt(sp.metric('flicker', t))} vs n=64 {fmt(f.metric('flicker', t))}")
+        bits.append(f"{name}: " + "; ".join(vals))
+    verdict = [f"{t}: spline RMSE <= EWA's in {sum(beats[t])} of {len(beats[t])} scenes, flicker <= the thesis "
+               f"scheme's in {sum(calmer[t])} of {len(calmer[t])}" for t in TRUTHS]
+    return {"claim": "Issue 20 (not a thesis claim): the spline scheme against EWA and the thesis scheme",
+            "ours": f"defaults, {frames} frames of pan. " + ". ".join(bits),
+            "truths": "per truth in the measurement", "verdict": "; ".join(verdict),
+            "command": f"`{CMD}` (claim 6); `python benchmarks/spline_table.py SCENE` for time and memory"}
+
+
 def floors_line(runs: dict) -> str:
     out = []
     for name, by in runs.items():
@@ -291,7 +313,8 @@ def main(argv=None) -> int:
     print("frequencies needed done", file=sys.stderr)
     runs = {name: scene_rows(name, size, frames) for name in ("slope", "stripes", "zoneplate")}
     print("scenes done", file=sys.stderr)
-    claims += [aliasing_claim({k: runs[k] for k in ("stripes", "slope")}, frames), detail_claim(runs)]
+    claims += [aliasing_claim({k: runs[k] for k in ("stripes", "slope")}, frames), detail_claim(runs),
+               spline_claim(runs, frames)]
     wall = time.perf_counter() - t0
     lines = ["# The thesis's claims, measured", "",
              f"Produced by `{CMD}{' --quick' if a.quick else ''}` (scenes at {size}x{size} pixels, {frames} "

@@ -1,13 +1,15 @@
 """The spline scheme against EWA and the thesis scheme on one scene: issue 20's table, both truths.
 
 Usage: python benchmarks/spline_table.py [SCENE] [--size 512x512] [--runs 3] [--truths bilinear,bandlimited]
-       [--rows default|all] [--frames 0]
+       [--rows default|all] [--frames 0] [--texture FILE]
 
 For the scene's textured lookups (every object), prints one row per variant: RMSE against
 the band-limited truth and against the bilinear truth (docs/ground-truths.md), CPU time
 per lookup on one thread, that time over EWA's, texture memory (base plus sets over the
 float32 texture; EWA reads the 1.33x box pyramid) and, with ``--frames F``, flicker over an
 F-frame sub-pixel pan (compare's, docs/design.md §9) against the band-limited truth.
+``--texture`` puts another image (a path, or a name in ``samples/textures``) on the scene's
+first textured object: a texture the scheme was not tuned on, in a tuned view.
 
 Timing: one thread (``numba.set_num_threads(1)``), CPU time (``time.process_time``), every
 variant's runs alternating with EWA's in the same process, the median of ``--runs``; x EWA
@@ -20,6 +22,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import re
 import sys
 import time
 import warnings
@@ -31,7 +34,7 @@ import numpy as np
 from fourtex.analysis.metrics import flicker
 from fourtex.core.levels import level_sizes
 from fourtex.preview.pipeline import pan_shift, trace_scene
-from fourtex.preview.scene import load_scene
+from fourtex.preview.scene import load_scene, loads_scene
 from fourtex.sampling.filters import SampleCapWarning, get_filter
 
 HERE = Path(__file__).resolve().parent
@@ -55,6 +58,17 @@ MORE_ROWS = [
     ("spline gamma0=0.6", "fourier", {"scheme": "spline", "gamma0": 0.6}, "float64"),
     ("spline gamma0=1.3", "fourier", {"scheme": "spline", "gamma0": 1.3}, "float64"),
 ]
+
+
+def with_texture(scene_path: Path, texture: str):
+    """The scene with ``texture`` (a path, or a file name or stem in samples/textures) on its first textured object."""
+    lib = HERE.parent / "samples" / "textures"
+    path = Path(texture)
+    if not path.exists():
+        path = next((p for p in lib.iterdir() if texture in (p.name, p.stem)), path)
+    text = re.sub(r'texture\s*=\s*"[^"]*"', f'texture = "{path.resolve().as_posix()}"', scene_path.read_text(),
+                  count=1)
+    return loads_scene(text, base_dir=scene_path.parent)
 
 
 def memory(texture, name, options) -> float:
@@ -159,16 +173,17 @@ def main(argv=None) -> None:
     ap.add_argument("--truths", default="bandlimited,bilinear")
     ap.add_argument("--rows", choices=("default", "all"), default="default")
     ap.add_argument("--frames", type=int, default=0, help="flicker over this many frames of a pan (0: none)")
+    ap.add_argument("--texture", default=None, help="another texture on the scene's first textured object")
     args = ap.parse_args(argv)
     size = tuple(int(x) for x in args.size.lower().split("x"))
-    scene = load_scene(args.scene)
+    scene = with_texture(args.scene, args.texture) if args.texture else load_scene(args.scene)
     numba.set_num_threads(1)
     tr = trace_scene(scene, size=size)
     objs = [lk for lk in tr.lookups if len(lk)]
     n = sum(len(o.s) for o in objs)
     spec = DEFAULT_ROWS + (MORE_ROWS if args.rows == "all" else [])
     load = os.getloadavg()
-    print(f"# {args.scene.name} at {size[0]}x{size[1]}: {n:,} lookups on {len(objs)} object(s); "
+    print(f"# {args.scene.name}{' with ' + args.texture if args.texture else ''} at {size[0]}x{size[1]}: {n:,} lookups on {len(objs)} object(s); "
           f"load average {load[0]:.1f} on {os.cpu_count()} cores")
     names = [t.strip() for t in args.truths.split(",") if t.strip()]
     c0 = time.perf_counter()
