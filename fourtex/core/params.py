@@ -194,7 +194,7 @@ class PreprocessParams(_Fields):
     rank: str = "footprint"
     sigma: float = 0.5
     scheme: str = "thesis"
-    gamma0: float | str = 1.0
+    gamma0: float | str = 0.95
     gamma: float | str = 1.4
     lod_shift: float | str = 0.5
     budget: float | str | None = "auto"

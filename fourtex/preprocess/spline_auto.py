@@ -46,8 +46,8 @@ __all__ = ["choose_parameters", "prior_weights", "predicted_residuals", "GAMMA0_
 GAMMA0_GRID = (0.6, 0.8, 1.0, 1.2, 1.4)
 GAMMA_GRID = (1.2, 1.4, 1.7)
 SHIFT_GRID = (0.25, 0.5, 1.0)
-#: The fallback of a field that is "auto" while an earlier one is chosen (the fixed defaults).
-START = {"gamma0": 1.0, "gamma": 1.4, "lod_shift": 0.5}
+#: What a field that is "auto" holds while an earlier one is chosen (the fixed defaults).
+START = {"gamma0": 0.95, "gamma": 1.4, "lod_shift": 0.5}
 #: Candidates drawn for the estimates, and the strongest scored exactly for the terms' share.
 SAMPLE_CANDIDATES = 512
 STRONGEST = 256

@@ -27,6 +27,7 @@ stops when the best bound left is below its worst kept score.
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numba
 import numpy as np
@@ -186,6 +187,9 @@ _BATCH = 16
 def _residual2_batch(ox, oy, r0, r1, n, c, s, a1, a2, f, half_spacing, coef, buf, out):
     """:func:`_residual2` of ``n`` frequencies at once (arrays of ``_BATCH``), into ``out``.
 
+    A step run per batch of candidates: it takes the arrays it reads one by one
+    (docs/choices.md, "Kernel arguments"), hence its 14 arguments.
+
     The same arithmetic in the same order per frequency (so the same bits), one sample at
     a time over the batch: each inner loop runs over the frequencies and vectorises.
     """
@@ -217,6 +221,59 @@ def _residual2_batch(ox, oy, r0, r1, n, c, s, a1, a2, f, half_spacing, coef, buf
             out[i] += res * res
     for i in range(n):
         out[i] /= nq
+
+
+class _Cand(NamedTuple):
+    """The live candidates in cell order: frequencies, ``omega``, ``amp^2``, ``k mod W`` and ``k mod H``."""
+
+    kx: np.ndarray
+    ky: np.ndarray
+    ox: np.ndarray
+    oy: np.ndarray
+    amp2: np.ndarray
+    cx: np.ndarray
+    cy: np.ndarray
+
+
+class _Cells(NamedTuple):
+    """Polar cells: ``start`` (K + 1,) offsets into the candidates, ``rho`` (K,) inner radii, ``phi`` (K, 2) angles."""
+
+    start: np.ndarray
+    rho: np.ndarray
+    phi: np.ndarray
+
+
+class _Tables(NamedTuple):
+    """Per-level response tables ``rx`` (n_levels, W), ``ry`` (n_levels, H) and the smaller prefilter variance."""
+
+    rx: np.ndarray
+    ry: np.ndarray
+    min_var: np.ndarray
+
+
+class _Bins(NamedTuple):
+    """Per bin (B rows): its level, its samples' arrays (B, SAMPLES[, P]), the bound's extremes and its floor."""
+
+    level: np.ndarray
+    c: np.ndarray
+    s: np.ndarray
+    a1: np.ndarray
+    a2: np.ndarray
+    f: np.ndarray
+    half_spacing: np.ndarray
+    coef: np.ndarray
+    a1min: np.ndarray
+    a2min: np.ndarray
+    theta: np.ndarray
+    floor: np.ndarray
+
+
+class _Run(NamedTuple):
+    """Scalars of the selection: levels, entries kept per bin, most candidates scored per bin."""
+
+    n_levels: int
+    cap: int
+    max_evals: int
 
 
 @numba.njit(cache=True, inline="always")
@@ -254,18 +311,23 @@ def _cell_bounds(cell_rho, cell_phi, theta, a1min, a2min, vmin, beta):
 
 
 @numba.njit(cache=True)
-def _select(kx, ky, ox, oy, amp2, cell_start, cell_rho, cell_phi, cand_x, cand_y, rx, ry, bin_level, n_levels,
-            min_var, smp_c, smp_s, a1, a2, f, count, half_spacing, coef, a1min, a2min, theta, cap, floors,
-            max_evals):
-    """Top-``cap`` candidates of every bin by score, best first (module docstring).
+def _select(cand, cells, tables, bins, run):
+    """Top-``run.cap`` candidates of every bin by score, best first (module docstring).
 
-    Candidates are in cell order (``cell_start`` (K+1,) offsets; ``cell_rho`` (K,) the
-    cells' inner radii, ``cell_phi`` (K, 2) their angle intervals), descending ``amp2``
-    inside a cell. A bin merges the cells by the bound ``amp2 * beta`` (a max-heap of
-    cells) and stops when the best bound left is below its worst kept score. Returns
-    ``out`` (B, cap) candidate indices, ``scores`` (B, cap), ``counts`` (B,) and
-    ``evals`` (B,), the candidates scored. ``floors`` (B,): the smallest score a bin keeps.
+    ``cand`` (:class:`_Cand`) in cell order, ``cells`` (:class:`_Cells`) their offsets,
+    inner radii and angle intervals, descending ``amp2`` inside a cell. A bin merges the
+    cells by the bound ``amp2 * beta`` (a max-heap of cells) and stops when the best bound
+    left is below its worst kept score, or after ``run.max_evals`` scores. Returns ``out``
+    (B, cap) candidate indices, ``scores`` (B, cap), ``counts`` (B,) and ``evals`` (B,),
+    the candidates scored.
     """
+    kx, ky, ox, oy, amp2, cand_x, cand_y = cand.kx, cand.ky, cand.ox, cand.oy, cand.amp2, cand.cx, cand.cy
+    cell_start, cell_rho, cell_phi = cells.start, cells.rho, cells.phi
+    rx, ry, min_var = tables.rx, tables.ry, tables.min_var
+    bin_level, smp_c, smp_s, a1, a2, f = bins.level, bins.c, bins.s, bins.a1, bins.a2, bins.f
+    half_spacing, coef, a1min, a2min, theta, floors = (bins.half_spacing, bins.coef, bins.a1min, bins.a2min,
+                                                       bins.theta, bins.floor)
+    n_levels, cap, max_evals = run.n_levels, run.cap, run.max_evals
     nb = bin_level.shape[0]
     nc = cell_rho.shape[0]
     out = np.zeros((nb, cap), np.int64)
@@ -515,11 +577,12 @@ def spline_sets(cands, *, base: SplineBase, angles: int, budget: float, terms: i
         counts = np.zeros(len(bins), np.int64)
         evals = np.zeros(len(bins), np.int64)
     else:
-        sel, scores, counts, evals = _select(kx, ky, ox[order], oy[order], amp2[order], cell_start, cell_rho,
-                                             cell_phi, np.mod(kx, w), np.mod(ky, h), rx, ry, bin_level, n_levels,
-                                             var.min(axis=1), smp.c, smp.s, smp.a1, smp.a2, smp.f, smp.count,
-                                             smp.half_spacing, smp.coef, smp.l1min, smp.l2min, smp.theta, cap, floors,
-                                             max_evals)
+        sel, scores, counts, evals = _select(
+            _Cand(kx, ky, ox[order], oy[order], amp2[order], np.mod(kx, w), np.mod(ky, h)),
+            _Cells(cell_start, cell_rho, cell_phi), _Tables(rx, ry, var.min(axis=1)),
+            _Bins(bin_level, smp.c, smp.s, smp.a1, smp.a2, smp.f, smp.half_spacing, smp.coef, smp.l1min, smp.l2min,
+                  smp.theta, floors),
+            _Run(n_levels, cap, max_evals))
     keep = np.arange(sel.shape[1])[None, :] < counts[:, None]
     limit = budget_entries(w, h, nch, budget) if math.isfinite(budget) else None
     if limit is not None and keep.sum() > limit:

@@ -19,6 +19,7 @@ from fourtex.preprocess.spline_auto import (
     predicted_residuals,
     prior_weights,
 )
+from fourtex.preprocess.spline_pipeline import resolve_base
 from fourtex.preprocess.spline_sets import score_all, spline_sets
 
 
@@ -81,7 +82,7 @@ def test_budget_auto_floors_each_bin_by_its_class(rng):
     p = PreprocessParams(scheme="spline", budget="auto")
     c = candidates(dft2(t), 64)
     choice = choose_parameters(c, p)
-    base = SplineBase(tuple(level_gammas(7, 1.0, 1.4)), 0.5, 4.0, 6, 5, 2.0, 128)
+    base = resolve_base(p, 64, 64, choice)
     sets = spline_sets(c, base=base, angles=4, budget=2.0, terms=128, bin_floor=choice["bin_floor"])
     off = sets.offsets
     for r, (a, L, E) in enumerate(sets.bins):

@@ -7,7 +7,7 @@
    elongation class ``E`` and the base of :func:`fourtex.preprocess.spline.probe_config`
    -- levels ``L0``, ``L1``, blend ``f``, ``count`` probes at
    ``(i - (count - 1) / 2) spacing`` along the major axis with weights ``w_i``.
-2. **Base** (:func:`_base`): ``sum_i w_i ((1 - f) B_L0 + f B_L1)(u + t_i e1)``, each
+2. **Base** (:func:`_spline_tap`, per probe and level): ``sum_i w_i ((1 - f) B_L0 + f B_L1)(u + t_i e1)``, each
    ``B_L`` the level's periodic cubic B-spline (16 coefficients).
 3. **Terms** (:func:`_filter_kernel`, which runs all three per pixel): the stored entries of bin ``(a, L0, E)``, each
    ``(S_k(J) - ((1 - f) R_L0(k) + f R_L1(k)) Q(p_k)) (Re c cos phi - Im c sin phi)``:
@@ -214,22 +214,19 @@ def _wrap(x, n):
 
 
 @numba.njit(cache=True, inline="always")
-def _spline_tap(base, level, pu, pv, wt):
-    """``wt * B_level(pu, pv)`` as four lanes (level-0 coordinates in float64; data dtype otherwise).
+def _spline_tap(data, off, wl, hl, sx, sy, pu, pv, wt):
+    """``wt * B(pu, pv)`` of one level as four lanes (level-0 coordinates in float64; data dtype otherwise).
 
-    16 coefficients: four rows of four, each coefficient one 4-lane load of the padded
-    ``(P, 4)`` pyramid (:mod:`fourtex._kernels.simd`). Positions inside the level and taps
-    away from its edges (nearly all) skip the periodic wrap: 1.7x faster than wrapping
-    every index, the same bits.
+    The level is rows ``off .. off + wl hl`` of the padded ``(P, 4)`` coefficients ``data``
+    (:mod:`fourtex._kernels.simd`), ``sx, sy`` its texels per level-0 texel. 16
+    coefficients: four rows of four, each one 4-lane load. Positions inside the level and
+    taps away from its edges (nearly all) skip the periodic wrap: 1.7x faster than
+    wrapping every index, the same bits.
     """
-    data = base.data
-    off = base.offsets[level]
-    wl = base.widths[level]
-    hl = base.heights[level]
     fwl = float(wl)
     fhl = float(hl)
-    x = (pu + 0.5) * base.scale[level, 0] - 0.5
-    y = (pv + 0.5) * base.scale[level, 1] - 0.5
+    x = (pu + 0.5) * sx - 0.5
+    y = (pv + 0.5) * sy - 0.5
     if not (0.0 <= x < fwl):
         x = _wrap(x, fwl)
     if not (0.0 <= y < fhl):
@@ -303,22 +300,6 @@ class _Run(NamedTuple):
 _BLOCK = 256
 
 
-@numba.njit(cache=True, inline="always")
-def _base(base, L0, L1, count, frac, spacing, ex, ey, u, v, weights, out):
-    """``sum_i w_i ((1 - f) B_L0 + f B_L1)(u + t_i e1)`` as four lanes of ``out``'s dtype (module docstring, step 2)."""
-    ty = out.dtype.type
-    acc = zeros4(ty(0.0))
-    for i in range(count):
-        t = (i - 0.5 * (count - 1)) * spacing
-        pu = u + t * ex
-        pv = v + t * ey
-        w = weights[i]
-        acc += _spline_tap(base, L0, pu, pv, ty((1.0 - frac) * w))
-        if frac > 0.0:
-            acc += _spline_tap(base, L1, pu, pv, ty(frac * w))
-    return acc
-
-
 @numba.njit(cache=True, parallel=True, error_model="numpy")
 def _filter_kernel(base, sets, px, st, var, run, out):
     """``out[n] += base + sum_k (S_k - Rb_k Q_k) (Re c_k cos phi_k - Im c_k sin phi_k)`` (module docstring).
@@ -331,8 +312,9 @@ def _filter_kernel(base, sets, px, st, var, run, out):
     factors; then the coefficients accumulated in term order. With one probe (``Q = 1``)
     the first pass computes the factors itself.
     """
-    omega, re, im, r0, r1, offsets, rows = sets.omega, sets.re, sets.im, sets.r0, sets.r1, sets.offsets, sets.rows
-    s, t, J, Jd, widx, Jw, scale = px.s, px.t, px.J, px.Jd, px.widx, px.Jw, px.scale
+    omega, re, im, r0, r1, bin_start, rows = sets.omega, sets.re, sets.im, sets.r0, sets.r1, sets.offsets, sets.rows
+    s, t, J, Jd, widx, Jw, jscale = px.s, px.t, px.J, px.Jd, px.widx, px.Jw, px.scale
+    data, offsets, widths, heights, scale = base.data, base.offsets, base.widths, base.heights, base.scale
     n_use = run.n_use
     nch = out.shape[1]
     ty = out.dtype.type
@@ -360,8 +342,17 @@ def _filter_kernel(base, sets, px, st, var, run, out):
             a1 = out[n, 1] if nch > 1 else z
             a2 = out[n, 2] if nch > 2 else z
             a3 = out[n, 3] if nch > 3 else z
-            if run.with_base:
-                acc = _base(base, L0, L1, count, frac, spacing, ex, ey, un, vn, weights, out)
+            if run.with_base:  # sum_i w_i ((1 - f) B_L0 + f B_L1)(u + t_i e1), four lanes
+                o0, w0, h0, x0, y0 = offsets[L0], widths[L0], heights[L0], scale[L0, 0], scale[L0, 1]
+                o1, w1, h1, x1, y1 = offsets[L1], widths[L1], heights[L1], scale[L1, 0], scale[L1, 1]
+                acc = zeros4(z)
+                for i in range(count):
+                    t_i = (i - 0.5 * (count - 1)) * spacing
+                    pu = un + t_i * ex
+                    pv = vn + t_i * ey
+                    acc += _spline_tap(data, o0, w0, h0, x0, y0, pu, pv, ty((1.0 - frac) * weights[i]))
+                    if frac > 0.0:
+                        acc += _spline_tap(data, o1, w1, h1, x1, y1, pu, pv, ty(frac * weights[i]))
                 a0 += lane(acc, 0)
                 a1 += lane(acc, 1)
                 a2 += lane(acc, 2)
@@ -369,9 +360,9 @@ def _filter_kernel(base, sets, px, st, var, run, out):
             r = rows[sector, L0, E]
             m = 0
             if r >= 0 and n_use > 0:
-                m = min(offsets[r + 1] - offsets[r], n_use)
+                m = min(bin_start[r + 1] - bin_start[r], n_use)
             if m > 0:
-                start = offsets[r]
+                start = bin_start[r]
                 f = ty(frac)
                 f0 = one - f
                 exd = ty(ex)
@@ -408,8 +399,8 @@ def _filter_kernel(base, sets, px, st, var, run, out):
                         bs[i] = ty(sn)
                 else:  # a wide row: J^T omega in float64, the bounding undone
                     w00, w01, w10, w11 = Jw[wi, 0, 0], Jw[wi, 0, 1], Jw[wi, 1, 0], Jw[wi, 1, 1]
-                    c0 = scale[wi, 0]
-                    c1 = scale[wi, 1]
+                    c0 = jscale[wi, 0]
+                    c1 = jscale[wi, 1]
                     for i in range(m):
                         ox = ox_[i]
                         oy = oy_[i]
