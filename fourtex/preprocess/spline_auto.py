@@ -36,7 +36,14 @@ import numpy as np
 from fourtex.core.levels import level_sizes
 from fourtex.formats.spline_layout import SplineBase
 from fourtex.preprocess.pyramid import band_limit
-from fourtex.preprocess.spline import ELONGATIONS, bspline_gram, bspline_hat, level_gammas, level_variances, probe_config
+from fourtex.preprocess.spline import (
+    ELONGATIONS,
+    bspline_gram,
+    bspline_hat,
+    level_gammas,
+    level_variances,
+    probe_config,
+)
 from fourtex.preprocess.spline_sets import _BATCH, _residual2_batch, class_samples
 
 __all__ = ["choose_parameters", "prior_weights", "predicted_residuals", "GAMMA0_GRID", "GAMMA_GRID", "SHIFT_GRID",

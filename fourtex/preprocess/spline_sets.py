@@ -41,7 +41,6 @@ from fourtex.preprocess.spline import (
     inverse_lod_map,
     level_variances,
     probe_config,
-    probe_response,
     response_tables,
 )
 
@@ -188,7 +187,8 @@ def _residual2_batch(ox, oy, r0, r1, n, c, s, a1, a2, f, half_spacing, coef, buf
     """:func:`_residual2` of ``n`` frequencies at once (arrays of ``_BATCH``), into ``out``.
 
     A step run per batch of candidates: it takes the arrays it reads one by one
-    (docs/choices.md, "Kernel arguments"), hence its 14 arguments.
+    (docs/choices.md, "Kernel arguments: NamedTuples at the entry, plain arrays in the steps (issue 8)"),
+    hence its 14 arguments.
 
     The same arithmetic in the same order per frequency (so the same bits), one sample at
     a time over the batch: each inner loop runs over the frequencies and vectorises.

@@ -11,8 +11,8 @@ import scipy.ndimage as ndi
 from fourtex.formats.bundle import load_bundle, read_manifest, write_bundle
 from fourtex.formats.validate import FormatError
 from fourtex.preprocess.pipeline import preprocess_image
-from fourtex.preprocess.spline import spline_pyramid
 from fourtex.preprocess.spectrum import dft2
+from fourtex.preprocess.spline import spline_pyramid
 from fourtex.sampling.filters import sample
 from fourtex.sampling.texture import Texture
 

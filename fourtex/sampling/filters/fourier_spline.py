@@ -39,7 +39,6 @@ from fourtex.preprocess.spline import (
     elongation_class,
     level_variances,
     probe_config,
-    probe_response,
     response_tables,
     spline_coefficients,
 )
