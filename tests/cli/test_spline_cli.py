@@ -71,3 +71,12 @@ def test_thesis_manifest_is_unchanged_by_the_new_options(tmp_path, rng):
     m = json.loads((tmp_path / "o" / "t.ftex" / "manifest.json").read_text())
     assert set(m["params"]) == {"dft", "harshness", "fourier_from_level", "angles", "frequencies", "rank", "sigma"}
     assert "spline" not in m and "capacity" in m["freqsets"]
+
+
+def test_spline_bundles_are_the_same_bytes_on_two_runs(tmp_path, rng):
+    write_image(tmp_path / "t.png", rng.random((40, 56, 3)))
+    for o in ("a", "b"):
+        r = run("preprocess", tmp_path / "t.png", "-o", tmp_path / o, "--scheme", "spline", "--gamma0", "auto", "-q")
+        assert r.exit_code == 0, r.output
+    for f in ("manifest.json", "mip.exr", "freqsets.exr"):
+        assert (tmp_path / "a/t.ftex" / f).read_bytes() == (tmp_path / "b/t.ftex" / f).read_bytes(), f

@@ -1,8 +1,12 @@
 """The ``fourier`` filter on spline-scheme data (docs/spline.md §4): invariants and independent cross-checks."""
 
+import math
+
 import numpy as np
 import pytest
 import scipy.ndimage as ndi
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from fourtex.preprocess.pipeline import preprocess_image
 from fourtex.sampling.filters import sample
@@ -100,3 +104,32 @@ def test_huge_footprints_give_the_mean(big, rng):
         got = sample("fourier", tex, rng.uniform(0, 1, 8), rng.uniform(0, 1, 8), J, precision=precision)
         assert np.all(np.isfinite(got))
         assert np.max(np.abs(got - t.mean(axis=(0, 1)))) < 1e-6
+
+
+_TEX = np.random.default_rng(11).random((12, 20, 3))
+_DATA = preprocess_image(_TEX, scheme="spline", terms=24)
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.lists(st.tuples(st.floats(-1e6, 1e6), st.floats(-1e6, 1e6),
+                          st.sampled_from(["generic", "rank1", "zero", "mirrored", "aniso", "huge", "tiny"]),
+                          st.floats(-3.0, 3.0), st.floats(0.0, math.pi), st.floats(-12.0, 12.0)),
+                min_size=1, max_size=6))
+def test_property_hard_footprints_match_the_independent_implementation(cases):
+    s = np.array([c[0] for c in cases])
+    t = np.array([c[1] for c in cases])
+    J = []
+    for _, _, kind, lg, ang, lg2 in cases:
+        c, sn = math.cos(ang), math.sin(ang)
+        R = np.array([[c, -sn], [sn, c]])
+        a, b = 2.0 ** lg, 2.0 ** (lg - abs(lg2) / 2)
+        M = {"generic": R @ np.diag([a, b]), "rank1": R @ np.diag([a, 0.0]), "zero": np.zeros((2, 2)),
+             "mirrored": R @ np.diag([a, -b]), "aniso": R @ np.diag([a, a * 1e-6]),
+             "huge": R @ np.diag([1e12, 1e3]), "tiny": R @ np.diag([1e-9, 1e-12])}[kind]
+        J.append(M)
+    J = np.array(J)
+    tex = Texture(_TEX, bundle=_DATA)
+    got = sample("fourier", tex, s, t, J)
+    assert np.all(np.isfinite(got))
+    ref = spline_filter_reference(_DATA, s, t, J)
+    assert np.max(np.abs(got - ref)) < 1e-9
