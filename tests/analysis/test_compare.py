@@ -148,11 +148,16 @@ def test_default_rows_cover_the_sweeps():
     assert all(r.filter != "reference" for r in rows)  # compare_scene adds it
 
 
+def _thesis_fourier(rows):
+    """The thesis scheme's Fourier rows (the spline scheme's rows size their sets by a budget, not by ``stored``)."""
+    return [r for r in rows if r.filter == "fourier" and r.options.get("scheme", "thesis") == "thesis"]
+
+
 def test_default_rows_capped_by_stored():
     rows = default_rows(stored=64)
-    ns = {r.options["frequencies"] for r in rows if r.filter == "fourier"}
+    ns = {r.options["frequencies"] for r in _thesis_fourier(rows)}
     assert ns == {8, 16, 32, 64}
-    assert {r.options["frequencies"] for r in default_rows(stored=20) if r.filter == "fourier"} == {8, 16}
+    assert {r.options["frequencies"] for r in _thesis_fourier(default_rows(stored=20))} == {8, 16}
     with pytest.raises(ValueError):
         default_rows(stored=0)
 

@@ -110,7 +110,7 @@ _TEX = np.random.default_rng(11).random((12, 20, 3))
 _DATA = preprocess_image(_TEX, scheme="spline", terms=24)
 
 
-@settings(max_examples=60, deadline=None)
+@settings(max_examples=200, deadline=None)
 @given(st.lists(st.tuples(st.floats(-1e6, 1e6), st.floats(-1e6, 1e6),
                           st.sampled_from(["generic", "rank1", "zero", "mirrored", "aniso", "huge", "tiny"]),
                           st.floats(-3.0, 3.0), st.floats(0.0, math.pi), st.floats(-12.0, 12.0)),
@@ -132,4 +132,8 @@ def test_property_hard_footprints_match_the_independent_implementation(cases):
     got = sample("fourier", tex, s, t, J)
     assert np.all(np.isfinite(got))
     ref = spline_filter_reference(_DATA, s, t, J)
-    assert np.max(np.abs(got - ref)) < 1e-9
+    # An isotropic footprint has no major axis: its sector and the probes' direction are whatever
+    # the SVD returns, and two SVDs may differ (the filter's choice is deterministic, not unique).
+    sv = np.linalg.svd(J, compute_uv=False)
+    defined = (sv[:, 0] == 0) | (sv[:, 0] > sv[:, 1] * (1 + 1e-6))
+    assert np.max(np.abs(got - ref)[defined], initial=0.0) < 1e-9
