@@ -40,6 +40,7 @@ __all__ = [
     "Box",
     "Sphere",
     "Hits",
+    "miss_hits",
     "rotation_matrix",
     "trace",
     "trace_layers",
@@ -578,7 +579,7 @@ def trace(camera: Camera, primitives, X, Y, *, t_min=0.0, chunk=1 << 16) -> Hits
         raise ValueError(f"X and Y must have the same shape, got {X.shape} and {Y.shape}")
     n = X.shape[0]
     t_min = np.broadcast_to(np.asarray(t_min, dtype=np.float64), (n,))
-    out = _empty_hits(n)
+    out = miss_hits(n)
     o = camera.position
     dX, dY = camera.d_dX, camera.d_dY
     for lo in range(0, n, max(1, int(chunk))):
@@ -609,7 +610,8 @@ def trace(camera: Camera, primitives, X, Y, *, t_min=0.0, chunk=1 << 16) -> Hits
     return out
 
 
-def _empty_hits(n: int) -> Hits:
+def miss_hits(n: int) -> Hits:
+    """``n`` rows that meet no surface (``obj = -1``, ``dist = +inf``, NaN coordinates)."""
     return Hits(
         obj=np.full(n, -1, dtype=np.int32),
         face=np.zeros(n, dtype=np.int8),
@@ -677,7 +679,7 @@ def hits_at(primitives, origins, directions, obj, face, dist, d_dX, d_dY) -> Hit
     (``obj = -1``: no surface). Completes what :func:`cast` finds into :class:`Hits`.
     """
     n = obj.shape[0]
-    h = _empty_hits(n)
+    h = miss_hits(n)
     h.obj[:], h.face[:], h.dist[:] = obj, face, dist
     o = np.asarray(origins, dtype=np.float64)
     for k, prim in enumerate(primitives):

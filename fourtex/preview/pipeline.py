@@ -3,50 +3,67 @@
 A stage is any object with a ``name``, an ``order`` (where it runs), ``applies(scene)``
 and ``run(ctx)``. :func:`build_pipeline` keeps, in order, the registered stages
 whose ``applies`` is true, so an effect the scene does not ask for is never run and
-costs nothing. The stages live in :mod:`fourtex.preview.stages`, one module each::
+costs nothing. The stages live in :mod:`fourtex.preview.stages`, one module each; the
+registry is the one list of them and their orders (:func:`registered_stages`; the
+tables in docs/design.md §8 and docs/architecture.md are checked against it).
 
-    order  name       applies when                      does
-    10     geometry   always                            primary rays, (s, t), J, lookups
-    20     texture    some object has a texture         filters every textured pixel
-    25     flat       some object has no texture        its colour
-    30     bump       some object has a normal map      reflected radiance (SBM and baselines)
-    40     lighting   shading is set, or a normal map   surface colour times radiance
-    80     composite  always                            colour + (1 - alpha) * background
+A stage's order also says which *phase* it belongs to (:func:`phase`):
 
-A new effect registers itself with :func:`register_stage` (and its scene keys with
-:func:`fourtex.preview.scene.register_key`) from a module listed in
-:mod:`fourtex.preview.stages`; order 90 is reserved for depth of field (a camera lens).
-Nothing here has to change (docs/architecture.md, "Adding a render stage").
+* ``trace`` (order <= :data:`TRACE_LAST`): makes the hits of the primary rays
+  (the ``geometry`` stage);
+* ``shade`` (between): turns a set of hits into composited colours. These stages run
+  over *every* set of hits that becomes pixels: the render's primary rays, the deeper
+  layers, sub-pixel fragments and lens rays of depth of field (:func:`shade_hits`) and
+  the frames compare composes from given texels (:meth:`RenderResult.compose`);
+* ``frame`` (order >= :data:`FRAME_FIRST`): works on the finished frame (depth of field).
 
-The context a stage works on (:class:`RenderContext`) holds flat per-pixel buffers
-(row-major, index ``y * W + x``): the geometry ``hits``, premultiplied surface
-``color`` and coverage ``alpha``, the final ``image``, the per-object ``lookups`` and
-a ``data`` dict for stages to hand things on (e.g. depth layers).
+So a new effect registers itself once with :func:`register_stage` (and its scene keys
+with :func:`fourtex.preview.scene.register_key`) from a module listed in
+:mod:`fourtex.preview.stages`, and every consumer honours it. Nothing here has to change
+(docs/architecture.md, "Adding a render stage").
+
+The context a stage works on (:class:`~fourtex.preview.context.RenderContext`) holds flat
+buffers over the rows of one pass (for the primary rays, index ``y * W + x``).
 """
 
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
-from typing import Any, Callable, Protocol, runtime_checkable
+from dataclasses import dataclass, field, replace
+from typing import Callable, Iterator, Protocol, runtime_checkable
 
 import numpy as np
 
 from fourtex.core.errors import FourtexError
 from fourtex.core.registry import Registry
+from fourtex.preview.context import (
+    FILTER_CHUNK,
+    Lookup,
+    RenderContext,
+    RenderSettings,
+    RenderStats,
+    object_lookups,
+)
 from fourtex.preview.geometry import Camera, Hits, exact_st
 from fourtex.preview.scene import Scene, SceneError, known_filters
 
 __all__ = [
     "Stage",
     "RenderContext",
+    "RenderSettings",
     "RenderStats",
     "RenderResult",
     "Lookup",
+    "TRACE_LAST",
+    "FRAME_FIRST",
+    "PHASES",
+    "phase",
     "register_stage",
     "unregister_stage",
     "registered_stages",
     "build_pipeline",
+    "shading_stages",
+    "shade_hits",
     "render",
     "trace_scene",
     "pan_shift",
@@ -54,8 +71,12 @@ __all__ = [
     "FILTER_CHUNK",
 ]
 
-#: Pixels per filter call: bounds the filters' temporaries and paces the progress bar.
-FILTER_CHUNK = 1 << 12
+#: Stages ordered at or below this make the hits (only the render's primary rays have them).
+TRACE_LAST = 10.0
+#: Stages ordered at or above this work on the finished frame (10 < order < 90: shading stages).
+FRAME_FIRST = 90.0
+#: The phases in run order (:func:`phase`).
+PHASES = ("trace", "shade", "frame")
 
 
 # --------------------------------------------------------------------------- stages
@@ -71,12 +92,19 @@ class Stage(Protocol):
     def applies(self, scene: Scene) -> bool:
         """Whether this scene needs the stage (cheap; no rendering work)."""
 
-    def run(self, ctx: "RenderContext") -> None:
+    def run(self, ctx: RenderContext) -> None:
         """Do the work, reading and writing ``ctx``."""
 
 
 #: name -> stage; a stage module registers its stage when imported (fourtex.preview.stages lists them).
 STAGES: Registry = Registry("render stage")
+
+
+def phase(stage: Stage) -> str:
+    """``"trace"``, ``"shade"`` or ``"frame"``: what the stage's order makes it (module docstring)."""
+    if stage.order <= TRACE_LAST:
+        return "trace"
+    return "frame" if stage.order >= FRAME_FIRST else "shade"
 
 
 def register_stage(stage: Stage, *, replace: bool = False) -> Stage:
@@ -86,10 +114,12 @@ def register_stage(stage: Stage, *, replace: bool = False) -> Stage:
     ------
     ValueError
         A stage with this name exists (and ``replace`` is false), or the object lacks
-        ``name``, ``order``, ``applies`` or ``run``.
+        ``name``, ``order``, ``applies`` or ``run``, or its order is not a finite number.
     """
     if not isinstance(stage, Stage):
         raise ValueError(f"{stage!r} is not a Stage (needs name, order, applies, run)")
+    if isinstance(stage.order, bool) or not isinstance(stage.order, (int, float)) or not np.isfinite(stage.order):
+        raise ValueError(f"stage {stage.name!r}: order must be a finite number, got {stage.order!r}")
     return STAGES.register(stage.name, stage, replace=replace)
 
 
@@ -99,7 +129,7 @@ def unregister_stage(name: str) -> None:
 
 
 def registered_stages() -> list[Stage]:
-    """All registered stages in run order."""
+    """All registered stages in run order (stages with the same order run by name)."""
     return sorted((s for _, s in STAGES.loaded()), key=lambda s: (s.order, s.name))
 
 
@@ -108,176 +138,12 @@ def build_pipeline(scene: Scene) -> list[Stage]:
     return [s for s in registered_stages() if s.applies(scene)]
 
 
-# --------------------------------------------------------------------------- data
+def shading_stages(scene: Scene) -> list[Stage]:
+    """The stages of ``scene``'s pipeline that shade a set of hits (phase ``shade``), in order."""
+    return [s for s in build_pipeline(scene) if phase(s) == "shade"]
 
 
-@dataclass
-class Lookup:
-    """The texture lookups of one object: its valid pixels and their footprints.
-
-    Attributes
-    ----------
-    object : int
-        Index into ``scene.objects``.
-    index : ndarray (N,) int64
-        Flat pixel indices ``y * W + x``.
-    s, t : ndarray (N,)
-        Normalised texture coordinates (not wrapped).
-    J : ndarray (N, 2, 2)
-        ``d(u, v)/d(X, Y)`` in level-0 texels per pixel of this object's texture.
-    dst : ndarray (N, 2, 2)
-        The same derivatives in normalised units (``ds/dX`` ...), e.g. for OpenImageIO.
-    face : ndarray (N,) int8
-    pixel_xy : ndarray (N, 2)
-        Screen coordinates of the pixel centres.
-    filter : str or callable
-        The filter this render uses for the object.
-    options : dict
-        Its keyword options (scene options merged with overrides).
-    texture, primitive, camera :
-        What the exact-ray hooks (:meth:`ray_uv`, :meth:`exact_uv`) cast against.
-    """
-
-    object: int
-    index: np.ndarray
-    s: np.ndarray
-    t: np.ndarray
-    J: np.ndarray
-    dst: np.ndarray
-    face: np.ndarray
-    pixel_xy: np.ndarray
-    filter: Any
-    options: dict
-    texture: Any = None
-    primitive: Any = None
-    camera: Camera | None = None
-
-    def __len__(self) -> int:
-        return self.index.shape[0]
-
-    def exact_uv(self, pixel_xy, offsets):
-        """Exact-ray texture coordinates around pixels of this object.
-
-        ``pixel_xy (K, 2)`` screen points, ``offsets (K, M, 2)`` pixels; returns
-        ``(s, t)`` each ``(K, M)`` (see :func:`fourtex.preview.geometry.exact_st`).
-        """
-        return exact_st(self.camera, self.primitive, pixel_xy, offsets)
-
-    def ray_uv(self, offset: int = 0) -> Callable:
-        """The reference filter's exact-ray callable for rows ``offset:`` of this lookup.
-
-        ``ray_uv(index (M,), dX (M,), dY (M,)) -> (s, t)`` each (M,): the ray through
-        pixel ``offset + index``'s centre plus ``(dX, dY)`` pixels, intersected with the
-        face hit at that centre (contract of :func:`fourtex.sampling.filters.reference.sample_reference`).
-        NaN where the ray misses (only possible on a sphere).
-        """
-        def ray_uv(index, dX, dY):
-            rows = offset + np.asarray(index, dtype=np.intp)
-            off = np.stack([np.asarray(dX, float), np.asarray(dY, float)], axis=-1)[:, None, :]
-            s, t = exact_st(self.camera, self.primitive, self.pixel_xy[rows], off, face=self.face[rows])
-            return s[:, 0], t[:, 0]
-
-        return ray_uv
-
-    def exact_rows(self, rows, dX, dY):
-        """Exact-ray ``(s, t)`` for lookup rows ``rows (K,)`` at screen offsets ``dX, dY (K, M)``.
-
-        The face is the one hit at each pixel centre, so box footprints stay on one face.
-        """
-        rows = np.asarray(rows, dtype=np.intp)
-        off = np.stack(np.broadcast_arrays(np.asarray(dX, float), np.asarray(dY, float)), axis=-1)
-        return exact_st(self.camera, self.primitive, self.pixel_xy[rows], off, face=self.face[rows])
-
-
-@dataclass
-class RenderStats:
-    """What ran and what it found.
-
-    Attributes
-    ----------
-    stages : list of (name, seconds)
-    pixels, hits, misses, invalid : int
-        ``invalid``: hits with non-finite coordinates or Jacobian (horizon, poles),
-        painted background.
-    invalid_by_object : dict[int, int]
-    filter_nonfinite : int
-        Pixels where a filter returned NaN/Inf (a filter bug); painted background.
-    seconds : float
-        Wall time of the whole render.
-    """
-
-    stages: list = field(default_factory=list)
-    pixels: int = 0
-    hits: int = 0
-    misses: int = 0
-    invalid: int = 0
-    invalid_by_object: dict = field(default_factory=dict)
-    filter_nonfinite: int = 0
-    seconds: float = 0.0
-
-    @property
-    def stage_names(self) -> list[str]:
-        return [n for n, _ in self.stages]
-
-    def format(self) -> str:
-        """A short human-readable report (what ``--stats`` prints)."""
-        lines = ["stages:"]
-        for name, sec in self.stages:
-            lines.append(f"  {name:<12s} {sec * 1e3:10.1f} ms")
-        lines.append(f"  {'total':<12s} {self.seconds * 1e3:10.1f} ms")
-        lines.append(f"pixels: {self.pixels}  hits: {self.hits}  misses: {self.misses}  "
-                     f"invalid: {self.invalid}")
-        for k, v in sorted(self.invalid_by_object.items()):
-            if v:
-                lines.append(f"  invalid on object[{k}]: {v}")
-        if self.filter_nonfinite:
-            lines.append(f"filter returned non-finite values for {self.filter_nonfinite} pixels")
-        return "\n".join(lines)
-
-
-@dataclass
-class RenderSettings:
-    """Per-render overrides.
-
-    filter : str or callable or None
-        Use this filter for every textured object (a registered name, or a callable
-        with the filter signature ``fn(texture, s, t, J, *, sigma, precision, **options)``).
-    options : dict[str, dict]
-        Filter name -> keyword options merged over the objects' own.
-    precision : {"float64", "float32"}
-    progress : bool or None
-        None: a progress bar on a TTY for renders over a second; False: never.
-    chunk : int
-        Pixels per filter call.
-    """
-
-    filter: Any = None
-    options: dict = field(default_factory=dict)
-    precision: str = "float64"
-    progress: bool | None = None
-    chunk: int = FILTER_CHUNK
-
-
-@dataclass
-class RenderContext:
-    """Everything the stages share for one render (flat buffers of length N = W*H)."""
-
-    scene: Scene
-    camera: Camera
-    settings: RenderSettings
-    channels: int
-    background: np.ndarray
-    hits: Hits | None = None
-    color: np.ndarray | None = None
-    alpha: np.ndarray | None = None
-    image: np.ndarray | None = None
-    lookups: list = field(default_factory=list)
-    stats: RenderStats = field(default_factory=RenderStats)
-    data: dict = field(default_factory=dict)
-
-    @property
-    def n_pixels(self) -> int:
-        return self.camera.width * self.camera.height
+# --------------------------------------------------------------------------- results
 
 
 @dataclass
@@ -303,6 +169,9 @@ class RenderResult:
     data : dict
         What stages handed on (``ctx.data``), e.g. ``data["dof"]``: the depth-of-field
         stage's method, lens, A-buffer and convergence report.
+    settings : RenderSettings
+        The filter override, options and precision the render (or trace) used;
+        :meth:`compose` filters with them.
     """
 
     image: np.ndarray | None
@@ -317,38 +186,50 @@ class RenderResult:
     hits: Hits
     background: np.ndarray
     data: dict = field(default_factory=dict)
+    settings: RenderSettings = field(default_factory=RenderSettings)
 
     def compose(self, colors: dict) -> np.ndarray:
-        """Assemble an image from per-object filter outputs (e.g. a peer's lookups).
+        """The frame the render gives with these filtered texels (e.g. a peer's lookups).
+
+        Runs the scene's stages after ``geometry`` (flat colour, bump, lighting, every
+        registered shading stage, then the frame stages) over this result's hits, with
+        the texture stage taking the given texels instead of filtering.
 
         Parameters
         ----------
         colors : dict[int, ndarray (N, C_tex)]
             For each textured object index, the filtered texels of its ``Lookup`` rows
             (texture channels, premultiplied). Objects without texture keep their flat
-            colour; missing objects are painted as by this render.
+            colour; a textured object missing from ``colors`` is filtered as the render
+            filters it (``settings``). With a lens camera, the texels are the layer-0
+            pixels'; depth of field filters its deeper layers itself.
 
         Returns
         -------
         ndarray (H, W, C)
+
+        Raises
+        ------
+        ValueError
+            A key that is not a textured object's index, or texels of the wrong shape.
         """
-        n = self.camera.width * self.camera.height
-        c = self.background.shape[0]
-        color = np.zeros((n, c))
-        alpha = np.zeros(n)
-        flat_colors(self.scene, self.hits, color, alpha, c)
-        for lk in self.lookups:
-            if lk.object in colors:
-                out = np.asarray(colors[lk.object], dtype=np.float64)
-                if out.shape != (len(lk), lk.texture.channels):
-                    raise ValueError(f"colors[{lk.object}] must have shape "
-                                     f"{(len(lk), lk.texture.channels)}, got {out.shape}")
-                store_texels(self.scene.objects[lk.object], lk, out, color, alpha, c)
-            elif self.image is not None:
-                color[lk.index] = self.image.reshape(n, c)[lk.index]
-                alpha[lk.index] = 1.0
-        img = color + (1.0 - alpha)[:, None] * self.background
-        return img.reshape(self.camera.height, self.camera.width, c)
+        by_object = {lk.object: lk for lk in self.lookups}
+        texels = {}
+        for k, out in colors.items():
+            lk = by_object.get(k)
+            if lk is None:
+                raise ValueError(f"colors[{k!r}]: not a textured object (textured: {sorted(by_object)})")
+            out = np.asarray(out, dtype=np.float64)
+            if out.shape != (len(lk), lk.texture.channels):
+                raise ValueError(f"colors[{lk.object}] must have shape "
+                                 f"{(len(lk), lk.texture.channels)}, got {out.shape}")
+            texels[k] = out
+        cam = self.camera
+        X, Y = cam.pixel_centers()
+        ctx = _context(self.scene, cam, replace(self.settings, progress=False), self.background, self.hits, X, Y)
+        ctx.lookups, ctx.texels = self.lookups, texels
+        _run(ctx, [s for s in build_pipeline(self.scene) if phase(s) != "trace"], ctx.stats)
+        return ctx.image.reshape(cam.height, cam.width, ctx.channels)
 
     def exact_uv(self, obj: int) -> Callable:
         """``exact_uv(pixel_xy (N, 2), offsets (N, M, 2)) -> (s, t) (N, M)`` for object ``obj``."""
@@ -357,76 +238,22 @@ class RenderResult:
         return lambda pixel_xy, offsets: exact_st(cam, prim, pixel_xy, offsets)
 
 
-# --------------------------------------------------------------------------- helpers
+# --------------------------------------------------------------------------- passes
 
 
-def _tint(obj, c: int) -> np.ndarray:
-    t = np.asarray(obj.color, dtype=np.float64)
-    return np.repeat(t, c) if t.shape[0] == 1 else t
-
-
-def _to_output(out: np.ndarray, c: int) -> tuple[np.ndarray, np.ndarray]:
-    """Texture channels (N, Ct) -> premultiplied colour (N, c) and coverage (N,)."""
-    ct = out.shape[1]
-    if ct in (2, 4):
-        col, a = out[:, :-1], out[:, -1]
-    else:
-        col, a = out, np.ones(out.shape[0])
-    if col.shape[1] != c:
-        col = np.repeat(col, c, axis=1) if col.shape[1] == 1 else col[:, :c]
-    return col, a
-
-
-def store_texels(obj, lk: Lookup, out, color, alpha, c) -> int:
-    """Write filtered texels into the colour buffers; returns the count of bad rows."""
-    col, a = _to_output(out, c)
-    bad = ~(np.isfinite(col).all(axis=1) & np.isfinite(a))
-    col = col * _tint(obj, c)
-    if bad.any():
-        col = np.where(bad[:, None], 0.0, col)
-        a = np.where(bad, 0.0, a)
-    color[lk.index] = col
-    alpha[lk.index] = a
-    return int(bad.sum())
-
-
-def flat_colors(scene, hits, color, alpha, c):
-    for obj in scene.objects:
-        if obj.texture is None:
-            m = np.flatnonzero((hits.obj == obj.index) & hits.valid)
-            color[m] = _tint(obj, c)
-            alpha[m] = 1.0
-
-
-
-
-def resolve_filter(settings: RenderSettings, obj):
-    f = settings.filter if settings.filter is not None else obj.filter
-    name = f if isinstance(f, str) else getattr(f, "__name__", "custom")
-    opts = obj.filter_options(name) if (settings.filter is None or isinstance(f, str)) else {}
-    opts.update(settings.options.get(name, {}))
-    return f, name, opts
-
-
-# --------------------------------------------------------------------------- entry points
-
-
-def _prepare(scene: Scene, size, shift, settings) -> RenderContext:
-    if size is not None:
-        scene = scene.with_size(size)
-    cam = scene.camera.camera(shift=shift)
+def _context(scene: Scene, camera: Camera, settings: RenderSettings, background: np.ndarray, hits: Hits | None,
+             X, Y, origins=None) -> RenderContext:
+    """A fresh context over ``hits`` (or, without hits yet, over the camera's pixels)."""
     c = scene.channels
-    bg = scene.background_color(c)
-    ctx = RenderContext(scene, cam, settings, c, bg)
-    n = ctx.n_pixels
-    ctx.stats.pixels = n
+    n = camera.width * camera.height if hits is None else hits.obj.shape[0]
+    ctx = RenderContext(scene, camera, settings, c, background, hits=hits, X=X, Y=Y, origins=origins)
     ctx.color = np.zeros((n, c))
     ctx.alpha = np.zeros(n)
     return ctx
 
 
-def _run(ctx: RenderContext, stages) -> None:
-    t_all = time.perf_counter()
+def _run(ctx: RenderContext, stages, timings: RenderStats | None) -> None:
+    """Run ``stages`` on ``ctx``; their times go to ``timings`` (None: not recorded)."""
     for stage in stages:
         t0 = time.perf_counter()
         try:
@@ -435,11 +262,65 @@ def _run(ctx: RenderContext, stages) -> None:
             if e.file is not None or ctx.scene.path is None:
                 raise
             raise SceneError(e.reason, e.key, file=ctx.scene.path) from None  # name the scene file
-        ctx.stats.stages.append((stage.name, time.perf_counter() - t0))
+        if timings is not None:
+            timings.stages.append((stage.name, time.perf_counter() - t0))
+
+
+def shade_hits(ctx: RenderContext, hits: Hits, X, Y, origins=None) -> np.ndarray:
+    """Composited colour (M, C) of any set of hits: the scene's shading stages run over them.
+
+    This is how a frame stage (depth of field) shades the surfaces it finds: a fresh
+    context over ``hits`` (row ``i``: the ray through screen point ``(X[i], Y[i])``, from
+    the camera or from ``origins[i]``) goes through :func:`shading_stages`, the same
+    stages, in the same order, that shaded the render's pixels, so a surface shaded here
+    has the value the pinhole render gives it wherever it is the first surface, and a
+    miss row gets what a pixel that sees no surface gets. Filter warnings are given and
+    non-finite filter rows are added to ``ctx.stats.filter_nonfinite``; stage times are
+    part of the calling stage's.
+
+    Parameters
+    ----------
+    ctx : RenderContext
+        The render's context (its scene, camera, settings and background).
+    hits : Hits
+        M rows (misses allowed).
+    X, Y : ndarray (M,)
+        Screen points of the rays.
+    origins : ndarray (M, 3), optional
+        Per-row ray origins (lens rays); default the camera.
+
+    Returns
+    -------
+    ndarray (M, C)
+    """
+    X = np.asarray(X, dtype=np.float64)
+    Y = np.asarray(Y, dtype=np.float64)
+    sub = _context(ctx.scene, ctx.camera, replace(ctx.settings, progress=False), ctx.background, hits, X, Y,
+                   origins)
+    sub.lookups = object_lookups(ctx.scene, sub.settings, ctx.camera, hits, X, Y)
+    _run(sub, shading_stages(ctx.scene), None)
+    ctx.stats.filter_nonfinite += sub.stats.filter_nonfinite
+    if sub.image is None:
+        raise RuntimeError("no shading stage wrote the image (is the composite stage registered?)")
+    return sub.image
+
+
+# --------------------------------------------------------------------------- entry points
+
+
+def _prepare(scene: Scene, size, shift, settings: RenderSettings) -> RenderContext:
+    if size is not None:
+        scene = scene.with_size(size)
+    cam = scene.camera.camera(shift=shift)
+    ctx = _context(scene, cam, settings, scene.background_color(scene.channels), None, None, None)
+    ctx.stats.pixels = ctx.n_pixels
+    return ctx
+
+
+def _render(ctx: RenderContext, stages) -> RenderResult:
+    t_all = time.perf_counter()
+    _run(ctx, stages, ctx.stats)
     ctx.stats.seconds = time.perf_counter() - t_all
-
-
-def _result(ctx: RenderContext) -> RenderResult:
     cam, h = ctx.camera, ctx.hits
     H, W = cam.height, cam.width
     J = np.full((H * W, 2, 2), np.nan)
@@ -448,7 +329,7 @@ def _result(ctx: RenderContext) -> RenderResult:
     image = None if ctx.image is None else ctx.image.reshape(H, W, ctx.channels)
     return RenderResult(image, h.obj.reshape(H, W), h.valid.reshape(H, W), h.st.reshape(H, W, 2),
                         J.reshape(H, W, 2, 2), ctx.lookups, ctx.stats, ctx.scene, cam, h, ctx.background,
-                        ctx.data)
+                        ctx.data, ctx.settings)
 
 
 def _settings(filter, options, precision, progress, chunk) -> RenderSettings:
@@ -493,19 +374,18 @@ def render(scene: Scene, *, filter=None, options=None, precision: str = "float64
         ``image`` (H, W, C) linear, never NaN; invalid pixels are background.
     """
     ctx = _prepare(scene, size, shift, _settings(filter, options, precision, progress, chunk))
-    _run(ctx, build_pipeline(ctx.scene))
-    return _result(ctx)
+    return _render(ctx, build_pipeline(ctx.scene))
 
 
 def trace_scene(scene: Scene, *, filter=None, options=None, size=None, shift=(0.0, 0.0)) -> RenderResult:
     """Geometry only: the per-pixel (s, t), J, object id, valid mask and lookups, no filtering.
 
-    ``image`` is None; use :meth:`RenderResult.compose` to build an image from outputs
-    computed on ``result.lookups`` (e.g. by a peer such as OpenImageIO).
+    Runs the ``trace`` phase of the pipeline. ``image`` is None; use
+    :meth:`RenderResult.compose` to build the frame from outputs computed on
+    ``result.lookups`` (e.g. by a peer such as OpenImageIO).
     """
     ctx = _prepare(scene, size, shift, _settings(filter, options, "float64", False, FILTER_CHUNK))
-    _run(ctx, [STAGES.get("geometry")])
-    return _result(ctx)
+    return _render(ctx, [s for s in build_pipeline(ctx.scene) if phase(s) == "trace"])
 
 
 def pan_shift(frame: int, frames: int, direction=(1.0, 1.0)) -> tuple[float, float]:
@@ -523,7 +403,7 @@ def pan_shift(frame: int, frames: int, direction=(1.0, 1.0)) -> tuple[float, flo
     return float(frame / frames * d[0]), float(frame / frames * d[1])
 
 
-def render_pan(scene: Scene, frames: int, *, direction=(1.0, 1.0), **kwargs):
+def render_pan(scene: Scene, frames: int, *, direction=(1.0, 1.0), **kwargs) -> Iterator[RenderResult]:
     """Yield the :class:`RenderResult` of each frame of a sub-pixel pan (see :func:`pan_shift`)."""
     for f in range(int(frames)):
         yield render(scene, shift=pan_shift(f, frames, direction), **kwargs)

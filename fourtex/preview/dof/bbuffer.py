@@ -304,7 +304,7 @@ def _compose_kernel(p0, p1, W, H, C, items_level, item_off, item_plo, item_phi, 
                 out[p, c] = acc[p, c] / o
         else:
             for c in range(C):
-                out[p, c] = background[c]
+                out[p, c] = background[p, c]
 
 
 @njit(cache=True, nogil=True)
@@ -346,8 +346,8 @@ def recombine(ab, background: np.ndarray, *, order: str = DEFAULT_ORDER, workers
     Parameters
     ----------
     ab : fourtex.preview.dof.layers.ABuffer
-    background : ndarray (C,)
-        Shown where no item reaches a pixel.
+    background : ndarray (C,) or (H*W, C)
+        Shown where no item reaches a pixel (per pixel: what a ray that escapes shows there).
     order : {"depth", "thesis"}
         Accumulation order (module docstring).
     workers : int, optional
@@ -419,7 +419,7 @@ def recombine(ab, background: np.ndarray, *, order: str = DEFAULT_ORDER, workers
     acc = np.zeros((N, C))
     occ = np.zeros(N)
     out = np.empty((N, C))
-    bg = np.ascontiguousarray(background, dtype=np.float64)
+    bg = np.ascontiguousarray(np.broadcast_to(np.asarray(background, dtype=np.float64), (N, C)))
     pix_c = np.ascontiguousarray(pix)
     vals_c = np.ascontiguousarray(vals)
     start_c = start.astype(np.int64)

@@ -352,10 +352,12 @@ def build_abuffer(camera: Camera, prims, lens: Lens, centre: list, base_image: n
         peeled per ray.
     base_image : ndarray (H*W, C)
         The pinhole render (the colour of every layer-0 centre fragment).
-    background : ndarray (C,)
+    background : ndarray (C,) or (H*W, C)
+        The colour of a ray that escapes every surface (per pixel: what the render's
+        shading stages give a miss there), the colour of background fragments.
     shade : callable
         ``shade(hits, X, Y) -> (M, C)``: composited colour of arbitrary hits (the
-        render's texture, bump and lighting stages).
+        render's shading stages, :func:`fourtex.preview.pipeline.shade_hits`).
     samples : int
         Sub-pixel rays per axis at edge pixels.
     cull : bool
@@ -401,10 +403,11 @@ def build_abuffer(camera: Camera, prims, lens: Lens, centre: list, base_image: n
     cov, src, rep = fcov[slot], fsrc[slot], frep[slot]
     C = base_image.shape[1]
     color = np.empty((pix.shape[0], C))
-    # Layer 0 at the centre is the pinhole pixel; the background is the background.
+    # Layer 0 at the centre is the pinhole pixel; the background is the escaped ray's colour.
     m0 = src == 0
     color[m0] = base_image[pix[m0]]
-    color[src == FROM_BACKGROUND] = background
+    mb = src == FROM_BACKGROUND
+    color[mb] = np.broadcast_to(np.asarray(background, dtype=np.float64), (N, C))[pix[mb]]
     # Deeper centre layers and sub-pixel fragments: exact hits of their own ray, shaded.
     m = np.flatnonzero((src >= 1) | (src == FROM_SAMPLES))
     if m.size:

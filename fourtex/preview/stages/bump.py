@@ -48,9 +48,10 @@ from fourtex.bump.shading import (
 )
 from fourtex.core.errors import FourtexError
 from fourtex.core.params import LEARN_FROM, MAX_HEIGHT_SCALE, MAX_VECTORS
+from fourtex.preview.context import RenderContext
 from fourtex.preview.pipeline import register_stage
 from fourtex.preview.scene import SceneError, choice_parser, number, register_key
-from fourtex.preview.stages.lighting import hit_frames, scene_shading
+from fourtex.preview.surface import hit_frames, scene_shading
 
 __all__ = ["bump_objects", "bump_radiance", "warn_capped", "BumpStage", "BUMP_KEYS"]
 
@@ -150,8 +151,8 @@ class BumpStage:
         # Bump keys without a normal map also bring the stage in, to report them.
         return any(k in o.extra for o in scene.objects for k in BUMP_KEYS)
 
-    def run(self, ctx) -> None:
-        rad, stats = bump_radiance(ctx.scene, ctx.camera, ctx.hits,
+    def run(self, ctx: RenderContext) -> None:
+        rad, stats = bump_radiance(ctx.scene, ctx.camera, ctx.hits, ctx.origins,
                                    reports=ctx.data.setdefault("bump_reference", {}))
         ctx.data.setdefault("radiance", {}).update(rad)
         ctx.data["bump_stats"] = stats
@@ -162,7 +163,7 @@ def bump_radiance(scene, camera, hits, origins=None, reports: dict | None = None
     """Reflected radiance of every hit on an object with a normal map.
 
     Returns ``(radiance, stats)``: object index -> ``(rows of hits, radiance)`` (what
-    :func:`fourtex.preview.stages.lighting.apply_lighting` multiplies in) and the
+    the lighting stage multiplies in, ``ctx.data["radiance"]``) and the
     :class:`~fourtex.bump.shading.BumpStats`. ``origins (N, 3)``: per-row ray origins
     (lens rays), default the camera. ``reports``: filled with object index -> ``(rows,
     ReferenceReport)`` for objects shaded by the converged reference.

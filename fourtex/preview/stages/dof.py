@@ -13,11 +13,12 @@ Camera keys (docs/dof.md)::
     dof_samples = 256              # reference: lens rays per pixel, 2..65536
     dof_seed = 0                   # reference: lens-sample seed, integer >= 0
 
-The stage runs after compositing, on the finished pinhole frame: ``gather`` blurs it,
-``layered`` adds the deeper layers and sub-pixel fragments (shaded by the same
-texture, bump and lighting functions as layer 0: :func:`shade_hits`) and recombines
-them through the b-buffers, ``reference`` re-traces the frame through the lens. It
-leaves ``ctx.data["dof"]`` (method, lens, timings, the A-buffer or the reference's
+The stage is the ``frame`` phase: it runs on the finished pinhole frame. ``gather``
+blurs it; ``layered`` adds the deeper layers and sub-pixel fragments, shaded by the
+scene's shading stages exactly as layer 0 was
+(:func:`fourtex.preview.pipeline.shade_hits`), and recombines them through the
+b-buffers; ``reference`` re-traces the frame through the lens and shades every lens
+ray the same way. It leaves ``ctx.data["dof"]`` (method, lens, timings, the A-buffer or the reference's
 convergence), which :attr:`fourtex.preview.pipeline.RenderResult.data` hands on.
 """
 
@@ -26,23 +27,17 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass
 
-import numpy as np
-
+from fourtex.preview.context import RenderContext
 from fourtex.preview.dof.bbuffer import DEFAULT_ORDER, ORDERS, recombine
 from fourtex.preview.dof.coc import Lens
 from fourtex.preview.dof.gather import gather
 from fourtex.preview.dof.layers import build_abuffer
 from fourtex.preview.dof.lens import render_reference
-from fourtex.preview.geometry import pack_primitives, trace_layers
-from fourtex.preview.pipeline import STAGES, flat_colors, register_stage
-from fourtex.preview.scene import SceneError, choice_parser, number, register_key
-from fourtex.preview.stages.bump import bump_radiance, warn_capped
-from fourtex.preview.stages.composite import composite
-from fourtex.preview.stages.geometry import object_lookups
-from fourtex.preview.stages.lighting import apply_lighting
-from fourtex.preview.stages.texture import filter_lookups, warn_nonfinite
+from fourtex.preview.geometry import miss_hits, pack_primitives, trace_layers
+from fourtex.preview.pipeline import register_stage, shade_hits
+from fourtex.preview.scene import Scene, SceneError, choice_parser, number, register_key
 
-__all__ = ["DofStage", "DofSettings", "dof_settings", "shade_hits", "METHODS", "DEFAULT_LAYERS", "MAX_LAYERS",
+__all__ = ["DofStage", "DofSettings", "dof_settings", "METHODS", "DEFAULT_LAYERS", "MAX_LAYERS",
            "DEFAULT_SAMPLES", "MAX_SAMPLES"]
 
 METHODS = ("layered", "gather", "reference")
@@ -50,7 +45,6 @@ DEFAULT_LAYERS = 4
 MAX_LAYERS = 16
 DEFAULT_SAMPLES = 256
 MAX_SAMPLES = 1 << 16
-DOF_KEYS = ("aperture", "focus_distance", "dof", "dof_layers", "dof_order", "dof_samples", "dof_seed")
 
 
 def _int(value, key, lo, hi):
@@ -108,51 +102,16 @@ def dof_settings(scene) -> DofSettings | None:
                        ex.get("dof_seed", 0))
 
 
-def shade_hits(ctx, hits, X, Y, origins=None) -> np.ndarray:
-    """Composited colour (M, C) of arbitrary hits, shaded exactly as the pipeline shades its pixels.
-
-    Runs the same functions as the ``texture`` (20), ``flat`` (25), ``bump`` (30),
-    ``lighting`` (40) and ``composite`` (80) stages, each only when the scene asks for
-    it, on ``hits`` (row ``i``: the ray through screen point ``(X[i], Y[i])``, from the
-    camera or from ``origins[i]``): a surface shaded here has the value the pinhole
-    render gives it wherever it is the first surface.
-    """
-    scene, cam, C = ctx.scene, ctx.camera, ctx.channels
-    n = hits.obj.shape[0]
-    color = np.zeros((n, C))
-    alpha = np.zeros(n)
-    lookups = object_lookups(scene, ctx.settings, cam, hits, X, Y)
-    if origins is not None:
-        for lk in lookups:
-            if lk.filter == "reference" and lk.options.get("exact"):
-                raise SceneError("the reference filter's exact-ray mode casts from the camera, not from "
-                                 "lens points: not available with dof = \"reference\"",
-                                 f"{scene.objects[lk.object].key}.options.reference.exact")
-    if STAGES.get("texture").applies(scene):
-        bad = filter_lookups(scene, ctx.settings, lookups, color, alpha, C)
-        ctx.stats.filter_nonfinite += bad
-        warn_nonfinite(bad)
-    if STAGES.get("flat").applies(scene):
-        flat_colors(scene, hits, color, alpha, C)
-    radiance = {}
-    if STAGES.get("bump").applies(scene):
-        radiance, stats = bump_radiance(scene, cam, hits, origins)
-        warn_capped(stats)
-    if STAGES.get("lighting").applies(scene):
-        apply_lighting(scene, cam, hits, color, C, radiance, origins)
-    return composite(color, alpha, ctx.background)
-
-
 class DofStage:
     """Order 90: the depth-of-field frame of a camera with a lens."""
 
     name = "dof"
     order = 90.0
 
-    def applies(self, scene) -> bool:
+    def applies(self, scene: Scene) -> bool:
         return float(scene.camera.extra.get("aperture", 0.0)) > 0.0
 
-    def run(self, ctx) -> None:
+    def run(self, ctx: RenderContext) -> None:
         cfg = dof_settings(ctx.scene)
         cam = ctx.camera
         lens = cfg.lens(cam)
@@ -165,14 +124,17 @@ class DofStage:
             ctx.image = gather(ctx.image, depth, lens.signed_coc(depth), cam.width, cam.height)
             info["seconds"] = {"gather": time.perf_counter() - t0}
         elif cfg.method == "layered":
-            X, Y = cam.pixel_centers()
+            X, Y = ctx.X, ctx.Y
             centre = trace_layers(cam, prims, X, Y, layers=cfg.layers, first=ctx.hits, differentials=False,
                                   packed=packed)
             t1 = time.perf_counter()
-            ab = build_abuffer(cam, prims, lens, centre, ctx.image, ctx.background,
+            # What a ray that escapes every surface shows at each pixel: the background
+            # through the same shading stages as the pinhole frame's misses.
+            escaped = shade_hits(ctx, miss_hits(X.shape[0]), X, Y)
+            ab = build_abuffer(cam, prims, lens, centre, ctx.image, escaped,
                                lambda h, x, y: shade_hits(ctx, h, x, y), packed=packed)
             t2 = time.perf_counter()
-            ctx.image, binfo = recombine(ab, ctx.background, order=cfg.order)
+            ctx.image, binfo = recombine(ab, escaped, order=cfg.order)
             t3 = time.perf_counter()
             info.update(abuffer=ab, bbuffer=binfo,
                         seconds={"peel": t1 - t0, "abuffer": t2 - t1, "bbuffer": t3 - t2})

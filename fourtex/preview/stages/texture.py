@@ -8,18 +8,20 @@ import warnings
 import numpy as np
 from tqdm import tqdm
 
-from fourtex.preview.pipeline import RenderContext, flat_colors, register_stage, store_texels
-from fourtex.preview.scene import Scene, SceneError
+from fourtex.preview.context import Lookup, RenderContext, RenderSettings
+from fourtex.preview.pipeline import register_stage
+from fourtex.preview.scene import ObjectSpec, Scene, SceneError
 from fourtex.sampling.filters import FILTERS, get_filter
 
-__all__ = ["TextureStage", "FlatStage", "FilterUnavailable", "filter_lookups", "warn_nonfinite"]
+__all__ = ["TextureStage", "FlatStage", "FilterUnavailable", "filter_lookup", "store_texels", "flat_colors",
+           "warn_nonfinite"]
 
 
 class FilterUnavailable(RuntimeError):
     """A registered filter whose implementation cannot be loaded (an install problem)."""
 
 
-def _filter_function(f, obj):
+def _filter_function(f, obj: ObjectSpec):
     """The callable behind a filter name (or the callable itself)."""
     if callable(f):
         return f
@@ -29,10 +31,6 @@ def _filter_function(f, obj):
         return get_filter(f)
     except ValueError as e:
         raise FilterUnavailable(str(e)) from e
-
-
-def _call_filter(f, texture, s, t, J, *, sigma, precision, options):
-    return f(texture, s, t, J, sigma=sigma, precision=precision, **options)
 
 
 def _progress(ctx: RenderContext, total: int, desc: str):
@@ -46,40 +44,81 @@ def _progress(ctx: RenderContext, total: int, desc: str):
                 file=sys.stderr, leave=False)
 
 
-def filter_lookups(scene: Scene, settings, lookups, color, alpha, channels: int, *, bar=None) -> int:
-    """Filter every lookup and store premultiplied colour and coverage at its rows.
+def _exact_ray(lk: Lookup) -> bool:
+    return lk.filter == "reference" and bool(lk.options.get("exact"))
 
-    ``color (N, channels)`` and ``alpha (N,)`` are indexed by the lookups' ``index``
-    (pixels of the primary rays, or fragment / lens-ray rows for depth of field).
-    Returns the number of rows a filter returned non-finite values for (painted
-    background). ``bar``: an optional progress bar updated per chunk.
+
+def filter_lookup(scene: Scene, settings: RenderSettings, lk: Lookup, *, bar=None) -> np.ndarray:
+    """The filtered texels ``(len(lk), texture channels)`` of one lookup, in chunks of ``settings.chunk``.
+
+    Bad filter options are scene errors naming ``object[i].options.<filter>``. ``bar``:
+    an optional progress bar updated per chunk.
     """
     chunk = max(1, int(settings.chunk))
-    nonfinite = 0
-    for lk in lookups:
-        obj = scene.objects[lk.object]
-        fn = _filter_function(lk.filter, obj)
-        out = np.empty((len(lk), obj.texture.channels))
-        exact = lk.filter == "reference" and lk.options.get("exact") and "ray_uv" not in lk.options
-        for lo in range(0, len(lk), chunk):
-            sl = slice(lo, lo + chunk)
-            # The reference's exact-ray mode casts its sample rays through this scene.
-            opts = {**lk.options, "ray_uv": lk.ray_uv(lo)} if exact else lk.options
-            try:
-                out[sl] = _call_filter(fn, obj.texture, lk.s[sl], lk.t[sl], lk.J[sl],
-                                       sigma=scene.sigma, precision=settings.precision,
-                                       options=opts)
-            except (TypeError, ValueError, OverflowError) as e:
-                if not lk.options:
-                    raise
-                # Unknown or bad filter options are scene errors; name the key.
-                name = lk.filter if isinstance(lk.filter, str) else "custom"
-                raise SceneError(f"filter {name!r} rejected its options {lk.options}: {e}",
-                                 f"{obj.key}.options.{name}") from e
-            if bar is not None:
-                bar.update(min(chunk, len(lk) - lo))
-        nonfinite += store_texels(obj, lk, out, color, alpha, channels)
-    return nonfinite
+    obj = scene.objects[lk.object]
+    fn = _filter_function(lk.filter, obj)
+    out = np.empty((len(lk), obj.texture.channels))
+    exact = _exact_ray(lk) and "ray_uv" not in lk.options
+    for lo in range(0, len(lk), chunk):
+        sl = slice(lo, lo + chunk)
+        # The reference's exact-ray mode casts its sample rays through this scene.
+        opts = {**lk.options, "ray_uv": lk.ray_uv(lo)} if exact else lk.options
+        try:
+            out[sl] = fn(obj.texture, lk.s[sl], lk.t[sl], lk.J[sl], sigma=scene.sigma,
+                         precision=settings.precision, **opts)
+        except (TypeError, ValueError, OverflowError) as e:
+            if not lk.options:
+                raise
+            # Unknown or bad filter options are scene errors; name the key.
+            name = lk.filter if isinstance(lk.filter, str) else "custom"
+            raise SceneError(f"filter {name!r} rejected its options {lk.options}: {e}",
+                             f"{obj.key}.options.{name}") from e
+        if bar is not None:
+            bar.update(min(chunk, len(lk) - lo))
+    return out
+
+
+def _tint(obj: ObjectSpec, c: int) -> np.ndarray:
+    t = np.asarray(obj.color, dtype=np.float64)
+    return np.repeat(t, c) if t.shape[0] == 1 else t
+
+
+def _to_output(out: np.ndarray, c: int) -> tuple[np.ndarray, np.ndarray]:
+    """Texture channels (N, Ct) -> premultiplied colour (N, c) and coverage (N,)."""
+    ct = out.shape[1]
+    if ct in (2, 4):
+        col, a = out[:, :-1], out[:, -1]
+    else:
+        col, a = out, np.ones(out.shape[0])
+    if col.shape[1] != c:
+        col = np.repeat(col, c, axis=1) if col.shape[1] == 1 else col[:, :c]
+    return col, a
+
+
+def store_texels(obj: ObjectSpec, lk: Lookup, out: np.ndarray, color: np.ndarray, alpha: np.ndarray,
+                 c: int) -> int:
+    """Write filtered texels into the colour buffers at the lookup's rows; returns the count of bad rows.
+
+    Rows with non-finite texels are stored as colour 0, coverage 0 (the background shows).
+    """
+    col, a = _to_output(out, c)
+    bad = ~(np.isfinite(col).all(axis=1) & np.isfinite(a))
+    col = col * _tint(obj, c)
+    if bad.any():
+        col = np.where(bad[:, None], 0.0, col)
+        a = np.where(bad, 0.0, a)
+    color[lk.index] = col
+    alpha[lk.index] = a
+    return int(bad.sum())
+
+
+def flat_colors(scene: Scene, hits, color: np.ndarray, alpha: np.ndarray, c: int) -> None:
+    """The tint of every valid hit on an object without a texture, coverage 1."""
+    for obj in scene.objects:
+        if obj.texture is None:
+            m = np.flatnonzero((hits.obj == obj.index) & hits.valid)
+            color[m] = _tint(obj, c)
+            alpha[m] = 1.0
 
 
 def warn_nonfinite(count: int) -> None:
@@ -90,7 +129,7 @@ def warn_nonfinite(count: int) -> None:
 
 
 class TextureStage:
-    """Filter every textured pixel with its object's (or the override) filter."""
+    """Filter every textured row with its object's (or the override) filter, or take the given texels."""
 
     name = "texture"
     order = 20.0
@@ -99,14 +138,24 @@ class TextureStage:
         return any(o.texture is not None for o in scene.objects)
 
     def run(self, ctx: RenderContext) -> None:
-        total = sum(len(lk) for lk in ctx.lookups)
-        bar = _progress(ctx, total, "filtering")
+        given = ctx.texels or {}
+        todo = [lk for lk in ctx.lookups if lk.object not in given]
+        if ctx.origins is not None:
+            for lk in todo:
+                if _exact_ray(lk):
+                    raise SceneError("the reference filter's exact-ray mode casts from the camera, not from "
+                                     "lens points: not available with dof = \"reference\"",
+                                     f"{ctx.scene.objects[lk.object].key}.options.reference.exact")
+        bar = _progress(ctx, sum(len(lk) for lk in todo), "filtering")
+        bad = 0
         try:
-            ctx.stats.filter_nonfinite += filter_lookups(ctx.scene, ctx.settings, ctx.lookups, ctx.color,
-                                                         ctx.alpha, ctx.channels, bar=bar)
+            for lk in ctx.lookups:
+                out = given[lk.object] if lk.object in given else filter_lookup(ctx.scene, ctx.settings, lk, bar=bar)
+                bad += store_texels(ctx.scene.objects[lk.object], lk, out, ctx.color, ctx.alpha, ctx.channels)
         finally:
             if bar is not None:
                 bar.close()
+        ctx.stats.filter_nonfinite += bad
         warn_nonfinite(ctx.stats.filter_nonfinite)
 
 
