@@ -45,7 +45,8 @@ from fourtex.preview.context import (
     object_lookups,
 )
 from fourtex.preview.geometry import Camera, Hits, exact_st
-from fourtex.preview.scene import Scene, SceneError, known_filters
+from fourtex.preview.keys import SceneError
+from fourtex.preview.scene import Scene, known_filters
 
 __all__ = [
     "Stage",

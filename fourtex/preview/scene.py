@@ -2,7 +2,8 @@
 
 A scene is parsed with :mod:`tomllib`, checked key by key, and every problem raises
 :class:`SceneError` (a :class:`~fourtex.core.errors.FourtexError`) naming the file, the key
-path (``object[2].uv_scale``, ``camera.fov``) and the reason. Relative paths resolve
+path (``object[2].uv_scale``, ``camera.fov``) and the reason; the checks themselves are
+:mod:`fourtex.preview.keys`, shared with every stage's keys. Relative paths resolve
 against the folder of the TOML file. Textures are loaded while parsing, so a missing
 or unreadable texture is a scene error too.
 
@@ -10,10 +11,11 @@ Schema (see ``samples/scenes/slope.toml`` for a commented example)::
 
     description = "free text"                  # optional
     sigma = 0.5                                # Gaussian pixel filter, pixels, 0.01..16
-    background = 0.0                           # linear grey or [r, g, b], >= 0
+    background = 0.0                           # linear grey or [r, g, b], 0..1e30
 
     [camera]
-    position = [x, y, z]                       # required
+    position = [x, y, z]                       # required; every coordinate, length and
+                                               # angle of a scene is within +-1e12
     look_at  = [x, y, z]                       # required, != position
     up       = [0, 1, 0]                       # not parallel to the view direction
     fov      = 45.0                            # vertical, degrees, in (0, 180)
@@ -24,10 +26,10 @@ Schema (see ``samples/scenes/slope.toml`` for a commented example)::
     name = "floor"                             # optional label
     texture = "../textures/brick.png"          # image (pre-processed in memory) or *.ftex bundle
     colorspace = "auto" | "srgb" | "linear"    # how an image's values are read
-    color = 1.0                                # linear tint (grey or [r, g, b]); the whole
-                                               # colour when there is no texture
-    uv_scale = 1.0                             # number or [su, sv], finite, != 0
-    uv_offset = 0.0                            # number or [s0, t0], finite
+    color = 1.0                                # linear tint (grey or [r, g, b], 0..1e30); the
+                                               # whole colour when there is no texture
+    uv_scale = 1.0                             # number or [su, sv], != 0, within +-1e6
+    uv_offset = 0.0                            # number or [s0, t0], within +-1e6
     filter = "fourier"                         # any registered filter name
     [object.options.<filter>]                  # keyword options per filter name, e.g.
     frequencies = 64                           #   [object.options.fourier]
@@ -48,20 +50,37 @@ with :func:`register_key` instead of editing this parser; parsed values land in 
 
 from __future__ import annotations
 
-import math
+import sys
 import tomllib
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any, Callable, Mapping
+from typing import Any
 
 import numpy as np
 
+from fourtex.core.constants import COLORSPACES
 from fourtex.core.errors import FourtexError
 from fourtex.core.limits import RENDER_BYTES_PER_PIXEL, max_render_pixels
 from fourtex.core.params import SIGMA_RANGE
 from fourtex.formats.bundle import load_bundle
 from fourtex.io.images import read_image
 from fourtex.preview.geometry import Box, Camera, Plane, Sphere
+from fourtex.preview.keys import (
+    MAX_COORDINATE,
+    ParseContext,
+    SceneError,
+    boolean,
+    choice,
+    color,
+    number,
+    pair,
+    show,
+    string,
+    table,
+    type_name,
+    vector,
+)
 from fourtex.sampling.filters import FILTERS
 from fourtex.sampling.texture import Texture
 
@@ -87,17 +106,7 @@ MAX_SIZE = 1 << 16
 #: options are counts and scales, and a larger integer overflows the kernels' int64.
 MAX_OPTION_NUMBER = 2.0 ** 53
 MAX_OPTION_ITEMS = 1024
-COLORSPACES = ("auto", "srgb", "linear")
 OBJECT_TYPES = ("plane", "box", "sphere")
-
-
-class SceneError(FourtexError):
-    """A bad scene: ``key`` is the key path (``object[2].uv_scale``), ``file`` the TOML file."""
-
-    def __init__(self, reason: str, key: str, file: str | None = None):
-        self.key = key
-        self.file = None if file is None else str(file)
-        super().__init__(reason, f"{self.file}: {key}" if self.file else key)
 
 
 # --------------------------------------------------------------------------- extensions
@@ -115,9 +124,10 @@ def register_key(section: str, key: str, parse: Callable[[Any, str, "ParseContex
     key : str
         The TOML key (e.g. ``"normal_map"`` in ``object``, ``"lens"`` in ``camera``).
     parse : callable
-        ``parse(value, key_path, ctx) -> parsed``; raise ``ctx.error(key_path, reason)``
-        for bad values. ``ctx.resolve(value, key_path)`` resolves a path against the
-        scene's folder. The result is stored in ``extra[key]`` of that section.
+        ``parse(value, key_path, ctx) -> parsed``; check the value with the validators of
+        :mod:`fourtex.preview.keys` (each raises a SceneError naming ``key_path``);
+        ``ctx.resolve(value, key_path)`` resolves a path against the scene's folder. The
+        result is stored in ``extra[key]`` of that section.
     """
     if section not in _EXTENSIONS:
         raise ValueError(f"section must be one of {tuple(_EXTENSIONS)}, got {section!r}")
@@ -127,58 +137,6 @@ def register_key(section: str, key: str, parse: Callable[[Any, str, "ParseContex
 def unregister_key(section: str, key: str) -> None:
     """Remove a key added with :func:`register_key` (no error if absent)."""
     _EXTENSIONS.get(section, {}).pop(key, None)
-
-
-def number(value, key: str, *, gt=None, ge=None) -> float:
-    """A finite number for an extension key (bool rejected), optionally ``> gt`` / ``>= ge``; SceneError naming ``key``."""
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-        raise SceneError(f"expected a finite number, got {value!r}", key)
-    if gt is not None and not value > gt:
-        raise SceneError(f"must be > {gt:g}, got {value!r}", key)
-    if ge is not None and not value >= ge:
-        raise SceneError(f"must be >= {ge:g}, got {value!r}", key)
-    return float(value)
-
-
-def choice_parser(choices):
-    """A key parser accepting exactly one of ``choices`` (for :func:`register_key`)."""
-    def parse(value, key, ctx):
-        if value not in choices:
-            raise SceneError(f"expected one of {', '.join(choices)}, got {value!r}", key)
-        return value
-
-    return parse
-
-
-@dataclass
-class ParseContext:
-    """What key parsers may use: the scene folder and a texture cache."""
-
-    base_dir: Path
-    textures: dict = field(default_factory=dict)
-
-    @staticmethod
-    def error(key: str, reason: str) -> SceneError:
-        return SceneError(reason, key)
-
-    def resolve(self, value, key: str, *, folder_suffixes=()) -> Path:
-        """A path (relative to the scene folder) that must exist as a file.
-
-        Folders are accepted when their suffix is in ``folder_suffixes`` (``.ftex`` bundles).
-        """
-        if not isinstance(value, str) or not value:
-            raise SceneError(f"expected a file path (string), got {_type_name(value)} {_show(value)}", key)
-        p = Path(value)
-        if not p.is_absolute():
-            p = self.base_dir / p
-        p = p.resolve()
-        if p.is_dir() and p.suffix.lower() in folder_suffixes:
-            return p
-        if not p.exists():
-            raise SceneError(f"file not found: {p}", key)
-        if not p.is_file():
-            raise SceneError(f"not a file: {p}", key)
-        return p
 
 
 # --------------------------------------------------------------------------- dataclasses
@@ -320,6 +278,9 @@ def loads_scene(text: str, *, base_dir=".", size=None, file=None) -> Scene:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:
         raise SceneError(f"TOML syntax error: {e}", "<toml>", file=file) from None
+    except ValueError:  # Python refuses to read an integer literal this long
+        raise SceneError(f"an integer of more than {sys.get_int_max_str_digits()} digits: out of any key's range",
+                         "<toml>", file=file) from None
     except RecursionError:
         raise SceneError("arrays or tables nested too deeply", "<toml>", file=file) from None
     return parse_scene(data, base_dir=base_dir, size=size, file=file)
@@ -354,17 +315,17 @@ _TYPE_KEYS = {
 
 
 def _parse(data: Mapping, ctx: ParseContext) -> Scene:
-    _table(data, "<scene>")
+    table(data, "<scene>")
     _check_keys(data, "", _TOP_KEYS, "scene")
-    description = _str(data.get("description", ""), "description")
-    sigma = _num(data.get("sigma", 0.5), "sigma", ge=SIGMA_RANGE[0], le=SIGMA_RANGE[1])
-    background = _color(data.get("background", 0.0), "background")
+    description = string(data.get("description", ""), "description")
+    sigma = number(data.get("sigma", 0.5), "sigma", ge=SIGMA_RANGE[0], le=SIGMA_RANGE[1])
+    background = color(data.get("background", 0.0), "background")
     if "camera" not in data:
         raise SceneError("missing required table [camera]", "camera")
     camera = _parse_camera(data["camera"], ctx)
     raw_objects = data.get("object", [])
     if not isinstance(raw_objects, list):
-        raise SceneError(f"expected an array of tables [[object]], got {_show(raw_objects)}", "object")
+        raise SceneError(f"expected an array of tables [[object]], got {show(raw_objects)}", "object")
     objects = tuple(_parse_object(o, i, ctx) for i, o in enumerate(raw_objects))
     grey = len(background) == 1 and all(
         len(o.color) == 1 and (o.texture is None or o.texture.channels <= 2) for o in objects
@@ -374,19 +335,21 @@ def _parse(data: Mapping, ctx: ParseContext) -> Scene:
 
 
 def _parse_camera(raw, ctx) -> CameraSpec:
-    _table(raw, "camera")
+    table(raw, "camera")
     _check_keys(raw, "camera.", _CAMERA_KEYS, "camera")
     for req in ("position", "look_at"):
         if req not in raw:
             raise SceneError("missing required key", f"camera.{req}")
-    position = _vec(raw["position"], "camera.position")
-    look_at = _vec(raw["look_at"], "camera.look_at")
-    up = _vec(raw.get("up", [0.0, 1.0, 0.0]), "camera.up")
-    fov = _num(raw.get("fov", 45.0), "camera.fov", gt=0.0, lt=180.0)
+    position = vector(raw["position"], "camera.position")
+    look_at = vector(raw["look_at"], "camera.look_at")
+    up = vector(raw.get("up", [0.0, 1.0, 0.0]), "camera.up")
+    fov = number(raw.get("fov", 45.0), "camera.fov", gt=0.0, lt=180.0)
     size = _size(raw.get("size", [512, 512]), "camera.size")
     if position == look_at:
         raise SceneError("must differ from camera.position", "camera.look_at")
     fwd = np.subtract(look_at, position)
+    if not np.linalg.norm(fwd) > 0:  # the squared distance underflows: no direction to look in
+        raise SceneError("too close to camera.position to give a view direction", "camera.look_at")
     fwd /= np.linalg.norm(fwd)
     upv = np.asarray(up)
     if not np.linalg.norm(np.cross(fwd, upv)) > 1e-9 * max(np.linalg.norm(upv), 1e-300):
@@ -396,32 +359,29 @@ def _parse_camera(raw, ctx) -> CameraSpec:
 
 def _parse_object(raw, i: int, ctx: ParseContext) -> ObjectSpec:
     key = f"object[{i}]"
-    _table(raw, key)
+    table(raw, key)
     if "type" not in raw:
         raise SceneError("missing required key (one of: " + ", ".join(OBJECT_TYPES) + ")", f"{key}.type")
     typ = raw["type"]
     if typ not in OBJECT_TYPES:
-        raise SceneError(f"unknown object type {_show(typ)} (one of: {', '.join(OBJECT_TYPES)})",
+        raise SceneError(f"unknown object type {show(typ)} (one of: {', '.join(OBJECT_TYPES)})",
                          f"{key}.type")
     _check_keys(raw, f"{key}.", _OBJECT_KEYS + _TYPE_KEYS[typ], "object")
-    name = _str(raw.get("name", ""), f"{key}.name")
-    uv_scale = _pair(raw.get("uv_scale", 1.0), f"{key}.uv_scale", nonzero=True)
-    uv_offset = _pair(raw.get("uv_offset", 0.0), f"{key}.uv_offset")
-    color = _color(raw.get("color", 1.0), f"{key}.color")
+    name = string(raw.get("name", ""), f"{key}.name")
+    uv_scale = pair(raw.get("uv_scale", 1.0), f"{key}.uv_scale", nonzero=True)
+    uv_offset = pair(raw.get("uv_offset", 0.0), f"{key}.uv_offset")
+    tint = color(raw.get("color", 1.0), f"{key}.color")
     # Only an explicit name is checked: the default may be overridden at render time.
     filt = _filter_name(raw["filter"], f"{key}.filter") if "filter" in raw else DEFAULT_FILTER
     options = _options(raw.get("options", {}), f"{key}.options")
-    colorspace = raw.get("colorspace", "auto")
-    if colorspace not in COLORSPACES:
-        raise SceneError(f"expected one of {', '.join(COLORSPACES)}, got {_show(colorspace)}",
-                         f"{key}.colorspace")
+    colorspace = choice(raw.get("colorspace", "auto"), f"{key}.colorspace", COLORSPACES)
     texture = path = None
     if "texture" in raw:
         path = ctx.resolve(raw["texture"], f"{key}.texture", folder_suffixes=(".ftex",))
         texture = _load_texture(path, colorspace, f"{key}.texture", ctx)
     prim = _parse_primitive(typ, raw, key, uv_scale, uv_offset)
     extra = _extras(raw, f"{key}.", "object", ctx)
-    return ObjectSpec(i, typ, prim, texture, path, color, filt, options, name, extra)
+    return ObjectSpec(i, typ, prim, texture, path, tint, filt, options, name, extra)
 
 
 def _parse_primitive(typ, raw, key, uv_scale, uv_offset):
@@ -431,10 +391,10 @@ def _parse_primitive(typ, raw, key, uv_scale, uv_offset):
         return raw[k]
 
     if typ == "plane":
-        origin = _vec(req("origin"), f"{key}.origin")
-        eu = _vec(req("edge_u"), f"{key}.edge_u")
-        ev = _vec(req("edge_v"), f"{key}.edge_v")
-        infinite = _bool(raw.get("infinite", False), f"{key}.infinite")
+        origin = vector(req("origin"), f"{key}.origin")
+        eu = vector(req("edge_u"), f"{key}.edge_u")
+        ev = vector(req("edge_v"), f"{key}.edge_v")
+        infinite = boolean(raw.get("infinite", False), f"{key}.infinite")
         for k, v in (("edge_u", eu), ("edge_v", ev)):
             if not np.any(v):
                 raise SceneError("must be a non-zero vector", f"{key}.{k}")
@@ -442,15 +402,16 @@ def _parse_primitive(typ, raw, key, uv_scale, uv_offset):
             return Plane(origin, eu, ev, infinite, uv_scale, uv_offset)
         except ValueError:
             raise SceneError("parallel to edge_u (the plane is degenerate)", f"{key}.edge_v") from None
-    rotate = _vec(raw.get("rotate", [0.0, 0.0, 0.0]), f"{key}.rotate")
-    center = _vec(req("center"), f"{key}.center")
+    rotate = vector(raw.get("rotate", [0.0, 0.0, 0.0]), f"{key}.rotate")
+    center = vector(req("center"), f"{key}.center")
     if typ == "box":
         sv = raw.get("size", 1.0)
-        size = (_num(sv, f"{key}.size", gt=0.0),) * 3 if _is_num(sv) else _vec(sv, f"{key}.size")
+        size = vector(sv, f"{key}.size") if isinstance(sv, list) else (
+            number(sv, f"{key}.size", gt=0.0, le=MAX_COORDINATE),) * 3
         if min(size) <= 0:
             raise SceneError(f"edge lengths must be > 0, got {list(size)}", f"{key}.size")
         return Box(center, size, rotate, uv_scale, uv_offset)
-    radius = _num(raw.get("radius", 1.0), f"{key}.radius", gt=0.0)
+    radius = number(raw.get("radius", 1.0), f"{key}.radius", gt=0.0, le=MAX_COORDINATE)
     return Sphere(center, radius, rotate, uv_scale, uv_offset)
 
 
@@ -500,26 +461,6 @@ def _bundle_texture(path: Path) -> Texture:
 # --------------------------------------------------------------------------- validators
 
 
-def _show(v) -> str:
-    if isinstance(v, (list, dict)) and len(v) > 16:
-        return f"{_type_name(v)} of {len(v)} entries"
-    try:
-        r = repr(v)
-    except RecursionError:
-        return f"a deeply nested {_type_name(v)}"
-    return r if len(r) <= 60 else r[:57] + "..."
-
-
-def _type_name(v) -> str:
-    return {bool: "boolean", int: "integer", float: "number", str: "string", list: "array",
-            dict: "table"}.get(type(v), type(v).__name__)
-
-
-def _table(v, key):
-    if not isinstance(v, Mapping):
-        raise SceneError(f"expected a table, got {_type_name(v)} {_show(v)}", key)
-
-
 def _check_keys(raw: Mapping, prefix: str, allowed, section: str):
     known = set(allowed) | set(_EXTENSIONS[section])
     for k in raw:
@@ -532,78 +473,20 @@ def _extras(raw: Mapping, prefix: str, section: str, ctx) -> Mapping:
     return out
 
 
-def _is_num(v) -> bool:
-    return isinstance(v, (int, float)) and not isinstance(v, bool)
-
-
-def _num(v, key, *, gt=None, lt=None, ge=None, le=None) -> float:
-    if not _is_num(v):
-        raise SceneError(f"expected a number, got {_type_name(v)} {_show(v)}", key)
-    x = float(v)
-    if not math.isfinite(x):
-        raise SceneError(f"must be finite, got {x}", key)
-    if gt is not None and not x > gt:
-        raise SceneError(f"must be > {gt:g}, got {x:g}", key)
-    if ge is not None and not x >= ge:
-        raise SceneError(f"must be >= {ge:g}, got {x:g}", key)
-    if lt is not None and not x < lt:
-        raise SceneError(f"must be < {lt:g}, got {x:g}", key)
-    if le is not None and not x <= le:
-        raise SceneError(f"must be <= {le:g}, got {x:g}", key)
-    return x
-
-
-def _vec(v, key, n=3) -> tuple:
-    if not isinstance(v, list) or len(v) != n or not all(_is_num(x) for x in v):
-        raise SceneError(f"expected {n} numbers [x, y, z], got {_type_name(v)} {_show(v)}", key)
-    return tuple(_num(x, key) for x in v)
-
-
-def _pair(v, key, *, nonzero=False) -> tuple:
-    if _is_num(v):
-        v = [v, v]
-    if not isinstance(v, list) or len(v) != 2 or not all(_is_num(x) for x in v):
-        raise SceneError(f"expected a number or 2 numbers, got {_type_name(v)} {_show(v)}", key)
-    out = tuple(_num(x, key) for x in v)
-    if nonzero and 0.0 in out:
-        raise SceneError(f"must be non-zero, got {list(out)}", key)
-    return out
-
-
-def _color(v, key) -> tuple:
-    if _is_num(v):
-        v = [v]
-    if not isinstance(v, list) or len(v) not in (1, 3) or not all(_is_num(x) for x in v):
-        raise SceneError(f"expected a number or [r, g, b], got {_type_name(v)} {_show(v)}", key)
-    return tuple(_num(x, key, ge=0.0) for x in v)
-
-
 def _size(v, key) -> tuple[int, int]:
     if not isinstance(v, (list, tuple)) or len(v) != 2 or not all(
         isinstance(x, (int, np.integer)) and not isinstance(x, bool) for x in v
     ):
-        raise SceneError(f"expected [W, H] integers, got {_type_name(v)} {_show(v)}", key)
+        raise SceneError(f"expected [W, H] integers, got {type_name(v)} {show(v)}", key)
     w, h = int(v[0]), int(v[1])
     if w < 1 or h < 1:
         raise SceneError(f"must be at least 1x1 pixels, got {w}x{h}", key)
     if w > MAX_SIZE or h > MAX_SIZE:
-        raise SceneError(f"must be at most {MAX_SIZE} pixels per side, got {w}x{h}", key)
+        raise SceneError(f"must be at most {MAX_SIZE} pixels per side, got {show(w)} x {show(h)}", key)
     if w * h > max_render_pixels():
         raise SceneError(f"{w}x{h} = {w * h:,} pixels needs about {w * h * RENDER_BYTES_PER_PIXEL / 2**30:.0f} GiB; "
                          f"at most {max_render_pixels():,} pixels fit this machine's memory", key)
     return w, h
-
-
-def _bool(v, key) -> bool:
-    if not isinstance(v, bool):
-        raise SceneError(f"expected true or false, got {_type_name(v)} {_show(v)}", key)
-    return v
-
-
-def _str(v, key) -> str:
-    if not isinstance(v, str):
-        raise SceneError(f"expected a string, got {_type_name(v)} {_show(v)}", key)
-    return v
 
 
 def known_filters() -> tuple[str, ...]:
@@ -612,7 +495,7 @@ def known_filters() -> tuple[str, ...]:
 
 
 def _filter_name(v, key) -> str:
-    name = _str(v, key)
+    name = string(v, key)
     known = known_filters()
     if name not in known:
         raise SceneError(f"unknown filter {name!r} (one of: {', '.join(known)})", key)
@@ -620,7 +503,7 @@ def _filter_name(v, key) -> str:
 
 
 def _options(v, key) -> Mapping:
-    _table(v, key)
+    table(v, key)
     known = known_filters()
     out = {}
     for fname, opts in v.items():
@@ -628,7 +511,7 @@ def _options(v, key) -> Mapping:
         if fname not in known:
             raise SceneError(f"unknown filter {fname!r} (one of: {', '.join(known)})", k)
         if not isinstance(opts, Mapping):
-            raise SceneError(f"expected a table of options for filter {fname!r}, got {_type_name(opts)}"
+            raise SceneError(f"expected a table of options for filter {fname!r}, got {type_name(opts)}"
                              f" (write [{key}.{fname}] then key = value)", k)
         for name, value in opts.items():
             _option_value(value, f"{k}.{name}")
@@ -640,9 +523,10 @@ def _option_value(v, key, depth=0):
     """Filter option values: booleans, strings, finite numbers within MAX_OPTION_NUMBER, short flat arrays."""
     if isinstance(v, (bool, str)):
         return
-    if _is_num(v):
-        if not math.isfinite(v) or abs(v) > MAX_OPTION_NUMBER:
-            raise SceneError(f"must be finite and at most {MAX_OPTION_NUMBER:g} in magnitude, got {_show(v)}", key)
+    if isinstance(v, (int, float)):
+        # abs(v) <= bound compares exactly for integers of any size and is false for NaN.
+        if not abs(v) <= MAX_OPTION_NUMBER:
+            raise SceneError(f"must be finite and at most {MAX_OPTION_NUMBER:g} in magnitude, got {show(v)}", key)
         return
     if isinstance(v, list) and depth == 0:
         if len(v) > MAX_OPTION_ITEMS:
@@ -650,4 +534,4 @@ def _option_value(v, key, depth=0):
         for x in v:
             _option_value(x, key, 1)
         return
-    raise SceneError(f"expected a boolean, string, number or array of them, got {_type_name(v)} {_show(v)}", key)
+    raise SceneError(f"expected a boolean, string, number or array of them, got {type_name(v)} {show(v)}", key)

@@ -22,16 +22,14 @@ from fourtex.bump.shading import DEFAULT_LIGHT, SHADING_MODELS, ShadingModel
 from fourtex.core.errors import FourtexError
 from fourtex.io.images import read_image
 from fourtex.preview.geometry import tangent_frames
-from fourtex.preview.scene import SceneError, choice_parser, number, register_key
+from fourtex.preview.keys import MAX_RADIANCE, SceneError, choice_parser, color, number, show, vector
+from fourtex.preview.scene import register_key
 
 __all__ = ["scene_shading", "hit_frames", "MAX_EXPONENT", "MAX_RADIANCE"]
 
 #: Largest Blinn-Phong exponent: the lobe is then narrower than 0.1 degree, below any
 #: pixel's footprint of normals; larger ones only risk float overflow in the lobe width.
 MAX_EXPONENT = 1e6
-#: Largest light colour or environment value (linear radiance): far above any display
-#: range, and small enough that sums over millions of samples stay finite.
-MAX_RADIANCE = 1e30
 
 
 def _parse_environment(value, key, ctx):
@@ -49,35 +47,22 @@ def _parse_environment(value, key, ctx):
     return p
 
 
-def _color(value, key):
-    v = [value] if not isinstance(value, list) else value
-    if len(v) not in (1, 3):
-        raise SceneError(f"expected a number or [r, g, b], got {value!r}", key)
-    out = tuple(number(x, key, ge=0.0) for x in v)
-    if max(out) > MAX_RADIANCE:
-        raise SceneError(f"must be <= {MAX_RADIANCE:g}, got {value!r}", key)
-    return out
-
-
 def _parse_light(value, key, ctx):
     if not isinstance(value, dict):
-        raise SceneError(f"expected a table [light], got {value!r}", key)
+        raise SceneError(f"expected a table [light], got {show(value)}", key)
     out = dict(DEFAULT_LIGHT)
     for k, v in value.items():
         kp = f"{key}.{k}"
         if k == "direction":
-            if not isinstance(v, list) or len(v) != 3:
-                raise SceneError(f"expected 3 numbers [x, y, z], got {v!r}", kp)
-            d = tuple(number(x, kp) for x in v)
-            if not any(d):
+            d = vector(v, kp)
+            # What scene_shading divides by: a length whose square underflows is no direction.
+            if not np.linalg.norm(np.asarray(d)) > 0:
                 raise SceneError("must be a non-zero vector", kp)
             out["direction"] = d
         elif k == "color":
-            out["color"] = _color(v, kp)
+            out["color"] = color(v, kp)
         elif k == "exponent":
-            out["exponent"] = number(v, kp, ge=0.0)
-            if out["exponent"] > MAX_EXPONENT:
-                raise SceneError(f"must be <= {MAX_EXPONENT:g}, got {v!r}", kp)
+            out["exponent"] = number(v, kp, ge=0.0, le=MAX_EXPONENT)
         else:
             raise SceneError("unknown key (expected one of: color, direction, exponent)", kp)
     return out

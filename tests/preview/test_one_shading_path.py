@@ -16,6 +16,7 @@ import pytest
 
 from fourtex.analysis.compare import RowSpec, compare_scene
 from fourtex.preview.geometry import miss_hits
+from fourtex.preview.keys import number
 from fourtex.preview.pipeline import (
     FRAME_FIRST,
     TRACE_LAST,
@@ -28,7 +29,7 @@ from fourtex.preview.pipeline import (
     trace_scene,
     unregister_stage,
 )
-from fourtex.preview.scene import load_scene, loads_scene, number, register_key, unregister_key
+from fourtex.preview.scene import load_scene, loads_scene, register_key, unregister_key
 from fourtex.sampling.filters import sample
 from helpers import ROOT, SAMPLES
 

@@ -49,8 +49,9 @@ from fourtex.bump.shading import (
 from fourtex.core.errors import FourtexError
 from fourtex.core.params import LEARN_FROM, MAX_HEIGHT_SCALE, MAX_VECTORS
 from fourtex.preview.context import RenderContext
+from fourtex.preview.keys import SceneError, boolean, choice_parser, integer, integer_or, number
 from fourtex.preview.pipeline import register_stage
-from fourtex.preview.scene import SceneError, choice_parser, number, register_key
+from fourtex.preview.scene import register_key
 from fourtex.preview.surface import hit_frames, scene_shading
 
 __all__ = ["bump_objects", "bump_radiance", "warn_capped", "BumpStage", "BUMP_KEYS"]
@@ -66,15 +67,6 @@ def _parse_normal_map(value, key, ctx):
         raise SceneError(f"cannot read normal map {p}: {e}", key) from None
 
 
-def _parse_vectors(value, key, ctx):
-
-    if value == "auto":
-        return "auto"
-    if isinstance(value, bool) or not isinstance(value, int) or not 1 <= value <= MAX_VECTORS:
-        raise SceneError(f"expected \"auto\" or an integer in 1..{MAX_VECTORS}, got {value!r}", key)
-    return int(value)
-
-
 #: Most reference samples per pixel a scene may ask for (each is one shading evaluation;
 #: 2^24 per pixel is minutes per pixel).
 MAX_REFERENCE_SAMPLES = 1 << 24
@@ -82,46 +74,6 @@ MAX_REFERENCE_SAMPLES = 1 << 24
 #: already takes 64^2 samples, so finer spacing only hits the sample cap (and a spacing
 #: like 1e-300 made the sample count overflow).
 MIN_REFERENCE_SPACING = 1.0 / 64
-
-
-def _parse_bump_scale(value, key, ctx):
-    v = number(value, key, gt=0.0)
-    if v > MAX_HEIGHT_SCALE:
-        raise SceneError(f"must be <= {MAX_HEIGHT_SCALE:g}, got {value!r}", key)
-    return v
-
-
-def _parse_max_samples(value, key, ctx):
-    lo = REFERENCE_MIN_SAMPLES ** 2
-    if isinstance(value, bool) or not isinstance(value, int) or not lo <= value <= MAX_REFERENCE_SAMPLES:
-        raise SceneError(f"expected an integer in {lo}..{MAX_REFERENCE_SAMPLES}, got {value!r}", key)
-    return int(value)
-
-
-def _parse_spacing(value, key, ctx):
-    v = number(value, key, gt=0.0)
-    if not MIN_REFERENCE_SPACING <= v <= MAX_REFERENCE_SPACING:
-        raise SceneError(f"must be in [{MIN_REFERENCE_SPACING:g}, {MAX_REFERENCE_SPACING:g}], got {value!r}", key)
-    return v
-
-
-def _parse_bool(value, key, ctx):
-    if not isinstance(value, bool):
-        raise SceneError(f"expected true or false, got {value!r}", key)
-    return value
-
-
-def _parse_tolerance(value, key, ctx):
-    v = number(value, key, gt=0.0)
-    if v > 1.0:
-        raise SceneError(f"must be in (0, 1], got {value!r}", key)
-    return v
-
-
-def _parse_taps(value, key, ctx):
-    if isinstance(value, bool) or not isinstance(value, int) or not 1 <= value <= MAX_TAPS:
-        raise SceneError(f"expected an integer in 1..{MAX_TAPS}, got {value!r}", key)
-    return int(value)
 
 
 def bump_objects(scene) -> list:
@@ -211,12 +163,14 @@ def warn_capped(stats) -> None:
 
 register_key("object", "normal_map", _parse_normal_map)
 register_key("object", "bump", choice_parser(BUMP_METHODS))
-register_key("object", "vectors", _parse_vectors)
-register_key("object", "bump_scale", _parse_bump_scale)
-register_key("object", "bump_max_samples", _parse_max_samples)
-register_key("object", "bump_taps", _parse_taps)
-register_key("object", "bump_reference_spacing", _parse_spacing)
+register_key("object", "vectors", lambda v, key, ctx: integer_or(v, key, ("auto",), 1, MAX_VECTORS))
+register_key("object", "bump_scale", lambda v, key, ctx: number(v, key, gt=0.0, le=MAX_HEIGHT_SCALE))
+register_key("object", "bump_max_samples",
+             lambda v, key, ctx: integer(v, key, REFERENCE_MIN_SAMPLES ** 2, MAX_REFERENCE_SAMPLES))
+register_key("object", "bump_taps", lambda v, key, ctx: integer(v, key, 1, MAX_TAPS))
+register_key("object", "bump_reference_spacing",
+             lambda v, key, ctx: number(v, key, ge=MIN_REFERENCE_SPACING, le=MAX_REFERENCE_SPACING))
 register_key("object", "sbm_learn_from", choice_parser(LEARN_FROM))
-register_key("object", "bump_reference_converge", _parse_bool)
-register_key("object", "bump_reference_tolerance", _parse_tolerance)
+register_key("object", "bump_reference_converge", lambda v, key, ctx: boolean(v, key))
+register_key("object", "bump_reference_tolerance", lambda v, key, ctx: number(v, key, gt=0.0, le=1.0))
 register_stage(BumpStage())

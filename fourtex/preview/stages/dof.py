@@ -34,8 +34,9 @@ from fourtex.preview.dof.gather import gather
 from fourtex.preview.dof.layers import build_abuffer
 from fourtex.preview.dof.lens import render_reference
 from fourtex.preview.geometry import miss_hits, pack_primitives, trace_layers
+from fourtex.preview.keys import MAX_COORDINATE, SceneError, choice_parser, integer, number
 from fourtex.preview.pipeline import register_stage, shade_hits
-from fourtex.preview.scene import Scene, SceneError, choice_parser, number, register_key
+from fourtex.preview.scene import Scene, register_key
 
 __all__ = ["DofStage", "DofSettings", "dof_settings", "METHODS", "DEFAULT_LAYERS", "MAX_LAYERS",
            "DEFAULT_SAMPLES", "MAX_SAMPLES"]
@@ -45,32 +46,6 @@ DEFAULT_LAYERS = 4
 MAX_LAYERS = 16
 DEFAULT_SAMPLES = 256
 MAX_SAMPLES = 1 << 16
-
-
-def _int(value, key, lo, hi):
-    if isinstance(value, bool) or not isinstance(value, int) or not lo <= value <= hi:
-        raise SceneError(f"expected an integer in {lo}..{hi}, got {value!r}", key)
-    return int(value)
-
-
-def _parse_aperture(value, key, ctx):
-    return number(value, key, ge=0.0)
-
-
-def _parse_focus(value, key, ctx):
-    return number(value, key, gt=0.0)
-
-
-def _parse_layers(value, key, ctx):
-    return _int(value, key, 1, MAX_LAYERS)
-
-
-def _parse_samples(value, key, ctx):
-    return _int(value, key, 2, MAX_SAMPLES)
-
-
-def _parse_seed(value, key, ctx):
-    return _int(value, key, 0, (1 << 63) - 1)
 
 
 @dataclass(frozen=True)
@@ -147,11 +122,11 @@ class DofStage:
         ctx.data["dof"] = info
 
 
-register_key("camera", "aperture", _parse_aperture)
-register_key("camera", "focus_distance", _parse_focus)
+register_key("camera", "aperture", lambda v, key, ctx: number(v, key, ge=0.0, le=MAX_COORDINATE))
+register_key("camera", "focus_distance", lambda v, key, ctx: number(v, key, gt=0.0, le=MAX_COORDINATE))
 register_key("camera", "dof", choice_parser(METHODS))
-register_key("camera", "dof_layers", _parse_layers)
+register_key("camera", "dof_layers", lambda v, key, ctx: integer(v, key, 1, MAX_LAYERS))
 register_key("camera", "dof_order", choice_parser(ORDERS))
-register_key("camera", "dof_samples", _parse_samples)
-register_key("camera", "dof_seed", _parse_seed)
+register_key("camera", "dof_samples", lambda v, key, ctx: integer(v, key, 2, MAX_SAMPLES))
+register_key("camera", "dof_seed", lambda v, key, ctx: integer(v, key, 0, (1 << 63) - 1))
 register_stage(DofStage())

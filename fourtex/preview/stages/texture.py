@@ -9,8 +9,9 @@ import numpy as np
 from tqdm import tqdm
 
 from fourtex.preview.context import Lookup, RenderContext, RenderSettings
+from fourtex.preview.keys import SceneError
 from fourtex.preview.pipeline import register_stage
-from fourtex.preview.scene import ObjectSpec, Scene, SceneError
+from fourtex.preview.scene import ObjectSpec, Scene
 from fourtex.sampling.filters import FILTERS, get_filter
 
 __all__ = ["TextureStage", "FlatStage", "FilterUnavailable", "filter_lookup", "store_texels", "flat_colors",
