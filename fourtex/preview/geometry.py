@@ -146,11 +146,6 @@ class Camera:
             raise ValueError(f"size must be at least 1x1, got {size!r}")
         return cls(pos, fwd, right, true_up, fov, w, h, _vec2(shift, "shift"))
 
-    def with_shift(self, shift) -> "Camera":
-        """The same camera with another sub-pixel sample shift (pixels)."""
-        return Camera(self.position, self.forward, self.right, self.up, self.fov, self.width,
-                      self.height, _vec2(shift, "shift"))
-
     @property
     def pixel_scale(self) -> float:
         """Image-plane units per pixel at unit distance, ``2 tan(fov/2) / H``."""

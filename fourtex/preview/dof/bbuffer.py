@@ -42,6 +42,7 @@ from __future__ import annotations
 
 import functools
 import math
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
@@ -152,18 +153,57 @@ def level_shares(coc, variances: np.ndarray):
 # --------------------------------------------------------------------------- kernels
 
 
+class _Pyramid(NamedTuple):
+    """The b-buffer level images: level sizes and every item's image, flat, at ``Items.off``."""
+
+    lw: np.ndarray
+    lh: np.ndarray
+    dense: np.ndarray
+
+
+class _Items(NamedTuple):
+    """One b-buffer per item: its level, its image's offset in ``dense``, its parts ``[plo, phi)``, its bbox."""
+
+    level: np.ndarray
+    off: np.ndarray
+    plo: np.ndarray
+    phi: np.ndarray
+    bbox: np.ndarray
+
+
+class _Parts(NamedTuple):
+    """Fragment parts in accumulation order: pixel, premultiplied colour + coverage (C + 1), level, item."""
+
+    pixel: np.ndarray
+    val: np.ndarray
+    level: np.ndarray
+    item: np.ndarray
+
+
+class _Accum(NamedTuple):
+    """Front-to-back accumulation per pixel: colour, occupancy, and the frame written from them."""
+
+    acc: np.ndarray
+    occ: np.ndarray
+    out: np.ndarray
+
+
 @njit(cache=True, nogil=True)
-def _splat_kernel(px, py, vals, lev, item, item_off, lw, lh, sigma, dense, bbox):
-    """Deposit parts into their items' level images (level >= 1); grow each item's texel bbox."""
+def _splat_kernel(parts, items, pyr, sigma):
+    """Deposit parts (level >= 1) into their items' level images; grow each item's texel bbox."""
+    pix, vals, lev, item = parts.pixel, parts.val, parts.level, parts.item
+    item_off, bbox = items.off, items.bbox
+    lw, lh, dense = pyr.lw, pyr.lh, pyr.dense
+    W = lw[0]
     C1 = vals.shape[1]
     wx = np.empty(4)
     wy = np.empty(4)
-    for q in range(px.shape[0]):
+    for q in range(pix.shape[0]):
         L = lev[q]
         f = float(1 << L)
         w_, h_ = lw[L], lh[L]
-        ux = (px[q] + 0.5) / f
-        uy = (py[q] + 0.5) / f
+        ux = (float(pix[q] % W) + 0.5) / f
+        uy = (float(pix[q] // W) + 0.5) / f
         ix0 = int(np.floor(ux - 0.5)) - 1
         iy0 = int(np.floor(uy - 0.5)) - 1
         sx = 0.0
@@ -219,8 +259,19 @@ def _affected(a, b, n_fine):
 
 
 @njit(cache=True, nogil=True)
-def _compose_kernel(p0, p1, W, H, C, items_level, item_off, item_plo, item_phi, bbox, lw, lh, dense,
-                    part_pixel, part_val, background, acc, occ, out):
+def _compose_kernel(items, pyr, parts, background, res, p0, p1):
+    """Accumulate every item over pixels ``[p0, p1)`` front to back, then resolve ``res.out`` there.
+
+    One loop over items with the reconstruction windows of their levels inside it, kept
+    whole (over 80 lines) because its steps share nine arrays (docs/choices.md, "Kernel
+    arguments": a loop that needs many arrays stays in the kernel).
+    """
+    items_level, item_off, item_plo, item_phi, bbox = items.level, items.off, items.plo, items.phi, items.bbox
+    lw, lh, dense = pyr.lw, pyr.lh, pyr.dense
+    part_pixel, part_val = parts.pixel, parts.val
+    acc, occ, out = res.acc, res.occ, res.out
+    W = lw[0]
+    C = background.shape[1]
     C1 = C + 1
     ya = p0 // W
     yb = (p1 - 1) // W + 1
@@ -340,7 +391,58 @@ def _add_dense(acc, occ, p, img, y, x, C):
 # --------------------------------------------------------------------------- recombination
 
 
-def recombine(ab, background: np.ndarray, *, order: str = DEFAULT_ORDER, workers: int | None = None):
+def _parts(ab, var: np.ndarray, nl: int, order: str) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Every fragment's parts at its level (weight 1 - share) and the next (share), in accumulation order.
+
+    Returns ``(fragment index, level, weight, sort key)`` per part; parts with the same
+    key share a b-buffer (an item).
+    """
+    top = nl - 1
+    lev, share = level_shares(ab.coc, var)
+    F = len(ab)
+    two = share > 0
+    f_idx = np.concatenate([np.arange(F), np.flatnonzero(two)])
+    p_lev = np.concatenate([lev, lev[two] + 1])
+    p_w = np.concatenate([1.0 - share, share[two]])
+    keep = p_w > 0
+    f_idx, p_lev, p_w = f_idx[keep], p_lev[keep], p_w[keep]
+    side = (ab.coc[f_idx] >= 0).astype(np.int64)  # 0 in front of the focus, 1 behind
+    near_to_far = np.where(side == 0, top - p_lev, p_lev)
+    rank = ab.rank[f_idx].astype(np.int64)
+    K = int(rank.max()) + 1 if rank.size else 1
+    if order == "thesis":
+        key = (rank * 2 + side) * nl + near_to_far
+    else:
+        # The depth bin of a part is its fragment's (the lower of its two levels): both
+        # parts of a fragment stay together, before anything farther.
+        bin_ntf = np.where(side == 0, top - lev[f_idx], lev[f_idx])
+        key = ((side * nl + bin_ntf) * K + rank) * nl + near_to_far
+    srt = np.lexsort((ab.pixel[f_idx], key))
+    return f_idx[srt], p_lev[srt], p_w[srt], key[srt]
+
+
+def _items(key: np.ndarray, p_lev: np.ndarray, lw: np.ndarray, lh: np.ndarray, C: int) -> tuple[_Items, int]:
+    """The items (runs of equal ``key``), their levels and where their images go in the flat pyramid.
+
+    Returns the items and the pyramid's length (level-0 items have no image: their parts
+    are added to the pixels directly).
+    """
+    uniq, start = np.unique(key, return_index=True)
+    stop = np.append(start[1:], key.shape[0])
+    level = p_lev[start].astype(np.int64)
+    n_items = uniq.shape[0]
+    off = np.zeros(n_items, np.int64)
+    sz = np.where(level > 0, lw[level] * lh[level] * (C + 1), 0)
+    if n_items:
+        off[1:] = np.cumsum(sz)[:-1]
+    bbox = np.empty((n_items, 4), np.int64)
+    bbox[:, 0] = bbox[:, 2] = np.iinfo(np.int64).max
+    bbox[:, 1] = bbox[:, 3] = -1
+    return _Items(level, off, start.astype(np.int64), stop.astype(np.int64), bbox), int(sz.sum())
+
+
+def recombine(ab, background: np.ndarray, *, order: str = DEFAULT_ORDER,
+              workers: int | None = None) -> tuple[np.ndarray, dict]:
     """The depth-of-field frame of an A-buffer: splat, reconstruct, accumulate.
 
     Parameters
@@ -368,68 +470,30 @@ def recombine(ab, background: np.ndarray, *, order: str = DEFAULT_ORDER, workers
     lw = np.array([s[0] for s in sizes], np.int64)
     lh = np.array([s[1] for s in sizes], np.int64)
     nl = len(sizes)
-    top = nl - 1
     var = level_variances(nl)
-    lev, share = level_shares(ab.coc, var)
-    F = len(ab)
-    # Parts: every fragment at its level (1 - share) and the next one (share).
-    two = share > 0
-    f_idx = np.concatenate([np.arange(F), np.flatnonzero(two)])
-    p_lev = np.concatenate([lev, lev[two] + 1])
-    p_w = np.concatenate([1.0 - share, share[two]])
-    keep = p_w > 0
-    f_idx, p_lev, p_w = f_idx[keep], p_lev[keep], p_w[keep]
-    side = (ab.coc[f_idx] >= 0).astype(np.int64)  # 0 in front of the focus, 1 behind
-    near_to_far = np.where(side == 0, top - p_lev, p_lev)
-    rank = ab.rank[f_idx].astype(np.int64)
-    K = int(rank.max()) + 1 if rank.size else 1
-    if order == "thesis":
-        key = (rank * 2 + side) * nl + near_to_far
-    else:
-        # The depth bin of a part is its fragment's (the lower of its two levels): both
-        # parts of a fragment stay together, before anything farther.
-        bin_ntf = np.where(side == 0, top - lev[f_idx], lev[f_idx])
-        key = ((side * nl + bin_ntf) * K + rank) * nl + near_to_far
-    srt = np.lexsort((ab.pixel[f_idx], key))
-    f_idx, p_lev, p_w, key = f_idx[srt], p_lev[srt], p_w[srt], key[srt]
+    f_idx, p_lev, p_w, key = _parts(ab, var, nl, order)
     cov = ab.coverage[f_idx] * p_w
     vals = np.empty((f_idx.shape[0], C + 1))
     vals[:, :C] = ab.color[f_idx] * cov[:, None]
     vals[:, C] = cov
     # Exactness in focus: a whole, unshared level-0 part adds colour * 1.0 = colour.
-    uniq, start = np.unique(key, return_index=True)
-    stop = np.append(start[1:], key.shape[0])
-    item_level = p_lev[start].astype(np.int64)
-    n_items = uniq.shape[0]
-    item_off = np.zeros(n_items, np.int64)
-    sz = np.where(item_level > 0, lw[item_level] * lh[item_level] * (C + 1), 0)
-    if n_items:
-        item_off[1:] = np.cumsum(sz)[:-1]
-    dense = np.zeros(int(sz.sum()))
-    bbox = np.empty((n_items, 4), np.int64)
-    bbox[:, 0] = bbox[:, 2] = np.iinfo(np.int64).max
-    bbox[:, 1] = bbox[:, 3] = -1
-    item_of_part = np.repeat(np.arange(n_items), stop - start)
-    pix = ab.pixel[f_idx]
+    items, size = _items(key, p_lev, lw, lh, C)
+    n_items = items.level.shape[0]
+    pyr = _Pyramid(lw, lh, np.zeros(size))
+    item_of_part = np.repeat(np.arange(n_items), items.phi - items.plo)
+    pix = np.ascontiguousarray(ab.pixel[f_idx])
     up = p_lev > 0
     if up.any():
-        _splat_kernel((pix[up] % W).astype(np.float64), (pix[up] // W).astype(np.float64),
-                      np.ascontiguousarray(vals[up]), p_lev[up], item_of_part[up], item_off, lw, lh,
-                      SPLAT_SIGMA, dense, bbox)
-    acc = np.zeros((N, C))
-    occ = np.zeros(N)
-    out = np.empty((N, C))
+        _splat_kernel(_Parts(pix[up], np.ascontiguousarray(vals[up]), p_lev[up], item_of_part[up]),
+                      items, pyr, SPLAT_SIGMA)
+    res = _Accum(np.zeros((N, C)), np.zeros(N), np.empty((N, C)))
     bg = np.ascontiguousarray(np.broadcast_to(np.asarray(background, dtype=np.float64), (N, C)))
-    pix_c = np.ascontiguousarray(pix)
-    vals_c = np.ascontiguousarray(vals)
-    start_c = start.astype(np.int64)
-    stop_c = stop.astype(np.int64)
+    parts = _Parts(pix, np.ascontiguousarray(vals), p_lev, item_of_part)
 
     def run(a, b):
-        _compose_kernel(a, b, W, H, C, item_level, item_off, start_c, stop_c, bbox, lw, lh, dense,
-                        pix_c, vals_c, bg, acc, occ, out)
+        _compose_kernel(items, pyr, parts, bg, res, a, b)
 
     for_row_blocks(run, N, workers=workers)
     info = {"items": int(n_items), "levels": int(nl), "level_sigma": [float(math.sqrt(v)) for v in var],
             "parts": int(f_idx.shape[0])}
-    return out, info
+    return res.out, info

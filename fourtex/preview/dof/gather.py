@@ -25,6 +25,7 @@ over sharp pixels next to it (the halo).
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
@@ -42,8 +43,29 @@ GRID = 12
 MIN_RADIUS = 0.5
 
 
+class _Frame(NamedTuple):
+    """The pinhole frame the kernel reads (flat, H*W rows)."""
+
+    img: np.ndarray
+    depth: np.ndarray
+    radius: np.ndarray
+    reach: np.ndarray
+
+
+class _Rule(NamedTuple):
+    """Scalars of the gather: frame size, taps per radius, the radius floor, the in-focus radius."""
+
+    W: int
+    H: int
+    grid: float
+    min_r: float
+    focus_r: float
+
+
 @njit(cache=True, nogil=True)
-def _gather_kernel(img, depth, radius, reach, W, H, grid, min_r, focus_r, out, start, stop):
+def _gather_kernel(frame, rule, out, start, stop):
+    img, depth, radius, reach = frame.img, frame.depth, frame.radius, frame.reach
+    W, H, grid, min_r, focus_r = rule.W, rule.H, rule.grid, rule.min_r, rule.focus_r
     C = img.shape[1]
     fg = np.empty(C)
     bg = np.empty(C)
@@ -143,9 +165,11 @@ def gather(image: np.ndarray, depth: np.ndarray, coc: np.ndarray, width: int, he
     z = np.ascontiguousarray(depth, dtype=np.float64)
     reach = _reach(r, width, height)
     out = np.empty_like(img)
+    frame = _Frame(img, z, r, reach)
+    rule = _Rule(int(width), int(height), float(GRID), MIN_RADIUS, 0.5 * FOCUS_EPS)
 
     def run(a, b):
-        _gather_kernel(img, z, r, reach, width, height, float(GRID), MIN_RADIUS, 0.5 * FOCUS_EPS, out, a, b)
+        _gather_kernel(frame, rule, out, a, b)
 
     for_row_blocks(run, N, workers=workers)
     return out

@@ -39,6 +39,7 @@ shows the background at the surface, not what lies behind it.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
@@ -206,10 +207,52 @@ def _signed_coc(z, aperture, zf, scale):
     return aperture * (1.0 / zf - 1.0 / z) * scale
 
 
+class _Layers(NamedTuple):
+    """Surfaces met by rays: primitive, face, distance (centre rays (K, N); sub-pixel rays (R, K))."""
+
+    obj: np.ndarray
+    face: np.ndarray
+    dist: np.ndarray
+
+
+class _Cull(NamedTuple):
+    """Scalars of coverage and culling: the lens (aperture, focus distance, pixel scale) and the thresholds."""
+
+    aperture: float
+    zf: float
+    scale: float
+    cull: bool
+    cull_focus: float
+    cull_parallax: float
+    opaque: float
+    focus_eps: float
+
+
+class _Slots(NamedTuple):
+    """Per-pixel fragment slots the merge fills: count (N,) and (N, capacity) tables."""
+
+    n: np.ndarray
+    obj: np.ndarray
+    face: np.ndarray
+    dist: np.ndarray
+    cov: np.ndarray
+    src: np.ndarray
+    rep: np.ndarray
+
+
 @njit(cache=True, nogil=True)
-def _merge_kernel(cobj, cface, cdist, edge_index, sobj, sface, sdist, S, aperture, zf, scale, cull,
-                  cull_focus, cull_parallax, opaque, focus_eps,
-                  out_n, out_obj, out_face, out_dist, out_cov, out_src, out_rep, counters, start, stop):
+def _merge_kernel(centre, sub, edge_index, S, rule, slots, counters, start, stop):
+    """Merge, cover and cull the fragments of pixels ``[start, stop)`` into ``slots``.
+
+    One per-pixel loop over ten scratch arrays, kept whole (over 80 lines): split into
+    steps it would hand them all on (docs/choices.md, "Kernel arguments").
+    """
+    cobj, cface, cdist = centre.obj, centre.face, centre.dist
+    sobj, sface, sdist = sub.obj, sub.face, sub.dist
+    aperture, zf, scale, cull = rule.aperture, rule.zf, rule.scale, rule.cull
+    cull_focus, cull_parallax, opaque, focus_eps = rule.cull_focus, rule.cull_parallax, rule.opaque, rule.focus_eps
+    out_n, out_obj, out_face, out_dist = slots.n, slots.obj, slots.face, slots.dist
+    out_cov, out_src, out_rep = slots.cov, slots.src, slots.rep
     K = cobj.shape[0]
     M = out_obj.shape[1]
     T = K * (S + 1) + 1
@@ -311,35 +354,110 @@ def _merge_kernel(cobj, cface, cdist, edge_index, sobj, sface, sdist, S, apertur
         out_n[p] = kept
 
 
-def _merge(cobj, cface, cdist, edge_index, sobj, sface, sdist, S, lens, cull, capacity, workers):
-    n = cobj.shape[1]
-    # The kernel writes every pixel's first out_n slots; only those are ever read.
-    out_n = np.empty(n, np.int64)
-    out_obj = np.empty((n, capacity), np.int32)
-    out_face = np.empty((n, capacity), np.int8)
-    out_dist = np.empty((n, capacity))
-    out_cov = np.empty((n, capacity))
-    out_src = np.empty((n, capacity), np.int32)
-    out_rep = np.empty((n, capacity), np.int64)
+def _merge(centre: _Layers, sub: _Layers, edge_index: np.ndarray, S: int, lens: Lens, cull: bool, capacity: int,
+           workers: int | None) -> tuple[_Slots, np.ndarray]:
+    """Run :func:`_merge_kernel` over every pixel; returns the slots and the culling counters (3,)."""
+    n = centre.obj.shape[1]
+    # The kernel writes every pixel's first n slots; only those are ever read.
+    slots = _Slots(np.empty(n, np.int64), np.empty((n, capacity), np.int32), np.empty((n, capacity), np.int8),
+                   np.empty((n, capacity)), np.empty((n, capacity)), np.empty((n, capacity), np.int32),
+                   np.empty((n, capacity), np.int64))
+    rule = _Cull(float(lens.aperture), float(lens.focus_distance), float(lens.scale), bool(cull), CULL_FOCUS,
+                 CULL_PARALLAX, OPAQUE, FOCUS_EPS)
     blocks = []
 
     def run(a, b):
         # Per-block counters, summed afterwards: no shared writes between threads.
         c = np.zeros(3, np.int64)
-        _merge_kernel(cobj, cface, cdist, edge_index, sobj, sface, sdist, S, lens.aperture, lens.focus_distance,
-                      lens.scale, cull, CULL_FOCUS, CULL_PARALLAX, OPAQUE, FOCUS_EPS,
-                      out_n, out_obj, out_face, out_dist, out_cov, out_src, out_rep, c, a, b)
+        _merge_kernel(centre, sub, edge_index, S, rule, slots, c, a, b)
         blocks.append(c)
 
     for_row_blocks(run, n, workers=workers)
     counters = np.sum(blocks, axis=0) if blocks else np.zeros(3, np.int64)
-    return out_n, out_obj, out_face, out_dist, out_cov, out_src, out_rep, counters
+    return slots, counters
+
+
+class _Fragments(NamedTuple):
+    """The kept fragments, pixel-major: pixel, primitive, face, view depth, coverage, source, sub-pixel ray."""
+
+    pix: np.ndarray
+    obj: np.ndarray
+    face: np.ndarray
+    depth: np.ndarray
+    cov: np.ndarray
+    src: np.ndarray
+    rep: np.ndarray
+
+
+class _Screen(NamedTuple):
+    """Screen points of the pixel centres (N,) and of the sub-pixel rays (E*S,)."""
+
+    X: np.ndarray
+    Y: np.ndarray
+    sx: np.ndarray
+    sy: np.ndarray
+
+
+def _subpixel_rays(camera: Camera, X: np.ndarray, Y: np.ndarray, edges: np.ndarray, offs: np.ndarray, K: int,
+                   prims, packed: PackedScene | None, workers: int | None) -> tuple[_Screen, _Layers]:
+    """The screen points of the edge pixels' sub-pixel rays and their first ``K`` surfaces."""
+    if not edges.size:
+        return (_Screen(X, Y, np.zeros(0), np.zeros(0)),
+                _Layers(np.full((0, K), -1, np.int32), np.zeros((0, K), np.int8), np.full((0, K), np.inf)))
+    packed = packed if packed is not None else pack_primitives(prims)
+    sx = (X[edges][:, None] + offs[None, :, 0]).ravel()
+    sy = (Y[edges][:, None] + offs[None, :, 1]).ravel()
+    return _Screen(X, Y, sx, sy), _Layers(*cast(packed, camera.position, camera.directions(sx, sy), layers=K,
+                                                 workers=workers))
+
+
+def _compact(slots: _Slots, N: int) -> tuple[_Fragments, np.ndarray, np.ndarray]:
+    """The per-pixel slots as one pixel-major table; returns it, the pixel offsets (N+1,) and each fragment's rank."""
+    capacity = slots.obj.shape[1]
+    n = slots.n
+    slot = np.arange(capacity)[None, :] < n[:, None]
+    pix = np.repeat(np.arange(N, dtype=np.int64), n)
+    offsets = np.zeros(N + 1, np.int64)
+    np.cumsum(n, out=offsets[1:])
+    rank = (np.arange(pix.shape[0], dtype=np.int64) - offsets[:-1][pix]).astype(np.int32)
+    frags = _Fragments(pix, slots.obj[slot], slots.face[slot], slots.dist[slot], slots.cov[slot], slots.src[slot],
+                       slots.rep[slot])
+    return frags, offsets, rank
+
+
+def _colors(camera: Camera, prims, frags: _Fragments, base_image: np.ndarray, background, shade,
+            screen: _Screen) -> tuple[np.ndarray, int]:
+    """Every fragment's colour (F, C) and how many were shaded at their own ray."""
+    N = camera.width * camera.height
+    C = base_image.shape[1]
+    pix, src = frags.pix, frags.src
+    color = np.empty((pix.shape[0], C))
+    # Layer 0 at the centre is the pinhole pixel; the background is the escaped ray's colour.
+    m0 = src == 0
+    color[m0] = base_image[pix[m0]]
+    mb = src == FROM_BACKGROUND
+    color[mb] = np.broadcast_to(np.asarray(background, dtype=np.float64), (N, C))[pix[mb]]
+    # Deeper centre layers and sub-pixel fragments: exact hits of their own ray, shaded.
+    m = np.flatnonzero((src >= 1) | (src == FROM_SAMPLES))
+    if m.size:
+        X, Y, sx, sy = screen
+        centre_ray = src[m] >= 1
+        r = np.where(centre_ray, 0, frags.rep[m])
+        hx = np.where(centre_ray, X[pix[m]], sx[r] if sx.size else 0.0)
+        hy = np.where(centre_ray, Y[pix[m]], sy[r] if sy.size else 0.0)
+        hits = hits_at(prims, camera.position, camera.directions(hx, hy), frags.obj[m], frags.face[m],
+                       frags.depth[m], camera.d_dX, camera.d_dY)
+        color[m] = shade(hits, hx, hy)
+    return color, int(m.size)
 
 
 def build_abuffer(camera: Camera, prims, lens: Lens, centre: list, base_image: np.ndarray, background: np.ndarray,
                   shade, *, samples: int = DEFAULT_SAMPLES, cull: bool = True, packed: PackedScene | None = None,
                   workers: int | None = None) -> ABuffer:
     """Build the A-buffer of one frame (see the module docstring).
+
+    Seven inputs that make the frame and four keyword options with defaults (11
+    parameters): grouping them would only rename them for the callers.
 
     Parameters
     ----------
@@ -370,61 +488,23 @@ def build_abuffer(camera: Camera, prims, lens: Lens, centre: list, base_image: n
     W, H = camera.width, camera.height
     N = W * H
     K = len(centre)
-    cobj = np.ascontiguousarray(np.stack([h.obj for h in centre]))
-    cface = np.ascontiguousarray(np.stack([h.face for h in centre]))
-    cdist = np.ascontiguousarray(np.stack([h.dist for h in centre]))
-    edge = edge_pixels(cobj, cface, W, H, workers=workers)
-    edges = np.flatnonzero(edge)
+    rays = _Layers(*(np.ascontiguousarray(np.stack([getattr(h, f) for h in centre])) for f in ("obj", "face", "dist")))
+    edges = np.flatnonzero(edge_pixels(rays.obj, rays.face, W, H, workers=workers))
     offs = subpixel_offsets(samples)
     S = offs.shape[0]
     X, Y = camera.pixel_centers()
-    if edges.size:
-        packed = packed if packed is not None else pack_primitives(prims)
-        sx = (X[edges][:, None] + offs[None, :, 0]).ravel()
-        sy = (Y[edges][:, None] + offs[None, :, 1]).ravel()
-        sobj, sface, sdist = cast(packed, camera.position, camera.directions(sx, sy), layers=K, workers=workers)
-    else:
-        sx = sy = np.zeros(0)
-        sobj = np.full((0, K), -1, np.int32)
-        sface = np.zeros((0, K), np.int8)
-        sdist = np.full((0, K), np.inf)
+    screen, sub = _subpixel_rays(camera, X, Y, edges, offs, K, prims, packed, workers)
     edge_index = np.full(N, -1, np.int64)
     edge_index[edges] = np.arange(edges.size)
-    capacity = K + 3
-    n, fobj, fface, fdist, fcov, fsrc, frep, counters = _merge(
-        cobj, cface, cdist, edge_index, sobj, sface, sdist, S, lens, bool(cull), capacity, workers)
-    # Compact the per-pixel slots into one table, pixel-major.
-    slot = np.arange(capacity)[None, :] < n[:, None]
-    pix = np.repeat(np.arange(N, dtype=np.int64), n)
-    offsets = np.zeros(N + 1, np.int64)
-    np.cumsum(n, out=offsets[1:])
-    rank = (np.arange(pix.shape[0], dtype=np.int64) - offsets[:-1][pix]).astype(np.int32)
-    obj, face, depth = fobj[slot], fface[slot], fdist[slot]
-    cov, src, rep = fcov[slot], fsrc[slot], frep[slot]
-    C = base_image.shape[1]
-    color = np.empty((pix.shape[0], C))
-    # Layer 0 at the centre is the pinhole pixel; the background is the escaped ray's colour.
-    m0 = src == 0
-    color[m0] = base_image[pix[m0]]
-    mb = src == FROM_BACKGROUND
-    color[mb] = np.broadcast_to(np.asarray(background, dtype=np.float64), (N, C))[pix[mb]]
-    # Deeper centre layers and sub-pixel fragments: exact hits of their own ray, shaded.
-    m = np.flatnonzero((src >= 1) | (src == FROM_SAMPLES))
-    if m.size:
-        centre_ray = src[m] >= 1
-        r = np.where(centre_ray, 0, rep[m])
-        hx = np.where(centre_ray, X[pix[m]], sx[r] if sx.size else 0.0)
-        hy = np.where(centre_ray, Y[pix[m]], sy[r] if sy.size else 0.0)
-        hits = hits_at(prims, camera.position, camera.directions(hx, hy), obj[m], face[m], depth[m],
-                       camera.d_dX, camera.d_dY)
-        color[m] = shade(hits, hx, hy)
-    coc = lens.signed_coc(depth)
-    stats = {"fragments": int(pix.shape[0]), "edge_pixels": int(edges.size), "subpixel_rays": int(edges.size * S),
-             "culled_behind_opaque": int(counters[0]), "culled_same_depth": int(counters[1]),
-             "overflow": int(counters[2]), "shaded": int(m.size),
+    slots, counters = _merge(rays, sub, edge_index, S, lens, bool(cull), K + 3, workers)
+    frags, offsets, rank = _compact(slots, N)
+    color, shaded = _colors(camera, prims, frags, base_image, background, shade, screen)
+    stats = {"fragments": int(frags.pix.shape[0]), "edge_pixels": int(edges.size),
+             "subpixel_rays": int(edges.size * S), "culled_behind_opaque": int(counters[0]),
+             "culled_same_depth": int(counters[1]), "overflow": int(counters[2]), "shaded": shaded,
              "per_layer": [int(x) for x in np.bincount(rank, minlength=1)]}
-    return ABuffer(W, H, offsets, pix, rank, obj.astype(np.int32), face.astype(np.int8), depth, cov,
-                   src.astype(np.int32), color, coc, stats)
+    return ABuffer(W, H, offsets, frags.pix, rank, frags.obj.astype(np.int32), frags.face.astype(np.int8),
+                   frags.depth, frags.cov, frags.src.astype(np.int32), color, lens.signed_coc(frags.depth), stats)
 
 
 @njit(cache=True, nogil=True)

@@ -118,8 +118,11 @@ def _lens_hits(camera: Camera, prims, packed: PackedScene, origins, dirs, worker
 
 def render_reference(camera: Camera, lens: Lens, prims, packed: PackedScene, shade, *, samples: int, seed: int,
                      channels: int, workers: int | None = None, progress: bool | None = False,
-                     rays_per_batch: int = RAYS_PER_BATCH):
+                     rays_per_batch: int = RAYS_PER_BATCH) -> tuple[np.ndarray, Convergence]:
     """The thin-lens ground truth of one frame.
+
+    Five inputs that make the frame and six keyword options (11 parameters): grouping
+    them would only rename them for the callers.
 
     Parameters
     ----------

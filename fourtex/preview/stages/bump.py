@@ -111,7 +111,7 @@ class BumpStage:
         warn_capped(stats)
 
 
-def bump_radiance(scene, camera, hits, origins=None, reports: dict | None = None):
+def bump_radiance(scene, camera, hits, origins=None, reports: dict | None = None) -> tuple[dict, BumpStats]:
     """Reflected radiance of every hit on an object with a normal map.
 
     Returns ``(radiance, stats)``: object index -> ``(rows of hits, radiance)`` (what
