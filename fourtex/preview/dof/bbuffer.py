@@ -263,8 +263,9 @@ def _compose_kernel(items, pyr, parts, background, res, p0, p1):
     """Accumulate every item over pixels ``[p0, p1)`` front to back, then resolve ``res.out`` there.
 
     One loop over items with the reconstruction windows of their levels inside it, kept
-    whole (over 80 lines) because its steps share nine arrays (docs/choices.md, "Kernel
-    arguments": a loop that needs many arrays stays in the kernel).
+    whole (over 80 lines) because its steps share nine arrays: a loop that needs many
+    arrays stays in the kernel (docs/choices.md,
+    "Kernel arguments: NamedTuples at the entry, plain arrays in the steps (issue 8)").
     """
     items_level, item_off, item_plo, item_phi, bbox = items.level, items.off, items.plo, items.phi, items.bbox
     lw, lh, dense = pyr.lw, pyr.lh, pyr.dense

@@ -245,7 +245,8 @@ def _merge_kernel(centre, sub, edge_index, S, rule, slots, counters, start, stop
     """Merge, cover and cull the fragments of pixels ``[start, stop)`` into ``slots``.
 
     One per-pixel loop over ten scratch arrays, kept whole (over 80 lines): split into
-    steps it would hand them all on (docs/choices.md, "Kernel arguments").
+    steps it would hand them all on (docs/choices.md,
+    "Kernel arguments: NamedTuples at the entry, plain arrays in the steps (issue 8)").
     """
     cobj, cface, cdist = centre.obj, centre.face, centre.dist
     sobj, sface, sdist = sub.obj, sub.face, sub.dist
