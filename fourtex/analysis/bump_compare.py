@@ -1,14 +1,16 @@
 """What bump accuracy costs in time: every bump method against the shade-averaging reference.
 
-:func:`fourtex.analysis.compare.compare_scene` times texture filters over texture lookups; bump
+:func:`fourtex.analysis.measure.compare_scene` times texture filters over texture lookups; bump
 shading needs the whole shading pipeline (normal pyramids, tangent frames, the lighting
-model), so bump scenes are compared here with the same metrics, table, contact sheet
-and Pareto plot (:func:`fourtex.analysis.compare.write_report`), plus two sweeps in the spirit of
+model), so bump rows are rendered here and measured by the same engine
+(:func:`fourtex.analysis.measure.measure_rows`), with the same table, contact sheet and
+Pareto plot (:func:`fourtex.analysis.report.write_report`), plus two sweeps in the spirit of
 the thesis's figures 177-178:
 
-* rows: ``average``, ``toksvig``, ``sbm k=1, 2, 4, 8, 16, 32``, ``sbm auto``, ``sbm auto iso``
-  (the thesis's isotropic lobes, ``bump_taps = 1``) and the
-  ``reference`` (every object with a normal map switched to the row's method);
+* rows (:data:`BUMP_ROWS`; a row is a :class:`BumpRow`, and ``register_rows(name, provider,
+  suite="bump")`` adds more): ``average``, ``toksvig``, ``sbm k=1, 2, 4, 8, 16, 32`` (quick:
+  1, 4, 16), ``sbm auto``, ``sbm auto iso`` (the thesis's isotropic lobes, ``bump_taps = 1``)
+  and the ``reference`` (every object with a normal map switched to the row's method);
   ``seconds`` is the median over ``runs`` of the ``bump`` + ``lighting`` stage times of
   the full-size frame (geometry and compositing are shared and not counted);
   ``rmse`` / ``psnr`` / ``max_error`` over the bump-mapped pixels, ``flicker`` over
@@ -16,9 +18,9 @@ the thesis's figures 177-178:
   (:mod:`fourtex.bump.reference`): its RMS per-pixel error estimate is the **noise
   floor** (printed, in ``results.md`` and ``results_meta.json``), and rows whose RMSEs
   differ by less than twice it are marked ``≈`` (docs/ground-truths.md);
-* ``error_vs_k.png``: RMSE and seconds of SBM versus k, with average and Toksvig as
-  horizontal lines;
-* ``error_vs_scale.png``: RMSE and seconds of each swept method versus the scale (the
+* ``error_vs_k.png``: RMSE and seconds of the rows in the ``"k"`` sweep versus k, with
+  average and Toksvig as horizontal lines;
+* ``error_vs_scale.png``: RMSE and seconds of each row in the ``"scale"`` sweep versus the scale (the
   normal maps' ``uv_scale``, pattern repeats per surface) in :data:`SCALES`, rendered on
   the central ``crop`` x ``crop`` pixels of the scene at its own resolution (the same
   footprints as the full frame; the reference's cost grows with scale^2, not with pixels).
@@ -36,19 +38,21 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-from tqdm import tqdm
 
-from fourtex.analysis.compare import RowSpec, check_counts, measured_row, write_report
+from fourtex.analysis.measure import RowRun, check_counts, measure_rows
 from fourtex.analysis.metrics import rmse
+from fourtex.analysis.report import SuiteReport, write_report
 from fourtex.analysis.report_files import save_figure, style_sweep_axes, write_json
+from fourtex.analysis.rows import ROW_TABLES, RowContext, RowSpec, RowTable, spec_of
 from fourtex.analysis.suites import SUITES, Suite
 from fourtex.bump.shading import BumpSampleCapWarning
 from fourtex.core.errors import FourtexError
 from fourtex.io.atomic import atomic_path
 from fourtex.preview.pipeline import pan_shift, render
 
-__all__ = ["K_SWEEP", "SCALES", "QUICK_SCALES", "QUICK_REFERENCE", "BumpRow", "BumpComparison", "is_bump_scene", "bump_rows",
-           "with_bump", "crop_scene", "compare_bump_scene", "write_bump_report"]
+__all__ = ["K_SWEEP", "SCALES", "QUICK_SCALES", "QUICK_REFERENCE", "BumpRow", "BUMP_ROWS", "BumpComparison",
+           "is_bump_scene", "bump_rows", "with_bump", "crop_scene", "compare_bump_scene", "bump_notes",
+           "write_bump_report"]
 
 #: SBM exemplar counts swept (the thesis's hardware went to 32).
 K_SWEEP = (1, 2, 4, 8, 16, 32)
@@ -82,6 +86,7 @@ class BumpRow:
         return RowSpec(self.label, f"bump-{self.method}", opts, "float64", self.sweeps)
 
 
+#: The truth: the converged shade-averaging reference (``fourtex.bump.reference``).
 REFERENCE = BumpRow("reference", "reference", None, ("reference",))
 
 
@@ -95,6 +100,11 @@ def bump_rows(*, quick: bool = False) -> list[BumpRow]:
     # The thesis's own model: every lobe isotropic (one spread per group).
     rows.append(BumpRow("sbm auto iso", "sbm", "auto", ("scale",), taps=1))
     return rows
+
+
+#: The bump suite's rows: :func:`bump_rows` first, then every ``register_rows(..., suite="bump")``.
+BUMP_ROWS = ROW_TABLES.register("bump", RowTable("bump", BumpRow))
+BUMP_ROWS.register("builtin", lambda ctx: bump_rows(quick=ctx.quick))
 
 
 @dataclass
@@ -159,7 +169,8 @@ def compare_bump_scene(scene, *, rows=None, runs: int = 3, frames: int = 4, size
     scene : Scene
         Some object must have a ``normal_map``.
     rows : list of BumpRow, optional
-        Default :func:`bump_rows` (``quick``: k in 1, 4, 16 only).
+        Default: the bump row table (:data:`BUMP_ROWS`: :func:`bump_rows`, ``quick``: k in
+        1, 4, 16 only, and every registered provider's rows).
     runs, frames : int
         Timed renders per row (median) and frames of the sub-pixel pan for flicker.
     size : (W, H), optional
@@ -185,39 +196,32 @@ def compare_bump_scene(scene, *, rows=None, runs: int = 3, frames: int = 4, size
     full = scene
     if size is not None:
         scene = scene.with_size(size)
-    specs = [REFERENCE] + list(bump_rows(quick=quick) if rows is None else rows)
+    if rows is None:
+        rows = BUMP_ROWS.rows(RowContext(quick=quick, scene=scene))
+    specs = [REFERENCE] + [r for r in rows if spec_of(r).key != spec_of(REFERENCE).key]
+    # The reference of a --quick run is looser (QUICK_REFERENCE); the rows are not.
     ref_scene = _quick_reference(scene) if quick else scene
     shifts = [pan_shift(f, frames, pan) for f in range(frames)]
-    total = sum((1 if r is REFERENCE else runs) + frames - 1 for r in specs)
-    bar = None
-    if progress is not False:
-        bar = tqdm(total=total, desc="bump compare", disable=None if progress is None else False, leave=False)
-    out, ref_frames, mask0, pan_mask = [], None, None, None
-    try:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", BumpSampleCapWarning)
-            for spec in specs:
-                times, imgs, masks, refs = _render_row(ref_scene if spec is REFERENCE else scene, spec,
-                                                       1 if spec is REFERENCE else runs, shifts, bar)
-                if mask0 is None:
-                    mask0 = masks[0]
-                    if not mask0.any():
-                        raise FourtexError("no bump-mapped pixels in view: nothing to compare",
-                                           str(scene.path) if scene.path else "scene")
-                if ref_frames is None:
-                    ref_frames = imgs
-                    pan_mask = np.logical_and.reduce(masks)
-                extra = _reference_extra(refs, scene, mask0) if spec is REFERENCE else None
-                out.append(measured_row(spec.spec(), times, imgs, ref_frames, mask0, pan_mask,
-                                        pixels=int(mask0.sum()), extra=extra))
-            k_sweep = [{"k": int(s.vectors), "rmse": r.rmse, "seconds": r.seconds}
-                       for s, r in zip(specs, out) if s.method == "sbm" and isinstance(s.vectors, int)]
-            small = crop_scene(full, crop)
-            scale_sweep = _scale_sweep(small, [s for s in specs[1:] if "scale" in s.sweeps], scales,
-                                       _quick_reference(small) if quick else small) if scales else []
-    finally:
-        if bar is not None:
-            bar.close()
+
+    def run_row(spec: BumpRow, n: int, bar) -> RowRun:
+        times, imgs, masks, refs = _render_row(ref_scene if spec is REFERENCE else scene, spec, n, shifts, bar)
+        if spec is not REFERENCE:
+            return RowRun(times, imgs, masks)
+        if not masks[0].any():
+            raise FourtexError("no bump-mapped pixels in view: nothing to compare",
+                               str(scene.path) if scene.path else "scene")
+        return RowRun(times, imgs, masks, _reference_extra(refs, scene, masks[0]))
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", BumpSampleCapWarning)
+        out = measure_rows(specs, run_row, runs=runs, frames=frames, truths={"reference": REFERENCE},
+                           progress=progress)
+        k_sweep = sorted(({"k": int(s.vectors), "rmse": r.rmse, "seconds": r.seconds}
+                          for s, r in zip(specs, out) if "k" in s.sweeps and isinstance(s.vectors, int)),
+                         key=lambda d: d["k"])
+        small = crop_scene(full, crop)
+        scale_sweep = _scale_sweep(small, [s for s in specs[1:] if "scale" in s.sweeps], scales,
+                                   _quick_reference(small) if quick else small) if scales else []
     return BumpComparison(out, k_sweep, scale_sweep, int(crop))
 
 
@@ -343,11 +347,29 @@ def _sweep_axes(a_err, a_time, xlabel: str) -> None:
     style_sweep_axes(a_time, xlabel, "bump + lighting seconds")
 
 
+def bump_notes(result: BumpComparison, *, runs: int) -> list[str]:
+    """How the bump suite times and measures its rows: the notes of ``results.md``."""
+    ref = result.rows[0].extra.get("reference_samples", {})
+    return ["- **Timing**: the `bump` and `lighting` stages of the full frame (geometry and compositing are "
+            "shared and not counted), median of the timed runs after an untimed warm-up (numba compilation, "
+            "normal pyramids, environment levels); the reference is rendered once.",
+            "- **Metrics** are in linear light (peak 1 for PSNR) over the bump-mapped pixels only. `reference` "
+            "is the converged shade average over the full-resolution normals (`bump = \"reference\"`, "
+            f"docs/bump-reference.md), tolerance {ref.get('tolerance', '—')} (linear radiance), "
+            f"{ref.get('samples', 0)} samples, {ref.get('capped', 0)} pixel(s) at the sample cap.",
+            "- **Flicker**: for each frame of the pan, error = render − that frame's reference; the per-pixel "
+            "temporal standard deviation of the error, RMS over the pixels bump-mapped in every frame.",
+            f"- **Sweeps**: `bump_sweeps.md` and `bump_sweeps.json`: error versus k (`error_vs_k.png`) and "
+            f"versus pattern scale on the central {result.crop}x{result.crop} pixels (`error_vs_scale.png`)."]
+
+
 def write_bump_report(result: BumpComparison, out_dir, *, scene_name: str = "", runs: int = 3,
                       frames: int = 4) -> list[Path]:
-    """The compare report (:func:`fourtex.analysis.compare.write_report`) plus the sweep plots and tables."""
+    """The compare report (:func:`fourtex.analysis.report.write_report`) plus the sweep plots and tables."""
     out = Path(out_dir)
-    written = write_report(result.rows, out, scene_name=scene_name, runs=runs, frames=frames)
+    suite = SuiteReport(title="fourtex compare (bump)", measured="bump-mapped pixels", pixels="bump-mapped pixels",
+                        notes=bump_notes(result, runs=runs))
+    written = write_report(result.rows, out, scene_name=scene_name, runs=runs, frames=frames, suite=suite)
     data = {"k_sweep": result.k_sweep, "scale_sweep": result.scale_sweep, "crop": result.crop}
     written.append(write_json(out / "bump_sweeps.json", data))
     lines = [f"# Bump sweeps: {scene_name}", "", "## SBM error versus k", "",
@@ -372,4 +394,4 @@ def write_bump_report(result: BumpComparison, out_dir, *, scene_name: str = "", 
 
 
 SUITES.register("bump", Suite("bump", 10, is_bump_scene, functools.partial(compare_bump_scene, progress=None),
-                              write_bump_report))
+                              write_bump_report, rows=BUMP_ROWS))

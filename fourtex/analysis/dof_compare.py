@@ -20,7 +20,11 @@ scene's ``dof_samples``), all measured against the reference:
   the aperture (the scene's times :data:`APERTURE_SCALES`), rendered at most
   :data:`SWEEP_SIZE` pixels on the long side.
 
-Files: the compare report (:func:`fourtex.analysis.compare.write_report`: JSON,
+Rows are :class:`DofRow` in :data:`DOF_ROWS`; ``register_rows(name, provider, suite="dof")``
+adds more, and a row joins the layers or aperture sweep by naming it in ``sweeps``.
+Every row is measured by the shared engine (:func:`fourtex.analysis.measure.measure_rows`).
+
+Files: the compare report (:func:`fourtex.analysis.report.write_report`: JSON,
 contact sheet, heat maps, Pareto plot) with a depth-of-field ``results.md``, plus
 ``dof_sweeps.json``, ``see_through_mask.png`` and the two plots.
 """
@@ -36,12 +40,14 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-from tqdm import tqdm
 
-from fourtex.analysis.compare import RowSpec, check_counts, measured_row, write_report
+from fourtex.analysis.measure import RowRun, check_counts, measure_rows
 from fourtex.analysis.metrics import max_error, psnr, rmse
 from fourtex.analysis.plots import save_png
+from fourtex.analysis.report import SuiteReport, write_report
 from fourtex.analysis.report_files import save_figure, style_sweep_axes, write_json
+from fourtex.analysis.results import fmt
+from fourtex.analysis.rows import ROW_TABLES, RowContext, RowSpec, RowTable, spec_of
 from fourtex.analysis.suites import SUITES, Suite
 from fourtex.core.errors import FourtexError
 from fourtex.preview.dof.layers import see_through_mask
@@ -49,7 +55,8 @@ from fourtex.preview.pipeline import pan_shift, render
 from fourtex.preview.stages.dof import dof_settings
 
 __all__ = ["LAYER_SWEEP", "APERTURE_SCALES", "QUICK_APERTURE_SCALES", "SWEEP_SIZE", "QUICK_SAMPLES", "DofRow",
-           "DofComparison", "is_dof_scene", "with_dof", "dof_rows", "compare_dof_scene", "write_dof_report"]
+           "DOF_ROWS", "DofComparison", "is_dof_scene", "with_dof", "dof_rows", "compare_dof_scene", "headline",
+           "dof_markdown", "write_dof_report"]
 
 #: A-buffer layers swept.
 LAYER_SWEEP = (1, 2, 4, 8)
@@ -90,16 +97,31 @@ class DofRow:
         return RowSpec(self.label, f"dof-{self.method}", opts, "float64", self.sweeps)
 
 
+#: The truth: thin-lens ray tracing with the scene's ``dof_samples``.
 REFERENCE = DofRow("reference", "reference", sweeps=("reference",))
+#: The A-buffer layers of the row the aperture sweep follows beside gather.
+APERTURE_LAYERS = 4
 
 
 def dof_rows(*, quick: bool = False) -> list[DofRow]:
-    """The standard rows without the reference: pinhole, gather, layered 1/2/4/8 (and 4 in the thesis's order)."""
-    rows = [DofRow("pinhole", "pinhole", sweeps=("baseline",)), DofRow("gather", "gather", sweeps=("baseline",))]
-    rows += [DofRow(f"layered {k}", "layered", k, sweeps=("layers",)) for k in LAYER_SWEEP]
+    """The standard rows without the reference: pinhole, gather, layered 1/2/4/8 (and 4 in the thesis's order).
+
+    ``gather`` and ``layered 4`` are also in the ``"aperture"`` sweep (error versus
+    aperture); gather, the first row of that sweep, is the baseline the others are
+    compared with.
+    """
+    rows = [DofRow("pinhole", "pinhole", sweeps=("baseline",)),
+            DofRow("gather", "gather", sweeps=("baseline", "aperture"))]
+    rows += [DofRow(f"layered {k}", "layered", k,
+                    sweeps=("layers",) + (("aperture",) if k == APERTURE_LAYERS else ())) for k in LAYER_SWEEP]
     if not quick:
         rows.append(DofRow("layered 4 thesis", "layered", 4, "thesis", sweeps=("order",)))
     return rows
+
+
+#: The depth-of-field suite's rows: :func:`dof_rows` first, then every ``register_rows(..., suite="dof")``.
+DOF_ROWS = ROW_TABLES.register("dof", RowTable("dof", DofRow))
+DOF_ROWS.register("builtin", lambda ctx: dof_rows(quick=ctx.quick))
 
 
 @dataclass
@@ -178,7 +200,8 @@ def compare_dof_scene(scene, *, rows=None, runs: int = 3, frames: int = 4, size=
     scene : Scene
         The camera must have an ``aperture > 0`` (and a ``focus_distance``).
     rows : list of DofRow, optional
-        Default :func:`dof_rows`.
+        Default: the depth-of-field row table (:data:`DOF_ROWS`: :func:`dof_rows` and every
+        registered provider's rows).
     runs, frames : int
         Timed renders per row (median) and frames of the sub-pixel pan.
     size : (W, H), optional
@@ -206,42 +229,42 @@ def compare_dof_scene(scene, *, rows=None, runs: int = 3, frames: int = 4, size=
     if quick:
         n = min(QUICK_SAMPLES, int(scene.camera.extra.get("dof_samples", QUICK_SAMPLES)))
         scene = with_dof(scene, dof_samples=n)
-    specs = [REFERENCE] + list(dof_rows(quick=quick) if rows is None else rows)
+    if rows is None:
+        rows = DOF_ROWS.rows(RowContext(quick=quick, scene=scene))
+    specs = [REFERENCE] + [r for r in rows if spec_of(r).key != spec_of(REFERENCE).key]
     shifts = [pan_shift(f, frames, pan) for f in range(frames)]
     apertures = (QUICK_APERTURE_SCALES if quick else APERTURE_SCALES) if apertures is None else tuple(apertures)
     sweep_size = int(sweep_size or (SWEEP_SIZE // 2 if quick else SWEEP_SIZE))
-    total = sum((1 if r is REFERENCE else runs) + frames - 1 for r in specs)
-    bar = None
-    if progress is not False:
-        bar = tqdm(total=total, desc="dof compare", disable=None if progress is None else False, leave=False)
-    out, ref_frames, conv = [], None, {}
+
+    def run_row(spec: DofRow, n: int, bar) -> RowRun:
+        times, dof_times, imgs, r0 = _run_row(scene, spec, n, shifts, bar)
+        extra = {"dof_seconds": float(np.median(dof_times))}
+        info = r0.data.get("dof", {})
+        if "abuffer" in info:
+            extra["abuffer"] = info["abuffer"].stats
+        if spec is REFERENCE:
+            extra["convergence"] = info["convergence"].to_json()
+        return RowRun(times, imgs, None, extra)
+
     full = np.ones(scene.camera.size[::-1], dtype=bool)
-    try:
-        mask = _see_through(scene, shifts[0])
-        for spec in specs:
-            times, dof_times, imgs, r0 = _run_row(scene, spec, 1 if spec is REFERENCE else runs, shifts, bar)
-            if ref_frames is None:
-                ref_frames = imgs
-                conv = r0.data["dof"]["convergence"].to_json()
-            extra = {"dof_seconds": float(np.median(dof_times)), **_mask_metrics(imgs[0], ref_frames[0], mask),
-                     "mask_pixels": int(mask.sum())}
-            info = r0.data.get("dof", {})
-            if "abuffer" in info:
-                extra["abuffer"] = info["abuffer"].stats
-            if spec is REFERENCE:
-                extra["convergence"] = conv
-            out.append(measured_row(spec.spec(), times, imgs, ref_frames, full, full, pixels=int(full.sum()),
-                                    extra=extra))
-        layer_sweep = [{"layers": s.layers, "rmse": r.rmse, "rmse_mask": r.extra["rmse_mask"], "seconds": r.seconds}
-                       for s, r in zip(specs, out) if s.method == "layered" and s.order is None]
-        ap = _aperture_sweep(scene, apertures, sweep_size) if apertures else []
-    finally:
-        if bar is not None:
-            bar.close()
-    return DofComparison(out, mask, layer_sweep, ap, conv)
+    mask = _see_through(scene, shifts[0])
+    out = measure_rows(specs, run_row, runs=runs, frames=frames, truths={"reference": REFERENCE}, mask=full,
+                       progress=progress)
+    ref = out[0]
+    for r in out:
+        e = r.extra
+        r.extra = {"dof_seconds": e["dof_seconds"], **_mask_metrics(r.image, ref.image, mask),
+                   "mask_pixels": int(mask.sum()), **{k: v for k, v in e.items() if k != "dof_seconds"}}
+    layer_sweep = sorted(({"layers": s.layers, "rmse": r.rmse, "rmse_mask": r.extra["rmse_mask"], "seconds": r.seconds}
+                          for s, r in zip(specs, out) if "layers" in s.sweeps and s.method == "layered"),
+                         key=lambda d: d["layers"])
+    swept = [s for s in specs if "aperture" in s.sweeps]
+    ap = _aperture_sweep(scene, swept, apertures, sweep_size) if apertures and swept else []
+    return DofComparison(out, mask, layer_sweep, ap, ref.extra["convergence"])
 
 
-def _aperture_sweep(scene, scales, sweep_size: int) -> list[dict]:
+def _aperture_sweep(scene, swept: list, scales, sweep_size: int) -> list[dict]:
+    """RMSE (frame and see-through mask) and seconds of the ``swept`` rows at each aperture multiple."""
     W, H = scene.camera.size
     f = min(1.0, sweep_size / max(W, H))
     small = scene.with_size((max(1, round(W * f)), max(1, round(H * f))))
@@ -252,9 +275,10 @@ def _aperture_sweep(scene, scales, sweep_size: int) -> list[dict]:
         ref = _render(with_dof(sc, dof="reference")).image
         lay = _render(with_dof(sc, dof="layered", dof_layers=MASK_LAYERS))
         mask = see_through_mask(lay.data["dof"]["abuffer"])
-        for label, keys in (("gather", {"dof": "gather"}), ("layered 4", {"dof": "layered", "dof_layers": 4})):
+        for row in swept:
+            label = row.label
             t0 = time.perf_counter()
-            img = _render(with_dof(sc, **keys)).image
+            img = _render(with_dof(sc, **row.keys())).image
             sec = time.perf_counter() - t0
             out.append({"scale": float(s), "aperture": a0 * float(s), "label": label, "rmse": rmse(img, ref),
                         "rmse_mask": _mask_metrics(img, ref, mask)["rmse_mask"], "mask_pixels": int(mask.sum()),
@@ -265,12 +289,26 @@ def _aperture_sweep(scene, scales, sweep_size: int) -> list[dict]:
 # --------------------------------------------------------------------------- report
 
 
-def _fmt(x, digits=5) -> str:
-    if x is None or (isinstance(x, float) and math.isnan(x)):
-        return "—"
-    if isinstance(x, float) and math.isinf(x):
-        return "∞"
-    return f"{x:.{digits}g}"
+def _aperture_labels(result: DofComparison) -> list[str]:
+    """The rows of the aperture sweep, its baseline (gather) first."""
+    return list(dict.fromkeys(d["label"] for d in result.aperture_sweep)) or [
+        r.label for r in result.rows if "aperture" in r.spec.sweeps]
+
+
+def headline(result: DofComparison) -> list[str]:
+    """``results.md``'s summary: each row of the aperture sweep against its first (gather), at the scene's aperture."""
+    by = {r.label: r for r in result.rows}
+    labels = [lab for lab in _aperture_labels(result) if lab in by]
+    ref = result.rows[0]
+    out = []
+    for lab in labels[1:]:
+        g, row = by[labels[0]], by[lab]
+        gm, lm = g.extra.get("rmse_mask"), row.extra.get("rmse_mask")
+        ratio = gm / lm if gm is not None and lm else math.nan
+        speed = ref.seconds / row.seconds if row.seconds > 0 else math.nan
+        out += ["", f"{lab[0].upper() + lab[1:]} against {labels[0]}: see-through RMSE {fmt(ratio, 3)}x lower, "
+                    f"{fmt(speed, 3)}x faster than the reference."]
+    return out
 
 
 def dof_markdown(result: DofComparison, *, scene_name: str = "", runs: int = 3, frames: int = 4) -> str:
@@ -282,7 +320,7 @@ def dof_markdown(result: DofComparison, *, scene_name: str = "", runs: int = 3, 
     lines = [f"# fourtex compare (depth of field): {scene_name}", "",
              f"{W}x{H} pixels, {int(result.mask.sum())} in the see-through mask, {runs} timed run(s) per row "
              f"(reference: 1), flicker over {frames} frame(s) of a sub-pixel pan. Reference: "
-             f"{conv.get('samples')} lens rays per pixel, estimated RMS error {_fmt(conv.get('rms_error'), 3)} "
+             f"{conv.get('samples')} lens rays per pixel, estimated RMS error {fmt(conv.get('rms_error'), 3)} "
              f"(full versus half estimate).", "",
              "| # | row | seconds | dof s | ×ref time | RMSE | PSNR dB | max error | RMSE mask | PSNR mask | flicker |",
              "|---:|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
@@ -290,24 +328,17 @@ def dof_markdown(result: DofComparison, *, scene_name: str = "", runs: int = 3, 
         rel = r.seconds / ref.seconds if ref.seconds > 0 else math.nan
         e = r.extra
         lines.append(f"| {i} | {r.label} | {r.seconds:.4g} | {e.get('dof_seconds', 0.0):.4g} | {rel:.3g} | "
-                     f"{_fmt(r.rmse)} | {_fmt(r.psnr, 4)} | {_fmt(r.max_error)} | {_fmt(e.get('rmse_mask'))} | "
-                     f"{_fmt(e.get('psnr_mask'), 4)} | {_fmt(r.flicker)} |")
-    by = {r.label: r for r in rows}
+                     f"{fmt(r.rmse)} | {fmt(r.psnr, 4)} | {fmt(r.max_error)} | {fmt(e.get('rmse_mask'))} | "
+                     f"{fmt(e.get('psnr_mask'), 4)} | {fmt(r.flicker)} |")
     lines += ["", "## Error versus layers", "", "| layers | RMSE | RMSE mask | seconds |", "|---:|---:|---:|---:|"]
-    lines += [f"| {d['layers']} | {_fmt(d['rmse'])} | {_fmt(d['rmse_mask'])} | {d['seconds']:.4g} |"
+    lines += [f"| {d['layers']} | {fmt(d['rmse'])} | {fmt(d['rmse_mask'])} | {d['seconds']:.4g} |"
               for d in result.layer_sweep]
     if result.aperture_sweep:
         lines += ["", "## Error versus aperture", "", "| aperture | row | RMSE | RMSE mask | mask pixels |",
                   "|---:|---|---:|---:|---:|"]
-        lines += [f"| {d['aperture']:.4g} | {d['label']} | {_fmt(d['rmse'])} | {_fmt(d['rmse_mask'])} | "
+        lines += [f"| {d['aperture']:.4g} | {d['label']} | {fmt(d['rmse'])} | {fmt(d['rmse_mask'])} | "
                   f"{d['mask_pixels']} |" for d in result.aperture_sweep]
-    if "gather" in by and "layered 4" in by:
-        g, l4 = by["gather"], by["layered 4"]
-        gm, lm = g.extra.get("rmse_mask"), l4.extra.get("rmse_mask")
-        ratio = gm / lm if gm is not None and lm else math.nan
-        speed = ref.seconds / l4.seconds if l4.seconds > 0 else math.nan
-        lines += ["", f"Layered 4 against gather: see-through RMSE {_fmt(ratio, 3)}x lower, "
-                      f"{_fmt(speed, 3)}x faster than the reference."]
+    lines += headline(result)
     lines += ["", "## Notes", "",
               "- **Timing**: the whole render of the frame (geometry, texture filtering, shading, depth of field), "
               "median of the timed runs after an untimed warm-up (numba compilation, in-memory pre-processing); "
@@ -336,23 +367,26 @@ def _plots(result: DofComparison, out: Path) -> list[Path]:
     import matplotlib.pyplot as plt
 
     written = []
-    by = {r.label: r for r in result.rows}
+    # The single-layer baseline drawn as lines beside the layered rows.
+    base = next((r for r in result.rows if r.spec.filter_name == "dof-gather"), None)
     if result.layer_sweep:
         fig, ax = plt.subplots(figsize=(6, 4.2), dpi=110)
         ks = [d["layers"] for d in result.layer_sweep]
         ax.plot(ks, [d["rmse"] for d in result.layer_sweep], "o-", color="tab:orange", label="layered, frame")
         ax.plot(ks, [_nan(d["rmse_mask"]) for d in result.layer_sweep], "s-", color="tab:red", label="layered, mask")
-        if "gather" in by:
-            ax.axhline(by["gather"].rmse, color="tab:blue", ls="--", label="gather, frame")
-            if by["gather"].extra.get("rmse_mask") is not None:
-                ax.axhline(by["gather"].extra["rmse_mask"], color="tab:purple", ls=":", label="gather, mask")
+        if base is not None:
+            ax.axhline(base.rmse, color="tab:blue", ls="--", label=f"{base.label}, frame")
+            if base.extra.get("rmse_mask") is not None:
+                ax.axhline(base.extra["rmse_mask"], color="tab:purple", ls=":", label=f"{base.label}, mask")
         style_sweep_axes(ax, "A-buffer layers", "RMSE vs reference (linear)")
         ax.set_title("error versus layers")
         fig.tight_layout()
         written.append(save_figure(fig, out / "error_vs_layers.png"))
     if result.aperture_sweep:
         fig, ax = plt.subplots(figsize=(6, 4.2), dpi=110)
-        for lab, c in (("gather", "tab:blue"), ("layered 4", "tab:orange")):
+        colours = ("tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple", "tab:brown")
+        for i, lab in enumerate(_aperture_labels(result)):
+            c = colours[i % len(colours)]
             pts = [d for d in result.aperture_sweep if d["label"] == lab]
             xs = [d["aperture"] for d in pts]
             ax.plot(xs, [d["rmse"] for d in pts], "o-", color=c, label=f"{lab}, frame")
@@ -368,8 +402,9 @@ def write_dof_report(result: DofComparison, out_dir, *, scene_name: str = "", ru
                      frames: int = 4) -> list[Path]:
     """The compare report with a depth-of-field ``results.md``, the sweeps, the mask and the plots."""
     out = Path(out_dir)
-    written = write_report(result.rows, out, scene_name=scene_name, runs=runs, frames=frames,
-                           markdown_text=dof_markdown(result, scene_name=scene_name, runs=runs, frames=frames))
+    suite = SuiteReport(title="fourtex compare (depth of field)", measured="pixels", pixels="pixels",
+                        markdown=dof_markdown(result, scene_name=scene_name, runs=runs, frames=frames))
+    written = write_report(result.rows, out, scene_name=scene_name, runs=runs, frames=frames, suite=suite)
     data = {"layer_sweep": result.layer_sweep, "aperture_sweep": result.aperture_sweep,
             "mask_pixels": int(result.mask.sum()), "reference": result.reference}
     written.append(write_json(out / "dof_sweeps.json", data))
@@ -382,4 +417,4 @@ def write_dof_report(result: DofComparison, out_dir, *, scene_name: str = "", ru
 
 
 SUITES.register("dof", Suite("dof", 20, is_dof_scene, functools.partial(compare_dof_scene, progress=None),
-                             write_dof_report))
+                             write_dof_report, rows=DOF_ROWS))

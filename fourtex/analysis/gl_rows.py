@@ -9,7 +9,7 @@ report instead of the rows.
 from __future__ import annotations
 
 import fourtex.sampling.filters as F
-from fourtex.analysis.compare import RowSpec, register_rows
+from fourtex.analysis.rows import RowContext, RowSpec, register_rows
 
 __all__ = ["GL_FILTER_NAMES", "GL_N_SWEEP", "gl_status", "gl_rows", "gl_notes"]
 
@@ -30,13 +30,14 @@ def gl_status() -> tuple[str | None, str]:
     return _STATUS["status"]
 
 
-def gl_rows(stored: int, quick: bool) -> list[RowSpec]:
+def gl_rows(ctx: RowContext) -> list[RowSpec]:
     """The GL rows, or none when no context can be made."""
     renderer, _ = gl_status()
     if renderer is None:
         return []
+    stored = ctx.stored
     ns = [n for n in GL_N_SWEEP if n <= stored] or [stored]
-    if quick:
+    if ctx.quick:
         ns = [64 if 64 <= stored else ns[-1]]
     rows = [RowSpec("gl-trilinear", "gl-trilinear", precision="float32", sweeps=("gl",)),
             RowSpec("gl-aniso", "gl-aniso", precision="float32", sweeps=("gl",))]
@@ -44,7 +45,7 @@ def gl_rows(stored: int, quick: bool) -> list[RowSpec]:
     return rows
 
 
-def gl_notes(rows) -> list[str]:
+def gl_notes(rows, ctx: RowContext) -> list[str]:
     """Which GL renderer ran the rows, or why there are none."""
     renderer, reason = gl_status()
     if renderer is None:

@@ -1,4 +1,4 @@
-"""Report images shared by the comparisons: sRGB frames, error heat maps, PNG writing and the error-versus-time plot."""
+"""Report images shared by the comparisons: sRGB frames, heat maps, the contact sheet, PNGs and the error-time plot."""
 
 from __future__ import annotations
 
@@ -7,10 +7,12 @@ from pathlib import Path
 import numpy as np
 from PIL import Image, ImageDraw, ImageFont
 
+from fourtex.analysis.rows import REFERENCE_ROW
 from fourtex.io.atomic import atomic_path
 from fourtex.io.colour import linear_to_srgb
 
-__all__ = ["HEAT_SCALE", "to_srgb8", "heat_image", "heat_panels", "save_png", "label_font", "pareto_plot"]
+__all__ = ["HEAT_SCALE", "to_srgb8", "heat_image", "heat_panels", "save_png", "label_font", "contact_sheet",
+           "pareto_plot"]
 
 #: Heat maps show ``|render - reference|`` (max over channels, linear light) on a fixed
 #: scale ``[0, HEAT_SCALE]`` (matplotlib "inferno"); larger errors saturate.
@@ -79,10 +81,44 @@ def label_font(size: int):
         return ImageFont.load_default()
 
 
+def contact_sheet(rows: list, *, columns: int = 5, tile: int = 256) -> np.ndarray:
+    """All rows' images (sRGB) in a grid, each labelled; RGB uint8.
+
+    ``rows``: measured rows (``image``, ``label``, ``rmse``), the reference first (labelled
+    without its RMSE). Tiles are scaled to about ``tile`` pixels on their long side
+    (nearest-neighbour enlargement by an integer factor for small renders, box
+    reduction for large ones).
+    """
+    H, W = rows[0].image.shape[:2]
+    if max(W, H) > tile:
+        f = tile / max(W, H)
+        tw, th = max(1, round(W * f)), max(1, round(H * f))
+    else:
+        k = max(1, tile // max(W, H))
+        tw, th = W * k, H * k
+    font = label_font(13)
+    strip = 18
+    cols = max(1, min(columns, len(rows)))
+    nrows = -(-len(rows) // cols)
+    pad = 4
+    tw_ = max(tw, 120)
+    sheet = Image.new("RGB", (cols * (tw_ + pad) + pad, nrows * (th + strip + pad) + pad), (24, 24, 24))
+    draw = ImageDraw.Draw(sheet)
+    for i, row in enumerate(rows):
+        img = Image.fromarray(to_srgb8(row.image), "RGB")
+        img = img.resize((tw, th), Image.Resampling.NEAREST if tw >= W else Image.Resampling.BOX)
+        x = pad + (i % cols) * (tw_ + pad)
+        y = pad + (i // cols) * (th + strip + pad)
+        sheet.paste(img, (x + (tw_ - tw) // 2, y + strip))
+        label = row.label if row.spec is REFERENCE_ROW or i == 0 else f"{row.label}  {row.rmse:.4f}"
+        draw.text((x + 2, y + 2), label, fill=(235, 235, 235), font=font)
+    return np.asarray(sheet)
+
+
 def pareto_plot(rows: list, path: Path, *, truths: list | None = None) -> None:
     """Error (RMSE) versus filtering time, log axes, one labelled point per row.
 
-    ``rows``: measured rows (:class:`fourtex.analysis.compare.Row`): ``label``, ``seconds``,
+    ``rows``: measured rows (:class:`fourtex.analysis.results.Row`): ``label``, ``seconds``,
     ``rmse`` and ``spec`` (filter name, precision); with ``truths`` (names), one panel per
     truth, each plotting ``row.metric("rmse", truth)``. A row with RMSE 0 (that panel's
     reference) is drawn as a dashed vertical line; the other references as dotted lines.

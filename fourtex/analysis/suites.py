@@ -10,7 +10,7 @@ in :mod:`fourtex.analysis` (docs/architecture.md, "Adding compare rows or a suit
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Callable
+from typing import Any, Callable
 
 from fourtex.core.registry import Registry
 
@@ -29,11 +29,14 @@ class Suite:
     applies : callable
         ``applies(scene) -> bool``.
     run : callable
-        ``run(scene, *, runs, frames, quick) -> result``; ``result.rows`` is the list of
-        measured rows (reference first), each with ``label``, ``seconds``, ``rmse``,
-        ``psnr`` and ``flicker``.
+        ``run(scene, *, runs, frames, quick, rows=None) -> result``; ``rows`` (a list of the
+        suite's rows) replaces its row table's; ``result.rows`` is the list of measured
+        rows (:class:`fourtex.analysis.results.Row`, the truths first).
     write : callable
         ``write(result, out_dir, *, scene_name, runs, frames) -> list of written paths``.
+    rows : RowTable, optional
+        The suite's row table (:mod:`fourtex.analysis.rows`): what ``run`` measures by
+        default and what ``fourtex compare --rows`` selects from.
     """
 
     name: str
@@ -41,6 +44,7 @@ class Suite:
     applies: Callable
     run: Callable
     write: Callable
+    rows: Any = None
 
 
 #: name -> Suite.

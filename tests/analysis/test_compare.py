@@ -26,7 +26,7 @@ from fourtex.analysis.compare import (
     ties,
     truth_metrics,
     unregister_rows,
-    write_report,
+    write_texture_report,
 )
 from fourtex.cli.compare import compare
 from fourtex.core.errors import FourtexError
@@ -159,12 +159,12 @@ def test_default_rows_capped_by_stored():
 
 def test_row_registry_adds_and_removes_rows():
     extra = RowSpec("bump test", "bilinear", {}, sweeps=("bump",))
-    register_rows("test-bump", lambda stored, quick: [extra])
+    register_rows("test-bump", lambda ctx: [extra])
     try:
         assert default_rows()[-1] == extra
         assert extra in default_rows(quick=True)
         with pytest.raises(ValueError, match="already registered"):
-            register_rows("test-bump", lambda stored, quick: [])
+            register_rows("test-bump", lambda ctx: [])
     finally:
         unregister_rows("test-bump")
     assert extra not in default_rows()
@@ -241,7 +241,7 @@ def test_slope_reference_is_converged(slope_rows):
 
 def test_write_report_writes_every_file(slope_rows, tmp_path):
     out = tmp_path / "report"
-    written = write_report(slope_rows, out, scene_name="slope.toml", runs=1, frames=2)
+    written = write_texture_report(slope_rows, out, scene_name="slope.toml", runs=1, frames=2)
     names = {p.name for p in written}
     want = {"results.json", "results.md", "contact_sheet.png", "pareto.png"}
     want |= {heat_filename(i, r) for i, r in enumerate(slope_rows)}
@@ -270,7 +270,7 @@ def test_write_report_writes_every_file(slope_rows, tmp_path):
     assert "Noise floor (bilinear)" in md and "Noise floor (bandlimited)" in md and "**Conclusions**" in md
     assert data[1]["label"] == "reference bandlimited" and data[1]["rmse_bandlimited"] == 0.0
     # Heat maps and contact sheet do not depend on timings: same rows, same bytes.
-    again = write_report(slope_rows, tmp_path / "again", scene_name="slope.toml", runs=1, frames=2)
+    again = write_texture_report(slope_rows, tmp_path / "again", scene_name="slope.toml", runs=1, frames=2)
     for p in again:
         if p.suffix == ".png" and p.name != "pareto.png":
             assert p.read_bytes() == (out / p.name).read_bytes(), p.name
@@ -359,7 +359,7 @@ def test_cli_other_failure_exits_1(tmp_path, monkeypatch):
     def boom(*a, **k):
         raise RuntimeError("kaboom")
 
-    monkeypatch.setattr("fourtex.analysis.compare.compare_scene", boom)
+    monkeypatch.setattr("fourtex.analysis.texture_compare.compare_scene", boom)
     res = CliRunner().invoke(compare, [str(SLOPE), "-o", str(tmp_path / "o"), "--size", "8x8"])
     assert res.exit_code == 1 and "error: compare failed: RuntimeError: kaboom" in res.output
 
@@ -380,7 +380,7 @@ def test_ties_flag_rows_closer_than_twice_the_floor():
     mask = np.ones((6, 6), bool)
 
     def row(label, img, truth=None):
-        from fourtex.analysis.compare import Row
+        from fourtex.analysis.results import Row
 
         m, err = truth_metrics(img, ref, mask, mask)
         r = Row(RowSpec(label, "ewa"), 1.0, [1.0], m.rmse, m.psnr, m.max_error, m.flicker, 36, img[0], err, mask,
