@@ -7,6 +7,8 @@ from pathlib import Path
 
 import click
 
+from fourtex.analysis.report import text_table
+from fourtex.analysis.rows import RowContext, choose_rows
 from fourtex.analysis.suites import suite_for
 from fourtex.cli.common import check_output_dir, parse_size
 from fourtex.core.errors import FourtexError
@@ -38,16 +40,22 @@ MAX_FRAMES = 64
 @click.option("--quick", is_flag=True,
               help=f"Reduced rows (trilinear, EWA, fourier at 3 n, OIIO peers), 1 run, 2 frames, "
                    f"at most {QUICK_SIZE} pixels on the long side unless --size is given.")
-def compare(scene, out_dir, runs, frames, size, quick):
+@click.option("--rows", "row_patterns", metavar="PATTERNS",
+              help="Only these rows (and the truths): comma-separated globs over row labels and filter "
+                   "names, chosen from the suite's whole table even with --quick, e.g. 'ewa,fourier n=*'.")
+@click.option("-q", "--quiet", is_flag=True, help="No progress bar and no output but errors.")
+def compare(scene, out_dir, runs, frames, size, quick, row_patterns, quiet):
     """Compare trilinear, EWA, Fourier sweeps and OpenImageIO against the reference on SCENE.
 
-    Writes results.json, results.md, contact_sheet.png, error_NN_*.png heat maps and
-    pareto.png into the output folder. Only the filtering over the scene's lookups is
-    timed (the same pixels for every row).
+    Writes report.html (one page with everything below), results.json, results.md,
+    contact_sheet.png, error_NN_*.png heat maps, frame_NN_*.png frames and pareto.png
+    into the output folder. Only the filtering over the scene's lookups is timed (the
+    same pixels for every row). Scenes with a normal map compare the bump methods,
+    scenes with a lens the depth-of-field methods.
 
     Example: fourtex compare samples/scenes/slope.toml -o out/slope --size 256x256
 
-    Exit status: 0 ok, 2 bad scene or arguments, 1 any other failure.
+    Exit status: 0 ok, 2 bad scene or arguments (an unknown --rows pattern), 1 any other failure.
     """
     check_output_dir(out_dir)
     runs = runs if runs is not None else (1 if quick else 3)
@@ -63,10 +71,15 @@ def compare(scene, out_dir, runs, frames, size, quick):
         if max(w, h) > QUICK_SIZE:
             f = QUICK_SIZE / max(w, h)
             sc = sc.with_size((max(1, round(w * f)), max(1, round(h * f))))
-
+    suite = suite_for(sc)
+    rows = None
+    if row_patterns is not None:
+        try:
+            rows = choose_rows(suite.rows, RowContext.for_scene(sc), row_patterns.split(","))
+        except ValueError as e:
+            _error(str(e), 2)
     try:
-        suite = suite_for(sc)
-        result = suite.run(sc, runs=runs, frames=frames, quick=quick)
+        result = suite.run(sc, runs=runs, frames=frames, quick=quick, rows=rows, progress=False if quiet else None)
     except FourtexError as e:
         _error(str(e), 2)
     except Exception as e:  # noqa: BLE001 - exit 1 with a message, not a traceback
@@ -76,16 +89,10 @@ def compare(scene, out_dir, runs, frames, size, quick):
             written = suite.write(result, out_dir, scene_name=scene.name, runs=runs, frames=frames)
     except (OSError, FourtexError) as e:
         _error(f"cannot write {out_dir}: {e}", 1)
-    truths = list(getattr(result.rows[0], "truths", {}) or {})[1:]
-    click.echo(f"{'row':<28s} {'seconds':>9s} {'RMSE':>9s} {'PSNR':>7s} {'flicker':>9s}"
-               + "".join(f" {'RMSE ' + t[:9]:>15s}" for t in truths))
-    for r in result.rows:
-        ps = "inf" if r.psnr == float("inf") else f"{r.psnr:.2f}"
-        click.echo(f"{r.label:<28s} {r.seconds:9.4f} {r.rmse:9.5f} {ps:>7s} {r.flicker:9.5f}"
-                   + "".join(f" {r.metric('rmse', t):15.5f}" for t in truths))
-    for r in result.rows:
-        extra = getattr(r, "extra", {}) or {}
-        if "noise_floor" in extra:
-            click.echo(f"noise floor ({extra['truth']}): {extra['noise_floor']:.3g} RMS, "
-                       f"{extra.get('unconverged', 0)} unconverged pixel(s)")
-    click.echo(f"wrote {len(written)} files to {out_dir}")
+    if quiet:
+        return
+    for line in text_table(result.rows):
+        click.echo(line)
+    for message in getattr(result, "messages", []):
+        click.echo(f"note: {message}")
+    click.echo(f"wrote {len(written)} files to {out_dir}; open {Path(out_dir) / 'report.html'}")

@@ -124,6 +124,35 @@ def memory_tmpdir(fallback):
     return d
 
 
+#: The browser the report-page tests drive: Debian's ``chromium`` package (no download at run time).
+CHROMIUM = "/usr/bin/chromium"
+#: Headless, sandbox-free (root in CI containers), and no background traffic of its own.
+CHROMIUM_ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
+                 "--disable-component-update", "--disable-sync", "--no-first-run"]
+
+
+def chromium_or_skip():
+    """``(sync_playwright, chromium path)`` for driving the browser, or skip the test saying what is missing.
+
+    With ``FOURTEX_REQUIRE_BROWSER=1`` (set in CI, which installs Debian's chromium) a
+    missing browser or Playwright package fails the test instead.
+    """
+    reason = None
+    try:
+        from playwright.sync_api import sync_playwright
+    except ImportError as e:
+        sync_playwright = None
+        reason = f"the browser tests need the playwright package ({e}): pip install playwright"
+    path = CHROMIUM if Path(CHROMIUM).exists() else shutil.which("chromium")
+    if reason is None and path is None:
+        reason = f"the browser tests need Chromium at {CHROMIUM} (apt-get install -y chromium)"
+    if reason is not None:
+        if os.environ.get("FOURTEX_REQUIRE_BROWSER") == "1":
+            pytest.fail(f"FOURTEX_REQUIRE_BROWSER=1 but {reason}")
+        pytest.skip(reason)
+    return sync_playwright, path
+
+
 def gl_or_skip():
     """The GL context's info, or skip the test with the reason none can be made.
 

@@ -5,4 +5,8 @@ new suite joins by being added to the first list, a module that only adds rows
 (``register_rows``) to the second (docs/architecture.md, "Adding compare rows or a suite").
 """
 
-from fourtex.analysis import bump_compare, compare, dof_compare, gl_rows, texture_compare  # noqa: F401  (suites)  # noqa: F401  (rows of the suites, the public face)
+# The suites first: each registers its row table, which the row modules of the second list add to.
+from fourtex.analysis import bump_compare, dof_compare, texture_compare  # noqa: F401
+
+# isort: split
+from fourtex.analysis import compare, gl_rows  # noqa: F401

@@ -41,7 +41,7 @@ import numpy as np
 
 from fourtex.analysis.measure import RowRun, check_counts, measure_rows
 from fourtex.analysis.metrics import rmse
-from fourtex.analysis.report import SuiteReport, write_report
+from fourtex.analysis.report import SuiteReport, Sweep, ranking, sweep_markdown, write_report
 from fourtex.analysis.report_files import save_figure, style_sweep_axes, write_json
 from fourtex.analysis.rows import ROW_TABLES, RowContext, RowSpec, RowTable, spec_of
 from fourtex.analysis.suites import SUITES, Suite
@@ -52,7 +52,7 @@ from fourtex.preview.pipeline import pan_shift, render
 
 __all__ = ["K_SWEEP", "SCALES", "QUICK_SCALES", "QUICK_REFERENCE", "BumpRow", "BUMP_ROWS", "BumpComparison",
            "is_bump_scene", "bump_rows", "with_bump", "crop_scene", "compare_bump_scene", "bump_notes",
-           "write_bump_report"]
+           "bump_sweeps", "write_bump_report"]
 
 #: SBM exemplar counts swept (the thesis's hardware went to 32).
 K_SWEEP = (1, 2, 4, 8, 16, 32)
@@ -114,7 +114,8 @@ class BumpComparison:
     rows: list
     k_sweep: list = field(default_factory=list)       # dicts: k, rmse, seconds
     scale_sweep: list = field(default_factory=list)   # dicts: scale, label, rmse, seconds
-    crop: int = 0
+    crop: int = 0                                     # the crop asked for
+    crop_size: tuple = (0, 0)                         # the crop rendered (W, H): at most the scene's size
 
 
 def is_bump_scene(scene) -> bool:
@@ -222,7 +223,7 @@ def compare_bump_scene(scene, *, rows=None, runs: int = 3, frames: int = 4, size
         small = crop_scene(full, crop)
         scale_sweep = _scale_sweep(small, [s for s in specs[1:] if "scale" in s.sweeps], scales,
                                    _quick_reference(small) if quick else small) if scales else []
-    return BumpComparison(out, k_sweep, scale_sweep, int(crop))
+    return BumpComparison(out, k_sweep, scale_sweep, int(crop), tuple(small.camera.size))
 
 
 def _render_row(scene, spec: BumpRow, runs: int, shifts, bar):
@@ -334,7 +335,7 @@ def _plots(result: BumpComparison, out: Path) -> list[Path]:
             a2.plot(xs, [d["seconds"] for d in pts], "o-", label=lab, color="black" if lab == "reference" else None)
         _sweep_axes(a1, a2, "scale (pattern repeats per surface)")
         a2.set_yscale("log")
-        a1.set_title(f"error versus scale ({result.crop}x{result.crop} centre crop)")
+        a1.set_title(f"error versus scale ({_crop(result)} centre crop)")
         a2.set_title("cost versus scale")
         fig.tight_layout()
         written.append(save_figure(fig, out / "error_vs_scale.png"))
@@ -360,37 +361,54 @@ def bump_notes(result: BumpComparison, *, runs: int) -> list[str]:
             "- **Flicker**: for each frame of the pan, error = render − that frame's reference; the per-pixel "
             "temporal standard deviation of the error, RMS over the pixels bump-mapped in every frame.",
             f"- **Sweeps**: `bump_sweeps.md` and `bump_sweeps.json`: error versus k (`error_vs_k.png`) and "
-            f"versus pattern scale on the central {result.crop}x{result.crop} pixels (`error_vs_scale.png`)."]
+            f"versus pattern scale on the central {_crop(result)} pixels (`error_vs_scale.png`)."]
+
+
+def _crop(result: BumpComparison) -> str:
+    w, h = result.crop_size if result.crop_size[0] else (result.crop, result.crop)
+    return f"{w}x{h}"
+
+
+def bump_sweeps(result: BumpComparison) -> list[Sweep]:
+    """The k and scale sweeps as tables, with their plots (``bump_sweeps.md`` and the page)."""
+    out = []
+    if result.k_sweep:
+        out.append(Sweep("SBM error versus k", ["k", "RMSE", "seconds"],
+                         [[d["k"], d["rmse"], d["seconds"]] for d in result.k_sweep], figure="error_vs_k.png"))
+    if result.scale_sweep:
+        labels = list(dict.fromkeys(d["label"] for d in result.scale_sweep if d["label"] != "reference"))
+        scales = list(dict.fromkeys(d["scale"] for d in result.scale_sweep))
+        rows = []
+        for sc in scales:
+            row = {d["label"]: d for d in result.scale_sweep if d["scale"] == sc}
+            rows.append([sc] + [row[lab]["rmse"] for lab in labels] + [row["reference"]["seconds"]])
+        out.append(Sweep(f"RMSE versus scale (central {_crop(result)} pixels)",
+                         ["scale"] + labels + ["reference s"], rows, figure="error_vs_scale.png"))
+    return out
 
 
 def write_bump_report(result: BumpComparison, out_dir, *, scene_name: str = "", runs: int = 3,
                       frames: int = 4) -> list[Path]:
     """The compare report (:func:`fourtex.analysis.report.write_report`) plus the sweep plots and tables."""
     out = Path(out_dir)
-    suite = SuiteReport(title="fourtex compare (bump)", measured="bump-mapped pixels", pixels="bump-mapped pixels",
-                        notes=bump_notes(result, runs=runs))
-    written = write_report(result.rows, out, scene_name=scene_name, runs=runs, frames=frames, suite=suite)
-    data = {"k_sweep": result.k_sweep, "scale_sweep": result.scale_sweep, "crop": result.crop}
-    written.append(write_json(out / "bump_sweeps.json", data))
-    lines = [f"# Bump sweeps: {scene_name}", "", "## SBM error versus k", "",
-             "| k | RMSE | seconds |", "|---:|---:|---:|"]
-    lines += [f"| {d['k']} | {d['rmse']:.5f} | {d['seconds']:.4f} |" for d in result.k_sweep]
-    if result.scale_sweep:
-        labels = list(dict.fromkeys(d["label"] for d in result.scale_sweep if d["label"] != "reference"))
-        scales = list(dict.fromkeys(d["scale"] for d in result.scale_sweep))
-        lines += ["", f"## RMSE versus scale (central {result.crop}x{result.crop} pixels)", "",
-                  "| scale | " + " | ".join(labels) + " | reference s |",
-                  "|---:|" + "---:|" * (len(labels) + 1)]
-        for s in scales:
-            row = {d["label"]: d for d in result.scale_sweep if d["scale"] == s}
-            lines.append(f"| {s:g} | " + " | ".join(f"{row[lab]['rmse']:.5f}" for lab in labels)
-                         + f" | {row['reference']['seconds']:.3f} |")
+    out.mkdir(parents=True, exist_ok=True)
+    data = {"k_sweep": result.k_sweep, "scale_sweep": result.scale_sweep, "crop": result.crop,
+            "crop_size": list(result.crop_size)}
+    written = [write_json(out / "bump_sweeps.json", data)]
+    sweeps = bump_sweeps(result)
+    lines = [f"# Bump sweeps: {scene_name}", ""]
+    for sw in sweeps:
+        lines += sweep_markdown(sw)
     p = out / "bump_sweeps.md"
     with atomic_path(p) as tmp:
-        tmp.write_text("\n".join(lines) + "\n", encoding="utf-8")
+        tmp.write_text("\n".join(lines), encoding="utf-8")
     written.append(p)
     written += _plots(result, out)
-    return written
+    suite = SuiteReport(title="fourtex compare (bump)", measured="bump-mapped pixels", pixels="bump-mapped pixels",
+                        notes=bump_notes(result, runs=runs), sweeps=sweeps,
+                        conclusion=ranking(result.rows, [r for r in result.rows if "truth" not in r.extra]),
+                        time="bump + lighting stage time of the frame, s (median)")
+    return written + write_report(result.rows, out, scene_name=scene_name, runs=runs, frames=frames, suite=suite)
 
 
 SUITES.register("bump", Suite("bump", 10, is_bump_scene, functools.partial(compare_bump_scene, progress=None),

@@ -44,9 +44,9 @@ import numpy as np
 from fourtex.analysis.measure import RowRun, check_counts, measure_rows
 from fourtex.analysis.metrics import max_error, psnr, rmse
 from fourtex.analysis.plots import save_png
-from fourtex.analysis.report import SuiteReport, write_report
+from fourtex.analysis.report import Column, SuiteReport, Sweep, image_notes, ranking, tie_marks, write_report
 from fourtex.analysis.report_files import save_figure, style_sweep_axes, write_json
-from fourtex.analysis.results import fmt
+from fourtex.analysis.results import TIE_FLOORS, fmt
 from fourtex.analysis.rows import ROW_TABLES, RowContext, RowSpec, RowTable, spec_of
 from fourtex.analysis.suites import SUITES, Suite
 from fourtex.core.errors import FourtexError
@@ -56,7 +56,8 @@ from fourtex.preview.stages.dof import dof_settings
 
 __all__ = ["LAYER_SWEEP", "APERTURE_SCALES", "QUICK_APERTURE_SCALES", "SWEEP_SIZE", "QUICK_SAMPLES", "DofRow",
            "DOF_ROWS", "DofComparison", "is_dof_scene", "with_dof", "dof_rows", "compare_dof_scene", "headline",
-           "dof_markdown", "write_dof_report"]
+           "dof_notes", "dof_sweeps", "conclusion", "dof_markdown",
+           "write_dof_report"]
 
 #: A-buffer layers swept.
 LAYER_SWEEP = (1, 2, 4, 8)
@@ -243,7 +244,11 @@ def compare_dof_scene(scene, *, rows=None, runs: int = 3, frames: int = 4, size=
         if "abuffer" in info:
             extra["abuffer"] = info["abuffer"].stats
         if spec is REFERENCE:
-            extra["convergence"] = info["convergence"].to_json()
+            conv = info["convergence"].to_json()
+            # The half-sample estimate's RMS distance estimates the reference's own RMS error:
+            # its noise floor, so rows closer than twice it are tied (docs/ground-truths.md).
+            extra.update(convergence=conv, truth="reference", noise_floor=conv["rms_error"],
+                         max_error_estimate=conv["max_error"], unconverged=0)
         return RowRun(times, imgs, None, extra)
 
     full = np.ones(scene.camera.size[::-1], dtype=bool)
@@ -311,25 +316,67 @@ def headline(result: DofComparison) -> list[str]:
     return out
 
 
+def dof_notes() -> list[str]:
+    """How the depth-of-field suite times and measures its rows: the notes of ``results.md`` and the page."""
+    return ["- **Timing**: the whole render of the frame (geometry, texture filtering, shading, depth of field), "
+            "median of the timed runs after an untimed warm-up (numba compilation, in-memory pre-processing); "
+            "`dof s` is the depth-of-field stage alone. The pinhole row is the same frame without a lens.",
+            "- **Metrics** in linear light (PSNR peak 1) over every pixel, and over the **see-through mask**: "
+            "pixels whose nearest surface is an out-of-focus foreground (in front of the plane of focus, circle "
+            "of confusion >= 2 px) with another surface behind it, within half a circle of confusion of its "
+            "silhouette (`see_through_mask.png`). There the lens sees past the foreground; one layer cannot.",
+            "- **Reference**: thin-lens ray tracing, stratified concentric-disk lens samples, each ray with its own "
+            "texture footprint; its own RMS error is estimated from the half-sample estimate: that is the noise "
+            f"floor, and rows whose frame RMSEs differ by less than {TIE_FLOORS:g}x it are marked ≈.",
+            "- **Flicker**: per-pixel temporal standard deviation of (render − that frame's reference) over the "
+            "pan, RMS over the frame (includes the reference's own noise).",
+            "- docs/dof.md describes the methods, the mask and the culling."]
+
+
+def dof_sweeps(result: DofComparison) -> list[Sweep]:
+    """The layers and aperture sweeps as tables (with their plots) for the page."""
+    out = []
+    if result.layer_sweep:
+        out.append(Sweep("Error versus layers", ["layers", "RMSE", "RMSE mask", "seconds"],
+                         [[d["layers"], d["rmse"], d["rmse_mask"], d["seconds"]] for d in result.layer_sweep],
+                         figure="error_vs_layers.png"))
+    if result.aperture_sweep:
+        out.append(Sweep("Error versus aperture", ["aperture", "row", "RMSE", "RMSE mask", "mask pixels"],
+                         [[d["aperture"], d["label"], d["rmse"], d["rmse_mask"], d["mask_pixels"]]
+                          for d in result.aperture_sweep], figure="error_vs_aperture.png"))
+    return out
+
+
+def conclusion(result: DofComparison) -> str:
+    """The ranking of every row under the reference (ties marked), then each aperture-sweep row against gather."""
+    line = ranking(result.rows, [r for r in result.rows if "truth" not in r.extra])
+    return " ".join([line] + [x for x in headline(result) if x])
+
+
 def dof_markdown(result: DofComparison, *, scene_name: str = "", runs: int = 3, frames: int = 4) -> str:
     """``results.md``: every row with frame and see-through metrics, the sweeps and the notes."""
     rows = result.rows
     ref = rows[0]
     H, W = ref.image.shape[:2]
     conv = result.reference
+    marks = tie_marks(rows)
     lines = [f"# fourtex compare (depth of field): {scene_name}", "",
              f"{W}x{H} pixels, {int(result.mask.sum())} in the see-through mask, {runs} timed run(s) per row "
              f"(reference: 1), flicker over {frames} frame(s) of a sub-pixel pan. Reference: "
              f"{conv.get('samples')} lens rays per pixel, estimated RMS error {fmt(conv.get('rms_error'), 3)} "
-             f"(full versus half estimate).", "",
-             "| # | row | seconds | dof s | ×ref time | RMSE | PSNR dB | max error | RMSE mask | PSNR mask | flicker |",
-             "|---:|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
+             f"(full versus half estimate).", ""]
+    line = ranking(rows, [r for r in rows if "truth" not in r.extra])
+    if line:
+        lines += [line, ""]
+    lines += ["| # | row | seconds | dof s | ×ref time | RMSE | PSNR dB | max error | RMSE mask | PSNR mask | flicker "
+              "| ≈ (tied within the noise floor) |",
+              "|---:|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|"]
     for i, r in enumerate(rows):
         rel = r.seconds / ref.seconds if ref.seconds > 0 else math.nan
         e = r.extra
         lines.append(f"| {i} | {r.label} | {r.seconds:.4g} | {e.get('dof_seconds', 0.0):.4g} | {rel:.3g} | "
                      f"{fmt(r.rmse)} | {fmt(r.psnr, 4)} | {fmt(r.max_error)} | {fmt(e.get('rmse_mask'))} | "
-                     f"{fmt(e.get('psnr_mask'), 4)} | {fmt(r.flicker)} |")
+                     f"{fmt(e.get('psnr_mask'), 4)} | {fmt(r.flicker)} | {marks[i]} |")
     lines += ["", "## Error versus layers", "", "| layers | RMSE | RMSE mask | seconds |", "|---:|---:|---:|---:|"]
     lines += [f"| {d['layers']} | {fmt(d['rmse'])} | {fmt(d['rmse_mask'])} | {d['seconds']:.4g} |"
               for d in result.layer_sweep]
@@ -339,20 +386,7 @@ def dof_markdown(result: DofComparison, *, scene_name: str = "", runs: int = 3, 
         lines += [f"| {d['aperture']:.4g} | {d['label']} | {fmt(d['rmse'])} | {fmt(d['rmse_mask'])} | "
                   f"{d['mask_pixels']} |" for d in result.aperture_sweep]
     lines += headline(result)
-    lines += ["", "## Notes", "",
-              "- **Timing**: the whole render of the frame (geometry, texture filtering, shading, depth of field), "
-              "median of the timed runs after an untimed warm-up (numba compilation, in-memory pre-processing); "
-              "`dof s` is the depth-of-field stage alone. The pinhole row is the same frame without a lens.",
-              "- **Metrics** in linear light (PSNR peak 1) over every pixel, and over the **see-through mask**: "
-              "pixels whose nearest surface is an out-of-focus foreground (in front of the plane of focus, circle "
-              "of confusion >= 2 px) with another surface behind it, within half a circle of confusion of its "
-              "silhouette (`see_through_mask.png`). There the lens sees past the foreground; one layer cannot.",
-              "- **Reference**: thin-lens ray tracing, stratified concentric-disk lens samples, each ray with its own "
-              "texture footprint; its own error is estimated from the half-sample estimate (above).",
-              "- **Flicker**: per-pixel temporal standard deviation of (render − that frame's reference) over the "
-              "pan, RMS over the frame (includes the reference's own noise).",
-              "- **Heat maps** (`error_NN_*.png`): max over channels of |render − reference|, inferno on 0…0.1.",
-              "- docs/dof.md describes the methods, the mask and the culling."]
+    lines += ["", "## Notes", ""] + dof_notes() + image_notes(rows)
     return "\n".join(lines) + "\n"
 
 
@@ -398,22 +432,33 @@ def _plots(result: DofComparison, out: Path) -> list[Path]:
     return written
 
 
+#: The page's own columns for the depth-of-field rows.
+DOF_COLUMNS = [Column("dof s", lambda r: r.extra.get("dof_seconds"), 4),
+               Column("RMSE mask", lambda r: r.extra.get("rmse_mask")),
+               Column("PSNR mask", lambda r: r.extra.get("psnr_mask"), 4),
+               Column("max mask", lambda r: r.extra.get("max_error_mask"))]
+
+
 def write_dof_report(result: DofComparison, out_dir, *, scene_name: str = "", runs: int = 3,
                      frames: int = 4) -> list[Path]:
     """The compare report with a depth-of-field ``results.md``, the sweeps, the mask and the plots."""
     out = Path(out_dir)
-    suite = SuiteReport(title="fourtex compare (depth of field)", measured="pixels", pixels="pixels",
-                        markdown=dof_markdown(result, scene_name=scene_name, runs=runs, frames=frames))
-    written = write_report(result.rows, out, scene_name=scene_name, runs=runs, frames=frames, suite=suite)
+    out.mkdir(parents=True, exist_ok=True)
     data = {"layer_sweep": result.layer_sweep, "aperture_sweep": result.aperture_sweep,
             "mask_pixels": int(result.mask.sum()), "reference": result.reference}
-    written.append(write_json(out / "dof_sweeps.json", data))
+    written = [write_json(out / "dof_sweeps.json", data)]
     p = out / "see_through_mask.png"
     m = np.where(result.mask, 255, 0).astype(np.uint8)
     save_png(p, np.repeat(m[:, :, None], 3, axis=2))
     written.append(p)
     written += _plots(result, out)
-    return written
+    suite = SuiteReport(title="fourtex compare (depth of field)", measured="pixels", pixels="pixels",
+                        notes=dof_notes(), conclusion=conclusion(result), sweeps=dof_sweeps(result),
+                        markdown=dof_markdown(result, scene_name=scene_name, runs=runs, frames=frames),
+                        columns=DOF_COLUMNS, time="whole render of the frame, s (median)",
+                        figures=[("see_through_mask.png", f"see-through mask ({int(result.mask.sum())} pixels, "
+                                                          "white): where the metrics `... mask` are taken")])
+    return written + write_report(result.rows, out, scene_name=scene_name, runs=runs, frames=frames, suite=suite)
 
 
 SUITES.register("dof", Suite("dof", 20, is_dof_scene, functools.partial(compare_dof_scene, progress=None),

@@ -1,33 +1,21 @@
 """Compare rows of the OpenGL filters (gl-trilinear, gl-aniso, gl-fourier) when a context can be made (docs/gpu.md).
 
 The rows name the filters by their registry names, so this module does not import
-:mod:`fourtex.gpu` (a peer layer): the lazily registered filter is looked up, and its
-``device()`` says which renderer runs it -- or raises, and the reason goes into the
-report instead of the rows.
+:mod:`fourtex.gpu` (a peer layer): :func:`fourtex.analysis.machine.gl_status` looks up the
+lazily registered filter, whose ``device()`` says which renderer runs it -- or raises, and
+the reason goes into the report instead of the rows.
 """
 
 from __future__ import annotations
 
-import fourtex.sampling.filters as F
+from fourtex.analysis.machine import gl_status
 from fourtex.analysis.rows import RowContext, RowSpec, register_rows
 
-__all__ = ["GL_FILTER_NAMES", "GL_N_SWEEP", "gl_status", "gl_rows", "gl_notes"]
+__all__ = ["GL_FILTER_NAMES", "GL_N_SWEEP", "gl_rows", "gl_notes"]
 
 GL_FILTER_NAMES = ("gl-trilinear", "gl-aniso", "gl-fourier")
 #: Frequencies per set of the gl-fourier rows (capped by what is stored); --quick keeps 64.
 GL_N_SWEEP = (8, 64, 256)
-
-_STATUS: dict = {}
-
-
-def gl_status() -> tuple[str | None, str]:
-    """``(renderer, "")`` when the GL filters can run, else ``(None, reason)``; probed once per process."""
-    if "status" not in _STATUS:
-        try:
-            _STATUS["status"] = (str(F.get_filter("gl-fourier").device()), "")
-        except (ValueError, RuntimeError) as e:  # extra missing / no context
-            _STATUS["status"] = (None, " ".join(str(e).split()))
-    return _STATUS["status"]
 
 
 def gl_rows(ctx: RowContext) -> list[RowSpec]:

@@ -57,11 +57,7 @@ from fourtex.sampling.filters import SampleCapWarning
 from fourtex.sampling.oiio_peer import build_tx, sample_oiio
 
 __all__ = ["RowRun", "measure_rows", "measured_row", "truth_metrics", "check_counts", "progress_bar", "PEERS",
-           "DEFAULT_STORED", "stored_frequencies", "compare_scene"]
-
-#: Frequencies stored per bin by the in-memory pre-processing when none is asked for.
-DEFAULT_STORED = 256
-
+           "compare_scene"]
 
 # --------------------------------------------------------------------------- the engine
 
@@ -316,21 +312,6 @@ def _warm(fns, frame: _Frame, spec: RowSpec, sigma: float):
                        **spec.options)
 
 
-def stored_frequencies(scene) -> int:
-    """Frequencies stored per bin for the scene's textures (bundles limit it; else 256)."""
-    stored = DEFAULT_STORED
-    for obj in scene.objects:
-        b = getattr(obj.texture, "bundle", None) if obj.texture is not None else None
-        if b is not None:
-            try:
-                stored = min(stored, int(b.sets.kx.shape[1]))
-            except AttributeError:
-                n = (getattr(b, "params", {}) or {}).get("frequencies")
-                if isinstance(n, int):
-                    stored = min(stored, n)
-    return stored
-
-
 def _pan_frames(scene, frames: int, pan):
     """Trace every frame of the pan; returns (frames, textures by object)."""
     traced = [_trace(scene, pan_shift(f, frames, pan)) for f in range(frames)]
@@ -397,7 +378,7 @@ def _lookup_runner(textures: dict, traced: list, sigma: float, truth_of: dict):
 def _row_specs(scene, rows, truth_rows: list) -> list[RowSpec]:
     """The rows to run: the truths first, then ``rows`` (default: the texture suite's row table), de-duplicated."""
     if rows is None:
-        rows = row_table("texture").rows(RowContext(quick=False, stored=stored_frequencies(scene), scene=scene))
+        rows = row_table("texture").rows(RowContext.for_scene(scene))
     keys = {r.key for r in truth_rows}
     return dedupe(list(truth_rows) + [r for r in rows if r.key not in keys])
 

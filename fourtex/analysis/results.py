@@ -16,10 +16,12 @@ import numpy as np
 
 from fourtex.analysis.rows import RowSpec, jsonable
 
-__all__ = ["TruthMetrics", "Row", "TIE_FLOORS", "truth_names", "noise_floors", "ties", "tie_order", "fmt"]
+__all__ = ["TruthMetrics", "Row", "TIE_FLOORS", "SHORT", "truth_names", "noise_floors", "ties", "tie_order", "fmt"]
 
 #: Two rows whose RMSEs differ by less than this many noise floors are reported as tied.
 TIE_FLOORS = 2.0
+#: Short names of the truths in table headers.
+SHORT = {"bilinear": "bil", "bandlimited": "bl"}
 
 
 @dataclass(frozen=True)

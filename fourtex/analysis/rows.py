@@ -18,7 +18,7 @@ lines``, if given, adds lines to that suite's report (e.g. which device ran the 
 or why there are none). The module is listed in :mod:`fourtex.analysis` so it is
 imported (docs/architecture.md, "Adding compare rows or a suite").
 
-``fourtex compare --rows`` picks rows by glob (:func:`select_rows`).
+``fourtex compare --rows`` picks rows by glob from a suite's whole table (:func:`choose_rows`).
 """
 
 from __future__ import annotations
@@ -31,8 +31,9 @@ import numpy as np
 
 from fourtex.core.registry import Registry
 
-__all__ = ["RowSpec", "REFERENCE_ROW", "BANDLIMITED_ROW", "TRUTHS", "RowContext", "RowTable", "ROW_TABLES",
-           "register_rows", "unregister_rows", "row_table", "spec_of", "dedupe", "select_rows", "jsonable"]
+__all__ = ["RowSpec", "REFERENCE_ROW", "BANDLIMITED_ROW", "TRUTHS", "DEFAULT_STORED", "stored_frequencies",
+           "RowContext", "RowTable", "ROW_TABLES", "register_rows", "unregister_rows", "row_table", "spec_of", "dedupe",
+           "choose_rows", "select_rows", "jsonable"]
 
 
 @dataclass(frozen=True)
@@ -107,6 +108,25 @@ def jsonable(v):
     return repr(v)
 
 
+#: Frequencies stored per bin by the in-memory pre-processing when none is asked for.
+DEFAULT_STORED = 256
+
+
+def stored_frequencies(scene) -> int:
+    """Frequencies stored per bin for the scene's textures (bundles limit it; else :data:`DEFAULT_STORED`)."""
+    stored = DEFAULT_STORED
+    for obj in scene.objects:
+        b = getattr(obj.texture, "bundle", None) if obj.texture is not None else None
+        if b is not None:
+            try:
+                stored = min(stored, int(b.sets.kx.shape[1]))
+            except AttributeError:
+                n = (getattr(b, "params", {}) or {}).get("frequencies")
+                if isinstance(n, int):
+                    stored = min(stored, n)
+    return stored
+
+
 @dataclass(frozen=True)
 class RowContext:
     """What a row provider may depend on.
@@ -123,8 +143,13 @@ class RowContext:
     """
 
     quick: bool = False
-    stored: int = 256
+    stored: int = DEFAULT_STORED
     scene: Any = None
+
+    @classmethod
+    def for_scene(cls, scene, quick: bool = False) -> RowContext:
+        """The context of ``scene``: its textures' stored frequencies, and ``quick``."""
+        return cls(quick=bool(quick), stored=stored_frequencies(scene), scene=scene)
 
 
 def spec_of(row) -> RowSpec:
@@ -237,6 +262,24 @@ def dedupe(rows) -> list:
         labels.add(spec.label)
         out.append(r)
     return out
+
+
+def choose_rows(table: RowTable, ctx: RowContext, patterns) -> list:
+    """The rows of ``table`` (all of them, whatever ``ctx.quick``) that match ``patterns`` (:func:`select_rows`).
+
+    Raises
+    ------
+    ValueError
+        A pattern matches no row: the message names the patterns and lists the rows.
+    """
+    rows = table.rows(RowContext(quick=False, stored=ctx.stored, scene=ctx.scene))
+    chosen, unknown = select_rows(rows, patterns)
+    if unknown or not chosen:
+        what = ", ".join(repr(p) for p in unknown) if unknown else "the patterns given"
+        raise ValueError(f"--rows: {what} match(es) no row of the {table.suite} suite; its rows are: "
+                         + ", ".join(spec_of(r).label for r in rows)
+                         + " (patterns are globs over row labels and filter names, comma-separated)")
+    return chosen
 
 
 def select_rows(rows, patterns) -> tuple[list, list[str]]:

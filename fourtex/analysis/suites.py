@@ -29,9 +29,11 @@ class Suite:
     applies : callable
         ``applies(scene) -> bool``.
     run : callable
-        ``run(scene, *, runs, frames, quick, rows=None) -> result``; ``rows`` (a list of the
-        suite's rows) replaces its row table's; ``result.rows`` is the list of measured
-        rows (:class:`fourtex.analysis.results.Row`, the truths first).
+        ``run(scene, *, runs, frames, quick, rows=None, progress=None) -> result``; ``rows``
+        (a list of the suite's rows) replaces its row table's; ``progress`` as in
+        :func:`fourtex.analysis.measure.measure_rows`; ``result.rows`` is the list of
+        measured rows (:class:`fourtex.analysis.results.Row`, the truths first), and
+        ``result.messages`` (optional) one-line notes the command prints.
     write : callable
         ``write(result, out_dir, *, scene_name, runs, frames) -> list of written paths``.
     rows : RowTable, optional

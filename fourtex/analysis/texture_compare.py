@@ -27,15 +27,15 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from fourtex.analysis.measure import DEFAULT_STORED, compare_scene, stored_frequencies
+from fourtex.analysis.measure import PEERS, compare_scene
 from fourtex.analysis.metrics import max_error, rmse
-from fourtex.analysis.report import SuiteReport, ranking, write_report
-from fourtex.analysis.results import Row, truth_names
-from fourtex.analysis.rows import ROW_TABLES, RowContext, RowSpec, RowTable
+from fourtex.analysis.report import SuiteReport, Sweep, ranking, write_report
+from fourtex.analysis.results import SHORT, Row, truth_names
+from fourtex.analysis.rows import DEFAULT_STORED, ROW_TABLES, RowContext, RowSpec, RowTable
 from fourtex.analysis.suites import SUITES, Suite
 
 __all__ = ["N_SWEEP", "HARSHNESS_SWEEP", "SWEEP_N", "FOURIER_DEFAULTS", "TEXTURE_ROWS", "builtin_rows",
-           "default_rows", "row_notes", "texture_notes", "key_rows", "conclusions", "sweep_notes",
+           "default_rows", "row_notes", "texture_notes", "key_rows", "conclusions", "sweeps", "capped_rows_note",
            "TextureComparison", "run_texture_suite", "write_texture_report"]
 
 #: Frequencies per set swept for the fourier filter (the thesis's hardware cap was 256).
@@ -91,7 +91,7 @@ def builtin_rows(ctx: RowContext) -> list[RowSpec]:
 
 #: The texture suite's rows: the built-in provider first, then every ``register_rows(..., suite="texture")``.
 TEXTURE_ROWS = ROW_TABLES.register("texture", RowTable("texture", RowSpec))
-TEXTURE_ROWS.register("builtin", builtin_rows)
+TEXTURE_ROWS.register("builtin", builtin_rows, notes=lambda rows, ctx: capped_rows_note(ctx))
 
 
 def default_rows(*, stored: int = DEFAULT_STORED, quick: bool = False) -> list[RowSpec]:
@@ -122,12 +122,13 @@ def texture_notes(rows: list[Row], *, runs: int, reference_runs: int | None) -> 
                 "(`reconstruction=\"bandlimited\"`)" if "bandlimited" in names else "")
              + ". A truth's error against itself is 0 by definition.",
              "- **Flicker**: for each frame of the pan, error = render − that frame's reference; the "
-             "per-pixel temporal standard deviation of the error, RMS over the pixels textured in every frame.",
-             "- **OpenImageIO peers** (`oiio-trilinear`, `oiio-aniso`) sample a `maketx` texture of the same "
-             "source (float, periodic wrap, box filter) through `TextureSystem` with the same s, t and "
-             "derivatives (2 sigma J, see `fourtex.sampling.oiio_peer`). Their time includes **one Python call per "
-             "pixel** (the Python binding has no batched call), so it overstates what OIIO costs inside a "
-             "C++ renderer; OIIO always computes in float32."]
+             "per-pixel temporal standard deviation of the error, RMS over the pixels textured in every frame."]
+    if any(r.spec.filter_name in PEERS for r in rows):
+        lines.append("- **OpenImageIO peers** (`oiio-trilinear`, `oiio-aniso`) sample a `maketx` texture of the "
+                     "same source (float, periodic wrap, box filter) through `TextureSystem` with the same s, t "
+                     "and derivatives (2 sigma J, see `fourtex.sampling.oiio_peer`). Their time includes **one "
+                     "Python call per pixel** (the Python binding has no batched call), so it overstates what "
+                     "OIIO costs inside a C++ renderer; OIIO always computes in float32.")
     pairs = []
     for r in rows:
         if r.spec.precision != "float32":
@@ -162,42 +163,52 @@ def conclusions(rows: list[Row]) -> str:
     return ranking(rows, key_rows(rows))
 
 
-def sweep_notes(rows: list[Row]) -> list[str]:
-    """The sweeps section: fourier n, harshness, hybrid K, ranking, and the baselines, under every truth."""
+def sweeps(rows: list[Row]) -> list[Sweep]:
+    """The texture suite's sweeps: fourier n, harshness, hybrid K, ranking, and the baselines, under every truth."""
     out = []
     fr = [r for r in rows if r.spec.filter_name == "fourier" and r.spec.precision == "float64"]
     names = truth_names(rows) or [None]
+    short = [SHORT.get(t, t) if len(names) > 1 else "" for t in names]
+    columns = ([f"RMSE {s}".strip() for s in short] + [f"flicker {s}".strip() for s in short] + ["seconds"])
 
-    def both(r, m, digits=4):
-        return " / ".join(f"{r.metric(m, t):.{digits}g}" for t in names)
+    def cells(r):
+        return ([r.metric("rmse", t) for t in names] + [r.metric("flicker", t) for t in names] + [r.seconds])
 
-    def line(title, sel, key):
+    def sweep(title, param, sel, key, note=""):
         if len(sel) < 2:
             return
-        vals = "; ".join(f"{key(r)}: RMSE {both(r, 'rmse')}, flicker {both(r, 'flicker')}, {r.seconds:.3g} s"
-                         for r in sel)
         bests = " / ".join(key(min(sel, key=lambda r: r.metric("rmse", t))) for t in names)
         calms = " / ".join(key(min(sel, key=lambda r: r.metric("flicker", t))) for t in names)
-        out.append(f"- **{title}** — {vals}. Lowest RMSE: {bests}; lowest flicker: {calms}.")
+        under = f" (under {' / '.join(names)})" if len(names) > 1 else ""
+        out.append(Sweep(title, [param] + columns, [[key(r)] + cells(r) for r in sel],
+                         summary=f"Lowest RMSE{under}: {bests}; lowest flicker: {calms}." + note))
 
-    if len(names) > 1:
-        out.append("Values are given as " + " / ".join(names) + " truth.")
-    line("frequencies n", [r for r in fr if "n" in r.spec.sweeps], lambda r: f"n={r.spec.options['frequencies']}")
-    line("harshness c", [r for r in fr if "harshness" in r.spec.sweeps],
-         lambda r: f"c={r.spec.options.get('harshness', FOURIER_DEFAULTS['harshness'])}")
+    sweep("Frequencies n", "n", [r for r in fr if "n" in r.spec.sweeps], lambda r: f"n={r.spec.options['frequencies']}")
+    sweep("Harshness c", "c", [r for r in fr if "harshness" in r.spec.sweeps],
+          lambda r: f"c={r.spec.options.get('harshness', FOURIER_DEFAULTS['harshness'])}")
     ks = [r for r in fr if "K" in r.spec.sweeps]
-    line("hybrid K", ks,
-         lambda r: f"K={r.spec.options.get('fourier_from_level', FOURIER_DEFAULTS['fourier_from_level'])}")
-    if len(ks) > 1 and all(np.array_equal(ks[0].image, r.image) for r in ks[1:]):
-        out.append("  - The K rows render identical images: no pixel of this scene at this size reads "
-                   "level 0 (every LOD >= 1), where K = 0 and K = 1 differ. Render larger or closer to see K.")
-    line("ranking", [r for r in fr if "rank" in r.spec.sweeps],
-         lambda r: r.spec.options.get("rank", FOURIER_DEFAULTS["rank"]))
-    base = {r.label: r for r in rows}
-    if "trilinear" in base and "ewa" in base:
-        out.append(f"- **baselines** — trilinear RMSE {both(base['trilinear'], 'rmse')}, "
-                   f"EWA {both(base['ewa'], 'rmse')}.")
+    same = len(ks) > 1 and all(np.array_equal(ks[0].image, r.image) for r in ks[1:])
+    sweep("Hybrid K", "K", ks,
+          lambda r: f"K={r.spec.options.get('fourier_from_level', FOURIER_DEFAULTS['fourier_from_level'])}",
+          " The K rows render identical images: no pixel of this scene at this size reads level 0 (every "
+          "LOD >= 1), where K = 0 and K = 1 differ. Render larger or closer to see K." if same else "")
+    sweep("Ranking", "rank", [r for r in fr if "rank" in r.spec.sweeps],
+          lambda r: r.spec.options.get("rank", FOURIER_DEFAULTS["rank"]))
+    base = [r for r in rows if "baseline" in r.spec.sweeps]
+    if base:
+        out.append(Sweep("Baselines", ["row"] + columns, [[r.label] + cells(r) for r in base]))
     return out
+
+
+def capped_rows_note(ctx: RowContext) -> list[str]:
+    """Why Fourier rows above what the textures store are not run (none when nothing is capped)."""
+    skipped = [n for n in N_SWEEP if n > ctx.stored]
+    if not skipped:
+        return []
+    names = ", ".join(f"`fourier n={n}`" for n in skipped)
+    return [f"- **Fourier rows capped**: the scene's textures store {ctx.stored} frequencies per bin, so "
+            f"{names} (and GL rows above n = {ctx.stored}) are not run; pre-process the bundles with "
+            f"`--frequencies {N_SWEEP[-1]}` to measure them."]
 
 
 def write_texture_report(rows: list[Row], out_dir, *, scene_name: str = "", runs: int = 3, frames: int = 4,
@@ -208,25 +219,31 @@ def write_texture_report(rows: list[Row], out_dir, *, scene_name: str = "", runs
     """
     suite = SuiteReport(title="fourtex compare", measured="textured lookups", pixels="textured pixels",
                         notes=texture_notes(rows, runs=runs, reference_runs=reference_runs) + list(notes),
-                        conclusion=conclusions(rows), sweeps=sweep_notes(rows))
+                        conclusion=conclusions(rows), sweeps=sweeps(rows))
     return write_report(rows, out_dir, scene_name=scene_name, runs=runs, frames=frames,
                         reference_runs=reference_runs, suite=suite)
 
 
 @dataclass
 class TextureComparison:
-    """The texture suite's result: the measured rows, reference first, and the row providers' notes."""
+    """The texture suite's result: the measured rows (reference first), the row providers' notes
+    (markdown lines) and one-line messages for the terminal (e.g. rows that could not run)."""
 
     rows: list
     notes: list = field(default_factory=list)
+    messages: list = field(default_factory=list)
 
 
-def run_texture_suite(scene, *, runs: int, frames: int, quick: bool, rows=None) -> TextureComparison:
+def run_texture_suite(scene, *, runs: int, frames: int, quick: bool, rows=None,
+                      progress: bool | None = None) -> TextureComparison:
     """The suite's ``run``: the rows of the table (or ``rows``) through :func:`compare_scene`."""
-    ctx = RowContext(quick=quick, stored=stored_frequencies(scene), scene=scene)
+    ctx = RowContext.for_scene(scene, quick)
     rows = TEXTURE_ROWS.rows(ctx) if rows is None else rows
-    measured = compare_scene(scene, rows=rows, runs=runs, frames=frames, progress=None)
-    return TextureComparison(measured, TEXTURE_ROWS.notes(measured, ctx))
+    measured = compare_scene(scene, rows=rows, runs=runs, frames=frames, progress=progress)
+    skipped = [n for n in N_SWEEP if n > ctx.stored]
+    messages = [f"fourier n={', n='.join(map(str, skipped))} not run: the scene's textures store {ctx.stored} "
+                "frequencies per bin"] if skipped else []
+    return TextureComparison(measured, TEXTURE_ROWS.notes(measured, ctx), messages)
 
 
 def _write(result: TextureComparison, out_dir, *, scene_name: str, runs: int, frames: int):

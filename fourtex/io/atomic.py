@@ -34,7 +34,7 @@ from pathlib import Path
 from fourtex.core.errors import FourtexError
 from fourtex.io.files import describe_mode
 
-__all__ = ["atomic_path", "atomic_open", "atomic_write", "atomic_dir", "atomic_group", "replace_dir",
+__all__ = ["atomic_path", "atomic_open", "atomic_write", "atomic_dir", "atomic_group", "written", "replace_dir",
            "file_mode", "dir_mode", "check_replaceable"]
 
 
@@ -130,6 +130,21 @@ def atomic_group():
         for tmp, _ in pending[i:]:
             tmp.unlink(missing_ok=True)
         raise
+
+
+def written(path) -> Path:
+    """The file that holds what ``path`` will contain: inside :func:`atomic_group`, the temporary that
+    the group will rename onto ``path`` if ``path`` was written in it (the latest one), else ``path``.
+
+    Lets a step read back what an earlier step of the same group wrote (a report page
+    embedding the images written before it).
+    """
+    path = Path(path)
+    want = os.path.abspath(path)
+    for tmp, dest in reversed(_GROUP.get() or []):
+        if os.path.abspath(dest) == want:
+            return tmp
+    return path
 
 
 @contextmanager

@@ -260,13 +260,22 @@ def test_write_report_writes_every_file(slope_rows, tmp_path):
 
     sheet = Image.open(out / "contact_sheet.png")
     assert sheet.mode == "RGB" and sheet.size[0] >= 4 * SIZE[0]
-    heat = Image.open(out / heat_filename(2, slope_rows[2]))
-    assert heat.size == (2 * SIZE[0] + 4, SIZE[1])  # one panel per truth, 4 px apart
-    # The right panel is the band-limited error, the left the bilinear one.
-    from fourtex.analysis.plots import heat_image
+    from fourtex.analysis.plots import BAR_HEIGHT, BAR_LABELS, BAR_MIN_WIDTH, heat_bar, heat_image
 
-    right = np.asarray(heat)[14:, SIZE[0] + 4:]
-    assert np.array_equal(right, heat_image(slope_rows[2].errors["bandlimited"])[14:])
+    with Image.open(out / heat_filename(2, slope_rows[2])) as im:
+        heat = np.asarray(im.convert("RGB"))
+    # One panel per truth, 4 px apart, their labels under them (13 px), then the colour scale.
+    width = max(2 * SIZE[0] + 4, BAR_MIN_WIDTH)
+    assert heat.shape == (SIZE[1] + 13 + 4 + BAR_HEIGHT + BAR_LABELS, width, 3)
+    # The right panel is the band-limited error, the left the bilinear one, each whole.
+    assert np.array_equal(heat[:SIZE[1], :SIZE[0]], heat_image(slope_rows[2].errors["bilinear"]))
+    assert np.array_equal(heat[:SIZE[1], SIZE[0] + 4: 2 * SIZE[0] + 4],
+                          heat_image(slope_rows[2].errors["bandlimited"]))
+    bar = heat[SIZE[1] + 13 + 4:]
+    assert np.array_equal(bar, heat_bar(width))
+    # The ramp is the colour map from 0 to the scale, left to right.
+    ramp = heat_image(np.linspace(0.0, 0.1, width)[None, :])[0]
+    assert np.array_equal(bar[0], ramp) and np.array_equal(bar[BAR_HEIGHT - 1], ramp)
     assert "Noise floor (bilinear)" in md and "Noise floor (bandlimited)" in md and "**Conclusions**" in md
     assert data[1]["label"] == "reference bandlimited" and data[1]["rmse_bandlimited"] == 0.0
     # Heat maps and contact sheet do not depend on timings: same rows, same bytes.
@@ -391,3 +400,79 @@ def test_ties_flag_rows_closer_than_twice_the_floor():
     rows = [row("ref", ref, "bilinear"), row("a", ref + 0.100), row("b", ref + 0.115), row("c", ref + 0.3)]
     assert ties(rows, "bilinear", 0.01) == {1: [2], 2: [1]}  # |0.1 - 0.115| < 0.02; c is far
     assert ties(rows, "bilinear", 0.005) == {}
+
+
+# --------------------------------------------------------------------------- rows, quiet, ties, notes
+
+
+def test_cli_rows_picks_by_glob_from_the_whole_table(tmp_path):
+    out = tmp_path / "out"
+    # --quick's rows hold no fourier n=16 and no ewa f32: --rows chooses from every row of the suite.
+    res = CliRunner().invoke(compare, [str(SLOPE), "-o", str(out), "--size", "12x10", "--quick",
+                                       "--rows", "ewa,fourier n=16"])
+    assert res.exit_code == 0, res.output
+    labels = [r["label"] for r in json.loads((out / "results.json").read_text())]
+    assert labels == ["reference", "reference bandlimited", "ewa", "ewa f32", "fourier n=16"]
+    assert "OpenImageIO peers" not in (out / "results.md").read_text()  # notes follow the rows run
+    page = (out / "report.html").read_text(encoding="utf-8")
+    assert page.count('<tr id="r-') == len(labels)
+
+
+@pytest.mark.parametrize("patterns, named", [("ewa,lanczos*", "'lanczos*'"),
+                                             ("nope, fourier n=9", "'nope', 'fourier n=9'")])
+def test_cli_rows_unknown_pattern_exits_2_naming_it(tmp_path, patterns, named):
+    out = tmp_path / "out"
+    res = CliRunner().invoke(compare, [str(SLOPE), "-o", str(out), "--size", "8x8", "--rows", patterns])
+    assert res.exit_code == 2, res.output
+    assert f"error: --rows: {named} match(es) no row of the texture suite; its rows are: trilinear," in res.output
+    assert not out.exists()
+
+
+def test_cli_quiet_prints_nothing_and_writes_everything(tmp_path):
+    out = tmp_path / "out"
+    res = CliRunner().invoke(compare, [str(SLOPE), "-o", str(out), "--size", "10x8", "--quick",
+                                       "-q", "--rows", "ewa"])
+    assert res.exit_code == 0, res.stderr
+    assert res.stdout == "" and res.stderr == ""
+    assert (out / "report.html").is_file() and (out / "results.json").is_file()
+
+
+def test_stdout_table_marks_the_ties_results_md_marks(slope_rows):
+    from fourtex.analysis.report import markdown, text_table
+
+    lines = text_table(slope_rows)
+    md = markdown(slope_rows)
+    floors = {r.extra["truth"]: r.extra["noise_floor"] for r in slope_rows[:2]}
+    tied = ties(slope_rows, "bilinear", floors["bilinear"])
+    assert tied, "the slope rows at 48x48 have ties under the bilinear truth"
+    for i, r in enumerate(slope_rows):
+        near = tied.get(i)
+        row_line = lines[1 + i]
+        assert row_line.split()[0] == str(i)
+        if near:
+            mark = f"bil: {','.join(map(str, near))}"
+            assert f"≈ {mark}" in row_line
+            assert f" {mark}" in next(ln for ln in md.splitlines() if ln.startswith(f"| {i} | {r.label} |"))
+        elif i not in ties(slope_rows, "bandlimited", floors["bandlimited"]):
+            assert "≈" not in row_line
+
+
+def test_fourier_rows_above_the_stored_frequencies_are_noted(tmp_path):
+    from fourtex.cli.main import main
+
+    res = CliRunner().invoke(main, ["preprocess", str(SAMPLES / "textures" / "brick.png"), "-o", str(tmp_path / "b"),
+                                    "--frequencies", "64", "-q"])
+    assert res.exit_code == 0, res.output
+    scene = tmp_path / "scene.toml"
+    scene.write_text(plane_scene(camera={"size": (12, 10)}, texture=(tmp_path / "b" / "brick.ftex").as_posix()))
+    out = tmp_path / "out"
+    res = CliRunner().invoke(compare, [str(scene), "-o", str(out), "--quick", "--rows", "fourier*"])
+    assert res.exit_code == 0, res.output
+    labels = {r["label"] for r in json.loads((out / "results.json").read_text())}
+    assert "fourier n=64" in labels and not {"fourier n=128", "fourier n=256"} & labels
+    assert "note: fourier n=128, n=256 not run: the scene's textures store 64 frequencies per bin" in res.output
+    md = (out / "results.md").read_text()
+    assert "**Fourier rows capped**: the scene's textures store 64 frequencies per bin" in md
+    assert "Fourier rows capped" in (out / "report.html").read_text(encoding="utf-8")
+    res = CliRunner().invoke(compare, [str(scene), "-o", str(tmp_path / "o2"), "--rows", "fourier n=256"])
+    assert res.exit_code == 2 and "'fourier n=256' match(es) no row" in res.output

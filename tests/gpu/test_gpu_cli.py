@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 
-import fourtex.analysis.gl_rows as gl_rows
+import fourtex.analysis.machine as machine
 import fourtex.gpu.context as glctx
 from fourtex import FourtexError, load_bundle
 from fourtex.cli.compare import compare
@@ -125,7 +125,7 @@ def no_context(monkeypatch):
 
     glctx.reset_context()
     monkeypatch.setattr(glctx, "_create", refuse)
-    monkeypatch.setattr(gl_rows, "_STATUS", {})
+    monkeypatch.setattr(machine, "_STATUS", {})
     yield
     monkeypatch.undo()
     glctx.reset_context()
@@ -150,7 +150,7 @@ def test_compare_without_context_says_why(tmp_path, no_context):
 
 
 def test_compare_adds_gl_rows_and_names_the_renderer(tmp_path, gl, monkeypatch):
-    monkeypatch.setattr(gl_rows, "_STATUS", {})
+    monkeypatch.setattr(machine, "_STATUS", {})
     out = tmp_path / "out"
     res = CliRunner().invoke(compare, [str(SLOPE), "-o", str(out), "--size", "16x12", "--quick"])
     assert res.exit_code == 0, res.output

@@ -78,6 +78,21 @@ def test_group_renames_all_or_none(tmp_path):
     assert sorted(p.read_text() for p in tmp_path.iterdir()) == ["a", "b"]
 
 
+def test_written_reads_back_what_the_group_will_rename(tmp_path, monkeypatch):
+    target = tmp_path / "a.txt"
+    target.write_text("old")
+    assert atomic.written(target) == target  # outside a group: the file itself
+    with atomic_group():
+        assert atomic.written(target) == target  # not written in this group yet
+        atomic_write(target, "first")
+        atomic_write(target, "second")
+        pending = atomic.written(target)
+        assert pending != target and pending.read_text() == "second" and target.read_text() == "old"
+        monkeypatch.chdir(tmp_path)
+        assert atomic.written("a.txt") == pending  # a relative spelling of the same path
+    assert target.read_text() == "second" and not pending.exists()
+
+
 _RACER = textwrap.dedent("""
     import sys
     from pathlib import Path

@@ -1,0 +1,52 @@
+"""Where a compare report was measured: cores, load, platform, package versions and the GL renderer."""
+
+from __future__ import annotations
+
+import os
+import platform
+from importlib import metadata
+
+import fourtex.sampling.filters as F
+
+__all__ = ["VERSIONED", "gl_status", "machine_info"]
+
+#: The packages whose versions a report records.
+VERSIONED = ("fourtex", "numpy", "numba", "scipy", "OpenImageIO", "matplotlib", "Pillow", "moderngl")
+
+_STATUS: dict = {}
+
+
+def gl_status() -> tuple[str | None, str]:
+    """``(renderer, "")`` when the GL filters can run, else ``(None, reason)``; probed once per process.
+
+    The GL filter is looked up by its registry name, so :mod:`fourtex.gpu` (a peer layer)
+    is not imported here; its ``device()`` says which renderer runs it, or raises.
+    """
+    if "status" not in _STATUS:
+        try:
+            _STATUS["status"] = (str(F.get_filter("gl-fourier").device()), "")
+        except (ValueError, RuntimeError) as e:  # extra missing / no context
+            _STATUS["status"] = (None, " ".join(str(e).split()))
+    return _STATUS["status"]
+
+
+def machine_info() -> dict:
+    """Cores (all, usable), load averages (1, 5, 15 min, now), platform, Python, package versions, GL renderer."""
+    try:
+        usable = len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):  # not on Linux
+        usable = os.cpu_count()
+    try:
+        load = [round(x, 2) for x in os.getloadavg()]
+    except (AttributeError, OSError):  # not on this platform
+        load = None
+    versions = {}
+    for name in VERSIONED:
+        try:
+            versions[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            versions[name] = None
+    renderer, reason = gl_status()
+    return {"cpus": os.cpu_count(), "python": platform.python_version(), "usable_cpus": usable,
+            "load_average": load, "platform": platform.platform(), "processor": platform.machine(),
+            "versions": versions, "gl_renderer": renderer, **({"gl_unavailable": reason} if renderer is None else {})}
