@@ -5,8 +5,9 @@ Runs the installed ``fourtex`` command on the bundled samples -- bundles, SBM
 files, renders of every sample scene with every filter and bump method, compare
 and approximate reports, spectra, reconstructions -- and records a SHA-256 per
 output file. JSON outputs are hashed after dropping wall-clock fields (seconds,
-timings), so only the numbers that must not change are compared. Markdown and
-plots that print timings are not hashed.
+timings, the load average), so only the numbers that must not change are compared.
+Markdown, report pages and plots that print timings are not hashed; the compare
+reports' heat maps and frames are.
 
 Usage::
 
@@ -34,8 +35,9 @@ SAMPLES = ROOT / "samples"
 FILTERS = ("point", "bilinear", "trilinear", "ewa", "fourier", "reference")
 BUMP_METHODS = ("sbm", "toksvig", "average", "reference")
 RENDER_SIZE = "40x40"
-# Keys whose values are wall-clock measurements, not outputs.
-TIMING_KEY = re.compile(r"(^|_)(seconds|timings?|time|times|elapsed|setup_seconds|median_seconds)($|_)")
+# Keys whose values are wall-clock measurements (or the machine's load while measuring), not outputs.
+TIMING_KEY = re.compile(r"(^|_)(seconds|timings?|time|times|elapsed|setup_seconds|median_seconds)($|_)"
+                        r"|^load_average$")
 # Keys that carry the temporary folder of this run.
 PATH_KEYS = {"path", "bundle", "source", "output", "input", "tx", "image", "scene", "out", "out_dir"}
 
@@ -62,8 +64,9 @@ def _strip(doc, tmp: str):
 def digest_file(path: Path, tmp: str) -> str | None:
     name = path.name
     in_compare = path.parent.name.startswith("compare")
-    if path.suffix == ".md" or in_compare and path.suffix == ".png" and not re.match(r"error_\d", name):
-        return None  # tables and plots that print or plot timings
+    plot = in_compare and path.suffix == ".png" and not re.match(r"(error|frame)_\d", name)
+    if path.suffix in (".md", ".html") or plot:
+        return None  # tables, pages and plots that print or plot timings
     if path.suffix == ".json":
         doc = _strip(json.loads(path.read_text()), tmp)
         data = json.dumps(doc, sort_keys=True).encode()
