@@ -25,9 +25,10 @@ from fourtex.io.atomic import atomic_path, written
 
 __all__ = ["EMBED_LIMIT", "md_inline", "md_lines", "write_page"]
 
-#: Largest total of image bytes embedded in the page (32 MiB: a 512x512 texture run with
-#: 25 rows embeds about 12 MiB); above it the page links the PNGs beside it instead.
-EMBED_LIMIT = 32 << 20
+#: Largest page of embedded images (base64 counted). At 512x512 a row's frame and heat map
+#: take 0.8 to 1.3 MB of PNG (slope.toml), so the default 30-row texture run embeds ~40 MiB;
+#: above 64 MiB (1024x1024 runs) the page links the PNGs beside it instead.
+EMBED_LIMIT = 64 << 20
 #: Zoom factors offered for the frames (besides "fit").
 ZOOMS = (1, 2, 4, 8, 16)
 
