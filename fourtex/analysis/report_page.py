@@ -396,6 +396,8 @@ def write_page(path: Path, rows: list[Row], meta: dict, suite, *, heat_maps: lis
     -------
     Path
     """
+    # Over 80 lines on purpose: most of it is the page's HTML, kept in one template so the
+    # page reads top to bottom; every section's content is built by its own function above.
     path = Path(path)
     out = path.parent
     extra_figs = list(suite.figures)
