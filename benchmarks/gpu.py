@@ -90,7 +90,7 @@ def main(argv=None) -> None:
         print("|---|---:|---:|---:|---:|---:|---:|")
         for label, gl_name, cpu_name, opts in rows():
             gfn, cfn = get_filter(gl_name), get_filter(cpu_name)
-            tex.__dict__.pop("_fourtex_gl", None)  # measure the texture upload of this row
+            tex.forget("gl")  # measure the texture upload of this row
             tt = {}
             gfn(tex, s[:16], t[:16], J[:16], timings=tt, **opts)
             g = time_gl(gfn, tex, s, t, J, opts, a.runs)

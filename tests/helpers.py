@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 import OpenImageIO as oiio
 import pytest
+from scipy.ndimage import map_coordinates
 
 from fourtex.gpu.context import probe
 from fourtex.io.images import write_image
@@ -270,3 +271,29 @@ def ewa_regression_cases():
         cases[f"hard-{name}"] = (textures[name], hs, ht, hJ, {})
     cases["hard-noclamp"] = (lk.texture, hs, ht, hJ, {"max_anisotropy": None})
     return cases
+
+
+def rotations(a):
+    """(N, 2, 2) rotation matrices by the angles ``a`` (radians)."""
+    c, s = np.cos(a), np.sin(a)
+    return np.stack([np.stack([c, -s], -1), np.stack([s, c], -1)], -2)
+
+
+def random_footprints(rng, n, lmin=0.1, lmax=40.0, amax=8.0, coord=1e3):
+    """Random (s, t, J): major axis log-uniform in [lmin, lmax] texels, anisotropy <= amax, any angles."""
+    s = rng.uniform(-coord, coord, n)
+    t = rng.uniform(-coord, coord, n)
+    l1 = np.exp(rng.uniform(np.log(lmin), np.log(lmax), n))
+    an = np.exp(rng.uniform(0, np.log(amax), n))
+    D = np.zeros((n, 2, 2))
+    D[:, 0, 0] = l1
+    D[:, 1, 1] = l1 / an
+    return s, t, rotations(rng.uniform(0, np.pi, n)) @ D @ rotations(rng.uniform(0, np.pi, n))
+
+
+def grid_bilinear(img, s, t):
+    """Independent periodic bilinear lookups: scipy ``map_coordinates(order=1, mode='grid-wrap')``."""
+    H, W, C = img.shape
+    x = s * W - 0.5
+    y = t * H - 0.5
+    return np.stack([map_coordinates(img[:, :, c], [y, x], order=1, mode="grid-wrap") for c in range(C)], axis=1)

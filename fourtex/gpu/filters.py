@@ -9,37 +9,50 @@ J) are not sent and return 0, as on the CPU.
 
 * ``gl-fourier``: ``fourtex_fourier_texel`` (shaders/fourtex_fourier.glsl) on the
   harsh pyramid and the frequency sets -- the CPU ``fourier`` filter's rules, in
-  float32 with exact integer phases. Options as for ``fourier`` (``frequencies``,
-  ``harshness``, ``fourier_from_level``, ``angles``, ``rank``, ``dft``, ``stored``),
-  plus ``glsl="450"|"es300"`` (which shader dialect runs) and ``coordinates="texel"|"st"``
-  (``"st"`` runs the float-st entry point, which loses precision at large coordinates:
-  a demonstration, not a mode to render with).
+  float32 with exact integer phases. Its options (:class:`GLFourierOptions`) are
+  ``fourier``'s data options (``frequencies``, ``harshness``, ``fourier_from_level``,
+  ``angles``, ``rank``, ``dft``, ``stored``: the same class, so the same bounds, and a
+  scene's ``[object.options.fourier]`` applies to it), plus ``glsl="450"|"es300"``
+  (which shader dialect runs) and ``coordinates="texel"|"st"`` (``"st"`` runs the
+  float-st entry point, which loses precision at large coordinates: a demonstration,
+  not a mode to render with).
 * ``gl-trilinear`` / ``gl-aniso``: ``textureGrad`` on the box pyramid with derivatives
   ``2 sigma J / (W, H)``, the GL sampler trilinear or anisotropic
-  (``max_anisotropy``, default 16, capped by the driver's limit). On llvmpipe each
-  gl-aniso lookup fills a 4x4 block of fragments one pixel apart (``(u, v) + J (i, j)``),
-  as on a screen: Mesa's anisotropic filter takes its footprint from neighbouring
-  fragments and ignores textureGrad's derivatives (:func:`aniso_block`).
+  (``max_anisotropy``, shared with ``ewa``: default 16, None for the driver's limit,
+  capped by it). On llvmpipe each gl-aniso lookup fills a 4x4 block of fragments one
+  pixel apart (``(u, v) + J (i, j)``), as on a screen: Mesa's anisotropic filter takes
+  its footprint from neighbouring fragments and ignores textureGrad's derivatives
+  (:func:`aniso_block`).
 
-``precision`` is accepted for the common filter signature; the GPU computes in float32.
-:func:`deferred_pass` is the same pass with its stages timed (upload, draw, read-back),
-for ``benchmarks/gpu.py``.
+The records (:data:`GL_FOURIER`, :data:`GL_TRILINEAR`, :data:`GL_ANISO`) join
+:data:`fourtex.sampling.filters.FILTERS` lazily (``register_lazy(name,
+"fourtex.gpu.filters:GL_...")``), so ``sampling`` never imports this layer; importing
+this module does not import moderngl. ``precision`` is accepted for the common filter
+signature; the GPU computes in float32. :func:`deferred_pass` is the same pass with its
+stages timed (upload, draw, read-back), for ``benchmarks/gpu.py``.
 """
 
 from __future__ import annotations
 
 import time
+from dataclasses import dataclass
 
 import numpy as np
 
 from fourtex.gpu.context import build_program, context_cache, gl_context, gl_info
 from fourtex.gpu.upload import uniform_block, upload_bundle, upload_pyramid
-from fourtex.sampling.filters.common import check_coords, check_precision, check_sigma
-from fourtex.sampling.filters.fourier import fourier_data
+from fourtex.sampling.filters.contract import Contract, Filter, FilterOptions, OptionError, option
+from fourtex.sampling.filters.ewa import AnisotropyOptions
+from fourtex.sampling.filters.fourier import FourierDataOptions, fourier_source
 from fourtex.sampling.footprint import bounded_columns, wrap_unit
 
-__all__ = ["sample_gl_fourier", "sample_gl_trilinear", "sample_gl_aniso", "deferred_pass", "split_coords",
-           "GL_FILTERS", "device", "aniso_block"]
+__all__ = ["GL_FOURIER", "GL_TRILINEAR", "GL_ANISO", "GLFourierOptions", "GLOptions", "GLAnisoOptions",
+           "deferred_pass", "split_coords", "GL_FILTERS", "device", "aniso_block", "GLSL_DIALECTS", "MAX_BLOCK"]
+
+#: Shader dialects a GL filter can run (docs/gpu.md).
+GLSL_DIALECTS = ("450", "es300")
+#: Most fragments per side of one gl-aniso lookup (block^2 fragments each).
+MAX_BLOCK = 8
 
 #: Width of the G-buffer grid (lookups fill it row by row) and most rows of one pass;
 #: more lookups than one grid holds run as several passes.
@@ -94,37 +107,32 @@ def split_coords(s, t, width: int, height: int):
     return out_i, out_f
 
 
-def _gl_cache(texture) -> dict:
-    """GL objects of this texture on the current context (dropped when the context changes)."""
+def _on_gpu(texture, key, upload, timings):
+    """The GL objects ``upload(ctx)`` made for this texture, cached on it under ``("gl", *key)``
+    and remade on another context (``texture.forget("gl")`` drops them)."""
     ctx = gl_context()
-    cache = texture.__dict__.setdefault("_fourtex_gl", {})
-    if cache.get("ctx") is not ctx:
-        cache.clear()
-        cache["ctx"] = ctx
-    return cache
 
-
-def _bundle_on_gpu(texture, data, timings):
-    cache = _gl_cache(texture)
-    key = ("bundle", id(data))
-    if key not in cache:
+    def build():
         t0 = time.perf_counter()
-        glb = upload_bundle(cache["ctx"], data)
-        cache[key] = (data, glb, cache["ctx"].buffer(reserve=16 * 3 + 4 * glb.max_rows))
+        made = upload(ctx)
         timings["texture_upload"] = timings.get("texture_upload", 0.0) + time.perf_counter() - t0
-    return cache[key][1], cache[key][2]
+        return ctx, made
+
+    return texture.derived(("gl", *key), build, stale=lambda hit: hit[0] is not ctx)[1]
+
+
+def _bundle_on_gpu(texture, key, data, timings):
+    def upload(ctx):
+        glb = upload_bundle(ctx, data)
+        return glb, ctx.buffer(reserve=16 * 3 + 4 * glb.max_rows)
+
+    return _on_gpu(texture, ("bundle", key), upload, timings)
 
 
 def _box_on_gpu(texture, timings):
-    cache = _gl_cache(texture)
     levels = texture.box_levels()
-    hit = cache.get("box")
-    if hit is None or hit[0] is not levels:
-        t0 = time.perf_counter()
-        tex = upload_pyramid(cache["ctx"], levels, filter=(_LINEAR_MIPMAP_LINEAR, _LINEAR))
-        hit = cache["box"] = (levels, tex)
-        timings["texture_upload"] = timings.get("texture_upload", 0.0) + time.perf_counter() - t0
-    return hit[1]
+    return _on_gpu(texture, ("box",), lambda ctx: upload_pyramid(ctx, levels, filter=(_LINEAR_MIPMAP_LINEAR, _LINEAR)),
+                   timings)
 
 
 def _sampler(anisotropy: float):
@@ -261,22 +269,52 @@ def _valid(s, t, J):
     return np.isfinite(s) & np.isfinite(t) & np.isfinite(J).all(axis=(1, 2))
 
 
-def _check(sigma, precision, s, t, J):
-    check_precision(precision)
-    sigma = check_sigma(sigma)
-    s, t, J = check_coords(s, t, J)
-    return sigma, s, t, J
+@dataclass(frozen=True)
+class GLFourierOptions(FourierDataOptions):
+    """Options of ``gl-fourier``: ``fourier``'s data options (shared) plus the shader's.
+
+    Attributes
+    ----------
+    glsl : {"450", "es300"}
+        Which shader dialect runs.
+    coordinates : {"texel", "st"}
+        ``"st"`` runs the float-st entry point (loses precision at large coordinates).
+    """
+
+    glsl: str = option("450", "choice", choices=GLSL_DIALECTS)
+    coordinates: str = option("texel", "choice", choices=("texel", "st"))
 
 
-def sample_gl_fourier(texture, s, t, J, *, sigma: float = 0.5, precision: str = "float64",
-                      frequencies: int | None = None, glsl: str = "450", coordinates: str = "texel",
-                      timings: dict | None = None, **options):
-    """Fourier texture filtering on the GPU (``fourtex_fourier.glsl``); arguments as for ``fourier``.
+@dataclass(frozen=True)
+class GLOptions(FilterOptions):
+    """Options of ``gl-trilinear``: the shader dialect (``glsl``, "450" or "es300")."""
 
-    Returns
-    -------
-    ndarray (N, C) float64
-        Rows with non-finite s, t or J are 0.
+    glsl: str = option("450", "choice", choices=GLSL_DIALECTS)
+
+
+@dataclass(frozen=True)
+class GLAnisoOptions(AnisotropyOptions):
+    """Options of ``gl-aniso``: ``max_anisotropy`` (shared with ``ewa``; None: the driver's
+    limit), ``block`` (fragments per side of a lookup, :func:`aniso_block`: "auto" or
+    1..MAX_BLOCK) and ``glsl``."""
+
+    block: int | str = "auto"
+    glsl: str = option("450", "choice", choices=GLSL_DIALECTS)
+
+    def validate(self) -> None:
+        b = self.block
+        if b != "auto":
+            if isinstance(b, (bool, np.bool_)) or not isinstance(b, (int, np.integer)) or not 1 <= b <= MAX_BLOCK:
+                raise OptionError(f"option 'block' must be 'auto' or an integer in 1..{MAX_BLOCK}, got {b!r}",
+                                  "block")
+            object.__setattr__(self, "block", int(b))
+
+
+def _run_gl_fourier(texture, s, t, J, opts: GLFourierOptions, *, sigma: float, precision: str,
+                    timings: dict | None = None) -> np.ndarray:
+    """Fourier texture filtering on the GPU (``fourtex_fourier.glsl``): the ``fourier`` rules in float32.
+
+    Returns (N, C) float64; rows with non-finite s, t or J are 0.
 
     Raises
     ------
@@ -284,25 +322,16 @@ def sample_gl_fourier(texture, s, t, J, *, sigma: float = 0.5, precision: str = 
         No OpenGL context.
     fourtex.FourtexError
         A bundle whose layout the shader does not read.
-    ValueError
-        Bad options.
     """
-    sigma, s, t, J = _check(sigma, precision, s, t, J)
-    if frequencies is not None and (int(frequencies) != frequencies or frequencies < 0):
-        raise ValueError(f"frequencies must be a non-negative integer, got {frequencies!r}")
-    if coordinates not in ("texel", "st"):
-        raise ValueError(f"coordinates must be 'texel' or 'st', got {coordinates!r}")
-    opts = dict(options)
-    data = fourier_data(texture, opts)
-    if opts:
-        raise ValueError(f"unknown gl-fourier option(s): {', '.join(sorted(opts))}")
+    key, data = fourier_source(texture, opts)
     timings = {} if timings is None else timings
-    glb, ubo = _bundle_on_gpu(texture, data, timings)
-    n_use = int(glb.counts.max(initial=0)) if frequencies is None else int(frequencies)
+    glb, ubo = _bundle_on_gpu(texture, key, data, timings)
+    n_use = int(glb.counts.max(initial=0)) if opts.frequencies is None else opts.frequencies
     defines = {"FOURTEX_MAX_ROWS": glb.max_rows} if glb.max_rows != 1024 else {}
-    if coordinates == "st":
+    if opts.coordinates == "st":
         defines["FOURTEX_DEFERRED_ST"] = None
-    program = build_program(_VERT, ("fourtex_fourier.glsl", "deferred_fourier.frag"), version=glsl, defines=defines)
+    program = build_program(_VERT, ("fourtex_fourier.glsl", "deferred_fourier.frag"), version=opts.glsl,
+                            defines=defines)
     ubo.write(uniform_block(glb, sigma=sigma, frequencies=n_use))
     ok = _valid(s, t, J)
     out = np.zeros((s.shape[0], glb.channels))
@@ -322,7 +351,7 @@ def aniso_block(block="auto") -> int:
     """
     if block == "auto":
         return 4 if gl_info().renderer.startswith("llvmpipe") else 1
-    if int(block) != block or block < 1:
+    if isinstance(block, bool) or int(block) != block or block < 1:
         raise ValueError(f"block must be 'auto' or a positive integer, got {block!r}")
     return int(block)
 
@@ -339,33 +368,40 @@ def _box(texture, s, t, J, sigma, anisotropy, glsl, timings, block=1):
     return out
 
 
-def sample_gl_trilinear(texture, s, t, J, *, sigma: float = 0.5, precision: str = "float64", glsl: str = "450",
-                        timings: dict | None = None):
+def _run_gl_trilinear(texture, s, t, J, opts: GLOptions, *, sigma: float, precision: str,
+                      timings: dict | None = None) -> np.ndarray:
     """GL trilinear filtering (``textureGrad``, max anisotropy 1) of ``texture.box_levels()``.
 
-    Same arguments and return as :func:`fourtex.sampling.filters.trilinear.sample_trilinear`.
     The GPU's LOD is log2 of the longer derivative vector, not the major singular
     value: lower by at most 0.5 for unequal axes (docs/gpu.md).
     """
-    sigma, s, t, J = _check(sigma, precision, s, t, J)
-    return _box(texture, s, t, J, sigma, 1.0, glsl, timings)
+    return _box(texture, s, t, J, sigma, 1.0, opts.glsl, timings)
 
 
-def sample_gl_aniso(texture, s, t, J, *, sigma: float = 0.5, precision: str = "float64",
-                    max_anisotropy: float = 16.0, block="auto", glsl: str = "450", timings: dict | None = None):
-    """The GPU's anisotropic filtering (``textureGrad``, max anisotropy 16 unless given) of the box pyramid.
-
-    ``block``: fragments per side of each lookup (:func:`aniso_block`).
-    """
-    sigma, s, t, J = _check(sigma, precision, s, t, J)
-    block = aniso_block(block)
-    if not (float(max_anisotropy) >= 1.0):
-        raise ValueError(f"max_anisotropy must be >= 1, got {max_anisotropy!r}")
-    limit = gl_info().max_anisotropy
-    return _box(texture, s, t, J, sigma, min(float(max_anisotropy), max(limit, 1.0)), glsl, timings, block)
+def _run_gl_aniso(texture, s, t, J, opts: GLAnisoOptions, *, sigma: float, precision: str,
+                  timings: dict | None = None) -> np.ndarray:
+    """The GPU's anisotropic filtering (``textureGrad``, the sampler's max anisotropy) of the box pyramid."""
+    block = aniso_block(opts.block)
+    limit = max(gl_info().max_anisotropy, 1.0)
+    aniso = limit if opts.max_anisotropy is None else min(opts.max_anisotropy, limit)
+    return _box(texture, s, t, J, sigma, aniso, opts.glsl, timings, block)
 
 
+def _gl_record(name, run, options, shares, summary, contract):
+    run.device = device  # what compare's GL rows report as the renderer
+    return Filter(name, run, options, summary=summary, backend="gl", precisions=("float32",), shares=shares,
+                  hooks=("timings",), contract=contract)
+
+
+#: The GL filters' records (registered lazily by fourtex.sampling.filters).
+GL_FOURIER = _gl_record("gl-fourier", _run_gl_fourier, GLFourierOptions, "fourier",
+                        "the fourier filter's rules in a fragment shader (float32, exact integer phases)",
+                        Contract(convex=False, wide="mean", centre="bilinear", float32_bound=0.0))
+GL_TRILINEAR = _gl_record("gl-trilinear", _run_gl_trilinear, GLOptions, "trilinear",
+                          "the GPU's trilinear filter (textureGrad) on the box pyramid",
+                          Contract(convex=True, wide="top-level", centre="bilinear", float32_bound=0.0))
+GL_ANISO = _gl_record("gl-aniso", _run_gl_aniso, GLAnisoOptions, "ewa",
+                      "the GPU's anisotropic filter (textureGrad) on the box pyramid",
+                      Contract(convex=True, wide=None, centre=None, float32_bound=0.0))
 #: The GL filters, by registry name.
-GL_FILTERS = {"gl-fourier": sample_gl_fourier, "gl-trilinear": sample_gl_trilinear, "gl-aniso": sample_gl_aniso}
-for _fn in GL_FILTERS.values():
-    _fn.device = device  # what compare's GL rows report as the renderer
+GL_FILTERS = {r.name: r for r in (GL_FOURIER, GL_TRILINEAR, GL_ANISO)}

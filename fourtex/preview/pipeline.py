@@ -35,7 +35,8 @@ import numpy as np
 from fourtex.core.errors import FourtexError
 from fourtex.core.registry import Registry
 from fourtex.preview.geometry import Camera, Hits, exact_st
-from fourtex.preview.scene import Scene, SceneError, known_filters
+from fourtex.preview.scene import Scene, SceneError
+from fourtex.sampling.filters import check_filter_name
 
 __all__ = [
     "Stage",
@@ -457,9 +458,10 @@ def _settings(filter, options, precision, progress, chunk) -> RenderSettings:
     if filter is not None and not (isinstance(filter, str) or callable(filter)):
         raise ValueError(f"filter must be a name or a callable, got {filter!r}")
     if isinstance(filter, str):
-        known = known_filters()
-        if filter not in known:
-            raise FourtexError(f"unknown filter {filter!r} (one of: {', '.join(known)})", "--filter")
+        try:
+            check_filter_name(filter)
+        except ValueError as e:
+            raise FourtexError(str(e), "--filter") from None
     opts = {k: dict(v) for k, v in (options or {}).items()}
     return RenderSettings(filter, opts, precision, progress, chunk)
 

@@ -62,7 +62,7 @@ from fourtex.core.params import SIGMA_RANGE
 from fourtex.formats.bundle import load_bundle
 from fourtex.io.images import read_image
 from fourtex.preview.geometry import Box, Camera, Plane, Sphere
-from fourtex.sampling.filters import FILTERS
+from fourtex.sampling.filters import FILTERS, OptionError, check_filter_name
 from fourtex.sampling.texture import Texture
 
 __all__ = [
@@ -613,27 +613,42 @@ def known_filters() -> tuple[str, ...]:
 
 def _filter_name(v, key) -> str:
     name = _str(v, key)
-    known = known_filters()
-    if name not in known:
-        raise SceneError(f"unknown filter {name!r} (one of: {', '.join(known)})", key)
-    return name
+    try:
+        return check_filter_name(name)
+    except ValueError as e:
+        raise SceneError(str(e), key) from None
 
 
 def _options(v, key) -> Mapping:
     _table(v, key)
-    known = known_filters()
     out = {}
     for fname, opts in v.items():
         k = f"{key}.{fname}"
-        if fname not in known:
-            raise SceneError(f"unknown filter {fname!r} (one of: {', '.join(known)})", k)
+        _filter_name(fname, k)
         if not isinstance(opts, Mapping):
             raise SceneError(f"expected a table of options for filter {fname!r}, got {_type_name(opts)}"
                              f" (write [{key}.{fname}] then key = value)", k)
         for name, value in opts.items():
             _option_value(value, f"{k}.{name}")
+        _typed_options(fname, opts, k)
         out[fname] = dict(opts)
     return out
+
+
+def _typed_options(fname: str, opts: Mapping, key: str) -> None:
+    """Parse a filter's table through its options class (sampling.filters.contract), so a bad or
+    unknown option is a scene error naming its key; an untyped filter, or one whose extra is not
+    installed (its render then fails with the reason), is not checked here."""
+    try:
+        record = FILTERS.get(fname)
+    except ValueError:
+        return
+    if record.options is None:
+        return
+    try:
+        record.parse(opts)
+    except OptionError as e:
+        raise SceneError(str(e), f"{key}.{e.option}" if e.option else key) from None
 
 
 def _option_value(v, key, depth=0):

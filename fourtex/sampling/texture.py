@@ -1,15 +1,20 @@
-"""A texture as the samplers see it: level-0 texels plus lazily built pyramids.
+"""A texture as the samplers see it: level-0 texels plus an explicit cache of what filters derive from them.
 
 Every filter takes a :class:`Texture`. The conventional (box) pyramid is built on
 first use by :func:`fourtex.preprocess.boxpyramid.box_pyramid`; the Fourier data (harsh
 pyramid and frequency sets) comes from a bundle on disk or is pre-processed in
 memory by :func:`fourtex.preprocess.pipeline.preprocess_image` with the requested parameters.
+Filters keep what they derive (packed pyramids, spectra, GPU uploads) in
+:meth:`Texture.derived`, keyed by what selects it (a dtype, a
+:class:`~fourtex.core.params.PreprocessParams`, an options object); assigning new
+``pixels`` or a new ``bundle`` drops it all.
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable, Hashable
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, TypeVar
 
 import numpy as np
 
@@ -18,10 +23,14 @@ from fourtex.core.validate import texture_array
 from fourtex.preprocess.boxpyramid import box_pyramid
 from fourtex.preprocess.pipeline import preprocess_image
 
+__all__ = ["Texture"]
+
+T = TypeVar("T")
+
 
 @dataclass
 class Texture:
-    """Level-0 texels and caches of derived data.
+    """Level-0 texels and a cache of derived data.
 
     Attributes
     ----------
@@ -37,12 +46,15 @@ class Texture:
     pixels: np.ndarray
     name: str = "<array>"
     bundle: Any = None
-    _box: list | None = field(default=None, repr=False)
-    _fourier_cache: dict = field(default_factory=dict, repr=False)
+    _derived: dict = field(default_factory=dict, repr=False, compare=False)
 
-    def __post_init__(self):
-
+    def __post_init__(self) -> None:
         self.pixels = texture_array(self.pixels, name="texture", finite=False)
+
+    def __setattr__(self, name: str, value) -> None:
+        super().__setattr__(name, value)
+        if name in ("pixels", "bundle") and "_derived" in self.__dict__:
+            self._derived.clear()  # everything cached was derived from the old texels or bundle
 
     @property
     def height(self) -> int:
@@ -56,12 +68,37 @@ class Texture:
     def channels(self) -> int:
         return self.pixels.shape[2]
 
+    def derived(self, key: Hashable, build: Callable[[], T], *, stale: Callable[[T], bool] | None = None) -> T:
+        """The value cached under ``key``, built by ``build()`` on first use.
+
+        Parameters
+        ----------
+        key : hashable
+            A tuple starting with a kind (``("packed-box", "<f8", 4)``), then what
+            selects the value: dtypes, parameter or options objects.
+        build : callable
+            Makes the value.
+        stale : callable, optional
+            ``stale(value) -> bool``: rebuild a cached value it rejects (a GPU upload
+            made on another context).
+        """
+        hit = self._derived.get(key, _MISSING)
+        if hit is _MISSING or (stale is not None and stale(hit)):
+            hit = build()
+            self._derived[key] = hit
+        return hit
+
+    def forget(self, kind: str | None = None) -> None:
+        """Drop the cached values of one kind (the first element of their key), or all of them."""
+        if kind is None:
+            self._derived.clear()
+            return
+        for key in [k for k in self._derived if isinstance(k, tuple) and k and k[0] == kind]:
+            del self._derived[key]
+
     def box_levels(self) -> list[np.ndarray]:
         """The conventional box-filtered MIP pyramid, level 0 first (cached)."""
-        if self._box is None:
-
-            self._box = box_pyramid(self.pixels)
-        return self._box
+        return self.derived(("box",), lambda: box_pyramid(self.pixels))
 
     def fourier(self, **params):
         """Harsh pyramid and frequency sets for these pre-processing parameters.
@@ -74,12 +111,16 @@ class Texture:
         if not params and self.bundle is not None:
             return self.bundle
         key = PreprocessParams.from_dict(params)
-        if key not in self._fourier_cache:
+
+        def build():
             if self.bundle is not None and _bundle_matches(self.bundle, key, params):
-                self._fourier_cache[key] = self.bundle
-            else:
-                self._fourier_cache[key] = preprocess_image(self.pixels, params=key)
-        return self._fourier_cache[key]
+                return self.bundle
+            return preprocess_image(self.pixels, params=key)
+
+        return self.derived(("fourier", key), build)
+
+
+_MISSING = object()
 
 
 def _bundle_matches(bundle, wanted: PreprocessParams, given: dict) -> bool:

@@ -1,61 +1,53 @@
-"""CPU samplers: point, bilinear, trilinear, EWA, reference (docs/design.md §7, §12)."""
+"""The CPU samplers' own rules: point, bilinear, trilinear, EWA, reference (docs/design.md §7, §12).
+
+What every filter promises (constant textures, invalid rows, float32, channels, hard
+cases, option bounds) is tested for every registered filter in test_contract.py.
+"""
 
 import warnings
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
-from hypothesis import strategies as st
-from scipy.ndimage import gaussian_filter, map_coordinates
+from scipy.ndimage import gaussian_filter
 
 from fourtex.preprocess.boxpyramid import level_variances
-from fourtex.sampling.filters import FILTERS, SampleCapWarning, filter_names, get_filter, sample
+from fourtex.sampling.filters import FILTERS, SampleCapWarning, check_filter_name, filter_names, get_filter, sample
 from fourtex.sampling.filters.bilinear import bilinear_lookup
 from fourtex.sampling.filters.reference import reference_grid
 from fourtex.sampling.texture import Texture
+from helpers import grid_bilinear, random_footprints
+from helpers import rotations as _rot
 
-CPU_FILTERS = ["point", "bilinear", "trilinear", "ewa", "reference"]
 PRECISIONS = ["float64", "float32"]
-
-
-def _rot(a):
-    c, s = np.cos(a), np.sin(a)
-    return np.stack([np.stack([c, -s], -1), np.stack([s, c], -1)], -2)
-
-
-def random_footprints(rng, n, lmin=0.1, lmax=40.0, amax=8.0, coord=1e3):
-    """Random (s, t, J): major axis log-uniform in [lmin, lmax] texels, aniso <= amax."""
-    s = rng.uniform(-coord, coord, n)
-    t = rng.uniform(-coord, coord, n)
-    l1 = np.exp(rng.uniform(np.log(lmin), np.log(lmax), n))
-    an = np.exp(rng.uniform(0, np.log(amax), n))
-    D = np.zeros((n, 2, 2))
-    D[:, 0, 0] = l1
-    D[:, 1, 1] = l1 / an
-    J = _rot(rng.uniform(0, np.pi, n)) @ D @ _rot(rng.uniform(0, np.pi, n))
-    return s, t, J
-
-
-def grid_bilinear(img, s, t):
-    """Independent periodic bilinear: scipy map_coordinates(order=1, mode='grid-wrap')."""
-    H, W, C = img.shape
-    x = s * W - 0.5
-    y = t * H - 0.5
-    return np.stack([map_coordinates(img[:, :, c], [y, x], order=1, mode="grid-wrap")
-                     for c in range(C)], axis=1)
 
 
 # --- registry -------------------------------------------------------------------------
 
 def test_registry():
-    for name in CPU_FILTERS + ["fourier"]:
-        assert name in FILTERS
+    for name in ("point", "bilinear", "trilinear", "ewa", "fourier", "reference"):
+        assert name in FILTERS and get_filter(name).name == name
     assert filter_names() == sorted(FILTERS)
-    with pytest.raises(ValueError, match="valid filters: .*ewa.*trilinear"):
-        get_filter("nope")
+    for bad in ("nope", None, 3):
+        with pytest.raises(ValueError, match=r"unknown filter .* \(one of: bilinear, ewa, .*trilinear\)"):
+            get_filter(bad)
+        with pytest.raises(ValueError, match="unknown filter"):
+            check_filter_name(bad)
+    assert check_filter_name("gl-fourier") == "gl-fourier"  # lazy entries are names too
     tex = Texture(np.ones((4, 4, 1)))
     out = sample("trilinear", tex, np.zeros(2), np.zeros(2), np.zeros((2, 2, 2)))
     assert out.shape == (2, 1) and out.dtype == np.float64
+    # The record is the filter: calling it is sample() without the name.
+    assert np.array_equal(get_filter("trilinear")(tex, np.zeros(2), np.zeros(2), np.zeros((2, 2, 2))), out)
+
+
+def test_reference_is_registered_once_by_design():
+    # truth.py registers the converged reference; reference.py (the single pass) registers nothing,
+    # so no import order decides which one 'reference' is.
+    from fourtex.sampling.filters import truth
+
+    assert FILTERS.get("reference") is truth.REFERENCE
+    with pytest.raises(ValueError, match="already registered"):
+        FILTERS.register("reference", truth.REFERENCE)
 
 
 def test_lazy_filter_missing_module_fails_only_on_use():
@@ -70,38 +62,7 @@ def test_lazy_filter_missing_module_fails_only_on_use():
         FILTERS.unregister("no-such-filter")
 
 
-@pytest.mark.parametrize("name", CPU_FILTERS)
-def test_argument_errors(name):
-    tex = Texture(np.ones((4, 4, 1)))
-    z = np.zeros(3)
-    J = np.zeros((3, 2, 2))
-    with pytest.raises(ValueError, match="precision"):
-        sample(name, tex, z, z, J, precision="float16")
-    with pytest.raises(ValueError, match="J must"):
-        sample(name, tex, z, z, J[:2])
-    with pytest.raises(ValueError, match="s and t"):
-        sample(name, tex, z, z[:2], J)
-    if name in ("trilinear", "ewa", "reference"):
-        with pytest.raises(ValueError, match="sigma"):
-            sample(name, tex, z, z, J, sigma=0.0)
-
-
 # --- exact invariants -----------------------------------------------------------------
-
-@pytest.mark.filterwarnings("ignore::fourtex.sampling.filters.reference.SampleCapWarning")
-@pytest.mark.parametrize("name", CPU_FILTERS)
-@pytest.mark.parametrize("precision", PRECISIONS)
-@pytest.mark.parametrize("shape", [(1, 1, 1), (1, 17, 3), (13, 7, 2), (16, 16, 4)])
-def test_constant_texture(name, precision, shape):
-    rng = np.random.default_rng(5)
-    value = rng.uniform(-3, 3, shape[2])
-    tex = Texture(np.broadcast_to(value, shape).copy())
-    s, t, J = random_footprints(rng, 60, lmin=1e-3, lmax=300.0, amax=50.0)
-    out = sample(name, tex, s, t, J, precision=precision, max_samples=4096) \
-        if name == "reference" else sample(name, tex, s, t, J, precision=precision)
-    tol = 1e-12 if precision == "float64" else 1e-5
-    np.testing.assert_allclose(out, np.broadcast_to(value, out.shape), rtol=tol, atol=tol)
-
 
 @pytest.mark.parametrize("precision", PRECISIONS)
 @pytest.mark.parametrize("shape", [(8, 8, 3), (5, 11, 1), (1, 6, 2)])
@@ -309,100 +270,3 @@ def test_reference_exact_rays():
     np.testing.assert_allclose(out, grid_bilinear(tex.pixels, s % 1, t % 1), atol=1e-12)
     with pytest.raises(ValueError, match="ray_uv"):
         sample("reference", tex, s, t, J, exact=True)
-
-
-# --- hard cases (docs/design.md §12) ----------------------------------------------------
-
-_HARD_J = [
-    np.zeros((2, 2)),
-    np.array([[2.0, 4.0], [3.0, 6.0]]),                 # rank 1
-    np.array([[1e3, 0.0], [0.0, 1e-3]]),                # anisotropy 1e6
-    np.array([[1e-12, 1e-12], [-1e-12, 1e-12]]),
-    np.array([[1e12, 3e11], [-2e11, 1e12]]),
-    np.array([[1e12, 1e-12], [1e-12, 1e-12]]),
-    np.array([[0.0, -3.0], [-2.0, 0.5]]),               # mirrored (det < 0)
-    np.array([[np.nan, 0.0], [0.0, 1.0]]),
-    np.array([[1.0, np.inf], [0.0, 1.0]]),
-]
-
-_TEX = {
-    "noise": Texture(np.random.default_rng(15).random((16, 12, 3)) * 2 - 0.5),
-    "line": Texture(np.random.default_rng(16).random((1, 9, 1))),
-}
-
-
-@settings(max_examples=80, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-@given(
-    name=st.sampled_from(CPU_FILTERS),
-    tex=st.sampled_from(sorted(_TEX)),
-    jidx=st.lists(st.integers(0, len(_HARD_J) - 1), min_size=1, max_size=6),
-    scale=st.sampled_from([1.0, -1.0, 1e-6, 1e3]),
-    s=st.floats(-1e7, 1e7, allow_nan=False),
-    t=st.floats(-1e7, 1e7, allow_nan=False),
-)
-def test_hypothesis_hard_cases(name, tex, jidx, scale, s, t):
-    texture = _TEX[tex]
-    J = np.array([_HARD_J[i] * scale for i in jidx])
-    n = len(J)
-    # Make s + 1e6 exact so that the shifted lookup sees the same coordinate.
-    s = np.full(n, (s + 1e6) - 1e6) + np.arange(n) * 0.125
-    t = np.full(n, t)
-    opts = {"max_samples": 1024} if name == "reference" else {}
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", SampleCapWarning)
-        out = sample(name, texture, s, t, J, **opts)
-        shifted = sample(name, texture, s + 1e6, t, J, **opts)
-        out32 = sample(name, texture, s, t, J, precision="float32", **opts)
-    valid = np.isfinite(J).all(axis=(1, 2))
-    assert np.isfinite(out).all() and np.isfinite(out32).all()
-    assert np.all(out[~valid] == 0)
-    lo = texture.pixels.min(axis=(0, 1))
-    hi = texture.pixels.max(axis=(0, 1))
-    tol = 1e-12 * (hi - lo).max()
-    assert np.all((out[valid] >= lo - tol) & (out[valid] <= hi + tol))
-    np.testing.assert_allclose(shifted, out, atol=1e-9, rtol=0)
-    # float32 bound (documented in the README): 1e-4 of the texture's range.
-    assert np.abs(out32 - out).max() <= 1e-4 * (hi - lo).max()
-
-
-@pytest.mark.parametrize("name", CPU_FILTERS)
-def test_float32_bound_random_footprints(name):
-    rng = np.random.default_rng(17)
-    tex = Texture(rng.random((64, 48, 3)))
-    s, t, J = random_footprints(rng, 200, coord=1e4)
-    a = sample(name, tex, s, t, J)
-    b = sample(name, tex, s, t, J, precision="float32")
-    assert np.abs(a - b).max() <= 2e-5
-
-
-@pytest.mark.parametrize("name", CPU_FILTERS)
-def test_channels_are_independent(name):
-    # 1..4 channels go through separate code branches in the kernels.
-    rng = np.random.default_rng(18)
-    img = rng.random((12, 20, 4))
-    s, t, J = random_footprints(rng, 100, lmax=60.0, amax=20.0)
-    full = sample(name, Texture(img), s, t, J)
-    for C in (1, 2, 3):
-        part = sample(name, Texture(img[:, :, :C]), s, t, J)
-        np.testing.assert_allclose(part, full[:, :C], rtol=0, atol=1e-13)
-    single = np.column_stack([sample(name, Texture(img[:, :, c:c + 1]), s, t, J)[:, 0]
-                              for c in range(4)])
-    np.testing.assert_allclose(single, full, rtol=0, atol=1e-13)
-
-
-@pytest.mark.parametrize("name", ["ewa", "reference"])
-def test_row_blocks_on_threads_give_the_same_bits_as_one_call(name, monkeypatch):
-    import fourtex._kernels.threads as T
-
-    rng = np.random.default_rng(11)
-    tex = Texture(rng.random((32, 32, 3)))
-    n = T.MIN_PARALLEL_ROWS + 123
-    s, t = rng.uniform(-2, 2, n), rng.uniform(-2, 2, n)
-    J = rng.normal(0, 1, (n, 2, 2)) * np.exp2(rng.uniform(-2, 3, (n, 1, 1)))
-    opts = {"max_samples": 256} if name == "reference" else {}
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        par = sample(name, tex, s, t, J, **opts)
-        monkeypatch.setattr(T, "MIN_PARALLEL_ROWS", 10**12)
-        one = sample(name, tex, s, t, J, **opts)
-    assert np.array_equal(par, one)

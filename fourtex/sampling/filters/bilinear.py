@@ -8,7 +8,7 @@ blends texels ``floor(x)`` and ``floor(x) + 1`` (mod ``W_L``); likewise in y wit
 Functions
 ---------
 bilinear_lookup(level, s, t, precision=...) : vectorised lookups on one level.
-sample_bilinear(texture, s, t, J, ...)      : the ``bilinear`` filter (level 0,
+BILINEAR                                    : the ``bilinear`` filter's record (level 0,
                                               footprint ignored).
 """
 
@@ -19,10 +19,11 @@ from numba import njit
 
 from fourtex._kernels.bilinear import bilerp_acc
 from fourtex.sampling.filters.common import check_coords, check_precision
+from fourtex.sampling.filters.contract import Contract, Filter, NoOptions
 from fourtex.sampling.filters.registry import FILTERS
 from fourtex.sampling.footprint import wrap_unit
 
-__all__ = ["bilinear_lookup", "sample_bilinear"]
+__all__ = ["bilinear_lookup", "BILINEAR"]
 
 
 @njit(cache=True)
@@ -65,15 +66,13 @@ def bilinear_lookup(level, s, t, *, precision: str = "float64") -> np.ndarray:
     return out.astype(np.float64)
 
 
-def sample_bilinear(texture, s, t, J, *, sigma: float = 0.5, precision: str = "float64"):
-    """``bilinear`` filter: one bilinear lookup on level 0; J and sigma are ignored.
-
-    Returns (N, C) float64; rows with non-finite s, t or J are 0.
-    """
-    s, t, J = check_coords(s, t, J)
+def _run(texture, s, t, J, opts: NoOptions, *, sigma: float, precision: str) -> np.ndarray:
+    """``bilinear`` filter: one bilinear lookup on level 0; J (beyond its validity) and sigma are ignored."""
     out = bilinear_lookup(texture.pixels, s, t, precision=precision)
     out[~np.isfinite(J).all(axis=(1, 2))] = 0.0
     return out
 
 
-FILTERS.register("bilinear", sample_bilinear)
+BILINEAR = FILTERS.register("bilinear", Filter(
+    "bilinear", _run, summary="one bilinear lookup on level 0 (the footprint is ignored)",
+    contract=Contract(convex=True, wide="ignored", centre="bilinear")))

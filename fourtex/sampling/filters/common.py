@@ -2,7 +2,8 @@
 
 Pyramids are handed to the numba kernels packed into one contiguous array
 (:class:`PackedLevels`): level ``L`` occupies rows ``offsets[L] : offsets[L+1]``
-of ``data`` in row-major texel order. Packing is cached on the texture per dtype.
+of ``data`` in row-major texel order. Packing is cached on the texture per dtype
+(:meth:`fourtex.sampling.texture.Texture.derived`).
 """
 
 from __future__ import annotations
@@ -37,7 +38,7 @@ def check_precision(precision) -> type:
 
 
 def check_coords(s, t, J=None):
-    """Validate s, t (N,) and optionally J (N, 2, 2); return float64 arrays."""
+    """Validate s, t (N,) and optionally J (N, 2, 2); return float64 arrays (ValueError on bad shapes)."""
     s = np.asarray(s, dtype=np.float64)
     t = np.asarray(t, dtype=np.float64)
     if s.ndim != 1 or t.shape != s.shape:
@@ -76,19 +77,17 @@ def pack_levels(levels, dtype=np.float64, lanes=None) -> PackedLevels:
 
 def packed_levels(texture, dtype=np.float64, lanes=None) -> PackedLevels:
     """The texture's box pyramid packed in ``dtype`` (channels padded to ``lanes``, see
-    :func:`pack_levels`), cached on the texture object."""
-    cache = texture.__dict__.setdefault("_fourtex_packed_box", {})
-    key = (np.dtype(dtype).str, lanes)
-    levels = texture.box_levels()
-    hit = cache.get(key)
-    if hit is None or hit[0] is not levels:
-        hit = (levels, pack_levels(levels, dtype, lanes))
-        cache[key] = hit
-    return hit[1]
+    :func:`pack_levels`), cached on the texture."""
+    return texture.derived(("packed-box", np.dtype(dtype).str, lanes),
+                           lambda: pack_levels(texture.box_levels(), dtype, lanes))
 
 
 def check_sigma(sigma) -> float:
-    sigma = float(sigma)
-    if not (np.isfinite(sigma) and sigma > 0):
+    """``sigma`` as a positive finite float (pixels), else ValueError."""
+    try:
+        value = float(sigma)
+    except (TypeError, ValueError, OverflowError):
+        raise ValueError(f"sigma must be a positive finite number of pixels, got {sigma!r}") from None
+    if isinstance(sigma, (bool, np.bool_)) or not (np.isfinite(value) and value > 0):
         raise ValueError(f"sigma must be a positive finite number of pixels, got {sigma!r}")
-    return sigma
+    return value

@@ -62,6 +62,7 @@ sub-texel accuracy on large levels); per-pixel set-up is float64.
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
@@ -73,11 +74,12 @@ from fourtex._kernels.linalg import svd2, sym_eig
 from fourtex._kernels.simd import lane, load4, splat4, zeros4
 from fourtex._kernels.threads import for_row_blocks
 from fourtex.preprocess.boxpyramid import level_variances
-from fourtex.sampling.filters.common import check_coords, check_precision, check_sigma, packed_levels
+from fourtex.sampling.filters.common import check_precision, packed_levels
+from fourtex.sampling.filters.contract import Contract, Filter, FilterOptions, option
 from fourtex.sampling.filters.registry import FILTERS
 from fourtex.sampling.footprint import MIN_AXIS
 
-__all__ = ["sample_ewa"]
+__all__ = ["EWA", "EwaOptions", "AnisotropyOptions", "MAX_RADIUS", "MAX_LEVEL_TEXELS"]
 
 # Gauss-Hermite / uniform switch points in texels of standard deviation (module doc).
 _ONE_TAP_SD = 0.02
@@ -90,6 +92,13 @@ _GH3_SD = 0.3
 _DDA_FACTOR = 1.5
 # Longest tap Gaussian, in multiples of the level's larger side (bounds memory/time).
 _MAX_PERIODS = 16.0
+#: Largest truncation radius, standard deviations: the Gaussian's weight beyond 9 is below
+#: exp(-40.5) = 2.6e-18 of the centre's, under float64's resolution, so a larger radius
+#: only adds taps (the rule buffers grow with it: radius 1e6 asked for terabytes).
+MAX_RADIUS = 9.0
+#: Largest ``level_texels``: the finer level is entered once the minor axis is this many of
+#: its texels, so the taps grow with its square (8: about 100x the default's).
+MAX_LEVEL_TEXELS = 8.0
 
 
 class _EwaSettings(NamedTuple):
@@ -513,53 +522,55 @@ def _row_start(lv, ex, ey, cx, cy, nj):
                 qfirst + 4 * (Pq - 1) * Sq)
 
 
-def sample_ewa(texture, s, t, J, *, sigma: float = 0.5, precision: str = "float64",
-               max_anisotropy: float | None = 16.0, radius: float = 3.0,
-               level_texels: float = 0.75):
-    """Gaussian EWA lookup on ``texture.box_levels()`` (see the module docstring).
+@dataclass(frozen=True)
+class AnisotropyOptions(FilterOptions):
+    """The anisotropy clamp, shared by ``ewa`` and the GPU's ``gl-aniso``.
 
-    Parameters
+    Attributes
     ----------
-    texture : fourtex.sampling.texture.Texture
-    s, t : array_like (N,)
-        Normalised coordinates, any real value (wrapped periodically).
-    J : array_like (N, 2, 2)
-        Footprint Jacobians in level-0 texels per pixel.
-    sigma : float
-        Pixel-filter standard deviation in pixels.
-    precision : {"float64", "float32"}
-        Arithmetic of the tap loop.
-    max_anisotropy : float or None
-        Minor axis widened to ``l1 / max_anisotropy`` (None: no clamp; the tap count
-        then grows with the anisotropy).
-    radius : float
+    max_anisotropy : float >= 1 or None
+        Minor axis widened to ``l1 / max_anisotropy``; None: no clamp (``ewa``: the tap
+        count then grows with the anisotropy, bounded by a Gaussian 16 level-sizes long;
+        ``gl-aniso``: the driver's limit).
+    """
+
+    max_anisotropy: float | None = option(16.0, "real", low=1.0, none=True)
+
+
+@dataclass(frozen=True)
+class EwaOptions(AnisotropyOptions):
+    """Options of ``ewa`` (module docstring).
+
+    Attributes
+    ----------
+    max_anisotropy : float >= 1 or None
+        See :class:`AnisotropyOptions`.
+    radius : float in (0, MAX_RADIUS]
         Truncation radius of the Gaussian in standard deviations.
-    level_texels : float
+    level_texels : float in (0, MAX_LEVEL_TEXELS]
         Minor-axis standard deviation, in texels of the finer level, at which that
         level is entered. Larger is slower and marginally more accurate (1.0 costs
         about 1.7x the time of 0.75 for ~1% lower error in the benchmark scenes).
+    """
 
-    Returns
-    -------
-    ndarray (N, C) float64; rows with non-finite s, t or J are 0.
+    radius: float = option(3.0, "real", low=0.0, low_open=True, high=MAX_RADIUS)
+    level_texels: float = option(0.75, "real", low=0.0, low_open=True, high=MAX_LEVEL_TEXELS)
+
+
+def _run(texture, s, t, J, opts: EwaOptions, *, sigma: float, precision: str) -> np.ndarray:
+    """Gaussian EWA lookup on ``texture.box_levels()`` (module docstring).
+
+    Returns (N, C) float64; rows with non-finite s, t or J are 0.
     """
     dtype = check_precision(precision)
-    sigma = check_sigma(sigma)
-    s, t, J = check_coords(s, t, J)
-    if not (radius > 0 and np.isfinite(radius)):
-        raise ValueError(f"radius must be a positive number of standard deviations, got {radius!r}")
-    if not (level_texels > 0 and np.isfinite(level_texels)):
-        raise ValueError(f"level_texels must be positive, got {level_texels!r}")
-    mx = 0.0 if max_anisotropy is None else float(max_anisotropy)
-    if max_anisotropy is not None and not mx >= 1.0:
-        raise ValueError(f"max_anisotropy must be >= 1 or None, got {max_anisotropy!r}")
+    mx = 0.0 if opts.max_anisotropy is None else opts.max_anisotropy
     packed = packed_levels(texture, dtype, lanes=4)
     H0, W0 = texture.pixels.shape[:2]
     out = np.empty((s.shape[0], texture.channels), dtype=dtype)
     pyr_var = level_variances(W0, H0)
     J = np.ascontiguousarray(J)
 
-    opt = _EwaSettings(float(W0), float(H0), sigma, mx, float(level_texels), float(radius))
+    opt = _EwaSettings(float(W0), float(H0), sigma, mx, opts.level_texels, opts.radius)
 
     def run(a, b):
         _ewa_kernel(packed, pyr_var, opt, s[a:b], t[a:b], J[a:b], out[a:b])
@@ -568,4 +579,6 @@ def sample_ewa(texture, s, t, J, *, sigma: float = 0.5, precision: str = "float6
     return out.astype(np.float64)
 
 
-FILTERS.register("ewa", sample_ewa)
+EWA = FILTERS.register("ewa", Filter(
+    "ewa", _run, EwaOptions, summary="Gaussian elliptical weighted average on the box pyramid",
+    contract=Contract(convex=True, wide="top-level", centre="bilinear")))

@@ -26,6 +26,8 @@ verification mode, not a renderer.
 from __future__ import annotations
 
 import math
+from collections.abc import Hashable, Mapping
+from dataclasses import dataclass
 from typing import NamedTuple
 
 import numba
@@ -34,69 +36,146 @@ import numpy as np
 from fourtex._kernels.bilinear import store4
 from fourtex._kernels.fastmath import exp_neg, sincos
 from fourtex._kernels.threads import for_row_blocks
+from fourtex.core.params import MAX_STORED_ENTRIES, PreprocessParams
 from fourtex.preprocess.freqsets import candidates
 from fourtex.preprocess.pyramid import level_spectrum_to_level0
 from fourtex.preprocess.spectrum import dft2
-from fourtex.sampling.filters.common import check_coords, check_precision, check_sigma, pack_levels
+from fourtex.sampling.filters.common import check_precision, pack_levels
+from fourtex.sampling.filters.contract import Contract, Filter, FilterOptions, OptionError, option
 from fourtex.sampling.filters.registry import FILTERS
 from fourtex.sampling.filters.trilinear import trilinear_kernel
 from fourtex.sampling.footprint import bounded_columns, footprint_row
 
-__all__ = ["sample_fourier", "band_terms", "fourier_data"]
+__all__ = ["FOURIER", "FourierOptions", "FourierDataOptions", "band_terms", "fourier_data", "fourier_source",
+           "DEFAULT_STORED"]
 
+#: Frequencies stored per bin when a texture without a bundle is pre-processed in memory
+#: (``frequencies`` then chooses how many of them a pixel uses).
+DEFAULT_STORED = 256
+#: The pre-processing parameters a ``fourier`` lookup may ask for (fields of
+#: :class:`~fourtex.core.params.PreprocessParams`), validated by that class.
 _PREPROCESS_KEYS = ("harshness", "fourier_from_level", "angles", "rank", "dft")
 
 
-def fourier_data(texture, options: dict):
-    """The bundle or in-memory pre-processing a ``fourier`` call with ``options`` uses.
+@dataclass(frozen=True)
+class FourierDataOptions(FilterOptions):
+    """Which Fourier data a lookup reads and how many terms it uses: shared by ``fourier`` and ``gl-fourier``.
 
-    Pops the pre-processing options (``harshness``, ``fourier_from_level``, ``angles``,
-    ``rank``, ``dft``, ``stored``) from ``options``; the GL filter shares this rule.
+    The pre-processing fields are None unless asked for. With none of them and no
+    ``stored``, a texture's bundle is used as it is; otherwise the texture is
+    pre-processed in memory (cached per parameter set) with these and the
+    :class:`~fourtex.core.params.PreprocessParams` defaults. The data, not these
+    options, decide the scheme (the bundle's format).
 
-    With no pre-processing options, the texture's bundle (if any) or the defaults
-    with every frequency stored up to 256 per bin (``frequencies`` then chooses how
-    many of them a pixel uses).
+    Attributes
+    ----------
+    frequencies : int in 0..MAX_STORED_ENTRIES, or None
+        Terms used from each set (its best ones); None: all stored.
+    harshness, fourier_from_level, angles, rank, dft : optional
+        Pre-processing parameters, bounded as :class:`~fourtex.core.params.PreprocessParams`.
+    stored : int in 1..MAX_STORED_ENTRIES, "all", or None
+        Frequencies stored per bin for in-memory pre-processing (None: DEFAULT_STORED).
     """
-    params = {k: options.pop(k) for k in list(options) if k in _PREPROCESS_KEYS}
-    stored = options.pop("stored", None)
-    if texture.bundle is not None and not params and stored is None:
-        return texture.bundle
-    params["frequencies"] = stored if stored is not None else 256
-    return texture.fourier(**params)
+
+    frequencies: int | None = option(None, "int", low=0, high=MAX_STORED_ENTRIES, none=True)
+    harshness: float | None = None
+    fourier_from_level: int | None = None
+    angles: int | None = None
+    rank: str | None = None
+    dft: str | None = None
+    stored: int | str | None = None
+
+    def validate(self) -> None:
+        for name in _PREPROCESS_KEYS:
+            value = getattr(self, name)
+            if value is not None:
+                try:
+                    value = PreprocessParams.check(name, value)
+                except (ValueError, TypeError) as e:
+                    why = str(e)
+                    why = why[len(name) + 1:] if why.startswith(name + " ") else why
+                    raise OptionError(f"option {name!r} {why}", name) from None
+                object.__setattr__(self, name, value)
+        if self.stored is not None and self.stored != "all":
+            try:
+                value = PreprocessParams.check("frequencies", self.stored)
+            except (ValueError, TypeError):
+                raise OptionError(f"option 'stored' must be an integer in 1..{MAX_STORED_ENTRIES} or 'all', "
+                                  f"got {self.stored!r}", "stored") from None
+            if value is None:  # PreprocessParams spells "all" None
+                raise OptionError(f"option 'stored' must be an integer in 1..{MAX_STORED_ENTRIES} or 'all', "
+                                  f"got {self.stored!r}", "stored")
+            object.__setattr__(self, "stored", value)
+
+    def preprocess(self) -> dict:
+        """The pre-processing parameters asked for (no ``stored``)."""
+        return {k: getattr(self, k) for k in _PREPROCESS_KEYS if getattr(self, k) is not None}
 
 
-def _packed_harsh(texture, data, dtype):
-    cache = texture.__dict__.setdefault("_fourtex_packed_harsh", {})
-    key = (id(data), np.dtype(dtype).str)
-    if key not in cache:
-        cache[key] = (data, pack_levels(data.levels, dtype))
-    return cache[key][1]
+@dataclass(frozen=True)
+class FourierOptions(FourierDataOptions):
+    """Options of ``fourier`` (module docstring): :class:`FourierDataOptions` plus ``band``.
+
+    Attributes
+    ----------
+    band : {"trilinear", "exact"}
+        How the MIP part is evaluated: the harsh pyramid's trilinear lookup, or its
+        level's own band as suppressed terms (a verification mode).
+    """
+
+    band: str = option("trilinear", "choice", choices=("trilinear", "exact"))
 
 
-def _packed_sets(texture, data, dtype):
-    """Per-bin arrays for the kernel, cached: a :class:`_Sets`.
+def fourier_source(texture, opts: FourierDataOptions) -> tuple[Hashable, object]:
+    """``(key, data)``: the bundle or in-memory pre-processing a lookup with ``opts`` reads.
+
+    ``key`` (``("bundle",)`` or the :class:`~fourtex.core.params.PreprocessParams` of the
+    in-memory data) keys what filters derive from the data (packed levels, GPU uploads).
+    With no pre-processing options and no ``stored``, the texture's bundle (if any);
+    otherwise the defaults with ``stored`` (DEFAULT_STORED) frequencies per bin.
+    """
+    params = opts.preprocess()
+    if texture.bundle is not None and not params and opts.stored is None:
+        return ("bundle",), texture.bundle
+    params["frequencies"] = DEFAULT_STORED if opts.stored is None else opts.stored
+    return PreprocessParams.from_dict(params), texture.fourier(**params)
+
+
+def fourier_data(texture, opts: FourierDataOptions | Mapping | None = None):
+    """The bundle or in-memory pre-processing a ``fourier`` lookup with ``opts`` reads (:func:`fourier_source`)."""
+    if not isinstance(opts, FourierDataOptions):
+        opts = FourierOptions.parse(opts)
+    return fourier_source(texture, opts)[1]
+
+
+def _packed_harsh(texture, key, data, dtype):
+    return texture.derived(("harsh", key, np.dtype(dtype).str), lambda: pack_levels(data.levels, dtype))
+
+
+def _packed_sets(texture, key, data, dtype):
+    """Per-bin arrays for the kernel, cached on the texture: a :class:`_Sets`.
 
     omega is stored (B, 2, n), the x components of a bin's terms then its y components,
     so the first pass of :func:`_terms_kernel` reads both as unit-stride rows (vector loads).
     """
-    cache = texture.__dict__.setdefault("_fourtex_packed_sets", {})
-    key = (id(data), np.dtype(dtype).str)
-    if key not in cache:
-        sets = data.sets
-        w, h = sets.width, sets.height
-        nb, cap = sets.kx.shape
-        omega = np.zeros((nb, 2, cap), dtype=dtype)
-        omega[:, 0, :] = 2.0 * np.pi * sets.kx / w
-        omega[:, 1, :] = 2.0 * np.pi * sets.ky / h
-        re = np.ascontiguousarray(sets.coef.real, dtype=dtype)
-        im = np.ascontiguousarray(sets.coef.imag, dtype=dtype)
-        n_levels = len(data.levels)
-        angles = data.params.angles
-        rows = -np.ones((angles, n_levels, n_levels), dtype=np.int64)
-        for r, (a, L, S) in enumerate(sets.bins):
-            rows[a, L, S] = r
-        cache[key] = (data, _Sets(omega, re, im, sets.count.astype(np.int64), rows))
-    return cache[key][1]
+    return texture.derived(("sets", key, np.dtype(dtype).str), lambda: _pack_sets(data, dtype))
+
+
+def _pack_sets(data, dtype):
+    sets = data.sets
+    w, h = sets.width, sets.height
+    nb, cap = sets.kx.shape
+    omega = np.zeros((nb, 2, cap), dtype=dtype)
+    omega[:, 0, :] = 2.0 * np.pi * sets.kx / w
+    omega[:, 1, :] = 2.0 * np.pi * sets.ky / h
+    re = np.ascontiguousarray(sets.coef.real, dtype=dtype)
+    im = np.ascontiguousarray(sets.coef.imag, dtype=dtype)
+    n_levels = len(data.levels)
+    angles = data.params.angles
+    rows = -np.ones((angles, n_levels, n_levels), dtype=np.int64)
+    for r, (a, L, S) in enumerate(sets.bins):
+        rows[a, L, S] = r
+    return _Sets(omega, re, im, sets.count.astype(np.int64), rows)
 
 
 def band_terms(data, level: int):
@@ -114,50 +193,47 @@ def band_terms(data, level: int):
     return c.kx[keep], c.ky[keep], c.coef(keep)
 
 
-def sample_fourier(texture, s, t, J, *, sigma: float = 0.5, precision: str = "float64",
-                   frequencies: int | None = None, band: str = "trilinear", **options):
-    """Fourier texture filtering of ``texture`` at (s, t) for footprints J.
+def _run(texture, s, t, J, opts: FourierOptions, *, sigma: float, precision: str) -> np.ndarray:
+    """Fourier texture filtering of ``texture`` at (s, t) for footprints J (module docstring).
 
-    Parameters
-    ----------
-    texture : fourtex.sampling.texture.Texture
-        Its bundle is used when it has one and no pre-processing option is given;
-        otherwise it is pre-processed in memory (cached) with the options below.
-    s, t : array_like (N,)
-        Normalised coordinates, any real value (wrapped periodically).
-    J : array_like (N, 2, 2)
-        Jacobians d(u, v)/d(X, Y), level-0 texels per pixel.
-    sigma : float
-        Gaussian pixel filter, pixels.
-    precision : {"float64", "float32"}
-        Kernel arithmetic (phases are always wrapped in float64 first).
-    frequencies : int, optional
-        Terms used from each set (its best ones); default all stored.
-    band : {"trilinear", "exact"}
-        How the MIP part is evaluated (see module docstring).
-    **options
-        Pre-processing parameters for the in-memory path: ``harshness``,
-        ``fourier_from_level``, ``angles``, ``rank``, ``dft``, and ``stored``
-        (frequencies stored per bin, default 256).
-
-    Returns
-    -------
-    ndarray (N, C) float64
-        Rows with non-finite s, t or J are 0.
+    The texture's bundle is used when it has one and no pre-processing option is given;
+    otherwise it is pre-processed in memory (cached) with the options
+    (:func:`fourier_source`). Phases are always wrapped in float64 first. Returns (N, C)
+    float64; rows with non-finite s, t or J are 0.
     """
     dtype = check_precision(precision)
-    sigma = check_sigma(sigma)
-    if band not in ("trilinear", "exact"):
-        raise ValueError(f"band must be 'trilinear' or 'exact', got {band!r}")
-    if frequencies is not None and (int(frequencies) != frequencies or frequencies < 0):
-        raise ValueError(f"frequencies must be a non-negative integer, got {frequencies!r}")
-    s, t, J = check_coords(s, t, J)
-    opts = dict(options)
-    data = fourier_data(texture, opts)
-    if opts:
-        raise ValueError(f"unknown fourier option(s): {', '.join(sorted(opts))}")
+    key, data = fourier_source(texture, opts)
+    g = _geometry(s, t, J, sigma, data)
+    ok, lod, frac, sw, tw, u, v = g.ok, g.lod, g.frac, g.sw, g.tw, g.u, g.v
+    L0, L1 = g.L0, g.L1
     n_levels = len(data.levels)
-    K = data.params.fourier_from_level
+    out = np.zeros((s.shape[0], data.levels[0].shape[2]), dtype=dtype)
+    if opts.band == "trilinear":
+        packed = _packed_harsh(texture, key, data, dtype)
+        fsizes = np.zeros((n_levels, 4), dtype=dtype)
+        fsizes[:, 0] = packed.widths
+        fsizes[:, 1] = packed.heights
+        fsizes[:, 2] = 0.5
+        fsizes[:, 3] = 1.0
+        trilinear_kernel(packed.data, packed.offsets, packed.widths, packed.heights, fsizes,
+                         sw.astype(dtype), tw.astype(dtype), lod.astype(dtype), ok, out)
+    else:
+        _exact_band(data, out, u, v, J, sigma, L0, L1, frac, ok, dtype)
+    sets = _packed_sets(texture, key, data, dtype)
+    cap = sets.omega.shape[2]
+    n_use = sets.count.max(initial=0) if opts.frequencies is None else opts.frequencies
+    if sets.rows.size and cap and n_use > 0:
+        Jd, widx, Jw, scale = _kernel_jacobian(J, dtype)
+        px = _Pixels(g.sector, L0, L1, g.S0, g.S1, frac.astype(dtype), u.astype(dtype), v.astype(dtype),
+                     Jd, ok, widx, Jw, scale)
+        K = data.params.fourier_from_level
+        _terms_kernel(sets, px, _Terms(min(n_use, cap), dtype(0.5 * sigma * sigma), 0.5 * sigma * sigma, K), out)
+    return out.astype(np.float64)
+
+
+def _geometry(s, t, J, sigma, data) -> _Geometry:
+    """The per-pixel :class:`_Geometry` of a lookup on ``data`` (row blocks on all cores)."""
+    n_levels = len(data.levels)
     h, w = data.levels[0].shape[:2]
     N = s.shape[0]
     g = _Geometry(np.empty(N, np.bool_), *(np.empty(N, np.int64) for _ in range(5)),
@@ -169,30 +245,7 @@ def sample_fourier(texture, s, t, J, *, sigma: float = 0.5, precision: str = "fl
                          _Geometry(*(x[a:b] for x in g)))
 
     for_row_blocks(run, N)
-    ok, lod, frac, sw, tw, u, v = g.ok, g.lod, g.frac, g.sw, g.tw, g.u, g.v
-    L0, L1 = g.L0, g.L1
-    nch = data.levels[0].shape[2]
-    out = np.zeros((s.shape[0], nch), dtype=dtype)
-    if band == "trilinear":
-        packed = _packed_harsh(texture, data, dtype)
-        fsizes = np.zeros((n_levels, 4), dtype=dtype)
-        fsizes[:, 0] = packed.widths
-        fsizes[:, 1] = packed.heights
-        fsizes[:, 2] = 0.5
-        fsizes[:, 3] = 1.0
-        trilinear_kernel(packed.data, packed.offsets, packed.widths, packed.heights, fsizes,
-                          sw.astype(dtype), tw.astype(dtype), lod.astype(dtype), ok, out)
-    else:
-        _exact_band(data, out, u, v, J, sigma, L0, L1, frac, ok, dtype)
-    sets = _packed_sets(texture, data, dtype)
-    cap = sets.omega.shape[2]
-    n_use = sets.count.max(initial=0) if frequencies is None else int(frequencies)
-    if sets.rows.size and cap and n_use > 0:
-        Jd, widx, Jw, scale = _kernel_jacobian(J, dtype)
-        px = _Pixels(g.sector, L0, L1, g.S0, g.S1, frac.astype(dtype), u.astype(dtype), v.astype(dtype),
-                     Jd, ok, widx, Jw, scale)
-        _terms_kernel(sets, px, _Terms(min(n_use, cap), dtype(0.5 * sigma * sigma), 0.5 * sigma * sigma, K), out)
-    return out.astype(np.float64)
+    return g
 
 
 class _Geometry(NamedTuple):
@@ -470,4 +523,7 @@ def _terms_kernel(sets, px, tk, out):
                 store4(out, n, a0, a1, a2, a3)
 
 
-FILTERS.register("fourier", sample_fourier)
+FOURIER = FILTERS.register("fourier", Filter(
+    "fourier", _run, FourierOptions,
+    summary="harsh pyramid plus frequency terms, each suppressed exactly for the pixel's footprint",
+    contract=Contract(convex=False, wide="mean", centre="bilinear")))

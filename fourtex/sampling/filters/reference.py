@@ -1,4 +1,4 @@
-"""Brute-force ground truth (docs/design.md §7 ``reference``).
+"""The bilinear ground truth by brute force, one pass (docs/design.md §7 ``reference``), and the reference's options.
 
 Per pixel, the Gaussian pixel filter ``g(X) = exp(-|X|^2 / (2 sigma^2))`` is
 integrated numerically: a screen-space grid over the window ``|a|, |b| <= 3 sigma``
@@ -34,12 +34,17 @@ affine approximation itself:
 
 ``ray_uv`` is called once per chunk of at most ``chunk_samples`` samples (default
 2**20, about 100 MB of temporaries), so memory stays bounded.
+
+:class:`ReferenceOptions` are the options of the registered ``reference`` filter (both
+reconstructions; :mod:`fourtex.sampling.filters.truth` registers it), bounded so that
+one pixel's work and memory stay finite (``MAX_*`` below).
 """
 
 from __future__ import annotations
 
 import math
 import warnings
+from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
@@ -49,14 +54,123 @@ from fourtex._kernels.bilinear import bilerp_acc, tap4
 from fourtex._kernels.simd import lane, zeros4
 from fourtex._kernels.threads import for_row_blocks
 from fourtex.sampling.filters.common import PackedLevels, check_coords, check_precision, check_sigma, pack_levels
-from fourtex.sampling.filters.registry import FILTERS
+from fourtex.sampling.filters.contract import FilterOptions, OptionError, option
 from fourtex.sampling.footprint import footprint, wrap_unit
 
-__all__ = ["sample_reference", "reference_grid", "SampleCapWarning"]
+__all__ = ["sample_reference", "reference_pass", "reference_grid", "SampleCapWarning", "ReferenceOptions",
+           "RECONSTRUCTIONS", "BILINEAR_TOLERANCE", "BILINEAR_REFINEMENTS", "BANDLIMITED_TOLERANCE",
+           "MAX_DENSITY", "MAX_MIN_SAMPLES", "MAX_SAMPLES", "MAX_WINDOW", "MAX_CHUNK_SAMPLES", "MAX_REFINEMENTS",
+           "MAX_LATTICE_GRID", "SPACING_RANGE"]
+
+#: What the ground truth assumes between the texels (docs/ground-truths.md).
+RECONSTRUCTIONS = ("bilinear", "bandlimited")
+#: Default per-pixel agreement of successive bilinear estimates (linear light, max over channels).
+BILINEAR_TOLERANCE = 1e-3
+#: Default number of sample doublings after the first pair of bilinear estimates.
+BILINEAR_REFINEMENTS = 2
+#: Default bound on every band-limited pixel's error (absolute, linear light, per channel).
+BANDLIMITED_TOLERANCE = 1e-6
+
+# Bounds of the options (issue 23): each keeps one pixel's memory and time finite.
+#: Largest ``density``: at least ``ceil(min_samples * density)`` samples per axis (1024 x 8
+#: is already far past the default cap); the count must also fit an int64.
+MAX_DENSITY = 1024.0
+#: Largest ``min_samples`` per axis (its square must fit under ``max_samples``).
+MAX_MIN_SAMPLES = 4096
+#: Largest per-pixel cap ``max_samples``: 2^24 lookups, about 0.1 s and 128 MB of row
+#: weights for one pixel (2^62 asked for exabytes). 256 times the default 65536.
+MAX_SAMPLES = 1 << 24
+#: Largest window half-width in sigmas: beyond 9 the Gaussian's weights are below
+#: exp(-40.5) = 2.6e-18 of the centre's, under float64's resolution.
+MAX_WINDOW = 9.0
+#: Grid spacing range, level-0 texels: below 1e-6 texels a float32 lookup cannot tell
+#: the samples apart; above 1e6 every pixel gets ``min_samples`` only.
+SPACING_RANGE = (1e-6, 1e6)
+#: Largest exact-mode chunk: about 100 bytes of temporaries per sample (400 MB).
+MAX_CHUNK_SAMPLES = 1 << 22
+#: Most sample doublings of the converged bilinear reference (each doubles the samples).
+MAX_REFINEMENTS = 16
+#: Largest upsampled lattice of the band-limited reference: 2^24 texels, 256 MB a channel
+#: of complex FFT input.
+MAX_LATTICE_GRID = 1 << 24
+#: Options of one reconstruction only; the other refuses them when they differ from their defaults.
+_BILINEAR_ONLY = ("density", "spacing", "min_samples", "max_samples", "window", "exact", "chunk_samples",
+                  "refinements", "converge")
+_BANDLIMITED_ONLY = ("max_grid", "method")
 
 
 class SampleCapWarning(UserWarning):
     """Some reference pixels hit the per-pixel sample cap (see ``stats['capped']``)."""
+
+
+@dataclass(frozen=True)
+class ReferenceOptions(FilterOptions):
+    """Options of the ``reference`` filter (docs/ground-truths.md; bounds above).
+
+    Attributes
+    ----------
+    reconstruction : {"bilinear", "bandlimited"}
+        What the truth assumes between the texels.
+    tolerance : float > 0 or None
+        Bilinear: agreement of successive estimates (None: BILINEAR_TOLERANCE).
+        Band-limited: the error bound (None: BANDLIMITED_TOLERANCE).
+    refinements : int in 0..MAX_REFINEMENTS
+        Bilinear: most sample doublings after the first pair of estimates.
+    converge : bool
+        Bilinear: False runs the single grid of ``density`` only (no estimate).
+    density : float in (0, MAX_DENSITY]
+        Bilinear: multiplies the samples per axis (2 halves the spacing).
+    spacing : float in SPACING_RANGE
+        Bilinear: largest texture-space distance between neighbouring samples, texels.
+    min_samples : int in 2..MAX_MIN_SAMPLES
+        Bilinear: least samples across the window per axis (``min_samples**2 <= max_samples``).
+    max_samples : int up to MAX_SAMPLES
+        Bilinear: per-pixel cap on the grid's samples.
+    window : float in (0, MAX_WINDOW]
+        Bilinear: half-width of the square integration window in units of sigma.
+    exact : bool
+        Bilinear: place samples with the ``ray_uv`` hook instead of the affine map.
+    chunk_samples : int in 1..MAX_CHUNK_SAMPLES
+        Bilinear exact mode: most samples per ``ray_uv`` call.
+    max_grid : int in 1..MAX_LATTICE_GRID
+        Band-limited: largest upsampled lattice (texels) of the lattice route.
+    method : {"auto", "spectral", "lattice"}
+        Band-limited: the route per pixel.
+    """
+
+    reconstruction: str = option("bilinear", "choice", choices=RECONSTRUCTIONS)
+    tolerance: float | None = option(None, "real", low=0.0, low_open=True, none=True)
+    refinements: int = option(BILINEAR_REFINEMENTS, "int", low=0, high=MAX_REFINEMENTS)
+    converge: bool = option(True, "bool")
+    density: float = option(1.0, "real", low=0.0, low_open=True, high=MAX_DENSITY)
+    spacing: float = option(0.5, "real", low=SPACING_RANGE[0], high=SPACING_RANGE[1])
+    min_samples: int = option(8, "int", low=2, high=MAX_MIN_SAMPLES)
+    max_samples: int = option(65536, "int", low=4, high=MAX_SAMPLES)
+    window: float = option(3.0, "real", low=0.0, low_open=True, high=MAX_WINDOW)
+    exact: bool = option(False, "bool")
+    chunk_samples: int = option(1 << 20, "int", low=1, high=MAX_CHUNK_SAMPLES)
+    max_grid: int = option(1 << 22, "int", low=1, high=MAX_LATTICE_GRID)
+    method: str = option("auto", "choice", choices=("auto", "spectral", "lattice"))
+
+    def validate(self) -> None:
+        if self.max_samples < self.min_samples * self.min_samples:
+            raise OptionError(f"option 'max_samples' must be >= min_samples**2 = {self.min_samples ** 2}, "
+                              f"got {self.max_samples}", "max_samples")
+        defaults = ReferenceOptions.__dataclass_fields__
+        other = _BILINEAR_ONLY if self.reconstruction == "bandlimited" else _BANDLIMITED_ONLY
+        bad = sorted(k for k in other if getattr(self, k) != defaults[k].default)
+        if bad:
+            mine = "bilinear" if self.reconstruction == "bandlimited" else "bandlimited"
+            raise OptionError(f"option{'s' if len(bad) > 1 else ''} {', '.join(bad)} apply to "
+                              f"reconstruction={mine!r} only", bad[0] if len(bad) == 1 else None)
+
+    @property
+    def bilinear_tolerance(self) -> float:
+        return BILINEAR_TOLERANCE if self.tolerance is None else self.tolerance
+
+    @property
+    def bandlimited_tolerance(self) -> float:
+        return BANDLIMITED_TOLERANCE if self.tolerance is None else self.tolerance
 
 
 def reference_grid(J, *, sigma: float = 0.5, density: float = 1.0, spacing: float = 0.5,
@@ -301,11 +415,12 @@ def _texel_u(s, n):
     return wrap_unit(s) * n - 0.5
 
 
-def sample_reference(texture, s, t, J, *, sigma: float = 0.5, precision: str = "float64",
-                     density: float = 1.0, spacing: float = 0.5, min_samples: int = 8,
-                     max_samples: int = 65536, window: float = 3.0, exact: bool = False,
-                     ray_uv=None, stats: dict | None = None, chunk_samples: int = 1 << 20):
-    """Brute-force Gaussian-filtered texture value per pixel (module docstring).
+def sample_reference(texture, s, t, J, *, sigma: float = 0.5, precision: str = "float64", ray_uv=None,
+                     stats: dict | None = None, **options) -> np.ndarray:
+    """Brute-force Gaussian-filtered texture value per pixel: one grid of ``density`` (module docstring).
+
+    The ``reference`` filter (:mod:`fourtex.sampling.filters.truth`) repeats this pass
+    to converge; this is the single pass it starts from.
 
     Parameters
     ----------
@@ -319,51 +434,58 @@ def sample_reference(texture, s, t, J, *, sigma: float = 0.5, precision: str = "
         Pixel-filter standard deviation in pixels.
     precision : {"float64", "float32"}
         Arithmetic of the lookups and sums.
-    density : float
-        Multiplies the samples per axis (2 halves the spacing).
-    spacing : float
-        Largest texture-space distance between neighbouring samples, level-0 texels.
-    min_samples : int
-        Least samples across the window per axis.
-    max_samples : int
-        Per-pixel cap on ``n1 * n2``.
-    window : float
-        Half-width of the square integration window in units of sigma.
-    exact : bool
-        Evaluate sample positions with ``ray_uv`` instead of the affine map.
     ray_uv : callable, required when ``exact``
         ``ray_uv(index, dX, dY) -> (s, t)``; contract in the module docstring.
     stats : dict, optional
-        Filled in place with ``pixels`` (valid rows), ``capped`` (pixels that hit the
-        cap), ``samples`` (total lookups), ``max_samples_per_pixel``, ``misses``
-        (exact mode: samples whose ray missed).
-    chunk_samples : int
-        Exact mode: most samples per ``ray_uv`` call.
+        Filled in place (:func:`reference_pass`).
+    **options
+        :class:`ReferenceOptions` of the bilinear reconstruction (``density``,
+        ``spacing``, ``min_samples``, ``max_samples``, ``window``, ``exact``,
+        ``chunk_samples``).
 
     Returns
     -------
     ndarray (N, C) float64; rows with non-finite s, t or J are 0.
     """
-    dtype = check_precision(precision)
+    check_precision(precision)
     sigma = check_sigma(sigma)
     s, t, J = check_coords(s, t, J)
-    if exact and not callable(ray_uv):
+    opts = ReferenceOptions.parse(options)
+    if opts.reconstruction != "bilinear":
+        raise OptionError("sample_reference is the bilinear reconstruction; use the 'reference' filter",
+                          "reconstruction")
+    return reference_pass(texture, s, t, J, opts, sigma=sigma, precision=precision, ray_uv=ray_uv, stats=stats)
+
+
+def reference_pass(texture, s, t, J, opts: ReferenceOptions, *, sigma: float, precision: str,
+                   density: float | None = None, max_samples: int | None = None, ray_uv=None,
+                   stats: dict | None = None) -> np.ndarray:
+    """One grid pass of the bilinear reference on validated inputs (float64 ``s, t`` (N,), ``J`` (N, 2, 2)).
+
+    ``density`` and ``max_samples`` override the options' (the converged reference's
+    coarser and finer passes). ``stats``, when given, is filled with ``pixels`` (valid
+    rows), ``capped`` (pixels that hit the cap), ``samples`` (total lookups),
+    ``max_samples_per_pixel``, ``misses`` (exact mode: samples whose ray missed), and
+    the (N,) bool arrays ``valid`` and ``capped_rows``.
+    """
+    dtype = check_precision(precision)
+    density = opts.density if density is None else density
+    max_samples = opts.max_samples if max_samples is None else max_samples
+    if opts.exact and not callable(ray_uv):
         raise ValueError("exact=True needs ray_uv, a callable ray_uv(index, dX, dY) -> (s, t)")
     n1, n2, capped, c1, c2, v1, v2, ok = reference_grid(
-        J, sigma=sigma, density=density, spacing=spacing, min_samples=min_samples,
-        max_samples=max_samples, window=window)
+        J, sigma=sigma, density=density, spacing=opts.spacing, min_samples=opts.min_samples,
+        max_samples=max_samples, window=opts.window)
     ok &= np.isfinite(s) & np.isfinite(t)
     capped &= ok
     H, W, C = texture.pixels.shape
-    data = np.ascontiguousarray(texture.pixels.reshape(-1, C), dtype=dtype)
-    tex = PackedLevels(data, np.array([0, H * W], np.int64), np.array([W], np.int64), np.array([H], np.int64))
     u0 = np.where(ok, _texel_u(s, W), 0.0)
     v0 = np.where(ok, _texel_u(t, H), 0.0)
     N = s.shape[0]
     out = np.zeros((N, C), dtype=dtype)
-    half = window * sigma
+    half = opts.window * sigma
     misses = 0
-    if not exact:
+    if not opts.exact:
         # A window wider than 1e15 texels has no sub-texel precision left; it is also
         # ~1e15 periods wide, where the Gaussian average is the texture mean.
         huge = ok & (np.maximum(np.abs(c1).max(axis=1), np.abs(c2).max(axis=1)) * half > 1e15)
@@ -378,8 +500,10 @@ def sample_reference(texture, s, t, J, *, sigma: float = 0.5, precision: str = "
         for_row_blocks(run, N)
         out[huge] = texture.pixels.reshape(-1, C).mean(axis=0)
     else:
+        data = np.ascontiguousarray(texture.pixels.reshape(-1, C), dtype=dtype)
+        tex = PackedLevels(data, np.array([0, H * W], np.int64), np.array([W], np.int64), np.array([H], np.int64))
         grid = _AffineGrid(u0, v0, c1, c2, n1, n2, ok, half, sigma)
-        misses = _reference_exact(tex, grid, v1, v2, ray_uv, int(chunk_samples), out)
+        misses = _reference_exact(tex, grid, v1, v2, ray_uv, opts.chunk_samples, out)
     _report(stats, ok, capped, n1 * n2, misses, max_samples)
     return out.astype(np.float64)
 
@@ -390,7 +514,8 @@ def _report(stats, ok, capped, counts, misses, max_samples):
     counts = np.where(ok, counts, 0)
     if stats is not None:
         stats.update(pixels=int(ok.sum()), capped=n_capped, samples=int(counts.sum()),
-                     max_samples_per_pixel=int(counts.max(initial=0)), misses=int(misses))
+                     max_samples_per_pixel=int(counts.max(initial=0)), misses=int(misses), valid=ok,
+                     capped_rows=capped)
     if n_capped:
         warnings.warn(f"reference: {n_capped} of {int(ok.sum())} pixels hit the cap of "
                       f"{max_samples} samples and were sampled more coarsely",
@@ -461,5 +586,3 @@ def _ray_hits(ray_uv, index, dX, dY, W, H):
     y = np.where(hit, _texel_u(tt, H), np.nan)
     return x, y, int((~hit).sum())
 
-
-FILTERS.register("reference", sample_reference)

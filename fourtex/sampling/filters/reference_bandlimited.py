@@ -43,6 +43,7 @@ of ``A``) is not included.
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
@@ -52,7 +53,8 @@ from fourtex._kernels.threads import for_row_blocks
 from fourtex.sampling.filters.common import check_coords, check_sigma
 from fourtex.sampling.footprint import wrap_unit
 
-__all__ = ["sample_bandlimited", "split_spectrum", "lattice_bound", "LATTICE_FACTORS", "DEFAULT_TOLERANCE"]
+__all__ = ["sample_bandlimited", "bandlimited_pass", "split_spectrum", "lattice_bound", "LATTICE_FACTORS",
+           "DEFAULT_TOLERANCE"]
 
 #: Default bound on the error of every pixel (absolute, linear light, per channel).
 DEFAULT_TOLERANCE = 1e-6
@@ -88,7 +90,8 @@ def split_spectrum(pixels: np.ndarray) -> np.ndarray:
 
 
 class _Spectrum:
-    """What one texture's band-limited evaluation needs, built once and cached on the texture."""
+    """What one texture's band-limited evaluation needs, built once and cached on the texture
+    (:meth:`fourtex.sampling.texture.Texture.derived`)."""
 
     def __init__(self, pixels: np.ndarray):
         self.h, self.w, self.c = pixels.shape
@@ -121,12 +124,7 @@ class _Spectrum:
 
 
 def _spectrum_of(texture) -> _Spectrum:
-    cache = texture.__dict__.setdefault("_fourtex_bandlimited", {})
-    hit = cache.get("spectrum")
-    if hit is None or hit[0] is not texture.pixels:
-        hit = (texture.pixels, _Spectrum(np.asarray(texture.pixels, dtype=np.float64)))
-        cache["spectrum"] = hit
-    return hit[1]
+    return texture.derived(("bandlimited-spectrum",), lambda: _Spectrum(np.asarray(texture.pixels, dtype=np.float64)))
 
 
 # --------------------------------------------------------------------------- bounds
@@ -191,19 +189,99 @@ def _lattice_radius(sl2, p, target):
 # --------------------------------------------------------------------------- kernels
 
 
+class _Coefficients(NamedTuple):
+    """The split spectrum as the spectral kernel reads it.
+
+    Attributes
+    ----------
+    re, im : ndarray (2 (H//2) + 1, 2 (W//2) + 1, C) float64
+        Real and imaginary parts of ``E`` (:func:`split_spectrum`).
+    dc : ndarray (C,) float64
+        The mean.
+    width, height : int
+        Level-0 size, texels.
+    """
+
+    re: np.ndarray
+    im: np.ndarray
+    dc: np.ndarray
+    width: int
+    height: int
+
+
+class _Forms(NamedTuple):
+    """Per-pixel inputs of the spectral kernel, all (N,) float64.
+
+    Attributes
+    ----------
+    u, v : level-0 texel coordinates of the pixel centre, wrapped.
+    m11, m12, m22 : the scaled quadratic form ``q = m11 kx^2 + 2 m12 kx ky + m22 ky^2``
+        of ``|J^T omega|^2`` in frequency-index units.
+    s2 : its scale (``(sigma^2 / 2)`` times the squared power of two; may be inf).
+    lcut : only frequencies with ``q <= lcut`` are visited.
+    """
+
+    u: np.ndarray
+    v: np.ndarray
+    m11: np.ndarray
+    m12: np.ndarray
+    m22: np.ndarray
+    s2: np.ndarray
+    lcut: np.ndarray
+
+
+class _Lattice(NamedTuple):
+    """The interpolant on a lattice ``p`` times finer than the texels.
+
+    Attributes
+    ----------
+    grid : ndarray (gh * gw, C) float64
+        Its values, row-major.
+    gw, gh : int
+        Lattice size.
+    """
+
+    grid: np.ndarray
+    gw: int
+    gh: int
+
+
+class _Ellipses(NamedTuple):
+    """Per-pixel inputs of the lattice kernel, all (N,).
+
+    Attributes
+    ----------
+    uu, vv : float64, the pixel centre in fine-lattice units (wrapped).
+    ia, ib, ic : float64, the inverse covariance ``[[ia, ib], [ib, ic]]`` in fine-lattice units.
+    rad : float64, the truncation radius in Mahalanobis units.
+    ok : bool, rows to evaluate.
+    """
+
+    uu: np.ndarray
+    vv: np.ndarray
+    ia: np.ndarray
+    ib: np.ndarray
+    ic: np.ndarray
+    rad: np.ndarray
+    ok: np.ndarray
+
+
 @njit(cache=True, nogil=True)
-def _spectral_kernel(re, im, dc, W, H, u, v, m11, m12, m22, s2, lcut, out):
+def _spectral_kernel(co, fm, out):
     """out[n] = DC + sum over the half plane of 2 Re(E_k S_k e^{i phi}), S_k = exp(-q s2).
 
-    ``q = m11 kx^2 + 2 m12 kx ky + m22 ky^2`` is the scaled form (``s2`` the scale,
-    possibly inf); only frequencies with ``q <= lcut`` are visited. The half plane is
-    ``ky > 0`` (every kx) and ``ky = 0, kx > 0``; each stands for itself and its mirror.
+    ``co`` the :class:`_Coefficients`, ``fm`` the :class:`_Forms` (``q`` the scaled form,
+    ``s2`` the scale, possibly inf); only frequencies with ``q <= lcut`` are visited. The
+    half plane is ``ky > 0`` (every kx) and ``ky = 0, kx > 0``; each stands for itself
+    and its mirror.
     """
+    re, im, dc = co.re, co.im, co.dc
+    u, v, m11, m12, m22, s2, lcut = fm.u, fm.v, fm.m11, fm.m12, fm.m22, fm.s2, fm.lcut
     ny, nx, C = re.shape
     h2 = ny // 2
     w2 = nx // 2
-    ox = 2.0 * math.pi / W
-    oy = 2.0 * math.pi / H
+    ox = 2.0 * math.pi / co.width
+    oy = 2.0 * math.pi / co.height
     for n in range(u.shape[0]):
         for c in range(C):
             out[n, c] = dc[c]
@@ -245,13 +323,13 @@ def _spectral_kernel(re, im, dc, W, H, u, v, m11, m12, m22, s2, lcut, out):
 
 
 @njit(cache=True, nogil=True)
-def _lattice_kernel(grid, gw, gh, p, uu, vv, ia, ib, ic, rad, ok, out):
+def _lattice_kernel(lat, el, out):
     """out[n] = sum g(x) T_p(x) / sum g(x) over lattice points within the Mahalanobis radius.
 
-    ``uu, vv`` the pixel centre in fine-lattice units (``p`` times level-0 texel
-    coordinates, wrapped); ``[[ia, ib], [ib, ic]]`` the inverse covariance in
-    fine-lattice units; ``g = exp(-d^T A d / 2)``.
+    ``lat`` the :class:`_Lattice`, ``el`` the :class:`_Ellipses` (``g = exp(-d^T A d / 2)``).
     """
+    grid, gw, gh = lat.grid, lat.gw, lat.gh
+    uu, vv, ia, ib, ic, rad, ok = el.uu, el.vv, el.ia, el.ib, el.ic, el.rad, el.ok
     C = grid.shape[1]
     acc = np.zeros(C)
     for n in range(uu.shape[0]):
@@ -294,7 +372,7 @@ def _lattice_kernel(grid, gw, gh, p, uu, vv, ia, ib, ic, rad, ok, out):
 
 def sample_bandlimited(texture, s, t, J, *, sigma: float = 0.5, precision: str = "float64",
                        tolerance: float = DEFAULT_TOLERANCE, max_grid: int = MAX_GRID,
-                       method: str = "auto", stats: dict | None = None):
+                       method: str = "auto", stats: dict | None = None) -> np.ndarray:
     """Band-limited truth per pixel (module docstring), float64 whatever ``precision``.
 
     Parameters
@@ -333,16 +411,39 @@ def sample_bandlimited(texture, s, t, J, *, sigma: float = 0.5, precision: str =
         raise ValueError(f"method must be 'auto', 'spectral' or 'lattice', got {method!r}")
     if int(max_grid) != max_grid or max_grid < 1:
         raise ValueError(f"max_grid must be a positive integer, got {max_grid!r}")
-    sp = _spectrum_of(texture)
-    H, W, C = sp.h, sp.w, sp.c
-    N = s.shape[0]
+    return bandlimited_pass(texture, s, t, J, sigma=sigma, tolerance=float(tolerance), max_grid=int(max_grid),
+                            method=method, stats=stats)
+
+
+class _Pixels(NamedTuple):
+    """What both routes need per pixel (:func:`_pixel_geometry`), all (N,) unless noted.
+
+    Attributes
+    ----------
+    ok : bool, rows with finite s, t and J.
+    u, v : level-0 texel coordinates of the centre, wrapped into [0, W) x [0, H).
+    e2 : the power of two J was scaled by (``J = Js 2^e2``).
+    det : determinant of the scaled J.
+    jj : (N, 2, 2) ``Js Js^T``.
+    l2 : minor axis (texels per pixel); abs_det : ``|det J|``; s2 : ``2^(2 e2) sigma^2 / 2``.
+    """
+
+    ok: np.ndarray
+    u: np.ndarray
+    v: np.ndarray
+    e2: np.ndarray
+    det: np.ndarray
+    jj: np.ndarray
+    l2: np.ndarray
+    abs_det: np.ndarray
+    s2: np.ndarray
+
+
+def _pixel_geometry(s, t, J, sigma, W, H) -> _Pixels:
     ok = np.isfinite(s) & np.isfinite(t) & np.isfinite(J).all(axis=(1, 2))
     Jv = np.where(ok[:, None, None], J, 0.0)
     u = np.where(ok, np.mod(wrap_unit(np.where(ok, s, 0.0)) * W - 0.5, W), 0.0)
     v = np.where(ok, np.mod(wrap_unit(np.where(ok, t, 0.0)) * H - 0.5, H), 0.0)
-    A = float(sp.abs_sum.max(initial=0.0))
-    out = np.zeros((N, C))
-    err = np.zeros(N)
     # Exact power-of-two scaling keeps J J^T finite for entries up to 1e308.
     jmax = np.abs(Jv).max(axis=(1, 2))
     e2 = np.where(jmax > 0, np.ceil(np.log2(np.maximum(jmax, 1e-300))), 0.0)
@@ -357,46 +458,88 @@ def sample_bandlimited(texture, s, t, J, *, sigma: float = 0.5, precision: str =
     with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
         l2 = np.where(l1s > 0, np.abs(det) / l1s, 0.0) * np.exp2(e2)
         abs_det = np.abs(det) * np.exp2(2 * e2)
+    jj = np.einsum("nik,njk->nij", Js, Js)
+    return _Pixels(ok, u, v, e2, det, jj, l2, abs_det, s2)
+
+
+def _lattice_routes(px: _Pixels, sigma, W, H, A, tolerance, max_grid, method, cost_a):
+    """Per pixel the smallest lattice factor whose bound holds and that beats the spectral
+    cost ``cost_a`` (or any, for ``method="lattice"``): ``(route_p, rad, err, cost_b)``,
+    ``route_p`` 0 for the spectral route."""
+    N = px.ok.shape[0]
+    route_p = np.zeros(N, dtype=np.int64)  # 0 = spectral
+    rad = np.zeros(N)
+    err = np.zeros(N)
+    cost_b = np.full(N, np.inf)
+    sl2 = sigma * px.l2
+    target = tolerance / A if A > 0 else 1.0
+    if method == "spectral" or not A > tolerance:
+        return route_p, rad, err, cost_b
+    for p in LATTICE_FACTORS:
+        if p * p * W * H > max_grid:
+            break
+        # sigma l2 p < 0.3 cannot meet any tolerance (the aliasing sum alone exceeds 1e-2).
+        todo = px.ok & (route_p == 0) & np.isfinite(sl2) & (sl2 * p >= 0.3)
+        if not todo.any():
+            break
+        w_p = np.full(N, 40.0)
+        w_p[todo] = _lattice_radius(sl2[todo], p, target)
+        e = np.full(N, np.inf)
+        e[todo] = lattice_bound(sl2[todo], p, w_p[todo])
+        fine = todo & (e * A <= tolerance)
+        with np.errstate(over="ignore", invalid="ignore"):
+            c_p = np.pi * w_p ** 2 * sigma * sigma * px.abs_det * p * p + 2 * w_p * p * sigma * np.sqrt(
+                np.maximum(px.jj[:, 1, 1], 0)) * np.exp2(px.e2)
+        take = fine & ((method == "lattice") | (c_p < cost_a))
+        route_p[take] = p
+        rad[take] = w_p[take]
+        err[take] = e[take] * A
+        cost_b[take] = c_p[take]
+    return route_p, rad, err, cost_b
+
+
+def _lattice_values(texture, sp: _Spectrum, px: _Pixels, sigma, p, sel, rad) -> np.ndarray:
+    """The lattice route with factor ``p`` for the pixels ``sel``: (len(sel), C)."""
+    grid = np.asarray(texture.pixels, dtype=np.float64) if p == 1 else sp.grid(p)
+    gh, gw = grid.shape[:2]
+    lat = _Lattice(np.ascontiguousarray(grid.reshape(-1, sp.c)), gw, gh)
+    # Inverse covariance of the texture-space Gaussian in fine-lattice units:
+    # (sigma^2 J J^T)^-1 / p^2 = adj(J J^T) / (sigma^2 det(J)^2 p^2), from the scaled J.
+    k = 1.0 / (sigma * sigma * px.det[sel] ** 2 * p * p) * np.exp2(-2 * px.e2[sel])
+    el = _Ellipses(px.u[sel] * p, px.v[sel] * p, px.jj[sel, 1, 1] * k, -px.jj[sel, 0, 1] * k,
+                   px.jj[sel, 0, 0] * k, rad[sel], np.ones(sel.size, dtype=np.bool_))
+    res = np.zeros((sel.size, sp.c))
+
+    def run(a, b):
+        _lattice_kernel(lat, _Ellipses(*(x[a:b] for x in el)), res[a:b])
+
+    for_row_blocks(run, sel.size)
+    return res
+
+
+def bandlimited_pass(texture, s, t, J, *, sigma: float, tolerance: float, max_grid: int = MAX_GRID,
+                     method: str = "auto", stats: dict | None = None) -> np.ndarray:
+    """:func:`sample_bandlimited` on validated inputs (float64 ``s, t`` (N,), ``J`` (N, 2, 2))."""
+    sp = _spectrum_of(texture)
+    H, W, C = sp.h, sp.w, sp.c
+    N = s.shape[0]
+    px = _pixel_geometry(s, t, J, sigma, W, H)
+    ok = px.ok
+    A = float(sp.abs_sum.max(initial=0.0))
+    out = np.zeros((N, C))
     # --- spectral route: the ellipse q <= L, in frequency-index units
     L = math.log(A / tolerance) if A > tolerance else 0.0
     fx, fy = 2 * np.pi / W, 2 * np.pi / H
     # |J^T omega|^2 = omega^T (J J^T) omega, omega = (fx kx, fy ky)
-    jj = np.einsum("nik,njk->nij", Js, Js)
-    m11 = jj[:, 0, 0] * fx * fx
-    m12 = jj[:, 0, 1] * fx * fy
-    m22 = jj[:, 1, 1] * fy * fy
+    m11 = px.jj[:, 0, 0] * fx * fx
+    m12 = px.jj[:, 0, 1] * fx * fy
+    m22 = px.jj[:, 1, 1] * fy * fy
     with np.errstate(divide="ignore", over="ignore", invalid="ignore"):
-        lcut = L / s2  # inf for tiny J (every frequency), 0 for huge J
+        lcut = L / px.s2  # inf for tiny J (every frequency), 0 for huge J
         half = 0.5 * (2 * (W // 2) + 1) * (2 * (H // 2) + 1)
-        area = L * W * H / (2 * np.pi * sigma * sigma * abs_det) / 2 if L > 0 else np.ones(N)
+        area = L * W * H / (2 * np.pi * sigma * sigma * px.abs_det) / 2 if L > 0 else np.ones(N)
         cost_a = TERM_COST * np.minimum(np.where(np.isfinite(area), area, half), half) + 4
-    # --- lattice route: smallest valid factor
-    route_p = np.zeros(N, dtype=np.int64)  # 0 = spectral
-    rad = np.zeros(N)
-    cost_b = np.full(N, np.inf)
-    sl2 = sigma * l2
-    target = tolerance / A if A > 0 else 1.0
-    if method != "spectral" and A > tolerance:
-        for p in LATTICE_FACTORS:
-            if p * p * W * H > max_grid:
-                break
-            # sigma l2 p < 0.3 cannot meet any tolerance (the aliasing sum alone exceeds 1e-2).
-            todo = ok & (route_p == 0) & np.isfinite(sl2) & (sl2 * p >= 0.3)
-            if not todo.any():
-                break
-            w_p = np.full(N, 40.0)
-            w_p[todo] = _lattice_radius(sl2[todo], p, target)
-            e = np.full(N, np.inf)
-            e[todo] = lattice_bound(sl2[todo], p, w_p[todo])
-            fine = todo & (e * A <= tolerance)
-            with np.errstate(over="ignore", invalid="ignore"):
-                c_p = np.pi * w_p ** 2 * sigma * sigma * abs_det * p * p + 2 * w_p * p * sigma * np.sqrt(
-                    np.maximum(jj[:, 1, 1], 0)) * np.exp2(e2)
-            take = fine & ((method == "lattice") | (c_p < cost_a))
-            route_p[take] = p
-            rad[take] = w_p[take]
-            err[take] = e[take] * A
-            cost_b[take] = c_p[take]
+    route_p, rad, err, cost_b = _lattice_routes(px, sigma, W, H, A, tolerance, max_grid, method, cost_a)
     spec = ok & (route_p == 0)
     err[spec] = math.exp(-L) * A if A > tolerance else A
     if spec.any():
@@ -405,39 +548,18 @@ def sample_bandlimited(texture, s, t, J, *, sigma: float = 0.5, precision: str =
         if A <= tolerance:  # every term but DC together is below the tolerance
             res[:] = sp.dc
         else:
-            cols = (u[idx], v[idx], m11[idx], m12[idx], m22[idx], s2[idx], lcut[idx])
+            co = _Coefficients(sp.re, sp.im, sp.dc, W, H)
+            fm = _Forms(px.u[idx], px.v[idx], m11[idx], m12[idx], m22[idx], px.s2[idx], lcut[idx])
 
             def run(a, b):
-                _spectral_kernel(sp.re, sp.im, sp.dc, W, H, *(x[a:b] for x in cols), res[a:b])
+                _spectral_kernel(co, _Forms(*(x[a:b] for x in fm)), res[a:b])
 
             for_row_blocks(run, idx.size)
         out[idx] = res
     for p in LATTICE_FACTORS:
         sel = np.flatnonzero(route_p == p)
-        if sel.size == 0:
-            continue
-        grid = np.asarray(texture.pixels, dtype=np.float64) if p == 1 else sp.grid(p)
-        gh, gw = grid.shape[:2]
-        flat = np.ascontiguousarray(grid.reshape(-1, C))
-        # Inverse covariance of the texture-space Gaussian in fine-lattice units:
-        # (sigma^2 J J^T)^-1 / p^2 = adj(J J^T) / (sigma^2 det(J)^2 p^2), from the scaled J.
-        k = 1.0 / (sigma * sigma * det[sel] ** 2 * p * p) * np.exp2(-2 * e2[sel])
-        ia = jj[sel, 1, 1] * k
-        ib = -jj[sel, 0, 1] * k
-        ic = jj[sel, 0, 0] * k
-        uu = u[sel] * p
-        vv = v[sel] * p
-        res = np.zeros((sel.size, C))
-        flags = np.ones(sel.size, dtype=np.bool_)
-        rr = rad[sel]
-
-        def run(a, b, flat=flat, gw=gw, gh=gh, p=p, uu=uu, vv=vv, ia=ia, ib=ib, ic=ic, rr=rr, flags=flags,
-                res=res):
-            _lattice_kernel(flat, gw, gh, p, uu[a:b], vv[a:b], ia[a:b], ib[a:b], ic[a:b], rr[a:b], flags[a:b],
-                            res[a:b])
-
-        for_row_blocks(run, sel.size)
-        out[sel] = res
+        if sel.size:
+            out[sel] = _lattice_values(texture, sp, px, sigma, p, sel, rad)
     if stats is not None:
         terms = np.where(route_p > 0, cost_b, (cost_a - 4) / TERM_COST)
         stats.update(pixels=int(ok.sum()), spectral=int(spec.sum()), lattice=int((route_p > 0).sum()),

@@ -13,6 +13,7 @@ with ``mipmap=True`` the nearest texel of level ``round(lod)`` instead.
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
@@ -21,11 +22,12 @@ from numba import njit
 from fourtex._kernels.bilinear import bilerp4, store4
 from fourtex._kernels.linalg import major_axis
 from fourtex._kernels.threads import for_row_blocks
-from fourtex.sampling.filters.common import check_coords, check_precision, check_sigma, packed_levels
+from fourtex.sampling.filters.common import check_precision, packed_levels
+from fourtex.sampling.filters.contract import Contract, Filter, FilterOptions, NoOptions, Variant, option
 from fourtex.sampling.filters.registry import FILTERS
 from fourtex.sampling.footprint import MIN_AXIS, footprint, wrap_unit
 
-__all__ = ["sample_trilinear", "sample_point", "trilinear_lod"]
+__all__ = ["TRILINEAR", "POINT", "PointOptions", "trilinear_lod"]
 
 
 def trilinear_lod(J, n_levels: int, sigma: float = 0.5):
@@ -156,8 +158,6 @@ def _point_kernel(pyr, sw, tw, level, ok, out):
 
 def _prepare(texture, s, t, J, sigma, precision):
     dtype = check_precision(precision)
-    sigma = check_sigma(sigma)
-    s, t, J = check_coords(s, t, J)
     packed = packed_levels(texture, dtype)
     lod, ok = trilinear_lod(J, len(packed.widths), sigma)
     ok &= np.isfinite(s) & np.isfinite(t)
@@ -166,29 +166,13 @@ def _prepare(texture, s, t, J, sigma, precision):
     return dtype, packed, lod, ok, sw, tw
 
 
-def sample_trilinear(texture, s, t, J, *, sigma: float = 0.5, precision: str = "float64"):
-    """Trilinear MIP lookup on ``texture.box_levels()``.
+def _run_trilinear(texture, s, t, J, opts: NoOptions, *, sigma: float, precision: str) -> np.ndarray:
+    """Trilinear MIP lookup on ``texture.box_levels()`` (module docstring); sigma scales the LOD.
 
-    Parameters
-    ----------
-    texture : fourtex.sampling.texture.Texture
-    s, t : array_like (N,)
-        Normalised texture coordinates, any real value (wrapped periodically).
-    J : array_like (N, 2, 2)
-        Footprint Jacobians in level-0 texels per pixel.
-    sigma : float
-        Pixel-filter standard deviation in pixels; scales the LOD (see module doc).
-    precision : {"float64", "float32"}
-        Kernel arithmetic.
-
-    Returns
-    -------
-    ndarray (N, C) float64
-        Rows with non-finite s, t or J are 0 (the footprint's ``valid`` is False).
+    Returns (N, C) float64; rows with non-finite s, t or J are 0 (the footprint's
+    ``valid`` is False).
     """
     dtype = check_precision(precision)
-    sigma = check_sigma(sigma)
-    s, t, J = check_coords(s, t, J)
     packed = packed_levels(texture, dtype)
     sizes = np.stack([packed.widths, packed.heights], axis=1).astype(dtype)
     lk = _Lookup(sizes, dtype(0.5), dtype(1.0))
@@ -203,19 +187,33 @@ def sample_trilinear(texture, s, t, J, *, sigma: float = 0.5, precision: str = "
     return out.astype(np.float64)
 
 
-def sample_point(texture, s, t, J, *, sigma: float = 0.5, precision: str = "float64",
-                 mipmap: bool = False):
-    """Nearest-texel lookup: level 0, or level ``round(lod)`` with ``mipmap=True``.
+@dataclass(frozen=True)
+class PointOptions(FilterOptions):
+    """Options of ``point``.
 
-    Same arguments and return as :func:`sample_trilinear`; J and sigma matter only
-    with ``mipmap=True`` (non-finite J still marks a row invalid, output 0).
+    Attributes
+    ----------
+    mipmap : bool
+        Read level ``round(lod)`` (the trilinear LOD) instead of level 0.
     """
+
+    mipmap: bool = option(False, "bool")
+
+
+def _run_point(texture, s, t, J, opts: PointOptions, *, sigma: float, precision: str) -> np.ndarray:
+    """Nearest-texel lookup: level 0, or level ``round(lod)`` with ``mipmap``; J and sigma
+    matter only with ``mipmap`` (non-finite J still marks a row invalid, output 0)."""
     dtype, packed, lod, ok, sw, tw = _prepare(texture, s, t, J, sigma, precision)
-    level = np.rint(lod).astype(np.int64) if mipmap else np.zeros(sw.shape[0], np.int64)
+    level = np.rint(lod).astype(np.int64) if opts.mipmap else np.zeros(sw.shape[0], np.int64)
     out = np.zeros((sw.shape[0], packed.data.shape[1]), dtype=dtype)
     _point_kernel(packed, sw, tw, level, ok, out)
     return out.astype(np.float64)
 
 
-FILTERS.register("point", sample_point)
-FILTERS.register("trilinear", sample_trilinear)
+POINT = FILTERS.register("point", Filter(
+    "point", _run_point, PointOptions, summary="the nearest level-0 texel (mipmap: of level round(LOD))",
+    contract=Contract(convex=True, wide="ignored", centre="nearest"),
+    variants=(Variant("mipmap", (("mipmap", True),), Contract(convex=True, wide="top-level", centre="nearest")),)))
+TRILINEAR = FILTERS.register("trilinear", Filter(
+    "trilinear", _run_trilinear, summary="bilinear on the two box-pyramid levels around the major axis's LOD",
+    contract=Contract(convex=True, wide="top-level", centre="bilinear")))

@@ -30,122 +30,83 @@ import warnings
 
 import numpy as np
 
-from fourtex.sampling.filters.common import check_coords
-from fourtex.sampling.filters.reference import SampleCapWarning, reference_grid, sample_reference
-from fourtex.sampling.filters.reference_bandlimited import DEFAULT_TOLERANCE as BANDLIMITED_TOLERANCE
-from fourtex.sampling.filters.reference_bandlimited import sample_bandlimited
+from fourtex.sampling.filters.contract import Contract, Filter, Variant
+from fourtex.sampling.filters.reference import (
+    BANDLIMITED_TOLERANCE,
+    BILINEAR_REFINEMENTS,
+    BILINEAR_TOLERANCE,
+    RECONSTRUCTIONS,
+    ReferenceOptions,
+    SampleCapWarning,
+    reference_pass,
+)
+from fourtex.sampling.filters.reference_bandlimited import bandlimited_pass
 from fourtex.sampling.filters.registry import FILTERS
 
-__all__ = ["sample_truth", "RECONSTRUCTIONS", "BILINEAR_TOLERANCE", "BILINEAR_REFINEMENTS",
-           "BANDLIMITED_TOLERANCE"]
-
-#: What the ground truth assumes between the texels.
-RECONSTRUCTIONS = ("bilinear", "bandlimited")
-#: Default per-pixel agreement of successive bilinear estimates (linear light, max over channels).
-BILINEAR_TOLERANCE = 1e-3
-#: Default number of sample doublings after the first pair of bilinear estimates.
-BILINEAR_REFINEMENTS = 2
-#: Keys of the bilinear reference that the band-limited one does not take.
-_BILINEAR_ONLY = ("density", "spacing", "min_samples", "max_samples", "window", "exact", "ray_uv",
-                  "chunk_samples", "refinements", "converge")
+__all__ = ["REFERENCE", "RECONSTRUCTIONS", "BILINEAR_TOLERANCE", "BILINEAR_REFINEMENTS", "BANDLIMITED_TOLERANCE"]
 
 
-def sample_truth(texture, s, t, J, *, sigma: float = 0.5, precision: str = "float64",
-                 reconstruction: str = "bilinear", tolerance: float | None = None,
-                 refinements: int = BILINEAR_REFINEMENTS, converge: bool = True,
-                 stats: dict | None = None, **options):
+def _run(texture, s, t, J, opts: ReferenceOptions, *, sigma: float, precision: str, ray_uv=None,
+         stats: dict | None = None) -> np.ndarray:
     """Ground-truth filtered value per pixel with its error estimate (module docstring).
 
-    Parameters
-    ----------
-    texture, s, t, J, sigma, precision
-        As every filter (:mod:`fourtex.sampling.filters.registry`).
-    reconstruction : {"bilinear", "bandlimited"}
-    tolerance : float, optional
-        Bilinear: agreement of successive estimates (default 1e-3). Band-limited: the
-        error bound (default 1e-6).
-    refinements : int
-        Bilinear: most sample doublings after the first pair of estimates.
-    converge : bool
-        Bilinear: ``False`` runs the single grid of ``density`` only (no estimate;
-        ``stats['error']`` is then NaN).
-    stats : dict, optional
-        Filled in place: ``pixels``, ``capped``, ``samples``, ``max_samples_per_pixel``,
-        ``unconverged``, ``error`` (N,), ``max_error_estimate``, ``rms_error_estimate``
-        (over valid pixels), and per reconstruction its own counts.
-    **options
-        Bilinear: those of :func:`fourtex.sampling.filters.reference.sample_reference`
-        (``density``, ``spacing``, ``min_samples``, ``max_samples``, ``window``,
-        ``exact``, ``ray_uv``, ``chunk_samples``). Band-limited: ``max_grid``, ``method``.
+    ``opts`` are the :class:`~fourtex.sampling.filters.reference.ReferenceOptions`;
+    ``ray_uv`` the exact mode's ray caster (bilinear); ``stats``, when given, is filled
+    in place: ``pixels``, ``capped``, ``samples``, ``max_samples_per_pixel``,
+    ``unconverged``, ``error`` (N,), ``max_error_estimate``, ``rms_error_estimate`` (over
+    valid pixels), and per reconstruction its own counts.
     """
-    if reconstruction not in RECONSTRUCTIONS:
-        raise ValueError(f"reconstruction must be one of {RECONSTRUCTIONS}, got {reconstruction!r}")
-    if tolerance is not None and not (np.isfinite(tolerance) and tolerance > 0):
-        raise ValueError(f"tolerance must be a positive number, got {tolerance!r}")
     st: dict = {}
-    if reconstruction == "bandlimited":
-        bad = sorted(k for k in options if k in _BILINEAR_ONLY)
-        if bad:
-            raise ValueError(f"reference option(s) {', '.join(bad)} apply to reconstruction='bilinear' only")
-        out = sample_bandlimited(texture, s, t, J, sigma=sigma, precision=precision,
-                                 tolerance=BANDLIMITED_TOLERANCE if tolerance is None else tolerance,
-                                 stats=st, **options)
+    if opts.reconstruction == "bandlimited":
+        out = bandlimited_pass(texture, s, t, J, sigma=sigma, tolerance=opts.bandlimited_tolerance,
+                               max_grid=opts.max_grid, method=opts.method, stats=st)
         st.setdefault("samples", st.get("terms", 0))
         st.setdefault("max_samples_per_pixel", 0)
     else:
-        out = _converged_bilinear(texture, s, t, J, sigma=sigma, precision=precision,
-                                  tolerance=BILINEAR_TOLERANCE if tolerance is None else float(tolerance),
-                                  refinements=refinements, converge=converge, stats=st, options=options)
+        out = _converged_bilinear(texture, s, t, J, opts, sigma=sigma, precision=precision, ray_uv=ray_uv, stats=st)
     err = st["error"]
     ok = np.isfinite(err)
     valid = np.asarray(st.get("valid", np.ones(err.shape, bool)))
     sel = err[ok & valid]
+    converge = opts.converge or opts.reconstruction == "bandlimited"
     st["rms_error_estimate"] = float(np.sqrt(np.mean(sel * sel))) if sel.size else (0.0 if converge else math.nan)
     st["max_error_estimate"] = float(sel.max(initial=0.0)) if sel.size else (0.0 if converge else math.nan)
     st.pop("valid", None)
+    st.pop("capped_rows", None)
     if stats is not None:
         stats.update(st)
     return out
 
 
-def _converged_bilinear(texture, s, t, J, *, sigma, precision, tolerance, refinements, converge, stats, options):
-    if int(refinements) != refinements or refinements < 0:
-        raise ValueError(f"refinements must be a non-negative integer, got {refinements!r}")
-    density = float(options.pop("density", 1.0))
-    s, t, J = check_coords(s, t, J)
-    grid_keys = ("spacing", "min_samples", "max_samples", "window")
-    grid_opts = {k: options[k] for k in grid_keys if k in options}
-    cap = int(options.get("max_samples", 65536))
-    capped_warned = 0
+def _converged_bilinear(texture, s, t, J, opts: ReferenceOptions, *, sigma, precision, ray_uv, stats):
+    """The bilinear reference refined until successive estimates agree (module docstring)."""
+    tolerance = opts.bilinear_tolerance
+    density = opts.density
+    cap = opts.max_samples
 
     def run(rows, d, cap_scale=1.0):
-        nonlocal capped_warned
         st = {}
-        opts0 = dict(options)
-        if cap_scale != 1.0:
-            opts0["max_samples"] = max(int(cap * cap_scale), 64)
+        cap_d = max(int(cap * cap_scale), 64) if cap_scale != 1.0 else None
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", SampleCapWarning)
             if rows is None:
-                res = sample_reference(texture, s, t, J, sigma=sigma, precision=precision, density=d,
-                                       stats=st, **opts0)
+                res = reference_pass(texture, s, t, J, opts, sigma=sigma, precision=precision, density=d,
+                                     max_samples=cap_d, ray_uv=ray_uv, stats=st)
             else:
-                opts = dict(options)
-                if "ray_uv" in opts:  # exact mode: its callback indexes this call's rows
-                    f = opts["ray_uv"]
-                    opts["ray_uv"] = lambda i, dx, dy, f=f, rows=rows: f(rows[i], dx, dy)
-                res = sample_reference(texture, s[rows], t[rows], J[rows], sigma=sigma, precision=precision,
-                                       density=d, stats=st, **opts)
+                f = ray_uv
+                if opts.exact:  # exact mode: its callback indexes this call's rows
+                    f = lambda i, dx, dy, f=ray_uv, rows=rows: f(rows[i], dx, dy)  # noqa: E731
+                res = reference_pass(texture, s[rows], t[rows], J[rows], opts, sigma=sigma, precision=precision,
+                                     density=d, ray_uv=f, stats=st)
         return res, st
 
     cur, st0 = run(None, density)
-    n1, n2, capped, *_rest, valid = reference_grid(J, sigma=sigma, density=density, **grid_opts)
-    valid &= np.isfinite(s) & np.isfinite(t)
+    valid, capped = st0["valid"].copy(), st0["capped_rows"].copy()
     samples = st0["samples"]
     per_pixel_max = st0["max_samples_per_pixel"]
     misses = st0.get("misses", 0)
     err = np.full(s.shape[0], np.nan)
-    if converge:
+    if opts.converge:
         # Per channel, so that one channel's value never depends on another's: a channel
         # keeps the first estimate that agrees with its predecessor within the tolerance.
         # Half the samples everywhere: density / sqrt 2, and half the cap for capped pixels.
@@ -155,7 +116,7 @@ def _converged_bilinear(texture, s, t, J, *, sigma, precision, tolerance, refine
         done = err_c <= tolerance
         active = valid & ~done.all(axis=1) & ~capped
         d = density
-        for _ in range(int(refinements)):
+        for _ in range(opts.refinements):
             if not active.any():
                 break
             d *= math.sqrt(2)
@@ -169,20 +130,27 @@ def _converged_bilinear(texture, s, t, J, *, sigma, precision, tolerance, refine
             cur[rows] = np.where(todo, fine, cur[rows])
             err_c[rows] = np.where(todo, e_new, err_c[rows])
             done[rows] |= todo & (e_new <= tolerance)
-            _, _, capped_now, *_ = reference_grid(J[rows], sigma=sigma, density=d, **grid_opts)
+            capped_now = stf["capped_rows"]
             capped[rows] |= capped_now
             active[rows] = ~done[rows].all(axis=1) & ~capped_now
         err = err_c.max(axis=1, initial=0.0)
-    unconverged = int((valid & (err > tolerance)).sum()) if converge else int(valid.sum())
+    unconverged = int((valid & (err > tolerance)).sum()) if opts.converge else int(valid.sum())
     n_capped = int((capped & valid).sum())
     if n_capped:
-        capped_warned = n_capped
         warnings.warn(f"reference: {n_capped} of {int(valid.sum())} pixels hit the cap of {cap} samples "
-                      f"and were sampled more coarsely", SampleCapWarning, stacklevel=3)
+                      f"and were sampled more coarsely", SampleCapWarning, stacklevel=4)
     stats.update(pixels=int(valid.sum()), capped=n_capped, samples=int(samples),
                  max_samples_per_pixel=int(per_pixel_max), misses=int(misses), unconverged=unconverged,
-                 error=np.where(valid, err, 0.0) if converge else err, valid=valid, tolerance=tolerance)
+                 error=np.where(valid, err, 0.0) if opts.converge else err, valid=valid, tolerance=tolerance)
     return cur
 
 
-FILTERS.register("reference", sample_truth, replace=True)
+#: The ``reference`` filter, registered once, here: both reconstructions, converged.
+REFERENCE = FILTERS.register("reference", Filter(
+    "reference", _run, ReferenceOptions, hooks=("ray_uv", "stats"),
+    summary="ground truth with its own error estimate: the bilinear reconstruction by refinement, "
+            "or the band-limited one with a rigorous bound",
+    contract=Contract(convex=True, wide="mean", centre="bilinear"),
+    variants=(Variant("bandlimited", (("reconstruction", "bandlimited"),),
+                      Contract(convex=False, wide="mean", centre=None, float32_bound=0.0,
+                               channel_bound=2 * BANDLIMITED_TOLERANCE)),)))
