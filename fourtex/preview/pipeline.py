@@ -36,7 +36,7 @@ from fourtex.core.errors import FourtexError
 from fourtex.core.registry import Registry
 from fourtex.preview.geometry import Camera, Hits, exact_st
 from fourtex.preview.scene import Scene, SceneError
-from fourtex.sampling.filters import check_filter_name
+from fourtex.sampling.filters import FILTERS, check_filter_name
 
 __all__ = [
     "Stage",
@@ -404,6 +404,17 @@ def flat_colors(scene, hits, color, alpha, c):
 def resolve_filter(settings: RenderSettings, obj):
     f = settings.filter if settings.filter is not None else obj.filter
     name = f if isinstance(f, str) else getattr(f, "__name__", "custom")
+    if isinstance(f, str):
+        try:
+            record = FILTERS.get(f)
+        except ValueError:  # an extra that is not installed: the texture stage reports it
+            record = None
+        if record is not None:
+            # The record says which tables it reads: its own and, for a GL filter, its CPU
+            # counterpart's shared options ([object.options.fourier] applies to gl-fourier).
+            opts = record.option_table(obj.options)
+            opts.update(record.option_table(settings.options))
+            return f, name, opts
     opts = obj.filter_options(name) if (settings.filter is None or isinstance(f, str)) else {}
     opts.update(settings.options.get(name, {}))
     return f, name, opts

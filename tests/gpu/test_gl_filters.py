@@ -8,7 +8,7 @@ import pytest
 import fourtex.gpu.filters as glf
 from fourtex.analysis.compare import RowSpec, compare_scene
 from fourtex.preprocess.pipeline import preprocess_image
-from fourtex.preview.pipeline import trace_scene
+from fourtex.preview.pipeline import render, trace_scene
 from fourtex.preview.scene import load_scene
 from fourtex.sampling.filters import FILTERS, sample
 from fourtex.sampling.filters.common import packed_levels
@@ -275,3 +275,19 @@ def test_gl_fourier_huge_column_keeps_its_direction(column):
     np.testing.assert_allclose(got, sample("gl-fourier", tex, s, tt, J(1e12)), rtol=0, atol=1e-5)
     np.testing.assert_allclose(got, sample("fourier", tex, s, tt, J(1e39)), rtol=0, atol=1e-5)
     assert np.abs(got - t.mean()).max() > 1e-2  # the orthogonal terms matter
+
+
+def test_gl_fourier_renders_with_the_scenes_fourier_options():
+    # slope.toml has [object.options.fourier] frequencies = 64: gl-fourier shares fourier's
+    # options, so --filter gl-fourier renders the same terms as --filter fourier. (It used
+    # to read only [object.options.gl-fourier] and took every stored frequency: 3.3e-3 RMS
+    # from fourier at 96x96, 5e-8 with --frequencies 64.)
+    sc = load_scene(SAMPLES / "scenes" / "slope.toml", size=(48, 48))
+    assert sc.objects[0].options["fourier"] == {"frequencies": 64}
+    cpu = render(sc, filter="fourier", progress=False).image
+    gl = render(sc, filter="gl-fourier", progress=False).image
+    explicit = render(sc, filter="gl-fourier", options={"gl-fourier": {"frequencies": 64}}, progress=False).image
+    assert np.array_equal(gl, explicit)
+    assert np.sqrt(np.mean((gl - cpu) ** 2)) <= 1e-6
+    every = render(sc, filter="gl-fourier", options={"gl-fourier": {"frequencies": None}}, progress=False).image
+    assert np.sqrt(np.mean((every - cpu) ** 2)) > 1e-4  # the shared option matters here
