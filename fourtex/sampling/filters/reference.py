@@ -13,8 +13,20 @@ texels apart along both footprint axes and at least ``min_samples`` (8) across t
 window; a grazing pixel gets thousands. There is no anisotropy clamp. A pixel whose
 ``n_1 n_2`` exceeds ``max_samples`` (default 65536) is sampled more coarsely (both
 counts scaled down, never below ``min_samples``) and counted; the count is reported
-through ``stats`` and a :class:`SampleCapWarning`. A window wider than 1e15 texels
-(no sub-texel precision left) returns the texture mean, its exact limit.
+through ``stats`` and a :class:`SampleCapWarning`.
+
+A window whose major axis spans more than 1e15 texels (``HUGE_WINDOW``: no sub-texel
+precision left for the grid) takes the footprint's exact limit instead. Its Gaussian
+then covers the closed orbit of its line on the periodic texture a vast number of
+times, evenly, so the limit is the **average along the line**: the uniform average over
+the orbit, under the Gaussian across it (the minor axis). In Fourier terms only the
+frequencies orthogonal to the line survive; they lie on the lattice line ``j (q, -p)``
+of an orbit direction ``(p W, q H)`` (a convergent of the line's slope in periods), and
+each such line is kept while ``sigma |J^T omega|`` of its first frequency is at most 9.
+Each kept orbit is integrated on a grid like any pixel's (spacing, ``min_samples``,
+``max_samples``); with none kept the limit is the texture mean, with several the mean
+plus each line's deviation from it. Derivation and tests:
+docs/ground-truths.md, "Footprints wider than the texture: the average along the line".
 
 Sample positions come from the affine map ``u = u0 + J X`` by default. With
 ``exact=True`` they come from a caller-supplied ray caster instead, to measure the
@@ -45,6 +57,7 @@ from __future__ import annotations
 import math
 import warnings
 from dataclasses import dataclass
+from fractions import Fraction
 from typing import NamedTuple
 
 import numpy as np
@@ -93,6 +106,22 @@ MAX_REFINEMENTS = 16
 #: Largest upsampled lattice of the band-limited reference: 2^24 texels, 256 MB a channel
 #: of complex FFT input.
 MAX_LATTICE_GRID = 1 << 24
+#: A window wider than this many texels has no sub-texel precision left for the grid: such a
+#: pixel takes the footprint's exact limit instead (:func:`_line_limits`).
+HUGE_WINDOW = 1e15
+#: A lattice line of frequencies contributes while its Gaussian response exp(-a^2 / 2) is above
+#: float64's resolution: a = sigma |J^T omega| <= 9 (exp(-40.5) = 2.6e-18).
+_LINE_CUT = 9.0
+#: Closed orbits longer than this (texels) are not integrated: the Gaussian along the line
+#: (at least 1e15 / 6 texels wide) would no longer cover them evenly, and the line's
+#: deviation from the mean is at most max|E| / (3 mu^2), mu = L / (sqrt(2) W H) >= 658 for
+#: textures of up to 2^30 texels: under 8e-7 of the largest coefficient.
+_MAX_ORBIT = 1e12
+#: A line whose deviation from the mean is bounded by this fraction of the largest
+#: coefficient (:func:`_line_bound`) is left out: the limit is the mean to that precision.
+_LINE_NEGLIGIBLE = 1e-9
+#: Terms of the bound's sum before its tail estimate.
+_BOUND_TERMS = 4096
 #: Options of one reconstruction only; the other refuses them when they differ from their defaults.
 _BILINEAR_ONLY = ("density", "spacing", "min_samples", "max_samples", "window", "exact", "chunk_samples",
                   "refinements", "converge")
@@ -485,10 +514,11 @@ def reference_pass(texture, s, t, J, opts: ReferenceOptions, *, sigma: float, pr
     out = np.zeros((N, C), dtype=dtype)
     half = opts.window * sigma
     misses = 0
+    counts = n1 * n2
     if not opts.exact:
-        # A window wider than 1e15 texels has no sub-texel precision left; it is also
-        # ~1e15 periods wide, where the Gaussian average is the texture mean.
-        huge = ok & (np.maximum(np.abs(c1).max(axis=1), np.abs(c2).max(axis=1)) * half > 1e15)
+        # A window wider than HUGE_WINDOW texels has no sub-texel precision left for the
+        # grid; such a pixel takes its exact limit, the average along its line.
+        huge = ok & (np.maximum(np.abs(c1).max(axis=1), np.abs(c2).max(axis=1)) * half > HUGE_WINDOW)
         todo = ok & ~huge
 
         tex4 = pack_levels([texture.pixels], dtype, lanes=4)  # tap4 reads 4-lane texels
@@ -498,14 +528,225 @@ def reference_pass(texture, s, t, J, opts: ReferenceOptions, *, sigma: float, pr
             _reference_affine(tex4, grid, out[a:b])
 
         for_row_blocks(run, N)
-        out[huge] = texture.pixels.reshape(-1, C).mean(axis=0)
+        if huge.any():
+            rows = np.flatnonzero(huge)
+            grid = _AffineGrid(u0, v0, c1, c2, n1, n2, huge, half, sigma)
+            out[rows], counts[rows], capped[rows] = _line_limits(texture, tex4, grid, rows, opts, density=density,
+                                                                 max_samples=max_samples)
     else:
         data = np.ascontiguousarray(texture.pixels.reshape(-1, C), dtype=dtype)
         tex = PackedLevels(data, np.array([0, H * W], np.int64), np.array([W], np.int64), np.array([H], np.int64))
         grid = _AffineGrid(u0, v0, c1, c2, n1, n2, ok, half, sigma)
         misses = _reference_exact(tex, grid, v1, v2, ray_uv, opts.chunk_samples, out)
-    _report(stats, ok, capped, n1 * n2, misses, max_samples)
+    _report(stats, ok, capped, counts, misses, max_samples)
     return out.astype(np.float64)
+
+
+# --------------------------------------------------------------------------- the line limit (issue 23)
+
+
+class _Orbits(NamedTuple):
+    """Closed-orbit grids of the line limit, one row per (pixel, line) (:func:`_line_limits`).
+
+    Attributes
+    ----------
+    u0, v0 : ndarray (M,) float64
+        The pixel's centre, level-0 texel coordinates.
+    ax, ay : ndarray (M,) float64
+        Texture step between neighbouring samples along the orbit (texels): its period
+        over the sample count.
+    bx, by : ndarray (M,) float64
+        Texture offset across the line per pixel of screen offset (``|J^T w| w``, ``w``
+        the line's unit normal).
+    na, nb : ndarray (M,) int64
+        Samples along the orbit (uniform weights) and across it (Gaussian weights).
+    half : float
+        Half-width of the window across the line, pixels (``window * sigma``).
+    sigma : float
+        Pixel-filter standard deviation, pixels.
+    """
+
+    u0: np.ndarray
+    v0: np.ndarray
+    ax: np.ndarray
+    ay: np.ndarray
+    bx: np.ndarray
+    by: np.ndarray
+    na: np.ndarray
+    nb: np.ndarray
+    half: float
+    sigma: float
+
+
+@njit(cache=True, nogil=True)
+def _orbit_kernel(tex, orb, out):
+    """out[k] = sum over the grid of g(b) bilerp(u0 + i a + b (bx, by)) / sum g: the Gaussian
+    across the line times the uniform average along its closed orbit (row ``k`` of ``orb``)."""
+    data, W, H = tex.data, tex.widths[0], tex.heights[0]
+    C = out.shape[1]
+    cv = np.empty(3, dtype=data.dtype)
+    for k in range(orb.u0.shape[0]):
+        na = orb.na[k]
+        nb = orb.nb[k]
+        hb = 2.0 * orb.half / (nb - 1)
+        t0 = t1 = t2 = t3 = 0.0
+        wsum = 0.0
+        for j in range(nb):
+            b = -orb.half + j * hb
+            wb = math.exp(-0.5 * (b / orb.sigma) ** 2)
+            wsum += wb * na
+            ix, fx = _split(orb.u0[k] + b * orb.bx[k], W)
+            iy, fy = _split(orb.v0[k] + b * orb.by[k], H)
+            cv[0] = wb
+            wbc = cv[0]
+            sv = zeros4(wbc)
+            for i in range(na):
+                qx = fx + i * orb.ax[k]
+                qy = fy + i * orb.ay[k]
+                qxf = math.floor(qx)
+                qyf = math.floor(qy)
+                cv[1] = qx - qxf
+                cv[2] = qy - qyf
+                sv += tap4(data, 0, W, H, ix + int(qxf), iy + int(qyf), cv[1], cv[2], wbc)
+            t0 += lane(sv, 0)
+            t1 += lane(sv, 1)
+            t2 += lane(sv, 2)
+            t3 += lane(sv, 3)
+        out[k, 0] = t0 / wsum
+        if C > 1:
+            out[k, 1] = t1 / wsum
+        if C > 2:
+            out[k, 2] = t2 / wsum
+        if C > 3:
+            out[k, 3] = t3 / wsum
+
+
+def _convergents(x: float, y: float):
+    """Coprime ``(p, q)``, ``p >= 0``, with ``(p, q)`` ever closer to parallel to ``(x, y)`` (not both 0):
+    the convergents of the continued fraction of the float64 slope, exact (integer arithmetic)."""
+    swap = abs(y) > abs(x)
+    r = Fraction(x / y) if swap else Fraction(y / x)  # |r| <= 1, exactly the float's value
+    n, d = r.numerator, r.denominator
+    h0, h1, k0, k1 = 0, 1, 1, 0  # h_{-2}, h_{-1}, k_{-2}, k_{-1}
+    while d:
+        a, (n, d) = n // d, (d, n % d)
+        h0, h1 = h1, a * h1 + h0
+        k0, k1 = k1, a * k1 + k0
+        p, q = (h1, k1) if swap else (k1, h1)  # k > 0: p >= 0 when not swapped
+        if p < 0 or (p == 0 and q < 0):
+            p, q = -p, -q
+        yield p, q
+
+
+def _lines(c1, c2, W, H, sigma):
+    """The lattice lines of frequencies a pixel whose major axis is huge still passes.
+
+    ``c1, c2`` (2,) are ``J v1``, ``J v2`` (texels per pixel). A frequency ``omega`` is
+    attenuated by ``exp(-sigma^2 |J^T omega|^2 / 2)``, ``|J^T omega|^2 = (c1 . omega)^2 +
+    (c2 . omega)^2``; along a huge ``c1`` only frequencies (nearly) orthogonal to it
+    survive, which lie on the line ``j m0`` of one primitive ``m0 = (q, -p)`` per closed
+    orbit direction ``(p W, q H)`` of the line (docs/ground-truths.md). Returns
+    ``[(p, q, a)]`` for the convergent directions whose ``a = sigma |J^T omega_m0|`` is at
+    most _LINE_CUT, whose orbit is at most _MAX_ORBIT texels long and whose deviation from
+    the mean is not negligible (:func:`_line_bound`).
+    """
+    l1, l2 = math.hypot(c1[0], c1[1]), math.hypot(c2[0], c2[1])
+    e = (float(c1[0]) / l1, float(c1[1]) / l1)
+    f = (float(c2[0]) / l2, float(c2[1]) / l2) if l2 > 0 else (0.0, 0.0)
+    out = []
+    for p, q in _convergents(e[0] / W, e[1] / H):
+        if math.hypot(p * W, q * H) > _MAX_ORBIT:
+            break
+        ox, oy = 2.0 * math.pi * q / W, -2.0 * math.pi * p / H
+        # Lengths times unit-vector products: a huge axis gives inf (the line is gone), never NaN.
+        a = sigma * math.hypot(l1 * (e[0] * ox + e[1] * oy), l2 * (f[0] * ox + f[1] * oy))
+        if a <= _LINE_CUT and _line_bound(p, q, W, H, a) > _LINE_NEGLIGIBLE:
+            out.append((p, q, a))
+    return out
+
+
+def _line_bound(p: int, q: int, W: int, H: int, a: float) -> float:
+    """Bound on a line's deviation from the mean, in units of the largest non-DC coefficient.
+
+    The bilinear reconstruction's coefficient at frequency index ``m`` is the DFT's
+    (of ``m`` modulo the size) times the tent's response ``T(mx / W) T(my / H)``,
+    ``T(x) = sinc^2(x)`` (0 at every non-zero integer, so the DC's aliases vanish); under
+    the Gaussian the line's terms ``j (q, -p)`` are also attenuated by ``exp(-(a j)^2 / 2)``.
+    Returns ``2 sum_{j >= 1} T(j q / W) T(j p / H) exp(-(a j)^2 / 2)``: the first
+    ``n`` = _BOUND_TERMS terms, plus ``2 exp(-(a n)^2 / 2) / (pi^2 mu^2 n)`` for the rest
+    (``T(x) <= 1 / (pi x)^2``, ``mu = max(|q| / W, |p| / H)``).
+    """
+    n = _BOUND_TERMS
+    j = np.arange(1, n + 1, dtype=np.float64)
+    terms = np.sinc(j * q / W) ** 2 * np.sinc(j * p / H) ** 2 * np.exp(-0.5 * (a * j) ** 2)
+    mu = max(abs(q) / W, abs(p) / H)
+    return float(2.0 * terms.sum() + 2.0 * math.exp(-0.5 * (a * n) ** 2) / (math.pi ** 2 * mu * mu * n))
+
+
+def _line_limits(texture, tex4, grid: _AffineGrid, rows, opts: ReferenceOptions, *, density: float,
+                 max_samples: int):
+    """The huge pixels ``rows`` of ``grid``: their exact limit, sample counts and capped flags (module docstring).
+
+    A window whose major axis spans more than HUGE_WINDOW texels covers its line's closed
+    orbit a vast number of times, evenly: the Gaussian along the line becomes the uniform
+    average over the orbit, and what remains is the Gaussian across it (:func:`_lines`).
+    Each surviving line is integrated on a grid like any pixel's (``spacing / density``
+    apart, ``min_samples`` at least, capped at ``max_samples``), across it to MAX_WINDOW
+    sigmas (the untruncated Gaussian to float64 precision); with none the limit is the
+    texture mean, with several the mean plus each line's deviation from it.
+
+    Returns ``values`` (K, C) in the data dtype, ``counts`` (K,) int64 and ``capped`` (K,) bool.
+    """
+    H, W, C = texture.pixels.shape
+    u0, v0, c1, c2, sigma = grid.u0, grid.v0, grid.c1, grid.c2, grid.sigma
+    mean = texture.pixels.reshape(-1, C).mean(axis=0)
+    nmin = math.ceil(opts.min_samples * density)
+    # The Gaussian across the line to MAX_WINDOW sigmas, its weight beyond under float64's
+    # resolution: the exact limit, consistent with the cut on its lines (_LINE_CUT), whatever
+    # ``window`` truncates the grids of ordinary pixels to.
+    half = MAX_WINDOW * sigma
+    span = 2.0 * half * density / opts.spacing
+    grid, owner = [], []
+    for k, n in enumerate(rows):
+        for p, q, _ in _lines(c1[n], c2[n], W, H, sigma):
+            L = math.hypot(p * W, q * H)
+            ox, oy = 2.0 * math.pi * q / W, -2.0 * math.pi * p / H
+            norm = math.hypot(ox, oy)
+            wx, wy = ox / norm, oy / norm  # the orbit's unit normal
+            across = math.hypot(c1[n, 0] * wx + c1[n, 1] * wy, c2[n, 0] * wx + c2[n, 1] * wy)
+            na = max(nmin, math.ceil(L * density / opts.spacing))
+            nb = max(nmin, math.ceil(min(across * span, float(max_samples))) + 1)
+            capped = na * nb > max_samples
+            if capped:
+                f = math.sqrt(max_samples / (na * nb))
+                mb = max(opts.min_samples, math.floor(nb * f))
+                na, nb = min(max(opts.min_samples, max_samples // mb), na), min(mb, nb)
+            grid.append((u0[n], v0[n], p * W / na, q * H / na, across * wx, across * wy, na, nb, capped))
+            owner.append(k)
+    K = len(rows)
+    values = np.repeat(mean[None, :], K, axis=0).astype(tex4.data.dtype)
+    counts = np.zeros(K, np.int64)
+    capped = np.zeros(K, bool)
+    if not grid:
+        return values, counts, capped
+    cols = list(zip(*grid))
+    orb = _Orbits(*(np.array(c, dtype=np.float64) for c in cols[:6]), np.array(cols[6], np.int64),
+                  np.array(cols[7], np.int64), half, sigma)
+    res = np.zeros((len(grid), C), dtype=tex4.data.dtype)
+
+    def run(a, b):
+        _orbit_kernel(tex4, _Orbits(*(x[a:b] for x in orb[:8]), half, sigma), res[a:b])
+
+    for_row_blocks(run, len(grid))
+    owner = np.array(owner)
+    np.add.at(counts, owner, orb.na * orb.nb)
+    np.logical_or.at(capped, owner, np.array(cols[8], bool))
+    lines = np.bincount(owner, minlength=K)
+    one = lines == 1
+    values[owner[one[owner]]] = res[one[owner]]
+    for k in np.flatnonzero(lines > 1):  # several lines: the mean plus each one's deviation
+        values[k] = mean + (res[owner == k] - mean).sum(axis=0)
+    return values, counts, capped
 
 
 def _report(stats, ok, capped, counts, misses, max_samples):
