@@ -20,9 +20,10 @@ J) are not sent and return 0, as on the CPU.
   ``2 sigma J / (W, H)``, the GL sampler trilinear or anisotropic
   (``max_anisotropy``, shared with ``ewa``: default 16, None for the driver's limit,
   capped by it). On llvmpipe each gl-aniso lookup fills a 4x4 block of fragments one
-  pixel apart (``(u, v) + J (i, j)``), as on a screen: Mesa's anisotropic filter takes
-  its footprint from neighbouring fragments and ignores textureGrad's derivatives
-  (:func:`aniso_block`).
+  pixel's footprint apart (``st + 2 sigma J (i, j) / size``), as on a screen: Mesa's
+  anisotropic filter takes its footprint from neighbouring fragments and ignores
+  textureGrad's derivatives (:func:`aniso_block`). Magnified lookups read GL's
+  magnification filter (:func:`_aniso_footprints`).
 
 The records (:data:`GL_FOURIER`, :data:`GL_TRILINEAR`, :data:`GL_ANISO`) join
 :data:`fourtex.sampling.filters.FILTERS` lazily (``register_lazy(name,
@@ -164,9 +165,10 @@ def _gbuffer_data(s, t, J, texture_size, block: int):
     """G-buffer contents (Jacobian, texel, fraction) of the grid and the fragment holding each result.
 
     With ``block = 1`` lookup k is fragment k of a row-major grid. With ``block = B`` it
-    fills a B x B block of fragments one pixel apart, ``(u, v) + J (i, j)``, as on a
-    screen, so derivatives a driver takes from neighbouring fragments equal the
-    explicit ones; the result is the block's first fragment.
+    owns a B x B block of fragments and is written to the block's first fragment, which
+    also holds its result; the pass (``deferred_box.frag``, ``ftx_block``) makes fragment
+    ``(i, j)`` of the block sample at ``st + 2 sigma J (i, j) / size``, so derivatives a
+    driver takes from neighbouring fragments equal the explicit ones.
     """
     n = s.shape[0]
     cols = min(GRID_WIDTH // block, n)
@@ -177,18 +179,10 @@ def _gbuffer_data(s, t, J, texture_size, block: int):
     texel = np.zeros((w * h, 2), np.int32)
     frac = np.zeros((w * h, 2), np.float32)
     J = bounded_columns(J, GL_JACOBIAN_LIMIT)
-    jv = np.ascontiguousarray(J).reshape(n, 4)[:, [0, 2, 1, 3]].astype(np.float32)
-    tw, th = texture_size
-    ws, wt = (wrap_unit(s), wrap_unit(t)) if block > 1 else (s, t)
-    for j in range(block):
-        for i in range(block):
-            f = (block * qy + j) * w + block * qx + i
-            # Offsets from the wrapped coordinate: at |s| >= 2^53 / W a pixel's step would vanish.
-            si = ws + (i * J[:, 0, 0] + j * J[:, 0, 1]) / tw if (i or j) else s
-            ti = wt + (i * J[:, 1, 0] + j * J[:, 1, 1]) / th if (i or j) else t
-            texel[f], frac[f] = split_coords(si, ti, tw, th)
-            jac[f] = jv
-    return (jac, texel, frac), (w, h), (block * qy) * w + block * qx
+    first = (block * qy) * w + block * qx
+    jac[first] = np.ascontiguousarray(J).reshape(n, 4)[:, [0, 2, 1, 3]].astype(np.float32)
+    texel[first], frac[first] = split_coords(s, t, *texture_size)
+    return (jac, texel, frac), (w, h), first
 
 
 def deferred_pass(program, textures: dict, texture_size, s, t, J, *, ubo=None, uniforms=None, block: int = 1,
@@ -363,9 +357,38 @@ def _box(texture, s, t, J, sigma, anisotropy, glsl, timings, block=1):
     ok = _valid(s, t, J)
     out = np.zeros((s.shape[0], texture.channels))
     res = deferred_pass(program, {"ftx_box": (tex, _sampler(anisotropy))}, (texture.width, texture.height),
-                        s[ok], t[ok], J[ok], uniforms={"ftx_sigma": sigma}, block=block, timings=timings)
+                        s[ok], t[ok], J[ok], uniforms={"ftx_sigma": sigma, "ftx_block": block}, block=block,
+                        timings=timings)
     out[ok] = res[:, : texture.channels]
     return out
+
+
+def _aniso_footprints(J, sigma, size, aniso):
+    """``(magnified, J)`` for gl-aniso: which lookups GL magnifies, and J scaled down where it
+    is past the top level.
+
+    GL magnifies a lookup whose longer derivative of ``2 sigma J`` is at most one texel
+    (``lambda = log2 rho <= 0``; the anisotropic ``lambda' = log2(rho / N)`` is lower still),
+    and then its magnification filter applies: bilinear on level 0. llvmpipe's anisotropic
+    filter (an elliptical average with a unit reconstruction term) runs there too, 0.1 from
+    the bilinear value at ``J = 0``, so those lookups go through the trilinear sampler,
+    which honours it. A lookup whose ``rho / N`` is past the top level (N the anisotropy,
+    at most ``aniso``) reads the 1x1 level whatever its size, but llvmpipe visits every
+    texel of its ellipse's bounding box: J is scaled by a power of two (its shape kept)
+    until ``rho`` is at most ``2 N max(W, H)``, still past the top level.
+    """
+    cols = np.hypot(J[:, 0, :], J[:, 1, :]) * (2.0 * sigma)  # (N, 2): derivative lengths, texels
+    with np.errstate(invalid="ignore", divide="ignore"):
+        rmax, rmin = cols.max(axis=1), cols.min(axis=1)
+        magnified = rmax <= 1.0
+        n = np.where(rmin > 0, np.minimum(np.ceil(rmax / rmin), aniso), aniso)
+        target = 2.0 * n * max(size)
+        over = np.isfinite(rmax) & (rmax > target)
+    J = np.array(J, dtype=np.float64)
+    if over.any():
+        _, e = np.frexp(rmax[over] / target[over])  # rmax / target = m 2^e, m in [0.5, 1)
+        J[over] = np.ldexp(J[over], -e[:, None, None])
+    return magnified, J
 
 
 def _run_gl_trilinear(texture, s, t, J, opts: GLOptions, *, sigma: float, precision: str,
@@ -380,11 +403,23 @@ def _run_gl_trilinear(texture, s, t, J, opts: GLOptions, *, sigma: float, precis
 
 def _run_gl_aniso(texture, s, t, J, opts: GLAnisoOptions, *, sigma: float, precision: str,
                   timings: dict | None = None) -> np.ndarray:
-    """The GPU's anisotropic filtering (``textureGrad``, the sampler's max anisotropy) of the box pyramid."""
+    """The GPU's anisotropic filtering (``textureGrad``, the sampler's max anisotropy) of the box pyramid.
+
+    Magnified lookups read GL's magnification filter, bilinear (:func:`_aniso_footprints`);
+    the others fill ``block x block`` fragments each (:func:`aniso_block`), ``2 sigma J``
+    apart, so llvmpipe's derivatives are the lookup's own.
+    """
     block = aniso_block(opts.block)
     limit = max(gl_info().max_anisotropy, 1.0)
     aniso = limit if opts.max_anisotropy is None else min(opts.max_anisotropy, limit)
-    return _box(texture, s, t, J, sigma, aniso, opts.glsl, timings, block)
+    magnified, Jb = _aniso_footprints(J, sigma, (texture.width, texture.height), aniso)
+    out = np.zeros((s.shape[0], texture.channels))
+    if magnified.any():
+        out[magnified] = _box(texture, s[magnified], t[magnified], J[magnified], sigma, 1.0, opts.glsl, timings)
+    rest = ~magnified
+    if rest.any():
+        out[rest] = _box(texture, s[rest], t[rest], Jb[rest], sigma, aniso, opts.glsl, timings, block)
+    return out
 
 
 def _gl_record(name, run, options, shares, summary, contract):
@@ -402,6 +437,6 @@ GL_TRILINEAR = _gl_record("gl-trilinear", _run_gl_trilinear, GLOptions, "triline
                           Contract(convex=True, wide="top-level", centre="bilinear", float32_bound=0.0))
 GL_ANISO = _gl_record("gl-aniso", _run_gl_aniso, GLAnisoOptions, "ewa",
                       "the GPU's anisotropic filter (textureGrad) on the box pyramid",
-                      Contract(convex=True, wide=None, centre=None, float32_bound=0.0))
+                      Contract(convex=True, wide="top-level", centre="bilinear", float32_bound=0.0))
 #: The GL filters, by registry name.
 GL_FILTERS = {r.name: r for r in (GL_FOURIER, GL_TRILINEAR, GL_ANISO)}

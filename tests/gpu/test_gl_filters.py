@@ -1,21 +1,23 @@
 """gl-fourier, gl-trilinear and gl-aniso through a headless OpenGL context, checked against the CPU filters."""
 
 import functools
+import warnings
 
 import numpy as np
 import pytest
 
 import fourtex.gpu.filters as glf
 from fourtex.analysis.compare import RowSpec, compare_scene
+from fourtex.gpu.context import gl_info as _gl_info
 from fourtex.preprocess.pipeline import preprocess_image
 from fourtex.preview.pipeline import render, trace_scene
 from fourtex.preview.scene import load_scene
-from fourtex.sampling.filters import FILTERS, sample
+from fourtex.sampling.filters import FILTERS, SampleCapWarning, sample
 from fourtex.sampling.filters.common import packed_levels
 from fourtex.sampling.filters.trilinear import trilinear_kernel
 from fourtex.sampling.footprint import footprint, wrap_unit
 from fourtex.sampling.texture import Texture
-from helpers import SAMPLES, gl_or_skip, huge_column_case
+from helpers import SAMPLES, gl_or_skip, huge_column_case, rotations
 
 SIZE = (40, 40)
 SCENES = ("slope", "tiled", "cube")
@@ -124,20 +126,6 @@ def test_es300_shaders_give_the_same_result():
     assert np.abs(a - b).max() <= 1e-6
 
 
-def test_invalid_rows_are_zero_and_leave_the_others_alone():
-    tex, s, t, J = _lookup("slope")
-    s, t, J = s[:300].copy(), t[:300].copy(), J[:300].copy()
-    good = {f: sample(f, tex, s, t, J) for f in ("gl-fourier", "gl-trilinear", "gl-aniso")}
-    s[3], t[5] = np.nan, np.inf
-    J[7, 0, 1] = np.nan
-    for f, want in good.items():
-        got = sample(f, tex, s, t, J)
-        bad = [3, 5, 7]
-        assert np.all(got[bad] == 0)
-        keep = np.setdiff1d(np.arange(300), bad)
-        assert np.abs(got[keep] - want[keep]).max() <= 1e-6, f
-
-
 def _cpu_trilinear_at(tex, s, t, lod):
     p = packed_levels(tex)
     fs = np.zeros((len(p.widths), 4))
@@ -210,10 +198,11 @@ def test_gl_aniso_rows_are_finite_and_measured_like_every_row():
     assert np.isfinite(e_aniso) and 0 < e_aniso < 1.5 * np.sqrt(np.mean((cpu - exact) ** 2))
 
 
-def test_gl_filters_are_registered_and_scenes_may_name_them():
-    for name in ("gl-fourier", "gl-trilinear", "gl-aniso"):
-        assert name in FILTERS
-        assert callable(FILTERS.get(name))
+def test_gl_filters_are_registered_records_sharing_their_counterparts_options():
+    for name, cpu in (("gl-fourier", "fourier"), ("gl-trilinear", "trilinear"), ("gl-aniso", "ewa")):
+        rec = FILTERS.get(name)
+        assert rec is glf.GL_FILTERS[name] and rec.backend == "gl" and rec.shares == cpu and callable(rec)
+        assert rec.device().startswith(_gl_info().renderer.split()[0])
 
 
 def test_more_lookups_than_one_grid_run_as_several_passes(monkeypatch):
@@ -227,41 +216,65 @@ def test_more_lookups_than_one_grid_run_as_several_passes(monkeypatch):
         assert np.array_equal(got, want), f
 
 
-#: The extremes of tests/sampling/test_extremes.py for the GL filters (float32 only on the GPU).
+#: The generic extremes (huge coordinates, Jacobians past the float32 limit) of every filter, GL
+#: ones included, are generated from the registry in tests/sampling/test_contract.py.
 EXT_TEX = Texture(np.random.default_rng(11).random((12, 10, 3)))
-GL_NAMES = ("gl-fourier", "gl-trilinear", "gl-aniso")
-
-
-@pytest.mark.parametrize("name", GL_NAMES)
-@pytest.mark.parametrize("big", [2.0 ** 63, -(2.0 ** 63), 2.0 ** 64 + 2.0 ** 12, 1e300, -1e300])
-def test_gl_huge_integer_coordinates_wrap_to_zero(name, big):
-    # Every float64 this large is an integer: it wraps to s = 0 exactly. (Before the wrap in
-    # split_coords, s W - 0.5 lost its half texel and every lookup read half a texel off.)
-    J = np.array([[[0.7, 0.2], [-0.1, 0.9]], [[3.0, 0.0], [0.0, 0.5]], [[0.0, 0.0], [0.0, 0.0]]])
-    s0, t0, zero = np.zeros(3), np.array([0.3, 0.55, 0.8]), np.zeros(3)
-    for s, t, want in ((s0 + big, t0, (s0, t0)), (s0, zero + big, (s0, zero)), (s0 + big, zero + big, (s0, zero))):
-        got = sample(name, EXT_TEX, s, t, J)
-        assert np.all(np.isfinite(got))
-        np.testing.assert_allclose(got, sample(name, EXT_TEX, *want, J), rtol=0, atol=1e-6)
 
 
 @pytest.mark.parametrize("scale", [3.4e38, np.finfo(np.float32).max, 1e39, 1e300])
-def test_gl_jacobian_entries_at_the_float32_limit_and_beyond(scale):
+def test_gl_trilinear_at_the_float32_limit_reads_the_cpus_top_level(scale):
+    # llvmpipe read level 0 for |J| >= 2^64 before the columns were bounded; now the 1x1
+    # level, as the CPU filter.
     J = scale * np.array([[[1.0, 0.5], [-0.25, 1.0]], [[1.0, 0.0], [0.0, 1.0]], [[0.0, 1.0], [1.0, 0.0]],
                           [[1.0, 0.5], [0.25, 1.0]]])
     s, t = np.array([0.1, 0.4, 0.6, 0.9]), np.array([0.2, 0.5, 0.3, 0.7])
-    px = EXT_TEX.pixels.reshape(-1, 3)
-    # gl-fourier: NaN before the columns were bounded; every full-rank footprint is the mean.
-    got = sample("gl-fourier", EXT_TEX, s, t, J)
-    np.testing.assert_allclose(got, np.repeat(px.mean(axis=0)[None], 4, 0), rtol=0, atol=2e-5)
-    # gl-trilinear: llvmpipe read level 0 for |J| >= 2^64; now the 1x1 level, as the CPU filter.
     got = sample("gl-trilinear", EXT_TEX, s, t, J)
     np.testing.assert_allclose(got, sample("trilinear", EXT_TEX, s, t, J, precision="float32"), rtol=0, atol=1e-5)
-    # gl-aniso takes its derivatives from neighbouring fragments of wrapped coordinates, so a
-    # footprint wider than the texture reads no fixed level; it stays a texel average.
-    got = sample("gl-aniso", EXT_TEX, s, t, J)
-    assert np.all(np.isfinite(got))
-    assert np.all((got >= px.min(axis=0) - 1e-6) & (got <= px.max(axis=0) + 1e-6))
+    aniso = sample("gl-aniso", EXT_TEX, s, t, J)
+    np.testing.assert_allclose(aniso, got, rtol=0, atol=1e-5)  # both at the top level
+
+
+# --- gl-aniso and sigma (issue 23 item 17) --------------------------------------------------
+
+def test_gl_aniso_depends_on_sigma_only_through_2_sigma_J(rng):
+    # Its 4x4 fragment blocks stepped by J, not 2 sigma J, so llvmpipe's footprint ignored
+    # sigma: footprints with equal 2 sigma J and different sigma differed by up to 0.44.
+    tex = Texture(rng.random((64, 64, 3)))
+    n = 300
+    s, t = rng.uniform(-3, 3, n), rng.uniform(-3, 3, n)
+    J = rotations(rng.uniform(0, np.pi, n)) @ np.diag([8.0, 1.0]) @ rotations(rng.uniform(0, np.pi, n))
+    base = sample("gl-aniso", tex, s, t, J)
+    for sigma in (0.25, 1.0, 2.0):
+        np.testing.assert_allclose(sample("gl-aniso", tex, s, t, J * (0.5 / sigma), sigma=sigma), base,
+                                   rtol=0, atol=1e-6)
+    # ... and sigma matters: a wider pixel filter is a blurrier lookup.
+    assert np.abs(sample("gl-aniso", tex, s, t, J, sigma=2.0) - base).max() > 0.05
+
+
+@pytest.mark.parametrize("scene", ["slope", "tiled"])
+def test_gl_aniso_beats_gl_trilinear_against_the_reference(scene):
+    # With the blocks one footprint apart the GPU's anisotropic filter sees the real
+    # footprint: RMS against the bilinear reference at 40x40 fell from 0.85-0.87 of
+    # gl-trilinear's to 0.18-0.33 (docs/gpu.md).
+    tex, s, t, J = _lookup(scene)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", SampleCapWarning)
+        ref = sample("reference", tex, s, t, J)
+    aniso = np.sqrt(np.mean((sample("gl-aniso", tex, s, t, J) - ref) ** 2))
+    tri = np.sqrt(np.mean((sample("gl-trilinear", tex, s, t, J) - ref) ** 2))
+    assert aniso < 0.6 * tri
+
+
+def test_gl_aniso_magnified_lookups_are_gls_magnification_filter(rng):
+    # GL magnifies a lookup whose longer derivative of 2 sigma J is at most a texel, and reads
+    # the magnification filter: bilinear. llvmpipe's elliptical filter ran there too, 0.1-0.14
+    # from the bilinear value at J = 0.
+    tex = Texture(rng.random((16, 24, 3)))
+    n = 200
+    s, t = rng.uniform(-3, 3, n), rng.uniform(-3, 3, n)
+    J = rotations(rng.uniform(0, np.pi, n)) @ np.diag([0.9, 0.2])  # longer derivative 0.9 texel
+    np.testing.assert_allclose(sample("gl-aniso", tex, s, t, J), sample("gl-trilinear", tex, s, t, J),
+                               rtol=0, atol=1e-6)
 
 
 @pytest.mark.parametrize("column", [(1.0, 2.0), (1.0, 1.0), (1.0, 0.5)])

@@ -5,6 +5,7 @@
 //
 //   vec4 fourtex_trilinear(sampler2D box, vec2 st, vec2 dst_dx, vec2 dst_dy, float sigma)
 //   vec4 fourtex_trilinear_texel(sampler2D box, ivec2 texel, vec2 fraction, mat2 J, float sigma)
+//   vec2 fourtex_texel_st(ivec2 texel, vec2 fraction, ivec2 size)
 //
 // box: the box-filtered MIP pyramid (what maketx builds; every level uploaded), wrap
 // REPEAT, min filter LINEAR_MIPMAP_LINEAR, mag filter LINEAR. Max anisotropy 1 gives
@@ -28,13 +29,19 @@ vec4 fourtex_trilinear(sampler2D box, vec2 st, vec2 dst_dx, vec2 dst_dy, float s
     return textureGrad(box, fract(st), (2.0 * sigma) * dst_dx, (2.0 * sigma) * dst_dy);
 }
 
+// st of level-0 texel `texel` (any int) plus `fraction`, the texel wrapped exactly first, so
+// large coordinates lose nothing before the lookup.
+vec2 fourtex_texel_st(ivec2 texel, vec2 fraction, ivec2 size)
+{
+    ivec2 q = ivec2((texel.x >= 0 ? texel.x : -texel.x) % size.x, (texel.y >= 0 ? texel.y : -texel.y) % size.y);
+    q = ivec2(texel.x >= 0 || q.x == 0 ? q.x : size.x - q.x, texel.y >= 0 || q.y == 0 ? q.y : size.y - q.y);
+    return (vec2(q) + fraction + 0.5) / vec2(size);
+}
+
 vec4 fourtex_trilinear_texel(sampler2D box, ivec2 texel, vec2 fraction, mat2 J, float sigma)
 {
     ivec2 size = textureSize(box, 0);
     vec2 fsize = vec2(size);
-    // Wrap the integer texel exactly, so large coordinates lose nothing before the lookup.
-    ivec2 q = ivec2((texel.x >= 0 ? texel.x : -texel.x) % size.x, (texel.y >= 0 ? texel.y : -texel.y) % size.y);
-    q = ivec2(texel.x >= 0 || q.x == 0 ? q.x : size.x - q.x, texel.y >= 0 || q.y == 0 ? q.y : size.y - q.y);
-    vec2 st = (vec2(q) + fraction + 0.5) / fsize;
+    vec2 st = fourtex_texel_st(texel, fraction, size);
     return textureGrad(box, st, (2.0 * sigma) * J[0] / fsize, (2.0 * sigma) * J[1] / fsize);
 }
