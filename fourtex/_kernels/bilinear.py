@@ -53,7 +53,10 @@ def bilerp4(data, off, w, h, wf, hf, x, y, wt, s0, s1, s2, s3):
     ``[0, 1]``) skip the division-based wrap of :func:`bilerp_acc`: one conditional
     add instead. Channels travel in registers (an accumulator array costs a store and
     a load per channel and tap); channels beyond ``data.shape[1]`` (at most 4) are
-    returned unchanged.
+    returned unchanged. That is why it takes 13 scalars: an inlined per-tap step whose
+    accumulators are arguments and results; a NamedTuple of them would be rebuilt per tap
+    (docs/choices.md,
+    "Kernel arguments: NamedTuples at the entry, plain arrays in the steps (issue 8)").
     """
     if x < 0:
         x = x + wf

@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
@@ -121,9 +122,29 @@ def footprint_row(a, b, c, d, lmax, n_angles, max_aniso):
     return l1, l2, ex, ey, vx, vy, sgn, th_deg, sector, lo, sub
 
 
+class _FootprintArrays(NamedTuple):
+    """The (N,) / (N, 2) outputs :func:`_footprint_kernel` fills (the fields of :class:`Footprint`)."""
+
+    l1: np.ndarray
+    l2: np.ndarray
+    e1: np.ndarray
+    e2: np.ndarray
+    v1: np.ndarray
+    v2: np.ndarray
+    theta: np.ndarray
+    lod: np.ndarray
+    sub: np.ndarray
+    sector: np.ndarray
+    valid: np.ndarray
+
+
 @njit(cache=True)
-def _footprint_kernel(J, st, use_st, lmax, n_angles, max_aniso, l1o, l2o, e1, e2, v1, v2,
-                      theta, lod, sub, sector, valid):
+def _footprint_kernel(J, st, use_st, lmax, n_angles, max_aniso, out):
+    """Fill the :class:`_FootprintArrays` ``out`` row by row with :func:`footprint_row` (not
+    ``parallel``: a parfor's writes into NamedTuple-held arrays are lost, docs/choices.md,
+    "Kernel arguments: NamedTuples at the entry, plain arrays in the steps (issue 8)")."""
+    l1o, l2o, e1, e2, v1, v2 = out.l1, out.l2, out.e1, out.e2, out.v1, out.v2
+    theta, lod, sub, sector, valid = out.theta, out.lod, out.sub, out.sector, out.valid
     for n in range(J.shape[0]):
         a, b, c, d = J[n, 0, 0], J[n, 0, 1], J[n, 1, 0], J[n, 1, 1]
         ok = (np.isfinite(a) and np.isfinite(b) and np.isfinite(c) and np.isfinite(d))
@@ -183,17 +204,12 @@ def footprint(J, *, n_levels: int, n_angles: int = 4, max_anisotropy: float | No
             if x.shape != (N,):
                 raise ValueError(f"{name} must have shape ({N},), got {x.shape}")
             st[:, k] = x
-    f = lambda *shape: np.empty((N,) + shape)  # noqa: E731
-    l1, l2, theta, lod, sub = f(), f(), f(), f(), f()
-    e1, e2, v1, v2 = f(2), f(2), f(2), f(2)
-    sector = np.empty(N, dtype=np.int64)
-    valid = np.empty(N, dtype=np.bool_)
+    one, two = (lambda: np.empty(N)), (lambda: np.empty((N, 2)))
+    out = _FootprintArrays(one(), one(), two(), two(), two(), two(), one(), one(), one(),
+                           np.empty(N, dtype=np.int64), np.empty(N, dtype=np.bool_))
     _footprint_kernel(np.ascontiguousarray(J), st, use_st, float(n_levels - 1), int(n_angles),
-                      float(max_anisotropy or 0.0), l1, l2, e1, e2, v1, v2, theta, lod, sub,
-                      sector, valid)
-    return Footprint(l1=l1, l2=l2, e1=e1, e2=e2, v1=v1, v2=v2, theta=theta, lod=lod,
-                     sub=sub, sector=sector, valid=valid, n_levels=int(n_levels),
-                     n_angles=int(n_angles))
+                      float(max_anisotropy or 0.0), out)
+    return Footprint(**out._asdict(), n_levels=int(n_levels), n_angles=int(n_angles))
 
 
 def bounded_columns(J, limit: float, *, return_scale: bool = False):

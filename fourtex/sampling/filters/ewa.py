@@ -368,7 +368,9 @@ def _ewa_kernel(pyr, pyr_var, opt, s, t, J, out):
     blur per level (boxpyramid.level_variances); opt an `_EwaSettings`; s, t (N,), J (N, 2, 2)
     float64; out (N, C). The arrays leave their NamedTuples once, and the tap loops of
     both kinds of row stay in this loop: a step with array arguments costs reference
-    counting per call (atomic, per row).
+    counting per call (atomic, per row). That is why the kernel is long (126 lines):
+    splitting the row loops out made EWA 1.19-1.25x slower; docs/choices.md,
+    "Kernel arguments: NamedTuples at the entry, plain arrays in the steps (issue 8)".
     """
     data, offs, ws, hs = pyr.data, pyr.offsets, pyr.widths, pyr.heights
     nl = ws.shape[0]

@@ -218,7 +218,7 @@ def _run(texture, s, t, J, opts: FourierOptions, *, sigma: float, precision: str
         trilinear_kernel(packed.data, packed.offsets, packed.widths, packed.heights, fsizes,
                          sw.astype(dtype), tw.astype(dtype), lod.astype(dtype), ok, out)
     else:
-        _exact_band(data, out, u, v, J, sigma, L0, L1, frac, ok, dtype)
+        _exact_band(data, out, g, J, sigma, dtype)
     sets = _packed_sets(texture, key, data, dtype)
     cap = sets.omega.shape[2]
     n_use = sets.count.max(initial=0) if opts.frequencies is None else opts.frequencies
@@ -358,8 +358,9 @@ JACOBIAN_CLAMP = {np.dtype(np.float32).str: float(np.finfo(np.float32).max) / 16
                   np.dtype(np.float64).str: float(np.finfo(np.float64).max) / 16}
 
 
-def _exact_band(data, out, u, v, J, sigma, L0, L1, frac, ok, dtype):
+def _exact_band(data, out, g: _Geometry, J, sigma, dtype):
     """MIP part as exact suppressed band terms (verification mode; see module doc)."""
+    u, v, L0, L1, frac, ok = g.u, g.v, g.L0, g.L1, g.frac, g.ok
     h, w = data.levels[0].shape[:2]
     for level in np.unique(np.concatenate([L0[ok], L1[ok]])):
         kx, ky, coef = band_terms(data, int(level))
@@ -436,6 +437,11 @@ _TERM_BLOCK = 256
 @numba.njit(cache=True, parallel=True, error_model="numpy")
 def _terms_kernel(sets, px, tk, out):
     """out[n] += sum over the two levels' bins of weight * S_k * (Re cos phi - Im sin phi).
+
+    Long (87 lines) on purpose: both passes and the float64 branch for wide rows stay in the
+    block loop, which owns its term buffers; a step with array arguments costs reference
+    counting per call (docs/choices.md,
+    "Kernel arguments: NamedTuples at the entry, plain arrays in the steps (issue 8)").
 
     Two passes per bin (docs/performance.md): the first evaluates ``wgt * S_k cos phi_k``
     and ``wgt * S_k sin phi_k`` for all the bin's terms into two buffers with the

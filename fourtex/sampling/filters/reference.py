@@ -487,19 +487,18 @@ def sample_reference(texture, s, t, J, *, sigma: float = 0.5, precision: str = "
 
 
 def reference_pass(texture, s, t, J, opts: ReferenceOptions, *, sigma: float, precision: str,
-                   density: float | None = None, max_samples: int | None = None, ray_uv=None,
-                   stats: dict | None = None) -> np.ndarray:
+                   grid: tuple[float, int] | None = None, ray_uv=None, stats: dict | None = None) -> np.ndarray:
     """One grid pass of the bilinear reference on validated inputs (float64 ``s, t`` (N,), ``J`` (N, 2, 2)).
 
-    ``density`` and ``max_samples`` override the options' (the converged reference's
-    coarser and finer passes). ``stats``, when given, is filled with ``pixels`` (valid
-    rows), ``capped`` (pixels that hit the cap), ``samples`` (total lookups),
-    ``max_samples_per_pixel``, ``misses`` (exact mode: samples whose ray missed), and
+    ``grid = (density, max_samples)`` overrides the options' (the converged reference's
+    coarser and finer passes, which may go past the options' bounds). ``stats``, when
+    given, is filled with ``pixels`` (valid rows), ``capped`` (pixels that hit the cap),
+    ``samples`` (total lookups), ``max_samples_per_pixel``, ``misses`` (exact mode:
+    samples whose ray missed), and
     the (N,) bool arrays ``valid`` and ``capped_rows``.
     """
     dtype = check_precision(precision)
-    density = opts.density if density is None else density
-    max_samples = opts.max_samples if max_samples is None else max_samples
+    density, max_samples = (opts.density, opts.max_samples) if grid is None else grid
     if opts.exact and not callable(ray_uv):
         raise ValueError("exact=True needs ray_uv, a callable ray_uv(index, dX, dY) -> (s, t)")
     n1, n2, capped, c1, c2, v1, v2, ok = reference_grid(

@@ -86,18 +86,18 @@ def _converged_bilinear(texture, s, t, J, opts: ReferenceOptions, *, sigma, prec
 
     def run(rows, d, cap_scale=1.0):
         st = {}
-        cap_d = max(int(cap * cap_scale), 64) if cap_scale != 1.0 else None
+        grid = (d, max(int(cap * cap_scale), 64) if cap_scale != 1.0 else cap)
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", SampleCapWarning)
             if rows is None:
-                res = reference_pass(texture, s, t, J, opts, sigma=sigma, precision=precision, density=d,
-                                     max_samples=cap_d, ray_uv=ray_uv, stats=st)
+                res = reference_pass(texture, s, t, J, opts, sigma=sigma, precision=precision, grid=grid,
+                                     ray_uv=ray_uv, stats=st)
             else:
                 f = ray_uv
                 if opts.exact:  # exact mode: its callback indexes this call's rows
                     f = lambda i, dx, dy, f=ray_uv, rows=rows: f(rows[i], dx, dy)  # noqa: E731
                 res = reference_pass(texture, s[rows], t[rows], J[rows], opts, sigma=sigma, precision=precision,
-                                     density=d, ray_uv=f, stats=st)
+                                     grid=grid, ray_uv=f, stats=st)
         return res, st
 
     cur, st0 = run(None, density)
