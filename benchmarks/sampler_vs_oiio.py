@@ -179,7 +179,9 @@ def main(argv=None) -> None:
     # Ground truths.
     ref_fn = get_filter("reference")
     truths = {"reference": {}}
-    if "reconstruction" in inspect.signature(ref_fn).parameters:
+    # A filter record lists its options; an older tree's reference was a plain function.
+    names = ref_fn.option_names() if hasattr(ref_fn, "option_names") else inspect.signature(ref_fn).parameters
+    if "reconstruction" in names:
         truths["band-limited"] = {"reconstruction": "bandlimited"}
     truth_images = {}
     for label, opts in truths.items():
