@@ -15,6 +15,7 @@ import numpy as np
 
 from fourtex.preview.geometry import Camera, Hits, exact_st
 from fourtex.preview.scene import Scene
+from fourtex.sampling.filters import FILTERS
 
 __all__ = [
     "FILTER_CHUNK",
@@ -234,10 +235,23 @@ def resolve_filter(settings: RenderSettings, obj) -> tuple[Any, str, dict]:
 
     The override filter wins over the object's; a callable override gets only the
     override options (never another filter's), a named one the object's options for
-    that name with the override's merged over them.
+    that name with the override's merged over them. A registered filter's record says
+    which option tables it reads: a GL filter also reads its CPU counterpart's (the scene's
+    ``[object.options.fourier]`` applies to ``gl-fourier``).
     """
     f = settings.filter if settings.filter is not None else obj.filter
     name = f if isinstance(f, str) else getattr(f, "__name__", "custom")
+    if isinstance(f, str):
+        try:
+            record = FILTERS.get(f)
+        except ValueError:  # an extra that is not installed: the texture stage reports it
+            record = None
+        if record is not None:
+            # The record says which tables it reads: its own and, for a GL filter, its CPU
+            # counterpart's shared options ([object.options.fourier] applies to gl-fourier).
+            opts = record.option_table(obj.options)
+            opts.update(record.option_table(settings.options))
+            return f, name, opts
     opts = obj.filter_options(name) if (settings.filter is None or isinstance(f, str)) else {}
     opts.update(settings.options.get(name, {}))
     return f, name, opts
