@@ -4,16 +4,23 @@ A FIFO blocks its reader until a writer comes; ``/dev/zero`` or ``/dev/urandom``
 for ever. Inputs named on the command line or found in folders must therefore be
 regular files; :func:`open_regular` opens without blocking (``O_NONBLOCK``), checks the
 descriptor with ``fstat`` (no race with a rename in between) and only then reads.
+Every file fourtex reads goes through it: images and bundles' EXR files, manifests,
+SBM files and their text exports (issue 23). :func:`read_regular` adds a size bound
+for the files read whole (manifests, headers), checked before the first byte.
+
+:func:`walk` lists a folder tree without recursion: Python 3.11's ``os.walk`` recurses
+once per level and raises RecursionError in a tree about 1,000 folders deep.
 """
 
 from __future__ import annotations
 
 import os
 import stat
+from pathlib import Path
 
 from fourtex.core.errors import FourtexError
 
-__all__ = ["open_regular", "check_regular", "describe_mode"]
+__all__ = ["open_regular", "read_regular", "check_regular", "describe_mode", "walk"]
 
 
 def describe_mode(mode: int) -> str:
@@ -50,16 +57,74 @@ def open_regular(path):
     try:
         fd = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_CLOEXEC", 0))
     except FileNotFoundError:
-        raise FourtexError("no such file", str(path)) from None
+        raise FourtexError("no such file", os.fspath(path)) from None
     except OSError as e:
-        raise FourtexError(f"cannot read ({e.strerror or e})", str(path)) from None
+        raise FourtexError(f"cannot read ({e.strerror or e})", os.fspath(path)) from None
     try:
         mode = os.fstat(fd).st_mode
         if not stat.S_ISREG(mode):
-            raise FourtexError(f"not a regular file ({describe_mode(mode)})", str(path))
+            raise FourtexError(f"not a regular file ({describe_mode(mode)})", os.fspath(path))
         if hasattr(os, "set_blocking"):
             os.set_blocking(fd, True)
         return os.fdopen(fd, "rb")
     except BaseException:
         os.close(fd)
         raise
+
+
+def read_regular(path, limit: int, what: str = "file") -> bytes:
+    """Every byte of the regular file ``path``, refused when it holds more than ``limit`` bytes.
+
+    The size is checked on the open descriptor before reading, and at most
+    ``limit + 1`` bytes are ever read (a file growing meanwhile is refused too), so a
+    FIFO, ``/dev/zero`` or a huge file never hangs or exhausts memory.
+
+    Raises
+    ------
+    FourtexError
+        Missing, unreadable, not a regular file, or larger than ``limit``; names the
+        file and says which ``what`` it was.
+    """
+    with open_regular(path) as f:
+        size = os.fstat(f.fileno()).st_size
+        if size > limit:
+            raise FourtexError(f"{size:,} bytes, more than a {what} may have ({limit:,})", os.fspath(path))
+        try:
+            data = f.read(limit + 1)
+        except OSError as e:
+            raise FourtexError(f"cannot read ({e.strerror or e})", os.fspath(path)) from None
+    if len(data) > limit:
+        raise FourtexError(f"grew past {limit:,} bytes while being read (a {what} may have at most that)",
+                           os.fspath(path))
+    return data
+
+
+def walk(top):
+    """Yield ``(folder, dirs, files)`` for ``top`` and every folder below it, like ``os.walk``.
+
+    Top-down, names sorted, symbolic links to folders listed in ``dirs`` but not
+    entered, unreadable folders skipped (as ``os.walk`` does). The caller may prune
+    ``dirs`` in place. Iterative: a tree of any depth, never a RecursionError.
+    """
+    stack = [Path(top)]
+    while stack:
+        folder = stack.pop()
+        try:
+            with os.scandir(folder) as it:
+                entries = list(it)
+        except OSError:
+            continue
+        dirs, files, links = [], [], set()
+        for e in entries:
+            try:
+                is_dir = e.is_dir()
+            except OSError:
+                is_dir = False
+            (dirs if is_dir else files).append(e.name)
+            if is_dir and e.is_symlink():
+                links.add(e.name)
+        dirs.sort()
+        files.sort()
+        yield folder, dirs, files
+        # Reversed onto the stack, so that folders are entered in sorted order.
+        stack.extend(folder / d for d in reversed(dirs) if d not in links)

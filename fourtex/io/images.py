@@ -23,6 +23,7 @@ file-size limit gives an error and no file, never a truncated image reported as 
 
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -71,6 +72,20 @@ class Image:
     source_format : str
         The file's pixel data type (``"uint8"``, ``"half"``, ``"float"``, ...).
     channel_names : tuple of str
+        Names of the channels of ``pixels``, in that order.
+    file_channel_names : tuple of str
+        The channel names in the file's order (as OpenImageIO reports them).
+    file_alpha_channel : int
+        Index of alpha among the file's channels, or -1.
+
+    Notes
+    -----
+    The channel rule (docs/formats.md, "Channel layouts"): any 1 to 4 channels; alpha
+    is the channel the file marks as alpha (OpenImageIO's ``alpha_channel``: an EXR
+    channel named ``A``, a TIFF extra sample of type alpha, a PNG or TGA colour type
+    with alpha), wherever it is, or none. ``pixels`` holds the colour channels in the
+    file's order and then alpha, so ``alpha_channel`` is ``C - 1`` or -1; a 2- or
+    4-channel file without alpha (``U, V``; ``R, G, B, Z``) has none.
     """
 
     pixels: np.ndarray
@@ -80,6 +95,8 @@ class Image:
     alpha: str
     source_format: str
     channel_names: tuple
+    file_channel_names: tuple = ()
+    file_alpha_channel: int = -1
 
 
 def read_image(path, *, colorspace: str = "auto", data: bool = False, nonfinite: str = "error",
@@ -128,7 +145,7 @@ def read_image(path, *, colorspace: str = "auto", data: bool = False, nonfinite:
         inp.close()
     h, w, nch = spec.height, spec.width, spec.nchannels
     alpha_idx = spec.alpha_channel if 0 <= spec.alpha_channel < nch else -1
-    names, fmt = tuple(spec.channelnames), str(spec.format)
+    names, fmt = channel_names(spec), str(spec.format)
     px = np.asarray(raw, dtype=np.float64).reshape(h, w, nch)
     if codes is not None:
         px /= _INTEGER_TYPES[spec.format.basetype][1]
@@ -136,10 +153,15 @@ def read_image(path, *, colorspace: str = "auto", data: bool = False, nonfinite:
         bad = int(np.count_nonzero(~np.isfinite(px)))
         raise FourtexError(f"{bad} non-finite (NaN or Inf) pixel values", path)
     if data:
-        return Image(px, path, "data", alpha_idx, "none", fmt, names)
-    space = _decode_colour(px, codes, kind, colorspace, alpha_idx, path)
-    alpha_state = _premultiply(px, alpha_idx, straight=unassociated or kind != "float")
-    return Image(px, path, space, alpha_idx, alpha_state, fmt, names)
+        space, alpha_state = "data", "none"
+    else:
+        space = _decode_colour(px, codes, kind, colorspace, alpha_idx, path)
+        alpha_state = _premultiply(px, alpha_idx, straight=unassociated or kind != "float")
+    order = [c for c in range(nch) if c != alpha_idx] + ([alpha_idx] if alpha_idx >= 0 else [])
+    if order != list(range(nch)):  # alpha elsewhere (an EXR "A, X"): colour first, alpha last
+        px = np.ascontiguousarray(px[:, :, order])
+    return Image(px, path, space, nch - 1 if alpha_idx >= 0 else -1, alpha_state, fmt,
+                 tuple(names[c] for c in order) if len(names) == nch else names, names, alpha_idx)
 
 
 def _open_checked(path: str, max_pixels: int):
@@ -192,7 +214,7 @@ def _read_pixels(inp, spec, path: str):
             codes = None
             kind = "float" if base in (oiio.HALF, oiio.FLOAT, oiio.DOUBLE) else (
                 "signed" if base in _SIGNED else "unsigned")
-    err = inp.geterror() if hasattr(inp, "geterror") else ""
+    err = oiio_error(inp) if hasattr(inp, "geterror") else ""
     if raw is None or err:
         raise FourtexError(f"could not read pixels ({err or _oiio_error() or _noise(noise) or 'truncated?'})", path)
     return raw, codes, kind
@@ -231,7 +253,26 @@ def _premultiply(px, alpha_idx: int, *, straight: bool) -> str:
     return "premultiplied-by-fourtex"
 
 
-def write_image(path, pixels: np.ndarray, *, encoding: str = "auto", dtype: str | None = None) -> None:
+#: Formats whose channel count decides alpha (2 = grey + alpha, 4 = RGBA): a 2- or 4-channel
+#: image without alpha cannot be stored in them.
+_ALPHA_BY_COUNT = (".png", ".tga", ".bmp", ".jpg", ".jpeg", ".webp")
+
+
+def check_storable(path, channels: int, alpha_channel: int | None = None) -> bool:
+    """Whether an image of ``channels`` with ``alpha_channel`` (see :func:`write_image`) has alpha;
+    FourtexError naming ``path`` when its format cannot store that layout."""
+    has_alpha = channels in (2, 4) if alpha_channel is None else alpha_channel >= 0
+    if has_alpha and alpha_channel not in (None, channels - 1):
+        raise ValueError(f"alpha_channel must be -1 or the last of {channels} channels, got {alpha_channel}")
+    ext = Path(path).suffix.lower()
+    if not has_alpha and channels in (2, 4) and ext in _ALPHA_BY_COUNT:
+        raise FourtexError(f"{channels} channels without alpha cannot be stored as {ext} (it would read back as "
+                           f"{'grey + alpha' if channels == 2 else 'RGBA'}); write .exr or .tif", str(path))
+    return has_alpha
+
+
+def write_image(path, pixels: np.ndarray, *, encoding: str = "auto", dtype: str | None = None,
+                alpha_channel: int | None = None) -> None:
     """Write ``pixels`` (H, W, C) linear, premultiplied float atomically (the inverse of `read_image`).
 
     Parameters
@@ -248,12 +289,17 @@ def write_image(path, pixels: np.ndarray, *, encoding: str = "auto", dtype: str 
     dtype : str, optional
         Stored type (``"uint8"``, ``"uint16"``, ``"half"``, ``"float"``);
         default ``uint8`` for 8-bit formats, ``float`` otherwise.
+    alpha_channel : int, optional
+        The last channel (``C - 1``) or -1 for none; default: the last of 2 or 4
+        channels (docs/formats.md, "Channel layouts").
 
     Raises
     ------
     FourtexError
         The write failed (disk full, file-size limit, read-only folder) or the file read
-        back differs; nothing is left at ``path`` (an older file there is kept).
+        back differs; nothing is left at ``path`` (an older file there is kept). Also a
+        2- or 4-channel image without alpha for a format where 2 and 4 channels mean
+        alpha (PNG, TGA, BMP, JPEG, WebP): it would read back with an alpha it never had.
     """
     path = Path(path)
     px = np.asarray(pixels, dtype=np.float64)
@@ -266,7 +312,7 @@ def write_image(path, pixels: np.ndarray, *, encoding: str = "auto", dtype: str 
     if encoding == "auto":
         encoding = "linear" if dtype in ("float", "half") else "srgb"
     out_px = px.copy()
-    has_alpha = nch in (2, 4)
+    has_alpha = check_storable(path, nch, alpha_channel)
     colour = [c for c in range(nch) if not (has_alpha and c == nch - 1)]
     straight = has_alpha and dtype in ("uint8", "uint16")
     if straight:
@@ -283,10 +329,11 @@ def write_image(path, pixels: np.ndarray, *, encoding: str = "auto", dtype: str 
         out_px = out_px.astype(np.float32)
     spec = oiio.ImageSpec(w, h, nch, dtype)
     spec.attribute("DateTime", "")  # no timestamp: same input, same bytes
-    if has_alpha:
-        spec.alpha_channel = nch - 1
-        if straight:
-            spec.attribute("oiio:UnassociatedAlpha", 1)
+    spec.alpha_channel = nch - 1 if has_alpha else -1  # ImageSpec makes the 4th of 4 alpha by default
+    if not has_alpha and nch == 4:
+        spec.channelnames = ("R", "G", "B", "W")  # not "A": an EXR reader takes the channel named A as alpha
+    if has_alpha and straight:
+        spec.attribute("oiio:UnassociatedAlpha", 1)
     with atomic_path(path) as tmp:
         write_levels(tmp, [spec], [out_px], name=str(path))
         verify_written(tmp, [out_px], name=str(path), dtype=dtype)
@@ -313,7 +360,7 @@ def write_levels(path, specs: list, levels: list, *, name: str | None = None) ->
         for i, (spec, px) in enumerate(zip(specs, levels)):
             mode = "create" if i == 0 else "appendmiplevel"
             if not out.open(str(path), spec, mode):
-                raise FourtexError(f"cannot write ({out.geterror() or _oiio_error()})", name)
+                raise FourtexError(f"cannot write ({oiio_error(out) or _oiio_error()})", name)
             px = np.ascontiguousarray(px)
             h = spec.height
             step = spec.tile_height if spec.tile_width else _SCANLINE_BLOCK
@@ -324,10 +371,10 @@ def write_levels(path, specs: list, levels: list, *, name: str | None = None) ->
                 else:
                     ok = out.write_scanlines(y, y1, 0, px[y:y1])
                 if not ok:
-                    raise FourtexError(f"write failed ({out.geterror() or _oiio_error() or 'disk full?'})", name)
+                    raise FourtexError(f"write failed ({oiio_error(out) or _oiio_error() or 'disk full?'})", name)
     finally:
         if not out.close():
-            raise FourtexError(f"write failed on close ({out.geterror() or _oiio_error()})", name)
+            raise FourtexError(f"write failed on close ({oiio_error(out) or _oiio_error()})", name)
 
 
 def verify_written(path, levels: list, *, name: str | None = None, dtype: str = "float") -> None:
@@ -352,8 +399,9 @@ def verify_written(path, levels: list, *, name: str | None = None, dtype: str = 
                 raise FourtexError(f"written file lacks MIP level {i} (disk full?)", name)
             want = np.asarray(want)
             got = inp.read_image(0, i, 0, want.shape[2], _STORED[dtype])
-            if got is None or inp.geterror():
-                raise FourtexError(f"written file does not read back ({inp.geterror() or 'truncated'})", name)
+            err = oiio_error(inp)
+            if got is None or err:
+                raise FourtexError(f"written file does not read back ({err or 'truncated'})", name)
             got = np.asarray(got).reshape(want.shape)
             if dtype == "half":
                 want = want.astype(np.float16)
@@ -365,8 +413,46 @@ def verify_written(path, levels: list, *, name: str | None = None, dtype: str = 
 
 def _noise(captured) -> str:
     """What a codec library printed, on one line (used when OpenImageIO itself said nothing)."""
-    return "; ".join(line.strip() for line in captured.text.splitlines() if line.strip())
+    return one_line(captured.text)
+
+
+#: Longest library message quoted in an error (a corrupt header can make OpenImageIO
+#: quote kilobytes of garbage).
+_MAX_QUOTE = 300
+
+
+def one_line(text: str) -> str:
+    """Library text on one printable line of at most 300 characters: lines joined with ``; ``,
+    control characters escaped, the codec's own ``libpng error:`` style prefixes dropped."""
+    lines = [re.sub(r"^(?:lib\w+ (?:error|warning)|error|warning)\s*:\s*", "", ln.strip(), flags=re.I)
+             for ln in str(text).splitlines()]
+    out = "; ".join(ln for ln in lines if ln)
+    out = "".join(c if c.isprintable() else c.encode("unicode_escape").decode("ascii") for c in out)
+    return out if len(out) <= _MAX_QUOTE else out[:_MAX_QUOTE - 3] + "..."
+
+
+def oiio_error(source=None) -> str:
+    """OpenImageIO's pending error text (of ``source``, an ImageInput or ImageOutput, or the global one),
+    on one line.
+
+    A corrupt header can make it quote bytes that are not UTF-8, and the Python binding
+    then raises UnicodeDecodeError instead of returning the text (issue 23): the bytes
+    are decoded with replacement characters instead.
+    """
+    try:
+        text = source.geterror() if source is not None else oiio.geterror()
+    except UnicodeDecodeError as e:
+        text = e.object.decode("utf-8", "replace") if isinstance(e.object, (bytes, bytearray)) else ""
+    return one_line(text)
 
 
 def _oiio_error() -> str:
-    return oiio.geterror().strip().replace("\n", "; ")
+    return oiio_error()
+
+
+def channel_names(spec) -> tuple:
+    """A spec's channel names; ``channel0``, ``channel1``, ... where the file's are not text (a corrupt header)."""
+    try:
+        return tuple(spec.channelnames)
+    except UnicodeDecodeError:
+        return tuple(f"channel{i}" for i in range(spec.nchannels))
