@@ -1,10 +1,12 @@
 """Shared test helpers: deterministic textures, image files and scene text. Tests import them from here (never from conftest)."""
 
 import atexit
+import hashlib
 import json
 import os
 import shutil
 import signal
+import struct
 import tempfile
 import time
 from pathlib import Path
@@ -13,6 +15,8 @@ import numpy as np
 import OpenImageIO as oiio
 import pytest
 
+from fourtex.formats.integrity import INTEGRITY_KEY, record_files, seal_manifest
+from fourtex.formats.sbmfile import ARRAY_NAMES, header_digest
 from fourtex.gpu.context import probe
 from fourtex.io.images import write_image
 from fourtex.preprocess.pipeline import preprocess_image
@@ -270,3 +274,42 @@ def ewa_regression_cases():
         cases[f"hard-{name}"] = (textures[name], hs, ht, hJ, {})
     cases["hard-noclamp"] = (lk.texture, hs, ht, hJ, {"max_anisotropy": None})
     return cases
+
+
+def reseal_bundle(bundle):
+    """Record a bundle's files and manifest again (integrity records and ``manifest_sha256``), after a test
+    replaced or edited them: a manifest that agrees with damaged content, as a buggy writer would leave it.
+    The loader's deeper checks (EXR headers, values) are then what must refuse it."""
+    path = Path(bundle) / "manifest.json"
+    m = json.loads(path.read_text())
+    if isinstance(m, dict) and isinstance(m.get("files"), dict) and INTEGRITY_KEY in m:
+        names = [v for v in m["files"].values() if isinstance(v, str) and (Path(bundle) / v).is_file()]
+        m[INTEGRITY_KEY] = record_files(bundle, sorted(names))
+    path.write_text(json.dumps(seal_manifest(m), indent=1))
+
+
+def reseal_sbm(path):
+    """Record an SBM file's arrays and header digests again after a test edited it (see `reseal_bundle`).
+
+    The digests are replaced in place (64 hex digits each, so the header keeps its
+    length); a file whose header no longer parses, or has no digests, is left as it is.
+    """
+    path = Path(path)
+    raw = path.read_bytes()
+    try:
+        (n,) = struct.unpack("<I", raw[8:12])
+        text = raw[12:12 + n].decode("utf-8")
+        header = json.loads(text)
+        records = header["integrity"]
+        old_a, old_h = records["arrays_sha256"], records["header_sha256"]
+        h = hashlib.sha256()
+        for entry in header["levels"]:
+            for name in ARRAY_NAMES:
+                a = entry["arrays"][name]
+                h.update(raw[a["offset"]:a["offset"] + a["nbytes"]])
+        records["arrays_sha256"] = h.hexdigest()
+        records["header_sha256"] = header_digest(header)
+    except (ValueError, KeyError, TypeError, IndexError, struct.error, RecursionError):
+        return
+    text = text.replace(old_a, records["arrays_sha256"]).replace(old_h, records["header_sha256"])
+    path.write_bytes(raw[:12] + text.encode("utf-8") + raw[12 + n:])

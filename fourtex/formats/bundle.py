@@ -25,19 +25,16 @@ from fourtex.core.constants import BUNDLE_COMPRESSIONS, BUNDLE_FORMAT, BUNDLE_FO
 from fourtex.core.errors import FourtexError
 from fourtex.core.params import PreprocessParams
 from fourtex.formats.gpu_layout import FrequencySets, from_gpu_image, texels_per_frequency, to_gpu_image
-from fourtex.formats.integrity import INTEGRITY_KEY, record_files
+from fourtex.formats.integrity import INTEGRITY_KEY, check_bundle, read_bundle_manifest, record_files
 from fourtex.formats.validate import (
-    MAX_JSON_BYTES,
     FormatError,
-    parse_json,
     validate_freqsets_spec,
     validate_freqsets_values,
-    validate_manifest,
     validate_mip_levels,
 )
 from fourtex.io.atomic import atomic_dir
 from fourtex.io.files import open_regular
-from fourtex.io.images import verify_written, write_levels
+from fourtex.io.images import oiio_error, verify_written, write_levels
 
 FORMAT_NAME = BUNDLE_FORMAT
 FORMAT_VERSION = BUNDLE_FORMAT_VERSION
@@ -227,7 +224,7 @@ def write_bundle(result, bundle_dir, *, source: dict, extra_files: dict | None =
 
 
 def read_manifest(bundle_dir) -> dict:
-    """The validated manifest of a bundle (see :func:`fourtex.formats.validate.validate_manifest`).
+    """The validated manifest of a bundle (see :func:`fourtex.formats.integrity.read_bundle_manifest`).
 
     Raises
     ------
@@ -235,31 +232,8 @@ def read_manifest(bundle_dir) -> dict:
         Not a bundle, an unreadable or corrupt manifest, a newer format version, or a
         manifest that does not follow the schema; names the file and the key.
     """
-    manifest, _ = _read_manifest(bundle_dir)
+    manifest, _ = read_bundle_manifest(bundle_dir)
     return manifest
-
-
-def _read_manifest(bundle_dir):
-    path = Path(bundle_dir) / "manifest.json"
-    try:
-        with open_regular(path) as f:
-            raw = f.read(MAX_JSON_BYTES + 1)
-    except FourtexError as e:
-        if e.reason == "no such file":
-            raise FormatError("not a fourtex bundle (no manifest.json)", str(bundle_dir)) from None
-        raise FormatError(e.reason, str(path)) from None
-    except OSError as e:
-        raise FormatError(f"unreadable manifest ({e.strerror or e})", str(path)) from None
-    manifest = parse_json(raw, str(path), "manifest")
-    if manifest.get("format") != FORMAT_NAME:
-        raise FormatError(f"not a fourtex bundle (format {manifest.get('format')!r})", str(path), "format")
-    version = manifest.get("format_version")
-    if isinstance(version, bool) or not isinstance(version, int) or version < 1:
-        raise FormatError(f"expected an integer >= 1, got {version!r}", str(path), "format_version")
-    if version > FORMAT_VERSION:
-        raise FormatError(f"bundle format version {version} is newer than this fourtex reads ({FORMAT_VERSION})",
-                          str(path), "format_version")
-    return manifest, validate_manifest(manifest, str(path))
 
 
 def _open_exr(path: Path):
@@ -268,7 +242,7 @@ def _open_exr(path: Path):
         pass
     inp = oiio.ImageInput.open(str(path))
     if inp is None:
-        raise FormatError(f"unreadable ({oiio.geterror()})", str(path))
+        raise FormatError(f"unreadable ({oiio_error() or 'not an OpenEXR file'})", str(path))
     return inp
 
 
@@ -288,7 +262,7 @@ def _read_levels(path: Path, sizes: list, nch: int) -> list:
         for level, (w, h) in enumerate(sizes):
             px = inp.read_image(0, level, 0, nch, "float") if inp.seek_subimage(0, level) else None
             if px is None:
-                raise FormatError(f"unreadable MIP level {level} ({inp.geterror()})", str(path))
+                raise FormatError(f"unreadable MIP level {level} ({oiio_error(inp)})", str(path))
             lv = np.asarray(px, dtype=np.float64).reshape(h, w, nch)
             if not np.all(np.isfinite(lv)):
                 raise FormatError("non-finite texels", str(path), f"level {level}")
@@ -304,19 +278,27 @@ def _read_freqsets(path: Path, rows: int, texels: int) -> np.ndarray:
         validate_freqsets_spec(inp.spec(), rows, texels, str(path))
         px = inp.read_image(0, 0, 0, 4, "float")
         if px is None:
-            raise FormatError(f"unreadable ({inp.geterror()})", str(path))
+            raise FormatError(f"unreadable ({oiio_error(inp)})", str(path))
     finally:
         inp.close()
     return np.asarray(px, dtype=np.float32).reshape(rows, texels, 4)
 
 
-def load_bundle(path) -> Bundle:
+def load_bundle(path, *, verify: bool = True) -> Bundle:
     """Read a bundle written by ``fourtex preprocess``, validating it before reading any array.
+
+    The bundle first goes through :func:`fourtex.formats.integrity.check_bundle`, the check
+    ``fourtex verify`` runs: the manifest's schema, consistency and digest, and every
+    file's recorded size and (with ``verify``, the default: hashing costs about 6 % of a
+    load) SHA-256. A bundle that check calls damaged is refused with its first problem,
+    so nothing is read from a copied-in, truncated or extended file.
 
     Parameters
     ----------
     path : str or Path
         The ``.ftex`` folder (or its ``manifest.json``).
+    verify : bool
+        Hash the files against the manifest's records (sizes are always checked).
 
     Returns
     -------
@@ -327,13 +309,16 @@ def load_bundle(path) -> Bundle:
     Raises
     ------
     FormatError
-        A missing, corrupt or inconsistent manifest, ``mip.exr`` or ``freqsets.exr``
-        (names the file, the key and the reason).
+        A missing, corrupt, inconsistent or edited manifest; a missing, resized or
+        changed ``mip.exr``, ``freqsets.exr`` or ``normals.sbm`` (names the file, the
+        key and the reason).
     """
     path = Path(path)
     if path.name == "manifest.json":
         path = path.parent
-    manifest, (params, sizes, bins, counts) = _read_manifest(path)
+    check = check_bundle(path, hashes=verify)
+    check.raise_first()
+    manifest, (params, sizes, bins, counts) = check.header, check.layout
     nch = manifest["channels"]
     files = manifest["files"]
     levels = _read_levels(path / files["mip"], sizes, nch)

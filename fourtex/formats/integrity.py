@@ -1,39 +1,58 @@
-"""Integrity records: the size and SHA-256 of what fourtex writes, and their verification.
+"""Integrity records and the one check of a bundle that verify, incremental runs, inspect and the loader share.
 
 A bundle's manifest (format version 2 on) lists one record per file beside it::
 
     "integrity": {"freqsets.exr": {"size": 52288, "sha256": "9f2c..."},
                   "mip.exr": {"size": 2301102, "sha256": "41aa..."}}
 
-An SBM file cannot hold the hash of its own bytes, so its header records the SHA-256 of
-its arrays instead (``integrity.arrays_sha256``: every array's bytes in header order --
-level by level, ``direction``, ``weight``, ``spread``, ``covariance`` -- without the
-padding), and its size must equal the end of its last array.
+and, since issue 23, ``"manifest_sha256"``: the SHA-256 of the manifest's own canonical
+JSON without that key (:func:`fourtex.formats.validate.canonical_sha256`), so an edited
+manifest -- a flipped bit in a level's ``height``, a bin's ``count``, a renamed key -- is
+damage, not a different meaning. An SBM file cannot hold the hash of its own bytes
+either; see :mod:`fourtex.formats.sbmfile` for its records.
 
-Verification does the cheap checks first (the file is there, its size) and hashes only
-when they pass, so checking an up-to-date library reads each file once. Everything here
-reads JSON and bytes only (no image library), so the batch parent, ``fourtex inspect``
-and ``fourtex verify`` stay light.
+:func:`check_bundle` is the whole check: the manifest read through the size-bounded
+regular-file opener, its schema and consistency (:func:`fourtex.formats.validate.validate_manifest`,
+the same as the loader's), its digest, its records, then each file's size and, when
+asked, its hash. What it calls valid, :func:`fourtex.formats.bundle.load_bundle` loads;
+what it calls damaged, the loader refuses with the same error. Cheap checks come first,
+and hashing only when they pass, so checking an up-to-date library reads each file
+once. Everything here reads JSON and bytes only (no image library), so the batch
+parent, ``fourtex inspect`` and ``fourtex verify`` stay light.
 """
 
 from __future__ import annotations
 
-import hashlib
-import json
 import os
-from dataclasses import dataclass, field
+import stat
 from pathlib import Path
-
-import numpy as np
 
 from fourtex.core.constants import BUNDLE_FORMAT, BUNDLE_FORMAT_VERSION
 from fourtex.core.errors import FourtexError
-from fourtex.formats.sbmfile import ARRAY_NAMES, read_sbm_header
+from fourtex.formats.sbmfile import check_sbm, sbm_arrays_sha256
+from fourtex.formats.validate import (
+    MAX_JSON_BYTES,
+    Check,
+    FormatError,
+    canonical_sha256,
+    parse_json,
+    validate_manifest,
+    validate_records,
+)
+from fourtex.io.files import describe_mode, read_regular
 from fourtex.io.hashing import sha256_file
+
+__all__ = ["INTEGRITY_KEY", "DIGEST_KEY", "Check", "check_bundle", "check_bundle_files", "verify_bundle",
+           "verify_sbm", "check_sbm", "read_bundle_manifest", "seal_manifest", "file_record", "record_files",
+           "sbm_arrays_sha256"]
 
 #: Manifest (and SBM header) key of the records.
 INTEGRITY_KEY = "integrity"
-_CHUNK = 1 << 20
+#: Manifest key of the manifest's own digest.
+DIGEST_KEY = "manifest_sha256"
+#: Why a format-2 bundle without a digest is unverified.
+NO_DIGEST = "no manifest digest (written before issue 23)"
+NO_RECORDS = "no integrity records (written before bundle format 2)"
 
 
 def file_record(path) -> dict:
@@ -47,191 +66,128 @@ def record_files(folder, names) -> dict:
     return {name: file_record(folder / name) for name in names}
 
 
-def verify_records(folder, records: dict) -> list[str]:
-    """Problems with the files of ``records`` inside ``folder`` (empty: all intact).
-
-    Each problem names the file: ``"mip.exr: missing"``, ``"mip.exr: 100 bytes, the
-    manifest records 2301102"`` or ``"freqsets.exr: content differs from its SHA-256"``.
-    """
-    folder = Path(folder)
-    problems = []
-    for name, rec in sorted(records.items()):
-        path = folder / name
-        if not isinstance(rec, dict) or not isinstance(rec.get("size"), int) or not isinstance(rec.get("sha256"), str):
-            problems.append(f"{name}: malformed integrity record")
-            continue
-        try:
-            size = path.stat().st_size if path.is_file() else None
-        except OSError:
-            size = None
-        if size is None:
-            problems.append(f"{name}: missing")
-        elif size != rec["size"]:
-            problems.append(f"{name}: {size} bytes, the manifest records {rec['size']}")
-        else:
-            try:
-                digest = sha256_file(path)
-            except OSError as e:
-                problems.append(f"{name}: unreadable ({e.strerror or e})")
-                continue
-            except FourtexError as e:
-                problems.append(f"{name}: unreadable ({e.reason})")
-                continue
-            if digest != rec["sha256"]:
-                problems.append(f"{name}: content differs from its recorded SHA-256")
-    return problems
-
-
-@dataclass
-class Check:
-    """What verifying one output found.
-
-    Attributes
-    ----------
-    path : str
-    kind : {"bundle", "sbm"}
-    problems : list of str
-        Empty when the output is intact.
-    verified : bool
-        False when the output predates integrity records (nothing to compare against);
-        it is then neither known good nor known damaged.
-    header : dict or None
-        The manifest or SBM header, when it could be read.
-    """
-
-    path: str
-    kind: str
-    problems: list = field(default_factory=list)
-    verified: bool = True
-    header: dict | None = None
-
-    @property
-    def ok(self) -> bool:
-        return not self.problems
-
-    @property
-    def status(self) -> str:
-        """``"valid"``, ``"damaged"`` or ``"unverified"`` (intact as far as can be told, but no records)."""
-        if self.problems:
-            return "damaged"
-        return "valid" if self.verified else "unverified"
-
-    def describe(self) -> str:
-        """The problems on one line (``"mip.exr: missing; ..."``)."""
-        if self.problems:
-            return "; ".join(self.problems)
-        return "intact" if self.verified else "no integrity records (written before bundle format 2)"
-
-
-def read_manifest_json(bundle_dir) -> dict:
-    """The manifest of a bundle folder as JSON (format name and version checked, nothing else).
-
-    Raises
-    ------
-    FourtexError
-        No manifest, unreadable JSON, not a fourtex bundle, or a newer format version.
-    """
-    path = Path(bundle_dir) / "manifest.json"
-    try:
-        manifest = json.loads(path.read_bytes())
-    except FileNotFoundError:
-        raise FourtexError("not a fourtex bundle (no manifest.json)", str(bundle_dir)) from None
-    except (OSError, ValueError) as e:  # ValueError: bad JSON or bad UTF-8
-        raise FourtexError(f"unreadable manifest ({e})", str(path)) from None
-    if not isinstance(manifest, dict) or manifest.get("format") != BUNDLE_FORMAT:
-        raise FourtexError("not a fourtex bundle manifest", str(path))
-    version = manifest.get("format_version")
-    if not isinstance(version, int) or version > BUNDLE_FORMAT_VERSION:
-        raise FourtexError(f"bundle format version {version!r} is not one this fourtex reads "
-                           f"(1..{BUNDLE_FORMAT_VERSION})", str(path))
+def seal_manifest(manifest: dict) -> dict:
+    """Add ``manifest_sha256`` (the digest of everything else) to a finished manifest; returns it."""
+    manifest.pop(DIGEST_KEY, None)
+    manifest[DIGEST_KEY] = canonical_sha256(manifest, drop=(DIGEST_KEY,))
     return manifest
 
 
-def verify_bundle(bundle_dir) -> Check:
-    """Verify a bundle folder against its manifest's integrity records.
+def read_bundle_manifest(bundle_dir) -> tuple[dict, tuple]:
+    """The manifest of a bundle folder, read and validated: ``(manifest, layout)``.
 
-    A missing or unreadable manifest is a problem; so is a file the manifest lists
-    (``files``) without a record, a missing file, a wrong size or a wrong hash.
+    ``layout`` is what :func:`fourtex.formats.validate.validate_manifest` returns
+    (parameters, level sizes, bins, counts). The file is read through the regular-file
+    opener with a size bound (a FIFO or ``/dev/zero`` at ``manifest.json`` fails at once).
+
+    Raises
+    ------
+    FormatError
+        Not a bundle, an unreadable or corrupt manifest, a newer format version, or a
+        manifest that does not follow the schema; names the file and the key.
+    """
+    path = Path(bundle_dir) / "manifest.json"
+    try:
+        raw = read_regular(path, MAX_JSON_BYTES, "manifest")
+    except FourtexError as e:
+        if e.reason == "no such file":
+            raise FormatError("not a fourtex bundle (no manifest.json)", str(bundle_dir)) from None
+        raise FormatError(e.reason, str(path)) from None
+    manifest = parse_json(raw, str(path), "manifest")
+    if manifest.get("format") != BUNDLE_FORMAT:
+        raise FormatError(f"not a fourtex bundle (format {manifest.get('format')!r})", str(path), "format")
+    version = manifest.get("format_version")
+    if isinstance(version, bool) or not isinstance(version, int) or version < 1:
+        raise FormatError(f"expected an integer >= 1, got {version!r}", str(path), "format_version")
+    if version > BUNDLE_FORMAT_VERSION:
+        raise FormatError(f"bundle format version {version} is newer than this fourtex reads "
+                          f"({BUNDLE_FORMAT_VERSION})", str(path), "format_version")
+    return manifest, validate_manifest(manifest, str(path))
+
+
+def check_bundle(bundle_dir, *, files: bool = True, hashes: bool = True) -> Check:
+    """Check a bundle folder as far as it can be told without decoding its images.
+
+    Parameters
+    ----------
+    bundle_dir : path
+    files : bool
+        Also check the files beside the manifest (else the manifest alone; continue
+        with :func:`check_bundle_files`).
+    hashes : bool
+        Hash the files whose size is right (else sizes only).
+
+    Returns
+    -------
+    Check
+        ``header`` and ``layout`` are set when the manifest follows the schema.
     """
     bundle_dir = Path(bundle_dir)
-    check = Check(str(bundle_dir), "bundle")
+    check = Check(bundle_dir, "bundle")
+    path = bundle_dir / "manifest.json"
     try:
-        manifest = read_manifest_json(bundle_dir)
-    except FourtexError as e:
-        check.problems.append("manifest.json: " + e.reason)
+        manifest, layout = read_bundle_manifest(bundle_dir)
+        records = validate_records(manifest, str(path))
+    except FormatError as e:
+        check.errors.append(e)
         return check
-    check.header = manifest
-    records = manifest.get(INTEGRITY_KEY)
-    listed = manifest.get("files")
-    listed = sorted(v for v in listed.values() if isinstance(v, str)) if isinstance(listed, dict) else []
+    check.header, check.layout = manifest, layout
+    if DIGEST_KEY in manifest:
+        if manifest[DIGEST_KEY] != canonical_sha256(manifest, drop=(DIGEST_KEY,)):
+            check.fail("content differs from its recorded SHA-256 (edited or damaged)", path, DIGEST_KEY)
+            return check
+    elif records is not None:
+        check.verified, check.unverified = False, NO_DIGEST
     if records is None:
-        check.verified = False
-        check.problems.extend(f"{name}: missing" for name in listed if not (bundle_dir / name).is_file())
-        return check
-    if not isinstance(records, dict):
-        check.problems.append("manifest.json: malformed integrity records")
-        return check
-    check.problems.extend(f"{name}: listed in the manifest but has no integrity record"
-                          for name in listed if name not in records)
-    check.problems.extend(verify_records(bundle_dir, records))
+        check.verified, check.unverified = False, NO_RECORDS
+    check.records = records
+    if files:
+        check_bundle_files(check, hashes=hashes)
     return check
 
 
-def sbm_arrays_sha256(levels) -> str:
-    """SHA-256 of the arrays of an SBM pyramid as `fourtex.formats.sbmfile.write_sbm` stores them.
+def check_bundle_files(check: Check, *, hashes: bool = True) -> Check:
+    """The second half of :func:`check_bundle`: each listed file is there, a regular file, of its recorded size
+    (and hash); without records (format 1) only that it is there."""
+    if check.header is None:
+        return check
+    folder = Path(check.path)
+    records = check.records
+    names = sorted(check.header["files"].values())
+    sized = []
+    for name in names:
+        path = folder / name
+        try:
+            st = os.stat(path)
+        except FileNotFoundError:
+            check.fail("missing", path)
+            continue
+        except OSError as e:
+            check.fail(f"cannot read ({e.strerror or e})", path)
+            continue
+        if not stat.S_ISREG(st.st_mode):
+            check.fail(f"not a regular file ({describe_mode(st.st_mode)})", path)
+        elif records is not None and st.st_size != records[name]["size"]:
+            check.fail(f"{st.st_size} bytes, the manifest records {records[name]['size']}", path)
+        else:
+            sized.append(name)
+    if hashes and records is not None and not check.errors:
+        for name in sized:
+            try:
+                digest = sha256_file(folder / name)
+            except FourtexError as e:
+                check.fail(e.reason, folder / name)
+                continue
+            if digest != records[name]["sha256"]:
+                check.fail("content differs from its recorded SHA-256", folder / name)
+    return check
 
-    ``levels`` are `SBMLevel` objects, level 0 first; a missing covariance counts as the
-    zeros the writer stores.
-    """
-    h = hashlib.sha256()
-    for lv in levels:
-        for name in ARRAY_NAMES:
-            a = getattr(lv, name)
-            if a is None:
-                a = np.zeros(lv.direction.shape, "<f4")
-            h.update(np.ascontiguousarray(a, dtype="<f4").data)
-    return h.hexdigest()
+
+def verify_bundle(bundle_dir) -> Check:
+    """The full check of a bundle (:func:`check_bundle` with sizes and hashes): what ``fourtex verify`` runs."""
+    return check_bundle(bundle_dir)
 
 
 def verify_sbm(path) -> Check:
-    """Verify an SBM file: its header reads, its size matches the arrays, their hash matches."""
-    path = Path(path)
-    check = Check(str(path), "sbm")
-    try:
-        header = read_sbm_header(path)
-    except FourtexError as e:
-        check.problems.append(e.reason)
-        return check
-    check.header = header
-    try:
-        spans = [(int(a["offset"]), int(a["nbytes"]))
-                 for entry in header["levels"] for name in ARRAY_NAMES
-                 if name in entry["arrays"] for a in (entry["arrays"][name],)]
-    except (KeyError, TypeError, ValueError):
-        check.problems.append("corrupt SBM header (array entries)")
-        return check
-    end = max((o + n for o, n in spans), default=0)
-    size = path.stat().st_size
-    if size != end:
-        check.problems.append(f"{size} bytes, the header's arrays end at byte {end}"
-                              + (" (truncated)" if size < end else ""))
-        return check
-    want = (header.get(INTEGRITY_KEY) or {}).get("arrays_sha256") if isinstance(header.get(INTEGRITY_KEY),
-                                                                             dict) else None
-    if want is None:
-        check.verified = False
-        return check
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for offset, nbytes in spans:
-            f.seek(offset)
-            left = nbytes
-            while left > 0:
-                chunk = f.read(min(left, _CHUNK))
-                if not chunk:
-                    break
-                h.update(chunk)
-                left -= len(chunk)
-    if h.hexdigest() != want:
-        check.problems.append("arrays differ from their recorded SHA-256")
-    return check
+    """The full check of an SBM file (:func:`fourtex.formats.sbmfile.check_sbm`)."""
+    return check_sbm(path)

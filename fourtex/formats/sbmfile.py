@@ -48,20 +48,31 @@ sizes) and then one line per exemplar (slots with weight 0 are left out)::
     level x y slot dir_x dir_y dir_z weight spread cov_tt cov_tb cov_bb
 
 with the float32 values printed to 9 significant digits, so they read back bit for bit.
+
+Integrity (docs/batch.md, "Integrity records"): the header's ``integrity`` holds
+``arrays_sha256`` (every array's bytes in header order, padding excluded) and, since
+issue 23, ``header_sha256`` (the header's canonical JSON without that one entry), and
+the file ends where its last array ends. :func:`check_sbm` checks all of it -- the
+same check for ``fourtex verify``, incremental runs and :func:`load_sbm`.
 """
 
 from __future__ import annotations
 
+import hashlib
 import json
 import os
+import re
 import struct
 from dataclasses import dataclass
 
 import numpy as np
 
+from fourtex.core.errors import FourtexError
 from fourtex.formats.validate import (
     MAX_JSON_BYTES,
+    Check,
     FormatError,
+    canonical_sha256,
     parse_json,
     validate_sbm_header,
     validate_sbm_level,
@@ -76,6 +87,12 @@ READ_VERSIONS = (1, 2)
 ALIGN = 64
 ARRAY_NAMES = ("direction", "weight", "spread", "covariance")
 _DTYPE = np.dtype("<f4")
+#: Header key of the records and the names of its two digests.
+INTEGRITY_KEY = "integrity"
+NO_RECORD = "no integrity record (written before fourtex 0.2.0 recorded one)"
+NO_DIGEST = "no header digest (written before issue 23)"
+_HEX64 = re.compile(r"[0-9a-f]{64}")
+_CHUNK = 1 << 20
 
 
 @dataclass
@@ -160,6 +177,9 @@ def write_sbm(path, levels: list[SBMLevel], meta: dict) -> None:
     if levels:
         header.setdefault("width", levels[0].width)
         header.setdefault("height", levels[0].height)
+    # The digests: arrays first; the header's own once the offsets are final (same length: 64 hex digits).
+    header[INTEGRITY_KEY] = {**(header.get(INTEGRITY_KEY) or {}), "arrays_sha256": sbm_arrays_sha256(levels),
+                             "header_sha256": "0" * 64}
     # Offsets depend on the header length, which depends on the offsets' digits:
     # iterate until the padded length stops changing (two or three passes).
     hlen = 0
@@ -168,11 +188,15 @@ def write_sbm(path, levels: list[SBMLevel], meta: dict) -> None:
         for spec, a in arrays:
             spec["offset"] = pos
             pos = _align(pos + a.nbytes)
-        text = json.dumps(header, sort_keys=True, separators=(",", ":"), ensure_ascii=False).encode("utf-8")
+        text = json.dumps(header, sort_keys=True, separators=(",", ":"), ensure_ascii=True).encode("utf-8")
         need = _align(12 + len(text)) - 12
         if need == hlen:
             break
         hlen = need
+    header[INTEGRITY_KEY]["header_sha256"] = header_digest(header)
+    sealed = json.dumps(header, sort_keys=True, separators=(",", ":"), ensure_ascii=True).encode("utf-8")
+    assert len(sealed) == len(text)  # only the 64 placeholder digits changed
+    text = sealed
     blob = text + b" " * (hlen - len(text))
     with atomic_open(path) as f:
         f.write(MAGIC)
@@ -198,11 +222,12 @@ def read_sbm_header(path) -> dict:
         Not an SBM file, truncated, an unsupported version or a header that does not
         follow the format; names the file and the key.
     """
-    header, _ = _read_header(str(path))
+    header, _, _ = _read_header(str(path))
     return header
 
 
 def _read_header(path: str):
+    """``(header, layout, file size)``; FormatError for anything the format does not allow."""
     try:
         with open_regular(path) as f:
             size = os.fstat(f.fileno()).st_size
@@ -214,31 +239,124 @@ def _read_header(path: str):
                 raise FormatError(f"header length {n:,} exceeds the {size:,}-byte file (truncated or corrupt)",
                                   path)
             raw = f.read(n)
+    except FourtexError as e:  # missing, a FIFO, a device: open_regular's reason
+        raise FormatError(e.reason, path) from None
     except OSError as e:
         raise FormatError(f"cannot read ({e.strerror or e})", path) from None
     if len(raw) != n:
         raise FormatError("truncated SBM header", path)
     header = parse_json(raw, path, "SBM header")
     layout = validate_sbm_header(header, path, size, 12 + n, versions=READ_VERSIONS)
-    return header, layout
+    return header, layout, size
 
 
-def load_sbm(path) -> list[SBMLevel]:
+def header_digest(header: dict) -> str:
+    """SHA-256 of a header's canonical JSON without ``integrity.header_sha256`` (what that entry records)."""
+    records = {k: v for k, v in (header.get(INTEGRITY_KEY) or {}).items() if k != "header_sha256"}
+    return canonical_sha256({**header, INTEGRITY_KEY: records})
+
+
+def sbm_arrays_sha256(levels) -> str:
+    """SHA-256 of the arrays of an SBM pyramid as :func:`write_sbm` stores them.
+
+    ``levels`` are `SBMLevel` objects, level 0 first; a missing covariance counts as the
+    zeros the writer stores.
+    """
+    h = hashlib.sha256()
+    for lv in levels:
+        for name in ARRAY_NAMES:
+            a = getattr(lv, name)
+            if a is None:
+                a = np.zeros(lv.direction.shape, "<f4")
+            h.update(np.ascontiguousarray(a, dtype="<f4").data)
+    return h.hexdigest()
+
+
+def check_sbm(path, *, hashes: bool = True) -> Check:
+    """Check an SBM file: its header (schema), the header's digest, the file's size and (``hashes``) the arrays' hash.
+
+    What :func:`load_sbm` checks before reading arrays, and ``fourtex verify`` and
+    incremental runs call valid or damaged.
+    """
+    path = str(path)
+    check = Check(path, "sbm")
+    try:
+        header, layout, size = _read_header(path)
+    except FormatError as e:
+        check.errors.append(e)
+        return check
+    check.header, check.layout = header, layout
+    end = max((off + _DTYPE.itemsize * int(np.prod(shape)) for lv in layout for off, shape in lv.values()),
+              default=0)
+    if size != end:
+        check.fail(f"{size} bytes, the header's arrays end at byte {end}" + (" (truncated)" if size < end else ""),
+                   path)
+        return check
+    records = header.get(INTEGRITY_KEY)
+    if records is None:
+        check.verified, check.unverified = False, NO_RECORD
+        return check
+    if not isinstance(records, dict):
+        check.fail(f"expected an object, got {type(records).__name__}", path, INTEGRITY_KEY)
+        return check
+    for key in ("arrays_sha256", "header_sha256"):
+        if key in records and not (isinstance(records[key], str) and _HEX64.fullmatch(records[key])):
+            check.fail("expected 64 lowercase hex digits", path, f"{INTEGRITY_KEY}.{key}")
+            return check
+    if "header_sha256" in records:
+        if records["header_sha256"] != header_digest(header):
+            check.fail("content differs from its recorded SHA-256 (edited or damaged)", path,
+                       f"{INTEGRITY_KEY}.header_sha256")
+            return check
+    if "arrays_sha256" not in records:
+        check.verified, check.unverified = False, NO_RECORD
+    elif "header_sha256" not in records:
+        check.verified, check.unverified = False, NO_DIGEST
+    if hashes and "arrays_sha256" in records:
+        h = hashlib.sha256()
+        try:
+            with open_regular(path) as f:
+                for lv in layout:
+                    for off, shape in lv.values():
+                        f.seek(off)
+                        left = _DTYPE.itemsize * int(np.prod(shape))
+                        while left > 0:
+                            chunk = f.read(min(left, _CHUNK))
+                            if not chunk:
+                                break
+                            h.update(chunk)
+                            left -= len(chunk)
+        except (OSError, FourtexError) as e:
+            check.fail(f"cannot read ({getattr(e, 'reason', None) or e.strerror or e})", path)
+            return check
+        if h.hexdigest() != records["arrays_sha256"]:
+            check.fail("arrays differ from their recorded SHA-256", path)
+    return check
+
+
+def load_sbm(path, *, verify: bool = True) -> list[SBMLevel]:
     """Load an SBM file: one `SBMLevel` per level, level 0 first (float32 arrays).
 
-    The header is validated before any array is read, and every level's values after
-    (finite, unit directions, weights in [0, 1] summing to 1, spreads in [0, 1]).
+    Runs :func:`check_sbm` first (header schema and digest, file size) and refuses what
+    it calls damaged; with ``verify`` (the default: hashing costs a few per cent of the
+    read) the arrays' bytes are hashed as they are read and compared with the record.
+    Every level's values are checked after (finite, unit directions, weights in [0, 1]
+    summing to 1, spreads in [0, 1]).
 
     Raises
     ------
     FormatError
-        Not an SBM file, corrupt or truncated (names the file and the key).
+        Not an SBM file, corrupt, truncated, with bytes appended or arrays that differ
+        from their recorded hash (names the file and the key).
     """
     path = str(path)
-    header, layout = _read_header(path)
+    check = check_sbm(path, hashes=False)
+    check.raise_first()
+    want = (check.header.get(INTEGRITY_KEY) or {}).get("arrays_sha256") if verify else None
+    h = hashlib.sha256()
     out = []
     with open_regular(path) as f:
-        for i, arrays in enumerate(layout):
+        for i, arrays in enumerate(check.layout):
             got = {"covariance": None}
             for name, (off, shape) in arrays.items():
                 f.seek(off)
@@ -246,10 +364,16 @@ def load_sbm(path) -> list[SBMLevel]:
                 buf = f.read(nbytes)
                 if len(buf) != nbytes:
                     raise FormatError(f"truncated array {name}", path, f"levels[{i}]")
+                h.update(buf)
                 got[name] = np.frombuffer(buf, dtype=_DTYPE).reshape(shape).copy()
-            validate_sbm_level(i, got["direction"], got["weight"], got["spread"], got["covariance"], path)
-            out.append(SBMLevel(i, got["direction"], got["weight"], got["spread"], got["covariance"]))
-    return out
+            out.append((i, got))
+    if want is not None and h.hexdigest() != want:
+        raise FormatError("arrays differ from their recorded SHA-256", path)
+    levels = []
+    for i, got in out:
+        validate_sbm_level(i, got["direction"], got["weight"], got["spread"], got["covariance"], path)
+        levels.append(SBMLevel(i, got["direction"], got["weight"], got["spread"], got["covariance"]))
+    return levels
 
 
 def write_sbm_text(path, levels: list[SBMLevel], meta: dict) -> None:

@@ -13,13 +13,20 @@ allocation. What is checked (docs/robustness.md, "Files read back (bundles, SBM 
   level-0 size, the bin list is exactly the one the parameters produce, array shapes
   follow from the level sizes, offsets lie inside the file and arrays do not overlap;
 - after reading: values finite (and in range where the format says so).
+
+:class:`Check` is what the one shared check of an output found
+(:func:`fourtex.formats.integrity.check_bundle`, :func:`fourtex.formats.sbmfile.check_sbm`):
+``fourtex verify``, incremental runs, ``fourtex inspect`` and the loaders all run it,
+so what ``verify`` calls valid is what the loaders load (issue 23).
 """
 
 from __future__ import annotations
 
+import hashlib
 import json
 import math
-from pathlib import PurePath
+import re
+from pathlib import Path, PurePath
 
 import numpy as np
 
@@ -29,8 +36,9 @@ from fourtex.core.limits import MAX_SIDE, default_max_pixels
 from fourtex.core.params import MAX_VECTORS, PreprocessParams
 from fourtex.formats.gpu_layout import texels_per_frequency
 
-__all__ = ["FormatError", "parse_json", "validate_manifest", "validate_mip_levels", "validate_freqsets_spec",
-           "validate_freqsets_values", "validate_sbm_header", "validate_sbm_level", "MAX_JSON_BYTES"]
+__all__ = ["FormatError", "Check", "parse_json", "validate_manifest", "validate_records", "validate_mip_levels",
+           "validate_freqsets_spec", "validate_freqsets_values", "validate_sbm_header", "validate_sbm_level",
+           "canonical_sha256", "MAX_JSON_BYTES"]
 
 #: Largest manifest or SBM header read (a bundle at the parameter bounds needs ~2 MB).
 MAX_JSON_BYTES = 64 << 20
@@ -50,6 +58,92 @@ class FormatError(FourtexError):
         self.key = key
         super().__init__(f"{key}: {reason}" if key else reason, str(path))
         self.reason = reason
+
+
+class Check:
+    """What checking one output (a bundle folder or an SBM file) found.
+
+    Attributes
+    ----------
+    path : str
+    kind : {"bundle", "sbm"}
+    errors : list of FormatError
+        Each names the part (``manifest.json``, ``mip.exr``, the SBM file), the key and
+        the reason; empty when the output is intact.
+    verified : bool
+        False when the output carries no record to check against (bundle format 1, or
+        files written before the records); it is then neither known good nor damaged.
+    unverified : str
+        Why it is unverified (for messages), when ``verified`` is False.
+    header : dict or None
+        The manifest or SBM header, when it could be read and follows the schema.
+    layout : tuple or None
+        What the schema check derived from it (the loaders use it).
+    records : dict or None
+        A bundle's integrity records (file name -> ``{size, sha256}``).
+    """
+
+    def __init__(self, path, kind: str):
+        self.path = str(path)
+        self.kind = kind
+        self.errors: list = []
+        self.verified = True
+        self.unverified = ""
+        self.header: dict | None = None
+        self.layout = None
+        self.records: dict | None = None
+
+    @property
+    def ok(self) -> bool:
+        return not self.errors
+
+    @property
+    def status(self) -> str:
+        """``"valid"``, ``"damaged"`` or ``"unverified"`` (intact as far as can be told, but no records)."""
+        if self.errors:
+            return "damaged"
+        return "valid" if self.verified else "unverified"
+
+    @property
+    def problems(self) -> list[str]:
+        """One line per error (``"mip.exr: missing"``, ``"manifest.json: levels[2]: ..."``, ``"header: format: ..."``)."""
+        return [self.line(e) for e in self.errors]
+
+    def line(self, e: FormatError) -> str:
+        """An error as a problem line, naming the part relative to the output."""
+        text = f"{e.key}: {e.reason}" if e.key else e.reason
+        if self.kind == "sbm":
+            return f"header: {text}" if e.key else text
+        try:
+            part = Path(e.path).relative_to(self.path).as_posix()
+        except ValueError:
+            part = e.path
+        return f"{part}: {text}" if part and part != "." else text
+
+    def describe(self) -> str:
+        """The problems on one line (``"mip.exr: missing; ..."``)."""
+        if self.errors:
+            return "; ".join(self.problems)
+        return "intact" if self.verified else self.unverified
+
+    def fail(self, reason: str, path, key: str | None = None) -> None:
+        self.errors.append(FormatError(reason, path, key))
+
+    def raise_first(self) -> None:
+        """Raise the first error (what a loader does with a damaged output)."""
+        if self.errors:
+            raise self.errors[0]
+
+
+def canonical_sha256(doc: dict, drop=()) -> str:
+    """SHA-256 of ``doc`` as canonical JSON (keys sorted, no spaces, ASCII), without the top-level keys ``drop``.
+
+    What a manifest's ``manifest_sha256`` and an SBM header's ``integrity.header_sha256``
+    record: the meaning of the document, whatever its whitespace.
+    """
+    kept = {k: v for k, v in doc.items() if k not in drop}
+    text = json.dumps(kept, sort_keys=True, separators=(",", ":"), ensure_ascii=True, allow_nan=False)
+    return hashlib.sha256(text.encode("ascii")).hexdigest()
 
 
 def parse_json(raw: bytes, path, what: str) -> dict:
@@ -161,8 +255,8 @@ def validate_manifest(m: dict, path) -> tuple:
         c.fail("width", f"{w}x{h} exceeds the pixel limit of {default_max_pixels():,}")
     nch = c.integer(m, "channels", 1, 4)
     alpha = c.integer(m, "alpha_channel", -1, nch - 1)
-    if alpha not in (-1, nch - 1) or (alpha == nch - 1) != (nch in (2, 4)):
-        c.fail("alpha_channel", f"{alpha} does not fit {nch} channel(s) (alpha is the last of 2 or 4)")
+    if alpha not in (-1, nch - 1):  # the channel rule (docs/formats.md): alpha is stored last, or absent
+        c.fail("alpha_channel", f"{alpha} is not -1 or the last of {nch} channel(s) (bundles store alpha last)")
     c.string(m, "tool", optional=True)
     src = c.table(m, "source")
     for k in ("path", "sha256", "colorspace", "alpha", "format"):
@@ -212,12 +306,42 @@ def validate_manifest(m: dict, path) -> tuple:
     for k in ("original_bytes", "mip_bytes", "sets_bytes", "mip_multiple", "sets_multiple", "total_multiple"):
         c.number(mem, k, "memory.", lo=0)
     files = c.table(m, "files")
-    c.file_name(files, "mip", "files.")
-    c.file_name(files, "freqsets", "files.")
-    if "normals" in files:
-        c.file_name(files, "normals", "files.")
+    names = [c.file_name(files, "mip", "files."), c.file_name(files, "freqsets", "files.")]
+    for key in sorted(files):
+        if key not in ("mip", "freqsets"):
+            names.append(c.file_name(files, key, "files."))
+    if len(set(names)) != len(names) or "manifest.json" in names:
+        c.fail("files", f"names {', '.join(map(_show, names))} repeat a file (each part is its own file beside "
+                        f"manifest.json)")
     c.table(m, "identity", optional=True)
     return params, sizes, expect, counts
+
+
+_HEX64 = re.compile(r"[0-9a-f]{64}")
+
+
+def validate_records(m: dict, path) -> dict | None:
+    """The integrity records of a manifest (format 2 on), checked against its ``files``; None for format 1.
+
+    Every file the manifest lists has exactly one record ``{size, sha256}`` and there is
+    no record of anything else; a format-2 manifest without records is damaged (every
+    format-2 writer wrote them).
+    """
+    c = _Check(path)
+    if m.get("format_version", 1) < 2 and "integrity" not in m:
+        return None
+    records = c.table(m, "integrity")
+    listed = sorted(m["files"].values())
+    for name in listed:
+        rec = c.table(records, name, "integrity.") if name in records else c.fail(
+            "integrity", f"no record of {name!r}, which files lists")
+        c.integer(rec, "size", 0, 1 << 62, f"integrity.{name}.")
+        if not _HEX64.fullmatch(c.string(rec, "sha256", f"integrity.{name}.")):
+            c.fail(f"integrity.{name}.sha256", f"expected 64 lowercase hex digits, got {_show(rec['sha256'])}")
+    extra = sorted(set(records) - set(listed), key=str)
+    if extra:
+        c.fail("integrity", f"records {', '.join(map(_show, extra[:4]))}, which files does not list")
+    return records
 
 
 def validate_mip_levels(specs: list, sizes: list, channels: int, path) -> None:

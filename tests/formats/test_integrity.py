@@ -12,14 +12,15 @@ from fourtex.batch.jobs import preprocess_job, sbm_job
 from fourtex.bump.normals import encode_normals
 from fourtex.core.params import PreprocessParams
 from fourtex.formats.integrity import (
+    DIGEST_KEY,
     file_record,
-    read_manifest_json,
+    read_bundle_manifest,
     record_files,
     verify_bundle,
-    verify_records,
     verify_sbm,
 )
 from fourtex.formats.sbmfile import read_sbm_header
+from fourtex.formats.validate import FormatError
 from fourtex.io.images import write_image
 
 
@@ -56,7 +57,7 @@ def test_manifest_records_every_file_independently_hashed(bundle):
     ("truncate", "mip.exr: {n} bytes, the manifest records {size}"),
     ("junk", "freqsets.exr: content differs from its recorded SHA-256"),
     ("flip", "mip.exr: content differs from its recorded SHA-256"),
-    ("manifest", "manifest.json: unreadable manifest"),
+    ("manifest", "manifest.json: corrupt manifest (Expecting property name"),
 ])
 def test_each_damage_is_named(bundle, damage, problem):
     size = (bundle / "mip.exr").stat().st_size
@@ -80,7 +81,7 @@ def test_each_damage_is_named(bundle, damage, problem):
 
 def test_a_version_1_bundle_is_unverified_not_damaged(bundle):
     m = json.loads((bundle / "manifest.json").read_text())
-    del m["integrity"]
+    del m["integrity"], m[DIGEST_KEY]  # what a format-1 writer wrote: neither
     m["format_version"] = 1
     (bundle / "manifest.json").write_text(json.dumps(m))
     check = verify_bundle(bundle)
@@ -89,20 +90,36 @@ def test_a_version_1_bundle_is_unverified_not_damaged(bundle):
     assert verify_bundle(bundle).problems == ["mip.exr: missing"]
 
 
-def test_records_and_verify_records(tmp_path):
+def test_records(tmp_path):
     (tmp_path / "a").write_bytes(b"abc")
     rec = record_files(tmp_path, ["a"])
-    assert rec == {"a": file_record(tmp_path / "a")} and rec["a"]["size"] == 3
-    assert verify_records(tmp_path, rec) == []
-    assert verify_records(tmp_path, {"a": {"size": "3"}}) == ["a: malformed integrity record"]
+    assert rec == {"a": file_record(tmp_path / "a")} and rec["a"] == {"size": 3,
+                                                                     "sha256": hashlib.sha256(b"abc").hexdigest()}
+
+
+@pytest.mark.parametrize("record, problem", [
+    ({"size": "3"}, "manifest.json: integrity.mip.exr.size: expected an integer, got '3'"),
+    ({"size": 3, "sha256": "XYZ"}, "manifest.json: integrity.mip.exr.sha256: expected 64 lowercase hex digits"),
+    (None, "manifest.json: integrity: no record of 'mip.exr', which files lists"),
+])
+def test_malformed_records_are_named(bundle, record, problem):
+    m = json.loads((bundle / "manifest.json").read_text())
+    if record is None:
+        del m["integrity"]["mip.exr"]
+    else:
+        m["integrity"]["mip.exr"] = record
+    (bundle / "manifest.json").write_text(json.dumps(m))
+    check = verify_bundle(bundle)
+    assert check.status == "damaged" and check.problems[0].startswith(problem), check.problems
 
 
 def test_newer_or_foreign_manifests_are_refused(bundle):
     m = json.loads((bundle / "manifest.json").read_text())
-    for change, words in (({"format_version": 99}, "not one this fourtex reads"), ({"format": "x"}, "not a fourtex")):
+    for change, words in (({"format_version": 99}, "format_version: bundle format version 99 is newer"),
+                          ({"format": "x"}, "not a fourtex bundle")):
         (bundle / "manifest.json").write_text(json.dumps({**m, **change}))
-        with pytest.raises(Exception, match=words):
-            read_manifest_json(bundle)
+        with pytest.raises(FormatError, match=words):
+            read_bundle_manifest(bundle)
 
 
 def _arrays_bytes(path):
@@ -120,7 +137,8 @@ def _arrays_bytes(path):
 
 def test_sbm_header_records_its_arrays_hash(sbm):
     header, arrays = _arrays_bytes(sbm)
-    assert header["integrity"] == {"arrays_sha256": hashlib.sha256(arrays).hexdigest()}
+    assert header["integrity"]["arrays_sha256"] == hashlib.sha256(arrays).hexdigest()
+    assert sorted(header["integrity"]) == ["arrays_sha256", "header_sha256"]
     assert verify_sbm(sbm).status == "valid"
 
 
@@ -145,7 +163,8 @@ def test_sbm_without_record_is_unverified(sbm):
     header = read_sbm_header(sbm)
     (n,) = struct.unpack("<I", raw[8:12])
     text = raw[12:12 + n].decode()
-    stripped = text.replace('"integrity":{"arrays_sha256":"' + header["integrity"]["arrays_sha256"] + '"},', "")
+    records = json.dumps(header["integrity"], sort_keys=True, separators=(",", ":"))
+    stripped = text.replace('"integrity":' + records + ",", "")
     sbm.write_bytes(raw[:12] + (stripped + " " * (n - len(stripped))).encode() + raw[12 + n:])
     assert "integrity" not in read_sbm_header(sbm)
     assert verify_sbm(sbm).status == "unverified"

@@ -26,7 +26,7 @@ from fourtex.io.images import write_levels
 from fourtex.preprocess.pipeline import preprocess_image
 from fourtex.preview.pipeline import render
 from fourtex.preview.scene import SceneError, loads_scene
-from helpers import cosine_texture, plane_scene
+from helpers import cosine_texture, plane_scene, reseal_bundle, reseal_sbm
 
 FUZZ = settings(max_examples=40, deadline=None, derandomize=True, database=None,
                 suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
@@ -167,9 +167,13 @@ def test_freqsets_mutations_are_refused(bundle_dir, tmp_path, damage):
         assert short, "the fixture needs a row with padding"
         px[short[0], -1, 2] = 0.5
     _write_exr(b / "freqsets.exr", px)
+    with pytest.raises(FormatError, match="differs from its recorded SHA-256|bytes, the manifest records") as e:
+        load_bundle(b)  # the records already refuse it (issue 23) ...
+    assert e.value.path == str(b / "freqsets.exr"), str(e.value)
+    reseal_bundle(b)  # ... and so does the header or value check behind them, with records that agree
     with pytest.raises(FormatError) as e:
         load_bundle(b)
-    assert e.value.path == str(b / "freqsets.exr"), str(e.value)
+    assert e.value.path == str(b / "freqsets.exr") and "SHA-256" not in str(e.value), str(e.value)
 
 
 def _mip_specs(levels):
@@ -185,12 +189,14 @@ def _mip_specs(levels):
 def test_mip_with_wrong_levels_or_nonfinite_texels_is_refused(bundle_dir, tmp_path):
     b = _copy(bundle_dir, tmp_path / "b.ftex")
     _write_exr(b / "mip.exr", np.zeros((8, 12, 3)))  # one level only
+    reseal_bundle(b)  # records that agree: the header check is what refuses it
     with pytest.raises(FormatError, match="MIP levels") as e:
         load_bundle(b)
     assert e.value.path == str(b / "mip.exr")
     lv = [a.astype(np.float32) for a in load_bundle(bundle_dir).levels]
     lv[1][0, 0, 0] = np.inf
     write_levels(b / "mip.exr", _mip_specs(lv), lv)
+    reseal_bundle(b)
     with pytest.raises(FormatError, match="non-finite texels"):
         load_bundle(b)
 
@@ -209,6 +215,9 @@ def test_sbm_named_defects(sbm_file, tmp_path):
     b = bytearray(raw)
     b[off:off + 4] = struct.pack("<f", np.inf)
     p.write_bytes(bytes(b))
+    with pytest.raises(FormatError, match="arrays differ from their recorded SHA-256"):
+        load_sbm(p)  # the record refuses it first (issue 23) ...
+    reseal_sbm(p)  # ... and the value check behind it, with a record that agrees
     with pytest.raises(FormatError, match="non-finite weight") as e:
         load_sbm(p)
     assert e.value.key == "levels[1]"
@@ -283,6 +292,11 @@ def test_fuzz_manifest_mutants_load_and_render_finite_or_name_the_file(bundle_di
         i = data.draw(st.integers(0, len(raw) - 1))
         raw[i] ^= data.draw(st.integers(1, 255))
         (b / "manifest.json").write_bytes(bytes(raw))
+    if data.draw(st.booleans()):
+        try:
+            reseal_bundle(b)  # a digest that agrees: the schema and consistency checks must refuse it
+        except (ValueError, TypeError, AttributeError, RecursionError):
+            pass  # no longer JSON, or not a manifest: nothing to reseal
     try:
         load_bundle(b)
     except FormatError as e:
@@ -308,6 +322,8 @@ def test_fuzz_freqsets_shapes_and_values(bundle_dir, tmp_path_factory, rows, tex
     flat[i] = {"none": flat[i], "inf": np.inf, "nan": np.nan, "3e38": 3e38, "kx": 999, "ky": -999,
                "fraction": 0.5}[poison]
     _write_exr(b / "freqsets.exr", out)
+    if where % 2:
+        reseal_bundle(b)  # records that agree: the deeper checks must refuse it
     try:
         load_bundle(b)
     except FormatError as e:
@@ -331,7 +347,8 @@ def test_fuzz_mip_shapes_and_values(bundle_dir, tmp_path_factory, levels, grow, 
         write_levels(b / "mip.exr", _mip_specs(data), data)
     except FourtexError:
         return  # OpenEXR refuses this level chain (a level larger than the one before): nothing to read
-
+    if poison != "none" or grow:
+        reseal_bundle(b)  # records that agree: the deeper checks must refuse it
     try:
         load_bundle(b)
     except FormatError as e:
@@ -368,6 +385,8 @@ def test_fuzz_sbm_mutants_load_and_render_finite_or_name_the_file(sbm_file, tmp_
     folder = tmp_path_factory.mktemp("s")
     p = folder / "m.sbm"
     p.write_bytes(out)
+    if data.draw(st.booleans()):
+        reseal_sbm(p)  # records that agree: the deeper checks must refuse it
     try:
         levels = load_sbm(p)
     except FormatError as e:
