@@ -14,7 +14,7 @@ an interrupted or failed run never leaves a half-written bundle.
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -25,7 +25,7 @@ from fourtex.core.constants import BUNDLE_COMPRESSIONS, BUNDLE_FORMAT, BUNDLE_FO
 from fourtex.core.errors import FourtexError
 from fourtex.core.params import PreprocessParams
 from fourtex.formats.gpu_layout import FrequencySets, from_gpu_image, texels_per_frequency, to_gpu_image
-from fourtex.formats.integrity import INTEGRITY_KEY, check_bundle, read_bundle_manifest, record_files
+from fourtex.formats.integrity import INTEGRITY_KEY, check_bundle, read_bundle_manifest, record_files, seal_manifest
 from fourtex.formats.validate import (
     FormatError,
     validate_freqsets_spec,
@@ -39,7 +39,13 @@ from fourtex.io.images import oiio_error, verify_written, write_levels
 FORMAT_NAME = BUNDLE_FORMAT
 FORMAT_VERSION = BUNDLE_FORMAT_VERSION
 TILE = 64
-_CHANNEL_NAMES = {1: ["Y"], 2: ["Y", "A"], 3: ["R", "G", "B"], 4: ["R", "G", "B", "A"]}
+#: mip.exr's channel names by (channels, alpha last): names OpenImageIO reads back in this
+#: order, marking alpha exactly when there is one (docs/formats.md, "Channel layouts").
+#: OpenEXR stores channels sorted by name and OpenImageIO reorders R, G, B, A first, so
+#: arbitrary names (a file's "foo, bar") would not keep their order.
+CHANNEL_NAMES = {(1, False): ("Y",), (2, False): ("R", "G"), (3, False): ("R", "G", "B"),
+                 (4, False): ("R", "G", "B", "W"), (1, True): ("A",), (2, True): ("Y", "A"),
+                 (3, True): ("R", "G", "A"), (4, True): ("R", "G", "B", "A")}
 
 
 @dataclass
@@ -146,8 +152,11 @@ COMPRESSIONS = BUNDLE_COMPRESSIONS
 DEFAULT_COMPRESSION = DEFAULT_BUNDLE_COMPRESSION
 
 
-def write_mip_exr(path, levels: list, *, compression: str = DEFAULT_COMPRESSION) -> None:
+def write_mip_exr(path, levels: list, *, compression: str = DEFAULT_COMPRESSION, alpha: bool | None = None) -> None:
     """Write levels as one tiled, MIP-mapped float32 EXR (TextureSystem-ready), checked and read back.
+
+    ``alpha``: the last channel is alpha (default: when there are 2 or 4 channels, the
+    convention of arrays without a recorded alpha).
 
     Raises
     ------
@@ -155,13 +164,13 @@ def write_mip_exr(path, levels: list, *, compression: str = DEFAULT_COMPRESSION)
         A failed write (disk full, file-size limit) or a file that reads back different.
     """
     nch = levels[0].shape[2]
+    alpha = nch in (2, 4) if alpha is None else bool(alpha)
     specs, data = [], []
     for lv in levels:
         spec = oiio.ImageSpec(lv.shape[1], lv.shape[0], nch, "float")
         spec.tile_width = spec.tile_height = TILE
-        spec.channelnames = tuple(_CHANNEL_NAMES[nch])
-        if nch in (2, 4):
-            spec.alpha_channel = nch - 1
+        spec.channelnames = CHANNEL_NAMES[nch, alpha]
+        spec.alpha_channel = nch - 1 if alpha else -1
         spec.attribute("textureformat", "Plain Texture")
         spec.attribute("wrapmodes", "periodic,periodic")
         spec.attribute("compression", compression)
@@ -198,6 +207,16 @@ def _float32(a: np.ndarray, path) -> np.ndarray:
     return out
 
 
+def _alpha_last(result):
+    """``result`` with alpha moved to the last channel (bundles store alpha last, or none); as is if it is."""
+    nch, a = result.channels, result.alpha_channel
+    if a < 0 or a == nch - 1:
+        return result
+    order = [c for c in range(nch) if c != a] + [a]
+    sets = replace(result.sets, coef=result.sets.coef[..., order])
+    return replace(result, levels=[lv[..., order] for lv in result.levels], sets=sets, alpha_channel=nch - 1)
+
+
 def write_bundle(result, bundle_dir, *, source: dict, extra_files: dict | None = None,
                  identity: dict | None = None, compression: str = DEFAULT_COMPRESSION) -> dict:
     """Write a bundle atomically; returns the manifest.
@@ -208,18 +227,25 @@ def write_bundle(result, bundle_dir, *, source: dict, extra_files: dict | None =
     (:mod:`fourtex.formats.integrity`), so a damaged bundle is told from a good one.
     """
     bundle_dir = Path(bundle_dir)
+    result = _alpha_last(result)
     manifest = build_manifest(result, source=source)
     if identity is not None:
         manifest["identity"] = identity  # what an incremental run compares
     with atomic_dir(bundle_dir) as tmp:
-        write_mip_exr(tmp / "mip.exr", result.levels, compression=compression)
+        write_mip_exr(tmp / "mip.exr", result.levels, compression=compression, alpha=result.alpha_channel >= 0)
         gpu = to_gpu_image(result.sets)
         write_plain_exr(tmp / "freqsets.exr", gpu, compression=compression)
         for name, writer in (extra_files or {}).items():
             writer(tmp / name)
             manifest["files"][Path(name).stem] = name
         manifest[INTEGRITY_KEY] = record_files(tmp, sorted(manifest["files"].values()))
+        seal_manifest(manifest)  # its own digest last: an edited manifest is damage (issue 23)
         (tmp / "manifest.json").write_text(json.dumps(manifest, indent=1, allow_nan=False) + "\n")
+        # Never swap in a bundle the loader would refuse (the old one stays): its own check, sizes only.
+        written = check_bundle(tmp, hashes=False)
+        if not written.ok:
+            raise FourtexError(f"the bundle written would not load ({written.describe()})",
+                               source.get("path") or str(bundle_dir))
     return manifest
 
 
