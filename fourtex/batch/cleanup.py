@@ -19,6 +19,8 @@ import re
 import shutil
 from pathlib import Path
 
+from fourtex.io.files import walk
+
 _RANDOM = r"[a-z0-9_]{8}"
 
 
@@ -37,8 +39,7 @@ _ANY = re.compile(rf"^\..+\.{_RANDOM}\.(?:tmp|old|tmp\.[^.]+)$")
 def find_temporaries(root) -> list[Path]:
     """Every fourtex temporary anywhere under ``root`` (not descending into them)."""
     found = []
-    for folder, dirs, files in os.walk(root):
-        here = Path(folder)
+    for here, dirs, files in walk(root):  # iterative: a tree of any depth
         found.extend(here / n for n in dirs + files if _ANY.match(n))
         dirs[:] = [d for d in dirs if not d.startswith(".")]
     return sorted(found)

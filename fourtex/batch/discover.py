@@ -26,6 +26,7 @@ from pathlib import Path
 
 from fourtex.core.constants import IMAGE_EXTENSIONS
 from fourtex.core.errors import FourtexError
+from fourtex.io.files import walk
 
 NORMAL_MAP_PATTERNS = ("*_normal.*", "*_nrm.*", "*_n.*")
 
@@ -128,7 +129,7 @@ def discover(paths, out_dir, *, suffix: str = ".ftex", keep_extension: bool = Fa
 
 def _images_under(folder: Path) -> list[Path]:
     found = []
-    for root, dirs, files in os.walk(folder):
+    for root, dirs, files in walk(folder):  # iterative: a tree of any depth (issue 23)
         # hidden folders (temporaries among them) and bundles are never inputs
         dirs[:] = sorted(d for d in dirs if not d.startswith(".") and not d.lower().endswith(".ftex"))
         found.extend(Path(root, f) for f in sorted(files)

@@ -2,11 +2,13 @@
 
 An output is *up to date* when it records the same source SHA-256, the same identity --
 the parameters (the frozen dataclasses' ``to_dict``), the options that change its
-bytes, the format version and the fourtex version -- and passes its integrity check
-(:mod:`fourtex.formats.integrity`). The cheap tests come first: an output that is
-missing or stale is never hashed. A damaged output (a file missing, truncated or
-overwritten) is rebuilt with the status ``rebuilt`` and the reason; a stale one gets
-``ok`` and the reason (``source changed``, ``parameters changed: harshness``).
+bytes, the format version and the fourtex version -- and passes the check the loaders
+run (:func:`fourtex.formats.integrity.check_bundle`, :func:`fourtex.formats.sbmfile.check_sbm`:
+schema, consistency, digests, sizes, hashes), so a skipped output always loads. The
+cheap tests come first: an output that is missing or stale is never hashed. A damaged
+output (a file missing, truncated or overwritten, a manifest the loader refuses) is
+rebuilt with the status ``rebuilt`` and the reason; a stale one gets ``ok`` and the
+reason (``source changed``, ``parameters changed: harshness``).
 
 This runs in the batch's parent process, before any worker starts: it reads JSON and
 hashes bytes, and imports nothing of the pre-processing stack, so a rerun over an
@@ -24,9 +26,10 @@ from fourtex.batch.discover import Task
 from fourtex.core.constants import BUNDLE_FORMAT_VERSION
 from fourtex.core.errors import FourtexError
 from fourtex.core.params import DEFAULT_MAX_CYCLES, DEFAULT_MAX_SAMPLES, PreprocessParams, SBMParams
-from fourtex.formats.integrity import read_manifest_json, verify_bundle, verify_sbm
+from fourtex.formats.integrity import check_bundle, check_bundle_files
 from fourtex.formats.sbmfile import VERSION as SBM_VERSION
-from fourtex.formats.sbmfile import read_sbm_header
+from fourtex.formats.sbmfile import check_sbm
+from fourtex.io.files import open_regular
 from fourtex.io.hashing import sha256_file
 
 #: The options of one SBM job (``fourtex sbm``'s, and the SBM file in a normal-map bundle).
@@ -124,76 +127,84 @@ def _source_digest(task: Task) -> str | None:
         return None  # the job reports the unreadable (or not regular) source
 
 
-def _read_record(task: Task, force: bool, read, damaged: str) -> tuple[Plan | None, dict, dict]:
-    """The cheap first tests of an output: ``(plan, record, source)``, ``plan`` None if they pass.
+def _first_tests(task: Task, force: bool, check) -> tuple[Plan | None, object]:
+    """The cheap first tests of an output: ``(plan, check)``, ``plan`` None if they pass.
 
-    ``plan`` is ``new`` (no output), ``forced``, ``damaged: {damaged}{reason}`` (``read``
-    raised FourtexError) or ``source changed`` (the recorded source SHA-256 is not the
-    source's); otherwise ``record`` is what ``read(output)`` returned and ``source`` its
-    ``source`` entry (``{}`` if not a table).
+    ``plan`` is ``new`` (no output), ``forced``, ``damaged: <problem>`` (``check(output)``,
+    the first half of the loader's own check, found one) or ``source changed`` (the
+    recorded source SHA-256 is not the source's).
     """
     out = Path(task.output)
     if not out.exists():
-        return Plan(True, "ok", "new"), {}, {}
+        return Plan(True, "ok", "new"), None
     if force:
-        return Plan(True, "ok", "forced"), {}, {}
-    try:
-        record = read(out)
-    except FourtexError as e:
-        return Plan(True, "rebuilt", f"damaged: {damaged}{e.reason}"), {}, {}
-    source = record.get("source") if isinstance(record.get("source"), dict) else {}
+        return Plan(True, "ok", "forced"), None
+    result = check(out)
+    if result.errors:
+        return Plan(True, "rebuilt", "damaged: " + result.describe()), result
+    source = result.header.get("source") if isinstance(result.header.get("source"), dict) else {}
     digest = _source_digest(task)
     if digest is None or source.get("sha256") != digest:
-        return Plan(True, "ok", "source changed"), record, source
-    return None, record, source
+        return Plan(True, "ok", "source changed"), result
+    return None, result
 
 
-def _integrity_plan(check, unverified: str) -> Plan | None:
-    """``damaged`` for an integrity check with problems, ``unverified`` for one without records, else None."""
-    if check.problems:
+def _integrity_plan(check) -> Plan | None:
+    """``damaged`` for a check with problems, ``ok`` with the reason for an unverified output, else None."""
+    if check.errors:
         return Plan(True, "rebuilt", "damaged: " + check.describe())
     if not check.verified:
-        return Plan(True, "ok", unverified)
+        return Plan(True, "ok", check.unverified)
     return None
 
 
 def plan_bundle(task: Task, identity: dict, *, force: bool = False) -> Plan:
     """Whether ``task``'s bundle is up to date with ``identity`` (see the module docstring)."""
-    plan, manifest, _ = _read_record(task, force, read_manifest_json, "manifest.json: ")
+    plan, check = _first_tests(task, force, lambda out: check_bundle(out, files=False))
     if plan is not None:
         return plan
+    manifest = check.header
     changed = _changed(manifest.get("identity"), identity)
     if changed:
         return Plan(True, "ok", _stale(changed))
-    plan = _integrity_plan(verify_bundle(Path(task.output)), "no integrity records")
+    plan = _integrity_plan(check_bundle_files(check))
     if plan is not None:
         return plan
-    try:
-        info = {"width": manifest["width"], "height": manifest["height"], "channels": manifest["channels"],
-                "memory_multiple": manifest["memory"]["total_multiple"], "normal_map": task.normal_map}
-    except (KeyError, TypeError):
-        return Plan(True, "rebuilt", "damaged: manifest.json: incomplete")
+    info = {"width": manifest["width"], "height": manifest["height"], "channels": manifest["channels"],
+            "memory_multiple": manifest["memory"]["total_multiple"], "normal_map": task.normal_map}
     return Plan(False, "skipped", "up to date", info)
 
 
+#: Most bytes of a text export's comment lines read to compare them (its parameters line is short).
+_TEXT_HEAD_BYTES = 1 << 16
+
+
 def _text_export_matches(path: Path, header: dict) -> bool:
-    """Whether an SBM text export was written from the SBM file with this header (its comment lines)."""
+    """Whether an SBM text export was written from the SBM file with this header (its comment lines).
+
+    Read through the regular-file opener, at most 64 KiB: a FIFO or a device at
+    ``<stem>.sbm.txt`` is simply not a matching export (issue 23).
+    """
     try:
-        with open(path, encoding="utf-8") as f:
-            head = [f.readline() for _ in range(3)]
-    except (OSError, UnicodeDecodeError):
+        with open_regular(path) as f:
+            head = f.read(_TEXT_HEAD_BYTES).split(b"\n")[:3]
+    except (OSError, FourtexError):
+        return False
+    if len(head) < 3:
         return False
     src = header.get("source") or {}
     params = json.dumps(header.get("params", {}), sort_keys=True, separators=(",", ":"))
-    return (head[1].strip() == f"# source: {src.get('name', '?')} sha256 {src.get('sha256', '?')}"
-            and head[2].strip() == f"# params: {params}")
+    want = [f"# source: {src.get('name', '?')} sha256 {src.get('sha256', '?')}", f"# params: {params}"]
+    return [line.strip() for line in head[1:3]] == [w.encode("utf-8", "surrogateescape") for w in want]
 
 
 def plan_sbm(task: Task, params: dict, *, force: bool = False) -> Plan:
     """Whether ``task``'s SBM file is up to date with the job options ``params``."""
-    plan, header, source = _read_record(task, force, read_sbm_header, "")
+    plan, check = _first_tests(task, force, lambda out: check_sbm(out, hashes=False))
     if plan is not None:
         return plan
+    header = check.header
+    source = header.get("source") if isinstance(header.get("source"), dict) else {}
     if header.get("version") != SBM_VERSION:
         return Plan(True, "ok", "written in another format version")
     if header.get("fourtex_version") != __version__:
@@ -202,7 +213,7 @@ def plan_sbm(task: Task, params: dict, *, force: bool = False) -> Plan:
     if changed:
         return Plan(True, "ok", _stale(changed))
     out = Path(task.output)
-    plan = _integrity_plan(verify_sbm(out), "no integrity record")
+    plan = _integrity_plan(check_sbm(out))
     if plan is not None:
         return plan
     text = Path(str(out) + ".txt")

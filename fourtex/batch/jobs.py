@@ -95,8 +95,8 @@ def preprocess_job(task: Task, params: PreprocessParams, *, colorspace: str = "a
         row["timings"].update(result.timings)
         source = {"path": os.path.abspath(task.source), "sha256": digest,
                   "colorspace": image.colorspace, "alpha": image.alpha,
-                  "alpha_channel": image.alpha_channel, "format": image.source_format,
-                  "channel_names": list(image.channel_names)}
+                  "alpha_channel": image.file_alpha_channel, "format": image.source_format,
+                  "channel_names": list(image.file_channel_names)}
         extra = {}
         if task.normal_map:
             extra = _sbm_writer(task.source, {k: v for k, v in (sbm_params or {}).items() if k != "text"})
