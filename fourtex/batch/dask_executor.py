@@ -18,6 +18,7 @@ executor's but for their timings.
 
 from __future__ import annotations
 
+import asyncio
 import os
 import queue
 import socket
@@ -27,6 +28,9 @@ from pathlib import Path
 
 import distributed
 from distributed import Client, get_worker
+from distributed.comm import connect
+from distributed.comm.addressing import parse_address, parse_host_port
+from distributed.comm.registry import get_backend
 
 from fourtex import __version__
 from fourtex.batch.executors import ExecutorUnavailable
@@ -49,6 +53,53 @@ def _worker_threads() -> int:
 def run_on_worker(job, task):
     """What one Dask task runs: ``job(task, threads)`` on the worker."""
     return job(task, _worker_threads())
+
+
+def check_address(address: str) -> None:
+    """ValueError (a usage error) unless ``address`` is a scheduler address Dask can parse: a known scheme and,
+    for TCP and TLS, ``HOST:PORT`` with a port in 1..65535.
+
+    Checked before any connection: a malformed ``--scheduler 'http://[::1'`` got the
+    right message, then a 60 s wait and a traceback from the half-built Client at exit.
+    """
+    try:
+        scheme, loc = parse_address(address)
+        get_backend(scheme)
+        if scheme in ("tcp", "tls"):
+            _, port = parse_host_port(loc)
+            if not 1 <= int(port) <= 65535:
+                raise ValueError(f"port {port} is not in 1..65535")
+    except ValueError as e:
+        raise ValueError(f"--scheduler {address!r}: {e} (expected tcp://HOST:PORT)") from None
+
+
+async def _handshake(address: str, timeout: float) -> None:
+    comm = await connect(address, timeout=timeout)
+    await comm.close()
+
+
+def probe_scheduler(address: str, timeout: float | None = None) -> None:
+    """One Dask handshake with ``address`` before a Client is made.
+
+    Raises
+    ------
+    ExecutorUnavailable
+        Nothing answers within ``timeout`` seconds, or what answers does not speak
+        Dask's protocol: an HTTP server's bytes read as a message length asked for
+        3.07 EiB, which Dask's client retried for 60 s and then reported as a traceback.
+    """
+    try:
+        asyncio.run(_handshake(address, CONNECT_TIMEOUT if timeout is None else timeout))
+    except (OSError, TimeoutError, asyncio.TimeoutError) as e:
+        raise ExecutorUnavailable(f"cannot use the Dask cluster: the scheduler does not answer ({e})",
+                                  address) from None
+    except MemoryError:
+        raise ExecutorUnavailable("cannot use the Dask cluster: something answers at this address, but not as a "
+                                  "Dask scheduler (its first bytes announced an impossible message size)",
+                                  address) from None
+    except Exception:  # noqa: BLE001 - decoding errors: whatever else a non-Dask answer causes
+        raise ExecutorUnavailable("cannot use the Dask cluster: something answers at this address, but not as a "
+                                  "Dask scheduler (its first bytes are not Dask's protocol)", address) from None
 
 
 def probe_worker(probe: str, token: str, source: str | None) -> dict:
@@ -77,6 +128,7 @@ class DaskExecutor:
     def __init__(self, *, jobs: int | None = None, scheduler: str | None = None):
         if not scheduler:
             raise ValueError("--executor dask needs --scheduler tcp://HOST:PORT (a running `dask scheduler`)")
+        check_address(scheduler)
         self.scheduler = scheduler
         self.jobs = jobs
         self.client: Client | None = None
@@ -85,6 +137,7 @@ class DaskExecutor:
 
     def _connect(self) -> Client:
         if self.client is None:
+            probe_scheduler(self.scheduler)  # fails in seconds, and leaves no half-built Client behind
             try:
                 self.client = Client(self.scheduler, timeout=CONNECT_TIMEOUT, set_as_default=False)
                 self.client.wait_for_workers(1, timeout=CONNECT_TIMEOUT)
