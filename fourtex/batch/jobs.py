@@ -25,13 +25,13 @@ from fourtex.batch.incremental import bundle_identity, sbm_header_params, sbm_jo
 from fourtex.bump.normals import load_normal_input, plausibility_warning
 from fourtex.bump.sbm import sbm_pyramid
 from fourtex.core.constants import DEFAULT_BUNDLE_COMPRESSION
-from fourtex.core.errors import FourtexError
+from fourtex.core.errors import FourtexError, show_path
 from fourtex.core.params import PreprocessParams, SBMParams
 from fourtex.formats.bundle import write_bundle
 from fourtex.formats.integrity import INTEGRITY_KEY, sbm_arrays_sha256
 from fourtex.formats.sbmfile import write_sbm, write_sbm_text
 from fourtex.io.hashing import sha256_file
-from fourtex.io.images import read_image
+from fourtex.io.images import image_size, read_image
 from fourtex.preprocess.pipeline import preprocess_image
 
 #: Defaults of the `sbm_job` parameters (also the CLI defaults).
@@ -88,6 +88,7 @@ def preprocess_job(task: Task, params: PreprocessParams, *, colorspace: str = "a
         identity = bundle_identity(p, colorspace=colorspace, normal_map=task.normal_map, sbm=sbm_params,
                                    compression=compression)
         t_read = time.perf_counter()
+        p.check_resources(*image_size(task.source))  # the memory estimate, from the header: before any work
         digest = sha256_file(task.source)
         image = read_image(task.source, colorspace=colorspace, data=task.normal_map)
         row["timings"]["read"] = time.perf_counter() - t_read
@@ -108,8 +109,14 @@ def preprocess_job(task: Task, params: PreprocessParams, *, colorspace: str = "a
                    memory_multiple=manifest["memory"]["total_multiple"])
     except FourtexError as e:
         row["error"] = str(e) if e.path == task.source else f"{task.source}: {e}"
-    except (ValueError, OSError, MemoryError) as e:
-        row["error"] = f"{task.source}: {type(e).__name__}: {e}"
+    except ValueError as e:  # parameters the texture cannot take (its size, its values)
+        row["error"] = f"{show_path(task.source)}: {e}"
+    except OSError as e:
+        where = f" ({show_path(e.filename)})" if e.filename and e.filename != task.source else ""
+        row["error"] = f"{show_path(task.source)}: {e.strerror or e}{where}"
+    except MemoryError:
+        row["error"] = (f"{show_path(task.source)}: out of memory (more than this machine, its cgroup or "
+                        f"`ulimit -v` allows; the estimate before the work said it would fit)")
     except Exception as e:  # a bug must not stop the batch either; keep the trace
         row["error"] = f"{task.source}: internal error: {e!r}\n{traceback.format_exc()}"
     finally:
@@ -156,6 +163,7 @@ def sbm_job(path, out_path, params: dict | None = None) -> dict:
     p = sbm_job_params(params)
     row = {"input": str(path), "output": str(out_path), "status": "failed", "seconds": 0.0, "error": None,
            "warnings": []}
+    writing = str(path)
     try:
         src = load_normal_input(path, input=p["input"], height_scale=p["height_scale"])
         learn = SBMParams(vectors=p["vectors"], seed=p["seed"], max_cycles=p["max_cycles"],
@@ -171,15 +179,16 @@ def sbm_job(path, out_path, params: dict | None = None) -> dict:
                          for s in result.stats],
             INTEGRITY_KEY: {"arrays_sha256": sbm_arrays_sha256(result.levels)},
         }
+        writing = str(out_path)
         write_sbm(out_path, result.levels, meta)
         text_out = None
         if p["text"]:
-            text_out = str(out_path) + ".txt"
+            text_out = writing = str(out_path) + ".txt"  # a failure now is the export's, not the .sbm's
             write_sbm_text(text_out, result.levels, meta)
     except FourtexError as e:
         row["error"] = str(e)
     except OSError as e:
-        row["error"] = f"{out_path}: cannot write ({e.strerror or e})"
+        row["error"] = f"{show_path(writing)}: cannot write ({e.strerror or e})"
     else:
         h, w = src.normals.shape[:2]
         if src.n_replaced:

@@ -12,7 +12,7 @@ from __future__ import annotations
 import os
 import resource
 
-__all__ = ["memory_budget", "default_max_pixels", "max_render_pixels", "MAX_PIXELS_ENV",
+__all__ = ["memory_budget", "available_memory", "default_max_pixels", "max_render_pixels", "MAX_PIXELS_ENV",
            "PREPROCESS_BYTES_PER_PIXEL", "RENDER_BYTES_PER_PIXEL", "MAX_SIDE"]
 
 #: Peak working set of ``fourtex preprocess`` per level-0 pixel of an RGBA texture, with
@@ -43,8 +43,27 @@ def _cgroup_limit() -> int | None:
     return None
 
 
+def _address_space_used() -> int:
+    """Bytes of address space this process already maps (``/proc/self/statm``), 0 where unknown.
+
+    Under ``ulimit -v`` it is the limit that counts, not resident memory: Python with
+    numpy, numba and OpenImageIO loaded already maps about 480 MiB.
+    """
+    try:
+        with open("/proc/self/statm") as f:
+            pages = int(f.read().split()[0])
+        return pages * os.sysconf("SC_PAGE_SIZE")
+    except (OSError, ValueError, IndexError, AttributeError):
+        return 0
+
+
 def memory_budget() -> int:
-    """Bytes this process may use: min(physical memory, cgroup limit, RLIMIT_AS), at least 256 MiB."""
+    """Bytes this process may use: min(physical memory, cgroup limit, RLIMIT_AS), at least 256 MiB.
+
+    A property of the machine and its limits, the same in every process: the pixel
+    limits of reads and of the validators follow from it (a bundle that loads in one
+    process loads in the next).
+    """
     limits = []
     try:
         limits.append(os.sysconf("SC_PHYS_PAGES") * os.sysconf("SC_PAGE_SIZE"))
@@ -57,6 +76,21 @@ def memory_budget() -> int:
     if soft not in (resource.RLIM_INFINITY, -1) and soft > 0:
         limits.append(soft)
     return max(min(limits) if limits else 8 << 30, 256 << 20)
+
+
+def available_memory() -> int:
+    """What is left of :func:`memory_budget` for new work: under ``ulimit -v``, less the address space already mapped.
+
+    What a memory estimate is compared with before the work (issue 23): a 2048^2 RGBA
+    texture (estimated 1.0 GiB) under ``ulimit -v`` 1.2 GB passed the check against the
+    whole limit and failed with MemoryError half-way, the process having mapped 480 MiB
+    before starting.
+    """
+    budget = memory_budget()
+    soft, _ = resource.getrlimit(resource.RLIMIT_AS)
+    if soft not in (resource.RLIM_INFINITY, -1) and soft > 0:
+        budget = min(budget, max(soft - _address_space_used(), 0))
+    return budget
 
 
 def default_max_pixels() -> int:

@@ -12,7 +12,7 @@ from dataclasses import asdict, dataclass, fields, replace
 from typing import ClassVar
 
 from fourtex.core.levels import level_sizes
-from fourtex.core.limits import PREPROCESS_BYTES_PER_PIXEL, memory_budget
+from fourtex.core.limits import PREPROCESS_BYTES_PER_PIXEL, available_memory
 
 METHODS = ("fft", "direct")
 RANKS = ("footprint", "magnitude")
@@ -229,7 +229,7 @@ class PreprocessParams(_Fields):
                              f"{width}x{height} texture ({est['entries']:,} entries) exceeds {MAX_STORED_ENTRIES:,}; "
                              f"ask for fewer frequencies or angles ('all' is meant for verification on small "
                              f"textures)")
-        budget = memory_budget()
+        budget = available_memory()  # under ulimit -v: what is left of it (issue 23)
         if est["bytes"] > budget:
             raise ValueError(f"pre-processing a {width}x{height} texture with these parameters needs about "
                              f"{est['bytes'] / 2**30:.1f} GiB, more than the {budget / 2**30:.1f} GiB available")
