@@ -4,14 +4,16 @@ from __future__ import annotations
 
 import re
 import sys
+import time
 from pathlib import Path
 
 import click
 from tqdm import tqdm
 
 from fourtex.analysis.approximate import iter_approximations, rank_frequencies
-from fourtex.analysis.approximate_report import display_image, markdown, write_report
-from fourtex.cli.common import check_output_dir, fail, interactive, max_pixels_option
+from fourtex.analysis.approximate_report import OUTPUTS, display_image, markdown, write_report
+from fourtex.batch.cleanup import remove_temporaries
+from fourtex.cli.common import check_output_dir, fail, handle_errors, interactive, max_pixels_option
 from fourtex.core.errors import FourtexError
 from fourtex.io.atomic import atomic_group
 from fourtex.io.images import read_image, write_image
@@ -78,18 +80,23 @@ def _crop_callback(ctx, param, value):
 @click.option("--images", "save_images", is_flag=True, help="Also write each reconstruction as approx_nNNNNN.png.")
 @click.option("-q", "--quiet", is_flag=True, help="No progress and no summary (also the default when piped).")
 @max_pixels_option
+@handle_errors
 def approximate(image, out, counts, colorspace, crop, save_images, quiet, max_pixels):
     """Rebuild IMAGE from its strongest n frequencies, for each n.
 
     Frequencies are ranked by luminance-weighted amplitude (the thesis's
     magnitude rule); errors are in linear light with peak 1. Exit status: 0 ok,
-    1 unreadable image (the message names the file), 2 usage error.
+    1 unreadable image (the message names the file), 2 usage error, 130 interrupted
+    (SIGINT, SIGTERM: no output and no temporary left).
 
     \b
     Example:
       fourtex approximate samples/textures/brick.png --crop 128x128 -o out/approx
     """
     check_output_dir(out)
+    # Temporaries a killed run left for these outputs (SIGKILL; SIGINT and SIGTERM clean up themselves).
+    remove_temporaries([Path(out) / n for n in OUTPUTS] + [Path(out) / f"approx_n{n:05d}.png" for n in counts],
+                       older_than=time.time())
     try:
         img = read_image(image, colorspace=colorspace, max_pixels=max_pixels)
     except FourtexError as e:

@@ -20,7 +20,7 @@ from fourtex.batch.engine import run_batch
 from fourtex.batch.executors import EXECUTORS, ExecutorUnavailable
 from fourtex.batch.report import interrupted_line, summary_line, write_report
 from fourtex.cli.common import check_report_path, fail, interactive
-from fourtex.core.errors import FourtexError
+from fourtex.core.errors import FourtexError, show_path
 
 #: Exit status of a run stopped by a signal (after the textures in progress).
 EXIT_INTERRUPTED = 130
@@ -102,14 +102,27 @@ def run_command(command: str, paths, out, *, suffix: str, job, plan, params: dic
         fail(str(e), 1)
     finally:
         bar.close()
-    if report:
-        write_report(report, result, params=params, output=out, executor=executor, shard=shard_spec)
+    report_error = _write_report(report, result, params=params, output=out, executor=executor, shard=shard_spec)
     if result.interrupted:
         click.echo(f"{command}: {interrupted_line(result)}", err=True)
-        if not quiet:
-            click.echo(summary_line(result, out, shard=shard_spec), err=True)
-        sys.exit(EXIT_INTERRUPTED)
     if not quiet:
         click.echo(summary_line(result, out, shard=shard_spec), err=True)
-    sys.exit(1 if result.failed else 0)
+    if report_error:  # after the summary: the outputs are written, only the report is missing
+        click.echo(f"error: {report_error}", err=True)
+    if result.interrupted:
+        sys.exit(EXIT_INTERRUPTED)
+    sys.exit(1 if result.failed or report_error else 0)
+
+
+def _write_report(report, result, **fields) -> str | None:
+    """Write the report if asked; the reason it could not be written (disk full), or None."""
+    if not report:
+        return None
+    try:
+        write_report(report, result, **fields)
+    except FourtexError as e:
+        return f"{e}; the report was not written (the outputs were)"
+    except OSError as e:
+        return f"{show_path(report)}: cannot write the report ({e.strerror or e}); the outputs were written"
+    return None
 

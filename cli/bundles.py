@@ -9,12 +9,13 @@ import click
 import numpy as np
 
 from fourtex.analysis.reconstruct import reconstruct as rebuild
-from fourtex.cli.common import IMAGE_OUTPUT_EXTENSIONS, check_extension, check_output_file, handle_errors
-from fourtex.core.errors import FourtexError
-from fourtex.formats.bundle import load_bundle, read_manifest
+from fourtex.cli.common import IMAGE_OUTPUT_EXTENSIONS, check_extension, check_output_file, fail, handle_errors
+from fourtex.core.errors import FourtexError, show_path
+from fourtex.formats.bundle import load_bundle
 from fourtex.formats.integrity import verify_bundle
 from fourtex.formats.sbmfile import read_sbm_header
-from fourtex.io.images import read_image, write_image
+from fourtex.io.hashing import sha256_file
+from fourtex.io.images import check_storable, read_image, write_image
 
 
 @click.command("reconstruct")
@@ -39,21 +40,38 @@ def reconstruct(bundle, level, out):
     b = load_bundle(bundle)
     if level >= len(b.levels):
         raise ValueError(f"--level must be below {len(b.levels)} for this bundle")
-    img = rebuild(b, level)
-    write_image(out, img)
+    check_storable(out, b.channels, b.alpha_channel)  # before the work: a U, V bundle cannot go to PNG
     src = b.manifest["source"]
-    try:
-        ref = read_image(src["path"], colorspace=src.get("colorspace", "auto")
-                         if src.get("colorspace") in ("srgb", "linear") else "auto",
-                         data=src.get("colorspace") == "data").pixels
-    except Exception as e:  # the source may have moved; the image is still written
-        click.echo(f"wrote {out} (source not available for comparison: {e})")
+    ref, why = _source_pixels(src, b.levels[0].shape)  # before writing: a changed source is only not compared
+    img = rebuild(b, level)
+    write_image(out, img, alpha_channel=b.alpha_channel)
+    if ref is None:
+        click.echo(f"wrote {show_path(out)} (source not compared: {why})")
         return
     rmse = float(np.sqrt(np.mean((img - ref) ** 2)))
     rel = rmse / max(float(np.sqrt(np.mean(ref ** 2))), 1e-300)
     kx_count = sum(int(b.sets.count[r]) for r, (_, L, _) in enumerate(b.sets.bins) if L == level)
-    click.echo(f"level {level}: rmse {rmse:.3e} (relative {rel:.3e}) against {src['path']}"
-               f" [{kx_count} stored entries] -> {out}")
+    click.echo(f"level {level}: rmse {rmse:.3e} (relative {rel:.3e}) against {show_path(src['path'])}"
+               f" [{kx_count} stored entries] -> {show_path(out)}")
+
+
+def _source_pixels(src: dict, shape) -> tuple:
+    """``(pixels, None)`` of the bundle's source when it is still the file the bundle was made from, else
+    ``(None, why)``: moved, unreadable, or changed since (another SHA-256 or size)."""
+    path = src.get("path")
+    if not isinstance(path, str):
+        return None, "the manifest names no source"
+    try:
+        if sha256_file(path) != src.get("sha256"):
+            return None, f"{show_path(path)} changed since the bundle was made"
+        cs = src.get("colorspace")
+        ref = read_image(path, colorspace=cs if cs in ("srgb", "linear") else "auto", data=cs == "data").pixels
+    except FourtexError as e:
+        return None, str(e)
+    if ref.shape != tuple(shape):
+        return None, f"{show_path(path)} is {ref.shape[1]}x{ref.shape[0]}x{ref.shape[2]}, the bundle " \
+                     f"{shape[1]}x{shape[0]}x{shape[2]}"
+    return ref, None
 
 
 @click.command("inspect")
@@ -70,16 +88,18 @@ def inspect(bundle, as_json):
     Example:
       fourtex inspect out/brick.ftex
     """
-    m = read_manifest(bundle)
-    check = verify_bundle(bundle)
+    check = verify_bundle(bundle)  # the loader's own check (issue 23)
+    if check.header is None:
+        check.raise_first()  # no manifest that follows the schema: nothing to summarise
+    m = check.header
     if as_json:
         click.echo(json.dumps(m, indent=1))
         _exit_if_damaged(bundle, check)
         return
     p = m["params"]
     src = m["source"]
-    click.echo(f"{bundle}: {m['format']} v{m['format_version']} ({m['tool']})")
-    click.echo(f"  source     {src.get('path')}  sha256 {src.get('sha256', '')[:16]}…")
+    click.echo(f"{show_path(bundle)}: {m['format']} v{m['format_version']} ({m.get('tool', 'no tool recorded')})")
+    click.echo(f"  source     {show_path(src.get('path', '?'))}  sha256 {src.get('sha256', '')[:16]}…")
     click.echo(f"  size       {m['width']}x{m['height']}, {m['channels']} channel(s), "
                f"colour {src.get('colorspace')}, alpha {src.get('alpha')}")
     click.echo("  params     " + ", ".join(f"{k}={v}" for k, v in p.items()))
@@ -114,7 +134,7 @@ def inspect(bundle, as_json):
         click.echo(f"  integrity  intact: {len(records)} files, {sum(r['size'] for r in records.values()):,} B "
                    f"(sizes and SHA-256 as recorded)")
     elif check.ok:
-        click.echo("  integrity  unverified: no integrity records (written before bundle format 2)")
+        click.echo(f"  integrity  unverified: {check.unverified}")
     else:
         click.echo(f"  integrity  DAMAGED: {check.describe()}")
     _exit_if_damaged(bundle, check)
@@ -122,6 +142,4 @@ def inspect(bundle, as_json):
 
 def _exit_if_damaged(bundle, check) -> None:
     if not check.ok:
-        click.echo(f"error: {bundle}: damaged bundle ({check.describe()}); run fourtex preprocess again "
-                   f"to rebuild it", err=True)
-        raise SystemExit(1)
+        fail(f"{show_path(bundle)}: damaged bundle ({check.describe()}); run fourtex preprocess again to rebuild it")

@@ -1,39 +1,172 @@
-"""Shared bits of the click commands: error handling and output conventions."""
+"""Shared bits of the click commands: the one error style and exit statuses, output conventions, option types.
+
+Every command runs inside :func:`guarded` (the group applies it, and each command's
+callback is wrapped by :func:`handle_errors`, so a command invoked on its own behaves
+the same). One style for all (docs/robustness.md, "Exit status"):
+
+- usage errors click finds while parsing options: click's own ``Error: Invalid value ...``
+  and exit 2;
+- everything else: one line ``error: <file or key>: <reason>`` on stderr, and exit 2
+  for a usage error (a ``ValueError``, an :class:`~fourtex.core.errors.InvalidArgument`,
+  or what a command marks so with :func:`usage_errors`: a bad scene), 1 for a bad input
+  file or failed work (``FourtexError``, ``OSError``, ``MemoryError``, fourtex's own
+  error types), 130 for SIGINT or SIGTERM -- after the atomic writers removed their
+  temporaries, so nothing partial is left;
+- an unexpected exception (a bug) is one line too, ``error: <command> failed: <Type>:
+  <message>``, with its traceback only when ``FOURTEX_TRACEBACK=1``;
+- Python warnings print as ``warning: <message>``, without source lines.
+"""
 
 from __future__ import annotations
 
 import functools
 import os
 import re
+import signal
 import sys
 import tempfile
+import threading
+import traceback
+import warnings
+from contextlib import contextmanager
 from pathlib import Path
 
 import click
 
-from fourtex.core.errors import FourtexError
-from fourtex.core.limits import MAX_PIXELS_ENV, MAX_SIDE, max_render_pixels
+from fourtex.core.errors import FourtexError, show_path
+from fourtex.core.limits import MAX_PIXELS_ENV, MAX_SIDE, default_max_pixels, max_render_pixels
 from fourtex.core.params import MAX_STORED_ENTRIES
 
+#: Exit statuses (docs/robustness.md).
+EXIT_FAILED, EXIT_USAGE, EXIT_INTERRUPTED = 1, 2, 130
+#: Set to 1 to print the traceback of an internal error.
+TRACEBACK_ENV = "FOURTEX_TRACEBACK"
 
-def fail(message: str, code: int = 1):
-    """Print ``error: message`` to stderr and exit with ``code``."""
-    click.echo(f"error: {message}", err=True)
-    sys.exit(code)
+
+class CommandError(Exception):
+    """What a command reports and exits with: ``error: <message>`` and ``status``."""
+
+    def __init__(self, message: str, status: int = EXIT_FAILED):
+        super().__init__(message)
+        self.status = status
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, raised like Ctrl-C's KeyboardInterrupt so that every writer cleans up the same way."""
+
+
+def fail(message: str, code: int = EXIT_FAILED):
+    """Stop the command: print ``error: message`` to stderr and exit with ``code``."""
+    raise CommandError(message, code)
+
+
+@contextmanager
+def usage_errors():
+    """Inside the block, a FourtexError is a usage error (exit 2): a bad scene, or a bad value in it."""
+    try:
+        yield
+    except FourtexError as e:
+        raise CommandError(str(e), EXIT_USAGE) from None
+
+
+def _report(e: BaseException, command: str) -> int:
+    """Print what ended the command on one line; return its exit status."""
+    if isinstance(e, CommandError):
+        status, text = e.status, str(e)
+    elif isinstance(e, KeyboardInterrupt):
+        click.echo(f"{command}: interrupted by {'SIGTERM' if isinstance(e, Terminated) else 'SIGINT'}; "
+                   f"nothing partial was written", err=True)
+        return EXIT_INTERRUPTED
+    elif isinstance(e, ValueError):  # InvalidArgument included: a bad argument or option value
+        status, text = EXIT_USAGE, str(e)
+    elif isinstance(e, FourtexError):
+        status, text = EXIT_FAILED, str(e)
+    elif isinstance(e, MemoryError):
+        status, text = EXIT_FAILED, ("out of memory: the input needs more than this machine, its cgroup or "
+                                     "`ulimit -v` allows")
+    elif isinstance(e, OSError):
+        where = show_path(e.filename) + ": " if e.filename else ""
+        status, text = EXIT_FAILED, f"{where}{e.strerror or e}"
+    elif type(e).__module__.startswith("fourtex."):  # fourtex's own error types (no OpenGL context, ...)
+        status, text = EXIT_FAILED, str(e)
+    else:
+        status = EXIT_FAILED
+        text = f"{command} failed: {type(e).__name__}: {e} (an internal error; {TRACEBACK_ENV}=1 prints where)"
+        if os.environ.get(TRACEBACK_ENV) == "1":
+            traceback.print_exception(e, file=sys.stderr)
+    click.echo(f"error: {text}", err=True)
+    return status
+
+
+def _raise_terminated(signum, frame):
+    raise Terminated()
+
+
+def _show_warning(message, category, filename, lineno, file=None, line=None):
+    try:
+        click.echo(f"warning: {message}", err=True)
+    except (OSError, ValueError):
+        pass
+
+
+def check_environment() -> None:
+    """Usage errors in the environment, found before any work: a bad ``$FOURTEX_MAX_PIXELS`` (exit 2)."""
+    try:
+        default_max_pixels()
+    except ValueError as e:
+        raise CommandError(str(e), EXIT_USAGE) from None
+
+
+@contextmanager
+def guarded(command: str | None = None):
+    """Run a command in the one error style (see the module docstring).
+
+    SIGTERM raises :class:`Terminated` in the block (main thread only), so it ends the
+    command like Ctrl-C: writers remove their temporaries, the exit status is 130.
+    Output streams escape what they cannot encode (file names that are not UTF-8)
+    instead of raising.
+    """
+    name = command or _command_name()
+    main = threading.current_thread() is threading.main_thread()
+    old = signal.signal(signal.SIGTERM, _raise_terminated) if main else None
+    for stream in (sys.stdout, sys.stderr):
+        if hasattr(stream, "reconfigure"):
+            try:
+                stream.reconfigure(errors="backslashreplace")
+            except (ValueError, OSError):
+                pass
+    shown = warnings.showwarning
+    warnings.showwarning = _show_warning
+    try:
+        check_environment()
+        yield
+    except (click.exceptions.ClickException, click.exceptions.Exit, click.exceptions.Abort, SystemExit):
+        raise
+    except BaseException as e:  # noqa: BLE001 - every way a command can end is reported in one style
+        status = _report(e, name)
+        sys.exit(status)
+    finally:
+        warnings.showwarning = shown
+        if main:
+            signal.signal(signal.SIGTERM, old)
+
+
+def _command_name() -> str:
+    ctx = click.get_current_context(silent=True)
+    return ctx.info_name if ctx is not None and ctx.info_name else "fourtex"
 
 
 def handle_errors(fn):
-    """Turn FourtexError into ``error: ...`` + exit 1 (bad input), ValueError into exit 2."""
+    """Run a command's callback inside :func:`guarded` (every command's callback is wrapped)."""
+    if getattr(fn, "_fourtex_guarded", False):
+        return fn
 
     @functools.wraps(fn)
     def wrapper(*args, **kwargs):
-        try:
+        with guarded():
             return fn(*args, **kwargs)
-        except FourtexError as e:
-            fail(str(e), 1)
-        except ValueError as e:
-            fail(str(e), 2)
 
+    wrapper._fourtex_guarded = True
     return wrapper
 
 

@@ -2,22 +2,15 @@
 
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 
 import click
 
 from fourtex.analysis.suites import suite_for
-from fourtex.cli.common import check_output_dir, parse_size
-from fourtex.core.errors import FourtexError
+from fourtex.cli.common import check_output_dir, fail, handle_errors, parse_size, usage_errors
+from fourtex.core.errors import FourtexError, show_path
 from fourtex.io.atomic import atomic_group
 from fourtex.preview.scene import load_scene
-
-
-def _error(message: str, code: int):
-    click.echo(f"error: {message}", err=True)
-    sys.exit(code)
-
 
 #: --quick renders at most this many pixels on the long side (keeping the aspect ratio).
 QUICK_SIZE = 128
@@ -38,6 +31,7 @@ MAX_FRAMES = 64
 @click.option("--quick", is_flag=True,
               help=f"Reduced rows (trilinear, EWA, fourier at 3 n, OIIO peers), 1 run, 2 frames, "
                    f"at most {QUICK_SIZE} pixels on the long side unless --size is given.")
+@handle_errors
 def compare(scene, out_dir, runs, frames, size, quick):
     """Compare trilinear, EWA, Fourier sweeps and OpenImageIO against the reference on SCENE.
 
@@ -47,35 +41,33 @@ def compare(scene, out_dir, runs, frames, size, quick):
 
     Example: fourtex compare samples/scenes/slope.toml -o out/slope --size 256x256
 
-    Exit status: 0 ok, 2 bad scene or arguments, 1 any other failure.
+    Exit status: 0 ok, 2 bad scene or arguments, 1 any other failure, 130 interrupted
+    (SIGINT, SIGTERM; no output written).
     """
     check_output_dir(out_dir)
     runs = runs if runs is not None else (1 if quick else 3)
     frames = frames if frames is not None else (2 if quick else 4)
     try:
-        sc = load_scene(scene, size=size)
-    except FourtexError as e:
-        _error(str(e), 2)
+        with usage_errors():
+            sc = load_scene(scene, size=size)
     except OSError as e:
-        _error(f"{scene}: {e}", 2)
+        fail(f"{show_path(scene)}: {e.strerror or e}", 2)
     if quick and size is None:
         w, h = sc.size
         if max(w, h) > QUICK_SIZE:
             f = QUICK_SIZE / max(w, h)
             sc = sc.with_size((max(1, round(w * f)), max(1, round(h * f))))
 
-    try:
+    with usage_errors():  # a bad scene value found while rendering: exit 2
         suite = suite_for(sc)
         result = suite.run(sc, runs=runs, frames=frames, quick=quick)
-    except FourtexError as e:
-        _error(str(e), 2)
-    except Exception as e:  # noqa: BLE001 - exit 1 with a message, not a traceback
-        _error(f"compare failed: {type(e).__name__}: {e}", 1)
     try:
         with atomic_group():  # every output, or none
             written = suite.write(result, out_dir, scene_name=scene.name, runs=runs, frames=frames)
-    except (OSError, FourtexError) as e:
-        _error(f"cannot write {out_dir}: {e}", 1)
+    except FourtexError as e:
+        fail(f"cannot write {show_path(out_dir)}: {e}")
+    except OSError as e:
+        fail(f"cannot write {show_path(e.filename or out_dir)}: {e.strerror or e}")
     truths = list(getattr(result.rows[0], "truths", {}) or {})[1:]
     click.echo(f"{'row':<28s} {'seconds':>9s} {'RMSE':>9s} {'PSNR':>7s} {'flicker':>9s}"
                + "".join(f" {'RMSE ' + t[:9]:>15s}" for t in truths))

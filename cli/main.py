@@ -13,6 +13,7 @@ import importlib
 import click
 
 from fourtex import __version__
+from fourtex.cli.common import guarded, handle_errors
 
 #: command name -> (module under fourtex.cli, attribute).
 COMMANDS = {
@@ -39,7 +40,14 @@ class LazyGroup(click.Group):
         if name not in COMMANDS:
             return None
         module, attr = COMMANDS[name]
-        return getattr(importlib.import_module(f"fourtex.cli.{module}"), attr)
+        cmd = getattr(importlib.import_module(f"fourtex.cli.{module}"), attr)
+        cmd.callback = handle_errors(cmd.callback)  # every command in the one error style (cli/common.py)
+        return cmd
+
+    def invoke(self, ctx):
+        # From before a command's module is imported: SIGTERM exits 130, errors print in one style.
+        with guarded("fourtex"):
+            return super().invoke(ctx)
 
 
 @click.group(cls=LazyGroup, context_settings={"help_option_names": ["-h", "--help"]})

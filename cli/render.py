@@ -7,8 +7,8 @@ from pathlib import Path
 
 import click
 
-from fourtex.cli.common import check_output_file, parse_size
-from fourtex.core.errors import FourtexError
+from fourtex.cli.common import check_output_file, fail, handle_errors, parse_size, usage_errors
+from fourtex.core.errors import FourtexError, show_path
 from fourtex.core.params import MAX_STORED_ENTRIES
 from fourtex.io.images import write_image
 from fourtex.preview.pipeline import render
@@ -16,12 +16,6 @@ from fourtex.preview.scene import known_filters, load_scene
 
 #: Output formats by extension: 8-bit sRGB or float linear (fourtex.io.images.write_image decides).
 OUTPUT_EXTENSIONS = (".png", ".exr", ".tif", ".tiff")
-
-
-class SceneProblem(click.ClickException):
-    """A bad scene or argument value: exit status 2 like click's usage errors."""
-
-    exit_code = 2
 
 
 @click.command("render-preview")
@@ -35,6 +29,7 @@ class SceneProblem(click.ClickException):
 @click.option("--precision", type=click.Choice(["float32", "float64"]), default="float64",
               show_default=True, help="Precision of the filter kernels.")
 @click.option("--stats", "show_stats", is_flag=True, help="Print the stages run, their times and pixel counts.")
+@handle_errors
 def render_preview(scene, output, filter_name, frequencies, size, precision, show_stats):
     """Render SCENE (a TOML file) with the CPU preview renderer.
 
@@ -48,7 +43,8 @@ def render_preview(scene, output, filter_name, frequencies, size, precision, sho
       fourtex render-preview samples/scenes/slope.toml -o slope.png --size 256x256 \\
           --filter fourier --frequencies 32 --stats
 
-    Exit status: 0 ok, 2 bad scene or arguments, 1 any other failure.
+    Exit status: 0 ok, 2 bad scene or arguments, 1 any other failure, 130 interrupted
+    (SIGINT, SIGTERM; no output written).
     """
     if output.suffix.lower() not in OUTPUT_EXTENSIONS:
         raise click.BadParameter(f"unsupported extension {output.suffix!r} (use one of: "
@@ -61,19 +57,15 @@ def render_preview(scene, output, filter_name, frequencies, size, precision, sho
                                      param_hint="'--filter'")
     options = ({f: {"frequencies": frequencies} for f in ("fourier", "gl-fourier")}
                if frequencies is not None else None)
-    try:
+    with usage_errors():  # a bad scene, or a bad texture it names: exit 2
         sc = load_scene(scene, size=size)
         result = render(sc, filter=filter_name, options=options, precision=precision)
-    except FourtexError as e:
-        raise SceneProblem(str(e)) from None
-    except Exception as e:  # noqa: BLE001 - exit 1 with a message, not a traceback
-        raise click.ClickException(f"render failed: {type(e).__name__}: {e}") from e
     try:
         write_image(output, result.image)
     except FourtexError as e:
-        raise click.ClickException(f"cannot write {output}: {e.reason}") from None
+        fail(f"cannot write {show_path(output)}: {e.reason}")
     except OSError as e:
-        raise click.ClickException(f"cannot write {output}: {e.strerror or e}") from None
+        fail(f"cannot write {show_path(output)}: {e.strerror or e}")
     if show_stats:
         click.echo(result.stats.format())
     else:

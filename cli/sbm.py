@@ -15,7 +15,7 @@ from fourtex.batch.incremental import plan_sbm, sbm_job_params
 from fourtex.batch.job import Job
 from fourtex.bump.normals import INPUT_KINDS
 from fourtex.cli.batching import batch_options, run_command
-from fourtex.cli.common import Bounded, ParamField, check_output_dir, max_pixels_option, set_max_pixels
+from fourtex.cli.common import Bounded, ParamField, check_output_dir, handle_errors, max_pixels_option, set_max_pixels
 from fourtex.core.params import (
     DEFAULT_MAX_CYCLES,
     DEFAULT_MAX_SAMPLES,
@@ -70,6 +70,7 @@ class _Vectors(click.ParamType):
               help="Seed of the per-texel generators.")
 @max_pixels_option
 @batch_options
+@handle_errors
 def sbm(inputs, out_dir, vectors, text, input_kind, height_scale, max_cycles, max_samples, learn_from, seed,
         max_pixels, jobs,
         force, keep_extension, executor, scheduler, shard, quiet, report):

@@ -6,13 +6,14 @@ from pathlib import Path
 
 import click
 
-from fourtex.cli.common import fail
+from fourtex.cli.common import check_output_dir, fail, handle_errors
 from fourtex.gpu.source import LIBRARY_FILES, layout_version, write_shaders
 
 
 @click.command("shader")
 @click.option("-o", "--output", "out_dir", required=True, type=click.Path(file_okay=False, path_type=Path),
               help="Folder to write the shader files into (created if needed).")
+@handle_errors
 def shader(out_dir):
     """Write fourtex's GLSL shaders into a folder.
 
@@ -24,8 +25,10 @@ def shader(out_dir):
 
     Example: fourtex shader -o shaders/
 
-    Exit status: 0 ok, 1 the folder cannot be written.
+    Exit status: 0 ok, 2 the folder cannot be written (checked before writing, as every
+    command does), 1 a write that failed (disk full).
     """
+    check_output_dir(out_dir)
     try:
         written = write_shaders(out_dir)
     except OSError as e:

@@ -10,7 +10,7 @@ from pathlib import Path
 import click
 
 from fourtex.analysis.spectrum_view import log_magnitude, profile_plot, radial_profile, strongest_frequencies
-from fourtex.cli.common import Bounded, check_output_dir, fail, max_pixels_option
+from fourtex.cli.common import Bounded, check_output_dir, fail, handle_errors, max_pixels_option
 from fourtex.core.errors import FourtexError
 from fourtex.core.params import BIN_WIDTH_RANGE, check_bin_width
 from fourtex.io.atomic import atomic_group, atomic_write
@@ -43,6 +43,7 @@ def channel_labels(names, count: int) -> list[str]:
                    f"[default: 1/max(W, H)].")
 @click.option("-q", "--quiet", is_flag=True, help="No summary (also the default when piped).")
 @max_pixels_option
+@handle_errors
 def spectrum(image, out, method, colorspace, bin_width, quiet, max_pixels):
     """Write IMAGE's centred log-magnitude spectra and radial amplitude profile.
 

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import os
 import sys
 import time
 from pathlib import Path
@@ -11,8 +10,9 @@ from pathlib import Path
 import click
 
 from fourtex.batch.cleanup import find_temporaries
-from fourtex.cli.common import fail
+from fourtex.cli.common import fail, handle_errors
 from fourtex.formats.integrity import verify_bundle, verify_sbm
+from fourtex.io.files import walk
 
 
 def _outputs(root: Path):
@@ -23,8 +23,7 @@ def _outputs(root: Path):
     if root.is_file():
         yield ("sbm" if root.suffix.lower() == ".sbm" else "other"), root
         return
-    for folder, dirs, files in os.walk(root):
-        here = Path(folder)
+    for here, dirs, files in walk(root):  # iterative: a tree of any depth (issue 23)
         bundles = sorted(d for d in dirs if d.lower().endswith(".ftex") and not d.startswith("."))
         dirs[:] = sorted(d for d in dirs if not d.startswith(".") and d not in bundles)
         items = [("bundle", here / d) for d in bundles]
@@ -36,6 +35,7 @@ def _outputs(root: Path):
 @click.argument("out", type=click.Path(exists=True, path_type=Path))
 @click.option("--json", "as_json", is_flag=True, help="Print one JSON document (every output and its problems).")
 @click.option("-q", "--quiet", is_flag=True, help="Print only problems (no summary line).")
+@handle_errors
 def verify(out, as_json, quiet):
     """Verify every bundle and SBM file under OUT (for CI).
 

@@ -18,7 +18,10 @@ def test_shader_command_writes_every_file(tmp_path):
     assert all(n in res.output for n in LIBRARY_FILES)
 
 
-def test_shader_command_unwritable_folder_exits_1(tmp_path):
+def test_shader_command_unwritable_folder_is_a_usage_error(tmp_path):
+    # exit 2 like every other command's unwritable -o (issue 23 #15; it was 1, "File exists")
     (tmp_path / "file").write_text("x")
-    res = CliRunner().invoke(main, ["shader", "-o", str(tmp_path / "file" / "sub")])
-    assert res.exit_code == 1 and "error:" in res.output
+    for out in (tmp_path / "file" / "sub", tmp_path / "file", "/dev/null"):
+        res = CliRunner().invoke(main, ["shader", "-o", str(out)])
+        assert res.exit_code == 2 and "Invalid value for '-o' / '--output'" in res.output, res.output
+    assert (tmp_path / "file").read_text() == "x"

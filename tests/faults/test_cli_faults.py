@@ -246,7 +246,9 @@ def test_bad_scene_values_exit_2_naming_file_and_key(tmp_path, top, size, obj, k
                if "options" not in key else ["render-preview", scene, "-o", tmp_path / "x.png"])
     assert r.exit_code == 2, r.output
     assert f"{scene}: {key}" in r.output, r.output
-    assert "Traceback" not in r.output and "Error:" in r.output
+    # one error style for every command (cli/common.py): one line, "error: <scene>: <key>: <reason>"
+    assert "Traceback" not in r.output and r.output.startswith(f"error: {scene}: {key}") and \
+        len(r.output.splitlines()) == 1, r.output
     assert time.monotonic() - t0 < LIMIT
     assert not (tmp_path / "x.png").exists()
 
