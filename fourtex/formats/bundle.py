@@ -244,8 +244,7 @@ def write_bundle(result, bundle_dir, *, source: dict, extra_files: dict | None =
         # Never swap in a bundle the loader would refuse (the old one stays): its own check, sizes only.
         written = check_bundle(tmp, hashes=False)
         if not written.ok:
-            raise FourtexError(f"the bundle written would not load ({written.describe()})",
-                               source.get("path") or str(bundle_dir))
+            raise FourtexError(f"the bundle written would not load ({written.describe()}); the old one is kept")
     return manifest
 
 

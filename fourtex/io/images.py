@@ -164,6 +164,19 @@ def read_image(path, *, colorspace: str = "auto", data: bool = False, nonfinite:
                  tuple(names[c] for c in order) if len(names) == nch else names, names, alpha_idx)
 
 
+def image_size(path, *, max_pixels: int | None = None) -> tuple[int, int, int]:
+    """``(width, height, channels)`` from an image file's header, checked as :func:`read_image` checks it.
+
+    Lets a caller refuse work from the size alone (a memory estimate) before any pixel
+    is decoded. Raises FourtexError like :func:`read_image`'s first step.
+    """
+    path = str(path)
+    limit = default_max_pixels() if max_pixels is None else int(max_pixels)
+    inp, spec = _open_checked(path, limit)
+    inp.close()
+    return spec.width, spec.height, spec.nchannels
+
+
 def _open_checked(path: str, max_pixels: int):
     """Step 1: a non-empty regular file whose header describes a 2-D image of at most ``max_pixels``."""
     st = check_regular(path)  # a FIFO or a device (/dev/zero) would block or stream for ever
