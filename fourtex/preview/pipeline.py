@@ -365,21 +365,36 @@ def _tint(obj, c: int) -> np.ndarray:
     return np.repeat(t, c) if t.shape[0] == 1 else t
 
 
-def _to_output(out: np.ndarray, c: int) -> tuple[np.ndarray, np.ndarray]:
-    """Texture channels (N, Ct) -> premultiplied colour (N, c) and coverage (N,)."""
+def _to_output(out: np.ndarray, c: int, alpha_channel: int | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Texture channels (N, Ct) -> premultiplied colour (N, c) and coverage (N,).
+
+    ``alpha_channel``: the texture's (the last channel, or -1; None: the last of 2 or 4,
+    the convention of arrays without a recorded alpha). Colour channels beyond ``c``
+    are dropped (``R, G, B, Z``), missing ones are 0 (``U, V`` shows as red and green);
+    one colour channel is grey, and a texture of alpha alone is white coverage.
+    """
     ct = out.shape[1]
-    if ct in (2, 4):
+    if alpha_channel is None:
+        alpha_channel = ct - 1 if ct in (2, 4) else -1
+    if alpha_channel >= 0:
         col, a = out[:, :-1], out[:, -1]
     else:
         col, a = out, np.ones(out.shape[0])
+    if col.shape[1] == 0:  # alpha only: premultiplied white
+        col = out[:, -1:]
     if col.shape[1] != c:
-        col = np.repeat(col, c, axis=1) if col.shape[1] == 1 else col[:, :c]
+        if col.shape[1] == 1:
+            col = np.repeat(col, c, axis=1)
+        elif col.shape[1] > c:
+            col = col[:, :c]
+        else:
+            col = np.concatenate([col, np.zeros((col.shape[0], c - col.shape[1]))], axis=1)
     return col, a
 
 
 def store_texels(obj, lk: Lookup, out, color, alpha, c) -> int:
     """Write filtered texels into the colour buffers; returns the count of bad rows."""
-    col, a = _to_output(out, c)
+    col, a = _to_output(out, c, getattr(lk.texture, "alpha_channel", None))
     bad = ~(np.isfinite(col).all(axis=1) & np.isfinite(a))
     col = col * _tint(obj, c)
     if bad.any():

@@ -367,7 +367,7 @@ def _parse(data: Mapping, ctx: ParseContext) -> Scene:
         raise SceneError(f"expected an array of tables [[object]], got {_show(raw_objects)}", "object")
     objects = tuple(_parse_object(o, i, ctx) for i, o in enumerate(raw_objects))
     grey = len(background) == 1 and all(
-        len(o.color) == 1 and (o.texture is None or o.texture.channels <= 2) for o in objects
+        len(o.color) == 1 and (o.texture is None or o.texture.colour_channels <= 1) for o in objects
     )
     extra = _extras(data, "", "scene", ctx)
     return Scene(camera, sigma, background, objects, 1 if grey else 3, None, description, extra)
@@ -464,7 +464,7 @@ def _load_texture(path: Path, colorspace: str, key: str, ctx: ParseContext) -> T
         else:
 
             img = read_image(path, colorspace=colorspace)
-            tex = Texture(img.pixels, name=str(path))
+            tex = Texture(img.pixels, name=str(path), alpha_channel=img.alpha_channel)
     except FourtexError as e:
         raise SceneError(f"cannot read texture {path}: {e.reason}", key) from None
     except (OSError, ValueError) as e:
@@ -494,7 +494,7 @@ def _bundle_texture(path: Path) -> Texture:
                 img = read_image(sp, colorspace=cs if cs in COLORSPACES else "auto")
                 if img.pixels.shape == pixels.shape:
                     pixels = img.pixels
-    return Texture(pixels, name=str(path), bundle=bundle)
+    return Texture(pixels, name=str(path), bundle=bundle, alpha_channel=bundle.alpha_channel)
 
 
 # --------------------------------------------------------------------------- validators

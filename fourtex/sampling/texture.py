@@ -26,23 +26,33 @@ class Texture:
     Attributes
     ----------
     pixels : ndarray, shape (H, W, C), float64
-        Linear-light texels (colour premultiplied by alpha when C is 2 or 4).
+        Linear-light texels, colour premultiplied by alpha.
     name : str
         Where the texture came from (a path or a label), for messages.
     bundle : object, optional
         A loaded bundle (:class:`fourtex.formats.bundle.Bundle`) or in-memory
         :class:`fourtex.preprocess.pipeline.PreprocessResult` with the harsh pyramid and sets.
+    alpha_channel : int, optional
+        Index of alpha, which is the last channel, or -1 for none (docs/formats.md,
+        "Channel layouts": a ``U, V`` or ``R, G, B, Z`` texture has none). Default: the
+        convention of arrays without a recorded alpha, the last of 2 or 4 channels.
     """
 
     pixels: np.ndarray
     name: str = "<array>"
     bundle: Any = None
+    alpha_channel: int | None = None
     _box: list | None = field(default=None, repr=False)
     _fourier_cache: dict = field(default_factory=dict, repr=False)
 
     def __post_init__(self):
 
         self.pixels = texture_array(self.pixels, name="texture", finite=False)
+        nch = self.pixels.shape[2]
+        if self.alpha_channel is None:
+            self.alpha_channel = nch - 1 if nch in (2, 4) else -1
+        elif self.alpha_channel not in (-1, nch - 1):
+            raise ValueError(f"alpha_channel must be -1 or the last of {nch} channels, got {self.alpha_channel}")
 
     @property
     def height(self) -> int:
@@ -55,6 +65,11 @@ class Texture:
     @property
     def channels(self) -> int:
         return self.pixels.shape[2]
+
+    @property
+    def colour_channels(self) -> int:
+        """Channels that are not alpha."""
+        return self.channels - (self.alpha_channel >= 0)
 
     def box_levels(self) -> list[np.ndarray]:
         """The conventional box-filtered MIP pyramid, level 0 first (cached)."""
