@@ -11,6 +11,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from fourtex.core.errors import InvalidArgument
 from fourtex.core.params import PreprocessParams
 from fourtex.core.validate import texture_array
 from fourtex.preprocess.freqsets import FrequencySets, candidates, frequency_sets
@@ -85,20 +86,29 @@ def preprocess_image(image: np.ndarray, *, params: PreprocessParams | None = Non
 
     Raises
     ------
-    ValueError
-        Bad parameters, a texture whose frequency sets or working set would not fit
+    InvalidArgument
+        (a :class:`~fourtex.core.errors.FourtexError` and a ``ValueError``, issue 23)
+        Bad parameters, a malformed array (shape, more than 4 channels, NaN or Inf), a
+        texture whose frequency sets or working set would not fit
         (:meth:`PreprocessParams.check_resources`), or texel values above
         :data:`MAX_MAGNITUDE` (float32 storage would overflow).
     """
-    p = params if params is not None else PreprocessParams()
-    if overrides:
-        p = PreprocessParams.from_dict(p.to_dict(), **overrides)
-    t = texture_array(image)
-    p.check_resources(t.shape[1], t.shape[0], t.shape[2])
+    try:
+        p = params if params is not None else PreprocessParams()
+        if overrides:
+            p = PreprocessParams.from_dict(p.to_dict(), **overrides)
+        t = texture_array(image)
+        p.check_resources(t.shape[1], t.shape[0], t.shape[2])
+        if not -1 <= alpha_channel < t.shape[2]:
+            raise ValueError(f"alpha_channel must be -1 or in 0..{t.shape[2] - 1}, got {alpha_channel!r}")
+    except InvalidArgument:
+        raise
+    except (ValueError, TypeError) as e:  # the public API promises FourtexError for bad input (README)
+        raise InvalidArgument(str(e)) from None
     big = float(np.max(np.abs(t)))
     if big > MAX_MAGNITUDE:
-        raise ValueError(f"texel values up to {big:.3g} exceed {MAX_MAGNITUDE:.3g}: the float32 pyramid and "
-                         f"coefficients of the bundle could overflow (scale the texture down)")
+        raise InvalidArgument(f"texel values up to {big:.3g} exceed {MAX_MAGNITUDE:.3g}: the float32 pyramid "
+                              f"and coefficients of the bundle could overflow (scale the texture down)")
     timings = {}
     t0 = time.perf_counter()
     spectrum = dft2(t, method=p.dft, workers=workers)
