@@ -19,17 +19,21 @@ import re
 import shutil
 from pathlib import Path
 
+from fourtex.io.atomic import temporary_affixes
 from fourtex.io.files import walk
 
 _RANDOM = r"[a-z0-9_]{8}"
 
 
 def temporary_pattern(output) -> re.Pattern:
-    """The names of the temporaries `fourtex.io.atomic` creates for ``output`` (folder or file)."""
-    p = Path(output)
-    folder = rf"\.{re.escape(p.name)}\.{_RANDOM}\.(?:tmp|old)"
-    file = rf"\.{re.escape(p.stem)}\.{_RANDOM}\.tmp{re.escape(p.suffix)}"
-    return re.compile(rf"^(?:{folder}|{file})$")
+    """The names of the temporaries `fourtex.io.atomic` creates for ``output`` (folder or file).
+
+    Built from :func:`fourtex.io.atomic.temporary_affixes`, so a long name's shortened
+    temporaries are found too.
+    """
+    names = [temporary_affixes(output, kind) for kind in ("folder", "old", "file")]
+    alts = "|".join(rf"{re.escape(prefix)}{_RANDOM}{re.escape(suffix)}" for prefix, suffix in names)
+    return re.compile(rf"^(?:{alts})$")
 
 
 #: Any name `fourtex.io.atomic` gives a temporary (for listing, never for removing).

@@ -23,6 +23,7 @@ from __future__ import annotations
 import contextvars
 import ctypes
 import errno
+import hashlib
 import os
 import shutil
 import stat
@@ -35,7 +36,41 @@ from fourtex.core.errors import FourtexError
 from fourtex.io.files import describe_mode
 
 __all__ = ["atomic_path", "atomic_open", "atomic_write", "atomic_dir", "atomic_group", "replace_dir",
-           "file_mode", "dir_mode", "check_replaceable"]
+           "file_mode", "dir_mode", "check_replaceable", "temporary_affixes"]
+
+#: Longest file name (bytes) on the file systems fourtex writes to (Linux NAME_MAX, also
+#: macOS and Windows' 255 characters).
+NAME_MAX = 255
+#: Characters tempfile puts between a temporary's prefix and suffix.
+_RANDOM_LEN = 8
+
+
+def temporary_affixes(path, kind: str = "file") -> tuple[str, str]:
+    """``(prefix, suffix)`` of the temporaries of ``path``: ``.<stem>.`` and ``.tmp<ext>`` (``.tmp``/``.old``
+    for a folder, ``kind`` ``"folder"``/``"old"``), with the stem shortened when the temporary's name would
+    pass 255 bytes.
+
+    The final name may be up to 255 bytes; its temporary adds ``.`` + ``.XXXXXXXX.tmp``, so
+    stems of 237-250 bytes used to fail on the temporary alone (issue 23). A shortened
+    stem keeps its first bytes (on a character boundary) and adds ``~`` and 8 hex digits
+    of its SHA-256, so the names stay distinct and :mod:`fourtex.batch.cleanup` finds them.
+    """
+    p = Path(path)
+    if kind == "file":
+        stem, suffix = p.stem, f".tmp{p.suffix}"
+    else:
+        stem, suffix = p.name, ".tmp" if kind == "folder" else ".old"
+    budget = NAME_MAX - 2 - _RANDOM_LEN - len(os.fsencode(suffix))
+    raw = os.fsencode(stem)
+    if len(raw) > budget:
+        digest = hashlib.sha256(raw).hexdigest()[:8]
+        keep = raw[:max(budget - 9, 1)]
+        while keep and keep[-1] & 0xC0 == 0x80:  # never cut a UTF-8 character: drop its trailing bytes ...
+            keep = keep[:-1]
+        if keep and keep[-1] >= 0xC0:  # ... and its lead byte
+            keep = keep[:-1]
+        stem = os.fsdecode(keep) + "~" + digest
+    return f".{stem}.", suffix
 
 
 def _umask() -> int:
@@ -151,7 +186,8 @@ def atomic_path(path):
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = None
     try:
-        fd, name = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=f".tmp{path.suffix}", dir=path.parent)
+        prefix, suffix = temporary_affixes(path)
+        fd, name = tempfile.mkstemp(prefix=prefix, suffix=suffix, dir=path.parent)
         os.close(fd)
         tmp = Path(name)
         os.chmod(tmp, file_mode())
@@ -243,7 +279,8 @@ def replace_dir(src: Path, dst: Path) -> None:
         if _exchange(src, dst):
             shutil.rmtree(src, ignore_errors=True)  # src now names the old folder
             return
-        old = Path(tempfile.mkdtemp(prefix=f".{dst.name}.", suffix=".old", dir=dst.parent))
+        prefix, suffix = temporary_affixes(dst, "old")
+        old = Path(tempfile.mkdtemp(prefix=prefix, suffix=suffix, dir=dst.parent))
         try:
             os.rename(dst, old)  # onto the empty fresh folder: replaces it
         except FileNotFoundError:
@@ -273,7 +310,8 @@ def atomic_dir(path):
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = None
     try:
-        tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent))
+        prefix, suffix = temporary_affixes(path, "folder")
+        tmp = Path(tempfile.mkdtemp(prefix=prefix, suffix=suffix, dir=path.parent))
         os.chmod(tmp, dir_mode())
         yield tmp
         for f in tmp.iterdir():
