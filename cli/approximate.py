@@ -14,7 +14,7 @@ from fourtex.analysis.approximate import iter_approximations, rank_frequencies
 from fourtex.analysis.approximate_report import OUTPUTS, display_image, markdown, write_report
 from fourtex.batch.cleanup import remove_temporaries
 from fourtex.cli.common import check_output_dir, fail, handle_errors, interactive, max_pixels_option
-from fourtex.core.errors import FourtexError
+from fourtex.core.errors import FourtexError, show_path
 from fourtex.io.atomic import atomic_group
 from fourtex.io.images import read_image, write_image
 
@@ -124,7 +124,7 @@ def approximate(image, out, counts, colorspace, crop, save_images, quiet, max_pi
                     write_image(out / f"approx_n{res.n:05d}.png", res.image)
                 bar.update(1)
             bar.close()
-            meta = dict(image=str(image), width=w, height=h, channels=nch, colorspace=img.colorspace,
+            meta = dict(image=show_path(image), width=w, height=h, channels=nch, colorspace=img.colorspace,
                         crop=None if crop is None else "{}x{}+{}+{}".format(*crop),
                         frequencies_total=ranked.total, coefficients_total=w * h,
                         setup_seconds=ranked.seconds)

@@ -77,7 +77,7 @@ def _report(e: BaseException, command: str) -> int:
         click.echo(f"{command}: interrupted by {'SIGTERM' if isinstance(e, Terminated) else 'SIGINT'}; "
                    f"nothing partial was written", err=True)
         return EXIT_INTERRUPTED
-    elif isinstance(e, ValueError):  # InvalidArgument included: a bad argument or option value
+    elif isinstance(e, ValueError) and not isinstance(e, UnicodeError):  # InvalidArgument: a bad argument
         status, text = EXIT_USAGE, str(e)
     elif isinstance(e, FourtexError):
         status, text = EXIT_FAILED, str(e)

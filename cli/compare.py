@@ -63,7 +63,7 @@ def compare(scene, out_dir, runs, frames, size, quick):
         result = suite.run(sc, runs=runs, frames=frames, quick=quick)
     try:
         with atomic_group():  # every output, or none
-            written = suite.write(result, out_dir, scene_name=scene.name, runs=runs, frames=frames)
+            written = suite.write(result, out_dir, scene_name=show_path(scene.name), runs=runs, frames=frames)
     except FourtexError as e:
         fail(f"cannot write {show_path(out_dir)}: {e}")
     except OSError as e:
@@ -80,4 +80,4 @@ def compare(scene, out_dir, runs, frames, size, quick):
         if "noise_floor" in extra:
             click.echo(f"noise floor ({extra['truth']}): {extra['noise_floor']:.3g} RMS, "
                        f"{extra.get('unconverged', 0)} unconverged pixel(s)")
-    click.echo(f"wrote {len(written)} files to {out_dir}")
+    click.echo(f"wrote {len(written)} files to {show_path(out_dir)}")

@@ -11,7 +11,7 @@ import click
 
 from fourtex.analysis.spectrum_view import log_magnitude, profile_plot, radial_profile, strongest_frequencies
 from fourtex.cli.common import Bounded, check_output_dir, fail, handle_errors, max_pixels_option
-from fourtex.core.errors import FourtexError
+from fourtex.core.errors import FourtexError, show_path
 from fourtex.core.params import BIN_WIDTH_RANGE, check_bin_width
 from fourtex.io.atomic import atomic_group, atomic_write
 from fourtex.io.images import read_image, write_image
@@ -93,7 +93,7 @@ def spectrum(image, out, method, colorspace, bin_width, quiet, max_pixels):
             atomic_write(path, json.dumps(doc, indent=1) + "\n")
             written.append(path)
             path = out / "radial_profile.png"
-            profile_plot(prof, labels, img.alpha_channel, Path(image).name, path)
+            profile_plot(prof, labels, img.alpha_channel, show_path(Path(image).name), path)
             written.append(path)
     except OSError as e:
         fail(f"{e.filename or out}: cannot write output ({e.strerror or e})", 1)

@@ -11,6 +11,7 @@ import click
 
 from fourtex.batch.cleanup import find_temporaries
 from fourtex.cli.common import fail, handle_errors
+from fourtex.core.errors import show_path
 from fourtex.formats.integrity import verify_bundle, verify_sbm
 from fourtex.io.files import walk
 
@@ -55,10 +56,10 @@ def verify(out, as_json, quiet):
     checks = []
     for kind, path in _outputs(out):
         if kind == "other":
-            fail(f"{path}: not a bundle or SBM file", 2)
+            fail(f"{show_path(path)}: not a bundle or SBM file", 2)
         checks.append(verify_bundle(path) if kind == "bundle" else verify_sbm(path))
     if not checks:
-        fail(f"{out}: no bundles or SBM files found", 2)
+        fail(f"{show_path(out)}: no bundles or SBM files found", 2)
     leftovers = [str(p) for p in find_temporaries(out)] if out.is_dir() else []
     counts = {s: sum(c.status == s for c in checks) for s in ("valid", "damaged", "unverified")}
     if as_json:
@@ -69,13 +70,13 @@ def verify(out, as_json, quiet):
     else:
         for c in checks:
             if c.status != "valid":
-                click.echo(f"{c.status}: {c.path}: {c.describe()}", err=True)
+                click.echo(f"{c.status}: {show_path(c.path)}: {c.describe()}", err=True)
         for p in leftovers:
-            click.echo(f"warning: {p}: temporary left by an interrupted run (the next run into this folder "
+            click.echo(f"warning: {show_path(p)}: temporary left by an interrupted run (the next run into this folder "
                        f"removes it)", err=True)
         if not quiet:
             n_b = sum(c.kind == "bundle" for c in checks)
             click.echo(f"verify: {counts['valid']} valid, {counts['damaged']} damaged, {counts['unverified']} "
                        f"unverified ({n_b} bundles, {len(checks) - n_b} SBM files) in "
-                       f"{time.perf_counter() - t0:.2f} s -> {out}", err=True)
+                       f"{time.perf_counter() - t0:.2f} s -> {show_path(out)}", err=True)
     sys.exit(0 if counts["valid"] == len(checks) else 1)

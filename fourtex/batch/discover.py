@@ -161,7 +161,8 @@ def shard_of(key: str, count: int) -> int:
     By hash rather than by position, so adding a texture to the library moves no other
     texture to another shard (each shard's cache stays warm).
     """
-    return int.from_bytes(hashlib.sha256(key.encode("utf-8")).digest()[:8], "big") % count + 1
+    raw = key.encode("utf-8", "surrogateescape")  # a name that is not UTF-8 hashes as its own bytes
+    return int.from_bytes(hashlib.sha256(raw).digest()[:8], "big") % count + 1
 
 
 def shard(tasks: list[Task], index: int, count: int) -> list[Task]:

@@ -18,6 +18,7 @@ import json
 
 from fourtex import __version__
 from fourtex.batch.engine import STATUSES, BatchResult
+from fourtex.core.errors import show_path
 from fourtex.io.atomic import atomic_write
 
 REPORT_FORMAT = "fourtex-batch-report"
@@ -52,7 +53,7 @@ def summary_line(result: BatchResult, output, *, shard: tuple[int, int] | None =
             f"{c['failed']} failed")
     if c["interrupted"]:
         text += f", {c['interrupted']} interrupted"
-    text += f" in {result.seconds:.2f} s -> {output}"
+    text += f" in {result.seconds:.2f} s -> {show_path(output)}"
     if shard:
         text += f" (shard {shard[0]}/{shard[1]})"
     return text

@@ -14,6 +14,7 @@ an interrupted or failed run never leaves a half-written bundle.
 from __future__ import annotations
 
 import json
+from contextlib import contextmanager
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
@@ -33,7 +34,7 @@ from fourtex.formats.validate import (
     validate_mip_levels,
 )
 from fourtex.io.atomic import atomic_dir
-from fourtex.io.files import open_regular
+from fourtex.io.files import library_path, open_regular
 from fourtex.io.images import oiio_error, verify_written, write_levels
 
 FORMAT_NAME = BUNDLE_FORMAT
@@ -261,14 +262,19 @@ def read_manifest(bundle_dir) -> dict:
     return manifest
 
 
+@contextmanager
 def _open_exr(path: Path):
-    """An ImageInput on a regular file (a FIFO or device named in the manifest never blocks)."""
+    """An ImageInput on a regular file (a FIFO or device named in the manifest never blocks), closed after."""
     with open_regular(path):
         pass
-    inp = oiio.ImageInput.open(str(path))
-    if inp is None:
-        raise FormatError(f"unreadable ({oiio_error() or 'not an OpenEXR file'})", str(path))
-    return inp
+    with library_path(path) as lib:  # also for a bundle path that is not UTF-8
+        inp = oiio.ImageInput.open(lib)
+        if inp is None:
+            raise FormatError(f"unreadable ({oiio_error() or 'not an OpenEXR file'})", str(path))
+        try:
+            yield inp
+        finally:
+            inp.close()
 
 
 def _level_specs(inp) -> list:
@@ -280,8 +286,7 @@ def _level_specs(inp) -> list:
 
 
 def _read_levels(path: Path, sizes: list, nch: int) -> list:
-    inp = _open_exr(path)
-    try:
+    with _open_exr(path) as inp:
         validate_mip_levels(_level_specs(inp), sizes, nch, str(path))
         levels = []
         for level, (w, h) in enumerate(sizes):
@@ -292,20 +297,15 @@ def _read_levels(path: Path, sizes: list, nch: int) -> list:
             if not np.all(np.isfinite(lv)):
                 raise FormatError("non-finite texels", str(path), f"level {level}")
             levels.append(lv)
-    finally:
-        inp.close()
     return levels
 
 
 def _read_freqsets(path: Path, rows: int, texels: int) -> np.ndarray:
-    inp = _open_exr(path)
-    try:
+    with _open_exr(path) as inp:
         validate_freqsets_spec(inp.spec(), rows, texels, str(path))
         px = inp.read_image(0, 0, 0, 4, "float")
         if px is None:
             raise FormatError(f"unreadable ({oiio_error(inp)})", str(path))
-    finally:
-        inp.close()
     return np.asarray(px, dtype=np.float32).reshape(rows, texels, 4)
 
 

@@ -54,6 +54,8 @@ def temporary_affixes(path, kind: str = "file") -> tuple[str, str]:
     stems of 237-250 bytes used to fail on the temporary alone (issue 23). A shortened
     stem keeps its first bytes (on a character boundary) and adds ``~`` and 8 hex digits
     of its SHA-256, so the names stay distinct and :mod:`fourtex.batch.cleanup` finds them.
+    A stem that is not UTF-8 is made UTF-8 the same way (its undecodable bytes dropped,
+    the digest added).
     """
     p = Path(path)
     if kind == "file":
@@ -62,6 +64,11 @@ def temporary_affixes(path, kind: str = "file") -> tuple[str, str]:
         stem, suffix = p.name, ".tmp" if kind == "folder" else ".old"
     budget = NAME_MAX - 2 - _RANDOM_LEN - len(os.fsencode(suffix))
     raw = os.fsencode(stem)
+    if any("\udc80" <= c <= "\udcff" for c in stem):
+        # Not UTF-8 (lone surrogates): the temporary gets a UTF-8 name, so OpenImageIO can write it
+        # through its folder (fourtex.io.files.library_path).
+        stem = "".join(c for c in stem if not "\udc80" <= c <= "\udcff") + "~" + hashlib.sha256(raw).hexdigest()[:8]
+        raw = os.fsencode(stem)
     if len(raw) > budget:
         digest = hashlib.sha256(raw).hexdigest()[:8]
         keep = raw[:max(budget - 9, 1)]
@@ -217,7 +224,7 @@ def atomic_open(path):
 def atomic_write(path, data) -> None:
     """Write ``data`` (bytes, or str as UTF-8) to ``path`` atomically."""
     if isinstance(data, str):
-        data = data.encode("utf-8")
+        data = data.encode("utf-8", "surrogateescape")  # file names that are not UTF-8 keep their bytes
     with atomic_open(path) as f:
         f.write(data)
 

@@ -16,11 +16,12 @@ from __future__ import annotations
 
 import os
 import stat
+from contextlib import contextmanager
 from pathlib import Path
 
 from fourtex.core.errors import FourtexError
 
-__all__ = ["open_regular", "read_regular", "check_regular", "describe_mode", "walk"]
+__all__ = ["open_regular", "read_regular", "check_regular", "describe_mode", "walk", "library_path"]
 
 
 def describe_mode(mode: int) -> str:
@@ -128,3 +129,52 @@ def walk(top):
         yield folder, dirs, files
         # Reversed onto the stack, so that folders are entered in sorted order.
         stack.extend(folder / d for d in reversed(dirs) if d not in links)
+
+
+def _utf8(text: str) -> bool:
+    try:
+        text.encode("utf-8")
+    except UnicodeEncodeError:
+        return False
+    return True
+
+
+@contextmanager
+def library_path(path, *, write: bool = False):
+    """Yield a name of ``path`` that libraries taking UTF-8 strings accept (OpenImageIO's Python bindings).
+
+    POSIX file names are bytes; Python keeps those that are not UTF-8 as lone
+    surrogates, and OpenImageIO's bindings refuse such a string (a TypeError traceback,
+    issue 23). Such a path is reached through ``/proc/self/fd``: the folder's descriptor
+    plus the file's name when the name itself is UTF-8 (always for fourtex's
+    temporaries, see :func:`fourtex.io.atomic.temporary_affixes`), else, for reading,
+    the file's own descriptor. The descriptors stay open for the block.
+
+    Raises
+    ------
+    FourtexError
+        A name that is not UTF-8 on a system without ``/proc/self/fd``, or one to be
+        written (only a file's name in a folder can be created).
+    """
+    text = os.fsdecode(os.fspath(path))
+    if _utf8(text):
+        yield text
+        return
+    if not os.path.isdir("/proc/self/fd"):
+        raise FourtexError("a file name that is not UTF-8: OpenImageIO takes UTF-8 names only (and this system has "
+                           "no /proc/self/fd to reach the file otherwise)", text)
+    folder, name = os.path.split(text)
+    if _utf8(name):
+        try:
+            fd = os.open(folder or ".", os.O_RDONLY | getattr(os, "O_DIRECTORY", 0) | getattr(os, "O_CLOEXEC", 0))
+        except OSError as e:
+            raise FourtexError(f"cannot open its folder ({e.strerror or e})", text) from None
+        try:
+            yield f"/proc/self/fd/{fd}/{name}"
+        finally:
+            os.close(fd)
+        return
+    if write:
+        raise FourtexError("cannot be written through OpenImageIO: its name is not UTF-8", text)
+    with open_regular(text) as f:
+        yield f"/proc/self/fd/{f.fileno()}"

@@ -35,7 +35,7 @@ from fourtex.core.errors import FourtexError
 from fourtex.core.limits import MAX_PIXELS_ENV, default_max_pixels
 from fourtex.io.atomic import atomic_path
 from fourtex.io.colour import linear_to_srgb, srgb_to_linear
-from fourtex.io.files import check_regular
+from fourtex.io.files import check_regular, library_path
 from fourtex.io.quiet import captured_stderr
 
 #: Display-encoded integer types: the type to read codes as, and the largest code.
@@ -137,12 +137,13 @@ def read_image(path, *, colorspace: str = "auto", data: bool = False, nonfinite:
         raise ValueError(f"colorspace must be one of {COLORSPACES}, got {colorspace!r}")
     path = str(path)
     limit = default_max_pixels() if max_pixels is None else int(max_pixels)
-    inp, spec = _open_checked(path, limit)
-    try:
-        raw, codes, kind = _read_pixels(inp, spec, path)
-        unassociated = bool(spec.get_int_attribute("oiio:UnassociatedAlpha", 0))
-    finally:
-        inp.close()
+    with library_path(path) as lib:  # a name OpenImageIO takes, also for non-UTF-8 file names
+        inp, spec = _open_checked(path, limit, lib)
+        try:
+            raw, codes, kind = _read_pixels(inp, spec, path)
+            unassociated = bool(spec.get_int_attribute("oiio:UnassociatedAlpha", 0))
+        finally:
+            inp.close()
     h, w, nch = spec.height, spec.width, spec.nchannels
     alpha_idx = spec.alpha_channel if 0 <= spec.alpha_channel < nch else -1
     names, fmt = channel_names(spec), str(spec.format)
@@ -172,13 +173,17 @@ def image_size(path, *, max_pixels: int | None = None) -> tuple[int, int, int]:
     """
     path = str(path)
     limit = default_max_pixels() if max_pixels is None else int(max_pixels)
-    inp, spec = _open_checked(path, limit)
-    inp.close()
+    with library_path(path) as lib:
+        inp, spec = _open_checked(path, limit, lib)
+        inp.close()
     return spec.width, spec.height, spec.nchannels
 
 
-def _open_checked(path: str, max_pixels: int):
-    """Step 1: a non-empty regular file whose header describes a 2-D image of at most ``max_pixels``."""
+def _open_checked(path: str, max_pixels: int, lib: str | None = None):
+    """Step 1: a non-empty regular file whose header describes a 2-D image of at most ``max_pixels``.
+
+    ``lib``: the name OpenImageIO opens (:func:`fourtex.io.files.library_path`), default ``path``.
+    """
     st = check_regular(path)  # a FIFO or a device (/dev/zero) would block or stream for ever
     if st.st_size == 0:
         raise FourtexError("empty file", path)
@@ -187,7 +192,7 @@ def _open_checked(path: str, max_pixels: int):
     config = oiio.ImageSpec()
     config.attribute("oiio:UnassociatedAlpha", 1)
     with captured_stderr() as noise:  # codec libraries print their own errors to fd 2
-        inp = oiio.ImageInput.open(path, config)
+        inp = oiio.ImageInput.open(lib or path, config)
     if inp is None:
         raise FourtexError(f"not a readable image ({_oiio_error() or _noise(noise)})", path)
     try:
@@ -366,13 +371,18 @@ def write_levels(path, specs: list, levels: list, *, name: str | None = None) ->
         No writer for the format, or a failed open or write (the reason from OpenImageIO).
     """
     name = str(path) if name is None else name
-    out = oiio.ImageOutput.create(str(path))
+    with library_path(path, write=True) as lib:
+        _write_levels(lib, specs, levels, name)
+
+
+def _write_levels(path: str, specs: list, levels: list, name: str) -> None:
+    out = oiio.ImageOutput.create(path)
     if out is None:
         raise FourtexError(f"no writer for this format ({_oiio_error()})", name)
     try:
         for i, (spec, px) in enumerate(zip(specs, levels)):
             mode = "create" if i == 0 else "appendmiplevel"
-            if not out.open(str(path), spec, mode):
+            if not out.open(path, spec, mode):
                 raise FourtexError(f"cannot write ({oiio_error(out) or _oiio_error()})", name)
             px = np.ascontiguousarray(px)
             h = spec.height
@@ -401,9 +411,14 @@ def verify_written(path, levels: list, *, name: str | None = None, dtype: str = 
         OpenEXR a failure writing its offset table at close).
     """
     name = str(path) if name is None else name
+    with library_path(path) as lib:
+        _verify_written(lib, levels, name, dtype)
+
+
+def _verify_written(path: str, levels: list, name: str, dtype: str) -> None:
     config = oiio.ImageSpec()
     config.attribute("oiio:UnassociatedAlpha", 1)  # the stored (straight) values, as written
-    inp = oiio.ImageInput.open(str(path), config)
+    inp = oiio.ImageInput.open(path, config)
     if inp is None:
         raise FourtexError(f"written file does not read back ({_oiio_error() or 'disk full?'})", name)
     try:
