@@ -33,7 +33,7 @@ from contextlib import contextmanager
 from pathlib import Path
 
 from fourtex.core.errors import FourtexError
-from fourtex.io.files import describe_mode
+from fourtex.io.files import describe_mode, make_folders
 
 __all__ = ["atomic_path", "atomic_open", "atomic_write", "atomic_dir", "atomic_group", "replace_dir",
            "file_mode", "dir_mode", "check_replaceable", "temporary_affixes"]
@@ -190,7 +190,7 @@ def atomic_path(path):
     """
     path = Path(path)
     check_replaceable(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
+    make_folders(path.parent)  # iterative: an output folder of any depth
     tmp = None
     try:
         prefix, suffix = temporary_affixes(path)
@@ -314,7 +314,7 @@ def atomic_dir(path):
     """
     path = Path(path)
     check_replaceable(path, folder=True)
-    path.parent.mkdir(parents=True, exist_ok=True)
+    make_folders(path.parent)  # iterative: an output folder of any depth
     tmp = None
     try:
         prefix, suffix = temporary_affixes(path, "folder")

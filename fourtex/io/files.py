@@ -21,7 +21,7 @@ from pathlib import Path
 
 from fourtex.core.errors import FourtexError
 
-__all__ = ["open_regular", "read_regular", "check_regular", "describe_mode", "walk", "library_path"]
+__all__ = ["open_regular", "read_regular", "check_regular", "describe_mode", "walk", "make_folders", "library_path"]
 
 
 def describe_mode(mode: int) -> str:
@@ -129,6 +129,24 @@ def walk(top):
         yield folder, dirs, files
         # Reversed onto the stack, so that folders are entered in sorted order.
         stack.extend(folder / d for d in reversed(dirs) if d not in links)
+
+
+def make_folders(path) -> None:
+    """``mkdir -p path`` without recursion (``Path.mkdir(parents=True)`` and ``os.makedirs`` recurse once per
+    missing level, a RecursionError for an output 1,100 folders deep)."""
+    path = Path(path)
+    missing = []
+    while not path.is_dir():
+        missing.append(path)
+        if path.parent == path:
+            break
+        path = path.parent
+    for folder in reversed(missing):
+        try:
+            folder.mkdir()
+        except FileExistsError:
+            if not folder.is_dir():
+                raise
 
 
 def _utf8(text: str) -> bool:
