@@ -7,13 +7,17 @@ import os
 import shutil
 import signal
 import struct
+import subprocess
+import sys
 import tempfile
 import time
+from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
 import OpenImageIO as oiio
 import pytest
+from hypothesis import HealthCheck, seed, settings
 
 from fourtex.formats.integrity import INTEGRITY_KEY, record_files, seal_manifest
 from fourtex.formats.sbmfile import ARRAY_NAMES, header_digest
@@ -313,3 +317,56 @@ def reseal_sbm(path):
         return
     text = text.replace(old_a, records["arrays_sha256"]).replace(old_h, records["header_sha256"])
     path.write_bytes(raw[:12] + text.encode("utf-8") + raw[12 + n:])
+
+
+#: Environment variables of the issue-23 fuzzers (docs/robustness.md, "Fuzzing on demand"):
+#: ``FOURTEX_FUZZ_SEED`` unset or ``fixed`` -- hypothesis' derandomized examples (CI); an
+#: integer -- that seed; ``random`` -- a fresh random seed each run (hypothesis prints it with
+#: any failure). ``FOURTEX_FUZZ_EXAMPLES`` -- examples per fuzzer (default: each fuzzer's own).
+FUZZ_SEED_ENV = "FOURTEX_FUZZ_SEED"
+FUZZ_EXAMPLES_ENV = "FOURTEX_FUZZ_EXAMPLES"
+
+
+def fuzz(examples: int):
+    """Decorator: hypothesis settings of a fuzzer, seeded as ``$FOURTEX_FUZZ_SEED`` says (see above)."""
+    mode = os.environ.get(FUZZ_SEED_ENV, "fixed").strip().lower() or "fixed"
+    n = int(os.environ.get(FUZZ_EXAMPLES_ENV) or examples)
+    base = settings(max_examples=n, deadline=None, database=None, derandomize=mode == "fixed",
+                    suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow,
+                                           HealthCheck.data_too_large])
+
+    def apply(fn):
+        fn = base(fn)
+        if mode not in ("fixed", "random"):
+            fn = seed(int(mode))(fn)
+        return fn
+
+    return apply
+
+
+#: The installed command, for tests that need a process of their own (hangs, signals, rlimits).
+FOURTEX = str(Path(sys.executable).with_name("fourtex"))
+
+
+def run_fourtex(args, *, timeout=120, preexec_fn=None, cwd=None, env=None):
+    """Run ``fourtex args`` in a subprocess; the result has ``.seconds`` (wall time) besides subprocess's fields."""
+    t0 = time.monotonic()
+    r = subprocess.run([FOURTEX, *[a if isinstance(a, bytes) else str(a) for a in args]], capture_output=True,
+                       text=True, timeout=timeout, preexec_fn=preexec_fn, cwd=cwd, stdin=subprocess.DEVNULL,
+                       env=env, errors="backslashreplace")
+    r.seconds = time.monotonic() - t0
+    return r
+
+
+@contextmanager
+def tmpfs(path, size, *, readonly=False):
+    """A small tmpfs at ``path`` (skips the test, with the reason, where mounting is not permitted)."""
+    path.mkdir(parents=True, exist_ok=True)
+    opts = f"size={size}" + (",ro" if readonly else "")
+    r = subprocess.run(["mount", "-t", "tmpfs", "-o", opts, "tmpfs", str(path)], capture_output=True, text=True)
+    if r.returncode != 0:
+        pytest.skip(f"cannot mount a tmpfs here ({r.stderr.strip() or 'mount failed'})")
+    try:
+        yield path
+    finally:
+        subprocess.run(["umount", "-l", str(path)], capture_output=True)

@@ -14,7 +14,6 @@ import subprocess
 import sys
 import time
 import zlib
-from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
@@ -22,7 +21,7 @@ import pytest
 from click.testing import CliRunner
 
 from fourtex.cli.main import main
-from helpers import SAMPLES, plane_scene, write_raw
+from helpers import SAMPLES, plane_scene, tmpfs, write_raw
 
 FOURTEX = str(Path(sys.executable).with_name("fourtex"))
 BRICK = SAMPLES / "textures" / "brick.png"
@@ -49,20 +48,6 @@ def leftovers(*folders):
         if Path(f).exists():
             out += [p for p in Path(f).rglob("*") if p.is_file()]
     return out
-
-
-@contextmanager
-def tmpfs(path, size, *, readonly=False):
-    """A small tmpfs at ``path`` (skips the test, with the reason, where mounting is not permitted)."""
-    path.mkdir(parents=True, exist_ok=True)
-    opts = f"size={size}" + (",ro" if readonly else "")
-    r = subprocess.run(["mount", "-t", "tmpfs", "-o", opts, "tmpfs", str(path)], capture_output=True, text=True)
-    if r.returncode != 0:
-        pytest.skip(f"cannot mount a tmpfs here ({r.stderr.strip() or 'mount failed'})")
-    try:
-        yield path
-    finally:
-        subprocess.run(["umount", "-l", str(path)], capture_output=True)
 
 
 def _fsize_limit(nbytes):
