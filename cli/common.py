@@ -36,6 +36,7 @@ import click
 from fourtex.core.errors import FourtexError, show_path
 from fourtex.core.limits import MAX_PIXELS_ENV, MAX_SIDE, default_max_pixels, max_render_pixels
 from fourtex.core.params import MAX_STORED_ENTRIES
+from fourtex.io.files import open_regular
 
 #: Exit statuses (docs/robustness.md).
 EXIT_FAILED, EXIT_USAGE, EXIT_INTERRUPTED = 1, 2, 130
@@ -306,6 +307,23 @@ def check_output_file(path, option: str = "'-o' / '--output'") -> Path:
         raise click.BadParameter(f"{path} exists and is not a regular file", param_hint=option)
     _check_writable(path, path.parent, option)
     return path
+
+
+#: Largest scene file read (a scene is a few KiB of TOML; its data lives in the files it names).
+MAX_SCENE_BYTES = 16 << 20
+
+
+def check_scene_file(path) -> None:
+    """Usage error (exit 2) unless ``path`` is a regular file of at most 16 MiB: a FIFO or ``/dev/zero`` as the
+    scene would block or stream for ever (checked on the open descriptor, before any byte is read)."""
+    try:
+        with open_regular(path) as f:
+            size = os.fstat(f.fileno()).st_size
+    except FourtexError as e:
+        raise CommandError(str(e), EXIT_USAGE) from None
+    if size > MAX_SCENE_BYTES:
+        raise CommandError(f"{show_path(path)}: {size:,} bytes, more than a scene may have ({MAX_SCENE_BYTES:,})",
+                           EXIT_USAGE)
 
 
 def set_max_pixels(value: int | None) -> None:

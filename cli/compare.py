@@ -7,7 +7,7 @@ from pathlib import Path
 import click
 
 from fourtex.analysis.suites import suite_for
-from fourtex.cli.common import check_output_dir, fail, handle_errors, parse_size, usage_errors
+from fourtex.cli.common import check_output_dir, check_scene_file, fail, handle_errors, parse_size, usage_errors
 from fourtex.core.errors import FourtexError, show_path
 from fourtex.io.atomic import atomic_group
 from fourtex.preview.scene import load_scene
@@ -47,6 +47,7 @@ def compare(scene, out_dir, runs, frames, size, quick):
     check_output_dir(out_dir)
     runs = runs if runs is not None else (1 if quick else 3)
     frames = frames if frames is not None else (2 if quick else 4)
+    check_scene_file(scene)
     try:
         with usage_errors():
             sc = load_scene(scene, size=size)

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import click
 
-from fourtex.cli.common import check_output_file, fail, handle_errors, parse_size, usage_errors
+from fourtex.cli.common import check_output_file, check_scene_file, fail, handle_errors, parse_size, usage_errors
 from fourtex.core.errors import FourtexError, show_path
 from fourtex.core.params import MAX_STORED_ENTRIES
 from fourtex.io.images import write_image
@@ -57,6 +57,7 @@ def render_preview(scene, output, filter_name, frequencies, size, precision, sho
                                      param_hint="'--filter'")
     options = ({f: {"frequencies": frequencies} for f in ("fourier", "gl-fourier")}
                if frequencies is not None else None)
+    check_scene_file(scene)
     with usage_errors():  # a bad scene, or a bad texture it names: exit 2
         sc = load_scene(scene, size=size)
         result = render(sc, filter=filter_name, options=options, precision=precision)

@@ -84,6 +84,17 @@ def test_a_fifo_at_the_text_export_fails_naming_it(tmp_path):
     assert f"{out / 'grid_normal.sbm.txt'}: exists and is not a regular file (a FIFO)" in r.stderr, r.stderr
 
 
+@pytest.mark.parametrize("command", ["render-preview", "compare"])
+def test_a_fifo_or_device_as_the_scene_is_a_usage_error(tmp_path, command):
+    os.mkfifo(tmp_path / "s.toml")
+    for scene in (tmp_path / "s.toml", "/dev/zero"):
+        out = tmp_path / ("x.png" if command == "render-preview" else "o")
+        r = run_fourtex([command, scene, "-o", out], timeout=60)  # read_bytes() blocked on the FIFO
+        assert r.returncode == 2 and r.seconds < 60, r.stderr
+        assert r.stderr.startswith(f"error: {scene}: not a regular file"), r.stderr
+        assert not out.exists()
+
+
 # --------------------------------------------------------------------------- #5 corrupt EXR headers
 
 
