@@ -371,7 +371,7 @@ def write_levels(path, specs: list, levels: list, *, name: str | None = None) ->
         No writer for the format, or a failed open or write (the reason from OpenImageIO).
     """
     name = str(path) if name is None else name
-    with library_path(path, write=True) as lib:
+    with library_path(path, write=True) as lib, captured_stderr():  # libpng prints its own errors to fd 2
         _write_levels(lib, specs, levels, name)
 
 
@@ -411,7 +411,7 @@ def verify_written(path, levels: list, *, name: str | None = None, dtype: str = 
         OpenEXR a failure writing its offset table at close).
     """
     name = str(path) if name is None else name
-    with library_path(path) as lib:
+    with library_path(path) as lib, captured_stderr():  # a truncated PNG makes libpng print to fd 2
         _verify_written(lib, levels, name, dtype)
 
 

@@ -372,6 +372,15 @@ def test_no_class_names_or_codec_text_in_user_errors(tmp_path):
         assert r.stderr.startswith(f"error: {bad}: "), r.stderr
 
 
+def test_no_codec_text_when_a_png_write_fails(tmp_path):
+    with tmpfs(tmp_path / "small", "20k") as small:
+        r = run_fourtex(["render-preview", SLOPE, "-o", small / "x.png", "--size", "256x256", "--filter", "trilinear"])
+        assert r.returncode == 1, r.stderr
+        assert "libpng error" not in r.stderr, r.stderr  # libpng printed it to fd 2 while the PNG was read back
+        assert r.stderr.startswith(f"error: cannot write {small / 'x.png'}: ") and len(r.stderr.splitlines()) == 1
+        assert files_under(small) == []
+
+
 def test_warnings_print_on_one_line(tmp_path, monkeypatch):
     def noisy(*a, **k):
         warnings.warn("overflow encountered in exp", RuntimeWarning, stacklevel=1)
