@@ -13,6 +13,7 @@ from __future__ import annotations
 import os
 import time
 import traceback
+import warnings
 from contextlib import contextmanager
 from pathlib import Path
 
@@ -205,12 +206,31 @@ def sbm_job(path, out_path, params: dict | None = None) -> dict:
     return row
 
 
+@contextmanager
+def warnings_into(row_warnings: list, source: str, limit: int = 5):
+    """Python warnings raised in the block become ``<source>: <message>`` entries of a row's ``warnings``.
+
+    In a worker process they were printed with their source lines to the terminal
+    (issue 23); in the row they reach the report and the parent's ``warning:`` lines.
+    """
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("default")
+        yield
+    for w in caught:
+        text = f"{show_path(source)}: {w.message}"
+        if text not in row_warnings and len(row_warnings) < limit:
+            row_warnings.append(text)
+
+
 def preprocess_task(task: Task, threads: int, *, params: dict, colorspace: str = "auto", sbm: dict | None = None,
                     compression: str | None = None) -> dict:
     """The ``preprocess`` batch job: :func:`preprocess_job` with ``threads`` threads."""
-    with threads_for_job(threads):
-        return preprocess_job(task, PreprocessParams.from_dict(params), colorspace=colorspace, workers=threads,
-                              sbm_params=sbm, compression=compression)
+    caught: list = []
+    with threads_for_job(threads), warnings_into(caught, task.source):
+        row = preprocess_job(task, PreprocessParams.from_dict(params), colorspace=colorspace, workers=threads,
+                             sbm_params=sbm, compression=compression)
+    row["warnings"] = list(row.get("warnings") or []) + caught
+    return row
 
 
 def sbm_task(task: Task, threads: int, *, params: dict) -> dict:
@@ -219,12 +239,14 @@ def sbm_task(task: Task, threads: int, *, params: dict) -> dict:
     A stale text export (``<output>.txt`` of an older SBM file) is removed when the SBM
     file is rewritten without ``text``.
     """
-    with threads_for_job(threads):
+    caught: list = []
+    with threads_for_job(threads), warnings_into(caught, task.source):
         try:
             row = sbm_job(task.source, task.output, params)
         except Exception as e:  # keep going: one bad file must not stop the batch
             return {"status": "failed", "error": f"{task.source}: internal error {type(e).__name__}: {e}\n"
                                                  f"{traceback.format_exc()}"}
+    row["warnings"] = [w for w in row.get("warnings") or [] if w not in caught] + caught
     row.pop("input", None)
     text = Path(task.output + ".txt")
     if row["status"] == "ok" and not sbm_job_params(params)["text"] and text.is_file():

@@ -24,6 +24,8 @@ import pytest
 from click.testing import CliRunner
 
 import fourtex
+from fourtex.batch import jobs
+from fourtex.batch.discover import Task
 from fourtex.cli.main import main
 from fourtex.formats.integrity import verify_bundle
 from fourtex.io.files import walk
@@ -390,6 +392,16 @@ def test_warnings_print_on_one_line(tmp_path, monkeypatch):
     r = invoke(["spectrum", BRICK, "-o", tmp_path / "s"])
     assert r.exit_code == 1
     assert r.output == "warning: overflow encountered in exp\nerror: x: stop here\n", r.output
+
+
+def test_warnings_in_batch_jobs_go_to_their_row(tmp_path, monkeypatch):
+    def noisy(task, params, **kwargs):
+        warnings.warn("invalid value encountered in divide", RuntimeWarning, stacklevel=1)
+        return {"status": "ok", "warnings": []}
+
+    monkeypatch.setattr(jobs, "preprocess_job", noisy)
+    row = jobs.preprocess_task(Task("a\nb.png", str(tmp_path / "a.ftex")), 1, params={})
+    assert row["warnings"] == ['"a\\nb.png": invalid value encountered in divide']
 
 
 def test_verify_names_the_bad_key_of_a_present_sbm_file(tmp_path):
