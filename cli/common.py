@@ -320,7 +320,8 @@ def check_scene_file(path) -> None:
         with open_regular(path) as f:
             size = os.fstat(f.fileno()).st_size
     except FourtexError as e:
-        raise CommandError(str(e), EXIT_USAGE) from None
+        reason = "scene file not found" if e.reason == "no such file" else e.reason
+        raise CommandError(f"{show_path(path)}: {reason}", EXIT_USAGE) from None
     if size > MAX_SCENE_BYTES:
         raise CommandError(f"{show_path(path)}: {size:,} bytes, more than a scene may have ({MAX_SCENE_BYTES:,})",
                            EXIT_USAGE)

@@ -35,18 +35,14 @@ from fourtex.formats.validate import (
 )
 from fourtex.io.atomic import atomic_dir
 from fourtex.io.files import library_path, open_regular
-from fourtex.io.images import oiio_error, verify_written, write_levels
+from fourtex.io.images import LAYOUT_CHANNEL_NAMES, oiio_error, verify_written, write_levels
 
 FORMAT_NAME = BUNDLE_FORMAT
 FORMAT_VERSION = BUNDLE_FORMAT_VERSION
 TILE = 64
-#: mip.exr's channel names by (channels, alpha last): names OpenImageIO reads back in this
-#: order, marking alpha exactly when there is one (docs/formats.md, "Channel layouts").
-#: OpenEXR stores channels sorted by name and OpenImageIO reorders R, G, B, A first, so
-#: arbitrary names (a file's "foo, bar") would not keep their order.
-CHANNEL_NAMES = {(1, False): ("Y",), (2, False): ("R", "G"), (3, False): ("R", "G", "B"),
-                 (4, False): ("R", "G", "B", "W"), (1, True): ("A",), (2, True): ("Y", "A"),
-                 (3, True): ("R", "G", "A"), (4, True): ("R", "G", "B", "A")}
+#: mip.exr's channel names by (channels, alpha last): fourtex.io.images.LAYOUT_CHANNEL_NAMES,
+#: names OpenImageIO reads back in order, marking alpha exactly when there is one.
+CHANNEL_NAMES = LAYOUT_CHANNEL_NAMES
 
 
 @dataclass

@@ -271,6 +271,14 @@ def _premultiply(px, alpha_idx: int, *, straight: bool) -> str:
     return "premultiplied-by-fourtex"
 
 
+#: Channel names by (channels, alpha last): names OpenImageIO reads back in this order (OpenEXR
+#: stores channels sorted by name and OpenImageIO moves R, G, B, A first, so other names would not
+#: keep their order), marking alpha exactly when there is one (an EXR's alpha is the channel named
+#: A). docs/formats.md, "Channel layouts"; bundles' mip.exr use them too.
+LAYOUT_CHANNEL_NAMES = {(1, False): ("Y",), (2, False): ("R", "G"), (3, False): ("R", "G", "B"),
+                        (4, False): ("R", "G", "B", "W"), (1, True): ("A",), (2, True): ("Y", "A"),
+                        (3, True): ("R", "G", "A"), (4, True): ("R", "G", "B", "A")}
+
 #: Formats whose channel count decides alpha (2 = grey + alpha, 4 = RGBA): a 2- or 4-channel
 #: image without alpha cannot be stored in them.
 _ALPHA_BY_COUNT = (".png", ".tga", ".bmp", ".jpg", ".jpeg", ".webp")
@@ -348,8 +356,7 @@ def write_image(path, pixels: np.ndarray, *, encoding: str = "auto", dtype: str 
     spec = oiio.ImageSpec(w, h, nch, dtype)
     spec.attribute("DateTime", "")  # no timestamp: same input, same bytes
     spec.alpha_channel = nch - 1 if has_alpha else -1  # ImageSpec makes the 4th of 4 alpha by default
-    if not has_alpha and nch == 4:
-        spec.channelnames = ("R", "G", "B", "W")  # not "A": an EXR reader takes the channel named A as alpha
+    spec.channelnames = LAYOUT_CHANNEL_NAMES[nch, has_alpha]  # an EXR reader finds alpha by its name, A
     if has_alpha and straight:
         spec.attribute("oiio:UnassociatedAlpha", 1)
     with atomic_path(path) as tmp:
