@@ -382,7 +382,8 @@ def write_sbm_text(path, levels: list[SBMLevel], meta: dict) -> None:
         f.write(f"# fourtex SBM text export, format version {VERSION}\n".encode())
         src = meta.get("source", {})
         # a source name that is not UTF-8 is written as its own bytes (incremental runs compare them so)
-        f.write(f"# source: {src.get('name', '?')} sha256 {src.get('sha256', '?')}\n".encode("utf-8", "surrogateescape"))
+        line = f"# source: {src.get('name', '?')} sha256 {src.get('sha256', '?')}\n"
+        f.write(line.encode("utf-8", "surrogateescape"))
         params = json.dumps(meta.get("params", {}), sort_keys=True, separators=(",", ":"))
         f.write(f"# params: {params}\n".encode("utf-8"))
         for lv in levels:

@@ -106,7 +106,7 @@ class Check:
 
     @property
     def problems(self) -> list[str]:
-        """One line per error (``"mip.exr: missing"``, ``"manifest.json: levels[2]: ..."``, ``"header: format: ..."``)."""
+        """One line per error: ``"mip.exr: missing"``, ``"manifest.json: levels[2]: ..."``, ``"header: x: ..."``."""
         return [self.line(e) for e in self.errors]
 
     def line(self, e: FormatError) -> str:
