@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 
 import click
@@ -10,16 +9,10 @@ import click
 from fourtex.analysis.report import text_table
 from fourtex.analysis.rows import RowContext, choose_rows
 from fourtex.analysis.suites import suite_for
-from fourtex.cli.common import check_output_dir, parse_size
-from fourtex.core.errors import FourtexError
+from fourtex.cli.common import check_output_dir, check_scene_file, fail, handle_errors, parse_size, usage_errors
+from fourtex.core.errors import FourtexError, show_path
 from fourtex.io.atomic import atomic_group
 from fourtex.preview.scene import load_scene
-
-
-def _error(message: str, code: int):
-    click.echo(f"error: {message}", err=True)
-    sys.exit(code)
-
 
 #: --quick renders at most this many pixels on the long side (keeping the aspect ratio).
 QUICK_SIZE = 128
@@ -44,6 +37,7 @@ MAX_FRAMES = 64
               help="Only these rows (and the truths): comma-separated globs over row labels and filter "
                    "names, chosen from the suite's whole table even with --quick, e.g. 'ewa,fourier n=*'.")
 @click.option("-q", "--quiet", is_flag=True, help="No progress bar and no output but errors.")
+@handle_errors
 def compare(scene, out_dir, runs, frames, size, quick, row_patterns, quiet):
     """Compare trilinear, EWA, Fourier sweeps and OpenImageIO against the reference on SCENE.
 
@@ -55,44 +49,41 @@ def compare(scene, out_dir, runs, frames, size, quick, row_patterns, quiet):
 
     Example: fourtex compare samples/scenes/slope.toml -o out/slope --size 256x256
 
-    Exit status: 0 ok, 2 bad scene or arguments (an unknown --rows pattern), 1 any other failure.
+    Exit status: 0 ok, 2 bad scene or arguments (an unknown --rows pattern), 1 any other
+    failure, 130 interrupted (SIGINT, SIGTERM; no output written).
     """
     check_output_dir(out_dir)
     runs = runs if runs is not None else (1 if quick else 3)
     frames = frames if frames is not None else (2 if quick else 4)
+    check_scene_file(scene)
     try:
-        sc = load_scene(scene, size=size)
-    except FourtexError as e:
-        _error(str(e), 2)
+        with usage_errors():
+            sc = load_scene(scene, size=size)
     except OSError as e:
-        _error(f"{scene}: {e}", 2)
+        fail(f"{show_path(scene)}: {e.strerror or e}", 2)
     if quick and size is None:
         w, h = sc.size
         if max(w, h) > QUICK_SIZE:
             f = QUICK_SIZE / max(w, h)
             sc = sc.with_size((max(1, round(w * f)), max(1, round(h * f))))
-    suite = suite_for(sc)
-    rows = None
-    if row_patterns is not None:
-        try:
+
+    with usage_errors():  # a bad scene value found while rendering, or an unknown --rows pattern: exit 2
+        suite = suite_for(sc)
+        rows = None
+        if row_patterns is not None:
             rows = choose_rows(suite.rows, RowContext.for_scene(sc), row_patterns.split(","))
-        except ValueError as e:
-            _error(str(e), 2)
-    try:
         result = suite.run(sc, runs=runs, frames=frames, quick=quick, rows=rows, progress=False if quiet else None)
-    except FourtexError as e:
-        _error(str(e), 2)
-    except Exception as e:  # noqa: BLE001 - exit 1 with a message, not a traceback
-        _error(f"compare failed: {type(e).__name__}: {e}", 1)
     try:
         with atomic_group():  # every output, or none
-            written = suite.write(result, out_dir, scene_name=scene.name, runs=runs, frames=frames)
-    except (OSError, FourtexError) as e:
-        _error(f"cannot write {out_dir}: {e}", 1)
+            written = suite.write(result, out_dir, scene_name=show_path(scene.name), runs=runs, frames=frames)
+    except FourtexError as e:
+        fail(f"cannot write {show_path(out_dir)}: {e}")
+    except OSError as e:
+        fail(f"cannot write {show_path(e.filename or out_dir)}: {e.strerror or e}")
     if quiet:
         return
     for line in text_table(result.rows):
         click.echo(line)
     for message in getattr(result, "messages", []):
         click.echo(f"note: {message}")
-    click.echo(f"wrote {len(written)} files to {out_dir}; open {Path(out_dir) / 'report.html'}")
+    click.echo(f"wrote {len(written)} files to {show_path(out_dir)}; open {show_path(Path(out_dir) / 'report.html')}")

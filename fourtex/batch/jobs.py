@@ -13,6 +13,7 @@ from __future__ import annotations
 import os
 import time
 import traceback
+import warnings
 from contextlib import contextmanager
 from pathlib import Path
 
@@ -25,13 +26,13 @@ from fourtex.batch.incremental import bundle_identity, sbm_header_params, sbm_jo
 from fourtex.bump.normals import load_normal_input, plausibility_warning
 from fourtex.bump.sbm import sbm_pyramid
 from fourtex.core.constants import DEFAULT_BUNDLE_COMPRESSION
-from fourtex.core.errors import FourtexError
+from fourtex.core.errors import FourtexError, show_path
 from fourtex.core.params import PreprocessParams, SBMParams
 from fourtex.formats.bundle import write_bundle
 from fourtex.formats.integrity import INTEGRITY_KEY, sbm_arrays_sha256
 from fourtex.formats.sbmfile import write_sbm, write_sbm_text
 from fourtex.io.hashing import sha256_file
-from fourtex.io.images import read_image
+from fourtex.io.images import image_size, read_image
 from fourtex.preprocess.pipeline import preprocess_image
 
 #: Defaults of the `sbm_job` parameters (also the CLI defaults).
@@ -88,6 +89,7 @@ def preprocess_job(task: Task, params: PreprocessParams, *, colorspace: str = "a
         identity = bundle_identity(p, colorspace=colorspace, normal_map=task.normal_map, sbm=sbm_params,
                                    compression=compression)
         t_read = time.perf_counter()
+        p.check_resources(*image_size(task.source))  # the memory estimate, from the header: before any work
         digest = sha256_file(task.source)
         image = read_image(task.source, colorspace=colorspace, data=task.normal_map)
         row["timings"]["read"] = time.perf_counter() - t_read
@@ -95,8 +97,8 @@ def preprocess_job(task: Task, params: PreprocessParams, *, colorspace: str = "a
         row["timings"].update(result.timings)
         source = {"path": os.path.abspath(task.source), "sha256": digest,
                   "colorspace": image.colorspace, "alpha": image.alpha,
-                  "alpha_channel": image.alpha_channel, "format": image.source_format,
-                  "channel_names": list(image.channel_names)}
+                  "alpha_channel": image.file_alpha_channel, "format": image.source_format,
+                  "channel_names": list(image.file_channel_names)}
         extra = {}
         if task.normal_map:
             extra = _sbm_writer(task.source, {k: v for k, v in (sbm_params or {}).items() if k != "text"})
@@ -108,8 +110,14 @@ def preprocess_job(task: Task, params: PreprocessParams, *, colorspace: str = "a
                    memory_multiple=manifest["memory"]["total_multiple"])
     except FourtexError as e:
         row["error"] = str(e) if e.path == task.source else f"{task.source}: {e}"
-    except (ValueError, OSError, MemoryError) as e:
-        row["error"] = f"{task.source}: {type(e).__name__}: {e}"
+    except ValueError as e:  # parameters the texture cannot take (its size, its values)
+        row["error"] = f"{show_path(task.source)}: {e}"
+    except OSError as e:
+        where = f" ({show_path(e.filename)})" if e.filename and e.filename != task.source else ""
+        row["error"] = f"{show_path(task.source)}: {e.strerror or e}{where}"
+    except MemoryError:
+        row["error"] = (f"{show_path(task.source)}: out of memory (more than this machine, its cgroup or "
+                        f"`ulimit -v` allows; the estimate before the work said it would fit)")
     except Exception as e:  # a bug must not stop the batch either; keep the trace
         row["error"] = f"{task.source}: internal error: {e!r}\n{traceback.format_exc()}"
     finally:
@@ -156,6 +164,7 @@ def sbm_job(path, out_path, params: dict | None = None) -> dict:
     p = sbm_job_params(params)
     row = {"input": str(path), "output": str(out_path), "status": "failed", "seconds": 0.0, "error": None,
            "warnings": []}
+    writing = str(path)
     try:
         src = load_normal_input(path, input=p["input"], height_scale=p["height_scale"])
         learn = SBMParams(vectors=p["vectors"], seed=p["seed"], max_cycles=p["max_cycles"],
@@ -171,15 +180,16 @@ def sbm_job(path, out_path, params: dict | None = None) -> dict:
                          for s in result.stats],
             INTEGRITY_KEY: {"arrays_sha256": sbm_arrays_sha256(result.levels)},
         }
+        writing = str(out_path)
         write_sbm(out_path, result.levels, meta)
         text_out = None
         if p["text"]:
-            text_out = str(out_path) + ".txt"
+            text_out = writing = str(out_path) + ".txt"  # a failure now is the export's, not the .sbm's
             write_sbm_text(text_out, result.levels, meta)
     except FourtexError as e:
         row["error"] = str(e)
     except OSError as e:
-        row["error"] = f"{out_path}: cannot write ({e.strerror or e})"
+        row["error"] = f"{show_path(writing)}: cannot write ({e.strerror or e})"
     else:
         h, w = src.normals.shape[:2]
         if src.n_replaced:
@@ -196,12 +206,31 @@ def sbm_job(path, out_path, params: dict | None = None) -> dict:
     return row
 
 
+@contextmanager
+def warnings_into(row_warnings: list, source: str, limit: int = 5):
+    """Python warnings raised in the block become ``<source>: <message>`` entries of a row's ``warnings``.
+
+    In a worker process they were printed with their source lines to the terminal
+    (issue 23); in the row they reach the report and the parent's ``warning:`` lines.
+    """
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("default")
+        yield
+    for w in caught:
+        text = f"{show_path(source)}: {w.message}"
+        if text not in row_warnings and len(row_warnings) < limit:
+            row_warnings.append(text)
+
+
 def preprocess_task(task: Task, threads: int, *, params: dict, colorspace: str = "auto", sbm: dict | None = None,
                     compression: str | None = None) -> dict:
     """The ``preprocess`` batch job: :func:`preprocess_job` with ``threads`` threads."""
-    with threads_for_job(threads):
-        return preprocess_job(task, PreprocessParams.from_dict(params), colorspace=colorspace, workers=threads,
-                              sbm_params=sbm, compression=compression)
+    caught: list = []
+    with threads_for_job(threads), warnings_into(caught, task.source):
+        row = preprocess_job(task, PreprocessParams.from_dict(params), colorspace=colorspace, workers=threads,
+                             sbm_params=sbm, compression=compression)
+    row["warnings"] = list(row.get("warnings") or []) + caught
+    return row
 
 
 def sbm_task(task: Task, threads: int, *, params: dict) -> dict:
@@ -210,12 +239,14 @@ def sbm_task(task: Task, threads: int, *, params: dict) -> dict:
     A stale text export (``<output>.txt`` of an older SBM file) is removed when the SBM
     file is rewritten without ``text``.
     """
-    with threads_for_job(threads):
+    caught: list = []
+    with threads_for_job(threads), warnings_into(caught, task.source):
         try:
             row = sbm_job(task.source, task.output, params)
         except Exception as e:  # keep going: one bad file must not stop the batch
             return {"status": "failed", "error": f"{task.source}: internal error {type(e).__name__}: {e}\n"
                                                  f"{traceback.format_exc()}"}
+    row["warnings"] = [w for w in row.get("warnings") or [] if w not in caught] + caught
     row.pop("input", None)
     text = Path(task.output + ".txt")
     if row["status"] == "ok" and not sbm_job_params(params)["text"] and text.is_file():

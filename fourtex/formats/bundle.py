@@ -14,7 +14,8 @@ an interrupted or failed run never leaves a half-written bundle.
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass, field
+from contextlib import contextmanager
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -25,24 +26,23 @@ from fourtex.core.constants import BUNDLE_COMPRESSIONS, BUNDLE_FORMAT, BUNDLE_FO
 from fourtex.core.errors import FourtexError
 from fourtex.core.params import PreprocessParams
 from fourtex.formats.gpu_layout import FrequencySets, from_gpu_image, texels_per_frequency, to_gpu_image
-from fourtex.formats.integrity import INTEGRITY_KEY, record_files
+from fourtex.formats.integrity import INTEGRITY_KEY, check_bundle, read_bundle_manifest, record_files, seal_manifest
 from fourtex.formats.validate import (
-    MAX_JSON_BYTES,
     FormatError,
-    parse_json,
     validate_freqsets_spec,
     validate_freqsets_values,
-    validate_manifest,
     validate_mip_levels,
 )
 from fourtex.io.atomic import atomic_dir
-from fourtex.io.files import open_regular
-from fourtex.io.images import verify_written, write_levels
+from fourtex.io.files import library_path, open_regular
+from fourtex.io.images import LAYOUT_CHANNEL_NAMES, oiio_error, verify_written, write_levels
 
 FORMAT_NAME = BUNDLE_FORMAT
 FORMAT_VERSION = BUNDLE_FORMAT_VERSION
 TILE = 64
-_CHANNEL_NAMES = {1: ["Y"], 2: ["Y", "A"], 3: ["R", "G", "B"], 4: ["R", "G", "B", "A"]}
+#: mip.exr's channel names by (channels, alpha last): fourtex.io.images.LAYOUT_CHANNEL_NAMES,
+#: names OpenImageIO reads back in order, marking alpha exactly when there is one.
+CHANNEL_NAMES = LAYOUT_CHANNEL_NAMES
 
 
 @dataclass
@@ -149,8 +149,11 @@ COMPRESSIONS = BUNDLE_COMPRESSIONS
 DEFAULT_COMPRESSION = DEFAULT_BUNDLE_COMPRESSION
 
 
-def write_mip_exr(path, levels: list, *, compression: str = DEFAULT_COMPRESSION) -> None:
+def write_mip_exr(path, levels: list, *, compression: str = DEFAULT_COMPRESSION, alpha: bool | None = None) -> None:
     """Write levels as one tiled, MIP-mapped float32 EXR (TextureSystem-ready), checked and read back.
+
+    ``alpha``: the last channel is alpha (default: when there are 2 or 4 channels, the
+    convention of arrays without a recorded alpha).
 
     Raises
     ------
@@ -158,13 +161,13 @@ def write_mip_exr(path, levels: list, *, compression: str = DEFAULT_COMPRESSION)
         A failed write (disk full, file-size limit) or a file that reads back different.
     """
     nch = levels[0].shape[2]
+    alpha = nch in (2, 4) if alpha is None else bool(alpha)
     specs, data = [], []
     for lv in levels:
         spec = oiio.ImageSpec(lv.shape[1], lv.shape[0], nch, "float")
         spec.tile_width = spec.tile_height = TILE
-        spec.channelnames = tuple(_CHANNEL_NAMES[nch])
-        if nch in (2, 4):
-            spec.alpha_channel = nch - 1
+        spec.channelnames = CHANNEL_NAMES[nch, alpha]
+        spec.alpha_channel = nch - 1 if alpha else -1
         spec.attribute("textureformat", "Plain Texture")
         spec.attribute("wrapmodes", "periodic,periodic")
         spec.attribute("compression", compression)
@@ -201,6 +204,16 @@ def _float32(a: np.ndarray, path) -> np.ndarray:
     return out
 
 
+def _alpha_last(result):
+    """``result`` with alpha moved to the last channel (bundles store alpha last, or none); as is if it is."""
+    nch, a = result.channels, result.alpha_channel
+    if a < 0 or a == nch - 1:
+        return result
+    order = [c for c in range(nch) if c != a] + [a]
+    sets = replace(result.sets, coef=result.sets.coef[..., order])
+    return replace(result, levels=[lv[..., order] for lv in result.levels], sets=sets, alpha_channel=nch - 1)
+
+
 def write_bundle(result, bundle_dir, *, source: dict, extra_files: dict | None = None,
                  identity: dict | None = None, compression: str = DEFAULT_COMPRESSION) -> dict:
     """Write a bundle atomically; returns the manifest.
@@ -211,23 +224,29 @@ def write_bundle(result, bundle_dir, *, source: dict, extra_files: dict | None =
     (:mod:`fourtex.formats.integrity`), so a damaged bundle is told from a good one.
     """
     bundle_dir = Path(bundle_dir)
+    result = _alpha_last(result)
     manifest = build_manifest(result, source=source)
     if identity is not None:
         manifest["identity"] = identity  # what an incremental run compares
     with atomic_dir(bundle_dir) as tmp:
-        write_mip_exr(tmp / "mip.exr", result.levels, compression=compression)
+        write_mip_exr(tmp / "mip.exr", result.levels, compression=compression, alpha=result.alpha_channel >= 0)
         gpu = to_gpu_image(result.sets)
         write_plain_exr(tmp / "freqsets.exr", gpu, compression=compression)
         for name, writer in (extra_files or {}).items():
             writer(tmp / name)
             manifest["files"][Path(name).stem] = name
         manifest[INTEGRITY_KEY] = record_files(tmp, sorted(manifest["files"].values()))
+        seal_manifest(manifest)  # its own digest last: an edited manifest is damage (issue 23)
         (tmp / "manifest.json").write_text(json.dumps(manifest, indent=1, allow_nan=False) + "\n")
+        # Never swap in a bundle the loader would refuse (the old one stays): its own check, sizes only.
+        written = check_bundle(tmp, hashes=False)
+        if not written.ok:
+            raise FourtexError(f"the bundle written would not load ({written.describe()}); the old one is kept")
     return manifest
 
 
 def read_manifest(bundle_dir) -> dict:
-    """The validated manifest of a bundle (see :func:`fourtex.formats.validate.validate_manifest`).
+    """The validated manifest of a bundle (see :func:`fourtex.formats.integrity.read_bundle_manifest`).
 
     Raises
     ------
@@ -235,41 +254,23 @@ def read_manifest(bundle_dir) -> dict:
         Not a bundle, an unreadable or corrupt manifest, a newer format version, or a
         manifest that does not follow the schema; names the file and the key.
     """
-    manifest, _ = _read_manifest(bundle_dir)
+    manifest, _ = read_bundle_manifest(bundle_dir)
     return manifest
 
 
-def _read_manifest(bundle_dir):
-    path = Path(bundle_dir) / "manifest.json"
-    try:
-        with open_regular(path) as f:
-            raw = f.read(MAX_JSON_BYTES + 1)
-    except FourtexError as e:
-        if e.reason == "no such file":
-            raise FormatError("not a fourtex bundle (no manifest.json)", str(bundle_dir)) from None
-        raise FormatError(e.reason, str(path)) from None
-    except OSError as e:
-        raise FormatError(f"unreadable manifest ({e.strerror or e})", str(path)) from None
-    manifest = parse_json(raw, str(path), "manifest")
-    if manifest.get("format") != FORMAT_NAME:
-        raise FormatError(f"not a fourtex bundle (format {manifest.get('format')!r})", str(path), "format")
-    version = manifest.get("format_version")
-    if isinstance(version, bool) or not isinstance(version, int) or version < 1:
-        raise FormatError(f"expected an integer >= 1, got {version!r}", str(path), "format_version")
-    if version > FORMAT_VERSION:
-        raise FormatError(f"bundle format version {version} is newer than this fourtex reads ({FORMAT_VERSION})",
-                          str(path), "format_version")
-    return manifest, validate_manifest(manifest, str(path))
-
-
+@contextmanager
 def _open_exr(path: Path):
-    """An ImageInput on a regular file (a FIFO or device named in the manifest never blocks)."""
+    """An ImageInput on a regular file (a FIFO or device named in the manifest never blocks), closed after."""
     with open_regular(path):
         pass
-    inp = oiio.ImageInput.open(str(path))
-    if inp is None:
-        raise FormatError(f"unreadable ({oiio.geterror()})", str(path))
-    return inp
+    with library_path(path) as lib:  # also for a bundle path that is not UTF-8
+        inp = oiio.ImageInput.open(lib)
+        if inp is None:
+            raise FormatError(f"unreadable ({oiio_error() or 'not an OpenEXR file'})", str(path))
+        try:
+            yield inp
+        finally:
+            inp.close()
 
 
 def _level_specs(inp) -> list:
@@ -281,42 +282,44 @@ def _level_specs(inp) -> list:
 
 
 def _read_levels(path: Path, sizes: list, nch: int) -> list:
-    inp = _open_exr(path)
-    try:
+    with _open_exr(path) as inp:
         validate_mip_levels(_level_specs(inp), sizes, nch, str(path))
         levels = []
         for level, (w, h) in enumerate(sizes):
             px = inp.read_image(0, level, 0, nch, "float") if inp.seek_subimage(0, level) else None
             if px is None:
-                raise FormatError(f"unreadable MIP level {level} ({inp.geterror()})", str(path))
+                raise FormatError(f"unreadable MIP level {level} ({oiio_error(inp)})", str(path))
             lv = np.asarray(px, dtype=np.float64).reshape(h, w, nch)
             if not np.all(np.isfinite(lv)):
                 raise FormatError("non-finite texels", str(path), f"level {level}")
             levels.append(lv)
-    finally:
-        inp.close()
     return levels
 
 
 def _read_freqsets(path: Path, rows: int, texels: int) -> np.ndarray:
-    inp = _open_exr(path)
-    try:
+    with _open_exr(path) as inp:
         validate_freqsets_spec(inp.spec(), rows, texels, str(path))
         px = inp.read_image(0, 0, 0, 4, "float")
         if px is None:
-            raise FormatError(f"unreadable ({inp.geterror()})", str(path))
-    finally:
-        inp.close()
+            raise FormatError(f"unreadable ({oiio_error(inp)})", str(path))
     return np.asarray(px, dtype=np.float32).reshape(rows, texels, 4)
 
 
-def load_bundle(path) -> Bundle:
+def load_bundle(path, *, verify: bool = True) -> Bundle:
     """Read a bundle written by ``fourtex preprocess``, validating it before reading any array.
+
+    The bundle first goes through :func:`fourtex.formats.integrity.check_bundle`, the check
+    ``fourtex verify`` runs: the manifest's schema, consistency and digest, and every
+    file's recorded size and (with ``verify``, the default: hashing costs about 6 % of a
+    load) SHA-256. A bundle that check calls damaged is refused with its first problem,
+    so nothing is read from a copied-in, truncated or extended file.
 
     Parameters
     ----------
     path : str or Path
         The ``.ftex`` folder (or its ``manifest.json``).
+    verify : bool
+        Hash the files against the manifest's records (sizes are always checked).
 
     Returns
     -------
@@ -327,13 +330,16 @@ def load_bundle(path) -> Bundle:
     Raises
     ------
     FormatError
-        A missing, corrupt or inconsistent manifest, ``mip.exr`` or ``freqsets.exr``
-        (names the file, the key and the reason).
+        A missing, corrupt, inconsistent or edited manifest; a missing, resized or
+        changed ``mip.exr``, ``freqsets.exr`` or ``normals.sbm`` (names the file, the
+        key and the reason).
     """
     path = Path(path)
     if path.name == "manifest.json":
         path = path.parent
-    manifest, (params, sizes, bins, counts) = _read_manifest(path)
+    check = check_bundle(path, hashes=verify)
+    check.raise_first()
+    manifest, (params, sizes, bins, counts) = check.header, check.layout
     nch = manifest["channels"]
     files = manifest["files"]
     levels = _read_levels(path / files["mip"], sizes, nch)
