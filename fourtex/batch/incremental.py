@@ -23,17 +23,11 @@ from fourtex import __version__
 from fourtex.batch.discover import Task
 from fourtex.core.constants import BUNDLE_FORMAT_VERSION
 from fourtex.core.errors import FourtexError
-from fourtex.core.params import DEFAULT_MAX_CYCLES, DEFAULT_MAX_SAMPLES, PreprocessParams, SBMParams
+from fourtex.core.params import PreprocessParams, SBMJobParams
 from fourtex.formats.integrity import read_manifest_json, verify_bundle, verify_sbm
 from fourtex.formats.sbmfile import VERSION as SBM_VERSION
 from fourtex.formats.sbmfile import read_sbm_header
 from fourtex.io.hashing import sha256_file
-
-#: The options of one SBM job (``fourtex sbm``'s, and the SBM file in a normal-map bundle).
-SBM_JOB_DEFAULTS = {"vectors": "auto", "seed": 0, "max_cycles": DEFAULT_MAX_CYCLES,
-                    "max_samples": DEFAULT_MAX_SAMPLES, "learn_from": "continuous", "input": "auto", "height_scale": 1.0,
-                    "text": False}
-
 
 @dataclass(frozen=True)
 class Plan:
@@ -60,11 +54,11 @@ class Plan:
 
 
 def sbm_job_params(params: dict | None = None) -> dict:
-    """Every option of an SBM job: `SBM_JOB_DEFAULTS` updated by ``params`` (ValueError for unknown keys)."""
-    unknown = set(params or {}) - set(SBM_JOB_DEFAULTS)
-    if unknown:
-        raise ValueError(f"unknown sbm_job parameters {sorted(unknown)}")
-    return {**SBM_JOB_DEFAULTS, **(params or {})}
+    """Every option of an SBM job as a plain dict: :class:`SBMJobParams` (its defaults) updated by ``params``.
+
+    Raises ValueError for unknown keys and values out of bounds.
+    """
+    return SBMJobParams.from_dict(params).to_dict()
 
 
 def sbm_header_params(params: dict, kind: str) -> dict:
@@ -73,12 +67,11 @@ def sbm_header_params(params: dict, kind: str) -> dict:
     `SBMParams.to_dict` of the learning options, plus ``input``, plus ``height_scale``
     for height maps (normal maps do not use it, so changing it leaves them up to date).
     """
-    p = sbm_job_params(params)
-    out = SBMParams(vectors=p["vectors"], seed=p["seed"], max_cycles=p["max_cycles"],
-                    max_samples=p["max_samples"], learn_from=p["learn_from"]).to_dict()
-    out["input"] = p["input"]
+    p = SBMJobParams.from_dict(params)
+    out = p.learning().to_dict()
+    out["input"] = p.input
     if kind == "height":
-        out["height_scale"] = float(p["height_scale"])
+        out["height_scale"] = float(p.height_scale)
     return out
 
 

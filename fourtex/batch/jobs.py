@@ -26,7 +26,7 @@ from fourtex.bump.normals import load_normal_input, plausibility_warning
 from fourtex.bump.sbm import sbm_pyramid
 from fourtex.core.constants import DEFAULT_BUNDLE_COMPRESSION
 from fourtex.core.errors import FourtexError
-from fourtex.core.params import PreprocessParams, SBMParams
+from fourtex.core.params import PreprocessParams, SBMJobParams
 from fourtex.formats.bundle import write_bundle
 from fourtex.formats.integrity import INTEGRITY_KEY, sbm_arrays_sha256
 from fourtex.formats.sbmfile import write_sbm, write_sbm_text
@@ -158,8 +158,7 @@ def sbm_job(path, out_path, params: dict | None = None) -> dict:
            "warnings": []}
     try:
         src = load_normal_input(path, input=p["input"], height_scale=p["height_scale"])
-        learn = SBMParams(vectors=p["vectors"], seed=p["seed"], max_cycles=p["max_cycles"],
-                          max_samples=p["max_samples"], learn_from=p["learn_from"])
+        learn = SBMJobParams.from_dict(p).learning()
         result = sbm_pyramid(src.normals, params=learn)
         meta = {
             "fourtex_version": __version__,

@@ -23,6 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from fourtex.core.errors import FourtexError
+from fourtex.core.params import SBM_INPUTS
 from fourtex.io.hashing import sha256_file
 from fourtex.io.images import read_image
 
@@ -32,7 +33,7 @@ from fourtex.io.images import read_image
 #: and far below the length of any real encoded unit vector (>= 1 - sqrt(3)/255).
 ZERO_LENGTH = 0.01
 
-INPUT_KINDS = ("auto", "height", "normal")
+INPUT_KINDS = SBM_INPUTS  # what an SBM job reads its input as (fourtex.core.params)
 
 #: A tangent-space normal map stores unit vectors: the mean of ``| |2c - 1| - 1 |`` is about
 #: 0.004 for 8-bit quantisation and stays below 0.05 with lossy compression; a photograph's

@@ -344,3 +344,64 @@ class SBMParams(_Fields):
 
 def _is_integer(x) -> bool:
     return not isinstance(x, bool) and (isinstance(x, int) or (hasattr(x, "dtype") and x.dtype.kind in "iu"))
+
+
+#: What an SBM job reads its input as: guessed from the file, a height map or a normal map.
+SBM_INPUTS = ("auto", "height", "normal")
+_SBM_DEFAULTS = SBMParams()
+
+
+@dataclass(frozen=True)
+class SBMJobParams(_Fields):
+    """The options of one SBM job: ``fourtex sbm``'s, and the SBM file of a normal-map bundle.
+
+    The learning options a job exposes (their defaults are :class:`SBMParams`'), plus what
+    the job reads and writes. Jobs travel to workers as plain dicts (:meth:`to_dict`).
+
+    Attributes
+    ----------
+    vectors, seed, max_cycles, max_samples, learn_from
+        As :class:`SBMParams`.
+    input : {"auto", "height", "normal"}
+        How the input file is read (``auto``: guessed from the file).
+    height_scale : float in [0, MAX_HEIGHT_SCALE]
+        Texels of displacement per unit height (height maps only).
+    text : bool
+        Also write the text export ``<output>.txt``.
+    """
+
+    vectors: str | int = _SBM_DEFAULTS.vectors
+    seed: int = _SBM_DEFAULTS.seed
+    max_cycles: int = _SBM_DEFAULTS.max_cycles
+    max_samples: int = _SBM_DEFAULTS.max_samples
+    learn_from: str = _SBM_DEFAULTS.learn_from
+    input: str = "auto"
+    height_scale: float = 1.0
+    text: bool = False
+
+    def __post_init__(self):
+        learning = self.learning()  # validates the learning options
+        object.__setattr__(self, "vectors", learning.vectors)
+        if self.input not in SBM_INPUTS:
+            raise ValueError(f"input must be one of {SBM_INPUTS}, got {_short(self.input)}")
+        object.__setattr__(self, "height_scale", check_height_scale(self.height_scale))
+        if not isinstance(self.text, bool):
+            raise ValueError(f"text must be true or false, got {_short(self.text)}")
+
+    def learning(self) -> SBMParams:
+        """The :class:`SBMParams` of these options (the rest at their defaults)."""
+        return SBMParams(vectors=self.vectors, seed=self.seed, max_cycles=self.max_cycles,
+                         max_samples=self.max_samples, learn_from=self.learn_from)
+
+    @classmethod
+    def from_dict(cls, params: dict | None = None, **overrides) -> "SBMJobParams":
+        """From a mapping plus keyword overrides; ValueError naming unknown keys."""
+        merged = {**(params or {}), **overrides}
+        unknown = set(merged) - {f.name for f in fields(cls)}
+        if unknown:
+            raise ValueError(f"unknown sbm_job parameters {sorted(unknown)}")
+        return cls(**merged)
+
+    def to_dict(self) -> dict:
+        """Plain JSON values, one key per field."""
+        return asdict(self)

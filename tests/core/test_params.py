@@ -5,7 +5,7 @@ import math
 import pytest
 
 from fourtex.core import params as P
-from fourtex.core.params import PreprocessParams, SBMParams, check_bin_width, check_height_scale
+from fourtex.core.params import PreprocessParams, SBMJobParams, SBMParams, check_bin_width, check_height_scale
 
 BAD = [math.nan, math.inf, -math.inf, 1e300, -1, 0, 10**400, True, "1", None]
 
@@ -72,3 +72,27 @@ def test_check_resources_refuses_before_any_work():
     with pytest.raises(ValueError, match="entries"):
         p.check_resources(4096, 4096, 4)
     PreprocessParams().check_resources(1024, 1024, 4)
+
+
+def test_sbm_job_defaults_are_the_learning_dataclass_defaults():
+    # issue 19 item 4 / issue 21: one place for the SBM defaults (no untyped dict beside SBMParams)
+    job, learning = SBMJobParams(), SBMParams()
+    for name in ("vectors", "seed", "max_cycles", "max_samples", "learn_from"):
+        assert getattr(job, name) == getattr(learning, name), name
+    assert job.learning() == learning
+    assert (job.input, job.height_scale, job.text) == ("auto", 1.0, False)
+    assert SBMJobParams.from_dict(job.to_dict()) == job
+
+
+@pytest.mark.parametrize("field,bad,message", [
+    ("input", "heights", "input must be one of"),
+    ("height_scale", -1.0, "height_scale must be in"),
+    ("text", "yes", "text must be true or false"),
+    ("vectors", 0, "vectors must be in 1..256"),
+    ("max_cycles", 0, "max_cycles must be an integer"),
+])
+def test_sbm_job_bounds(field, bad, message):
+    with pytest.raises(ValueError, match=message):
+        SBMJobParams(**{field: bad})
+    with pytest.raises(ValueError, match=r"unknown sbm_job parameters \['colour'\]"):
+        SBMJobParams.from_dict({"colour": 1})
