@@ -28,14 +28,13 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-import numba
 import numpy as np
 
-from fourtex._kernels.heap import better, sift_down, sift_up
 from fourtex.core.levels import level_sizes
-from fourtex.core.params import MAX_STORED_ENTRIES, RANKS  # noqa: E402
+from fourtex.core.params import MAX_STORED_ENTRIES, RANKS
 from fourtex.formats.gpu_layout import FrequencySets
 from fourtex.preprocess.pyramid import band_limit, level_harshness
+from fourtex.preprocess.selection import select_top
 from fourtex.preprocess.spectrum import signed_freq
 
 # Rec. 709 luminance weights: the amplitude that ranks a colour frequency is how
@@ -117,12 +116,18 @@ def candidates(spectrum: np.ndarray, width: int, *, alpha_channel: int = -1,
     rows, cols = (a.astype(np.int32) for a in np.nonzero(keep))  # int32: half the bytes of M indices
     kx = np.where(cols <= (w + 1) // 2 - 1, cols, cols - w).astype(np.int64)
     ky = signed_freq(h)[rows]
-    self_conj = np.isin(cols, edge_cols) & ((rows == 0) | (2 * rows == h))
+    on_edge = cols == 0
+    if len(edge_cols) > 1:
+        on_edge |= cols == edge_cols[1]
+    self_conj = on_edge & ((rows == 0) | (2 * rows == h))
     factor = np.where(self_conj, 1.0, 2.0) / (w * h)
     weights = amplitude_weights(nch, alpha_channel)
-    amp = np.zeros(rows.shape[0])
+    # summed over the whole half spectrum, then the kept cells taken once (one gather, not one a channel)
+    grid = np.zeros((h, nh))
     for c in np.flatnonzero(weights):
-        amp += weights[c] * np.abs(spectrum[:, :, c][keep])
+        grid += weights[c] * np.abs(spectrum[:, :, c])
+    amp = grid[keep]
+    del grid
     amp *= factor
     if split_nyquist:
         kx, ky, amp, rows, cols, factor = _split_nyquist(kx, ky, amp, rows, cols, factor, w, h)
@@ -214,86 +219,11 @@ def frequency_sets(cands: Candidates, *, frequencies: int | None = 64, angles: i
         raise ValueError(f"storing {cap} frequencies in each of {nb} bins of a {w}x{h} texture "
                          f"({nb * cap:,} entries) exceeds {MAX_STORED_ENTRIES:,}; ask for fewer "
                          f"frequencies ('all' is meant for verification on small textures)")
-    # Scan from low to high |omega|: with the largest log-amplitude still ahead
-    # (a suffix maximum) this bounds every remaining score, so a bin's scan stops
-    # as soon as no later candidate can enter its top n.
-    fx, fy = 2.0 * np.pi / w, 2.0 * np.pi / h  # radians per texel of one unit of kx, ky
-    order = np.argsort((fx * cands.kx) ** 2 + (fy * cands.ky) ** 2, kind="stable")
-    with np.errstate(divide="ignore"):
-        log_amp = np.log(cands.amp[order])  # zero amplitude ranks last (-inf)
-    suffix_max = np.maximum.accumulate(log_amp[::-1])[::-1].copy()
-    sel, count = _select(cands.kx[order], cands.ky[order], log_amp, fx, fy, suffix_max,
-                         limits, geom, cap, rank == "footprint", 0.5 * sigma * sigma)
-    del log_amp, suffix_max
-    idx = order[sel]
+    sel, count = select_top(cands.kx, cands.ky, cands.amp, w, h, limits, geom, cap,
+                            footprint=rank == "footprint", half_sigma2=0.5 * sigma * sigma)
     valid = np.arange(cap)[None, :] < count[:, None]
-    chosen = np.where(valid, idx, 0)
+    chosen = np.where(valid, sel, 0)
     kx = np.where(valid, cands.kx[chosen], 0)
     ky = np.where(valid, cands.ky[chosen], 0)
     coef = np.where(valid[:, :, None], cands.coef(chosen.ravel()).reshape(chosen.shape + (nch,)), 0.0)
     return FrequencySets(bins, kx, ky, coef, count, w, h)
-
-
-@numba.njit(cache=True)
-def _select(kx, ky, log_amp, fx, fy, suffix_max, limits, geom, cap, footprint, half_sigma2):
-    """Top-``cap`` out-of-band candidates of every bin, best first.
-
-    Scores are compared as logarithms, ``log a_k - (sigma^2/2)|J_b^T omega_k|^2``,
-    so the scan needs no exponential and no score underflows to a meaningless
-    zero for the huge footprints of the top levels. A bounded min-heap keeps the
-    best ``cap``; a candidate is only pushed when it beats the worst kept one.
-
-    Candidates come in ascending ``|omega|``; every later score is at most
-    ``suffix_max[i] - (sigma^2/2) l2^2 |omega_i|^2`` (minor axis, ``l2 <= l1``), so
-    once that bound is below the worst kept score the bin is final: the result
-    is exactly the top ``cap`` of the full ranking.
-    """
-    nb = limits.shape[0]
-    m = log_amp.shape[0]
-    out = np.zeros((nb, cap), dtype=np.int64)
-    count = np.zeros(nb, dtype=np.int64)
-    ksq = kx * kx + ky * ky
-    for r in range(nb):
-        mx, my = limits[r, 0], limits[r, 1]
-        theta, l1, l2 = geom[r, 0], geom[r, 1], geom[r, 2]
-        a1 = half_sigma2 * l1 * l1
-        a2 = half_sigma2 * l2 * l2
-        c1, s1 = math.cos(theta), math.sin(theta)
-        heap_i = np.empty(cap, dtype=np.int64)  # min-heap on rank: worst kept at the root
-        heap_s = np.empty(cap, dtype=np.float64)
-        size = 0
-        for i in range(m):
-            wx = fx * kx[i]
-            wy = fy * ky[i]
-            if size == cap:
-                w2 = wx * wx + wy * wy
-                if suffix_max[i] - (a2 * w2 if footprint else 0.0) < heap_s[0]:
-                    break
-            if abs(kx[i]) <= mx and abs(ky[i]) <= my:
-                continue  # inside the band: the MIP level already has it
-            s = log_amp[i]
-            if footprint:
-                p = c1 * wx + s1 * wy
-                q = -s1 * wx + c1 * wy
-                s -= a1 * p * p + a2 * q * q
-            if size < cap:
-                heap_i[size] = i
-                heap_s[size] = s
-                size += 1
-                sift_up(heap_i, heap_s, size - 1, ksq, kx, ky)
-            elif s >= heap_s[0] and better(s, i, heap_s[0], heap_i[0], ksq, kx, ky):
-                heap_i[0] = i
-                heap_s[0] = s
-                sift_down(heap_i, heap_s, size, ksq, kx, ky)
-        # Pop worst-first into the tail, giving best-first order.
-        count[r] = size
-        n = size
-        while n > 0:
-            out[r, n - 1] = heap_i[0]
-            n -= 1
-            heap_i[0] = heap_i[n]
-            heap_s[0] = heap_s[n]
-            sift_down(heap_i, heap_s, n, ksq, kx, ky)
-    return out, count
-
-
