@@ -10,6 +10,7 @@ in progress.
 
 from __future__ import annotations
 
+import os
 import sys
 
 import click
@@ -39,15 +40,16 @@ def batch_options(fn):
     """The options every batch command has (applied below the command's own)."""
     options = [
         click.option("-j", "--jobs", type=click.IntRange(1), default=None,
-                     help="Textures processed at once (worker processes) [default: all cores]; the output "
-                          "does not depend on it."),
+                     help="Textures processed at once (threads, or worker processes) [default: all cores]; "
+                          "the output does not depend on it."),
         click.option("--force", is_flag=True, help="Redo textures whose output is up to date."),
         click.option("--keep-extension", is_flag=True,
                      help="Name outputs <name>.<ext><suffix> (gravel.png.ftex), so that gravel.png and "
                           "gravel.jpg can share a folder."),
         click.option("--executor", type=click.Choice(EXECUTORS.names()), default="local", show_default=True,
-                     help="local: worker processes on this machine; dask: one task per texture on a Dask "
-                          "cluster (--scheduler; the workers must share the file system)."),
+                     help="local: threads of this process (no start-up); processes: worker processes "
+                          "(isolation: a texture whose worker dies is retried on a fresh one); dask: tasks "
+                          "on a Dask cluster (--scheduler; the workers must share the file system)."),
         click.option("--scheduler", metavar="tcp://HOST:PORT", default=None,
                      help="The Dask scheduler's address (with --executor dask)."),
         click.option("--shard", callback=_shard, metavar="I/N", default=None,
@@ -78,11 +80,11 @@ def run_command(command: str, paths, out, *, suffix: str, job, plan, params: dic
         fail("no images found in " + ", ".join(map(str, paths)), 2)
     if shard_spec:
         tasks = shard(tasks, *shard_spec)
-    bar = tqdm(total=len(tasks), unit="tex", disable=quiet or not interactive(), dynamic_ncols=True,
-               file=sys.stderr)
+    err = _private_stderr()
+    bar = tqdm(total=len(tasks), unit="tex", disable=quiet or not interactive(), dynamic_ncols=True, file=err)
 
     def say(text):
-        bar.write(text, file=sys.stderr)
+        bar.write(text, file=err)
 
     def progress(row):
         bar.update(1)
@@ -105,11 +107,30 @@ def run_command(command: str, paths, out, *, suffix: str, job, plan, params: dic
     if report:
         write_report(report, result, params=params, output=out, executor=executor, shard=shard_spec)
     if result.interrupted:
-        click.echo(f"{command}: {interrupted_line(result)}", err=True)
+        click.echo(f"{command}: {interrupted_line(result)}", file=err)
         if not quiet:
-            click.echo(summary_line(result, out, shard=shard_spec), err=True)
+            click.echo(summary_line(result, out, shard=shard_spec), file=err)
+        err.flush()
         sys.exit(EXIT_INTERRUPTED)
     if not quiet:
-        click.echo(summary_line(result, out, shard=shard_spec), err=True)
+        click.echo(summary_line(result, out, shard=shard_spec), file=err)
+    err.flush()
     sys.exit(1 if result.failed else 0)
+
+
+def _private_stderr():
+    """A stream on a duplicate of descriptor 2, for what the run prints while jobs run.
+
+    A job reading an image points descriptor 2 at a temporary file for a moment, to catch
+    what codec libraries print there (:mod:`fourtex.io.quiet`); with jobs on threads of
+    this process, the run's own ``error:`` lines would land in it. A duplicate keeps
+    pointing at the real stderr. Falls back to ``sys.stderr`` where it has no descriptor
+    (click's test runner).
+    """
+    try:
+        fd = sys.stderr.fileno()
+    except (AttributeError, ValueError, OSError):
+        return sys.stderr
+    return os.fdopen(os.dup(fd), "w", buffering=1, encoding=sys.stderr.encoding or "utf-8", errors="replace",
+                     closefd=True)
 

@@ -1,14 +1,18 @@
 """The ``fourtex`` command group.
 
 Each subcommand lives in its own module and is listed once in :data:`COMMANDS`. The
-group imports a command's module only when that command runs (or when ``--help``
-lists them all), so ``fourtex preprocess`` -- and every batch worker process, which
-re-imports this module when it starts -- loads only what pre-processing needs.
+group imports a command's module only when that command runs, so ``fourtex preprocess``
+-- and every batch worker process, which re-imports this module when it starts -- loads
+only what pre-processing needs. ``fourtex --help`` imports none of them: it reads each
+command's one-line summary from its docstring in the module's source.
 """
 
 from __future__ import annotations
 
+import ast
 import importlib
+import importlib.util
+import inspect
 
 import click
 
@@ -40,6 +44,27 @@ class LazyGroup(click.Group):
             return None
         module, attr = COMMANDS[name]
         return getattr(importlib.import_module(f"fourtex.cli.{module}"), attr)
+
+    def format_commands(self, ctx, formatter):
+        """The commands and their summaries, as click lists them, without importing them."""
+        names = self.list_commands(ctx)
+        limit = formatter.width - 6 - max(len(n) for n in names)
+        # a bare Command carrying the help shortens it exactly as the real command would
+        rows = [(n, click.Command(n, help=command_help(n)).get_short_help_str(limit)) for n in names]
+        with formatter.section("Commands"):
+            formatter.write_dl(rows)
+
+
+def command_help(name: str) -> str:
+    """The help text of command ``name`` (its function's docstring, as click cleans it), from the source."""
+    module, attr = COMMANDS[name]
+    spec = importlib.util.find_spec(f"fourtex.cli.{module}")
+    with open(spec.origin, encoding="utf-8") as f:
+        tree = ast.parse(f.read(), spec.origin)
+    for node in tree.body:
+        if isinstance(node, ast.FunctionDef) and node.name == attr:
+            return inspect.cleandoc(ast.get_docstring(node, clean=False) or "").split("\f")[0]
+    return ""
 
 
 @click.group(cls=LazyGroup, context_settings={"help_option_names": ["-h", "--help"]})

@@ -17,10 +17,12 @@ An executor is a class registered in :data:`EXECUTORS`, built as
 - ``close(kill=False)``: release the workers (``kill``: at once, abandoning textures in
   progress).
 
-``local`` (the default) runs jobs in this process (one job) or in a pool of spawned
-worker processes (:mod:`fourtex.batch.pool`); ``dask`` runs one task per texture on a
-Dask cluster (:mod:`fourtex.batch.dask_executor`, optional extra ``fourtex[dask]``,
-registered lazily). See docs/batch.md.
+``local`` (the default) runs jobs on threads of this process (:mod:`fourtex.batch.thread_pool`:
+no worker start-up, one import of the pre-processing stack); ``processes`` in a pool of
+spawned worker processes (:mod:`fourtex.batch.pool`: each texture isolated, a worker that
+dies replaced and its texture retried once); ``dask`` runs tasks on a Dask cluster
+(:mod:`fourtex.batch.dask_executor`, optional extra ``fourtex[dask]``, registered lazily).
+See docs/batch.md.
 """
 
 from __future__ import annotations
@@ -28,6 +30,7 @@ from __future__ import annotations
 import os
 
 from fourtex.batch.pool import ProcessPool
+from fourtex.batch.thread_pool import ThreadPool
 from fourtex.core.errors import FourtexError
 from fourtex.core.registry import Registry
 
@@ -48,7 +51,7 @@ def cores() -> int:
 
 
 class LocalExecutor:
-    """Jobs on this machine: in this process for one job at a time, else in worker processes.
+    """Jobs on this machine, on threads of this process (one job at a time: in the calling thread).
 
     Parameters
     ----------
@@ -65,23 +68,20 @@ class LocalExecutor:
         if scheduler is not None:
             raise ValueError("--scheduler is for --executor dask")
         self.jobs = cores() if jobs is None else max(1, int(jobs))
-        self._pool: ProcessPool | None = None
 
     def workers_for(self, count: int) -> int:
         return max(1, min(self.jobs, count))
 
     def start(self, count: int, out_dir=None, source: str | None = None) -> None:
-        workers = self.workers_for(count)
-        if workers > 1 and self._pool is None:
-            self._pool = ProcessPool(workers, max(1, cores() // workers))
-            self._pool.start()
+        """Nothing to start: the threads are made per run."""
 
     def run(self, job, items: list, *, progress=None, on_crash=None, stop=None, hard_stop=None) -> list:
         if not items:
             return []
-        self.start(len(items))
-        if self._pool is not None:
-            return self._pool.run(job, items, progress=progress, on_crash=on_crash, stop=stop, hard_stop=hard_stop)
+        workers = self.workers_for(len(items))
+        if workers > 1:
+            return ThreadPool(workers, max(1, cores() // workers)).run(
+                job, items, progress=progress, on_crash=on_crash, stop=stop, hard_stop=hard_stop)
         results: list = [None] * len(items)
         threads = cores()
         for i, item in enumerate(items):
@@ -97,12 +97,56 @@ class LocalExecutor:
         return results
 
     def close(self, kill: bool = False) -> None:
+        """Nothing to release (abandoned threads, after a second signal, are daemons)."""
+
+
+class ProcessExecutor:
+    """Jobs in spawned worker processes of this machine, one texture per worker at a time.
+
+    For isolation: a worker killed mid-texture (the out-of-memory killer) is replaced and its
+    texture retried once on a fresh worker; a second death fails that texture alone.
+
+    Parameters
+    ----------
+    jobs : int, optional
+        Worker processes (default: all cores), at most one per texture. Each job gets an
+        equal share of the cores as threads.
+    scheduler : None
+        Not used (a usage error if given).
+    """
+
+    name = "processes"
+
+    def __init__(self, *, jobs: int | None = None, scheduler: str | None = None):
+        if scheduler is not None:
+            raise ValueError("--scheduler is for --executor dask")
+        self.jobs = cores() if jobs is None else max(1, int(jobs))
+        self._pool: ProcessPool | None = None
+
+    def workers_for(self, count: int) -> int:
+        return max(1, min(self.jobs, count))
+
+    def start(self, count: int, out_dir=None, source: str | None = None) -> None:
+        """Spawn the workers now, so that they import while the parent checks outputs."""
+        if self._pool is None:
+            workers = self.workers_for(count)
+            self._pool = ProcessPool(workers, max(1, cores() // workers))
+            self._pool.start()
+
+    def run(self, job, items: list, *, progress=None, on_crash=None, stop=None, hard_stop=None) -> list:
+        if not items:
+            return []
+        self.start(len(items))
+        return self._pool.run(job, items, progress=progress, on_crash=on_crash, stop=stop, hard_stop=hard_stop)
+
+    def close(self, kill: bool = False) -> None:
         if self._pool is not None:
             self._pool.close(kill=kill)
             self._pool = None
 
 
 EXECUTORS.register("local", LocalExecutor)
+EXECUTORS.register("processes", ProcessExecutor)
 EXECUTORS.register_lazy("dask", "fourtex.batch.dask_executor:DaskExecutor",
                         hint="install the extra: pip install 'fourtex[dask]'")
 

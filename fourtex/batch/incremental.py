@@ -29,6 +29,7 @@ from fourtex.formats.sbmfile import VERSION as SBM_VERSION
 from fourtex.formats.sbmfile import read_sbm_header
 from fourtex.io.hashing import sha256_file
 
+
 @dataclass(frozen=True)
 class Plan:
     """What a batch does with one task.

@@ -12,9 +12,9 @@ from dataclasses import dataclass, field
 
 from fourtex.core.registry import Registry
 
-#: name -> ``fn(task, threads, **options) -> row`` (see :mod:`fourtex.batch.jobs`).
+#: name -> ``fn(task, threads, **options) -> row`` (see :mod:`fourtex.batch.preprocess_job`, :mod:`fourtex.batch.jobs`).
 JOBS: Registry = Registry("batch job")
-JOBS.register_lazy("preprocess", "fourtex.batch.jobs:preprocess_task")
+JOBS.register_lazy("preprocess", "fourtex.batch.preprocess_job:preprocess_task")
 JOBS.register_lazy("sbm", "fourtex.batch.jobs:sbm_task")
 
 #: The fields a job adds to the report rows (None where a row has no value: a skipped,

@@ -1,9 +1,10 @@
 """Process faults during a batch, as a render farm meets them: a worker killed (the out-of-memory
 killer's kill -9), the parent killed, Ctrl-C / SIGTERM to the parent.
 
-Each test runs the real ``fourtex`` command in a subprocess with two worker processes and
-synchronises on files (the first bundle to appear), never on sleeps; timeouts are generous
-for a loaded machine.
+Each test runs the real ``fourtex`` command in a subprocess with two jobs at once -- two
+worker processes (``--executor processes``) or, for signals, two threads too (the default
+executor) -- and synchronises on files (the first bundle to appear), never on sleeps;
+timeouts are generous for a loaded machine.
 """
 
 import json
@@ -87,7 +88,7 @@ def assert_complete(out: Path, names):
 def test_a_killed_worker_is_replaced_and_its_texture_retried(tmp_path):
     src = make_batch(tmp_path / "in", 6)
     out, rep = tmp_path / "out", tmp_path / "r.json"
-    proc = start(["preprocess", tmp_path / "in", "-o", out, "-j", "2", "--report", rep])
+    proc = start(["preprocess", tmp_path / "in", "-o", out, "-j", "2", "--executor", "processes", "--report", rep])
     victims = workers_of(proc)
     wait_for(lambda: bundles(out), START_TIMEOUT, "the first bundle", proc)
     victims[0].kill()  # what the out-of-memory killer does
@@ -103,7 +104,7 @@ def test_a_killed_worker_is_replaced_and_its_texture_retried(tmp_path):
 def test_killing_the_parent_kills_its_workers(tmp_path):
     make_batch(tmp_path / "in", 16)
     out = tmp_path / "out"
-    proc = start(["preprocess", tmp_path / "in", "-o", out, "-j", "2"])
+    proc = start(["preprocess", tmp_path / "in", "-o", out, "-j", "2", "--executor", "processes"])
     kids = workers_of(proc)
     wait_for(lambda: bundles(out), START_TIMEOUT, "the first bundle", proc)
     proc.kill()
@@ -122,14 +123,16 @@ def test_killing_the_parent_kills_its_workers(tmp_path):
     assert len(bundles(out)) == 16 and temporaries(out) == []
 
 
+@pytest.mark.parametrize("executor", ["local", "processes"])
 @pytest.mark.parametrize("to_group, sig", [(True, signal.SIGINT), (False, signal.SIGTERM)],
                          ids=["ctrl-c", "sigterm"])
-def test_a_signal_stops_after_the_current_textures(tmp_path, to_group, sig):
+def test_a_signal_stops_after_the_current_textures(tmp_path, to_group, sig, executor):
     make_batch(tmp_path / "in", 16)
     out, rep = tmp_path / "out", tmp_path / "r.json"
     # Ctrl-C on a terminal signals the whole foreground process group, workers included
-    proc = start(["preprocess", tmp_path / "in", "-o", out, "-j", "2", "--report", rep], start_new_session=True)
-    kids = workers_of(proc)
+    proc = start(["preprocess", tmp_path / "in", "-o", out, "-j", "2", "--executor", executor, "--report", rep],
+                 start_new_session=True)
+    kids = workers_of(proc) if executor == "processes" else []  # local: threads of the command
     wait_for(lambda: bundles(out), START_TIMEOUT, "the first bundle", proc)
     if to_group:
         os.killpg(proc.pid, sig)

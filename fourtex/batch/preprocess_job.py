@@ -1,0 +1,150 @@
+"""The ``preprocess`` batch job: one texture into its bundle (the unit every executor runs).
+
+:func:`preprocess_job` is a pure function of plain picklable values (a task and
+parameters) that returns one report row and never raises for bad input; a failing
+texture gives a ``failed`` row and never stops the others. Whether it runs at all (the
+bundle may be up to date) is decided before, by :mod:`fourtex.batch.incremental`.
+
+This module imports only the pre-processing stack -- numpy, scipy.fft, OpenImageIO and
+fourtex's own ``preprocess``, ``formats`` and ``io`` -- so a batch of colour textures
+never loads numba, matplotlib, moderngl or dask (``tests/batch/test_imports.py``). A
+normal map's bundle also holds an SBM file; its writer, :func:`fourtex.batch.jobs.sbm_job`
+(numba), is looked up by name when the first normal map needs it.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+import threading
+import time
+import traceback
+from contextlib import contextmanager
+
+import OpenImageIO as oiio
+
+from fourtex.batch.discover import Task
+from fourtex.batch.incremental import bundle_identity
+from fourtex.core.constants import DEFAULT_BUNDLE_COMPRESSION
+from fourtex.core.errors import FourtexError
+from fourtex.core.params import PreprocessParams
+from fourtex.core.registry import Registry
+from fourtex.formats.bundle import write_bundle
+from fourtex.io.hashing import sha256_file
+from fourtex.io.images import read_image
+from fourtex.preprocess.pipeline import preprocess_image
+
+#: The SBM file writer of normal-map bundles, by name (imported on first use: numba).
+SBM_FILE_WRITERS: Registry = Registry("SBM file writer")
+SBM_FILE_WRITERS.register_lazy("sbm", "fourtex.batch.jobs:sbm_job")
+
+#: OpenImageIO's thread count is one process-wide setting: the first of the concurrent jobs
+#: sets it, the last restores it (the thread executor gives every job the same count).
+_OIIO_LOCK = threading.Lock()
+_OIIO = {"users": 0, "saved": 0}
+
+
+@contextmanager
+def threads_for_job(threads: int | None):
+    """numba (this thread's setting, if a job loaded numba) and OpenImageIO use ``threads`` threads."""
+    if not threads:
+        yield
+        return
+    numba = sys.modules.get("numba")  # only SBM learning loads it; then limit its kernels too
+    before = numba.get_num_threads() if numba is not None else None
+    if numba is not None:
+        numba.set_num_threads(max(1, min(int(threads), numba.config.NUMBA_NUM_THREADS)))
+    with _OIIO_LOCK:
+        if _OIIO["users"] == 0:
+            _OIIO["saved"] = oiio.get_int_attribute("threads", 0)
+            oiio.attribute("threads", int(threads))
+        _OIIO["users"] += 1
+    try:
+        yield
+    finally:
+        if numba is not None:
+            numba.set_num_threads(before)
+        with _OIIO_LOCK:
+            _OIIO["users"] -= 1
+            if _OIIO["users"] == 0:
+                oiio.attribute("threads", _OIIO["saved"])
+
+
+def preprocess_job(task: Task, params: PreprocessParams, *, colorspace: str = "auto", workers: int | None = None,
+                   sbm_params: dict | None = None, compression: str | None = None) -> dict:
+    """Pre-process one texture into its bundle; never raises for bad input.
+
+    Parameters
+    ----------
+    task : Task
+        Source image and bundle path.
+    params : PreprocessParams
+    colorspace : {"auto", "srgb", "linear"}
+    workers : int, optional
+        Threads for this texture's FFTs and kernels.
+    sbm_params : dict, optional
+        Options of the bundle's SBM file for normal maps (see :func:`sbm_job`).
+    compression : str, optional
+        EXR compression of the bundle images (default ``zip:1``).
+
+    Returns
+    -------
+    dict
+        One job row: ``status`` ("ok" | "failed"), ``seconds``, ``width``, ``height``,
+        ``channels``, ``memory_multiple``, ``normal_map``, ``timings`` and ``error``
+        (text, for failures).
+    """
+    t0 = time.perf_counter()
+    row = {"status": "failed", "seconds": 0.0, "width": None, "height": None, "channels": None,
+           "memory_multiple": None, "normal_map": task.normal_map, "timings": {}, "error": None}
+    try:
+        p = params if isinstance(params, PreprocessParams) else PreprocessParams.from_dict(params)
+        compression = compression or DEFAULT_BUNDLE_COMPRESSION
+        identity = bundle_identity(p, colorspace=colorspace, normal_map=task.normal_map, sbm=sbm_params,
+                                   compression=compression)
+        t_read = time.perf_counter()
+        digest = sha256_file(task.source)
+        image = read_image(task.source, colorspace=colorspace, data=task.normal_map)
+        row["timings"]["read"] = time.perf_counter() - t_read
+        result = preprocess_image(image.pixels, params=p, alpha_channel=image.alpha_channel, workers=workers)
+        row["timings"].update(result.timings)
+        source = {"path": os.path.abspath(task.source), "sha256": digest,
+                  "colorspace": image.colorspace, "alpha": image.alpha,
+                  "alpha_channel": image.alpha_channel, "format": image.source_format,
+                  "channel_names": list(image.channel_names)}
+        extra = {}
+        if task.normal_map:
+            extra = _sbm_writer(task.source, {k: v for k, v in (sbm_params or {}).items() if k != "text"})
+        t_write = time.perf_counter()
+        manifest = write_bundle(result, task.output, source=source, extra_files=extra,
+                                identity=identity, compression=compression)
+        row["timings"]["write"] = time.perf_counter() - t_write
+        row.update(status="ok", width=result.width, height=result.height, channels=result.channels,
+                   memory_multiple=manifest["memory"]["total_multiple"])
+    except FourtexError as e:
+        row["error"] = str(e) if e.path == task.source else f"{task.source}: {e}"
+    except (ValueError, OSError, MemoryError) as e:
+        row["error"] = f"{task.source}: {type(e).__name__}: {e}"
+    except Exception as e:  # noqa: BLE001 - a bug must not stop the batch either; keep the trace
+        row["error"] = f"{task.source}: internal error: {e!r}\n{traceback.format_exc()}"
+    finally:
+        row["seconds"] = time.perf_counter() - t0
+    return row
+
+
+def _sbm_writer(source: str, sbm_params: dict) -> dict:
+    """The bundle's ``normals.sbm`` writer: the same job as ``fourtex sbm``."""
+    def write(path):
+        row = SBM_FILE_WRITERS.get("sbm")(source, path, dict(sbm_params))
+        if row["status"] != "ok":
+            raise FourtexError(f"SBM pre-processing failed: {row['error']}", source)
+
+    return {"normals.sbm": write}
+
+
+def preprocess_task(task: Task, threads: int, *, params: dict, colorspace: str = "auto", sbm: dict | None = None,
+                    compression: str | None = None) -> dict:
+    """The ``preprocess`` batch job: :func:`preprocess_job` with ``threads`` threads."""
+    with threads_for_job(threads):
+        return preprocess_job(task, PreprocessParams.from_dict(params), colorspace=colorspace, workers=threads,
+                              sbm_params=sbm, compression=compression)

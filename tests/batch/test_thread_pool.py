@@ -1,0 +1,107 @@
+"""The local executor's threads: item order, a job that raises, stop flags, and bundles identical to the process pool's."""
+
+import hashlib
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+
+from fourtex.batch.discover import discover
+from fourtex.batch.engine import run_batch
+from fourtex.batch.executors import EXECUTORS, LocalExecutor, ProcessExecutor
+from fourtex.batch.incremental import bundle_identity, plan_bundle
+from fourtex.batch.job import Job
+from fourtex.batch.thread_pool import ThreadPool
+from fourtex.core.params import PreprocessParams
+from fourtex.io.images import write_image
+
+
+def crashed(item, message):
+    return {"status": "failed", "value": item["value"], "error": message}
+
+
+def thread_job(item, threads):
+    """Records the thread it ran on; ``raise``: a bug; ``hold``: waits for the event."""
+    if item.get("hold") is not None:
+        item["hold"].wait(60)
+    if item.get("raise"):
+        raise RuntimeError("a bug in the job")
+    time.sleep(item.get("sleep", 0.0))
+    return {"status": "ok", "value": item["value"], "thread": threading.current_thread().name, "threads": threads}
+
+
+def test_results_in_item_order_on_every_thread():
+    out = ThreadPool(3, 2).run(thread_job, [{"value": i, "sleep": 0.02} for i in range(9)], on_crash=crashed)
+    assert [r["value"] for r, _ in out] == list(range(9)) and {a for _, a in out} == {1}
+    assert len({r["thread"] for r, _ in out}) == 3 and {r["threads"] for r, _ in out} == {2}
+    assert all(r["thread"] != threading.current_thread().name for r, _ in out)
+
+
+def test_a_job_that_raises_fails_its_texture_alone():
+    items = [{"value": i} for i in range(6)]
+    items[2]["raise"] = True
+    seen = []
+    out = ThreadPool(2, 1).run(thread_job, items, on_crash=crashed, progress=lambda i, r, a: seen.append(i))
+    assert [r["status"] for r, _ in out] == ["ok", "ok", "failed", "ok", "ok", "ok"]
+    assert "job raised RuntimeError: a bug in the job" in out[2][0]["error"]
+    assert "Traceback" in out[2][0]["error"]  # the bug is reported with its trace
+    assert sorted(seen) == list(range(6))  # progress for every item, in the calling thread's order of arrival
+
+
+def test_stop_finishes_the_running_jobs_and_starts_no_more():
+    stop, second = threading.Event(), threading.Event()
+
+    def job(item, threads):
+        if item["value"] == 0:
+            assert second.wait(60)
+            stop.set()  # as a signal would, while the other thread holds item 1
+        if item["value"] == 1:
+            second.set()
+            time.sleep(0.2)
+        return thread_job(item, threads)
+
+    out = ThreadPool(2, 1).run(job, [{"value": i} for i in range(8)], on_crash=crashed, stop=stop)
+    assert [r[0]["status"] for r in out[:2]] == ["ok", "ok"]  # the job in progress finishes
+    assert out[2:] == [None] * 6
+
+
+def test_hard_stop_abandons_jobs_in_progress():
+    stop, hard, never = threading.Event(), threading.Event(), threading.Event()
+    threading.Timer(0.2, lambda: (stop.set(), hard.set())).start()
+    t0 = time.monotonic()
+    out = ThreadPool(2, 1).run(thread_job, [{"value": i, "hold": never} for i in range(4)], on_crash=crashed,
+                               stop=stop, hard_stop=hard)
+    assert out == [None] * 4 and time.monotonic() - t0 < 30
+    never.set()  # let the abandoned daemon threads end
+
+
+def test_executor_names():
+    assert EXECUTORS.get("local") is LocalExecutor and EXECUTORS.get("processes") is ProcessExecutor
+    assert set(EXECUTORS.names()) >= {"local", "processes", "dask"}
+
+
+def _tree_digest(out: Path) -> dict:
+    return {str(p.relative_to(out)): hashlib.sha256(p.read_bytes()).hexdigest()
+            for p in sorted(out.rglob("*")) if p.is_file() and p.name != "report.json"}
+
+
+def test_threads_write_the_bundles_the_process_pool_writes(tmp_path, rng):
+    src = tmp_path / "in"
+    src.mkdir()
+    for i, shape in enumerate([(64, 64, 3), (48, 80, 1), (33, 65, 4), (64, 32, 3), (96, 96, 2)]):
+        write_image(src / f"t{i}.png", rng.random(shape) if shape[2] != 2 else rng.random(shape[:2]),
+                    dtype="uint8" if shape[2] != 4 else "uint16")
+    np.save(tmp_path / "unused.npy", np.zeros(1))
+    p = PreprocessParams()
+    ident = bundle_identity(p, colorspace="auto", normal_map=False, sbm=None, compression="zip:1")
+    digests = {}
+    for executor in ("local", "processes"):
+        out = tmp_path / executor
+        tasks = discover([src], out)
+        res = run_batch("preprocess", tasks, Job("preprocess", {"params": p.to_dict()}),
+                        lambda t, force: plan_bundle(t, ident, force=force), jobs=2, executor=executor)
+        assert res.counts["ok"] == 5, res.rows
+        digests[executor] = _tree_digest(out)
+    assert len(digests["local"]) == 5 * 3
+    assert digests["local"] == digests["processes"]
