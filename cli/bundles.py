@@ -96,7 +96,9 @@ def inspect(bundle, as_json):
     mem = m["memory"]
     click.echo(f"  memory     original {mem['original_bytes']:,} B; MIP {mem['mip_bytes']:,} B "
                f"({mem['mip_multiple']:.3f}x); sets {mem['sets_bytes']:,} B ({mem['sets_multiple']:.3f}x); "
-               f"total {mem['total_multiple']:.3f}x")
+               f"total {mem['total_multiple']:.3f}x (as float32)")
+    for line in _part_lines(m):
+        click.echo(line)
     if "normals" in m["files"]:
         try:
             hdr = read_sbm_header(Path(bundle) / m["files"]["normals"])
@@ -118,6 +120,37 @@ def inspect(bundle, as_json):
     else:
         click.echo(f"  integrity  DAMAGED: {check.describe()}")
     _exit_if_damaged(bundle, check)
+
+
+def _part_lines(m: dict) -> list[str]:
+    """Per part: how its numbers are stored, its bytes on disk (integrity records) and as stored in memory."""
+    store = m.get("storage") or {}
+    records = m.get("integrity") or {}
+    mem = m["memory"]
+    rows = []
+    for part, file_key, float_bytes in (("mip", "mip", mem["mip_bytes"]), ("freqsets", "freqsets", mem["sets_bytes"])):
+        rec = store.get(part) or {"type": "float", "significant_bits": 24, "bytes": float_bytes}
+        kind = "half" if rec["type"] == "half" else "float32"
+        bits = rec.get("significant_bits", 24)
+        detail = kind if (kind, bits) in (("half", 11), ("float32", 24)) else f"{kind}, {bits} significant bits"
+        if "level0_significant_bits" in rec:
+            detail += f" (level 0: {rec['level0_significant_bits']})"
+        name = m["files"][file_key]
+        disk = (records.get(name) or {}).get("size")
+        rows.append((name, detail, f"{disk:,} B on disk" if disk is not None else "size not recorded",
+                     f"{rec.get('bytes', float_bytes):,} B in memory"))
+    sbm = m["files"].get("normals")
+    if sbm:
+        disk = (records.get(sbm) or {}).get("size")
+        rows.append((sbm, "SBM file", f"{disk:,} B on disk" if disk is not None else "size not recorded", ""))
+    widths = [max(len(r[i]) for r in rows) for i in range(3)]
+    option = store.get("option", "float")
+    out = []
+    for k, r in enumerate(rows):
+        head = f"  storage    {option:5s} " if k == 0 else " " * 19
+        out.append((head + "  ".join(c.ljust(wd) if i < 2 else c.rjust(wd) for i, (c, wd) in enumerate(zip(r, widths)))
+                    + ("  " + r[3] if r[3] else "")).rstrip())
+    return out
 
 
 def _exit_if_damaged(bundle, check) -> None:

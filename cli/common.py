@@ -61,6 +61,25 @@ class FrequenciesType(click.ParamType):
         return n
 
 
+class ByteSize(click.ParamType):
+    """A number of bytes: an integer, optionally with K, M, G or T (powers of 1024, an optional ``iB``/``B``)."""
+
+    name = "BYTES"
+    _UNITS = {"": 1, "k": 2**10, "m": 2**20, "g": 2**30, "t": 2**40}
+
+    def convert(self, value, param, ctx):
+        if isinstance(value, int) and not isinstance(value, bool):
+            n = value
+        else:
+            m = re.fullmatch(r"\s*(\d{1,20})\s*([kKmMgGtT]?)(?:i?[bB])?\s*", str(value))
+            if not m:
+                self.fail(f"expected a number of bytes such as 500000000, 512M or 2G, got {value!r}", param, ctx)
+            n = int(m.group(1)) * self._UNITS[m.group(2).lower()]
+        if n < 1:
+            self.fail(f"must be at least 1 byte, got {value!r}", param, ctx)
+        return n
+
+
 def parse_size(ctx, param, value):
     """click callback: ``WxH`` → ``(W, H)`` (both >= 1), or None."""
     if value is None:

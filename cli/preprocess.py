@@ -9,8 +9,21 @@ import click
 from fourtex.batch.incremental import bundle_identity, plan_bundle
 from fourtex.batch.job import Job
 from fourtex.cli.batching import batch_options, run_command
-from fourtex.cli.common import FrequenciesType, ParamField, check_output_dir, max_pixels_option, set_max_pixels
-from fourtex.core.constants import BUNDLE_COMPRESSIONS, COLORSPACES, DEFAULT_BUNDLE_COMPRESSION
+from fourtex.cli.common import (
+    ByteSize,
+    FrequenciesType,
+    ParamField,
+    check_output_dir,
+    max_pixels_option,
+    set_max_pixels,
+)
+from fourtex.core.constants import (
+    BUNDLE_COMPRESSIONS,
+    BUNDLE_STORAGES,
+    COLORSPACES,
+    DEFAULT_BUNDLE_COMPRESSION,
+    DEFAULT_BUNDLE_STORAGE,
+)
 from fourtex.core.params import DEFAULTS, MAX_ANGLES, SIGMA_RANGE, PreprocessParams, SBMParams
 
 
@@ -42,12 +55,21 @@ from fourtex.core.params import DEFAULTS, MAX_ANGLES, SIGMA_RANGE, PreprocessPar
 @click.option("--vectors", default="auto", show_default=True,
               help="SBM exemplars per texel for normal maps: 'auto' (level + 1) or an integer.")
 @click.option("--compression", type=click.Choice(BUNDLE_COMPRESSIONS), default=DEFAULT_BUNDLE_COMPRESSION,
-              show_default=True, help="EXR compression of the bundle images (none: fastest, zip: smallest).")
+              show_default=True, help="EXR compression of the bundle images (auto: per part; none: fastest, "
+                                      "zip: smallest of the lossless ones).")
+@click.option("--storage", type=click.Choice(BUNDLE_STORAGES), default=DEFAULT_BUNDLE_STORAGE, show_default=True,
+              help="Numbers as half-float or float32: auto keeps the bundle exact for its source (an 8-bit "
+                   "source's reconstruction rounds back to its codes) with the least precision; half "
+                   "everywhere; float as before.")
+@click.option("--max-bundle-bytes", type=ByteSize(), default=None, metavar="BYTES",
+              help="Refuse (error, nothing written) a texture whose bundle would exceed this size uncompressed "
+                   "(e.g. 512M; --frequencies all on large textures). Bundles above 16x their source's float32 "
+                   "texels always get a warning with the projected size.")
 @max_pixels_option
 @batch_options
 def preprocess(paths, out, dft, harshness, fourier_from_level, angles, frequencies, rank, sigma, colorspace,
-               normal_globs, vectors, compression, max_pixels, jobs, force, keep_extension, executor, scheduler, shard,
-               quiet, report):
+               normal_globs, vectors, compression, storage, max_bundle_bytes, max_pixels, jobs, force, keep_extension,
+               executor, scheduler, shard, quiet, report):
     """Pre-process textures (files or folders, searched recursively) into bundles.
 
     Each texture becomes OUT/<relative path>/<stem>.ftex/ with manifest.json,
@@ -71,13 +93,14 @@ def preprocess(paths, out, dft, harshness, fourier_from_level, angles, frequenci
                               angles=angles, frequencies=frequencies, rank=rank, sigma=sigma)
     sbm = _sbm_params(vectors)
     job = Job("preprocess", {"params": params.to_dict(), "colorspace": colorspace, "sbm": sbm,
-                             "compression": compression})
-    identity = functools.partial(bundle_identity, params, colorspace=colorspace, sbm=sbm, compression=compression)
+                             "compression": compression, "storage": storage, "max_bundle_bytes": max_bundle_bytes})
+    identity = functools.partial(bundle_identity, params, colorspace=colorspace, sbm=sbm, compression=compression,
+                                 storage=storage)
 
     def plan(task, *, force):
         return plan_bundle(task, identity(normal_map=task.normal_map), force=force)
 
-    report_params = {**params.to_dict(), "colorspace": colorspace, "compression": compression,
+    report_params = {**params.to_dict(), "colorspace": colorspace, "compression": compression, "storage": storage,
                      "vectors": sbm["vectors"], "normal_maps": list(normal_globs), "keep_extension": keep_extension}
     run_command("preprocess", paths, out, suffix=".ftex", job=job, plan=plan, params=report_params,
                 normal_globs=normal_globs, keep_extension=keep_extension, jobs=jobs, force=force, quiet=quiet,

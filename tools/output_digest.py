@@ -13,6 +13,9 @@ Usage::
     python tools/output_digest.py --write tools/output_digest.json   # before
     python tools/output_digest.py --check tools/output_digest.json   # after
 
+``--preprocess-args "--storage float"`` adds options to every ``fourtex preprocess`` it
+runs: issue 21 checked with it that float storage still writes the bundles before it.
+
 The stored digest is a snapshot: a change that alters outputs on purpose (a
 numerical fix) regenerates it in the same commit and says so.
 """
@@ -40,7 +43,13 @@ TIMING_KEY = re.compile(r"(^|_)(seconds|timings?|time|times|elapsed|setup_second
 PATH_KEYS = {"path", "bundle", "source", "output", "input", "tx", "image", "scene", "out", "out_dir"}
 
 
+#: Options added to every ``fourtex preprocess`` (``--preprocess-args``).
+PREPROCESS_ARGS: list = []
+
+
 def run(args, cwd):
+    if args[0] == "preprocess":
+        args = [*args, *PREPROCESS_ARGS]
     proc = subprocess.run(["fourtex", *args], cwd=cwd, capture_output=True, text=True)
     if proc.returncode not in (0,):
         raise SystemExit(f"fourtex {' '.join(args)} exited {proc.returncode}:\n{proc.stderr}")
@@ -134,7 +143,9 @@ def main() -> int:
     g.add_argument("--write", type=Path, help="write the digest here")
     g.add_argument("--check", type=Path, help="compare with this stored digest")
     ap.add_argument("--keep", type=Path, help="keep the outputs in this folder")
+    ap.add_argument("--preprocess-args", default="", help="options added to every fourtex preprocess")
     a = ap.parse_args()
+    PREPROCESS_ARGS.extend(a.preprocess_args.split())
     tmp = Path(tempfile.mkdtemp(prefix="fourtex-digest-"))
     work = tmp / "w"
     work.mkdir()

@@ -9,11 +9,16 @@ end of the run). Before any work every worker is asked to read a probe file writ
 OUT and to report its fourtex version; a worker that cannot see it (no shared file
 system) or runs another fourtex fails the run up front.
 
-Scheduling: at most one task per worker thread is in flight, the next is submitted as
-one finishes, so a stop (Ctrl-C, SIGTERM) waits only for the textures in progress. A
-task whose worker dies is rescheduled by Dask itself (up to its ``allowed-failures``);
-a task that raises is retried once (``retries=1``). Rows are identical to the local
-executor's but for their timings.
+Scheduling: one task per texture, two per worker thread in flight -- the one running and
+the next, already waiting on the worker, so no thread idles through the round trip to
+this machine between textures (issue 21: that idling, and two threads per task on a
+worker that shares its machine's cores with other workers, cost +25% per texture). A
+stop (Ctrl-C, SIGTERM) cancels the waiting tasks and waits only for the textures in
+progress. The job is sent to every worker once (``scatter``), not with every task.
+Each task gets the worker machine's cores divided among all the worker threads on that
+machine. A task whose worker dies is rescheduled by Dask itself (up to its
+``allowed-failures``); a task that raises is retried once (``retries=1``). Rows are
+identical to the local executor's but for their timings.
 """
 
 from __future__ import annotations
@@ -35,30 +40,50 @@ from fourtex.batch.executors import ExecutorUnavailable
 CONNECT_TIMEOUT = 30
 #: Seconds between looks at the stop flags while tasks run.
 POLL = 0.2
+#: Tasks in flight per worker thread: the running one and the next.
+DEPTH = 2
 
 
-def _worker_threads() -> int:
-    """Threads one task may use: the worker machine's cores shared among its task slots."""
+def _worker_threads(threads: dict | None = None) -> int:
+    """Threads one task may use: ``threads`` (per worker address, from :func:`host_threads`), or the
+    worker's cores shared among its own task slots (a worker that joined after the probe)."""
     try:
-        slots = get_worker().state.nthreads
-    except (ValueError, AttributeError):
-        slots = 1
-    return max(1, (os.cpu_count() or 1) // max(1, slots))
+        worker = get_worker()
+    except ValueError:
+        return 1
+    if threads and worker.address in threads:
+        return threads[worker.address]
+    return max(1, (os.cpu_count() or 1) // max(1, worker.state.nthreads))
 
 
-def run_on_worker(job, task):
+def run_on_worker(job, task, threads: dict | None = None):
     """What one Dask task runs: ``job(task, threads)`` on the worker."""
-    return job(task, _worker_threads())
+    return job(task, _worker_threads(threads))
 
 
 def probe_worker(probe: str, token: str, source: str | None) -> dict:
-    """Runs on every worker before a batch: can it see the output folder (and a source)?"""
+    """Runs on every worker before a batch: can it see the output folder (and a source)? Its host and cores."""
     try:
         sees = Path(probe).read_text() == token
     except OSError:
         sees = False
+    try:
+        cores = len(os.sched_getaffinity(0)) or 1
+    except (AttributeError, OSError):
+        cores = os.cpu_count() or 1
     return {"sees_output": sees, "sees_source": source is None or os.path.isfile(source),
-            "fourtex": __version__, "host": socket.gethostname()}
+            "fourtex": __version__, "host": socket.gethostname(), "cores": cores}
+
+
+def host_threads(answers: dict, nthreads: dict) -> dict:
+    """Threads per task, per worker address: its machine's cores over all worker threads on that machine.
+
+    ``answers``: :func:`probe_worker` per worker address; ``nthreads``: Dask's threads per worker.
+    """
+    per_host: dict = {}
+    for w, a in answers.items():
+        per_host[a["host"]] = per_host.get(a["host"], 0) + nthreads.get(w, 1)
+    return {w: max(1, a["cores"] // max(1, per_host[a["host"]])) for w, a in answers.items()}
 
 
 class DaskExecutor:
@@ -82,6 +107,7 @@ class DaskExecutor:
         self.client: Client | None = None
         self._checked: set = set()
         self._run_id = uuid.uuid4().hex[:12]
+        self._threads: dict = {}
 
     def _connect(self) -> Client:
         if self.client is None:
@@ -117,6 +143,7 @@ class DaskExecutor:
         if versions:
             raise ExecutorUnavailable(f"Dask workers run another fourtex than this {__version__}: "
                                + ", ".join(f"{w} has {v}" for w, v in versions.items()), self.scheduler)
+        self._threads = host_threads(answers, client.nthreads())
         self._checked.add(str(out_dir))
 
     def run(self, job, items: list, *, progress=None, on_crash=None, stop=None, hard_stop=None) -> list:
@@ -125,20 +152,24 @@ class DaskExecutor:
         client = self._connect()
         results: list = [None] * len(items)
         slots = self.jobs or max(1, sum(client.nthreads().values()))
+        depth = slots if self.jobs else DEPTH * slots  # -j caps the textures at once: no prefetch then
         tasks = [replace(t, source=os.path.abspath(t.source), output=os.path.abspath(t.output)) for t in items]
+        shared = client.scatter(job, broadcast=True, hash=False)  # once, not with every task
         pending: dict = {}  # key -> (future, index)
         finished: queue.Queue = queue.Queue()  # futures, put by Dask's callback thread when done
         nxt = 0
 
         def submit(i):
-            fut = client.submit(run_on_worker, job, tasks[i], key=f"fourtex-{job.name}-{self._run_id}-{i}",
-                                retries=1, pure=False)
+            fut = client.submit(run_on_worker, shared, tasks[i], self._threads,
+                                key=f"fourtex-{job.name}-{self._run_id}-{i}", retries=1, pure=False)
             pending[fut.key] = (fut, i)
             fut.add_done_callback(finished.put)
 
         while True:
             stopping = stop is not None and stop.is_set()
-            while not stopping and nxt < len(items) and len(pending) < slots:
+            if stopping:
+                self._cancel_waiting(client, pending)
+            while not stopping and nxt < len(items) and len(pending) < depth:
                 submit(nxt)
                 nxt += 1
             if not pending:
@@ -167,8 +198,27 @@ class DaskExecutor:
                 progress(i, row, 1)
         return results
 
+    @staticmethod
+    def _cancel_waiting(client, pending: dict) -> None:
+        """Cancel the tasks that have not started (a stop finishes only the textures in progress)."""
+        if not pending:
+            return
+        running = set()
+        for keys in client.run(_executing).values():
+            running.update(keys)
+        waiting = [k for k, (fut, _) in pending.items() if k not in running and not fut.done()]
+        if waiting:
+            client.cancel([pending[k][0] for k in waiting])
+            for k in waiting:
+                del pending[k]
+
     def close(self, kill: bool = False) -> None:
         """Disconnect; tasks already running on workers finish there (Dask cannot stop them)."""
         if self.client is not None:
             self.client.close()
             self.client = None
+
+
+def _executing(dask_worker=None) -> list:
+    """On a worker: the keys of the tasks it is running (not those waiting for a thread)."""
+    return [ts.key for ts in dask_worker.state.executing]

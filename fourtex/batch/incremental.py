@@ -21,7 +21,7 @@ from pathlib import Path
 
 from fourtex import __version__
 from fourtex.batch.discover import Task
-from fourtex.core.constants import BUNDLE_FORMAT_VERSION
+from fourtex.core.constants import BUNDLE_FORMAT_VERSION, DEFAULT_BUNDLE_STORAGE
 from fourtex.core.errors import FourtexError
 from fourtex.core.params import PreprocessParams, SBMJobParams
 from fourtex.formats.integrity import read_manifest_json, verify_bundle, verify_sbm
@@ -77,15 +77,26 @@ def sbm_header_params(params: dict, kind: str) -> dict:
 
 
 def bundle_identity(params: PreprocessParams, *, colorspace: str, normal_map: bool, sbm: dict | None,
-                    compression: str) -> dict:
-    """What an existing bundle must record (``identity``) to be reused, besides the source hash."""
+                    compression: str, storage: str = DEFAULT_BUNDLE_STORAGE) -> dict:
+    """What an existing bundle must record (``identity``) to be reused, besides the source hash.
+
+    ``storage`` appears only when it is not ``float``, and ``compression`` ``auto`` with
+    ``float`` storage is ``zip:1`` (what it writes): so a bundle written with
+    ``--storage float`` records exactly what bundles before issue 21 recorded, and those
+    stay up to date for it.
+    """
     sbm_id = None
     if normal_map:
         p = sbm_job_params({k: v for k, v in (sbm or {}).items() if k != "text"})
         sbm_id = {**sbm_header_params(p, "height"), "format_version": SBM_VERSION}
-    return {"params": params.to_dict(), "colorspace": colorspace, "normal_map": normal_map,
-            "sbm": sbm_id, "compression": compression, "format_version": BUNDLE_FORMAT_VERSION,
-            "tool": __version__}
+    if storage == "float" and compression == "auto":
+        compression = "zip:1"
+    out = {"params": params.to_dict(), "colorspace": colorspace, "normal_map": normal_map,
+           "sbm": sbm_id, "compression": compression, "format_version": BUNDLE_FORMAT_VERSION,
+           "tool": __version__}
+    if storage != "float":
+        out["storage"] = storage
+    return out
 
 
 def _changed(old, new) -> list[str]:

@@ -14,6 +14,8 @@ import time
 import traceback
 from pathlib import Path
 
+import numba
+
 from fourtex import __version__
 from fourtex.batch.discover import Task
 from fourtex.batch.incremental import sbm_header_params, sbm_job_params
@@ -25,7 +27,7 @@ from fourtex.core.params import SBMJobParams
 from fourtex.formats.integrity import INTEGRITY_KEY, sbm_arrays_sha256
 from fourtex.formats.sbmfile import write_sbm, write_sbm_text
 
-__all__ = ["JOB_DEFAULTS", "preprocess_job", "preprocess_task", "sbm_job", "sbm_task", "threads_for_job"]
+__all__ = ["JOB_DEFAULTS", "preprocess_job", "preprocess_task", "sbm_file", "sbm_job", "sbm_task", "threads_for_job"]
 
 #: Defaults of the `sbm_job` parameters (also the CLI defaults).
 JOB_DEFAULTS = sbm_job_params()
@@ -105,7 +107,7 @@ def sbm_task(task: Task, threads: int, *, params: dict) -> dict:
     A stale text export (``<output>.txt`` of an older SBM file) is removed when the SBM
     file is rewritten without ``text``.
     """
-    with threads_for_job(threads):
+    with threads_for_job(threads, numba=numba):
         try:
             row = sbm_job(task.source, task.output, params)
         except Exception as e:  # noqa: BLE001 - keep going: one bad file must not stop the batch
@@ -116,3 +118,15 @@ def sbm_task(task: Task, threads: int, *, params: dict) -> dict:
     if row["status"] == "ok" and not sbm_job_params(params)["text"] and text.is_file():
         text.unlink()
     return row
+
+
+def sbm_file(source, path, params: dict, threads: int | None = None) -> dict:
+    """The SBM file of a normal-map bundle: :func:`sbm_job` with numba limited to ``threads`` threads (this thread's setting)."""
+    if not threads:
+        return sbm_job(source, path, params)
+    before = numba.get_num_threads()
+    numba.set_num_threads(max(1, min(int(threads), numba.config.NUMBA_NUM_THREADS)))
+    try:
+        return sbm_job(source, path, params)
+    finally:
+        numba.set_num_threads(before)

@@ -7,15 +7,14 @@ bundle may be up to date) is decided before, by :mod:`fourtex.batch.incremental`
 
 This module imports only the pre-processing stack -- numpy, scipy.fft, OpenImageIO and
 fourtex's own ``preprocess``, ``formats`` and ``io`` -- so a batch of colour textures
-never loads numba, matplotlib, moderngl or dask (``tests/batch/test_imports.py``). A
-normal map's bundle also holds an SBM file; its writer, :func:`fourtex.batch.jobs.sbm_job`
+never loads numba, matplotlib, moderngl or dask (``tests/cli/test_imports.py``). A
+normal map's bundle also holds an SBM file; its writer, :func:`fourtex.batch.jobs.sbm_file`
 (numba), is looked up by name when the first normal map needs it.
 """
 
 from __future__ import annotations
 
 import os
-import sys
 import threading
 import time
 import traceback
@@ -25,18 +24,20 @@ import OpenImageIO as oiio
 
 from fourtex.batch.discover import Task
 from fourtex.batch.incremental import bundle_identity
-from fourtex.core.constants import DEFAULT_BUNDLE_COMPRESSION
+from fourtex.core.constants import DEFAULT_BUNDLE_COMPRESSION, DEFAULT_BUNDLE_STORAGE
 from fourtex.core.errors import FourtexError
 from fourtex.core.params import PreprocessParams
 from fourtex.core.registry import Registry
-from fourtex.formats.bundle import write_bundle
+from fourtex.formats.bundle import LARGE_BUNDLE_BYTES, LARGE_BUNDLE_MULTIPLE, projected_bytes, write_bundle
+from fourtex.formats.storage import choose_storage
 from fourtex.io.hashing import sha256_file
 from fourtex.io.images import read_image
 from fourtex.preprocess.pipeline import preprocess_image
 
-#: The SBM file writer of normal-map bundles, by name (imported on first use: numba).
+#: The SBM file writer of normal-map bundles, by name: ``writer(source, path, params, threads)
+#: -> row`` (imported on first use: it loads numba).
 SBM_FILE_WRITERS: Registry = Registry("SBM file writer")
-SBM_FILE_WRITERS.register_lazy("sbm", "fourtex.batch.jobs:sbm_job")
+SBM_FILE_WRITERS.register_lazy("sbm", "fourtex.batch.jobs:sbm_file")
 
 #: OpenImageIO's thread count is one process-wide setting: the first of the concurrent jobs
 #: sets it, the last restores it (the thread executor gives every job the same count).
@@ -45,12 +46,15 @@ _OIIO = {"users": 0, "saved": 0}
 
 
 @contextmanager
-def threads_for_job(threads: int | None):
-    """numba (this thread's setting, if a job loaded numba) and OpenImageIO use ``threads`` threads."""
+def threads_for_job(threads: int | None, *, numba=None):
+    """OpenImageIO -- and ``numba`` when a job passes the module (this thread's setting) -- use ``threads`` threads.
+
+    A job that runs numba kernels passes its imported ``numba``; this module never
+    imports it (pre-processing colour textures needs none).
+    """
     if not threads:
         yield
         return
-    numba = sys.modules.get("numba")  # only SBM learning loads it; then limit its kernels too
     before = numba.get_num_threads() if numba is not None else None
     if numba is not None:
         numba.set_num_threads(max(1, min(int(threads), numba.config.NUMBA_NUM_THREADS)))
@@ -71,7 +75,8 @@ def threads_for_job(threads: int | None):
 
 
 def preprocess_job(task: Task, params: PreprocessParams, *, colorspace: str = "auto", workers: int | None = None,
-                   sbm_params: dict | None = None, compression: str | None = None) -> dict:
+                   sbm_params: dict | None = None, compression: str | None = None,
+                   storage: str = DEFAULT_BUNDLE_STORAGE, max_bundle_bytes: int | None = None) -> dict:
     """Pre-process one texture into its bundle; never raises for bad input.
 
     Parameters
@@ -85,27 +90,38 @@ def preprocess_job(task: Task, params: PreprocessParams, *, colorspace: str = "a
     sbm_params : dict, optional
         Options of the bundle's SBM file for normal maps (see :func:`sbm_job`).
     compression : str, optional
-        EXR compression of the bundle images (default ``zip:1``).
+        EXR compression of the bundle images (default ``auto``: per part).
+    storage : {"auto", "half", "float"}
+        How the bundle stores its numbers (:mod:`fourtex.formats.storage`).
+    max_bundle_bytes : int, optional
+        Refuse, before any work, a bundle projected above this many bytes (uncompressed,
+        :func:`fourtex.formats.bundle.projected_bytes`); one projected above
+        ``LARGE_BUNDLE_MULTIPLE`` times the source's float32 texels (and LARGE_BUNDLE_BYTES)
+        gets a warning.
 
     Returns
     -------
     dict
         One job row: ``status`` ("ok" | "failed"), ``seconds``, ``width``, ``height``,
-        ``channels``, ``memory_multiple``, ``normal_map``, ``timings`` and ``error``
-        (text, for failures).
+        ``channels``, ``memory_multiple``, ``normal_map``, ``timings``, ``warnings`` and
+        ``error`` (text, for failures).
     """
     t0 = time.perf_counter()
     row = {"status": "failed", "seconds": 0.0, "width": None, "height": None, "channels": None,
-           "memory_multiple": None, "normal_map": task.normal_map, "timings": {}, "error": None}
+           "memory_multiple": None, "normal_map": task.normal_map, "timings": {}, "warnings": [], "error": None}
     try:
         p = params if isinstance(params, PreprocessParams) else PreprocessParams.from_dict(params)
         compression = compression or DEFAULT_BUNDLE_COMPRESSION
         identity = bundle_identity(p, colorspace=colorspace, normal_map=task.normal_map, sbm=sbm_params,
-                                   compression=compression)
+                                   compression=compression, storage=storage)
         t_read = time.perf_counter()
         digest = sha256_file(task.source)
         image = read_image(task.source, colorspace=colorspace, data=task.normal_map)
         row["timings"]["read"] = time.perf_counter() - t_read
+        h, w, nch = image.pixels.shape
+        store = choose_storage(storage, source_format=image.source_format, colorspace=image.colorspace,
+                               width=w, height=h, level0_is_source=p.fourier_from_level >= 1)
+        row["warnings"] += _size_check(task.source, projected_bytes(w, h, nch, p, store), p, max_bundle_bytes)
         result = preprocess_image(image.pixels, params=p, alpha_channel=image.alpha_channel, workers=workers)
         row["timings"].update(result.timings)
         source = {"path": os.path.abspath(task.source), "sha256": digest,
@@ -114,10 +130,10 @@ def preprocess_job(task: Task, params: PreprocessParams, *, colorspace: str = "a
                   "channel_names": list(image.channel_names)}
         extra = {}
         if task.normal_map:
-            extra = _sbm_writer(task.source, {k: v for k, v in (sbm_params or {}).items() if k != "text"})
+            extra = _sbm_writer(task.source, {k: v for k, v in (sbm_params or {}).items() if k != "text"}, workers)
         t_write = time.perf_counter()
         manifest = write_bundle(result, task.output, source=source, extra_files=extra,
-                                identity=identity, compression=compression)
+                                identity=identity, compression=compression, storage=store)
         row["timings"]["write"] = time.perf_counter() - t_write
         row.update(status="ok", width=result.width, height=result.height, channels=result.channels,
                    memory_multiple=manifest["memory"]["total_multiple"])
@@ -132,10 +148,24 @@ def preprocess_job(task: Task, params: PreprocessParams, *, colorspace: str = "a
     return row
 
 
-def _sbm_writer(source: str, sbm_params: dict) -> dict:
+def _size_check(source: str, size: dict, params: PreprocessParams, limit: int | None) -> list[str]:
+    """Refuse (FourtexError) a bundle projected above ``limit`` bytes; a warning for one above
+    ``LARGE_BUNDLE_MULTIPLE`` times its source's float32 texels and ``LARGE_BUNDLE_BYTES``."""
+    what = (f"about {size['total'] / 2**20:,.1f} MiB uncompressed ({size['multiple']:,.1f}x the source's texels as "
+            f"float32; frequency sets {size['sets'] / 2**20:,.1f} MiB with --frequencies "
+            f"{params.to_dict()['frequencies']})")
+    if limit is not None and size["total"] > limit:
+        raise FourtexError(f"the bundle would take {what}, above --max-bundle-bytes {limit:,}; nothing written "
+                           f"(ask for fewer frequencies)", source)
+    if size["multiple"] > LARGE_BUNDLE_MULTIPLE and size["total"] > LARGE_BUNDLE_BYTES:
+        return [f"{source}: the bundle will take {what}; --max-bundle-bytes refuses bundles above a size"]
+    return []
+
+
+def _sbm_writer(source: str, sbm_params: dict, threads: int | None) -> dict:
     """The bundle's ``normals.sbm`` writer: the same job as ``fourtex sbm``."""
     def write(path):
-        row = SBM_FILE_WRITERS.get("sbm")(source, path, dict(sbm_params))
+        row = SBM_FILE_WRITERS.get("sbm")(source, path, dict(sbm_params), threads)
         if row["status"] != "ok":
             raise FourtexError(f"SBM pre-processing failed: {row['error']}", source)
 
@@ -143,8 +173,10 @@ def _sbm_writer(source: str, sbm_params: dict) -> dict:
 
 
 def preprocess_task(task: Task, threads: int, *, params: dict, colorspace: str = "auto", sbm: dict | None = None,
-                    compression: str | None = None) -> dict:
+                    compression: str | None = None, storage: str = DEFAULT_BUNDLE_STORAGE,
+                    max_bundle_bytes: int | None = None) -> dict:
     """The ``preprocess`` batch job: :func:`preprocess_job` with ``threads`` threads."""
     with threads_for_job(threads):
         return preprocess_job(task, PreprocessParams.from_dict(params), colorspace=colorspace, workers=threads,
-                              sbm_params=sbm, compression=compression)
+                              sbm_params=sbm, compression=compression, storage=storage,
+                              max_bundle_bytes=max_bundle_bytes)

@@ -32,5 +32,13 @@ BUNDLE_FORMAT_VERSION = 2
 #: EXR compressions offered for bundles. Float32 texels of real textures compress
 #: poorly: zip level 1 saves about 20% of the bytes for about 3x the write time of
 #: ``none`` (measured on 1024x1024 RGB: 0.22 s / 13.1 MB versus 0.07 s / 16.4 MB).
-BUNDLE_COMPRESSIONS = ("zip:1", "zip", "none", "rle", "piz")
-DEFAULT_BUNDLE_COMPRESSION = "zip:1"
+#: ``auto`` (the default) chooses per part by what it stores (fourtex.formats.storage):
+#: zip level 1, or pxr24 for float32 values rounded to 16 significant bits, which pxr24
+#: stores exactly in 3 bytes (docs/choices.md, "Issue 21").
+BUNDLE_COMPRESSIONS = ("auto", "zip:1", "zip", "none", "rle", "piz")
+DEFAULT_BUNDLE_COMPRESSION = "auto"
+#: How a bundle stores its numbers (``--storage``): ``auto`` half-float wherever the bundle
+#: stays exact for its source, ``half`` everywhere it can, ``float`` float32 throughout
+#: (the bytes of bundles before issue 21). See fourtex.formats.storage, docs/formats.md.
+BUNDLE_STORAGES = ("auto", "half", "float")
+DEFAULT_BUNDLE_STORAGE = "auto"

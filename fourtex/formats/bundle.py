@@ -1,14 +1,17 @@
 """The bundle on disk: ``<stem>.ftex/`` with ``manifest.json``, ``mip.exr`` and ``freqsets.exr``.
 
-- ``mip.exr``: the harsh pyramid as a tiled, MIP-mapped float32 OpenEXR
-  ("Plain Texture", periodic wrap, level sizes rounded down), which
-  OpenImageIO's TextureSystem opens directly.
+- ``mip.exr``: the harsh pyramid as a tiled, MIP-mapped OpenEXR ("Plain Texture",
+  periodic wrap, level sizes rounded down), which OpenImageIO's TextureSystem opens
+  directly.
 - ``freqsets.exr``: the frequency sets in the GPU layout of docs/design.md §5
-  (float32 RGBA, one row per bin; the manifest says which row is which bin).
+  (RGBA, one row per bin; the manifest says which row is which bin).
 - ``manifest.json``: everything needed to interpret and to reproduce the bundle.
 
-Bundles are written into a temporary sibling folder and renamed into place, so
-an interrupted or failed run never leaves a half-written bundle.
+Each part is half-float or float32 as :mod:`fourtex.formats.storage` chose (float32
+throughout unless a storage is given). Bundles are written into a temporary sibling
+folder and renamed into place, so an interrupted or failed run never leaves a
+half-written bundle; each EXR file's chunk table is checked against the file before
+(:mod:`fourtex.io.exrcheck`), which catches the writes OpenEXR does not report.
 """
 
 from __future__ import annotations
@@ -23,9 +26,11 @@ import OpenImageIO as oiio
 from fourtex import __version__
 from fourtex.core.constants import BUNDLE_COMPRESSIONS, BUNDLE_FORMAT, BUNDLE_FORMAT_VERSION, DEFAULT_BUNDLE_COMPRESSION
 from fourtex.core.errors import FourtexError
+from fourtex.core.levels import level_sizes
 from fourtex.core.params import PreprocessParams
 from fourtex.formats.gpu_layout import FrequencySets, from_gpu_image, texels_per_frequency, to_gpu_image
 from fourtex.formats.integrity import INTEGRITY_KEY, record_files
+from fourtex.formats.storage import FLOAT, PartStorage, Storage, stored
 from fourtex.formats.validate import (
     MAX_JSON_BYTES,
     FormatError,
@@ -36,12 +41,20 @@ from fourtex.formats.validate import (
     validate_mip_levels,
 )
 from fourtex.io.atomic import atomic_dir
+from fourtex.io.exrcheck import check_exr_chunks
 from fourtex.io.files import open_regular
-from fourtex.io.images import verify_written, write_levels
+from fourtex.io.images import write_levels
 
 FORMAT_NAME = BUNDLE_FORMAT
 FORMAT_VERSION = BUNDLE_FORMAT_VERSION
 TILE = 64
+#: A bundle projected above this many times its source's texels as float32, and above
+#: LARGE_BUNDLE_BYTES, gets a warning before it is written (issue 21): the defaults give
+#: about 1.4-1.8x, ``--frequencies all`` hundreds (a 256x256 texture: about 240x, 178 MiB).
+#: Below the byte floor no bundle is worth a warning: tiny textures hold more set entries
+#: than texels (an 8x8 one with the defaults: 94x, 60 KiB).
+LARGE_BUNDLE_MULTIPLE = 16
+LARGE_BUNDLE_BYTES = 16 << 20
 _CHANNEL_NAMES = {1: ["Y"], 2: ["Y", "A"], 3: ["R", "G", "B"], 4: ["R", "G", "B", "A"]}
 
 
@@ -144,80 +157,99 @@ def memory_report(levels_shapes: list, sets_shape: tuple, channels: int) -> dict
     }
 
 
+def projected_bytes(width: int, height: int, channels: int, params: PreprocessParams, storage: Storage) -> dict:
+    """The bytes a bundle will hold, from the texture's size alone (before pre-processing).
+
+    Returns
+    -------
+    dict
+        ``mip``, ``sets`` and ``total``: the parts' numbers at their stored precision,
+        uncompressed (what they take in memory and on the GPU; the files are smaller by
+        what compression saves); ``original``: the texels as float32 (``W H C 4``); and
+        ``multiple``: ``total / original``.
+    """
+    est = params.estimate(width, height, channels)
+    mip = sum(w * h for w, h in level_sizes(width, height)) * channels * storage.mip.itemsize
+    sets = max(1, est["rows"] * est["capacity"] * texels_per_frequency(channels)) * 4 * storage.freqsets.itemsize
+    original = width * height * channels * 4
+    return {"mip": mip, "sets": sets, "total": mip + sets, "original": original, "multiple": (mip + sets) / original}
+
+
 #: EXR compressions offered for bundles (see fourtex.core.constants).
 COMPRESSIONS = BUNDLE_COMPRESSIONS
 DEFAULT_COMPRESSION = DEFAULT_BUNDLE_COMPRESSION
 
 
-def write_mip_exr(path, levels: list, *, compression: str = DEFAULT_COMPRESSION) -> None:
-    """Write levels as one tiled, MIP-mapped float32 EXR (TextureSystem-ready), checked and read back.
+def write_mip_exr(path, levels: list, *, compression: str = DEFAULT_COMPRESSION, part: PartStorage = FLOAT) -> None:
+    """Write levels as one tiled, MIP-mapped EXR (TextureSystem-ready), its chunk table checked.
+
+    ``part`` says the pixel type and precision (float32 by default); ``compression``
+    ``auto`` lets it choose (:meth:`PartStorage.compression`).
 
     Raises
     ------
     FourtexError
-        A failed write (disk full, file-size limit) or a file that reads back different.
+        A failed write (disk full, file-size limit), a file whose chunks are not all
+        there, or a value the stored type cannot hold.
     """
     nch = levels[0].shape[2]
     specs, data = [], []
-    for lv in levels:
-        spec = oiio.ImageSpec(lv.shape[1], lv.shape[0], nch, "float")
+    for i, lv in enumerate(levels):
+        spec = oiio.ImageSpec(lv.shape[1], lv.shape[0], nch, part.pixel_type)
         spec.tile_width = spec.tile_height = TILE
         spec.channelnames = tuple(_CHANNEL_NAMES[nch])
         if nch in (2, 4):
             spec.alpha_channel = nch - 1
         spec.attribute("textureformat", "Plain Texture")
         spec.attribute("wrapmodes", "periodic,periodic")
-        spec.attribute("compression", compression)
+        spec.attribute("compression", part.compression(compression))
         spec.attribute("DateTime", "")  # no timestamp: same input, same bytes
         spec.attribute("openexr:roundingmode", 0)  # ROUND_DOWN: W_L = floor(W / 2^L)
         specs.append(spec)
-        data.append(_float32(lv, path))
+        data.append(stored(lv, part, path, level0=i == 0))
     write_levels(path, specs, data)
-    verify_written(path, data)
+    check_exr_chunks(path)
 
 
 def write_plain_exr(path, image: np.ndarray, channel_names=("R", "G", "B", "A"), *,
-                    compression: str = DEFAULT_COMPRESSION) -> None:
-    """Write one float32 scanline EXR (the frequency sets), checked and read back."""
+                    compression: str = DEFAULT_COMPRESSION, part: PartStorage = FLOAT) -> None:
+    """Write one scanline EXR (the frequency sets) of ``part``'s pixel type, its chunk table checked."""
     if image.size == 0:  # no bins (a texture whose only level is below K): one zero texel
         image = np.zeros((1, 1, image.shape[2]), np.float32)
     h, w, nch = image.shape
-    spec = oiio.ImageSpec(w, h, nch, "float")
+    spec = oiio.ImageSpec(w, h, nch, part.pixel_type)
     spec.channelnames = tuple(channel_names[:nch])
-    spec.attribute("compression", compression)
+    spec.attribute("compression", part.compression(compression))
     spec.attribute("DateTime", "")
-    data = _float32(image, path)
-    write_levels(path, [spec], [data])
-    verify_written(path, [data])
-
-
-def _float32(a: np.ndarray, path) -> np.ndarray:
-    """``a`` as contiguous float32; FourtexError if a value does not fit (float32 overflow)."""
-    out = np.ascontiguousarray(a, np.float32)
-    if not np.all(np.isfinite(out)):
-        big = float(np.max(np.abs(np.asarray(a, np.float64))))
-        raise FourtexError(f"values up to {big:.3g} overflow float32 storage (largest finite "
-                           f"{float(np.finfo(np.float32).max):.3g})", str(path))
-    return out
+    write_levels(path, [spec], [stored(image, part, path)])
+    check_exr_chunks(path)
 
 
 def write_bundle(result, bundle_dir, *, source: dict, extra_files: dict | None = None,
-                 identity: dict | None = None, compression: str = DEFAULT_COMPRESSION) -> dict:
+                 identity: dict | None = None, compression: str = DEFAULT_COMPRESSION,
+                 storage: Storage | None = None) -> dict:
     """Write a bundle atomically; returns the manifest.
 
     ``extra_files`` maps a file name inside the bundle to a callable
     ``writer(path)`` (used for the SBM file of normal maps); the manifest lists them.
-    The manifest's ``integrity`` records the size and SHA-256 of every file beside it
-    (:mod:`fourtex.formats.integrity`), so a damaged bundle is told from a good one.
+    ``storage`` (:func:`fourtex.formats.storage.choose_storage`; default float32
+    throughout) is recorded as the manifest's ``storage``. The manifest's ``integrity``
+    records the size and SHA-256 of every file beside it (:mod:`fourtex.formats.integrity`),
+    so a damaged bundle is told from a good one.
     """
     bundle_dir = Path(bundle_dir)
+    storage = storage if storage is not None else Storage("float", FLOAT, FLOAT)
     manifest = build_manifest(result, source=source)
+    record = storage.record(sum(lv.size for lv in result.levels),
+                            manifest["freqsets"]["image_size"][0] * manifest["freqsets"]["image_size"][1] * 4)
+    if record is not None:
+        manifest["storage"] = record
     if identity is not None:
         manifest["identity"] = identity  # what an incremental run compares
     with atomic_dir(bundle_dir) as tmp:
-        write_mip_exr(tmp / "mip.exr", result.levels, compression=compression)
-        gpu = to_gpu_image(result.sets)
-        write_plain_exr(tmp / "freqsets.exr", gpu, compression=compression)
+        write_mip_exr(tmp / "mip.exr", result.levels, compression=compression, part=storage.mip)
+        gpu = to_gpu_image(result.sets, dtype=np.float64)  # rounded once, to the stored type
+        write_plain_exr(tmp / "freqsets.exr", gpu, compression=compression, part=storage.freqsets)
         for name, writer in (extra_files or {}).items():
             writer(tmp / name)
             manifest["files"][Path(name).stem] = name

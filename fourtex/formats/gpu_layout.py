@@ -63,12 +63,13 @@ def texels_per_frequency(channels: int) -> int:
     return -(-(2 + 2 * channels) // 4)
 
 
-def to_gpu_image(sets: FrequencySets) -> np.ndarray:
-    """The GPU layout: float32 RGBA, one row per bin, ``texels_per_frequency`` texels per entry.
+def to_gpu_image(sets: FrequencySets, dtype=np.float32) -> np.ndarray:
+    """The GPU layout: RGBA of ``dtype`` (float32 by default), one row per bin, ``texels_per_frequency`` texels per entry.
 
     RGB: ``(kx, ky, Re_R, Im_R), (Re_G, Im_G, Re_B, Im_B)``; one channel:
     ``(kx, ky, Re, Im)``; RGBA: three texels, the last ``(Re_A, Im_A, 0, 0)``.
-    Short rows are zero (zero amplitude adds nothing).
+    Short rows are zero (zero amplitude adds nothing). A writer that rounds to half asks
+    for float64, so that every value is rounded once.
     """
     nb, cap = sets.kx.shape
     nch = sets.coef.shape[2]
@@ -78,7 +79,7 @@ def to_gpu_image(sets: FrequencySets) -> np.ndarray:
     flat[:, :, 1] = sets.ky
     flat[:, :, 2 : 2 + 2 * nch : 2] = sets.coef.real
     flat[:, :, 3 : 3 + 2 * nch : 2] = sets.coef.imag
-    return flat.reshape(nb, cap * tpf, 4).astype(np.float32)
+    return flat.reshape(nb, cap * tpf, 4).astype(dtype, copy=False)
 
 
 def from_gpu_image(image: np.ndarray, bins: list, counts, channels: int, width: int, height: int) -> FrequencySets:

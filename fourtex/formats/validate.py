@@ -217,6 +217,12 @@ def validate_manifest(m: dict, path) -> tuple:
     if "normals" in files:
         c.file_name(files, "normals", "files.")
     c.table(m, "identity", optional=True)
+    store = c.table(m, "storage", optional=True)  # absent: float32 throughout (bundles before issue 21)
+    for part in ("mip", "freqsets") if store else ():
+        rec = c.table(store, part, "storage.")
+        kind = c.string(rec, "type", f"storage.{part}.")
+        if kind not in ("half", "float"):
+            c.fail(f"storage.{part}.type", f"expected 'half' or 'float', got {_show(kind)}")
     return params, sizes, expect, counts
 
 

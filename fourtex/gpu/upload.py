@@ -1,8 +1,9 @@
 """A bundle on the GPU: harsh pyramid and frequency sets as float textures, one uniform block (docs/gpu.md).
 
 Everything is uploaded exactly as a bundle stores it (docs/formats.md): every level of
-``mip.exr`` as the matching MIP level (float32, ``C`` components, wrap REPEAT; the
-shader reads it with ``texelFetch``), ``freqsets.exr`` as one RGBA32F level, and the
+``mip.exr`` as the matching MIP level (``C`` components, wrap REPEAT; the shader reads it
+with ``texelFetch``), ``freqsets.exr`` as one RGBA level -- each as half-float textures
+where the manifest's ``storage`` says the part is half, float32 otherwise -- and the
 ``FourtexBundle`` block of ``fourtex_fourier.glsl`` (std140: sizes, angles, K, n, sigma
 and the per-row counts). A bundle whose layout the shader does not know is refused:
 its format version must be the shader's ``FOURTEX_LAYOUT_VERSION`` and its rows must
@@ -80,20 +81,29 @@ def check_layout(data) -> int:
     return version
 
 
-def upload_pyramid(ctx, levels, *, filter=(_NEAREST_MIPMAP_NEAREST, _NEAREST)):
+def _dtype(data, part: str) -> str:
+    """moderngl's texel type for a part: ``f2`` (half) where the bundle stores it as half, else ``f4``."""
+    store = (getattr(data, "manifest", None) or {}).get("storage") or {}
+    return "f2" if (store.get(part) or {}).get("type") == "half" else "f4"
+
+
+def upload_pyramid(ctx, levels, *, filter=(_NEAREST_MIPMAP_NEAREST, _NEAREST), dtype: str = "f4"):
     """A mipmapped float texture holding ``levels`` (list of (H_L, W_L, C)), every level explicit.
 
-    Wrap REPEAT on both axes; ``filter`` (min, mag) as GL enums. The level sizes must be
-    OpenGL's chain, ``max(1, floor(W / 2^L))`` down to 1x1 (fourtex.core.levels).
+    Wrap REPEAT on both axes; ``filter`` (min, mag) as GL enums; ``dtype`` ``f4`` (float32)
+    or ``f2`` (half, for a bundle storing its pyramid as half: its values are exact halfs).
+    The level sizes must be OpenGL's chain, ``max(1, floor(W / 2^L))`` down to 1x1
+    (fourtex.core.levels).
     """
     h, w, nch = levels[0].shape
-    tex = ctx.texture((w, h), nch, np.ascontiguousarray(levels[0], np.float32).tobytes(), dtype="f4")
+    np_type = np.float16 if dtype == "f2" else np.float32
+    tex = ctx.texture((w, h), nch, np.ascontiguousarray(levels[0], np_type).tobytes(), dtype=dtype)
     tex.build_mipmaps(0, len(levels) - 1)  # allocates the chain; each level is overwritten below
     for L, lv in enumerate(levels):
         if lv.shape[:2] != (max(1, h >> L), max(1, w >> L)):
             raise ValueError(f"level {L} is {lv.shape[1]}x{lv.shape[0]}, OpenGL's chain needs "
                              f"{max(1, w >> L)}x{max(1, h >> L)}")
-        tex.write(np.ascontiguousarray(lv, np.float32).tobytes(), level=L)
+        tex.write(np.ascontiguousarray(lv, np_type).tobytes(), level=L)
     tex.repeat_x = tex.repeat_y = True
     tex.filter = filter
     return tex
@@ -137,17 +147,18 @@ def upload_bundle(ctx, data) -> GLBundle:
     """Upload a bundle (or in-memory pre-processing) after :func:`check_layout`."""
     version = check_layout(data)
     h, w, nch = data.levels[0].shape
-    image = to_gpu_image(data.sets)  # exactly freqsets.exr: float32 RGBA, one row per bin
+    sets_type = _dtype(data, "freqsets")
+    image = to_gpu_image(data.sets, np.float16 if sets_type == "f2" else np.float32)  # exactly freqsets.exr
     rows, texels = image.shape[:2]
     limit = int(ctx.info.get("GL_MAX_TEXTURE_SIZE", 16384))
     if texels > limit or rows > limit:
         raise FourtexError(f"frequency sets of {texels}x{rows} texels exceed GL_MAX_TEXTURE_SIZE {limit} "
                            "(store fewer frequencies per bin)", _name(data))
     if rows == 0:
-        image = np.zeros((1, 1, 4), np.float32)
-    sets = ctx.texture((image.shape[1], image.shape[0]), 4, np.ascontiguousarray(image).tobytes(), dtype="f4")
+        image = np.zeros((1, 1, 4), image.dtype)
+    sets = ctx.texture((image.shape[1], image.shape[0]), 4, np.ascontiguousarray(image).tobytes(), dtype=sets_type)
     sets.filter = (_NEAREST, _NEAREST)
-    harsh = upload_pyramid(ctx, data.levels)
+    harsh = upload_pyramid(ctx, data.levels, dtype=_dtype(data, "mip"))
     max_rows = max(DEFAULT_MAX_ROWS, -(-rows // 4) * 4)
     return GLBundle(harsh, sets, w, h, len(data.levels), nch, int(data.params.angles),
                     int(data.params.fourier_from_level), int(data.sets.capacity), texels_per_frequency(nch),

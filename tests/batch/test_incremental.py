@@ -19,7 +19,7 @@ P = PreprocessParams()
 
 def identity(params=P, normal_map=False):
     return bundle_identity(params, colorspace="auto", normal_map=normal_map, sbm={"vectors": "auto"},
-                           compression="zip:1")
+                           compression="auto")
 
 
 @pytest.fixture

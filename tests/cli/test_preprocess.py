@@ -9,6 +9,7 @@ from click.testing import CliRunner
 
 from fourtex import load_bundle
 from fourtex.cli.main import main
+from fourtex.formats.storage import round_significant
 from fourtex.io.images import read_image, write_image
 from helpers import bad_files
 
@@ -126,12 +127,17 @@ def test_rgba_is_premultiplied_in_the_bundle(tmp_path, rng):
     a = rng.random((8, 8, 4))
     a[:, :, :3] *= a[:, :, 3:]
     write_image(tmp_path / "a.png", a)
-    run("preprocess", tmp_path / "a.png", "-o", tmp_path / "o", "-q")
+    run("preprocess", tmp_path / "a.png", "-o", tmp_path / "o", "-q", "--storage", "float")
     b = load_bundle(tmp_path / "o" / "a.ftex")
     assert b.manifest["source"]["alpha"] == "premultiplied-by-fourtex"
     assert b.alpha_channel == 3
     np.testing.assert_allclose(b.levels[0], read_image(tmp_path / "a.png").pixels, atol=1e-7)
     assert np.all(b.levels[0][:, :, :3] <= b.levels[0][:, :, 3:] + 1e-7)
+    # the default storage keeps an 8-bit sRGB source's level 0 at half precision (issue 21): exactly that
+    run("preprocess", tmp_path / "a.png", "-o", tmp_path / "auto", "-q")
+    b = load_bundle(tmp_path / "auto" / "a.ftex")
+    assert np.array_equal(b.levels[0], round_significant(read_image(tmp_path / "a.png").pixels, 11))
+    assert np.all(b.levels[0][:, :, :3] <= b.levels[0][:, :, 3:])
 
 
 @pytest.mark.parametrize("kind", ["truncated", "not an image", "empty", "5 channels", "nan", "inf"])
@@ -227,13 +233,18 @@ def test_normal_maps_get_an_sbm_file_and_no_colour_decoding(tmp_path, rng):
     write_image(tmp_path / "wall_nrm.png", encode_normals(n), encoding="linear")
     write_image(tmp_path / "bumps.png", encode_normals(n), encoding="linear")
     r = run("preprocess", tmp_path / "wall_nrm.png", tmp_path / "bumps.png", "-o", tmp_path / "o", "-q",
-            "--normal-maps", "bump*", "--vectors", "2")
+            "--normal-maps", "bump*", "--vectors", "2", "--storage", "float")
     assert r.exit_code == 0, r.output
+    r = run("preprocess", tmp_path / "wall_nrm.png", "-o", tmp_path / "auto", "-q")
+    assert r.exit_code == 0, r.output
+    codes = read_image(tmp_path / "wall_nrm.png", data=True).pixels
+    # the default storage keeps 8-bit data as half-floats (issue 21): exactly the codes / 255 rounded to half
+    assert np.array_equal(load_bundle(tmp_path / "auto" / "wall_nrm.ftex").levels[0], codes.astype(np.float16))
     for stem in ("wall_nrm", "bumps"):
         b = load_bundle(tmp_path / "o" / f"{stem}.ftex")
         assert b.manifest["source"]["colorspace"] == "data"
         # stored values are the raw codes / 255, not sRGB-decoded
-        np.testing.assert_allclose(b.levels[0], read_image(tmp_path / "wall_nrm.png", data=True).pixels, atol=1e-7)
+        np.testing.assert_allclose(b.levels[0], codes, atol=1e-7)
         levels = load_sbm(b.sbm_path)
         assert levels[1].direction.shape == (8, 8, 2, 3)
         np.testing.assert_allclose(levels[1].weight.sum(axis=2), 1.0, atol=1e-6)

@@ -1,0 +1,194 @@
+"""How a bundle stores its numbers: half-float or float32, per part, so that it stays exact for its source (issue 21).
+
+A bundle has two parts of numbers: ``mip`` (``mip.exr``, the harsh pyramid) and
+``freqsets`` (``freqsets.exr``, frequencies and coefficients). ``--storage`` chooses how
+each is stored:
+
+- ``float``: float32 throughout, bit for bit the bundles written before issue 21.
+- ``half``: half-float both (the sets stay float32 above 4096 texels a side, where half's
+  integers, exact only up to 2048, could no longer hold every frequency). No bound.
+- ``auto`` (the default): the least precision that keeps *the bound* (docs/formats.md,
+  "Storage precision"): for an 8-bit source, every texel of ``fourtex reconstruct`` at
+  every level, with every frequency (a bundle of ``--frequencies all``), lands within half
+  an 8-bit code value of the source, in the source's encoding -- writing the
+  reconstruction back as 8-bit gives the source's codes. Measured on 23 photographs
+  (scikit-image's, whole; ``benchmarks/preprocess_vs_maketx.py`` prints it), per source:
+
+  * 8-bit, read as linear (``--colorspace linear``) or as data (normal maps): both parts
+    half; at most 0.26 code values.
+  * 8-bit, decoded from sRGB: half misses the bound on most photographs: near black,
+    sRGB's slope of 12.92 turns half's rounding of a bright neighbour's level texel into
+    up to 1.35 code values (0.89 for half coefficients alone). So float32 files, whose
+    values are rounded to what the bound needs: level 0 -- the source itself, for
+    ``fourier_from_level >= 1`` -- to half's 11 significant bits (at most 0.037 code
+    values, over all 256 codes: ``tests/formats/test_storage.py``), the other levels to
+    16 (at most 0.05; 13 would do, 0.15), which OpenEXR's pxr24 stores exactly in three
+    bytes. The sets stay float32.
+  * 16-bit, 32-bit and float sources: float32 (their codes are finer than any rounding).
+
+The choice is recorded in the manifest's ``storage`` (absent: float32 throughout, as every
+bundle before issue 21); readers need nothing from it -- OpenImageIO reads half and float
+alike -- but the GPU upload uploads half parts as half textures.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from fourtex.core.constants import BUNDLE_STORAGES
+from fourtex.core.errors import FourtexError
+
+#: Largest finite half-float.
+HALF_MAX = 65504.0
+#: Every integer up to this magnitude is a half-float (11 significant bits): the sets'
+#: frequencies (``|kx| <= W/2``) are exact in half for sides up to twice it.
+HALF_EXACT_INTEGER = 2048
+#: Significant bits (the implicit one included) of half and of float32.
+HALF_BITS, FLOAT_BITS = 11, 24
+#: Significant bits ``auto`` keeps of the levels above level 0 of an sRGB 8-bit source.
+SRGB_LEVEL_BITS = 16
+
+
+@dataclass(frozen=True)
+class PartStorage:
+    """How one part is stored.
+
+    Attributes
+    ----------
+    pixel_type : {"half", "float"}
+        The EXR pixel type.
+    bits : int
+        Significant bits of every stored value (half 11; float32 24, or fewer where
+        fourtex rounded them).
+    level0_bits : int
+        Significant bits of level 0 (the MIP part only; ``bits`` elsewhere).
+    """
+
+    pixel_type: str
+    bits: int
+    level0_bits: int
+
+    def record(self) -> dict:
+        out = {"type": self.pixel_type, "significant_bits": self.bits}
+        if self.level0_bits != self.bits:
+            out["level0_significant_bits"] = self.level0_bits
+        return out
+
+    @property
+    def itemsize(self) -> int:
+        """Bytes of one stored value (in the file before compression, and on the GPU)."""
+        return 2 if self.pixel_type == "half" else 4
+
+    def compression(self, option: str) -> str:
+        """The EXR compression of this part for ``--compression option``.
+
+        ``auto``: pxr24 for float32 values of at most 16 significant bits (it stores
+        exactly those in 3 bytes), zip level 1 otherwise. Any other option is taken as
+        given (all of them lossless).
+        """
+        if option != "auto":
+            return option
+        return "pxr24" if self.pixel_type == "float" and max(self.bits, self.level0_bits) <= 16 else "zip:1"
+
+
+FLOAT = PartStorage("float", FLOAT_BITS, FLOAT_BITS)
+HALF = PartStorage("half", HALF_BITS, HALF_BITS)
+
+
+@dataclass(frozen=True)
+class Storage:
+    """The storage of a bundle's parts, and the ``--storage`` option that chose it."""
+
+    option: str
+    mip: PartStorage
+    freqsets: PartStorage
+
+    def record(self, mip_values: int, sets_values: int) -> dict | None:
+        """The manifest's ``storage`` (None for ``float``: the bundles before issue 21 had none).
+
+        ``mip_values``, ``sets_values``: the numbers each part holds, for its ``bytes``
+        (uncompressed, as uploaded).
+        """
+        if self.option == "float":
+            return None
+        return {"option": self.option,
+                "mip": {**self.mip.record(), "bytes": mip_values * self.mip.itemsize},
+                "freqsets": {**self.freqsets.record(), "bytes": sets_values * self.freqsets.itemsize}}
+
+
+def choose_storage(option: str, *, source_format: str, colorspace: str, width: int, height: int,
+                   level0_is_source: bool) -> Storage:
+    """The storage ``--storage option`` gives a source (see the module docstring).
+
+    Parameters
+    ----------
+    option : {"auto", "half", "float"}
+    source_format : str
+        The file's pixel type (``"uint8"``, ``"uint16"``, ``"half"``, ...).
+    colorspace : {"srgb", "linear", "data"}
+        How the source was decoded.
+    width, height : int
+    level0_is_source : bool
+        Level 0 is the source itself (``fourier_from_level >= 1``), not band-limited.
+    """
+    if option not in BUNDLE_STORAGES:
+        raise ValueError(f"storage must be one of {BUNDLE_STORAGES}, got {option!r}")
+    sets_half = HALF if max(width, height) <= 2 * HALF_EXACT_INTEGER else FLOAT
+    if option == "float":
+        return Storage(option, FLOAT, FLOAT)
+    if option == "half":
+        return Storage(option, HALF, sets_half)
+    if source_format != "uint8":
+        return Storage(option, FLOAT, FLOAT)
+    if colorspace in ("linear", "data"):
+        return Storage(option, HALF, sets_half)
+    level0 = HALF_BITS if level0_is_source else SRGB_LEVEL_BITS
+    return Storage(option, PartStorage("float", SRGB_LEVEL_BITS, level0), FLOAT)
+
+
+def round_significant(a: np.ndarray, bits: int) -> np.ndarray:
+    """``a`` rounded to ``bits`` significant bits (to nearest, ties to even), as contiguous float32.
+
+    Rounded once, from float64, on the bit pattern: adding half a unit of the kept last
+    place (less one, plus the kept last bit, for ties to even) and clearing the dropped bits
+    rounds the significand, a carry moving into the exponent as it should. ``bits >= 24``
+    is the plain float32 conversion. The largest finite values may round to infinity,
+    which the writers refuse.
+    """
+    if bits >= FLOAT_BITS:
+        with np.errstate(over="ignore"):
+            return np.array(a, dtype=np.float32, order="C", copy=True)
+    x = np.array(a, dtype=np.float64, order="C", copy=True)
+    drop = 53 - int(bits)
+    u = x.view(np.uint64)
+    last = (u >> np.uint64(drop)) & np.uint64(1)
+    u += np.uint64((1 << (drop - 1)) - 1)
+    u += last
+    u &= np.uint64((0xFFFFFFFFFFFFFFFF << drop) & 0xFFFFFFFFFFFFFFFF)
+    with np.errstate(over="ignore"):
+        return x.astype(np.float32)
+
+
+def stored(a: np.ndarray, part: PartStorage, path, *, level0: bool = False) -> np.ndarray:
+    """``a`` as the part stores it (float16, or float32 rounded to its bits), contiguous.
+
+    Raises
+    ------
+    FourtexError
+        A value that does not fit the stored type (names ``path``): float32 overflow, or
+        beyond half's largest finite value (65504) for half storage.
+    """
+    if part.pixel_type == "half":
+        big = float(np.max(np.abs(a), initial=0.0))
+        if not big <= HALF_MAX:
+            raise FourtexError(f"values up to {big:.3g} overflow half-float storage (largest finite "
+                               f"{HALF_MAX:g}); use --storage float or auto", str(path))
+        return np.ascontiguousarray(a, np.float16)
+    out = round_significant(a, part.level0_bits if level0 else part.bits)
+    if not np.all(np.isfinite(out)):
+        big = float(np.max(np.abs(np.asarray(a, np.float64))))
+        raise FourtexError(f"values up to {big:.3g} overflow float32 storage (largest finite "
+                           f"{float(np.finfo(np.float32).max):.3g})", str(path))
+    return out

@@ -1,0 +1,177 @@
+"""Storage precision (issue 21): the half-code-value bound on real photographs, the rounding, the files and the manifest."""
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import OpenImageIO as oiio
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from fourtex import load_bundle
+from fourtex.analysis.reconstruct import reconstruct
+from fourtex.core.errors import FourtexError
+from fourtex.formats.bundle import projected_bytes, write_bundle
+from fourtex.formats.storage import FLOAT, HALF, choose_storage, round_significant, stored
+from fourtex.io.colour import linear_to_srgb, srgb_to_linear
+from fourtex.io.images import read_image
+from fourtex.preprocess.pipeline import preprocess_image
+
+PHOTOS = sorted((Path(__file__).resolve().parents[1] / "data" / "photos").glob("*.png"))
+
+
+def codes_of(path) -> np.ndarray:
+    inp = oiio.ImageInput.open(str(path))
+    spec = inp.spec()
+    out = inp.read_image(0, 0, 0, spec.nchannels, "uint8").reshape(spec.height, spec.width, spec.nchannels)
+    inp.close()
+    return out.astype(np.float64)
+
+
+def worst_code_error(path, tmp_path, *, colorspace: str, storage: str) -> float:
+    """Largest |reconstruction - source| in 8-bit code values of the source's encoding, over every
+    texel of every level of a bundle of every frequency, written and read back with ``storage``."""
+    image = read_image(path, colorspace=colorspace)
+    res = preprocess_image(image.pixels, frequencies="all")
+    store = choose_storage(storage, source_format=image.source_format, colorspace=image.colorspace,
+                           width=res.width, height=res.height, level0_is_source=True)
+    out = tmp_path / f"{path.stem}_{colorspace}_{storage}.ftex"
+    write_bundle(res, out, source={"path": str(path)}, storage=store)
+    bundle = load_bundle(out)
+    encode = linear_to_srgb if colorspace == "srgb" else (lambda x: x)
+    codes = codes_of(path)
+    return max(float(np.max(np.abs(encode(reconstruct(bundle, level)) * 255 - codes)))
+               for level in range(len(bundle.levels)))
+
+
+def test_the_photographs_are_there():
+    assert len(PHOTOS) == 4
+
+
+@pytest.mark.parametrize("path", PHOTOS, ids=lambda p: p.stem)
+@pytest.mark.parametrize("colorspace", ["srgb", "linear"])
+def test_auto_storage_keeps_every_level_of_real_photographs_within_half_a_code_value(path, colorspace, tmp_path):
+    assert worst_code_error(path, tmp_path, colorspace=colorspace, storage="auto") < 0.5
+
+
+@pytest.mark.parametrize("colorspace", ["srgb", "linear"])
+def test_float_storage_is_exact_to_float32(colorspace, tmp_path):
+    assert worst_code_error(PHOTOS[0], tmp_path, colorspace=colorspace, storage="float") < 1e-3
+
+
+def test_half_levels_miss_the_bound_for_srgb_photographs(tmp_path):
+    # why auto stores an sRGB source's levels as float32: half misses the bound near black
+    errors = [worst_code_error(p, tmp_path, colorspace="srgb", storage="half") for p in PHOTOS]
+    assert max(errors) > 0.5, errors
+
+
+def test_level_zero_rounded_to_half_precision_is_exact_for_every_8bit_code():
+    # level 0 is the source itself: all 256 codes, both encodings, enumerated
+    q = np.arange(256.0)
+    srgb = linear_to_srgb(round_significant(srgb_to_linear(q / 255), 11).astype(np.float64)) * 255
+    assert np.max(np.abs(srgb - q)) < 0.04  # 0.037 code values
+    lin = np.float16(q / 255).astype(np.float64) * 255
+    assert np.max(np.abs(lin - q)) < 0.07
+
+
+def _rounded(x: float, bits: int) -> float:
+    """An independent rounding to ``bits`` significant bits: frexp, and Python's round (ties to even)."""
+    if x == 0 or not math.isfinite(x):
+        return x
+    m, e = math.frexp(x)  # x = m 2^e, 0.5 <= |m| < 1
+    return math.ldexp(round(math.ldexp(m, bits)), e - bits)
+
+
+@settings(max_examples=300, deadline=None)
+@given(x=st.floats(width=32, allow_nan=False, allow_infinity=False, allow_subnormal=False,
+                   min_value=-(2.0 ** 120), max_value=2.0 ** 120), bits=st.sampled_from([11, 13, 16, 20, 23]))
+def test_round_significant_rounds_to_nearest_even(x, bits):
+    got = float(round_significant(np.array([x], np.float64), bits)[0])
+    assert got == _rounded(float(np.float32(x)), bits)
+
+
+def test_round_significant_agrees_with_half_in_its_normal_range(rng):
+    x = rng.uniform(2.0 ** -14, 60000.0, 100_000) * rng.choice([-1.0, 1.0], 100_000)
+    assert np.array_equal(round_significant(x, 11), x.astype(np.float16).astype(np.float32))
+    assert np.array_equal(round_significant(x, 24), x.astype(np.float32))
+
+
+def test_storage_choices():
+    def pick(option, fmt="uint8", space="srgb", side=256, k0=True):
+        s = choose_storage(option, source_format=fmt, colorspace=space, width=side, height=side // 2,
+                           level0_is_source=k0)
+        return s.mip.record(), s.freqsets.record()
+
+    float_rec, half_rec = FLOAT.record(), HALF.record()
+    assert pick("float") == (float_rec, float_rec)
+    assert pick("half") == (half_rec, half_rec)
+    assert pick("half", side=8192) == (half_rec, float_rec)  # frequencies above 2048 are not halfs
+    assert pick("auto", space="linear") == pick("auto", space="data") == (half_rec, half_rec)
+    assert pick("auto", space="srgb") == ({"type": "float", "significant_bits": 16, "level0_significant_bits": 11},
+                                          float_rec)
+    assert pick("auto", space="srgb", k0=False)[0] == {"type": "float", "significant_bits": 16}
+    for fmt in ("uint16", "half", "float", "uint32", "int8"):
+        assert pick("auto", fmt=fmt, space="linear") == (float_rec, float_rec), fmt
+    with pytest.raises(ValueError, match="storage must be one of"):
+        choose_storage("small", source_format="uint8", colorspace="srgb", width=1, height=1, level0_is_source=True)
+
+
+def test_values_that_do_not_fit_are_refused_naming_the_file():
+    with pytest.raises(FourtexError, match=r"x\.exr: values up to 7e\+04 overflow half-float storage"):
+        stored(np.array([1.0, 70000.0]), HALF, "x.exr")
+    with pytest.raises(FourtexError, match=r"y\.exr: values up to 1e\+39 overflow float32 storage"):
+        stored(np.array([1e39]), FLOAT, "y.exr")
+
+
+def _compression(path) -> str:
+    inp = oiio.ImageInput.open(str(path))
+    out = inp.spec().get_string_attribute("compression")
+    inp.close()
+    return out
+
+
+@pytest.mark.parametrize("space,storage", [("srgb", "auto"), ("linear", "auto"), ("srgb", "half"),
+                                           ("srgb", "float")])
+def test_bundles_store_what_the_manifest_says_and_read_back_exactly(space, storage, tmp_path):
+    image = read_image(PHOTOS[1], colorspace=space)
+    res = preprocess_image(image.pixels, frequencies=16)
+    store = choose_storage(storage, source_format="uint8", colorspace=image.colorspace, width=128, height=128,
+                           level0_is_source=True)
+    out = tmp_path / "b.ftex"
+    m = write_bundle(res, out, source={"path": "x"}, storage=store)
+    b = load_bundle(out)
+    mip_half = store.mip.pixel_type == "half"
+    for level, (got, want) in enumerate(zip(b.levels, res.levels)):
+        expect = want.astype(np.float16) if mip_half else round_significant(
+            want, store.mip.level0_bits if level == 0 else store.mip.bits)
+        assert np.array_equal(got, expect.astype(np.float64)), level
+    assert np.array_equal(b.sets.kx, res.sets.kx) and np.array_equal(b.sets.ky, res.sets.ky)
+    coef_type = np.float16 if store.freqsets.pixel_type == "half" else np.float32
+    assert np.array_equal(b.sets.coef.real, res.sets.coef.real.astype(coef_type).astype(np.float64))
+    types = {"half": oiio.HALF, "float": oiio.FLOAT}
+    for name, part in (("mip.exr", store.mip), ("freqsets.exr", store.freqsets)):
+        inp = oiio.ImageInput.open(str(out / name))
+        assert inp.spec().format.basetype == types[part.pixel_type], name
+        inp.close()
+    assert _compression(out / "mip.exr") == ("pxr24" if (space, storage) == ("srgb", "auto") else "zip")
+    if storage == "float":
+        assert "storage" not in m  # exactly the manifest of a bundle before issue 21
+    else:
+        rec = json.loads((out / "manifest.json").read_text())["storage"]
+        assert rec["option"] == storage
+        assert rec["mip"]["bytes"] == sum(lv.size for lv in res.levels) * store.mip.itemsize
+        assert rec["mip"]["type"] == store.mip.pixel_type and rec["freqsets"]["type"] == store.freqsets.pixel_type
+
+
+def test_projected_bytes_are_the_parts_bytes(tmp_path, rng):
+    res = preprocess_image(rng.random((40, 24, 3)), frequencies=5)
+    for store in (choose_storage(o, source_format="uint8", colorspace="linear", width=24, height=40,
+                                 level0_is_source=True) for o in ("float", "half")):
+        proj = projected_bytes(24, 40, 3, res.params, store)
+        m = write_bundle(res, tmp_path / f"{store.option}.ftex", source={"path": "x"}, storage=store)
+        fs = m["freqsets"]["image_size"]
+        assert proj["mip"] == m["memory"]["mip_bytes"] * store.mip.itemsize // 4
+        assert proj["sets"] == fs[0] * fs[1] * 4 * store.freqsets.itemsize
+        assert proj["original"] == m["memory"]["original_bytes"]
