@@ -270,3 +270,12 @@ def ewa_regression_cases():
         cases[f"hard-{name}"] = (textures[name], hs, ht, hJ, {})
     cases["hard-noclamp"] = (lk.texture, hs, ht, hJ, {"max_anisotropy": None})
     return cases
+
+
+def hold_job(task, threads):
+    """A job for executor tests that take Tasks (Dask): waits until the file ``task.source`` exists
+    (120 s at most), then returns ``{"status": "ok", "value": task.output}``."""
+    end = time.monotonic() + 120
+    while not os.path.exists(task.source) and time.monotonic() < end:
+        time.sleep(0.01)
+    return {"status": "ok", "value": task.output}

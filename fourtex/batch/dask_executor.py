@@ -14,7 +14,8 @@ the next, already waiting on the worker, so no thread idles through the round tr
 this machine between textures (issue 21: that idling, and two threads per task on a
 worker that shares its machine's cores with other workers, cost +25% per texture). A
 stop (Ctrl-C, SIGTERM) cancels the waiting tasks and waits only for the textures in
-progress. The job is sent to every worker once (``scatter``), not with every task.
+progress. (The job's options travel with every task: 300 bytes pickled. Scattering them
+once would save nothing measurable and tie every task to data a restarted cluster loses.)
 Each task gets the worker machine's cores divided among all the worker threads on that
 machine. A task whose worker dies is rescheduled by Dask itself (up to its
 ``allowed-failures``); a task that raises is retried once (``retries=1``). Rows are
@@ -154,14 +155,13 @@ class DaskExecutor:
         slots = self.jobs or max(1, sum(client.nthreads().values()))
         depth = slots if self.jobs else DEPTH * slots  # -j caps the textures at once: no prefetch then
         tasks = [replace(t, source=os.path.abspath(t.source), output=os.path.abspath(t.output)) for t in items]
-        shared = client.scatter(job, broadcast=True, hash=False)  # once, not with every task
         pending: dict = {}  # key -> (future, index)
         finished: queue.Queue = queue.Queue()  # futures, put by Dask's callback thread when done
         nxt = 0
 
         def submit(i):
-            fut = client.submit(run_on_worker, shared, tasks[i], self._threads,
-                                key=f"fourtex-{job.name}-{self._run_id}-{i}", retries=1, pure=False)
+            fut = client.submit(run_on_worker, job, tasks[i], self._threads,
+                                key=f"fourtex-{getattr(job, 'name', 'job')}-{self._run_id}-{i}", retries=1, pure=False)
             pending[fut.key] = (fut, i)
             fut.add_done_callback(finished.put)
 

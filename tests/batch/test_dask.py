@@ -128,3 +128,39 @@ def test_usage_errors(tmp_path, monkeypatch):
             "--scheduler", "tcp://127.0.0.1:9")  # nothing listens on the discard port
     assert r.exit_code == 2 and "cannot use the Dask cluster" in r.output
     assert not (tmp_path / "o" / "a.ftex").exists()
+
+
+def test_threads_per_task_share_each_machine_among_its_worker_threads():
+    answers = {"a": {"host": "h1", "cores": 2}, "b": {"host": "h1", "cores": 2}, "c": {"host": "h2", "cores": 16}}
+    assert dask_executor.host_threads(answers, {"a": 1, "b": 1, "c": 4}) == {"a": 1, "b": 1, "c": 4}
+    assert dask_executor.host_threads({"a": {"host": "h", "cores": 2}}, {"a": 8}) == {"a": 1}  # never below 1
+
+
+def test_a_stop_cancels_the_waiting_tasks_and_finishes_the_running_ones(cluster, tmp_path):
+    from fourtex.batch.discover import Task
+    from helpers import hold_job
+
+    release, never = tmp_path / "release", tmp_path / "never"
+    items = [Task(str(release if i < 2 else never), str(i)) for i in range(8)]
+    ex = dask_executor.DaskExecutor(scheduler=cluster.scheduler_address)
+    stop = threading.Event()
+
+    def stop_then_release():
+        end = time.monotonic() + 120
+        while time.monotonic() < end and sum(map(len, ex.client.run(dask_executor._executing).values())) < 2:
+            time.sleep(0.05)
+        stop.set()  # both workers hold items 0 and 1; items 2 and 3 wait behind them
+        time.sleep(1.0)
+        release.touch()
+
+    try:
+        ex.start(8)
+        helper = threading.Thread(target=stop_then_release, daemon=True)
+        helper.start()
+        out = ex.run(hold_job, items, on_crash=lambda item, msg: {"status": "failed", "error": msg}, stop=stop)
+        helper.join(timeout=60)
+    finally:
+        never.touch()  # frees anything that started by mistake
+        ex.close()
+    assert [os.path.basename(r[0]["value"]) for r in out[:2]] == ["0", "1"]
+    assert out[2:] == [None] * 6
