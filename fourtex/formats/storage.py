@@ -21,9 +21,10 @@ each is stored:
     up to 1.35 code values (0.89 for half coefficients alone). So float32 files, whose
     values are rounded to what the bound needs: level 0 -- the source itself, for
     ``fourier_from_level >= 1`` -- to half's 11 significant bits (at most 0.037 code
-    values, over all 256 codes: ``tests/formats/test_storage.py``), the other levels to
-    16 (at most 0.05; 13 would do, 0.15), which OpenEXR's pxr24 stores exactly in three
-    bytes. The sets stay float32.
+    values, over all 256 codes: ``tests/formats/test_storage.py``), the other levels and
+    the sets to 16 (at most 0.05; 13 would do, 0.15), which OpenEXR's pxr24 stores
+    exactly in three bytes (sets of textures above 2^17 texels a side stay full float32:
+    their frequencies need more than 16 bits).
   * 16-bit, 32-bit and float sources: float32 (their codes are finer than any rounding).
 
 The choice is recorded in the manifest's ``storage`` (absent: float32 throughout, as every
@@ -47,7 +48,8 @@ HALF_MAX = 65504.0
 HALF_EXACT_INTEGER = 2048
 #: Significant bits (the implicit one included) of half and of float32.
 HALF_BITS, FLOAT_BITS = 11, 24
-#: Significant bits ``auto`` keeps of the levels above level 0 of an sRGB 8-bit source.
+#: Significant bits ``auto`` keeps of an sRGB 8-bit source's levels above level 0 and of its
+#: sets (whose frequencies, integers, stay exact up to 2^16: sides up to 2^17).
 SRGB_LEVEL_BITS = 16
 
 
@@ -145,7 +147,9 @@ def choose_storage(option: str, *, source_format: str, colorspace: str, width: i
     if colorspace in ("linear", "data"):
         return Storage(option, HALF, sets_half)
     level0 = HALF_BITS if level0_is_source else SRGB_LEVEL_BITS
-    return Storage(option, PartStorage("float", SRGB_LEVEL_BITS, level0), FLOAT)
+    sets16 = PartStorage("float", SRGB_LEVEL_BITS, SRGB_LEVEL_BITS)
+    return Storage(option, PartStorage("float", SRGB_LEVEL_BITS, level0),
+                   sets16 if max(width, height) <= 2 << SRGB_LEVEL_BITS else FLOAT)
 
 
 def round_significant(a: np.ndarray, bits: int) -> np.ndarray:

@@ -94,7 +94,9 @@ def select_top(kx, ky, amp, width: int, height: int, limits, geom, cap: int, *, 
         log_amp = np.log(amp)  # zero amplitude ranks last (-inf)
     live = np.flatnonzero(log_amp > -np.inf)
     bins = _BinTerms(geom, limits, half_sigma2, footprint)
-    if live.size:
+    if live.size and cap >= live.size:
+        _rank_everything(kx[live], ky[live], log_amp[live], width, height, bins, live, sel, count)
+    elif live.size:
         # radians per texel of one unit of kx, ky; omega as the scan computed it, element for element
         fx, fy = 2.0 * np.pi / width, 2.0 * np.pi / height
         tiles = _Tiles(kx[live], ky[live], log_amp[live], fx, fy, width, height)
@@ -298,6 +300,21 @@ def _rank_chunk(tiles: _Tiles, bins: _BinTerms, bound, t0, rows, cap: int, live,
     top = pos < cap
     sel[b[top], pos[top]] = live[i[top]]
     count[rows] = np.minimum(np.bincount(b, minlength=sel.shape[0])[rows], cap)
+
+
+def _rank_everything(kx, ky, log_amp, width: int, height: int, bins: _BinTerms, live, sel, count) -> None:
+    """Every bin keeps all its out-of-band candidates (``--frequencies all``): no bound can prune, so
+    each bin sorts its scores once, ties already in rank order (one sort of the candidates by
+    ``|k|^2``, ``kx``, ``ky`` for all bins), instead of one five-key sort of every bin's entries."""
+    tie = np.lexsort((ky, kx, kx * kx + ky * ky))
+    kx, ky, log_amp = kx[tie], ky[tie], log_amp[tie]
+    wx, wy = (2.0 * np.pi / width) * kx, (2.0 * np.pi / height) * ky
+    for r in range(sel.shape[0]):
+        out = np.flatnonzero(bins.outside(r, kx, ky))
+        sc = bins.scores(r, wx[out], wy[out], log_amp[out])
+        order = out[np.argsort(-sc, kind="stable")]  # stable: equal scores stay in tie order
+        sel[r, :order.size] = live[tie[order]]
+        count[r] = order.size
 
 
 def _fill_with_zero_amplitude(kx, ky, zero, bins: _BinTerms, cap: int, sel, count) -> None:

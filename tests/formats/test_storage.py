@@ -1,5 +1,6 @@
 """Storage precision (issue 21): the half-code-value bound on real photographs, the rounding, the files and the manifest."""
 
+import functools
 import json
 import math
 from pathlib import Path
@@ -30,11 +31,17 @@ def codes_of(path) -> np.ndarray:
     return out.astype(np.float64)
 
 
+@functools.lru_cache(maxsize=None)
+def every_frequency(path, colorspace: str):
+    """The image and its pre-processing with every frequency (shared by the storages)."""
+    image = read_image(path, colorspace=colorspace)
+    return image, preprocess_image(image.pixels, frequencies="all")
+
+
 def worst_code_error(path, tmp_path, *, colorspace: str, storage: str) -> float:
     """Largest |reconstruction - source| in 8-bit code values of the source's encoding, over every
     texel of every level of a bundle of every frequency, written and read back with ``storage``."""
-    image = read_image(path, colorspace=colorspace)
-    res = preprocess_image(image.pixels, frequencies="all")
+    image, res = every_frequency(path, colorspace)
     store = choose_storage(storage, source_format=image.source_format, colorspace=image.colorspace,
                            width=res.width, height=res.height, level0_is_source=True)
     out = tmp_path / f"{path.stem}_{colorspace}_{storage}.ftex"
@@ -109,9 +116,10 @@ def test_storage_choices():
     assert pick("half") == (half_rec, half_rec)
     assert pick("half", side=8192) == (half_rec, float_rec)  # frequencies above 2048 are not halfs
     assert pick("auto", space="linear") == pick("auto", space="data") == (half_rec, half_rec)
-    assert pick("auto", space="srgb") == ({"type": "float", "significant_bits": 16, "level0_significant_bits": 11},
-                                          float_rec)
-    assert pick("auto", space="srgb", k0=False)[0] == {"type": "float", "significant_bits": 16}
+    bits16 = {"type": "float", "significant_bits": 16}
+    assert pick("auto", space="srgb") == ({**bits16, "level0_significant_bits": 11}, bits16)
+    assert pick("auto", space="srgb", k0=False) == (bits16, bits16)
+    assert pick("auto", space="srgb", side=2**18)[1] == float_rec  # frequencies above 2^16 need 17 bits
     for fmt in ("uint16", "half", "float", "uint32", "int8"):
         assert pick("auto", fmt=fmt, space="linear") == (float_rec, float_rec), fmt
     with pytest.raises(ValueError, match="storage must be one of"):
@@ -148,14 +156,18 @@ def test_bundles_store_what_the_manifest_says_and_read_back_exactly(space, stora
             want, store.mip.level0_bits if level == 0 else store.mip.bits)
         assert np.array_equal(got, expect.astype(np.float64)), level
     assert np.array_equal(b.sets.kx, res.sets.kx) and np.array_equal(b.sets.ky, res.sets.ky)
-    coef_type = np.float16 if store.freqsets.pixel_type == "half" else np.float32
-    assert np.array_equal(b.sets.coef.real, res.sets.coef.real.astype(coef_type).astype(np.float64))
+    if store.freqsets.pixel_type == "half":
+        want = res.sets.coef.real.astype(np.float16)
+    else:
+        want = round_significant(res.sets.coef.real, store.freqsets.bits)
+    assert np.array_equal(b.sets.coef.real, want.astype(np.float64))
     types = {"half": oiio.HALF, "float": oiio.FLOAT}
     for name, part in (("mip.exr", store.mip), ("freqsets.exr", store.freqsets)):
         inp = oiio.ImageInput.open(str(out / name))
         assert inp.spec().format.basetype == types[part.pixel_type], name
         inp.close()
-    assert _compression(out / "mip.exr") == ("pxr24" if (space, storage) == ("srgb", "auto") else "zip")
+    for name in ("mip.exr", "freqsets.exr"):
+        assert _compression(out / name) == ("pxr24" if (space, storage) == ("srgb", "auto") else "zip"), name
     if storage == "float":
         assert "storage" not in m  # exactly the manifest of a bundle before issue 21
     else:
