@@ -31,7 +31,7 @@ def codes_of(path) -> np.ndarray:
     return out.astype(np.float64)
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def every_frequency(path, colorspace: str):
     """The image and its pre-processing with every frequency (shared by the storages)."""
     image = read_image(path, colorspace=colorspace)
