@@ -34,8 +34,7 @@ from pathlib import Path
 import click
 
 from fourtex.core.errors import FourtexError, show_path
-from fourtex.core.limits import MAX_PIXELS_ENV, MAX_SIDE, default_max_pixels, max_render_pixels
-from fourtex.core.params import MAX_STORED_ENTRIES
+from fourtex.core.limits import MAX_PIXELS_ENV, MAX_SIDE, MAX_STORED_ENTRIES, default_max_pixels, max_render_pixels
 from fourtex.io.files import open_regular
 
 #: Exit statuses (docs/robustness.md).
@@ -192,6 +191,25 @@ class FrequenciesType(click.ParamType):
             self.fail(f"{value!r} is neither an integer nor 'all'", param, ctx)
         if not 1 <= n <= MAX_STORED_ENTRIES:
             self.fail(f"must be in 1..{MAX_STORED_ENTRIES}, got {n}", param, ctx)
+        return n
+
+
+class ByteSize(click.ParamType):
+    """A number of bytes: an integer, optionally with K, M, G or T (powers of 1024, an optional ``iB``/``B``)."""
+
+    name = "BYTES"
+    _UNITS = {"": 1, "k": 2**10, "m": 2**20, "g": 2**30, "t": 2**40}
+
+    def convert(self, value, param, ctx):
+        if isinstance(value, int) and not isinstance(value, bool):
+            n = value
+        else:
+            m = re.fullmatch(r"\s*(\d{1,20})\s*([kKmMgGtT]?)(?:i?[bB])?\s*", str(value))
+            if not m:
+                self.fail(f"expected a number of bytes such as 500000000, 512M or 2G, got {value!r}", param, ctx)
+            n = int(m.group(1)) * self._UNITS[m.group(2).lower()]
+        if n < 1:
+            self.fail(f"must be at least 1 byte, got {value!r}", param, ctx)
         return n
 
 

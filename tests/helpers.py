@@ -334,6 +334,8 @@ def grid_bilinear(img, s, t):
     x = s * W - 0.5
     y = t * H - 0.5
     return np.stack([map_coordinates(img[:, :, c], [y, x], order=1, mode="grid-wrap") for c in range(C)], axis=1)
+
+
 def reseal_bundle(bundle):
     """Record a bundle's files and manifest again (integrity records and ``manifest_sha256``), after a test
     replaced or edited them: a manifest that agrees with damaged content, as a buggy writer would leave it.
@@ -424,3 +426,12 @@ def tmpfs(path, size, *, readonly=False):
         yield path
     finally:
         subprocess.run(["umount", "-l", str(path)], capture_output=True)
+
+
+def hold_job(task, threads):
+    """A job for executor tests that take Tasks (Dask): waits until the file ``task.source`` exists
+    (120 s at most), then returns ``{"status": "ok", "value": task.output}``."""
+    end = time.monotonic() + 120
+    while not os.path.exists(task.source) and time.monotonic() < end:
+        time.sleep(0.01)
+    return {"status": "ok", "value": task.output}

@@ -23,19 +23,14 @@ from pathlib import Path
 
 from fourtex import __version__
 from fourtex.batch.discover import Task
-from fourtex.core.constants import BUNDLE_FORMAT_VERSION
+from fourtex.core.constants import BUNDLE_FORMAT_VERSION, DEFAULT_BUNDLE_STORAGE
 from fourtex.core.errors import FourtexError
-from fourtex.core.params import DEFAULT_MAX_CYCLES, DEFAULT_MAX_SAMPLES, PreprocessParams, SBMParams
+from fourtex.core.params import PreprocessParams, SBMJobParams
 from fourtex.formats.integrity import check_bundle, check_bundle_files
 from fourtex.formats.sbmfile import VERSION as SBM_VERSION
 from fourtex.formats.sbmfile import check_sbm
 from fourtex.io.files import open_regular
 from fourtex.io.hashing import sha256_file
-
-#: The options of one SBM job (``fourtex sbm``'s, and the SBM file in a normal-map bundle).
-SBM_JOB_DEFAULTS = {"vectors": "auto", "seed": 0, "max_cycles": DEFAULT_MAX_CYCLES,
-                    "max_samples": DEFAULT_MAX_SAMPLES, "learn_from": "continuous", "input": "auto", "height_scale": 1.0,
-                    "text": False}
 
 
 @dataclass(frozen=True)
@@ -63,11 +58,11 @@ class Plan:
 
 
 def sbm_job_params(params: dict | None = None) -> dict:
-    """Every option of an SBM job: `SBM_JOB_DEFAULTS` updated by ``params`` (ValueError for unknown keys)."""
-    unknown = set(params or {}) - set(SBM_JOB_DEFAULTS)
-    if unknown:
-        raise ValueError(f"unknown sbm_job parameters {sorted(unknown)}")
-    return {**SBM_JOB_DEFAULTS, **(params or {})}
+    """Every option of an SBM job as a plain dict: :class:`SBMJobParams` (its defaults) updated by ``params``.
+
+    Raises ValueError for unknown keys and values out of bounds.
+    """
+    return SBMJobParams.from_dict(params).to_dict()
 
 
 def sbm_header_params(params: dict, kind: str) -> dict:
@@ -76,25 +71,35 @@ def sbm_header_params(params: dict, kind: str) -> dict:
     `SBMParams.to_dict` of the learning options, plus ``input``, plus ``height_scale``
     for height maps (normal maps do not use it, so changing it leaves them up to date).
     """
-    p = sbm_job_params(params)
-    out = SBMParams(vectors=p["vectors"], seed=p["seed"], max_cycles=p["max_cycles"],
-                    max_samples=p["max_samples"], learn_from=p["learn_from"]).to_dict()
-    out["input"] = p["input"]
+    p = SBMJobParams.from_dict(params)
+    out = p.learning().to_dict()
+    out["input"] = p.input
     if kind == "height":
-        out["height_scale"] = float(p["height_scale"])
+        out["height_scale"] = float(p.height_scale)
     return out
 
 
 def bundle_identity(params: PreprocessParams, *, colorspace: str, normal_map: bool, sbm: dict | None,
-                    compression: str) -> dict:
-    """What an existing bundle must record (``identity``) to be reused, besides the source hash."""
+                    compression: str, storage: str = DEFAULT_BUNDLE_STORAGE) -> dict:
+    """What an existing bundle must record (``identity``) to be reused, besides the source hash.
+
+    ``storage`` appears only when it is not ``float``, and ``compression`` ``auto`` with
+    ``float`` storage is ``zip:1`` (what it writes): so a bundle written with
+    ``--storage float`` records exactly what bundles before issue 21 recorded, and those
+    stay up to date for it.
+    """
     sbm_id = None
     if normal_map:
         p = sbm_job_params({k: v for k, v in (sbm or {}).items() if k != "text"})
         sbm_id = {**sbm_header_params(p, "height"), "format_version": SBM_VERSION}
-    return {"params": params.to_dict(), "colorspace": colorspace, "normal_map": normal_map,
-            "sbm": sbm_id, "compression": compression, "format_version": BUNDLE_FORMAT_VERSION,
-            "tool": __version__}
+    if storage == "float" and compression == "auto":
+        compression = "zip:1"
+    out = {"params": params.to_dict(), "colorspace": colorspace, "normal_map": normal_map,
+           "sbm": sbm_id, "compression": compression, "format_version": BUNDLE_FORMAT_VERSION,
+           "tool": __version__}
+    if storage != "float":
+        out["storage"] = storage
+    return out
 
 
 def _changed(old, new) -> list[str]:

@@ -13,7 +13,13 @@ import os
 import resource
 
 __all__ = ["memory_budget", "available_memory", "default_max_pixels", "max_render_pixels", "MAX_PIXELS_ENV",
-           "PREPROCESS_BYTES_PER_PIXEL", "RENDER_BYTES_PER_PIXEL", "MAX_SIDE"]
+           "PREPROCESS_BYTES_PER_PIXEL", "RENDER_BYTES_PER_PIXEL", "MAX_SIDE", "MAX_STORED_ENTRIES"]
+
+#: Upper bound on bins x entries per bundle (~1.5 GB of coefficients as complex128 RGB):
+#: ``frequencies="all"`` on a large texture would otherwise exhaust memory. Also the
+#: most frequencies one bin may ask for. (Here, not in ``params``, so the CLI's option
+#: types check it without importing numpy: ``fourtex --help`` stays light.)
+MAX_STORED_ENTRIES = 2**25
 
 #: Peak working set of ``fourtex preprocess`` per level-0 pixel of an RGBA texture, with
 #: margin: measured 132-171 B (float64 texels, complex spectrum, harsh pyramid, candidate

@@ -314,6 +314,12 @@ def validate_manifest(m: dict, path) -> tuple:
         c.fail("files", f"names {', '.join(map(_show, names))} repeat a file (each part is its own file beside "
                         f"manifest.json)")
     c.table(m, "identity", optional=True)
+    store = c.table(m, "storage", optional=True)  # absent: float32 throughout (bundles before issue 21)
+    for part in ("mip", "freqsets") if store else ():
+        rec = c.table(store, part, "storage.")
+        kind = c.string(rec, "type", f"storage.{part}.")
+        if kind not in ("half", "float"):
+            c.fail(f"storage.{part}.type", f"expected 'half' or 'float', got {_show(kind)}")
     return params, sizes, expect, counts
 
 

@@ -24,7 +24,7 @@ import pytest
 from click.testing import CliRunner
 
 import fourtex
-from fourtex.batch import jobs
+from fourtex.batch import jobs, preprocess_job
 from fourtex.batch.discover import Task
 from fourtex.cli.main import main
 from fourtex.formats.integrity import verify_bundle
@@ -399,9 +399,39 @@ def test_warnings_in_batch_jobs_go_to_their_row(tmp_path, monkeypatch):
         warnings.warn("invalid value encountered in divide", RuntimeWarning, stacklevel=1)
         return {"status": "ok", "warnings": []}
 
-    monkeypatch.setattr(jobs, "preprocess_job", noisy)
-    row = jobs.preprocess_task(Task("a\nb.png", str(tmp_path / "a.ftex")), 1, params={})
+    monkeypatch.setattr(preprocess_job, "preprocess_job", noisy)
+    row = preprocess_job.preprocess_task(Task("a\nb.png", str(tmp_path / "a.ftex")), 1, params={})
     assert row["warnings"] == ['"a\\nb.png": invalid value encountered in divide']
+
+
+def test_warnings_of_jobs_in_threads_reach_their_own_rows(tmp_path, monkeypatch):
+    """The thread executor runs jobs concurrently: each row gets its own warnings (the same code
+    line warning in every job, not only the first), none of another job's, and the process's
+    warning filters and showwarning hook are as before afterwards."""
+    import threading
+
+    barrier = threading.Barrier(4)
+
+    def noisy(task, params, **kwargs):
+        barrier.wait(timeout=30)  # all four jobs inside their capture at once
+        warnings.warn(f"warned by {task.output}", RuntimeWarning, stacklevel=1)
+        barrier.wait(timeout=30)
+        return {"status": "ok", "warnings": []}
+
+    monkeypatch.setattr(preprocess_job, "preprocess_job", noisy)
+    filters, shown = list(warnings.filters), warnings.showwarning
+    rows = {}
+
+    def run(i):
+        rows[i] = preprocess_job.preprocess_task(Task(f"s{i}.png", f"o{i}"), 1, params={})
+
+    threads = [threading.Thread(target=run, args=(i,)) for i in range(4)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert {i: r["warnings"] for i, r in rows.items()} == {i: [f"s{i}.png: warned by o{i}"] for i in range(4)}
+    assert warnings.filters == filters and warnings.showwarning is shown
 
 
 def test_verify_names_the_bad_key_of_a_present_sbm_file(tmp_path):

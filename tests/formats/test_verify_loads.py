@@ -33,6 +33,7 @@ from fourtex.batch.incremental import bundle_identity, plan_bundle, plan_sbm, sb
 from fourtex.batch.jobs import preprocess_job, sbm_job
 from fourtex.bump.normals import encode_normals
 from fourtex.cli.main import main
+from fourtex.core.constants import DEFAULT_BUNDLE_COMPRESSION, DEFAULT_BUNDLE_STORAGE
 from fourtex.core.errors import FourtexError
 from fourtex.core.params import PreprocessParams
 from fourtex.formats.bundle import load_bundle
@@ -47,7 +48,9 @@ SBM = {"vectors": "auto"}
 
 
 def _identity(normal_map):
-    return bundle_identity(P, colorspace="auto", normal_map=normal_map, sbm=SBM, compression="zip:1")
+    # What preprocess_job records with its defaults (compression and storage "auto").
+    return bundle_identity(P, colorspace="auto", normal_map=normal_map, sbm=SBM, compression=DEFAULT_BUNDLE_COMPRESSION,
+                           storage=DEFAULT_BUNDLE_STORAGE)
 
 
 @pytest.fixture(scope="module")
