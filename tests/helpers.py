@@ -1,18 +1,27 @@
 """Shared test helpers: deterministic textures, image files and scene text. Tests import them from here (never from conftest)."""
 
 import atexit
+import hashlib
 import json
 import os
 import shutil
 import signal
+import struct
+import subprocess
+import sys
 import tempfile
 import time
+from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
 import OpenImageIO as oiio
 import pytest
+from hypothesis import HealthCheck, seed, settings
+from scipy.ndimage import map_coordinates
 
+from fourtex.formats.integrity import INTEGRITY_KEY, record_files, seal_manifest
+from fourtex.formats.sbmfile import ARRAY_NAMES, header_digest
 from fourtex.gpu.context import probe
 from fourtex.io.images import write_image
 from fourtex.preprocess.pipeline import preprocess_image
@@ -122,6 +131,35 @@ def memory_tmpdir(fallback):
     d = Path(tempfile.mkdtemp(prefix="fourtex-test-", dir="/dev/shm"))
     atexit.register(shutil.rmtree, str(d), True)
     return d
+
+
+#: The browser the report-page tests drive: Debian's ``chromium`` package (no download at run time).
+CHROMIUM = "/usr/bin/chromium"
+#: Headless, sandbox-free (root in CI containers), and no background traffic of its own.
+CHROMIUM_ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
+                 "--disable-component-update", "--disable-sync", "--no-first-run"]
+
+
+def chromium_or_skip():
+    """``(sync_playwright, chromium path)`` for driving the browser, or skip the test saying what is missing.
+
+    With ``FOURTEX_REQUIRE_BROWSER=1`` (set in CI, which installs Debian's chromium) a
+    missing browser or Playwright package fails the test instead.
+    """
+    reason = None
+    try:
+        from playwright.sync_api import sync_playwright
+    except ImportError as e:
+        sync_playwright = None
+        reason = f"the browser tests need the playwright package ({e}): pip install playwright"
+    path = CHROMIUM if Path(CHROMIUM).exists() else shutil.which("chromium")
+    if reason is None and path is None:
+        reason = f"the browser tests need Chromium at {CHROMIUM} (apt-get install -y chromium)"
+    if reason is not None:
+        if os.environ.get("FOURTEX_REQUIRE_BROWSER") == "1":
+            pytest.fail(f"FOURTEX_REQUIRE_BROWSER=1 but {reason}")
+        pytest.skip(reason)
+    return sync_playwright, path
 
 
 def gl_or_skip():
@@ -363,3 +401,130 @@ def spline_filter_reference(data, s, t, J, sigma=0.5, frequencies=None):
         phi = u * ox + v * oy
         out[n] += (fac * np.cos(phi)) @ cf.real - (fac * np.sin(phi)) @ cf.imag
     return out
+
+
+def rotations(a):
+    """(N, 2, 2) rotation matrices by the angles ``a`` (radians)."""
+    c, s = np.cos(a), np.sin(a)
+    return np.stack([np.stack([c, -s], -1), np.stack([s, c], -1)], -2)
+
+
+def random_footprints(rng, n, lmin=0.1, lmax=40.0, amax=8.0, coord=1e3):
+    """Random (s, t, J): major axis log-uniform in [lmin, lmax] texels, anisotropy <= amax, any angles."""
+    s = rng.uniform(-coord, coord, n)
+    t = rng.uniform(-coord, coord, n)
+    l1 = np.exp(rng.uniform(np.log(lmin), np.log(lmax), n))
+    an = np.exp(rng.uniform(0, np.log(amax), n))
+    D = np.zeros((n, 2, 2))
+    D[:, 0, 0] = l1
+    D[:, 1, 1] = l1 / an
+    return s, t, rotations(rng.uniform(0, np.pi, n)) @ D @ rotations(rng.uniform(0, np.pi, n))
+
+
+def grid_bilinear(img, s, t):
+    """Independent periodic bilinear lookups: scipy ``map_coordinates(order=1, mode='grid-wrap')``."""
+    H, W, C = img.shape
+    x = s * W - 0.5
+    y = t * H - 0.5
+    return np.stack([map_coordinates(img[:, :, c], [y, x], order=1, mode="grid-wrap") for c in range(C)], axis=1)
+
+
+def reseal_bundle(bundle):
+    """Record a bundle's files and manifest again (integrity records and ``manifest_sha256``), after a test
+    replaced or edited them: a manifest that agrees with damaged content, as a buggy writer would leave it.
+    The loader's deeper checks (EXR headers, values) are then what must refuse it."""
+    path = Path(bundle) / "manifest.json"
+    m = json.loads(path.read_text())
+    if isinstance(m, dict) and isinstance(m.get("files"), dict) and INTEGRITY_KEY in m:
+        names = [v for v in m["files"].values() if isinstance(v, str) and (Path(bundle) / v).is_file()]
+        m[INTEGRITY_KEY] = record_files(bundle, sorted(names))
+    path.write_text(json.dumps(seal_manifest(m), indent=1))
+
+
+def reseal_sbm(path):
+    """Record an SBM file's arrays and header digests again after a test edited it (see `reseal_bundle`).
+
+    The digests are replaced in place (64 hex digits each, so the header keeps its
+    length); a file whose header no longer parses, or has no digests, is left as it is.
+    """
+    path = Path(path)
+    raw = path.read_bytes()
+    try:
+        (n,) = struct.unpack("<I", raw[8:12])
+        text = raw[12:12 + n].decode("utf-8")
+        header = json.loads(text)
+        records = header["integrity"]
+        old_a, old_h = records["arrays_sha256"], records["header_sha256"]
+        h = hashlib.sha256()
+        for entry in header["levels"]:
+            for name in ARRAY_NAMES:
+                a = entry["arrays"][name]
+                h.update(raw[a["offset"]:a["offset"] + a["nbytes"]])
+        records["arrays_sha256"] = h.hexdigest()
+        records["header_sha256"] = header_digest(header)
+    except (ValueError, KeyError, TypeError, IndexError, struct.error, RecursionError):
+        return
+    text = text.replace(old_a, records["arrays_sha256"]).replace(old_h, records["header_sha256"])
+    path.write_bytes(raw[:12] + text.encode("utf-8") + raw[12 + n:])
+
+
+#: Environment variables of the issue-23 fuzzers (docs/robustness.md, "Fuzzing on demand"):
+#: ``FOURTEX_FUZZ_SEED`` unset or ``fixed`` -- hypothesis' derandomized examples (CI); an
+#: integer -- that seed; ``random`` -- a fresh random seed each run (hypothesis prints it with
+#: any failure). ``FOURTEX_FUZZ_EXAMPLES`` -- examples per fuzzer (default: each fuzzer's own).
+FUZZ_SEED_ENV = "FOURTEX_FUZZ_SEED"
+FUZZ_EXAMPLES_ENV = "FOURTEX_FUZZ_EXAMPLES"
+
+
+def fuzz(examples: int):
+    """Decorator: hypothesis settings of a fuzzer, seeded as ``$FOURTEX_FUZZ_SEED`` says (see above)."""
+    mode = os.environ.get(FUZZ_SEED_ENV, "fixed").strip().lower() or "fixed"
+    n = int(os.environ.get(FUZZ_EXAMPLES_ENV) or examples)
+    base = settings(max_examples=n, deadline=None, database=None, derandomize=mode == "fixed",
+                    suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow,
+                                           HealthCheck.data_too_large])
+
+    def apply(fn):
+        fn = base(fn)
+        if mode not in ("fixed", "random"):
+            fn = seed(int(mode))(fn)
+        return fn
+
+    return apply
+
+
+#: The installed command, for tests that need a process of their own (hangs, signals, rlimits).
+FOURTEX = str(Path(sys.executable).with_name("fourtex"))
+
+
+def run_fourtex(args, *, timeout=120, preexec_fn=None, cwd=None, env=None):
+    """Run ``fourtex args`` in a subprocess; the result has ``.seconds`` (wall time) besides subprocess's fields."""
+    t0 = time.monotonic()
+    r = subprocess.run([FOURTEX, *[a if isinstance(a, bytes) else str(a) for a in args]], capture_output=True,
+                       text=True, timeout=timeout, preexec_fn=preexec_fn, cwd=cwd, stdin=subprocess.DEVNULL,
+                       env=env, errors="backslashreplace")
+    r.seconds = time.monotonic() - t0
+    return r
+
+
+@contextmanager
+def tmpfs(path, size, *, readonly=False):
+    """A small tmpfs at ``path`` (skips the test, with the reason, where mounting is not permitted)."""
+    path.mkdir(parents=True, exist_ok=True)
+    opts = f"size={size}" + (",ro" if readonly else "")
+    r = subprocess.run(["mount", "-t", "tmpfs", "-o", opts, "tmpfs", str(path)], capture_output=True, text=True)
+    if r.returncode != 0:
+        pytest.skip(f"cannot mount a tmpfs here ({r.stderr.strip() or 'mount failed'})")
+    try:
+        yield path
+    finally:
+        subprocess.run(["umount", "-l", str(path)], capture_output=True)
+
+
+def hold_job(task, threads):
+    """A job for executor tests that take Tasks (Dask): waits until the file ``task.source`` exists
+    (120 s at most), then returns ``{"status": "ok", "value": task.output}``."""
+    end = time.monotonic() + 120
+    while not os.path.exists(task.source) and time.monotonic() < end:
+        time.sleep(0.01)
+    return {"status": "ok", "value": task.output}

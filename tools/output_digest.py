@@ -5,13 +5,17 @@ Runs the installed ``fourtex`` command on the bundled samples -- bundles, SBM
 files, renders of every sample scene with every filter and bump method, compare
 and approximate reports, spectra, reconstructions -- and records a SHA-256 per
 output file. JSON outputs are hashed after dropping wall-clock fields (seconds,
-timings), so only the numbers that must not change are compared. Markdown and
-plots that print timings are not hashed.
+timings, the load average), so only the numbers that must not change are compared.
+Markdown, report pages and plots that print timings are not hashed; the compare
+reports' heat maps and frames are.
 
 Usage::
 
     python tools/output_digest.py --write tools/output_digest.json   # before
     python tools/output_digest.py --check tools/output_digest.json   # after
+
+``--preprocess-args "--storage float"`` adds options to every ``fourtex preprocess`` it
+runs: issue 21 checked with it that float storage still writes the bundles before it.
 
 The stored digest is a snapshot: a change that alters outputs on purpose (a
 numerical fix) regenerates it in the same commit and says so.
@@ -34,13 +38,20 @@ SAMPLES = ROOT / "samples"
 FILTERS = ("point", "bilinear", "trilinear", "ewa", "fourier", "reference")
 BUMP_METHODS = ("sbm", "toksvig", "average", "reference")
 RENDER_SIZE = "40x40"
-# Keys whose values are wall-clock measurements, not outputs.
-TIMING_KEY = re.compile(r"(^|_)(seconds|timings?|time|times|elapsed|setup_seconds|median_seconds)($|_)")
+# Keys whose values are wall-clock measurements (or the machine's load while measuring), not outputs.
+TIMING_KEY = re.compile(r"(^|_)(seconds|timings?|time|times|elapsed|setup_seconds|median_seconds)($|_)"
+                        r"|^load_average$")
 # Keys that carry the temporary folder of this run.
 PATH_KEYS = {"path", "bundle", "source", "output", "input", "tx", "image", "scene", "out", "out_dir"}
 
 
+#: Options added to every ``fourtex preprocess`` (``--preprocess-args``).
+PREPROCESS_ARGS: list = []
+
+
 def run(args, cwd):
+    if args[0] == "preprocess":
+        args = [*args, *PREPROCESS_ARGS]
     proc = subprocess.run(["fourtex", *args], cwd=cwd, capture_output=True, text=True)
     if proc.returncode not in (0,):
         raise SystemExit(f"fourtex {' '.join(args)} exited {proc.returncode}:\n{proc.stderr}")
@@ -62,8 +73,9 @@ def _strip(doc, tmp: str):
 def digest_file(path: Path, tmp: str) -> str | None:
     name = path.name
     in_compare = path.parent.name.startswith("compare")
-    if path.suffix == ".md" or in_compare and path.suffix == ".png" and not re.match(r"error_\d", name):
-        return None  # tables and plots that print or plot timings
+    plot = in_compare and path.suffix == ".png" and not re.match(r"(error|frame)_\d", name)
+    if path.suffix in (".md", ".html") or plot:
+        return None  # tables, pages and plots that print or plot timings
     if path.suffix == ".json":
         doc = _strip(json.loads(path.read_text()), tmp)
         data = json.dumps(doc, sort_keys=True).encode()
@@ -134,7 +146,9 @@ def main() -> int:
     g.add_argument("--write", type=Path, help="write the digest here")
     g.add_argument("--check", type=Path, help="compare with this stored digest")
     ap.add_argument("--keep", type=Path, help="keep the outputs in this folder")
+    ap.add_argument("--preprocess-args", default="", help="options added to every fourtex preprocess")
     a = ap.parse_args()
+    PREPROCESS_ARGS.extend(a.preprocess_args.split())
     tmp = Path(tempfile.mkdtemp(prefix="fourtex-digest-"))
     work = tmp / "w"
     work.mkdir()

@@ -7,8 +7,8 @@ GL row joins when :mod:`fourtex.analysis.gl_rows` finds a context.
 
 from __future__ import annotations
 
-from fourtex.analysis.compare import RowSpec, register_rows
-from fourtex.analysis.gl_rows import gl_status
+from fourtex.analysis.machine import gl_status
+from fourtex.analysis.rows import RowContext, RowSpec, register_rows
 
 __all__ = ["spline_rows", "spline_notes", "SPLINE_BUDGETS"]
 
@@ -20,10 +20,10 @@ def _row(label, options, precision="float64", sweeps=("spline",), filter_name="f
     return RowSpec(label, filter_name, {"scheme": "spline", **options}, precision, sweeps)
 
 
-def spline_rows(stored: int, quick: bool) -> list[RowSpec]:
-    """The spline rows (``quick``: the defaults only)."""
+def spline_rows(ctx: RowContext) -> list[RowSpec]:
+    """The spline rows (``ctx.quick``: the defaults only). In-memory data: the scene's bundles do not cap them."""
     rows = [_row("fourier spline", {})]
-    if quick:
+    if ctx.quick:
         return rows
     rows += [_row(f"fourier spline budget={b:g}", {"budget": b}, sweeps=("spline", "budget")) for b in SPLINE_BUDGETS]
     rows += [_row("fourier spline probes=1", {"probes": 1}, sweeps=("spline", "probes")),
@@ -36,16 +36,16 @@ def spline_rows(stored: int, quick: bool) -> list[RowSpec]:
     return rows
 
 
-def spline_notes(rows) -> list[str]:
+def spline_notes(rows, ctx: RowContext) -> list[str]:
     """What the spline rows are."""
     ran = [r.label for r in rows if r.spec.options.get("scheme") == "spline"]
     if not ran:
         return []
     return ["- **Spline rows** (" + ", ".join(f"`{x}`" for x in ran) + "): the spline scheme of docs/spline.md "
             "(prefiltered cubic B-spline base on every level, probes along the major axis, residual-ranked sets "
-            "sized to a memory budget; defaults gamma0 1.0, gamma 1.4, lod_shift 0.5, budget auto), pre-processed "
+            "sized to a memory budget; defaults gamma0 0.95, gamma 1.4, lod_shift 0.5, budget auto), pre-processed "
             "in memory (untimed). `budget=` rows size the sets to that memory multiple; `probes=1` is the isotropic "
             "base; `auto` chooses gamma0, gamma and lod_shift per texture."]
 
 
-register_rows("spline", spline_rows, notes=spline_notes)
+register_rows("spline", spline_rows, suite="texture", notes=spline_notes)

@@ -13,7 +13,7 @@ from typing import ClassVar
 
 from fourtex.core.constants import SPLINE_ELONGATIONS
 from fourtex.core.levels import level_sizes
-from fourtex.core.limits import PREPROCESS_BYTES_PER_PIXEL, memory_budget
+from fourtex.core.limits import MAX_STORED_ENTRIES, PREPROCESS_BYTES_PER_PIXEL, available_memory
 
 METHODS = ("fft", "direct")
 RANKS = ("footprint", "magnitude")
@@ -44,10 +44,6 @@ ANISOTROPY_RANGE = (1.0, 64.0)
 MAX_ANGLES = 64
 #: Highest hybrid level K: a texture of MAX_SIDE = 2^20 texels a side has 21 levels.
 MAX_FOURIER_FROM_LEVEL = 32
-#: Upper bound on bins x entries per bundle (~1.5 GB of coefficients as complex128 RGB):
-#: ``frequencies="all"`` on a large texture would otherwise exhaust memory. Also the
-#: most frequencies one bin may ask for.
-MAX_STORED_ENTRIES = 2**25
 #: Gaussian pixel-filter sigma range, pixels: below 1/100 pixel the filter is a point
 #: sample to float64 precision of the footprint scores; above 16 pixels it is no longer
 #: a pixel filter (the footprint score of every candidate is below exp(-2 pi^2 16^2)).
@@ -248,6 +244,12 @@ class PreprocessParams(_Fields):
         """A copy with some parameters changed (validated)."""
         return replace(self, **changes)
 
+    @property
+    def level0_is_source(self) -> bool:
+        """Level 0 of the stored pyramid is the source itself: the thesis scheme with a hybrid level
+        ``K >= 1`` (the spline scheme's level 0 is the source under its ``gamma0`` prefilter)."""
+        return self.scheme == "thesis" and self.fourier_from_level >= 1
+
     def to_dict(self) -> dict:
         """JSON form, as manifests store it (``frequencies`` and ``terms`` None are written ``"all"``).
 
@@ -305,7 +307,7 @@ class PreprocessParams(_Fields):
                              f"{width}x{height} texture ({est['entries']:,} entries) exceeds {MAX_STORED_ENTRIES:,}; "
                              f"ask for fewer frequencies or angles ('all' is meant for verification on small "
                              f"textures)")
-        budget = memory_budget()
+        budget = available_memory()  # under ulimit -v: what is left of it (issue 23)
         if est["bytes"] > budget:
             raise ValueError(f"pre-processing a {width}x{height} texture with these parameters needs about "
                              f"{est['bytes'] / 2**30:.1f} GiB, more than the {budget / 2**30:.1f} GiB available")
@@ -407,6 +409,12 @@ class SBMParams(_Fields):
         """A copy with some parameters changed (validated)."""
         return replace(self, **changes)
 
+    @property
+    def level0_is_source(self) -> bool:
+        """Level 0 of the stored pyramid is the source itself: the thesis scheme with a hybrid level
+        ``K >= 1`` (the spline scheme's level 0 is the source under its ``gamma0`` prefilter)."""
+        return self.scheme == "thesis" and self.fourier_from_level >= 1
+
     def to_dict(self) -> dict:
         """JSON form, as SBM headers store it."""
         return asdict(self)
@@ -420,3 +428,64 @@ class SBMParams(_Fields):
 
 def _is_integer(x) -> bool:
     return not isinstance(x, bool) and (isinstance(x, int) or (hasattr(x, "dtype") and x.dtype.kind in "iu"))
+
+
+#: What an SBM job reads its input as: guessed from the file, a height map or a normal map.
+SBM_INPUTS = ("auto", "height", "normal")
+_SBM_DEFAULTS = SBMParams()
+
+
+@dataclass(frozen=True)
+class SBMJobParams(_Fields):
+    """The options of one SBM job: ``fourtex sbm``'s, and the SBM file of a normal-map bundle.
+
+    The learning options a job exposes (their defaults are :class:`SBMParams`'), plus what
+    the job reads and writes. Jobs travel to workers as plain dicts (:meth:`to_dict`).
+
+    Attributes
+    ----------
+    vectors, seed, max_cycles, max_samples, learn_from
+        As :class:`SBMParams`.
+    input : {"auto", "height", "normal"}
+        How the input file is read (``auto``: guessed from the file).
+    height_scale : float in [0, MAX_HEIGHT_SCALE]
+        Texels of displacement per unit height (height maps only).
+    text : bool
+        Also write the text export ``<output>.txt``.
+    """
+
+    vectors: str | int = _SBM_DEFAULTS.vectors
+    seed: int = _SBM_DEFAULTS.seed
+    max_cycles: int = _SBM_DEFAULTS.max_cycles
+    max_samples: int = _SBM_DEFAULTS.max_samples
+    learn_from: str = _SBM_DEFAULTS.learn_from
+    input: str = "auto"
+    height_scale: float = 1.0
+    text: bool = False
+
+    def __post_init__(self):
+        learning = self.learning()  # validates the learning options
+        object.__setattr__(self, "vectors", learning.vectors)
+        if self.input not in SBM_INPUTS:
+            raise ValueError(f"input must be one of {SBM_INPUTS}, got {_short(self.input)}")
+        object.__setattr__(self, "height_scale", check_height_scale(self.height_scale))
+        if not isinstance(self.text, bool):
+            raise ValueError(f"text must be true or false, got {_short(self.text)}")
+
+    def learning(self) -> SBMParams:
+        """The :class:`SBMParams` of these options (the rest at their defaults)."""
+        return SBMParams(vectors=self.vectors, seed=self.seed, max_cycles=self.max_cycles,
+                         max_samples=self.max_samples, learn_from=self.learn_from)
+
+    @classmethod
+    def from_dict(cls, params: dict | None = None, **overrides) -> "SBMJobParams":
+        """From a mapping plus keyword overrides; ValueError naming unknown keys."""
+        merged = {**(params or {}), **overrides}
+        unknown = set(merged) - {f.name for f in fields(cls)}
+        if unknown:
+            raise ValueError(f"unknown sbm_job parameters {sorted(unknown)}")
+        return cls(**merged)
+
+    def to_dict(self) -> dict:
+        """Plain JSON values, one key per field."""
+        return asdict(self)

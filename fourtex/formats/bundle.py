@@ -1,20 +1,24 @@
 """The bundle on disk: ``<stem>.ftex/`` with ``manifest.json``, ``mip.exr`` and ``freqsets.exr``.
 
-- ``mip.exr``: the harsh pyramid as a tiled, MIP-mapped float32 OpenEXR
-  ("Plain Texture", periodic wrap, level sizes rounded down), which
-  OpenImageIO's TextureSystem opens directly.
+- ``mip.exr``: the harsh pyramid as a tiled, MIP-mapped OpenEXR ("Plain Texture",
+  periodic wrap, level sizes rounded down), which OpenImageIO's TextureSystem opens
+  directly.
 - ``freqsets.exr``: the frequency sets in the GPU layout of docs/design.md §5
-  (float32 RGBA, one row per bin; the manifest says which row is which bin).
+  (RGBA, one row per bin; the manifest says which row is which bin).
 - ``manifest.json``: everything needed to interpret and to reproduce the bundle.
 
-Bundles are written into a temporary sibling folder and renamed into place, so
-an interrupted or failed run never leaves a half-written bundle.
+Each part is half-float or float32 as :mod:`fourtex.formats.storage` chose (float32
+throughout unless a storage is given). Bundles are written into a temporary sibling
+folder and renamed into place, so an interrupted or failed run never leaves a
+half-written bundle; each EXR file's chunk table is checked against the file before
+(:mod:`fourtex.io.exrcheck`), which catches the writes OpenEXR does not report.
 """
 
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass, field
+from contextlib import contextmanager
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -23,28 +27,37 @@ import OpenImageIO as oiio
 from fourtex import __version__
 from fourtex.core.constants import BUNDLE_COMPRESSIONS, BUNDLE_FORMAT, BUNDLE_FORMAT_VERSION, DEFAULT_BUNDLE_COMPRESSION
 from fourtex.core.errors import FourtexError
+from fourtex.core.levels import level_sizes
 from fourtex.core.params import PreprocessParams
 from fourtex.formats.gpu_layout import FrequencySets, from_gpu_image, texels_per_frequency, to_gpu_image
-from fourtex.formats.integrity import INTEGRITY_KEY, record_files
+from fourtex.formats.integrity import INTEGRITY_KEY, check_bundle, read_bundle_manifest, record_files, seal_manifest
 from fourtex.formats.spline_layout import SplineBase, from_spline_image, spline_freqsets_manifest, to_spline_image
+from fourtex.formats.storage import FLOAT, PartStorage, Storage, stored
 from fourtex.formats.validate import (
-    MAX_JSON_BYTES,
     FormatError,
-    parse_json,
     validate_freqsets_spec,
     validate_freqsets_values,
-    validate_manifest,
     validate_mip_levels,
     validate_spline_values,
 )
 from fourtex.io.atomic import atomic_dir
-from fourtex.io.files import open_regular
-from fourtex.io.images import verify_written, write_levels
+from fourtex.io.exrcheck import check_exr_chunks
+from fourtex.io.files import library_path, open_regular
+from fourtex.io.images import LAYOUT_CHANNEL_NAMES, oiio_error, write_levels
 
 FORMAT_NAME = BUNDLE_FORMAT
 FORMAT_VERSION = BUNDLE_FORMAT_VERSION
 TILE = 64
-_CHANNEL_NAMES = {1: ["Y"], 2: ["Y", "A"], 3: ["R", "G", "B"], 4: ["R", "G", "B", "A"]}
+#: A bundle projected above this many times its source's texels as float32, and above
+#: LARGE_BUNDLE_BYTES, gets a warning before it is written (issue 21): the defaults give
+#: about 1.4-1.8x, ``--frequencies all`` hundreds (a 256x256 texture: about 240x, 178 MiB).
+#: Below the byte floor no bundle is worth a warning: tiny textures hold more set entries
+#: than texels (an 8x8 one with the defaults: 94x, 60 KiB).
+LARGE_BUNDLE_MULTIPLE = 16
+LARGE_BUNDLE_BYTES = 16 << 20
+#: mip.exr's channel names by (channels, alpha last): fourtex.io.images.LAYOUT_CHANNEL_NAMES,
+#: names OpenImageIO reads back in order, marking alpha exactly when there is one.
+CHANNEL_NAMES = LAYOUT_CHANNEL_NAMES
 
 
 @dataclass
@@ -173,90 +186,133 @@ def memory_report(levels_shapes: list, sets_shape: tuple, channels: int) -> dict
     }
 
 
+def projected_bytes(width: int, height: int, channels: int, params: PreprocessParams, storage: Storage) -> dict:
+    """The bytes a bundle will hold, from the texture's size alone (before pre-processing).
+
+    Returns
+    -------
+    dict
+        ``mip``, ``sets`` and ``total``: the parts' numbers at their stored precision,
+        uncompressed (what they take in memory and on the GPU; the files are smaller by
+        what compression saves); ``original``: the texels as float32 (``W H C 4``); and
+        ``multiple``: ``total / original``.
+    """
+    est = params.estimate(width, height, channels)
+    mip = sum(w * h for w, h in level_sizes(width, height)) * channels * storage.mip.itemsize
+    sets = max(1, est["entries"] * texels_per_frequency(channels)) * 4 * storage.freqsets.itemsize
+    original = width * height * channels * 4
+    return {"mip": mip, "sets": sets, "total": mip + sets, "original": original, "multiple": (mip + sets) / original}
+
+
 #: EXR compressions offered for bundles (see fourtex.core.constants).
 COMPRESSIONS = BUNDLE_COMPRESSIONS
 DEFAULT_COMPRESSION = DEFAULT_BUNDLE_COMPRESSION
 
 
-def write_mip_exr(path, levels: list, *, compression: str = DEFAULT_COMPRESSION) -> None:
-    """Write levels as one tiled, MIP-mapped float32 EXR (TextureSystem-ready), checked and read back.
+def write_mip_exr(path, levels: list, *, compression: str = DEFAULT_COMPRESSION, part: PartStorage = FLOAT,
+                  alpha: bool | None = None) -> None:
+    """Write levels as one tiled, MIP-mapped EXR (TextureSystem-ready), its chunk table checked.
+
+    ``part`` says the pixel type and precision (float32 by default); ``compression``
+    ``auto`` lets it choose (:meth:`PartStorage.compression`).
+
+    ``alpha``: the last channel is alpha (default: when there are 2 or 4 channels, the
+    convention of arrays without a recorded alpha).
 
     Raises
     ------
     FourtexError
-        A failed write (disk full, file-size limit) or a file that reads back different.
+        A failed write (disk full, file-size limit), a file whose chunks are not all
+        there, or a value the stored type cannot hold.
     """
     nch = levels[0].shape[2]
+    alpha = nch in (2, 4) if alpha is None else bool(alpha)
     specs, data = [], []
-    for lv in levels:
-        spec = oiio.ImageSpec(lv.shape[1], lv.shape[0], nch, "float")
+    for i, lv in enumerate(levels):
+        spec = oiio.ImageSpec(lv.shape[1], lv.shape[0], nch, part.pixel_type)
         spec.tile_width = spec.tile_height = TILE
-        spec.channelnames = tuple(_CHANNEL_NAMES[nch])
-        if nch in (2, 4):
-            spec.alpha_channel = nch - 1
+        spec.channelnames = CHANNEL_NAMES[nch, alpha]
+        spec.alpha_channel = nch - 1 if alpha else -1
         spec.attribute("textureformat", "Plain Texture")
         spec.attribute("wrapmodes", "periodic,periodic")
-        spec.attribute("compression", compression)
+        spec.attribute("compression", part.compression(compression))
         spec.attribute("DateTime", "")  # no timestamp: same input, same bytes
         spec.attribute("openexr:roundingmode", 0)  # ROUND_DOWN: W_L = floor(W / 2^L)
         specs.append(spec)
-        data.append(_float32(lv, path))
+        data.append(stored(lv, part, path, level0=i == 0))
     write_levels(path, specs, data)
-    verify_written(path, data)
+    check_exr_chunks(path)
 
 
 def write_plain_exr(path, image: np.ndarray, channel_names=("R", "G", "B", "A"), *,
-                    compression: str = DEFAULT_COMPRESSION) -> None:
-    """Write one float32 scanline EXR (the frequency sets), checked and read back."""
+                    compression: str = DEFAULT_COMPRESSION, part: PartStorage = FLOAT) -> None:
+    """Write one scanline EXR (the frequency sets) of ``part``'s pixel type, its chunk table checked."""
     if image.size == 0:  # no bins (a texture whose only level is below K): one zero texel
         image = np.zeros((1, 1, image.shape[2]), np.float32)
     h, w, nch = image.shape
-    spec = oiio.ImageSpec(w, h, nch, "float")
+    spec = oiio.ImageSpec(w, h, nch, part.pixel_type)
     spec.channelnames = tuple(channel_names[:nch])
-    spec.attribute("compression", compression)
+    spec.attribute("compression", part.compression(compression))
     spec.attribute("DateTime", "")
-    data = _float32(image, path)
-    write_levels(path, [spec], [data])
-    verify_written(path, [data])
+    write_levels(path, [spec], [stored(image, part, path)])
+    check_exr_chunks(path)
 
 
-def _float32(a: np.ndarray, path) -> np.ndarray:
-    """``a`` as contiguous float32; FourtexError if a value does not fit (float32 overflow)."""
-    out = np.ascontiguousarray(a, np.float32)
-    if not np.all(np.isfinite(out)):
-        big = float(np.max(np.abs(np.asarray(a, np.float64))))
-        raise FourtexError(f"values up to {big:.3g} overflow float32 storage (largest finite "
-                           f"{float(np.finfo(np.float32).max):.3g})", str(path))
-    return out
+def _alpha_last(result):
+    """``result`` with alpha moved to the last channel (bundles store alpha last, or none); as is if it is."""
+    nch, a = result.channels, result.alpha_channel
+    if a < 0 or a == nch - 1:
+        return result
+    order = [c for c in range(nch) if c != a] + [a]
+    sets = replace(result.sets, coef=result.sets.coef[..., order])
+    return replace(result, levels=[lv[..., order] for lv in result.levels], sets=sets, alpha_channel=nch - 1)
 
 
 def write_bundle(result, bundle_dir, *, source: dict, extra_files: dict | None = None,
-                 identity: dict | None = None, compression: str = DEFAULT_COMPRESSION) -> dict:
+                 identity: dict | None = None, compression: str = DEFAULT_COMPRESSION,
+                 storage: Storage | None = None) -> dict:
     """Write a bundle atomically; returns the manifest.
 
     ``extra_files`` maps a file name inside the bundle to a callable
     ``writer(path)`` (used for the SBM file of normal maps); the manifest lists them.
-    The manifest's ``integrity`` records the size and SHA-256 of every file beside it
-    (:mod:`fourtex.formats.integrity`), so a damaged bundle is told from a good one.
+    ``storage`` (:func:`fourtex.formats.storage.choose_storage`; default float32
+    throughout) is recorded as the manifest's ``storage``. The manifest's ``integrity``
+    records the size and SHA-256 of every file beside it (:mod:`fourtex.formats.integrity`),
+    so a damaged bundle is told from a good one.
     """
     bundle_dir = Path(bundle_dir)
+    result = _alpha_last(result)
+    storage = storage if storage is not None else Storage("float", FLOAT, FLOAT)
     manifest = build_manifest(result, source=source)
+    record = storage.record(sum(lv.size for lv in result.levels),
+                            manifest["freqsets"]["image_size"][0] * manifest["freqsets"]["image_size"][1] * 4)
+    if record is not None:
+        manifest["storage"] = record
     if identity is not None:
         manifest["identity"] = identity  # what an incremental run compares
     with atomic_dir(bundle_dir) as tmp:
-        write_mip_exr(tmp / "mip.exr", result.levels, compression=compression)
-        gpu = to_spline_image(result.sets) if getattr(result, "spline", None) is not None else to_gpu_image(result.sets)
-        write_plain_exr(tmp / "freqsets.exr", gpu, compression=compression)
+        write_mip_exr(tmp / "mip.exr", result.levels, compression=compression, part=storage.mip,
+                      alpha=result.alpha_channel >= 0)
+        if getattr(result, "spline", None) is not None:  # packed sets (docs/formats.md, "Spline bundles")
+            gpu = to_spline_image(result.sets, dtype=np.float64)
+        else:
+            gpu = to_gpu_image(result.sets, dtype=np.float64)  # rounded once, to the stored type
+        write_plain_exr(tmp / "freqsets.exr", gpu, compression=compression, part=storage.freqsets)
         for name, writer in (extra_files or {}).items():
             writer(tmp / name)
             manifest["files"][Path(name).stem] = name
         manifest[INTEGRITY_KEY] = record_files(tmp, sorted(manifest["files"].values()))
+        seal_manifest(manifest)  # its own digest last: an edited manifest is damage (issue 23)
         (tmp / "manifest.json").write_text(json.dumps(manifest, indent=1, allow_nan=False) + "\n")
+        # Never swap in a bundle the loader would refuse (the old one stays): its own check, sizes only.
+        written = check_bundle(tmp, hashes=False)
+        if not written.ok:
+            raise FourtexError(f"the bundle written would not load ({written.describe()}); the old one is kept")
     return manifest
 
 
 def read_manifest(bundle_dir) -> dict:
-    """The validated manifest of a bundle (see :func:`fourtex.formats.validate.validate_manifest`).
+    """The validated manifest of a bundle (see :func:`fourtex.formats.integrity.read_bundle_manifest`).
 
     Raises
     ------
@@ -264,41 +320,23 @@ def read_manifest(bundle_dir) -> dict:
         Not a bundle, an unreadable or corrupt manifest, a newer format version, or a
         manifest that does not follow the schema; names the file and the key.
     """
-    manifest, _ = _read_manifest(bundle_dir)
+    manifest, _ = read_bundle_manifest(bundle_dir)
     return manifest
 
 
-def _read_manifest(bundle_dir):
-    path = Path(bundle_dir) / "manifest.json"
-    try:
-        with open_regular(path) as f:
-            raw = f.read(MAX_JSON_BYTES + 1)
-    except FourtexError as e:
-        if e.reason == "no such file":
-            raise FormatError("not a fourtex bundle (no manifest.json)", str(bundle_dir)) from None
-        raise FormatError(e.reason, str(path)) from None
-    except OSError as e:
-        raise FormatError(f"unreadable manifest ({e.strerror or e})", str(path)) from None
-    manifest = parse_json(raw, str(path), "manifest")
-    if manifest.get("format") != FORMAT_NAME:
-        raise FormatError(f"not a fourtex bundle (format {manifest.get('format')!r})", str(path), "format")
-    version = manifest.get("format_version")
-    if isinstance(version, bool) or not isinstance(version, int) or version < 1:
-        raise FormatError(f"expected an integer >= 1, got {version!r}", str(path), "format_version")
-    if version > FORMAT_VERSION:
-        raise FormatError(f"bundle format version {version} is newer than this fourtex reads ({FORMAT_VERSION})",
-                          str(path), "format_version")
-    return manifest, validate_manifest(manifest, str(path))
-
-
+@contextmanager
 def _open_exr(path: Path):
-    """An ImageInput on a regular file (a FIFO or device named in the manifest never blocks)."""
+    """An ImageInput on a regular file (a FIFO or device named in the manifest never blocks), closed after."""
     with open_regular(path):
         pass
-    inp = oiio.ImageInput.open(str(path))
-    if inp is None:
-        raise FormatError(f"unreadable ({oiio.geterror()})", str(path))
-    return inp
+    with library_path(path) as lib:  # also for a bundle path that is not UTF-8
+        inp = oiio.ImageInput.open(lib)
+        if inp is None:
+            raise FormatError(f"unreadable ({oiio_error() or 'not an OpenEXR file'})", str(path))
+        try:
+            yield inp
+        finally:
+            inp.close()
 
 
 def _level_specs(inp) -> list:
@@ -310,42 +348,44 @@ def _level_specs(inp) -> list:
 
 
 def _read_levels(path: Path, sizes: list, nch: int) -> list:
-    inp = _open_exr(path)
-    try:
+    with _open_exr(path) as inp:
         validate_mip_levels(_level_specs(inp), sizes, nch, str(path))
         levels = []
         for level, (w, h) in enumerate(sizes):
             px = inp.read_image(0, level, 0, nch, "float") if inp.seek_subimage(0, level) else None
             if px is None:
-                raise FormatError(f"unreadable MIP level {level} ({inp.geterror()})", str(path))
+                raise FormatError(f"unreadable MIP level {level} ({oiio_error(inp)})", str(path))
             lv = np.asarray(px, dtype=np.float64).reshape(h, w, nch)
             if not np.all(np.isfinite(lv)):
                 raise FormatError("non-finite texels", str(path), f"level {level}")
             levels.append(lv)
-    finally:
-        inp.close()
     return levels
 
 
 def _read_freqsets(path: Path, rows: int, texels: int) -> np.ndarray:
-    inp = _open_exr(path)
-    try:
+    with _open_exr(path) as inp:
         validate_freqsets_spec(inp.spec(), rows, texels, str(path))
         px = inp.read_image(0, 0, 0, 4, "float")
         if px is None:
-            raise FormatError(f"unreadable ({inp.geterror()})", str(path))
-    finally:
-        inp.close()
+            raise FormatError(f"unreadable ({oiio_error(inp)})", str(path))
     return np.asarray(px, dtype=np.float32).reshape(rows, texels, 4)
 
 
-def load_bundle(path) -> Bundle:
+def load_bundle(path, *, verify: bool = True) -> Bundle:
     """Read a bundle written by ``fourtex preprocess``, validating it before reading any array.
+
+    The bundle first goes through :func:`fourtex.formats.integrity.check_bundle`, the check
+    ``fourtex verify`` runs: the manifest's schema, consistency and digest, and every
+    file's recorded size and (with ``verify``, the default: hashing costs about 6 % of a
+    load) SHA-256. A bundle that check calls damaged is refused with its first problem,
+    so nothing is read from a copied-in, truncated or extended file.
 
     Parameters
     ----------
     path : str or Path
         The ``.ftex`` folder (or its ``manifest.json``).
+    verify : bool
+        Hash the files against the manifest's records (sizes are always checked).
 
     Returns
     -------
@@ -356,19 +396,22 @@ def load_bundle(path) -> Bundle:
     Raises
     ------
     FormatError
-        A missing, corrupt or inconsistent manifest, ``mip.exr`` or ``freqsets.exr``
-        (names the file, the key and the reason).
+        A missing, corrupt, inconsistent or edited manifest; a missing, resized or
+        changed ``mip.exr``, ``freqsets.exr`` or ``normals.sbm`` (names the file, the
+        key and the reason).
     """
     path = Path(path)
     if path.name == "manifest.json":
         path = path.parent
-    manifest, (params, sizes, bins, counts) = _read_manifest(path)
+    check = check_bundle(path, hashes=verify)
+    check.raise_first()
+    manifest, (params, sizes, bins, counts) = check.header, check.layout
     nch = manifest["channels"]
     files = manifest["files"]
     levels = _read_levels(path / files["mip"], sizes, nch)
     fs = manifest["freqsets"]
     sbm = files.get("normals")
-    if "spline" in manifest:  # the spline scheme: packed sets (docs/formats.md, "Spline bundles")
+    if params.scheme == "spline":  # packed sets (docs/formats.md, "Spline bundles"); validated as such
         width, rows = fs["image_size"]
         gpu = _read_freqsets(path / files["freqsets"], rows, width)
         sets = from_spline_image(gpu, bins, counts, nch, manifest["width"], manifest["height"])

@@ -154,8 +154,9 @@ def row_layout(entries: int) -> tuple[int, int]:
     return -(-entries // rows), rows
 
 
-def to_spline_image(sets: SplineSets) -> np.ndarray:
-    """The packed GPU image, float32 RGBA ``(rows, entries_per_row * tpf, 4)``; padding zero."""
+def to_spline_image(sets: SplineSets, dtype=np.float32) -> np.ndarray:
+    """The packed GPU image, RGBA of ``dtype`` (float32 by default) ``(rows, entries_per_row * tpf, 4)``; padding
+    zero. A writer that rounds to its storage asks for float64, so that every value is rounded once."""
     nch = sets.coef.shape[1] if sets.coef.ndim == 2 else 1
     tpf = texels_per_frequency(nch)
     per_row, rows = row_layout(sets.entries)
@@ -165,7 +166,7 @@ def to_spline_image(sets: SplineSets) -> np.ndarray:
     flat[:m, 1] = sets.ky
     flat[:m, 2 : 2 + 2 * nch : 2] = sets.coef.real
     flat[:m, 3 : 3 + 2 * nch : 2] = sets.coef.imag
-    return flat.reshape(rows, per_row * tpf, 4).astype(np.float32)
+    return flat.reshape(rows, per_row * tpf, 4).astype(dtype, copy=False)
 
 
 def from_spline_image(image: np.ndarray, bins: list, counts, channels: int, width: int, height: int) -> SplineSets:

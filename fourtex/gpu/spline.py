@@ -11,7 +11,6 @@ packed ``freqsets.exr``, a table of each bin's offset and count, and the respons
 from __future__ import annotations
 
 import re
-import time
 from dataclasses import dataclass
 
 import numpy as np
@@ -123,25 +122,22 @@ def spline_uniform_block(gls: GLSpline, *, sigma: float, frequencies: int) -> by
     return head.tobytes() + lv.tobytes()
 
 
-def _on_gpu(texture, data, timings, cache_of):
-    cache = cache_of(texture)
-    key = ("spline", id(data))
-    if key not in cache:
-        t0 = time.perf_counter()
-        gls = upload_spline(cache["ctx"], data)
-        cache[key] = (data, gls, cache["ctx"].buffer(reserve=16 * 4 + 16 * MAX_LEVELS))
-        timings["texture_upload"] = timings.get("texture_upload", 0.0) + time.perf_counter() - t0
-    return cache[key][1], cache[key][2]
+def _spline_on_gpu(texture, key, data, timings, on_gpu):
+    def upload(ctx):
+        return upload_spline(ctx, data), ctx.buffer(reserve=16 * 4 + 16 * MAX_LEVELS)
+
+    return on_gpu(texture, ("spline", key), upload, timings)
 
 
-def sample_gl_spline(texture, data, s, t, J, *, sigma: float, frequencies: int | None, glsl: str, timings: dict,
-                     deferred_pass, valid, cache_of):
+def sample_gl_spline(texture, key, data, s, t, J, *, sigma: float, frequencies: int | None, glsl: str,
+                     timings: dict, deferred_pass, valid, on_gpu):
     """The spline scheme on the GPU (``fourtex_spline.glsl``); arguments already checked by ``gl-fourier``.
 
-    ``deferred_pass``, ``valid`` and ``cache_of`` are :mod:`fourtex.gpu.filters`'
-    deferred pass, row check and per-texture GL cache (passed in: that module imports this one).
+    ``key`` is the data's cache key (``fourier_source``). ``deferred_pass``, ``valid`` and
+    ``on_gpu`` are :mod:`fourtex.gpu.filters`' deferred pass, row check and per-texture,
+    per-context GL cache (passed in: that module imports this one).
     """
-    gls, ubo = _on_gpu(texture, data, timings, cache_of)
+    gls, ubo = _spline_on_gpu(texture, key, data, timings, on_gpu)
     n_use = gls.most if frequencies is None else int(frequencies)
     program = build_program(_VERT, _FRAG, version=glsl)
     ubo.write(spline_uniform_block(gls, sigma=sigma, frequencies=n_use))

@@ -23,6 +23,7 @@ from __future__ import annotations
 import contextvars
 import ctypes
 import errno
+import hashlib
 import os
 import shutil
 import stat
@@ -32,10 +33,51 @@ from contextlib import contextmanager
 from pathlib import Path
 
 from fourtex.core.errors import FourtexError
-from fourtex.io.files import describe_mode
+from fourtex.io.files import describe_mode, make_folders
 
 __all__ = ["atomic_path", "atomic_open", "atomic_write", "atomic_dir", "atomic_group", "replace_dir",
-           "file_mode", "dir_mode", "check_replaceable"]
+           "file_mode", "dir_mode", "check_replaceable", "temporary_affixes", "written"]
+
+#: Longest file name (bytes) on the file systems fourtex writes to (Linux NAME_MAX, also
+#: macOS and Windows' 255 characters).
+NAME_MAX = 255
+#: Characters tempfile puts between a temporary's prefix and suffix.
+_RANDOM_LEN = 8
+
+
+def temporary_affixes(path, kind: str = "file") -> tuple[str, str]:
+    """``(prefix, suffix)`` of the temporaries of ``path``: ``.<stem>.`` and ``.tmp<ext>`` (``.tmp``/``.old``
+    for a folder, ``kind`` ``"folder"``/``"old"``), with the stem shortened when the temporary's name would
+    pass 255 bytes.
+
+    The final name may be up to 255 bytes; its temporary adds ``.`` + ``.XXXXXXXX.tmp``, so
+    stems of 237-250 bytes used to fail on the temporary alone (issue 23). A shortened
+    stem keeps its first bytes (on a character boundary) and adds ``~`` and 8 hex digits
+    of its SHA-256, so the names stay distinct and :mod:`fourtex.batch.cleanup` finds them.
+    A stem that is not UTF-8 is made UTF-8 the same way (its undecodable bytes dropped,
+    the digest added).
+    """
+    p = Path(path)
+    if kind == "file":
+        stem, suffix = p.stem, f".tmp{p.suffix}"
+    else:
+        stem, suffix = p.name, ".tmp" if kind == "folder" else ".old"
+    budget = NAME_MAX - 2 - _RANDOM_LEN - len(os.fsencode(suffix))
+    raw = os.fsencode(stem)
+    if any("\udc80" <= c <= "\udcff" for c in stem):
+        # Not UTF-8 (lone surrogates): the temporary gets a UTF-8 name, so OpenImageIO can write it
+        # through its folder (fourtex.io.files.library_path).
+        stem = "".join(c for c in stem if not "\udc80" <= c <= "\udcff") + "~" + hashlib.sha256(raw).hexdigest()[:8]
+        raw = os.fsencode(stem)
+    if len(raw) > budget:
+        digest = hashlib.sha256(raw).hexdigest()[:8]
+        keep = raw[:max(budget - 9, 1)]
+        while keep and keep[-1] & 0xC0 == 0x80:  # never cut a UTF-8 character: drop its trailing bytes ...
+            keep = keep[:-1]
+        if keep and keep[-1] >= 0xC0:  # ... and its lead byte
+            keep = keep[:-1]
+        stem = os.fsdecode(keep) + "~" + digest
+    return f".{stem}.", suffix
 
 
 def _umask() -> int:
@@ -132,6 +174,21 @@ def atomic_group():
         raise
 
 
+def written(path) -> Path:
+    """The file that holds what ``path`` will contain: inside :func:`atomic_group`, the temporary that
+    the group will rename onto ``path`` if ``path`` was written in it (the latest one), else ``path``.
+
+    Lets a step read back what an earlier step of the same group wrote (a report page
+    embedding the images written before it).
+    """
+    path = Path(path)
+    want = os.path.abspath(path)
+    for tmp, dest in reversed(_GROUP.get() or []):
+        if os.path.abspath(dest) == want:
+            return tmp
+    return path
+
+
 @contextmanager
 def atomic_path(path):
     """Yield a temporary sibling path of ``path``; flush it and rename it onto ``path`` on success.
@@ -148,10 +205,11 @@ def atomic_path(path):
     """
     path = Path(path)
     check_replaceable(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
+    make_folders(path.parent)  # iterative: an output folder of any depth
     tmp = None
     try:
-        fd, name = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=f".tmp{path.suffix}", dir=path.parent)
+        prefix, suffix = temporary_affixes(path)
+        fd, name = tempfile.mkstemp(prefix=prefix, suffix=suffix, dir=path.parent)
         os.close(fd)
         tmp = Path(name)
         os.chmod(tmp, file_mode())
@@ -181,7 +239,7 @@ def atomic_open(path):
 def atomic_write(path, data) -> None:
     """Write ``data`` (bytes, or str as UTF-8) to ``path`` atomically."""
     if isinstance(data, str):
-        data = data.encode("utf-8")
+        data = data.encode("utf-8", "surrogateescape")  # file names that are not UTF-8 keep their bytes
     with atomic_open(path) as f:
         f.write(data)
 
@@ -243,7 +301,8 @@ def replace_dir(src: Path, dst: Path) -> None:
         if _exchange(src, dst):
             shutil.rmtree(src, ignore_errors=True)  # src now names the old folder
             return
-        old = Path(tempfile.mkdtemp(prefix=f".{dst.name}.", suffix=".old", dir=dst.parent))
+        prefix, suffix = temporary_affixes(dst, "old")
+        old = Path(tempfile.mkdtemp(prefix=prefix, suffix=suffix, dir=dst.parent))
         try:
             os.rename(dst, old)  # onto the empty fresh folder: replaces it
         except FileNotFoundError:
@@ -270,10 +329,11 @@ def atomic_dir(path):
     """
     path = Path(path)
     check_replaceable(path, folder=True)
-    path.parent.mkdir(parents=True, exist_ok=True)
+    make_folders(path.parent)  # iterative: an output folder of any depth
     tmp = None
     try:
-        tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent))
+        prefix, suffix = temporary_affixes(path, "folder")
+        tmp = Path(tempfile.mkdtemp(prefix=prefix, suffix=suffix, dir=path.parent))
         os.chmod(tmp, dir_mode())
         yield tmp
         for f in tmp.iterdir():

@@ -11,13 +11,13 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from fourtex.core.errors import InvalidArgument
 from fourtex.core.params import PreprocessParams
 from fourtex.core.validate import texture_array
 from fourtex.formats.spline_layout import SplineBase
 from fourtex.preprocess.freqsets import FrequencySets, candidates, frequency_sets
 from fourtex.preprocess.pyramid import harsh_pyramid
 from fourtex.preprocess.spectrum import dft2
-from fourtex.preprocess.spline_pipeline import spline_parts
 
 #: Largest accepted |texel|: bundles store float32 (largest finite 3.4e38). Coefficients
 #: ``2 F_k / (W H)`` stay below twice the largest |texel| and a band-limited level below
@@ -91,26 +91,39 @@ def preprocess_image(image: np.ndarray, *, params: PreprocessParams | None = Non
 
     Raises
     ------
-    ValueError
-        Bad parameters, a texture whose frequency sets or working set would not fit
+    InvalidArgument
+        (a :class:`~fourtex.core.errors.FourtexError` and a ``ValueError``, issue 23)
+        Bad parameters, a malformed array (shape, more than 4 channels, NaN or Inf), a
+        texture whose frequency sets or working set would not fit
         (:meth:`PreprocessParams.check_resources`), or texel values above
         :data:`MAX_MAGNITUDE` (float32 storage would overflow).
     """
-    p = params if params is not None else PreprocessParams()
-    if overrides:
-        p = PreprocessParams.from_dict(p.to_dict(), **overrides)
-    t = texture_array(image)
-    p.check_resources(t.shape[1], t.shape[0], t.shape[2])
+    try:
+        p = params if params is not None else PreprocessParams()
+        if overrides:
+            p = PreprocessParams.from_dict(p.to_dict(), **overrides)
+        t = texture_array(image)
+        p.check_resources(t.shape[1], t.shape[0], t.shape[2])
+        if not -1 <= alpha_channel < t.shape[2]:
+            raise ValueError(f"alpha_channel must be -1 or in 0..{t.shape[2] - 1}, got {alpha_channel!r}")
+    except InvalidArgument:
+        raise
+    except (ValueError, TypeError) as e:  # the public API promises FourtexError for bad input (README)
+        raise InvalidArgument(str(e)) from None
     big = float(np.max(np.abs(t)))
     if big > MAX_MAGNITUDE:
-        raise ValueError(f"texel values up to {big:.3g} exceed {MAX_MAGNITUDE:.3g}: the float32 pyramid and "
-                         f"coefficients of the bundle could overflow (scale the texture down)")
+        raise InvalidArgument(f"texel values up to {big:.3g} exceed {MAX_MAGNITUDE:.3g}: the float32 pyramid "
+                              f"and coefficients of the bundle could overflow (scale the texture down)")
     timings = {}
     t0 = time.perf_counter()
     spectrum = dft2(t, method=p.dft, workers=workers)
     t1 = time.perf_counter()
     timings["transform"] = t1 - t0
     if p.scheme == "spline":
+        # Imported here: the spline scheme's kernels need numba, which the thesis scheme's
+        # pre-processing does not import (issue 21, tests/cli/test_imports.py).
+        from fourtex.preprocess.spline_pipeline import spline_parts
+
         levels, sets, base = spline_parts(t, spectrum, p, alpha_channel=alpha_channel, workers=workers,
                                           timings=timings)
         return PreprocessResult(levels, sets, p, timings, alpha_channel, base)

@@ -10,6 +10,7 @@ from fourtex.preprocess.pipeline import preprocess_image
 from fourtex.preview.pipeline import trace_scene
 from fourtex.preview.scene import load_scene
 from fourtex.sampling.filters import sample
+from fourtex.sampling.filters.contract import OptionError
 from fourtex.sampling.texture import Texture
 from helpers import SAMPLES, gl_or_skip
 
@@ -75,5 +76,5 @@ def test_gl_spline_invalid_rows_are_zero_and_st_entry_point_is_refused(rng):
     J[2, 0, 0] = np.inf
     out = sample("gl-fourier", tex, s, s * 0 + 0.2, J)
     assert np.all(out[1:] == 0) and np.all(np.isfinite(out))
-    with pytest.raises(ValueError, match="coordinates='st' exists for the thesis scheme's shader only"):
+    with pytest.raises(OptionError, match="option 'coordinates': 'st' exists for the thesis scheme's shader only"):
         sample("gl-fourier", tex, s, s, J, coordinates="st")

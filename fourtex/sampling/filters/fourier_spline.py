@@ -120,13 +120,13 @@ class _Setup(NamedTuple):
     probes: int
 
 
-def spline_kernel_data(texture, data, dtype):
-    """``(_Base, _Sets)`` of a spline bundle or in-memory result, cached on the texture per dtype."""
-    cache = texture.__dict__.setdefault("_fourtex_spline", {})
-    key = (id(data), np.dtype(dtype).str)
-    hit = cache.get(key)
-    if hit is not None and hit[0] is data:
-        return hit[1]
+def spline_kernel_data(texture, key, data, dtype):
+    """``(_Base, _Sets)`` of a spline bundle or in-memory result, cached on the texture per data ``key`` and dtype
+    (``Texture.derived``; ``key`` as :func:`fourtex.sampling.filters.fourier.fourier_source` gives it)."""
+    return texture.derived(("spline", key, np.dtype(dtype).str), lambda: _kernel_data(data, dtype))
+
+
+def _kernel_data(data, dtype):
     base_p = data.spline
     h, w = data.levels[0].shape[:2]
     coefs = [spline_coefficients(lv) for lv in data.levels]
@@ -149,7 +149,6 @@ def spline_kernel_data(texture, data, dtype):
     packed_sets = _Sets(omega, np.ascontiguousarray(sets.coef.real, dtype), np.ascontiguousarray(sets.coef.imag, dtype),
                         (rx[level, cx] * ry[level, cy]).astype(dtype), (rx[nxt, cx] * ry[nxt, cy]).astype(dtype),
                         sets.offsets, rows)
-    cache[key] = (data, (base, packed_sets))
     return base, packed_sets
 
 
@@ -501,9 +500,11 @@ def _band_content(data, level):
     return c.kx[keep], c.ky[keep], c.coef(keep)
 
 
-def sample_fourier_spline(texture, data, s, t, J, *, sigma: float, dtype, frequencies: int | None,
+def sample_fourier_spline(texture, key, data, s, t, J, *, sigma: float, dtype, frequencies: int | None,
                           jacobian, band: str = "trilinear"):
     """The spline scheme's filter (module docstring); arguments already checked by ``fourier``.
+
+    ``key`` is the data's cache key (:func:`fourtex.sampling.filters.fourier.fourier_source`).
 
     ``jacobian`` is ``(Jd, widx, Jw, scale)``, J as the terms read it
     (``fourtex.sampling.filters.fourier._kernel_jacobian``: huge rows in float64).
@@ -516,7 +517,7 @@ def sample_fourier_spline(texture, data, s, t, J, *, sigma: float, dtype, freque
     h, w = data.levels[0].shape[:2]
     nch = data.levels[0].shape[2]
     out = np.zeros((s.shape[0], nch), dtype=dtype)
-    base, sets = spline_kernel_data(texture, data, dtype)
+    base, sets = spline_kernel_data(texture, key, data, dtype)
     if band == "exact":
         _exact_base(data, _geometry(data, s, t, J, sigma), out, dtype)
     count = np.diff(sets.offsets)
