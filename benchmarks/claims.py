@@ -236,7 +236,8 @@ def aliasing_claim(runs: dict, frames) -> dict:
     return {"claim": "Fourier aliases less than hardware anisotropic filtering",
             "ours": f"{frames} frames of a sub-pixel pan; " + ". ".join(bits),
             "truths": "per truth in the measurement", "verdict": "; ".join(verdict),
-            "command": f"`{CMD} --frames {frames}` (claim 4); also `fourtex compare samples/scenes/stripes.toml -o out`"}
+            "command": f"`{CMD} --frames {frames}` (claim 4); "
+                       "also `fourtex compare samples/scenes/stripes.toml -o out`"}
 
 
 def detail_claim(runs: dict) -> dict:
@@ -271,7 +272,7 @@ def floors_line(runs: dict) -> str:
     out = []
     for name, by in runs.items():
         fl = [f"{t} {fmt(by[lab].extra.get('noise_floor'), 3)}" for t, lab in
-              zip(TRUTHS, ("reference", "reference bandlimited"))]
+              zip(TRUTHS, ("reference", "reference bandlimited"), strict=True)]
         out.append(f"{name}: " + ", ".join(fl))
     return "; ".join(out)
 

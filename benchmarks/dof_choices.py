@@ -48,7 +48,8 @@ def main(argv=None) -> int:
         sc = load_scene(path, size=(args.size, args.size))
         ref = render(with_cam(sc, dof="reference", dof_samples=args.samples), progress=False)
         conv = ref.data["dof"]["convergence"]
-        mask = see_through_mask(render(with_cam(sc, dof="layered", dof_layers=8), progress=False).data["dof"]["abuffer"])
+        layered = render(with_cam(sc, dof="layered", dof_layers=8), progress=False)
+        mask = see_through_mask(layered.data["dof"]["abuffer"])
         res = {"reference_error": conv.rms_error, "mask_pixels": int(mask.sum()), "rows": {}}
         print(f"\n{path.name} {args.size}x{args.size}: reference {conv.samples} rays/pixel, estimated error "
               f"{conv.rms_error:.5f}; mask {int(mask.sum())} pixels")

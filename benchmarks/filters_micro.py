@@ -88,8 +88,8 @@ def main():
     ref = sample("reference", texture, s, t, J, stats=stats)
     print(f"reference: {time.perf_counter() - t0:.2f} s, {stats}")
     rows = [("point", {}), ("bilinear", {}), ("trilinear", {}),
-            ("trilinear", {"precision": "float32"}), ("ewa", {}), ("ewa", {"precision": "float32"}), ("ewa", {"level_texels": 1.0}),
-            ("ewa", {"radius": 2.5})]
+            ("trilinear", {"precision": "float32"}), ("ewa", {}), ("ewa", {"precision": "float32"}),
+            ("ewa", {"level_texels": 1.0}), ("ewa", {"radius": 2.5})]
     if not args.no_oiio:
         rows += [("oiio-trilinear", {}), ("oiio-aniso", {})]
     for name, opts in rows:

@@ -121,7 +121,7 @@ def main(argv=None) -> None:
     for row in got["other"][0]:
         o = min(d[row] for d in got["other"])
         t = min(d[row] for d in got["this"])
-        per = " ".join(f"{y[row] / x[row]:.2f}" for x, y in zip(got["other"], got["this"]))
+        per = " ".join(f"{y[row] / x[row]:.2f}" for x, y in zip(got["other"], got["this"], strict=True))
         print(f"{row:22s} {o:9.4f} {t:9.4f} {t / o:10.3f}   {per}")
 
 

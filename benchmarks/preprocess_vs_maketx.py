@@ -181,7 +181,7 @@ def photo_sizes(photos: list[Path], work: Path) -> None:
         per = [tree_bytes(out / f"{p.stem}.ftex") / (tx / f"{p.stem}.tx").stat().st_size for p in photos]
         total = tree_bytes(out) / tree_bytes(tx)
         print(f"photographs, --storage {storage}: bundles/.tx {total:.2f}x in all; per photograph "
-              + ", ".join(f"{p.stem} {r:.2f}x" for p, r in zip(photos, per)))
+              + ", ".join(f"{p.stem} {r:.2f}x" for p, r in zip(photos, per, strict=True)))
 
 
 def storage_bound(photos: list[Path]) -> None:

@@ -64,6 +64,8 @@ def batch_options(fn):
     return fn
 
 
+# long: what every batch command passes, keyword by keyword (the options click parsed); one call
+# per command turns them into a run, so no command repeats the plan-execute-report sequence.
 def run_command(command: str, paths, out, *, suffix: str, job, plan, params: dict, normal_globs=(),
                 keep_extension: bool, jobs, force: bool, quiet: bool, report, executor: str, scheduler,
                 shard_spec):

@@ -168,8 +168,8 @@ def _part_lines(m: dict) -> list[str]:
     out = []
     for k, r in enumerate(rows):
         head = f"  storage    {option:5s} " if k == 0 else " " * 19
-        out.append((head + "  ".join(c.ljust(wd) if i < 2 else c.rjust(wd) for i, (c, wd) in enumerate(zip(r, widths)))
-                    + ("  " + r[3] if r[3] else "")).rstrip())
+        cells = (c.ljust(wd) if i < 2 else c.rjust(wd) for i, (c, wd) in enumerate(zip(r, widths, strict=True)))
+        out.append((head + "  ".join(cells) + ("  " + r[3] if r[3] else "")).rstrip())
     return out
 
 

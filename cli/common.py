@@ -262,16 +262,6 @@ class ParamField(Bounded):
         self.params_cls, self.field = params_cls, field
 
 
-def int_range(low: int, high: int, name: str):
-    """A checker for :class:`Bounded`: an integer in ``low..high``."""
-    def check(v):
-        if isinstance(v, bool) or not isinstance(v, int) or not low <= v <= high:
-            raise ValueError(f"{name} must be an integer in {low}..{high}, got {v!r}")
-        return v
-
-    return check
-
-
 def _nearest_existing(path: Path) -> Path:
     p = path.absolute()
     while not os.path.lexists(p) and p != p.parent:

@@ -27,6 +27,7 @@ from fourtex.core.constants import (
 from fourtex.core.params import DEFAULTS, MAX_ANGLES, SIGMA_RANGE, PreprocessParams, SBMParams
 
 
+# long: click passes one keyword per command-line option; the body only builds the params and runs.
 @click.command("preprocess")
 @click.argument("paths", nargs=-1, required=True, type=click.Path())
 @click.option("-o", "--output", "out", required=True, type=click.Path(file_okay=False),
@@ -35,7 +36,8 @@ from fourtex.core.params import DEFAULTS, MAX_ANGLES, SIGMA_RANGE, PreprocessPar
               help="Spectrum method: scipy FFT, or the exact matrix DFT (slow; for verification).")
 @click.option("--harshness", type=ParamField(PreprocessParams, "harshness"), default=DEFAULTS.harshness,
               show_default=True, help="Band of level L: |k| < c * size_L / 2.")
-@click.option("--fourier-from-level", "fourier_from_level", type=ParamField(PreprocessParams, "fourier_from_level", int),
+@click.option("--fourier-from-level", "fourier_from_level",
+              type=ParamField(PreprocessParams, "fourier_from_level", int),
               show_default=True,
               default=DEFAULTS.fourier_from_level,
               help="Hybrid level K: levels below keep their full band and get no frequency sets.")

@@ -46,6 +46,7 @@ class _Vectors(click.ParamType):
         return k
 
 
+# long: click passes one keyword per command-line option; the body only builds the params and runs.
 @click.command("sbm")
 @click.argument("inputs", nargs=-1, required=True, metavar="NORMALMAP...")
 @click.option("-o", "--output", "out_dir", required=True, type=click.Path(file_okay=False),

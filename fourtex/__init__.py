@@ -13,7 +13,14 @@ The three functions are imported on first use (PEP 562), so that ``import fourte
 
 __version__ = "0.2.0"
 
-from fourtex.core.errors import FourtexError  # noqa: E402
+from typing import TYPE_CHECKING
+
+from fourtex.core.errors import FourtexError
+
+if TYPE_CHECKING:  # the lazy names, typed for type checkers (fourtex ships py.typed)
+    from fourtex.formats.bundle import load_bundle
+    from fourtex.formats.sbmfile import load_sbm
+    from fourtex.preprocess.pipeline import preprocess_image
 
 _LAZY = {
     "load_bundle": ("fourtex.formats.bundle", "load_bundle"),
@@ -21,10 +28,10 @@ _LAZY = {
     "load_sbm": ("fourtex.formats.sbmfile", "load_sbm"),
 }
 
-__all__ = ["__version__", "FourtexError", *_LAZY]
+__all__ = ["__version__", "FourtexError", "load_bundle", "preprocess_image", "load_sbm"]
 
 
-def __getattr__(name):
+def __getattr__(name: str) -> object:
     if name in _LAZY:
         import importlib  # deferred: the public API loads its module on first use (see above)
 

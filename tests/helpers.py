@@ -1,4 +1,5 @@
-"""Shared test helpers: deterministic textures, image files and scene text. Tests import them from here (never from conftest)."""
+"""Shared test helpers: deterministic textures, image files and scene text. Tests import them from here (never
+from conftest)."""
 
 import atexit
 import hashlib
@@ -295,7 +296,8 @@ def ewa_regression_cases():
                 ht.append(c)
                 hJ.append(j)
     for scale in (3.4e38, float(np.finfo(np.float32).max), 1e39, 1e300, 1e-300, 5e-324):
-        for j in ([[1.0, 0.5], [-0.25, 1.0]], [[0.0, 1.0], [1.0, 0.0]], [[1.0, 1.0], [1.0, 1.0]], [[1.0, 0.0], [0.0, 0.0]]):
+        for j in ([[1.0, 0.5], [-0.25, 1.0]], [[0.0, 1.0], [1.0, 0.0]], [[1.0, 1.0], [1.0, 1.0]],
+                  [[1.0, 0.0], [0.0, 0.0]]):
             hs.append(0.37)
             ht.append(0.61)
             hJ.append((scale * np.array(j)).tolist())

@@ -42,6 +42,8 @@ def store4(out, n, s0, s1, s2, s3):
                 out[n, 3] = s3
 
 
+# long: inlined into every filter's inner loop with its accumulators as scalars; a NamedTuple
+# of taps would be built per lookup (docs/choices.md "Kernel arguments").
 @njit(cache=True, inline="always")
 def bilerp4(data, off, w, h, wf, hf, x, y, wt, s0, s1, s2, s3):
     """``(s0, s1, s2, s3) + wt * bilinear(level, x, y)``, channel by channel, for ``|x| <= wf``, ``|y| <= hf``.

@@ -1,4 +1,5 @@
-"""Closed-form 2x2 linear algebra for the kernels: an error-free product, the SVD and a symmetric eigen-decomposition."""
+"""Closed-form 2x2 linear algebra for the kernels: an error-free product, the SVD and a symmetric eigen-
+decomposition."""
 
 from __future__ import annotations
 

@@ -134,6 +134,8 @@ def _intersect(kind, q, ox, oy, oz, dx, dy, dz):
     return h, t, 0
 
 
+# long: a compiled kernel entry: packed primitives in, three output arrays and a row range;
+# bundling them costs a NamedTuple per call from the row-parallel driver.
 @njit(cache=True, nogil=True)
 def _first_hits_kernel(kind, prm, origins, one_origin, dirs, layers, out_obj, out_face, out_dist, start, stop):
     P = kind.shape[0]

@@ -99,7 +99,8 @@ def splat4(typingctx, x):
     def codegen(context, builder, signature, args):
         vty = context.get_value_type(signature.return_type)
         v = builder.insert_element(ir.Constant(vty, ir.Undefined), args[0], ir.Constant(ir.IntType(32), 0))
-        return builder.shuffle_vector(v, ir.Constant(vty, ir.Undefined), ir.Constant(ir.VectorType(ir.IntType(32), 4), None))
+        splat = ir.Constant(ir.VectorType(ir.IntType(32), 4), None)
+        return builder.shuffle_vector(v, ir.Constant(vty, ir.Undefined), splat)
 
     return Lanes4(x)(x), codegen
 
@@ -131,7 +132,8 @@ def _scale(typingctx, w, v):
     def codegen(context, builder, signature, args):
         vty = context.get_value_type(signature.return_type)
         wv = builder.insert_element(ir.Constant(vty, ir.Undefined), args[0], ir.Constant(ir.IntType(32), 0))
-        wv = builder.shuffle_vector(wv, ir.Constant(vty, ir.Undefined), ir.Constant(ir.VectorType(ir.IntType(32), 4), None))
+        splat = ir.Constant(ir.VectorType(ir.IntType(32), 4), None)
+        wv = builder.shuffle_vector(wv, ir.Constant(vty, ir.Undefined), splat)
         return builder.fmul(wv, args[1])
 
     return v(w, v), codegen

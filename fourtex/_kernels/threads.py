@@ -42,6 +42,6 @@ def for_row_blocks(run, n: int, *, workers: int | None = None) -> None:
         return
     blocks = 8 * workers
     edges = [n * i // blocks for i in range(blocks + 1)]
-    futures = [_pool(workers).submit(run, a, b) for a, b in zip(edges[:-1], edges[1:]) if b > a]
+    futures = [_pool(workers).submit(run, a, b) for a, b in zip(edges[:-1], edges[1:], strict=True) if b > a]
     for f in futures:
         f.result()

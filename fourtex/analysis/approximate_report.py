@@ -145,7 +145,7 @@ def contact_sheet(original8, tiles8, rows, meta):
     draw = ImageDraw.Draw(sheet)
     draw.text((8, 7), f"{Path(meta['image']).name}: top-n frequencies of {meta['frequencies_total']}",
               fill=(0, 0, 0), font=font)
-    for i, (im, (l1, l2)) in enumerate(zip(ims, labels)):
+    for i, (im, (l1, l2)) in enumerate(zip(ims, labels, strict=True)):
         x0 = 8 + (i % cols) * cw
         y0 = head + (i // cols) * chh
         sheet.paste(im, (x0, y0))

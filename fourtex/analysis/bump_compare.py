@@ -218,7 +218,7 @@ def compare_bump_scene(scene, *, rows=None, runs: int = 3, frames: int = 4, size
         out = measure_rows(specs, run_row, runs=runs, frames=frames, truths={"reference": REFERENCE},
                            progress=progress)
         k_sweep = sorted(({"k": int(s.vectors), "rmse": r.rmse, "seconds": r.seconds}
-                          for s, r in zip(specs, out) if "k" in s.sweeps and isinstance(s.vectors, int)),
+                          for s, r in zip(specs, out, strict=True) if "k" in s.sweeps and isinstance(s.vectors, int)),
                          key=lambda d: d["k"])
         small = crop_scene(full, crop)
         scale_sweep = _scale_sweep(small, [s for s in specs[1:] if "scale" in s.sweeps], scales,

@@ -261,7 +261,7 @@ def compare_dof_scene(scene, *, rows=None, runs: int = 3, frames: int = 4, size=
         r.extra = {"dof_seconds": e["dof_seconds"], **_mask_metrics(r.image, ref.image, mask),
                    "mask_pixels": int(mask.sum()), **{k: v for k, v in e.items() if k != "dof_seconds"}}
     layer_sweep = sorted(({"layers": s.layers, "rmse": r.rmse, "rmse_mask": r.extra["rmse_mask"], "seconds": r.seconds}
-                          for s, r in zip(specs, out) if "layers" in s.sweeps and s.method == "layered"),
+                          for s, r in zip(specs, out, strict=True) if "layers" in s.sweeps and s.method == "layered"),
                          key=lambda d: d["layers"])
     swept = [s for s in specs if "aperture" in s.sweeps]
     ap = _aperture_sweep(scene, swept, apertures, sweep_size) if apertures and swept else []

@@ -32,8 +32,9 @@ import math
 import sys
 import time
 import warnings
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 from tqdm import tqdm
@@ -52,7 +53,9 @@ from fourtex.analysis.rows import (
     spec_of,
 )
 from fourtex.core.errors import FourtexError
+from fourtex.core.types import Size
 from fourtex.preview.pipeline import pan_shift, trace_scene
+from fourtex.preview.scene import Scene
 from fourtex.sampling.filters import SampleCapWarning
 from fourtex.sampling.oiio_peer import build_tx, sample_oiio
 
@@ -182,9 +185,10 @@ def measure_rows(specs: list, run_row: Callable, *, runs: int, frames: int, trut
     bar = progress_bar(sum(n + frames - 1 for n in n_runs), progress)
     results: list[Row] = []
     truth_frames: dict = {}
-    mask0 = pan_mask = None
+    mask0: np.ndarray | None = None
+    pan_mask: np.ndarray | None = None
     try:
-        for spec, n in zip(specs, n_runs):
+        for spec, n in zip(specs, n_runs, strict=True):
             label = spec_of(spec).label
             if bar is not None:
                 bar.set_description(label[:24])
@@ -194,6 +198,7 @@ def measure_rows(specs: list, run_row: Callable, *, runs: int, frames: int, trut
                 mask0, pan_mask = masks[0], _pan_mask(masks)
                 if not mask0.any():
                     raise FourtexError("no pixels measured in the first row's frame: nothing to compare", label)
+            assert pan_mask is not None  # set with mask0 by the first row
             name = truth_of.get(spec_of(spec).key)
             if name is not None:
                 truth_frames[name] = run.frames
@@ -207,6 +212,8 @@ def measure_rows(specs: list, run_row: Callable, *, runs: int, frames: int, trut
         if bar is not None:
             bar.close()
     # A truth row measured before a later truth existed: measure its own frames against it now.
+    if mask0 is None or pan_mask is None:  # no rows: nothing measured
+        return results
     for row in results:
         own = row.extra.get("truth")
         for name, frames_ in truth_frames.items():
@@ -283,7 +290,8 @@ def _filter_frame(fns, frame: _Frame, spec: RowSpec, sigma: float, stats: dict |
             continue
         opts = dict(spec.options)
         if spec.filter == "reference" and stats is not None:
-            opts["stats"] = st = {}
+            st: dict[str, Any] = {}
+            opts["stats"] = st
         t0 = time.perf_counter()
         out[lk.object] = fns[lk.object](lk.s, lk.t, lk.J, sigma=sigma, precision=spec.precision, **opts)
         total += time.perf_counter() - t0
@@ -318,7 +326,7 @@ def _pan_frames(scene, frames: int, pan):
     if not traced[0].mask.any():
         raise FourtexError("no textured pixels in view: nothing to compare",
                            str(scene.path) if scene.path else "scene")
-    textures = {}
+    textures: dict[int, Any] = {}
     for fr in traced:
         for lk in fr.trace.lookups:
             textures.setdefault(lk.object, lk.texture)
@@ -329,7 +337,7 @@ def _truth_extra(stats: dict, mask: np.ndarray, name: str) -> dict:
     """A truth row's convergence report: its noise floor over ``mask`` and its counts."""
     err = stats.pop("error_image", None)
     floor = float(np.sqrt(np.mean(err[mask] ** 2))) if err is not None and mask.any() else math.nan
-    out = {"reference_samples": {k: v for k, v in stats.items()}}
+    out: dict[str, Any] = {"reference_samples": dict(stats.items())}
     out["noise_floor"] = floor
     out["max_error_estimate"] = float(np.max(err[mask])) if err is not None and mask.any() else math.nan
     out["unconverged"] = int(stats.get("unconverged", 0))
@@ -348,7 +356,8 @@ def _lookup_runner(textures: dict, traced: list, sigma: float, truth_of: dict):
             # The reference's sample-cap warning is recorded in the row's extra.
             warnings.simplefilter("ignore", SampleCapWarning)
             _warm(fns, f0, spec, sigma)
-            times, stats = [], ({} if spec.filter == "reference" else None)
+            times: list[float] = []
+            stats: dict[str, Any] | None = {} if spec.filter == "reference" else None
             out0 = None
             for r in range(runs):
                 out, sec = _filter_frame(fns, f0, spec, sigma, stats if r == 0 else None)
@@ -363,7 +372,7 @@ def _lookup_runner(textures: dict, traced: list, sigma: float, truth_of: dict):
                 if bar is not None:
                     bar.update(1)
         # The one place compare turns filtered texels into frames.
-        imgs = np.stack([fr.trace.compose(c) for fr, c in zip(traced, colors)])
+        imgs = np.stack([fr.trace.compose(c) for fr, c in zip(traced, colors, strict=True)])
         extra = {}
         if spec.key in truth_of:
             extra = _truth_extra(stats or {}, f0.mask, truth_of[spec.key])
@@ -383,9 +392,10 @@ def _row_specs(scene, rows, truth_rows: list) -> list[RowSpec]:
     return dedupe(list(truth_rows) + [r for r in rows if r.key not in keys])
 
 
-def compare_scene(scene, *, rows=None, runs: int = 3, frames: int = 4, size=None,
-                  reference: RowSpec = REFERENCE_ROW, truths: dict | None = None,
-                  reference_runs: int | None = 1, pan=(1.0, 1.0), progress: bool | None = False) -> list[Row]:
+def compare_scene(scene: Scene, *, rows: Sequence[RowSpec] | None = None, runs: int = 3, frames: int = 4,
+                  size: Size | None = None, reference: RowSpec = REFERENCE_ROW,
+                  truths: Mapping[str, RowSpec] | None = None, reference_runs: int | None = 1,
+                  pan: tuple[float, float] = (1.0, 1.0), progress: bool | None = False) -> list[Row]:
     """Measure every texture row against the ground truths on one scene.
 
     Parameters
@@ -429,6 +439,37 @@ def compare_scene(scene, *, rows=None, runs: int = 3, frames: int = 4, size=None
         The scene has no textured pixels to compare.
     ValueError
         Bad ``runs``, ``frames`` or rows.
+
+    Examples
+    --------
+    EWA against the reference on a grey texture, where every filter is exact:
+
+    >>> import pathlib, tempfile
+    >>> import numpy as np
+    >>> from fourtex.analysis.measure import compare_scene
+    >>> from fourtex.analysis.rows import RowSpec
+    >>> from fourtex.io.images import write_image
+    >>> from fourtex.preview.scene import loads_scene
+    >>> tmp = tempfile.TemporaryDirectory()
+    >>> grey = pathlib.Path(tmp.name) / "grey.png"
+    >>> write_image(grey, np.full((16, 16, 3), 0.5))
+    >>> scene = loads_scene(f'''
+    ... [camera]
+    ... position = [0.0, 1.0, 0.0]
+    ... look_at = [0.0, 0.0, -4.0]
+    ... size = [8, 8]
+    ... [[object]]
+    ... type = "plane"
+    ... origin = [0.0, 0.0, 0.0]
+    ... edge_u = [1.0, 0.0, 0.0]
+    ... edge_v = [0.0, 0.0, 1.0]
+    ... infinite = true
+    ... texture = "{grey.as_posix()}"
+    ... ''')
+    >>> rows = compare_scene(scene, rows=[RowSpec("ewa", "ewa")], runs=1, frames=1, truths={})
+    >>> [(row.label, round(row.rmse, 9)) for row in rows]
+    [('reference', 0.0), ('ewa', 0.0)]
+    >>> tmp.cleanup()
     """
     runs, frames = check_counts(runs, frames)
     if size is not None:

@@ -252,7 +252,7 @@ def pareto_figure(rows: list, *, truths: list | None = None,
     fig, axes = plt.subplots(1, len(panels), figsize=(8 * len(panels), 6), dpi=110, squeeze=False)
     colours = {"trilinear": "tab:blue", "ewa": "tab:green", "fourier": "tab:orange"}
     todo = []
-    for ax, truth in zip(axes[0], panels):
+    for ax, truth in zip(axes[0], panels, strict=True):
         def err(r, truth=truth):
             return r.rmse if truth is None else r.metric("rmse", truth)
 

@@ -11,9 +11,10 @@ from __future__ import annotations
 import json
 import math
 import re
+from collections.abc import Callable
 from dataclasses import dataclass, field
+from itertools import pairwise
 from pathlib import Path
-from typing import Callable
 
 from fourtex.analysis.machine import machine_info
 from fourtex.analysis.plots import HEAT_SCALE, contact_sheet, heat_panels, pareto_plot, save_png, to_srgb8
@@ -132,7 +133,7 @@ def ranking(rows: list[Row], key: list[Row]) -> str:
     for t in names:
         srt = sorted(key, key=lambda r: r.metric("rmse", t))
         txt = srt[0].label + f" {srt[0].metric('rmse', t):.3g}"
-        for a, b in zip(srt, srt[1:]):
+        for a, b in pairwise(srt):
             txt += f" {'≈' if order(a, b, t) == '≈' else '<'} {b.label} {b.metric('rmse', t):.3g}"
         ranks.append(f"{t}: {txt}")
     if len(names) == 1:
@@ -142,7 +143,8 @@ def ranking(rows: list[Row], key: list[Row]) -> str:
         for b in key[i + 1:]:
             o = [order(a, b, t) for t in names]
             if len(set(o)) > 1:
-                differ.append(f"{a.label} vs {b.label} (" + ", ".join(f"{t} {x}" for t, x in zip(names, o)) + ")")
+                orders = ", ".join(f"{t} {x}" for t, x in zip(names, o, strict=True))
+                differ.append(f"{a.label} vs {b.label} ({orders})")
     tail = ("every pairwise order holds under both truths" if not differ else
             "orders that hold under only one truth or tie under one: " + "; ".join(differ))
     return "**Conclusions** (RMSE, key rows) — " + "; ".join(ranks) + ". " + tail[0].upper() + tail[1:] + "."

@@ -24,8 +24,9 @@ imported (docs/architecture.md, "Adding compare rows or a suite").
 from __future__ import annotations
 
 import fnmatch
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 

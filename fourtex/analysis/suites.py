@@ -9,8 +9,9 @@ in :mod:`fourtex.analysis` (docs/architecture.md, "Adding compare rows or a suit
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any, Callable
+from typing import Any
 
 from fourtex.core.registry import Registry
 

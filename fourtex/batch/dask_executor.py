@@ -101,7 +101,7 @@ def probe_scheduler(address: str, timeout: float | None = None) -> None:
     """
     try:
         asyncio.run(_handshake(address, CONNECT_TIMEOUT if timeout is None else timeout))
-    except (OSError, TimeoutError, asyncio.TimeoutError) as e:
+    except (OSError, TimeoutError) as e:
         raise ExecutorUnavailable(f"cannot use the Dask cluster: the scheduler does not answer ({e})",
                                   address) from None
     except MemoryError:
@@ -172,7 +172,8 @@ class DaskExecutor:
                 if self.client is not None:
                     self.client.close()
                     self.client = None
-                raise ExecutorUnavailable(f"cannot use the Dask cluster ({type(e).__name__}: {e})", self.scheduler) from None
+                raise ExecutorUnavailable(f"cannot use the Dask cluster ({type(e).__name__}: {e})",
+                                          self.scheduler) from None
         return self.client
 
     def start(self, count: int, out_dir=None, source: str | None = None) -> None:
@@ -190,8 +191,8 @@ class DaskExecutor:
             probe.unlink(missing_ok=True)
         blind = [f"{w} ({a['host']})" for w, a in answers.items() if not a["sees_output"]]
         if blind:
-            raise ExecutorUnavailable(f"Dask workers cannot see the output folder {out}: {', '.join(blind)}; the workers "
-                               f"must share this machine's file system at the same paths (docs/batch.md)",
+            raise ExecutorUnavailable(f"Dask workers cannot see the output folder {out}: {', '.join(blind)}; "
+                               f"the workers must share this machine's file system at the same paths (docs/batch.md)",
                                self.scheduler)
         versions = {w: a["fourtex"] for w, a in answers.items() if a["fourtex"] != __version__}
         if versions:

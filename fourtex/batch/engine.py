@@ -176,7 +176,7 @@ def run_batch(command: str, tasks: list[Task], job, plan, *, force: bool = False
             with ThreadPoolExecutor(PLAN_THREADS) as pool:
                 plans = list(pool.map(lambda t: _plan(plan, t, force), tasks))
             todo = []
-            for i, (t, p) in enumerate(zip(tasks, plans)):
+            for i, (t, p) in enumerate(zip(tasks, plans, strict=True)):
                 if p.todo:
                     todo.append(i)
                 else:

@@ -125,7 +125,8 @@ def sbm_task(task: Task, threads: int, *, params: dict) -> dict:
 
 
 def sbm_file(source, path, params: dict, threads: int | None = None) -> dict:
-    """The SBM file of a normal-map bundle: :func:`sbm_job` with numba limited to ``threads`` threads (this thread's setting)."""
+    """The SBM file of a normal-map bundle: :func:`sbm_job` with numba limited to ``threads`` threads (this
+    thread's setting)."""
     if not threads:
         return sbm_job(source, path, params)
     before = numba.get_num_threads()

@@ -112,6 +112,8 @@ class ProcessPool:
         self._spawned += 1
         return w
 
+    # long: one loop over the worker protocol (dispatch, results, crashes, stop, hard stop) that reads
+    # top to bottom; split, its shared state would travel through five helpers.
     def run(self, job, items: list, *, progress=None, on_crash=None, stop=None, hard_stop=None) -> list:
         """Run ``job(item, threads)`` for every item.
 

@@ -169,7 +169,7 @@ class PreprocessParams(_Fields):
         put("sigma", _real(self.sigma, "sigma", *SIGMA_RANGE))
 
     @classmethod
-    def from_dict(cls, params: dict | None = None, **overrides) -> "PreprocessParams":
+    def from_dict(cls, params: dict | None = None, **overrides) -> PreprocessParams:
         """From a mapping (a manifest's ``params``, a CLI's options) plus keyword overrides.
 
         Raises ValueError naming unknown keys.
@@ -180,7 +180,7 @@ class PreprocessParams(_Fields):
             raise ValueError(f"unknown pre-processing parameter(s): {', '.join(sorted(unknown))}")
         return cls(**merged)
 
-    def replace(self, **changes) -> "PreprocessParams":
+    def replace(self, **changes) -> PreprocessParams:
         """A copy with some parameters changed (validated)."""
         return replace(self, **changes)
 
@@ -315,7 +315,7 @@ class SBMParams(_Fields):
         return self.learn_subsamples if self.learn_from == "continuous" else 1
 
     @classmethod
-    def from_dict(cls, params: dict | None = None, **overrides) -> "SBMParams":
+    def from_dict(cls, params: dict | None = None, **overrides) -> SBMParams:
         """From a mapping plus keyword overrides; ValueError naming unknown keys."""
         merged = {**(params or {}), **overrides}
         unknown = set(merged) - {f.name for f in fields(cls)}
@@ -323,7 +323,7 @@ class SBMParams(_Fields):
             raise ValueError(f"unknown SBM parameter(s): {', '.join(sorted(unknown))}")
         return cls(**merged)
 
-    def replace(self, **changes) -> "SBMParams":
+    def replace(self, **changes) -> SBMParams:
         """A copy with some parameters changed (validated)."""
         return replace(self, **changes)
 
@@ -390,7 +390,7 @@ class SBMJobParams(_Fields):
                          max_samples=self.max_samples, learn_from=self.learn_from)
 
     @classmethod
-    def from_dict(cls, params: dict | None = None, **overrides) -> "SBMJobParams":
+    def from_dict(cls, params: dict | None = None, **overrides) -> SBMJobParams:
         """From a mapping plus keyword overrides; ValueError naming unknown keys."""
         merged = {**(params or {}), **overrides}
         unknown = set(merged) - {f.name for f in fields(cls)}

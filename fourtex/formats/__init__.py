@@ -1,1 +1,2 @@
-"""Files fourtex writes and reads back: the bundle, the SBM file and the GPU layout of the frequency sets (docs/formats.md)."""
+"""Files fourtex writes and reads back: the bundle, the SBM file and the GPU layout of the frequency sets
+(docs/formats.md)."""

@@ -25,10 +25,11 @@ import numpy as np
 import OpenImageIO as oiio
 
 from fourtex import __version__
-from fourtex.core.constants import BUNDLE_COMPRESSIONS, BUNDLE_FORMAT, BUNDLE_FORMAT_VERSION, DEFAULT_BUNDLE_COMPRESSION
+from fourtex.core.constants import BUNDLE_FORMAT, BUNDLE_FORMAT_VERSION, DEFAULT_BUNDLE_COMPRESSION
 from fourtex.core.errors import FourtexError
 from fourtex.core.levels import level_sizes
 from fourtex.core.params import PreprocessParams
+from fourtex.core.types import PathLike
 from fourtex.formats.gpu_layout import FrequencySets, from_gpu_image, texels_per_frequency, to_gpu_image
 from fourtex.formats.integrity import INTEGRITY_KEY, check_bundle, read_bundle_manifest, record_files, seal_manifest
 from fourtex.formats.storage import FLOAT, PartStorage, Storage, stored
@@ -175,8 +176,6 @@ def projected_bytes(width: int, height: int, channels: int, params: PreprocessPa
     return {"mip": mip, "sets": sets, "total": mip + sets, "original": original, "multiple": (mip + sets) / original}
 
 
-#: EXR compressions offered for bundles (see fourtex.core.constants).
-COMPRESSIONS = BUNDLE_COMPRESSIONS
 DEFAULT_COMPRESSION = DEFAULT_BUNDLE_COMPRESSION
 
 
@@ -339,7 +338,7 @@ def _read_freqsets(path: Path, rows: int, texels: int) -> np.ndarray:
     return np.asarray(px, dtype=np.float32).reshape(rows, texels, 4)
 
 
-def load_bundle(path, *, verify: bool = True) -> Bundle:
+def load_bundle(path: PathLike, *, verify: bool = True) -> Bundle:
     """Read a bundle written by ``fourtex preprocess``, validating it before reading any array.
 
     The bundle first goes through :func:`fourtex.formats.integrity.check_bundle`, the check
@@ -367,12 +366,28 @@ def load_bundle(path, *, verify: bool = True) -> Bundle:
         A missing, corrupt, inconsistent or edited manifest; a missing, resized or
         changed ``mip.exr``, ``freqsets.exr`` or ``normals.sbm`` (names the file, the
         key and the reason).
+
+    Examples
+    --------
+    >>> import pathlib, tempfile
+    >>> import numpy as np
+    >>> from fourtex import load_bundle, preprocess_image
+    >>> from fourtex.formats.bundle import write_bundle
+    >>> tmp = tempfile.TemporaryDirectory()
+    >>> folder = pathlib.Path(tmp.name) / "noise.ftex"
+    >>> result = preprocess_image(np.random.default_rng(0).random((64, 48, 3)))
+    >>> _ = write_bundle(result, folder, source={"path": "noise.png"})
+    >>> bundle = load_bundle(folder)
+    >>> bundle.width, bundle.height, len(bundle.levels)
+    (48, 64, 7)
+    >>> tmp.cleanup()
     """
     path = Path(path)
     if path.name == "manifest.json":
         path = path.parent
     check = check_bundle(path, hashes=verify)
     check.raise_first()
+    assert check.header is not None and check.layout is not None  # raise_first() refused the rest
     manifest, (params, sizes, bins, counts) = check.header, check.layout
     nch = manifest["channels"]
     files = manifest["files"]

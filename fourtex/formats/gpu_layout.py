@@ -64,7 +64,8 @@ def texels_per_frequency(channels: int) -> int:
 
 
 def to_gpu_image(sets: FrequencySets, dtype=np.float32) -> np.ndarray:
-    """The GPU layout: RGBA of ``dtype`` (float32 by default), one row per bin, ``texels_per_frequency`` texels per entry.
+    """The GPU layout: RGBA of ``dtype`` (float32 by default), one row per bin, ``texels_per_frequency`` texels
+    per entry.
 
     RGB: ``(kx, ky, Re_R, Im_R), (Re_G, Im_G, Re_B, Im_B)``; one channel:
     ``(kx, ky, Re, Im)``; RGBA: three texels, the last ``(Re_A, Im_A, 0, 0)``.

@@ -64,10 +64,12 @@ import os
 import re
 import struct
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
 from fourtex.core.errors import FourtexError
+from fourtex.core.types import PathLike
 from fourtex.formats.validate import (
     MAX_JSON_BYTES,
     Check,
@@ -161,7 +163,8 @@ def write_sbm(path, levels: list[SBMLevel], meta: dict) -> None:
     arrays = []
     level_entries = []
     for lv in levels:
-        entry = {"level": int(lv.level), "width": lv.width, "height": lv.height, "k": lv.k, "arrays": {}}
+        entry: dict[str, Any] = {"level": int(lv.level), "width": lv.width, "height": lv.height, "k": lv.k,
+                                 "arrays": {}}
         for name in ARRAY_NAMES:
             a = getattr(lv, name)
             if a is None:  # no covariance: isotropic lobes, stored as zeros
@@ -303,11 +306,10 @@ def check_sbm(path, *, hashes: bool = True) -> Check:
         if key in records and not (isinstance(records[key], str) and _HEX64.fullmatch(records[key])):
             check.fail("expected 64 lowercase hex digits", path, f"{INTEGRITY_KEY}.{key}")
             return check
-    if "header_sha256" in records:
-        if records["header_sha256"] != header_digest(header):
-            check.fail("content differs from its recorded SHA-256 (edited or damaged)", path,
-                       f"{INTEGRITY_KEY}.header_sha256")
-            return check
+    if "header_sha256" in records and records["header_sha256"] != header_digest(header):
+        check.fail("content differs from its recorded SHA-256 (edited or damaged)", path,
+                   f"{INTEGRITY_KEY}.header_sha256")
+        return check
     if "arrays_sha256" not in records:
         check.verified, check.unverified = False, NO_RECORD
     elif "header_sha256" not in records:
@@ -327,14 +329,14 @@ def check_sbm(path, *, hashes: bool = True) -> Check:
                             h.update(chunk)
                             left -= len(chunk)
         except (OSError, FourtexError) as e:
-            check.fail(f"cannot read ({getattr(e, 'reason', None) or e.strerror or e})", path)
+            check.fail(f"cannot read ({getattr(e, 'reason', None) or getattr(e, 'strerror', None) or e})", path)
             return check
         if h.hexdigest() != records["arrays_sha256"]:
             check.fail("arrays differ from their recorded SHA-256", path)
     return check
 
 
-def load_sbm(path, *, verify: bool = True) -> list[SBMLevel]:
+def load_sbm(path: PathLike, *, verify: bool = True) -> list[SBMLevel]:
     """Load an SBM file: one `SBMLevel` per level, level 0 first (float32 arrays).
 
     Runs :func:`check_sbm` first (header schema and digest, file size) and refuses what
@@ -348,16 +350,33 @@ def load_sbm(path, *, verify: bool = True) -> list[SBMLevel]:
     FormatError
         Not an SBM file, corrupt, truncated, with bytes appended or arrays that differ
         from their recorded hash (names the file and the key).
+
+    Examples
+    --------
+    >>> import pathlib, tempfile
+    >>> import numpy as np
+    >>> from fourtex import load_sbm
+    >>> from fourtex.formats.sbmfile import SBMLevel, write_sbm
+    >>> tmp = tempfile.TemporaryDirectory()
+    >>> up = np.zeros((2, 2, 1, 3), np.float32)
+    >>> up[..., 2] = 1.0  # one flat lobe per texel
+    >>> flat = SBMLevel(0, up, np.ones((2, 2, 1), np.float32), np.zeros((2, 2, 1), np.float32))
+    >>> write_sbm(pathlib.Path(tmp.name) / "flat.sbm", [flat], {})
+    >>> levels = load_sbm(pathlib.Path(tmp.name) / "flat.sbm")
+    >>> len(levels), levels[0].direction.shape, levels[0].direction[0, 0, 0].tolist()
+    (1, (2, 2, 1, 3), [0.0, 0.0, 1.0])
+    >>> tmp.cleanup()
     """
     path = str(path)
     check = check_sbm(path, hashes=False)
     check.raise_first()
+    assert check.header is not None and check.layout is not None  # raise_first() refused the rest
     want = (check.header.get(INTEGRITY_KEY) or {}).get("arrays_sha256") if verify else None
     h = hashlib.sha256()
     out = []
     with open_regular(path) as f:
         for i, arrays in enumerate(check.layout):
-            got = {"covariance": None}
+            got: dict[str, Any] = {"covariance": None}
             for name, (off, shape) in arrays.items():
                 f.seek(off)
                 nbytes = _DTYPE.itemsize * int(np.prod(shape))
@@ -385,7 +404,7 @@ def write_sbm_text(path, levels: list[SBMLevel], meta: dict) -> None:
         line = f"# source: {src.get('name', '?')} sha256 {src.get('sha256', '?')}\n"
         f.write(line.encode("utf-8", "surrogateescape"))
         params = json.dumps(meta.get("params", {}), sort_keys=True, separators=(",", ":"))
-        f.write(f"# params: {params}\n".encode("utf-8"))
+        f.write(f"# params: {params}\n".encode())
         for lv in levels:
             f.write(f"# level {lv.level}: {lv.width}x{lv.height} texels, {lv.k} slots\n".encode())
         f.write(b"# one line per exemplar (weight-0 slots omitted); y = row from the top:\n")
@@ -402,7 +421,7 @@ def write_sbm_text(path, levels: list[SBMLevel], meta: dict) -> None:
             for s in range(0, y.size, 1 << 16):
                 e = min(y.size, s + (1 << 16))
                 lines = [f"{a} {b} {c} {dd} " + " ".join(f"{v:.9g}" for v in vs)
-                         for (a, b, c, dd), vs in zip(cols[s:e].tolist(), vals[s:e].tolist())]
+                         for (a, b, c, dd), vs in zip(cols[s:e].tolist(), vals[s:e].tolist(), strict=True)]
                 f.write(("\n".join(lines) + "\n").encode())
 
 

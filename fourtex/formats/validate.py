@@ -26,6 +26,7 @@ import hashlib
 import json
 import math
 import re
+from itertools import pairwise
 from pathlib import Path, PurePath
 
 import numpy as np
@@ -354,7 +355,7 @@ def validate_mip_levels(specs: list, sizes: list, channels: int, path) -> None:
     """Check the MIP levels' headers of ``mip.exr`` (``specs``: one ImageSpec a level) against the manifest."""
     if len(specs) != len(sizes):
         raise FormatError(f"{len(specs)} MIP levels, the manifest lists {len(sizes)}", path)
-    for i, (spec, (w, h)) in enumerate(zip(specs, sizes)):
+    for i, (spec, (w, h)) in enumerate(zip(specs, sizes, strict=True)):
         if (spec.width, spec.height, spec.nchannels) != (w, h, channels):
             raise FormatError(f"{spec.width}x{spec.height} with {spec.nchannels} channel(s), the manifest says "
                               f"{w}x{h} with {channels}", path, f"level {i}")
@@ -451,7 +452,7 @@ def validate_sbm_header(header: dict, path, file_size: int, data_start: int, *, 
             got[name] = (off, tuple(shape))
         out.append(got)
     spans.sort()
-    for (a0, a1, an), (b0, b1, bn) in zip(spans, spans[1:]):
+    for (_, a1, an), (b0, b1, bn) in pairwise(spans):
         if b0 < a1 and b1 > b0:
             c.fail(bn, f"overlaps {an}")
     return out

@@ -222,7 +222,7 @@ def deferred_pass(program, textures: dict, texture_size, s, t, J, *, ubo=None, u
     t0 = time.perf_counter()
     data, (w, h), result = _gbuffer_data(s, t, J, texture_size, block)
     jac, texel, frac, fbo = _gbuffer(ctx, w, h)
-    for tex, values in zip((jac, texel, frac), data):
+    for tex, values in zip((jac, texel, frac), data, strict=True):
         tex.write(values.tobytes())
     t1 = time.perf_counter()
     unit = 0

@@ -164,7 +164,7 @@ def atomic_group():
         raise
     _GROUP.reset(token)
     try:
-        for i, (tmp, path) in enumerate(pending):
+        for i, (tmp, path) in enumerate(pending):  # noqa: B007 -- i: the first not renamed, for the cleanup
             os.replace(tmp, path)
         for folder in {p.parent for _, p in pending}:
             _fsync_dir(folder)
@@ -230,10 +230,9 @@ def atomic_path(path):
 @contextmanager
 def atomic_open(path):
     """Yield a binary file open on a temporary sibling of ``path``; flushed, closed and renamed on success."""
-    with atomic_path(path) as tmp:
-        with open(tmp, "wb") as f:
-            yield f
-            f.flush()
+    with atomic_path(path) as tmp, open(tmp, "wb") as f:
+        yield f
+        f.flush()
 
 
 def atomic_write(path, data) -> None:

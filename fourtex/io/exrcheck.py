@@ -127,7 +127,7 @@ def _check_table(data, start: int, expect: list, tiled: bool, name: str) -> None
     offsets = struct.unpack_from(f"<{n}Q", data, start)
     head = 20 if tiled else 8
     spans = []
-    for i, (off, want) in enumerate(zip(offsets, expect)):
+    for i, (off, want) in enumerate(zip(offsets, expect, strict=True)):
         if off < table_end or off + head > len(data):
             raise FourtexError(f"written file's chunk {i} of {n} is missing (offset {off}; disk full?)", name)
         fields = struct.unpack_from("<4ii" if tiled else "<ii", data, off)

@@ -387,7 +387,7 @@ def _write_levels(path: str, specs: list, levels: list, name: str) -> None:
     if out is None:
         raise FourtexError(f"no writer for this format ({_oiio_error()})", name)
     try:
-        for i, (spec, px) in enumerate(zip(specs, levels)):
+        for i, (spec, px) in enumerate(zip(specs, levels, strict=True)):
             mode = "create" if i == 0 else "appendmiplevel"
             if not out.open(path, spec, mode):
                 raise FourtexError(f"cannot write ({oiio_error(out) or _oiio_error()})", name)

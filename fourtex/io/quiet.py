@@ -41,7 +41,7 @@ def captured_stderr():
             except (AttributeError, ValueError, OSError):
                 pass
             try:
-                f = tempfile.TemporaryFile()
+                f = tempfile.TemporaryFile()  # noqa: SIM115 -- lives across calls, closed when depth returns to 0
                 saved = os.dup(2)
                 os.dup2(f.fileno(), 2)
             except OSError:  # no descriptor 2 or no temporary folder: read without capturing

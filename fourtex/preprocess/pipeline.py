@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -62,7 +63,7 @@ class PreprocessResult:
 
 
 def preprocess_image(image: np.ndarray, *, params: PreprocessParams | None = None, alpha_channel: int = -1,
-                     workers: int | None = None, **overrides) -> PreprocessResult:
+                     workers: int | None = None, **overrides: Any) -> PreprocessResult:
     """Pre-process a linear (premultiplied) texture in memory.
 
     Parameters
@@ -92,6 +93,14 @@ def preprocess_image(image: np.ndarray, *, params: PreprocessParams | None = Non
         texture whose frequency sets or working set would not fit
         (:meth:`PreprocessParams.check_resources`), or texel values above
         :data:`MAX_MAGNITUDE` (float32 storage would overflow).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from fourtex import preprocess_image
+    >>> result = preprocess_image(np.random.default_rng(0).random((64, 48, 3)))
+    >>> len(result.levels), result.levels[0].shape, result.levels[-1].shape
+    (7, (64, 48, 3), (1, 1, 3))
     """
     try:
         p = params if params is not None else PreprocessParams()

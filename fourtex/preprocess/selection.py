@@ -287,7 +287,7 @@ def _rank_chunk(tiles: _Tiles, bins: _BinTerms, bound, t0, rows, cap: int, live,
     # per bin, the cap-th best of what is left: only candidates reaching it are ranked (ties kept)
     first = np.searchsorted(b, rows)
     last = np.searchsorted(b, rows, side="right")
-    for f, e in zip(first.tolist(), last.tolist()):
+    for f, e in zip(first.tolist(), last.tolist(), strict=True):
         if e - f > cap:
             seg = s[f:e]
             out[f:e] = seg >= np.partition(seg, e - f - cap)[e - f - cap]

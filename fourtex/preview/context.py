@@ -8,8 +8,9 @@ pipeline (:mod:`fourtex.preview.pipeline`) builds one per pass (docs/design.md Â
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 

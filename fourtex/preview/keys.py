@@ -16,6 +16,7 @@ wrapped in a lambda (``lambda v, key, ctx: number(v, key, gt=0.0)``).
 from __future__ import annotations
 
 import math
+import os
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -61,7 +62,7 @@ MAX_RADIANCE = 1e30
 class SceneError(FourtexError):
     """A bad scene: ``key`` is the key path (``object[2].uv_scale``), ``file`` the TOML file."""
 
-    def __init__(self, reason: str, key: str, file: str | None = None):
+    def __init__(self, reason: str, key: str, file: str | os.PathLike[str] | None = None):
         self.key = key
         self.file = None if file is None else str(file)
         super().__init__(reason, f"{self.file}: {key}" if self.file else key)

@@ -29,13 +29,15 @@ buffers over the rows of one pass (for the primary rays, index ``y * W + x``).
 from __future__ import annotations
 
 import time
+from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass, field, replace
-from typing import Callable, Iterator, Protocol, runtime_checkable
+from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
 from fourtex.core.errors import FourtexError
 from fourtex.core.registry import Registry
+from fourtex.core.types import Size
 from fourtex.preview.context import (
     FILTER_CHUNK,
     Lookup,
@@ -231,6 +233,7 @@ class RenderResult:
         ctx = _context(self.scene, cam, replace(self.settings, progress=False), self.background, self.hits, X, Y)
         ctx.lookups, ctx.texels = self.lookups, texels
         _run(ctx, [s for s in build_pipeline(self.scene) if phase(s) != "trace"], ctx.stats)
+        assert ctx.image is not None  # the frame phase always writes the image
         return ctx.image.reshape(cam.height, cam.width, ctx.channels)
 
     def exact_uv(self, obj: int) -> Callable:
@@ -324,6 +327,7 @@ def _render(ctx: RenderContext, stages) -> RenderResult:
     _run(ctx, stages, ctx.stats)
     ctx.stats.seconds = time.perf_counter() - t_all
     cam, h = ctx.camera, ctx.hits
+    assert h is not None  # the geometry stage runs in every pipeline and sets the hits
     H, W = cam.height, cam.width
     J = np.full((H * W, 2, 2), np.nan)
     for lk in ctx.lookups:
@@ -348,8 +352,10 @@ def _settings(filter, options, precision, progress, chunk) -> RenderSettings:
     return RenderSettings(filter, opts, precision, progress, chunk)
 
 
-def render(scene: Scene, *, filter=None, options=None, precision: str = "float64", size=None,
-           shift=(0.0, 0.0), progress: bool | None = None, chunk: int = FILTER_CHUNK) -> RenderResult:
+def render(scene: Scene, *, filter: str | Callable[..., np.ndarray] | None = None,
+           options: Mapping[str, Mapping[str, Any]] | None = None, precision: str = "float64",
+           size: Size | None = None, shift: tuple[float, float] = (0.0, 0.0), progress: bool | None = None,
+           chunk: int = FILTER_CHUNK) -> RenderResult:
     """Render a scene with the stages it asks for.
 
     Parameters
@@ -375,6 +381,30 @@ def render(scene: Scene, *, filter=None, options=None, precision: str = "float64
     -------
     RenderResult
         ``image`` (H, W, C) linear, never NaN; invalid pixels are background.
+
+    Examples
+    --------
+    A flat-coloured ground plane under a black sky, 8 x 6 pixels:
+
+    >>> from fourtex.preview.pipeline import render
+    >>> from fourtex.preview.scene import loads_scene
+    >>> scene = loads_scene('''
+    ... background = [0.0, 0.0, 0.0]
+    ... [camera]
+    ... position = [0.0, 1.0, 0.0]
+    ... look_at = [0.0, 0.0, -4.0]
+    ... size = [8, 6]
+    ... [[object]]
+    ... type = "plane"
+    ... origin = [0.0, 0.0, 0.0]
+    ... edge_u = [1.0, 0.0, 0.0]
+    ... edge_v = [0.0, 0.0, 1.0]
+    ... infinite = true
+    ... color = [0.5, 0.25, 1.0]
+    ... ''')
+    >>> result = render(scene, progress=False)
+    >>> result.image.shape, result.image[-1, 0].tolist(), result.image[0, 0].tolist()
+    ((6, 8, 3), [0.5, 0.25, 1.0], [0.0, 0.0, 0.0])
     """
     ctx = _prepare(scene, size, shift, _settings(filter, options, precision, progress, chunk))
     return _render(ctx, build_pipeline(ctx.scene))

@@ -63,6 +63,7 @@ from fourtex.core.constants import COLORSPACES
 from fourtex.core.errors import FourtexError
 from fourtex.core.limits import RENDER_BYTES_PER_PIXEL, max_render_pixels
 from fourtex.core.params import SIGMA_RANGE
+from fourtex.core.types import PathLike, Size
 from fourtex.formats.bundle import load_bundle
 from fourtex.io.images import read_image
 from fourtex.preview.geometry import Box, Camera, Plane, Sphere
@@ -115,7 +116,7 @@ OBJECT_TYPES = ("plane", "box", "sphere")
 _EXTENSIONS: dict[str, dict[str, Callable]] = {"scene": {}, "camera": {}, "object": {}}
 
 
-def register_key(section: str, key: str, parse: Callable[[Any, str, "ParseContext"], Any]) -> None:
+def register_key(section: str, key: str, parse: Callable[[Any, str, ParseContext], Any]) -> None:
     """Accept an extra key in a scene section.
 
     Parameters
@@ -225,7 +226,7 @@ class Scene:
     def primitives(self) -> tuple:
         return tuple(o.primitive for o in self.objects)
 
-    def with_size(self, size) -> "Scene":
+    def with_size(self, size) -> Scene:
         """The same scene rendered at ``size = (W, H)``."""
         w, h = _size(list(size), "size")
         return replace(self, camera=replace(self.camera, size=(w, h)))
@@ -246,7 +247,7 @@ def _expand(c: np.ndarray, channels: int) -> np.ndarray:
 # --------------------------------------------------------------------------- loading
 
 
-def load_scene(path, *, size=None) -> Scene:
+def load_scene(path: PathLike, *, size: Size | None = None) -> Scene:
     """Read and validate a scene file.
 
     Parameters
@@ -261,6 +262,22 @@ def load_scene(path, *, size=None) -> Scene:
     SceneError
         Unreadable file, TOML syntax error, unknown key, wrong type, value out of
         range, missing or unreadable texture; names the file and the key path.
+
+    Examples
+    --------
+    >>> import pathlib, tempfile
+    >>> from fourtex.preview.scene import load_scene
+    >>> tmp = tempfile.TemporaryDirectory()
+    >>> path = pathlib.Path(tmp.name) / "sky.toml"
+    >>> _ = path.write_text("[camera]\\nposition = [0, 1, 0]\\nlook_at = [0, 0, -4]\\nsize = [4, 4]\\n")
+    >>> load_scene(path).camera.size
+    (4, 4)
+    >>> _ = path.write_text("[camera]\\nsize = [4, 4]\\n")
+    >>> load_scene(path)
+    Traceback (most recent call last):
+    ...
+    fourtex.preview.keys.SceneError: ...sky.toml: camera.position: missing required key
+    >>> tmp.cleanup()
     """
     path = Path(path)
     try:
@@ -272,8 +289,29 @@ def load_scene(path, *, size=None) -> Scene:
     return loads_scene(text, base_dir=path.resolve().parent, size=size, file=path)
 
 
-def loads_scene(text: str, *, base_dir=".", size=None, file=None) -> Scene:
-    """Parse a scene from TOML text (paths resolve against ``base_dir``)."""
+def loads_scene(text: str, *, base_dir: PathLike = ".", size: Size | None = None,
+                file: PathLike | None = None) -> Scene:
+    """Parse a scene from TOML text (paths resolve against ``base_dir``).
+
+    Examples
+    --------
+    >>> from fourtex.preview.scene import loads_scene
+    >>> scene = loads_scene('''
+    ... [camera]
+    ... position = [0.0, 1.0, 0.0]
+    ... look_at = [0.0, 0.0, -4.0]
+    ... size = [8, 6]
+    ... [[object]]
+    ... type = "plane"
+    ... origin = [0.0, 0.0, 0.0]
+    ... edge_u = [1.0, 0.0, 0.0]
+    ... edge_v = [0.0, 0.0, 1.0]
+    ... infinite = true
+    ... color = [0.5, 0.25, 1.0]
+    ... ''')
+    >>> scene.camera.size, len(scene.objects)
+    ((8, 6), 1)
+    """
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:
@@ -352,7 +390,7 @@ def _parse_camera(raw, ctx) -> CameraSpec:
         raise SceneError("too close to camera.position to give a view direction", "camera.look_at")
     fwd /= np.linalg.norm(fwd)
     upv = np.asarray(up)
-    if not np.linalg.norm(np.cross(fwd, upv)) > 1e-9 * max(np.linalg.norm(upv), 1e-300):
+    if not np.linalg.norm(np.cross(fwd, upv)) > 1e-9 * max(float(np.linalg.norm(upv)), 1e-300):
         raise SceneError("must not be zero or parallel to the view direction", "camera.up")
     return CameraSpec(position, look_at, up, fov, size, _extras(raw, "camera.", "camera", ctx))
 

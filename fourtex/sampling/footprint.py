@@ -29,7 +29,8 @@ from numba import njit
 
 from fourtex._kernels.linalg import svd2
 
-__all__ = ["Footprint", "footprint", "footprint_row", "svd2", "wrap_unit", "texel_coords", "bounded_columns", "MIN_AXIS"]
+__all__ = ["Footprint", "footprint", "footprint_row", "svd2", "wrap_unit", "texel_coords", "bounded_columns",
+           "MIN_AXIS"]
 
 #: Smallest axis length in level-0 texels (docs/design.md §6): zero or tiny axes clamp to it.
 MIN_AXIS = 1e-6

@@ -49,7 +49,7 @@ def test_lane_operations_are_the_scalar_ieee_operations(dtype):
     with np.errstate(all="ignore"):
         want = [a + b, a - b, a * b, w[:, None] * a, np.repeat(w[:, None], 4, 1), np.zeros_like(a)]
     got = _ops(a.reshape(-1, 4), a, b, w)
-    for g, e in zip(got, want):
+    for g, e in zip(got, want, strict=True):
         np.testing.assert_array_equal(g.view(np.uint8), e.view(np.uint8))  # bits, NaNs and signed zeros too
 
 

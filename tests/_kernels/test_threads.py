@@ -1,5 +1,7 @@
 """Row blocks on threads follow numba's thread count."""
 
+from itertools import pairwise
+
 import numba
 
 from fourtex._kernels.threads import MIN_PARALLEL_ROWS, for_row_blocks
@@ -15,7 +17,7 @@ def test_blocks_cover_the_rows_once():
     n = MIN_PARALLEL_ROWS * 3 + 7
     blocks = _calls(n, workers=2)
     assert blocks[0][0] == 0 and blocks[-1][1] == n and len(blocks) == 16
-    assert all(b[1] == c[0] for b, c in zip(blocks, blocks[1:]))
+    assert all(b[1] == c[0] for b, c in pairwise(blocks))
 
 
 def test_one_numba_thread_means_one_call():

@@ -2,6 +2,7 @@
 
 import json
 import math
+from itertools import pairwise
 
 import numpy as np
 import pytest
@@ -146,7 +147,7 @@ def test_exact_ties_break_by_smaller_k_then_kx_then_ky():
     t = np.zeros((h, w))
     t[0, 0] = 1.0
     r = rank_frequencies(t)
-    keys = list(zip(r.kx.tolist(), r.ky.tolist()))
+    keys = list(zip(r.kx.tolist(), r.ky.tolist(), strict=True))
     selfconj = {(0, 0), (-4, 0), (0, -3), (-4, -3)}
     pairs = [k for k in keys if k not in selfconj]
     assert keys[: len(pairs)] == sorted(pairs, key=lambda k: (k[0] ** 2 + k[1] ** 2, k[0], k[1]))
@@ -240,7 +241,7 @@ def test_brick_at_128_follows_the_thesis_trend():
     res = approximate(t, counts)
     assert res[0].total == 8194
     rmse = [r.rmse for r in res]
-    assert all(a > b for a, b in zip(rmse, rmse[1:]))
+    assert all(a > b for a, b in pairwise(rmse))
     assert res[-1].psnr > res[0].psnr + 10  # 5000 frequencies are far better than 10
 
 

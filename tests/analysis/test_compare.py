@@ -290,7 +290,7 @@ def test_compare_is_deterministic_except_timings():
     rows = [RowSpec("fourier n=16", "fourier", {"frequencies": 16}), RowSpec("ewa", "ewa")]
     a = compare_scene(sc, rows=rows, runs=1, frames=2, size=(12, 10))
     b = compare_scene(sc, rows=rows, runs=2, frames=2, size=(12, 10))
-    for x, y in zip(a, b):
+    for x, y in zip(a, b, strict=True):
         np.testing.assert_array_equal(x.image, y.image)
         assert (x.rmse, x.max_error, x.flicker) == (y.rmse, y.max_error, y.flicker)
     # The truths are timed once (reference_runs=1), the other rows ``runs`` times.
@@ -309,8 +309,8 @@ def test_compare_bad_arguments():
         compare_scene(sc, rows=[RowSpec("x", "ewa"), RowSpec("x", "trilinear")], size=(4, 4))
 
 
-NO_TEXTURE_IN_VIEW = plane_scene(camera={"position": (0.0, 1.0, 0.0), "look_at": (0.0, 5.0, 0.0), "up": (0.0, 0.0, -1.0),
-                                         "fov": 40.0},
+NO_TEXTURE_IN_VIEW = plane_scene(camera={"position": (0.0, 1.0, 0.0), "look_at": (0.0, 5.0, 0.0),
+                                         "up": (0.0, 0.0, -1.0), "fov": 40.0},
                                  **GROUND_PLANE, texture=(SCENES.parent / "textures" / "brick.png").as_posix())
 
 
@@ -374,7 +374,7 @@ def test_cli_other_failure_exits_1(tmp_path, monkeypatch):
 
 
 def test_truth_rows_report_their_noise_floor(slope_rows):
-    for r, name in zip(slope_rows[:2], ("bilinear", "bandlimited")):
+    for r, name in zip(slope_rows[:2], ("bilinear", "bandlimited"), strict=True):
         assert r.extra["truth"] == name
         fl = r.extra["noise_floor"]
         assert 0 < fl <= r.extra["max_error_estimate"]

@@ -1,4 +1,5 @@
-"""The depth-of-field compare suite: registration, rows, metrics over the frame and the see-through mask, sweeps and report files."""
+"""The depth-of-field compare suite: registration, rows, metrics over the frame and the see-through mask, sweeps
+and report files."""
 
 import json
 

@@ -50,8 +50,8 @@ def test_damage_beats_skip_but_staleness_is_checked_first(built, rng):
     out = built.output
     (Path(out) / "freqsets.exr").write_bytes(b"junk")
     p = plan_bundle(built, identity())
-    assert (p.status, p.reason) == ("rebuilt", "damaged: freqsets.exr: 4 bytes, the manifest records "
-                                    f"{json.load(open(out + '/manifest.json'))['integrity']['freqsets.exr']['size']}")
+    recorded = json.loads((Path(out) / "manifest.json").read_text())["integrity"]["freqsets.exr"]["size"]
+    assert (p.status, p.reason) == ("rebuilt", f"damaged: freqsets.exr: 4 bytes, the manifest records {recorded}")
     # a stale bundle is rebuilt as stale (status ok) without hashing its files
     assert plan_bundle(built, identity(P.replace(sigma=1.0))).status == "ok"
 

@@ -1,4 +1,5 @@
-"""The local executor's threads: item order, a job that raises, stop flags, and bundles identical to the process pool's."""
+"""The local executor's threads: item order, a job that raises, stop flags, and bundles identical to the process
+pool's."""
 
 import hashlib
 import threading

@@ -1,4 +1,5 @@
-"""``fourtex preprocess --storage``, ``--max-bundle-bytes`` and the size warning; ``inspect``'s bytes per part (issue 21)."""
+"""``fourtex preprocess --storage``, ``--max-bundle-bytes`` and the size warning; ``inspect``'s bytes per part
+(issue 21)."""
 
 import json
 
@@ -46,7 +47,7 @@ def test_inspect_shows_the_bytes_of_every_part(tmp_path, rng):
     assert r.exit_code == 0, r.output
     lines = [ln for ln in r.output.splitlines() if "B on disk" in ln]
     assert len(lines) == 2 and "storage    auto" in lines[0]
-    for line, name, part in zip(lines, ("mip.exr", "freqsets.exr"), ("mip", "freqsets")):
+    for line, name, part in zip(lines, ("mip.exr", "freqsets.exr"), ("mip", "freqsets"), strict=True):
         assert name in line and " half " in line
         assert f"{m['integrity'][name]['size']:,} B on disk" in line
         assert f"{m['storage'][part]['bytes']:,} B in memory" in line

@@ -62,7 +62,8 @@ def test_estimate_counts_what_frequency_sets_store():
         spec = dft2(t)
         c = candidates(spec, w)
         for p in (PreprocessParams(angles=3, frequencies=5), PreprocessParams(frequencies=None, fourier_from_level=0)):
-            sets = frequency_sets(c, frequencies=p.frequencies, angles=p.angles, fourier_from_level=p.fourier_from_level)
+            sets = frequency_sets(c, frequencies=p.frequencies, angles=p.angles,
+                                  fourier_from_level=p.fourier_from_level)
             est = p.estimate(w, h, 1)
             assert est["rows"] == len(sets.bins) and est["capacity"] == sets.capacity == sets.kx.shape[1]
 

@@ -242,7 +242,8 @@ def test_long_thin_environment_renders_in_seconds(tmp_path):
     env = tmp_path / "thin.exr"
     write_raw(env, np.random.default_rng(0).random((1, 100000, 3)).astype(np.float32), "float")
     scene = tmp_path / "s.toml"
-    scene.write_text(plane_scene(top=f'shading = "envmap"\nenvironment = "{env}"', camera={"size": (8, 8)}, texture=BRICK))
+    scene.write_text(plane_scene(top=f'shading = "envmap"\nenvironment = "{env}"', camera={"size": (8, 8)},
+                                 texture=BRICK))
     r = run(["render-preview", scene, "-o", tmp_path / "x.exr", "--filter", "trilinear"])
     assert r.returncode == 0, r.stderr
     assert r.seconds < LIMIT

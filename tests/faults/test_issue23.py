@@ -24,7 +24,7 @@ import pytest
 from click.testing import CliRunner
 
 import fourtex
-from fourtex.batch import jobs, preprocess_job
+from fourtex.batch import preprocess_job
 from fourtex.batch.discover import Task
 from fourtex.cli.main import main
 from fourtex.formats.integrity import verify_bundle

@@ -1,5 +1,6 @@
 import json
 import struct
+from pathlib import Path
 
 import numpy as np
 import OpenImageIO as oiio
@@ -16,7 +17,7 @@ from fourtex.formats.sbmfile import MAGIC, SBMLevel, load_sbm, read_sbm_header, 
 
 def independent_read(path):
     """An SBM reader written from the documented layout using only numpy, json and struct."""
-    raw = open(path, "rb").read()
+    raw = Path(path).read_bytes()
     assert raw[:8] == b"\x89FTXSBM\n"
     (n,) = struct.unpack("<I", raw[8:12])
     assert (12 + n) % 64 == 0
@@ -45,7 +46,7 @@ def independent_read(path):
 def parse_text(path):
     rows = {}
     comments = []
-    for line in open(path, encoding="utf-8"):
+    for line in Path(path).read_text(encoding="utf-8").splitlines(keepends=True):
         if line.startswith("#"):
             comments.append(line)
             continue
@@ -93,7 +94,7 @@ def test_layout_loads_with_numpy_alone_and_matches(tmp_path, result):
     assert [(e["width"], e["height"]) for e in header["levels"]] == [(lv.width, lv.height) for lv in result.levels]
     loaded = load_sbm(p)
     assert len(loaded) == len(levels) == len(result.levels)
-    for (lvl, arrays), mine, ref in zip(levels, loaded, result.levels):
+    for (lvl, arrays), mine, ref in zip(levels, loaded, result.levels, strict=True):
         assert lvl == mine.level == ref.level
         for name in ("direction", "weight", "spread", "covariance"):
             assert arrays[name].tobytes() == getattr(mine, name).tobytes() == getattr(ref, name).tobytes()
@@ -110,7 +111,7 @@ def test_text_export_matches_binary(tmp_path, result):
     _, levels = independent_read(p)
     expect = {}
     for lvl, a in levels:
-        for y, x, j in zip(*np.nonzero(a["weight"] > 0)):
+        for y, x, j in zip(*np.nonzero(a["weight"] > 0), strict=True):
             expect[(lvl, int(x), int(y), int(j))] = np.array(
                 [*a["direction"][y, x, j], a["weight"][y, x, j], a["spread"][y, x, j], *a["covariance"][y, x, j]],
                 dtype=np.float32)
@@ -135,7 +136,7 @@ def test_version_1_files_load_with_isotropic_lobes(tmp_path, result):
     header = read_sbm_header(p)
     assert header["version"] == 1 and "covariance" not in header["levels"][1]["arrays"]
     loaded = load_sbm(p)
-    for mine, ref in zip(loaded, result.levels):
+    for mine, ref in zip(loaded, result.levels, strict=True):
         assert mine.covariance is None
         for name in ("direction", "weight", "spread"):
             assert getattr(mine, name).tobytes() == getattr(ref, name).tobytes()

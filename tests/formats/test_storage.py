@@ -1,4 +1,5 @@
-"""Storage precision (issue 21): the half-code-value bound on real photographs, the rounding, the files and the manifest."""
+"""Storage precision (issue 21): the half-code-value bound on real photographs, the rounding, the files and the
+manifest."""
 
 import functools
 import json
@@ -151,7 +152,7 @@ def test_bundles_store_what_the_manifest_says_and_read_back_exactly(space, stora
     m = write_bundle(res, out, source={"path": "x"}, storage=store)
     b = load_bundle(out)
     mip_half = store.mip.pixel_type == "half"
-    for level, (got, want) in enumerate(zip(b.levels, res.levels)):
+    for level, (got, want) in enumerate(zip(b.levels, res.levels, strict=True)):
         expect = want.astype(np.float16) if mip_half else round_significant(
             want, store.mip.level0_bits if level == 0 else store.mip.bits)
         assert np.array_equal(got, expect.astype(np.float64)), level

@@ -1,4 +1,5 @@
-"""The GPU upload of half-float and float32 bundles (issue 21): every texel on the GPU is the texel the bundle stores."""
+"""The GPU upload of half-float and float32 bundles (issue 21): every texel on the GPU is the texel the bundle
+stores."""
 
 import numpy as np
 import pytest

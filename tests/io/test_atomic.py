@@ -16,10 +16,9 @@ from helpers import memory_tmpdir
 def test_atomic_write_leaves_old_file_on_failure(tmp_path):
     p = tmp_path / "a.sbm"
     p.write_bytes(b"old")
-    with pytest.raises(RuntimeError):
-        with atomic_open(p) as f:
-            f.write(b"partial")
-            raise RuntimeError("disk full")
+    with pytest.raises(RuntimeError), atomic_open(p) as f:
+        f.write(b"partial")
+        raise RuntimeError("disk full")
     assert p.read_bytes() == b"old"
     assert sorted(x.name for x in tmp_path.iterdir()) == ["a.sbm"]
 
@@ -38,9 +37,8 @@ def test_failed_os_replace_removes_the_temporary(tmp_path, monkeypatch):
     monkeypatch.setattr(atomic.os, "replace", refuse)
     with pytest.raises(PermissionError):
         atomic_write(tmp_path / "a.json", "{}")
-    with pytest.raises(PermissionError):
-        with atomic_path(tmp_path / "b.exr") as tmp:
-            tmp.write_bytes(b"x")
+    with pytest.raises(PermissionError), atomic_path(tmp_path / "b.exr") as tmp:
+        tmp.write_bytes(b"x")
     assert list(tmp_path.iterdir()) == []
 
 
@@ -57,19 +55,17 @@ def test_special_files_are_never_replaced(tmp_path, target):
 
 def test_atomic_dir_refuses_a_file_in_the_way(tmp_path):
     (tmp_path / "b.ftex").write_text("not a bundle")
-    with pytest.raises(FourtexError, match="not a folder"):
-        with atomic_dir(tmp_path / "b.ftex") as d:
-            (d / "f").write_text("x")
+    with pytest.raises(FourtexError, match="not a folder"), atomic_dir(tmp_path / "b.ftex") as d:
+        (d / "f").write_text("x")
     assert sorted(p.name for p in tmp_path.iterdir()) == ["b.ftex"]
 
 
 def test_group_renames_all_or_none(tmp_path):
-    with pytest.raises(RuntimeError):
-        with atomic_group():
-            atomic_write(tmp_path / "a.txt", "a")
-            atomic_write(tmp_path / "b.txt", "b")
-            assert not (tmp_path / "a.txt").exists()  # not before the group ends
-            raise RuntimeError("third output failed")
+    with pytest.raises(RuntimeError), atomic_group():
+        atomic_write(tmp_path / "a.txt", "a")
+        atomic_write(tmp_path / "b.txt", "b")
+        assert not (tmp_path / "a.txt").exists()  # not before the group ends
+        raise RuntimeError("third output failed")
     assert list(tmp_path.iterdir()) == []
     with atomic_group():
         atomic_write(tmp_path / "a.txt", "a")

@@ -16,7 +16,7 @@ def test_matches_maketx(shape, tmp_path):
     ours = box_pyramid(pixels)
     theirs = read_tx_levels(build_tx(pixels, cache_dir=tmp_path))
     assert len(ours) == len(theirs)
-    for L, (a, b) in enumerate(zip(ours, theirs)):
+    for L, (a, b) in enumerate(zip(ours, theirs, strict=True)):
         assert a.shape == b.shape, L
         # maketx computes in float32 from float32 levels.
         np.testing.assert_allclose(a, b, rtol=0, atol=2e-6, err_msg=f"level {L}")
@@ -55,7 +55,7 @@ def _measured_variance(W, H):
     out = []
     for a in (x, y):
         m1, m2 = box_pyramid(a), box_pyramid(a * a)
-        out.append([(q - p * p).mean() for p, q in zip(m1, m2)])
+        out.append([(q - p * p).mean() for p, q in zip(m1, m2, strict=True)])
     return np.array(out).T
 
 

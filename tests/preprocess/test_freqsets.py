@@ -2,6 +2,8 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from fourtex.analysis.reconstruct import reconstruct
 from fourtex.core.levels import level_sizes
@@ -31,18 +33,26 @@ def brute_force_sets(t, n, *, rank="footprint", harshness=0.8, K=1, angles=4, si
     weights = {1: [1.0], 3: [0.2126, 0.7152, 0.0722]}[nch]
     for members in pairs.values():
         # the canonical member is the one the rfft half keeps: smallest column index
-        y, x, k = min(members, key=lambda m: (m[1] if m[1] <= w // 2 else w, m[0] if m[1] in (0, w // 2) and m[0] <= h // 2 else h))
+        def canonical(m, w=w, h=h):
+            return m[1] if m[1] <= w // 2 else w, m[0] if m[1] in (0, w // 2) and m[0] <= h // 2 else h
+        y, x, k = min(members, key=canonical)
         selfc = len(members) == 1 and ((-k[0]) % w, (-k[1]) % h) == (x, y)
         c = full[y, x] * (1.0 if selfc else 2.0) / (w * h)
         a = float(np.dot(weights, np.abs(c)))
         # Symmetric Nyquist convention: an even-size Nyquist frequency that is not purely
         # axial is two terms, the Nyquist coordinate mirrored, each with half the amplitude.
         if w % 2 == 0 and k[0] == -(w // 2) and k[1] != 0:
-            kx += [k[0], -k[0]]; ky += [k[1], k[1]]; amp += [a / 2, a / 2]
+            kx += [k[0], -k[0]]
+            ky += [k[1], k[1]]
+            amp += [a / 2, a / 2]
         elif h % 2 == 0 and k[1] == -(h // 2) and k[0] != 0:
-            kx += [k[0], k[0]]; ky += [k[1], -k[1]]; amp += [a / 2, a / 2]
+            kx += [k[0], k[0]]
+            ky += [k[1], -k[1]]
+            amp += [a / 2, a / 2]
         else:
-            kx.append(k[0]); ky.append(k[1]); amp.append(a)
+            kx.append(k[0])
+            ky.append(k[1])
+            amp.append(a)
     kx, ky, amp = np.array(kx), np.array(ky), np.array(amp)
     sizes = [(hl, wl) for wl, hl in level_sizes(w, h)]
     out = {}
@@ -60,7 +70,7 @@ def brute_force_sets(t, n, *, rank="footprint", harshness=0.8, K=1, angles=4, si
             s = s - (0.5 * sigma * sigma * l1 * l1 * p * p + 0.5 * sigma * sigma * l2 * l2 * q * q)
         idx = np.flatnonzero(cand)
         order = idx[np.lexsort((ky[idx], kx[idx], kx[idx] ** 2 + ky[idx] ** 2, -s[idx]))][:n]
-        out[(a, L, S)] = list(zip(kx[order], ky[order]))
+        out[(a, L, S)] = list(zip(kx[order], ky[order], strict=True))
     return out
 
 
@@ -76,7 +86,7 @@ def test_selection_equals_brute_force_ranking(shape, rank, K, rng):
     expect = brute_force_sets(t, n, rank=rank, K=K)
     assert [tuple(b) for b in sets.bins] == list(expect)
     for r, b in enumerate(sets.bins):
-        got = list(zip(sets.kx[r, : sets.count[r]], sets.ky[r, : sets.count[r]]))
+        got = list(zip(sets.kx[r, : sets.count[r]], sets.ky[r, : sets.count[r]], strict=True))
         assert got == expect[b], b
 
 
@@ -92,7 +102,7 @@ def test_candidate_count_and_self_conjugates():
         # neither 0 nor -W/2 ((W - 1) // 2 of them).
         twins = (w % 2 == 0 and w > 1) * (h // 2) + (h % 2 == 0 and h > 1) * ((w - 1) // 2)
         assert c.size == pairs + twins
-        assert len(set(zip(c.kx, c.ky))) == c.size
+        assert len(set(zip(c.kx, c.ky, strict=True))) == c.size
         assert c.kx.max(initial=0) <= w // 2 and c.ky.max(initial=0) <= h // 2
         # The two halves of a split frequency carry the same coefficient, half the old one.
         coef = c.coef(np.arange(c.size))
@@ -196,9 +206,6 @@ def test_all_on_a_large_texture_is_refused_clearly():
     with pytest.raises(ValueError, match="exceeds"):
         preprocess_image(np.zeros((1024, 1024)), frequencies="all")
 
-
-from hypothesis import given, settings  # noqa: E402
-from hypothesis import strategies as st
 
 
 @settings(max_examples=40, deadline=None)

@@ -1,4 +1,5 @@
-"""The depth-of-field stage: scene keys, pinhole equality, energy, hard cases, determinism, accuracy against the reference, effects combined."""
+"""The depth-of-field stage: scene keys, pinhole equality, energy, hard cases, determinism, accuracy against the
+reference, effects combined."""
 
 import dataclasses
 

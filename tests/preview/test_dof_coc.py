@@ -1,4 +1,5 @@
-"""Thin-lens geometry: the circle of confusion against rays through the lens rim, the physical thin lens, lens rays, the concentric map."""
+"""Thin-lens geometry: the circle of confusion against rays through the lens rim, the physical thin lens, lens
+rays, the concentric map."""
 
 import math
 

@@ -1,4 +1,5 @@
-"""Depth peeling: trace_layers (layer 0 is trace bit for bit) and the compiled caster against the numpy intersections."""
+"""Depth peeling: trace_layers (layer 0 is trace bit for bit) and the compiled caster against the numpy
+intersections."""
 
 import numpy as np
 import pytest
@@ -100,7 +101,7 @@ def test_cast_agrees_with_intersect_on_hard_rays(rng):
     assert np.all(fin[:, 1:] >= fin[:, :-1])
     o1 = cast(packed, o, d, layers=3, workers=1)
     o3 = cast(packed, o, d, layers=3, workers=3)
-    for a, b in zip(o1, o3):
+    for a, b in zip(o1, o3, strict=True):
         np.testing.assert_array_equal(a, b)
 
 

@@ -82,7 +82,7 @@ def test_number_accepts_ints_and_floats_and_checks_bounds():
 def test_integers_booleans_choices():
     assert integer(4, "k", 1, 16) == 4
     for bad in (0, 17, 2.0, True, "4", BIG, None):
-        _raises(lambda: integer(bad, "k", 1, 16), match="expected an integer in 1..16")
+        _raises(lambda bad=bad: integer(bad, "k", 1, 16), match="expected an integer in 1..16")
     assert integer_or("auto", "k", ("auto",), 1, 32) == "auto" and integer_or(5, "k", ("auto",), 1, 32) == 5
     _raises(lambda: integer_or("Auto", "k", ("auto",), 1, 32), match='expected "auto" or an integer in 1..32')
     _raises(lambda: integer_or(False, "k", ("auto",), 1, 32), match='expected "auto" or an integer')

@@ -112,7 +112,7 @@ def test_texture_compare_suite(exposure):
     a = compare_scene(plain, **kw)
     b = compare_scene(bright, **kw)
     assert [r.label for r in a] == [r.label for r in b] == ["reference", "bilinear", "ewa"]
-    for ra, rb in zip(a, b):
+    for ra, rb in zip(a, b, strict=True):
         _assert_doubled(rb.image, ra.image)
         assert rb.rmse == 2.0 * ra.rmse
 

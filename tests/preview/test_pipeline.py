@@ -432,19 +432,18 @@ def test_bad_filter_options_are_scene_errors_naming_the_key(tmp_path, tex):
         pytest.skip("trilinear filter not available")
     # Options are parsed through the filter's options class when the scene loads: the
     # error names the option's own key, before any work.
-    text = _scene_text(GROUND.replace("TEX", str(tex)) + 'filter = "trilinear"\n[object.options.trilinear]\nbogus = 1\n',
-                       size=(6, 6))
+    ground = GROUND.replace("TEX", str(tex))
+    text = _scene_text(ground + 'filter = "trilinear"\n[object.options.trilinear]\nbogus = 1\n', size=(6, 6))
     with pytest.raises(SceneError) as info:
         loads_scene(text, base_dir=tmp_path)
     assert info.value.key == "object[0].options.trilinear.bogus" and "bogus" in info.value.reason
-    bounded = _scene_text(GROUND.replace("TEX", str(tex)) + 'filter = "ewa"\n[object.options.ewa]\nradius = 1e6\n',
-                          size=(6, 6))
+    bounded = _scene_text(ground + 'filter = "ewa"\n[object.options.ewa]\nradius = 1e6\n', size=(6, 6))
     with pytest.raises(SceneError) as info:
         loads_scene(bounded, base_dir=tmp_path)
     assert info.value.key == "object[0].options.ewa.radius" and "radius" in info.value.reason
     # Valid options of one filter are not passed when another filter is chosen.
-    sc = loads_scene(_scene_text(GROUND.replace("TEX", str(tex)) + 'filter = "ewa"\n[object.options.ewa]\nradius = 2.0\n',
-                                 size=(6, 6)), base_dir=tmp_path)
+    sc = loads_scene(_scene_text(ground + 'filter = "ewa"\n[object.options.ewa]\nradius = 2.0\n', size=(6, 6)),
+                     base_dir=tmp_path)
     assert np.isfinite(render(sc, filter="point").image).all()
     p = tmp_path / "bad.toml"
     p.write_text(text)

@@ -145,7 +145,8 @@ BAD = [
     (lambda t: _replace(t, "fov = 45.0", "fov = 45.0\nup = [0.0, -1.0, -3.0]"), "camera.up", "parallel"),
     (lambda t: _replace(t, 'texture = "tex/rgb.png"', 'texture = "tex/rgb.png"\ncolorspace = "xyz"'),
      "object[0].colorspace", "auto"),
-    (lambda t: _replace(t, "uv_scale = [2.0, 3.0]", "uv_scale = [2.0, 3.0]\noptions = 3"), "object[0].options", "table"),
+    (lambda t: _replace(t, "uv_scale = [2.0, 3.0]", "uv_scale = [2.0, 3.0]\noptions = 3"),
+     "object[0].options", "table"),
     # missing / unreadable textures
     (lambda t: _replace(t, '"tex/rgb.png"', '"tex/nope.png"'), "object[0].texture", "not found"),
     (lambda t: _replace(t, '"tex/rgb.png"', '"tex"'), "object[0].texture", "not a file"),

@@ -1,4 +1,5 @@
-"""The stage-order tables in the docs are the registry's: one source (registered_stages()), every written copy checked."""
+"""The stage-order tables in the docs are the registry's: one source (registered_stages()), every written copy
+checked."""
 
 import re
 

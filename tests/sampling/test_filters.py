@@ -118,11 +118,11 @@ def test_trilinear_integer_and_fractional_lod(precision):
                                       precision=precision), want, atol=tol)
 
 
-def _ewa_level_sigma(l, sigma, L, W, H):
-    """Std (texels of level L, per axis) of EWA's tap Gaussian for isotropic J = l I."""
+def _ewa_level_sigma(scale, sigma, L, W, H):
+    """Std (texels of level L, per axis) of EWA's tap Gaussian for isotropic J = scale I."""
     var = level_variances(W, H)[L]
     a = np.array([W / max(1, W >> L), H / max(1, H >> L)])
-    return np.sqrt(((sigma * l) ** 2 + (1 - a * a) / 6 - var) / (a * a))
+    return np.sqrt(((sigma * scale) ** 2 + (1 - a * a) / 6 - var) / (a * a))
 
 
 @pytest.mark.parametrize("shape", [(64, 64, 3), (48, 32, 1)])
@@ -136,14 +136,14 @@ def test_ewa_isotropic_matches_gaussian_filter(shape, L, precision):
     tex = Texture(rng.random(shape))
     H, W = shape[:2]
     lv = tex.box_levels()[L]
-    l = 1.5 * 2 ** L / 0.5
-    sx, sy = _ewa_level_sigma(l, 0.5, L, W, H)
+    scale = 1.5 * 2 ** L / 0.5
+    sx, sy = _ewa_level_sigma(scale, 0.5, L, W, H)
     assert min(sx, sy) >= 1.0
     ref = gaussian_filter(lv, (sy, sx, 0), mode="wrap", truncate=5.0)
     n = 300
     s = rng.uniform(-20, 20, n)
     t = rng.uniform(-20, 20, n)
-    J = np.tile(np.eye(2) * l, (n, 1, 1))
+    J = np.tile(np.eye(2) * scale, (n, 1, 1))
     out = sample("ewa", tex, s, t, J, precision=precision, level_texels=1.5, radius=5.0)
     want = grid_bilinear(ref, s % 1, t % 1)
     rng_ = lv.max() - lv.min()

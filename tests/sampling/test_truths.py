@@ -147,7 +147,7 @@ def _line_average(img, s, t, p, q, across, n=200_000):
     a = (np.arange(n) + 0.5) / n * L
     z, wz = np.polynomial.hermite_e.hermegauss(30)
     tot = 0.0
-    for zi, wi in zip(z, wz):
+    for zi, wi in zip(z, wz, strict=True):
         x = u0 + a * e[0] + zi * across * w[0]
         y = v0 + a * e[1] + zi * across * w[1]
         tot = tot + wi * grid_bilinear(img, (x + 0.5) / W, (y + 0.5) / H).mean(axis=0)

@@ -1,4 +1,5 @@
-"""The b-buffers: two Gaussian pyramids (in front of and behind the plane of focus) and their front-to-back recombination.
+"""The b-buffers: two Gaussian pyramids (in front of and behind the plane of focus) and their front-to-back
+recombination.
 
 Every fragment of the A-buffer (:mod:`fourtex.preview.dof.layers`) is blurred by the
 disk its circle of confusion ``c`` describes, approximated by the Gaussian closest to
@@ -87,7 +88,7 @@ def _up_1d(coarse: np.ndarray, n_fine: int) -> np.ndarray:
 MEASURED_LEVELS = 6
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def level_variance(level: int) -> float:
     """Variance (pixels^2, per axis) of splatting at ``level`` and reconstructing to level 0.
 
@@ -258,6 +259,8 @@ def _affected(a, b, n_fine):
     return max(2 * a - 2, 0), min(2 * b + 2, n_fine)
 
 
+# long: the compiled front-to-back loop of one pass; numba inlines no closures and a split would
+# pass a dozen per-pixel locals through each call.
 @njit(cache=True, nogil=True)
 def _compose_kernel(items, pyr, parts, background, res, p0, p1):
     """Accumulate every item over pixels ``[p0, p1)`` front to back, then resolve ``res.out`` there.

@@ -65,7 +65,7 @@ class Lens:
     scale: float
 
     @classmethod
-    def for_camera(cls, camera: Camera, aperture: float, focus_distance: float) -> "Lens":
+    def for_camera(cls, camera: Camera, aperture: float, focus_distance: float) -> Lens:
         """The lens of ``camera`` (ValueError for a non-positive aperture or focus)."""
         a, zf = float(aperture), float(focus_distance)
         if not (a > 0 and math.isfinite(a)):

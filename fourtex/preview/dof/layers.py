@@ -240,6 +240,8 @@ class _Slots(NamedTuple):
     rep: np.ndarray
 
 
+# long: the compiled merge-cover-cull loop of one pass; numba inlines no closures and a split
+# would pass a dozen per-pixel locals through each call.
 @njit(cache=True, nogil=True)
 def _merge_kernel(centre, sub, edge_index, S, rule, slots, counters, start, stop):
     """Merge, cover and cull the fragments of pixels ``[start, stop)`` into ``slots``.
@@ -452,6 +454,7 @@ def _colors(camera: Camera, prims, frags: _Fragments, base_image: np.ndarray, ba
     return color, int(m.size)
 
 
+# long: keyword-only knobs with documented defaults (docs/dof.md) after the five things it builds from.
 def build_abuffer(camera: Camera, prims, lens: Lens, centre: list, base_image: np.ndarray, background: np.ndarray,
                   shade, *, samples: int = DEFAULT_SAMPLES, cull: bool = True, packed: PackedScene | None = None,
                   workers: int | None = None) -> ABuffer:

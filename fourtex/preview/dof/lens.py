@@ -116,6 +116,7 @@ def _lens_hits(camera: Camera, prims, packed: PackedScene, origins, dirs, worker
     return hits_at(prims, origins, dirs, obj[:, 0], face[:, 0], dist[:, 0], camera.d_dX, camera.d_dY)
 
 
+# long: keyword-only knobs with documented defaults (docs/dof.md) after the scene it traces.
 def render_reference(camera: Camera, lens: Lens, prims, packed: PackedScene, shade, *, samples: int, seed: int,
                      channels: int, workers: int | None = None, progress: bool | None = False,
                      rays_per_batch: int = RAYS_PER_BATCH) -> tuple[np.ndarray, Convergence]:

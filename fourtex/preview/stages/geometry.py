@@ -1,4 +1,5 @@
-"""Stage ``geometry`` (order 10, always, phase ``trace``): primary rays, their hits, exact (s, t), Jacobians, lookups."""
+"""Stage ``geometry`` (order 10, always, phase ``trace``): primary rays, their hits, exact (s, t), Jacobians,
+lookups."""
 
 from __future__ import annotations
 

@@ -1,4 +1,5 @@
-"""Stages ``texture`` (order 20) and ``flat`` (25): filtered texels of textured objects, the flat colour of the others."""
+"""Stages ``texture`` (order 20) and ``flat`` (25): filtered texels of textured objects, the flat colour of the
+others."""
 
 from __future__ import annotations
 

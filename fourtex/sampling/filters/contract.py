@@ -125,9 +125,8 @@ class Bound:
         if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.integer, np.floating)):
             raise bad
         if self.kind == "int":
-            if isinstance(value, (float, np.floating)):
-                if not math.isfinite(value) or int(value) != value:
-                    raise bad
+            if isinstance(value, (float, np.floating)) and (not math.isfinite(value) or int(value) != value):
+                raise bad
             value = int(value)
         else:
             try:

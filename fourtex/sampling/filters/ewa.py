@@ -360,6 +360,8 @@ def _level_start(sw, tw, wL, hL):
     return _Start(x, y, wrap_index(int(xf), wL), wrap_index(int(yf), hL), x - xf, y - yf)
 
 
+# long: the compiled per-lookup loop over two levels; numba inlines no closures and a split would
+# pass the footprint's dozen locals through each call (docs/performance.md).
 @njit(cache=True, nogil=True)
 def _ewa_kernel(pyr, pyr_var, opt, s, t, J, out):
     """out[n] = sum over two levels of w_L * EWA_L(n) (module docstring); 0 if invalid.

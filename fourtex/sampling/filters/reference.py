@@ -728,7 +728,7 @@ def _line_limits(texture, tex4, grid: _AffineGrid, rows, opts: ReferenceOptions,
     capped = np.zeros(K, bool)
     if not grid:
         return values, counts, capped
-    cols = list(zip(*grid))
+    cols = list(zip(*grid, strict=True))
     orb = _Orbits(*(np.array(c, dtype=np.float64) for c in cols[:6]), np.array(cols[6], np.int64),
                   np.array(cols[7], np.int64), half, sigma)
     res = np.zeros((len(grid), C), dtype=tex4.data.dtype)

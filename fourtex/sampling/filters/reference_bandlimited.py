@@ -12,10 +12,11 @@ filter each term is attenuated by exactly ``S_k = exp(-(sigma^2/2)|J^T omega_k|^
 evaluates it by whichever of two exact methods is cheaper for its footprint, both with
 a rigorous error bound ``<= tolerance`` (absolute, per channel, linear light):
 
-* **spectral** (best for large footprints, where few frequencies survive): the sum itself over the frequencies with ``(sigma^2/2)|J^T omega|^2 <=
-  L``, ``L = ln(A / tolerance)``, ``A = max_c sum_{k != 0} |E_k|``. Every omitted term
-  has ``S_k < exp(-L)``, so the error is at most ``exp(-L) A_c <= tolerance``. Cost:
-  the frequencies inside that ellipse, about ``L W H / (2 pi sigma^2 |det J|)``
+* **spectral** (best for large footprints, where few frequencies survive): the sum itself
+  over the frequencies with ``(sigma^2/2)|J^T omega|^2 <= L``, ``L = ln(A / tolerance)``,
+  ``A = max_c sum_{k != 0} |E_k|``. Every omitted term has ``S_k < exp(-L)``, so the error
+  is at most ``exp(-L) A_c <= tolerance``. Cost: the frequencies inside that ellipse,
+  about ``L W H / (2 pi sigma^2 |det J|)``
   (every frequency when magnifying).
 * **lattice** (best for footprints of a few texels): the texture's exact interpolant
   values on a grid ``P`` times finer than the texels (FFT zero-padding of the split

@@ -25,11 +25,14 @@ listed in :mod:`fourtex.sampling.filters` (docs/architecture.md, "Adding a filte
 from __future__ import annotations
 
 from collections.abc import Mapping
+from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from fourtex.core.registry import Registry
 from fourtex.sampling.filters.contract import Filter, FilterOptions
+from fourtex.sampling.texture import Texture
 
 __all__ = ["FILTERS", "FilterRegistry", "get_filter", "sample", "filter_names", "check_filter_name",
            "filter_records"]
@@ -106,12 +109,23 @@ def filter_records() -> list[Filter]:
     return out
 
 
-def sample(name: str, texture, s, t, J, *, sigma: float = 0.5, precision: str = "float64",
-           options: Mapping | FilterOptions | None = None, **keywords) -> np.ndarray:
+def sample(name: str, texture: Texture, s: ArrayLike, t: ArrayLike, J: ArrayLike, *, sigma: float = 0.5,
+           precision: str = "float64", options: Mapping[str, Any] | FilterOptions | None = None,
+           **keywords: Any) -> np.ndarray:
     """Run filter ``name``: ``get_filter(name)(texture, s, t, J, sigma=..., precision=..., ...)``.
 
     ``options`` (an options object or mapping) and keyword options are parsed once by
     the filter's options class; hooks (``stats``, ``ray_uv``, ``timings``) pass through.
     Returns (N, C) float64.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from fourtex.sampling.filters import sample
+    >>> from fourtex.sampling.texture import Texture
+    >>> texture = Texture(np.full((64, 64, 3), 0.5))
+    >>> J = np.tile(np.eye(2) / 64, (2, 1, 1))  # one texel per pixel
+    >>> sample("ewa", texture, np.array([0.25, 0.5]), np.array([0.5, 0.5]), J).round(6).tolist()
+    [[0.5, 0.5, 0.5], [0.5, 0.5, 0.5]]
     """
     return get_filter(name)(texture, s, t, J, sigma=sigma, precision=precision, options=options, **keywords)

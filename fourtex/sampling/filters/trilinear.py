@@ -56,23 +56,23 @@ class _Lookup(NamedTuple):
 
 
 @njit(cache=True, inline="always")
-def _level_blend(l, nl):
-    """The levels ``L0 = floor(l)`` and ``L1 = L0 + 1`` (both clamped to the last) and the
-    blend ``f`` towards L1 (0 on the last level), ``f`` in the dtype of ``l``."""
-    fl = np.floor(l)
+def _level_blend(lod, nl):
+    """The levels ``L0 = floor(lod)`` and ``L1 = L0 + 1`` (both clamped to the last) and the
+    blend ``f`` towards L1 (0 on the last level), ``f`` in the dtype of ``lod``."""
+    fl = np.floor(lod)
     L0 = int(fl)
-    f = l - fl  # stays in the data dtype (l - L0 would promote to float64)
+    f = lod - fl  # stays in the data dtype (lod - L0 would promote to float64)
     if L0 >= nl - 1:
         L0 = nl - 1
-        f = l - l
+        f = lod - lod
     return L0, min(L0 + 1, nl - 1), f
 
 
 @njit(cache=True, inline="always")
-def _trilinear_at(data, offs, ws, hs, sizes, half, one, sw, tw, l):
+def _trilinear_at(data, offs, ws, hs, sizes, half, one, sw, tw, lod):
     """Channel sums (4, unused ones 0) of the trilinear lookup at wrapped ``(sw, tw)``
-    in ``[0, 1]`` and LOD ``l`` in ``[0, Lmax]`` (all in the data dtype)."""
-    L0, L1, f = _level_blend(l, ws.shape[0])
+    in ``[0, 1]`` and LOD ``lod`` in ``[0, Lmax]`` (all in the data dtype)."""
+    L0, L1, f = _level_blend(lod, ws.shape[0])
     z = one - one
     wf = sizes[L0, 0]
     hf = sizes[L0, 1]

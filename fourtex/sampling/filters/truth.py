@@ -6,10 +6,11 @@
   integrated on a screen-space grid by :func:`fourtex.sampling.filters.reference.sample_reference`
   (what EWA and hardware filters reconstruct). Its grid error is estimated by
   refinement: every pixel is integrated with half the samples (``density / sqrt 2``, and
-  half of ``max_samples`` for the pixels at the cap) and at ``density``; where the two differ by more than ``tolerance`` in some channel the pixel
-  is integrated again with twice the samples (density times sqrt 2), up to
-  ``refinements`` times or until its grid would exceed ``max_samples``. Each channel keeps
-  the first estimate that agrees with its predecessor within the tolerance (else the
+  half of ``max_samples`` for the pixels at the cap) and at ``density``; where the two
+  differ by more than ``tolerance`` in some channel the pixel is integrated again with twice
+  the samples (density times sqrt 2), up to ``refinements`` times or until its grid would
+  exceed ``max_samples``. Each channel keeps the first estimate that agrees with its
+  predecessor within the tolerance (else the
   last), so channels stay independent; the pixel's **error estimate** is the largest,
   over channels, last difference between successive estimates (the grid error is
   erratic per pixel, bilinear kinks crossing the grid, so no convergence order is
