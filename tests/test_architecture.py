@@ -135,7 +135,7 @@ def test_function_level_imports_only_for_optional_heavy_dependencies(module):
 
 
 def test_code_cites_the_repository_not_an_outside_spec():
-    for module, path in MODULES.items():
+    for path in MODULES.values():
         for i, text in enumerate(path.read_text().splitlines(), 1):
             assert "SPEC" not in text, f"{path.relative_to(ROOT)}:{i} cites SPEC; cite docs/ instead"
 
@@ -146,3 +146,41 @@ def test_tests_import_helpers_not_other_tests():
             top = target.split(".")[0]
             assert top != "conftest" and not top.startswith("test_"), (
                 f"{path.relative_to(ROOT)}:{line} imports {target}; shared code goes in tests/helpers.py")
+
+
+#: Most parameters and body lines a function may have without a written reason (docs/architecture.md
+#: "Conventions"): a ``# long: why`` comment right above its decorators or ``def``.
+MAX_PARAMETERS, MAX_BODY_LINES = 10, 80
+
+
+def _oversized(path):
+    import ast
+
+    src = path.read_text()
+    lines = src.splitlines()
+    for node in ast.walk(ast.parse(src)):
+        if not isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
+            continue
+        a = node.args
+        n = len(a.posonlyargs) + len(a.args) + len(a.kwonlyargs) + (a.vararg is not None) + (a.kwarg is not None)
+        n -= bool(a.args) and a.args[0].arg in ("self", "cls")
+        body = node.body
+        doc = isinstance(body[0], ast.Expr) and isinstance(body[0].value, ast.Constant) \
+            and isinstance(body[0].value.value, str)
+        length = node.end_lineno - (body[0].end_lineno if doc else node.lineno)
+        if n > MAX_PARAMETERS or length > MAX_BODY_LINES:
+            top = min([d.lineno for d in node.decorator_list] + [node.lineno]) - 1
+            above = []
+            k = top - 1
+            while k >= 0 and lines[k].lstrip().startswith("#"):
+                above.append(lines[k])
+                k -= 1
+            if not any("# long:" in c for c in above):
+                yield f"{node.name} ({n} parameters, {length} lines)", node.lineno
+
+
+@pytest.mark.parametrize("module", sorted(MODULES))
+def test_long_functions_say_why(module):
+    bad = [f"{MODULES[module].relative_to(ROOT)}:{line}: {what}" for what, line in _oversized(MODULES[module])]
+    assert not bad, ("over the size rule without a '# long: why' comment above the def (or split it): "
+                     + "; ".join(bad))

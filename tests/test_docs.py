@@ -98,3 +98,35 @@ def test_code_citations_name_existing_sections():
 def test_readme_is_a_front_door():
     size = len((ROOT / "README.md").read_bytes())
     assert size <= README_MAX_BYTES, f"README.md is {size} bytes; move details into docs/"
+
+
+def _architecture_sections():
+    """docs/architecture.md "Modules": subpackage -> the text of its entry."""
+    arch = (ROOT / "docs" / "architecture.md").read_text(encoding="utf-8")
+    body = arch[arch.index("### Modules"):arch.index("**Outside the package.**")]
+    parts = re.split(r"\n\*\*`(\w+)`\*\*", body)
+    return {parts[i]: parts[i + 1] for i in range(1, len(parts), 2)}
+
+
+def _named(text, inner):
+    """``inner`` (``filters/ewa.py``) named in ``text``: as a path, or by its file name in a list."""
+    name = inner.rsplit("/", 1)[-1]
+    return f"`{inner}`" in text or re.search(r"[`/ ,(]" + re.escape(name) + "`", text) is not None
+
+
+def test_architecture_names_every_module():
+    # A newcomer finds every module where its subpackage is described; a new module is named there.
+    sections = _architecture_sections()
+    missing = []
+    for root, fixed in (("fourtex", None), ("cli", "cli")):
+        for path in sorted((ROOT / root).rglob("*.py")):
+            rel = path.relative_to(ROOT / root)
+            if path.name == "__init__.py" or (fixed is None and len(rel.parts) == 1):
+                continue
+            sub = fixed or rel.parts[0]
+            inner = rel.as_posix() if fixed else "/".join(rel.parts[1:])
+            if not _named(sections.get(sub, ""), inner):
+                missing.append(f"{root}/{rel.as_posix()}")
+    assert not missing, f"docs/architecture.md 'Modules' does not name: {missing}"
+    assert set(sections) >= {"core", "_kernels", "io", "formats", "preprocess", "sampling", "bump", "batch",
+                             "preview", "analysis", "gpu", "cli"}
