@@ -12,7 +12,8 @@ from fourtex.core.errors import FourtexError, show_path
 from fourtex.core.params import MAX_STORED_ENTRIES
 from fourtex.io.images import write_image
 from fourtex.preview.pipeline import render
-from fourtex.preview.scene import known_filters, load_scene
+from fourtex.preview.scene import load_scene
+from fourtex.sampling.filters import check_filter_name
 
 #: Output formats by extension: 8-bit sRGB or float linear (fourtex.io.images.write_image decides).
 OUTPUT_EXTENSIONS = (".png", ".exr", ".tif", ".tiff")
@@ -51,10 +52,10 @@ def render_preview(scene, output, filter_name, frequencies, size, precision, sho
                                  f"{', '.join(OUTPUT_EXTENSIONS)})", param_hint="'-o' / '--output'")
     check_output_file(output)
     if filter_name is not None:
-        known = known_filters()
-        if known is not None and filter_name not in known:
-            raise click.BadParameter(f"unknown filter {filter_name!r} (one of: {', '.join(known)})",
-                                     param_hint="'--filter'")
+        try:
+            check_filter_name(filter_name)
+        except ValueError as e:
+            raise click.BadParameter(str(e), param_hint="'--filter'") from None
     options = ({f: {"frequencies": frequencies} for f in ("fourier", "gl-fourier")}
                if frequencies is not None else None)
     check_scene_file(scene)

@@ -252,9 +252,10 @@ def _prepare(spec: RowSpec, texture):
         return lambda s, t, J, **kw: f(texture, s, t, J, **kw)
     if f in PEERS:
         return PEERS[f](texture)
-    if f not in F.FILTERS:
-        raise ValueError(f"row {spec.label!r}: unknown filter {f!r} (one of: "
-                         f"{', '.join(sorted(F.FILTERS) + sorted(PEERS))})")
+    try:
+        F.check_filter_name(f)
+    except ValueError as e:
+        raise ValueError(f"row {spec.label!r}: {e}, or a peer: {', '.join(sorted(PEERS))}") from None
     fn = F.get_filter(f)
     return lambda s, t, J, **kw: fn(texture, s, t, J, **kw)
 

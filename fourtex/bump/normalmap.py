@@ -114,7 +114,7 @@ class NormalMap:
     _cache: dict = field(default_factory=dict, repr=False)
     _variants: dict = field(default_factory=dict, repr=False)
 
-    def learning(self, learn_from: str | None) -> "NormalMap":
+    def learning(self, learn_from: str | None) -> NormalMap:
         """This map with SBM learnt from ``learn_from`` (shares the normals; cached)."""
         if learn_from == self.learn_from:
             return self
@@ -124,7 +124,7 @@ class NormalMap:
         return self._variants[learn_from]
 
     @classmethod
-    def from_normals(cls, normals, name: str = "<array>") -> "NormalMap":
+    def from_normals(cls, normals, name: str = "<array>") -> NormalMap:
         """A normal map over level-0 unit normals already in memory, shape (H, W, 3)."""
         n = np.asarray(normals, dtype=np.float64)
         if n.ndim != 3 or n.shape[2] != 3 or n.shape[0] < 1 or n.shape[1] < 1:

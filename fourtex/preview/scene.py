@@ -527,11 +527,6 @@ def _size(v, key) -> tuple[int, int]:
     return w, h
 
 
-def known_filters() -> tuple[str, ...]:
-    """Registered filter names, sorted."""
-    return tuple(FILTERS.names())
-
-
 def _filter_name(v, key) -> str:
     name = string(v, key)
     try:

@@ -13,7 +13,7 @@ from fourtex.preview.context import Lookup, RenderContext, RenderSettings
 from fourtex.preview.keys import SceneError
 from fourtex.preview.pipeline import register_stage
 from fourtex.preview.scene import ObjectSpec, Scene
-from fourtex.sampling.filters import FILTERS, get_filter
+from fourtex.sampling.filters import check_filter_name, get_filter
 
 __all__ = ["TextureStage", "FlatStage", "FilterUnavailable", "filter_lookup", "store_texels", "flat_colors",
            "warn_nonfinite"]
@@ -27,8 +27,10 @@ def _filter_function(f, obj: ObjectSpec):
     """The callable behind a filter name (or the callable itself)."""
     if callable(f):
         return f
-    if f not in FILTERS:
-        raise SceneError(f"unknown filter {f!r} (one of: {', '.join(sorted(FILTERS))})", f"{obj.key}.filter")
+    try:
+        check_filter_name(f)
+    except ValueError as e:
+        raise SceneError(str(e), f"{obj.key}.filter") from None
     try:
         return get_filter(f)
     except ValueError as e:
