@@ -168,7 +168,7 @@ def _part_lines(m: dict) -> list[str]:
     out = []
     for k, r in enumerate(rows):
         head = f"  storage    {option:5s} " if k == 0 else " " * 19
-        cells = (c.ljust(wd) if i < 2 else c.rjust(wd) for i, (c, wd) in enumerate(zip(r, widths, strict=True)))
+        cells = (c.ljust(wd) if i < 2 else c.rjust(wd) for i, (c, wd) in enumerate(zip(r[:3], widths, strict=True)))
         out.append((head + "  ".join(cells) + ("  " + r[3] if r[3] else "")).rstrip())
     return out
 
