@@ -61,12 +61,13 @@ def main(argv=None) -> int:
 
         images = {"reference": ref}
 
-        def err(img, name):
+        def err(img, name, images=images, ref=ref, m=m):
             images[name] = img
             return round(float(np.sqrt(np.mean((img - ref)[m] ** 2))), 4)
 
         res = {"reference_seconds": round(secs, 1), "reference_cpu_seconds": round(cpu, 1),
-               "samples": int(rep.samples), "capped": int(rep.capped.sum()), "noise_floor": round(tint * float(np.sqrt(np.mean(rep.error ** 2))), 4),
+               "samples": int(rep.samples), "capped": int(rep.capped.sum()),
+               "noise_floor": round(tint * float(np.sqrt(np.mean(rep.error ** 2))), 4),
                "unconverged": int(rep.unconverged.sum()), "pixels": int(m.sum()),
                "single 0.5 lattice": err(render(var(with_bump(sc, "reference"), bump_reference_converge=False),
                                                 progress=False).image, "single")}

@@ -97,7 +97,8 @@ def main(argv=None) -> int:
                 print(f"\njobs={jobs} run {rep + 1}: wall {r['wall_s']:.2f} s (read + all levels + write), "
                       f"peak RSS {r['peak_rss_mib']:.0f} MiB, file {r['file_bytes'] / 2**20:.1f} MiB, "
                       f"import {r['import_s']:.2f} s, kernel warm-up {r['warmup_s']:.2f} s")
-                print(f"  {'level':>5} {'size':>11} {'k':>3} {'seconds':>8} {'cycles mean':>11} {'max':>4} {'capped':>6}")
+                print(f"  {'level':>5} {'size':>11} {'k':>3} {'seconds':>8} {'cycles mean':>11} {'max':>4} "
+                      f"{'capped':>6}")
                 for s in r["levels"]:
                     print(f"  {s['level']:>5} {s['width']:>5}x{s['height']:<5} {s['k']:>3} {s['seconds']:>8.3f} "
                           f"{s['cycles_mean']:>11.1f} {s['cycles_max']:>4} {s['capped']:>6}")

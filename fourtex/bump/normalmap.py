@@ -1,4 +1,5 @@
-"""A scene object's normal map: level-0 unit normals plus its SBM and mean-normal pyramids, packed for the shading kernels.
+"""A scene object's normal map: level-0 unit normals plus its SBM and mean-normal pyramids, packed for
+the shading kernels.
 
 Opened from a normal-map image, a height map, an ``.sbm`` file or a ``.ftex`` bundle
 holding ``normals.sbm``; pyramids are learned in memory on first use and cached per

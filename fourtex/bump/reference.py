@@ -677,7 +677,8 @@ def converged_reference(normal_map, shading, s, t, J, frames, *, sigma: float = 
         out = np.zeros((idx.size, C))
         e, lev, cnt, cap = np.zeros(idx.size), np.zeros(idx.size, np.int64), np.zeros(idx.size, np.int64), \
             np.zeros(idx.size, np.int64)
-        _tiled_kernel(s[idx], t[idx], J[idx], fr, shading.shader(), _mip(shading), True, normal_map.normals(bump_scale), float(sigma),
+        _tiled_kernel(s[idx], t[idx], J[idx], fr, shading.shader(), _mip(shading), True,
+                      normal_map.normals(bump_scale), float(sigma),
                       float(spacing), float(tolerance), int(refinements), int(max_samples),
                       out, e, lev, cnt, cap)
         empty = cnt == 0   # no lattice point in the window (cannot happen for std >= 2h): per pixel

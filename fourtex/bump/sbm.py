@@ -276,7 +276,7 @@ def _block_vector(normals, blk, p):
 @njit(cache=True, inline="always")
 def _is_new(ex, found, vx, vy, vz):
     """True when v is distinct from the first ``found`` exemplars."""
-    for e in range(found):
+    for e in range(found):  # noqa: SIM110 -- numba compiles the loop, not all() over a generator
         # "Distinct" as dot products see it: bitwise-different vectors closer
         # than ~4.5e-8 rad would tie for every vector and never both win.
         if 1.0 - (ex[e, 0] * vx + ex[e, 1] * vy + ex[e, 2] * vz) <= _INDISTINCT:

@@ -20,8 +20,8 @@ Methods (per pixel, footprint ``J`` in normal-map texels, ``LOD = clamp(log2 l1)
 * ``toksvig``: that mean, one lobe with ``r = |mean|``;
 * ``reference``: shade averaging (thesis figure 167 b): supersampled conventional normal
   mapping. The Gaussian pixel filter mapped through J over ``|X| <= 3 sigma``, sampled
-  at points spaced ``bump_reference_spacing`` (default 0.5) level-0 texel (a texture-space lattice inside the ellipse when
-  the footprint's Gaussian is at least a texel wide, ``sigma * l2 >= 1``, else a screen
+  at points spaced ``bump_reference_spacing`` (default 0.5) level-0 texel (a texture-space
+  lattice inside the ellipse when the footprint's Gaussian is at least a texel wide, ``sigma * l2 >= 1``, else a screen
   grid along the footprint axes with >= 8 samples per axis), each sample shaded sharply
   with the renormalised bilinear interpolation of the level-0 normals. At most
   ``bump_max_samples`` per pixel (wider footprints take every step-th lattice point
@@ -577,9 +577,12 @@ def _bilinear_normal(normals, u, v):
     w10 = fx * (1 - fy)
     w01 = (1 - fx) * fy
     w11 = fx * fy
-    nx = w00 * normals[iy0, ix0, 0] + w10 * normals[iy0, ix1, 0] + w01 * normals[iy1, ix0, 0] + w11 * normals[iy1, ix1, 0]
-    ny = w00 * normals[iy0, ix0, 1] + w10 * normals[iy0, ix1, 1] + w01 * normals[iy1, ix0, 1] + w11 * normals[iy1, ix1, 1]
-    nz = w00 * normals[iy0, ix0, 2] + w10 * normals[iy0, ix1, 2] + w01 * normals[iy1, ix0, 2] + w11 * normals[iy1, ix1, 2]
+    nx = (w00 * normals[iy0, ix0, 0] + w10 * normals[iy0, ix1, 0]
+          + w01 * normals[iy1, ix0, 0] + w11 * normals[iy1, ix1, 0])
+    ny = (w00 * normals[iy0, ix0, 1] + w10 * normals[iy0, ix1, 1]
+          + w01 * normals[iy1, ix0, 1] + w11 * normals[iy1, ix1, 1])
+    nz = (w00 * normals[iy0, ix0, 2] + w10 * normals[iy0, ix1, 2]
+          + w01 * normals[iy1, ix0, 2] + w11 * normals[iy1, ix1, 2])
     ln = math.sqrt(nx * nx + ny * ny + nz * nz)
     if ln == 0.0:
         return 0.0, 0.0, 1.0

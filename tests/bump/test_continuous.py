@@ -96,7 +96,7 @@ def test_continuous_learning_is_deterministic_and_fills_more_slots_than_the_bloc
     a = sbm_pyramid(n, vectors=16)
     b = sbm_pyramid(n, vectors=16)
     t = sbm_pyramid(n, vectors=16, learn_from="texels")
-    for la, lb in zip(a.levels, b.levels):
+    for la, lb in zip(a.levels, b.levels, strict=True):
         np.testing.assert_array_equal(la.direction, lb.direction)
         np.testing.assert_array_equal(la.weight, lb.weight)
         np.testing.assert_array_equal(la.spread, lb.spread)
@@ -109,11 +109,12 @@ def test_continuous_learning_is_deterministic_and_fills_more_slots_than_the_bloc
         np.testing.assert_allclose(np.linalg.norm(lv.direction[live], axis=-1), 1.0, rtol=1e-5)
     # learn_subsamples = 1 is texel-centre learning, bit for bit.
     one = sbm_pyramid(n, vectors=16, learn_subsamples=1)
-    for lo, lt in zip(one.levels, t.levels):
+    for lo, lt in zip(one.levels, t.levels, strict=True):
         np.testing.assert_array_equal(lo.direction, lt.direction)
 
 
-@pytest.mark.parametrize("kw, msg", [({"learn_from": "edges"}, "learn_from"), ({"learn_subsamples": 0}, "learn_subsamples"),
+@pytest.mark.parametrize("kw, msg", [({"learn_from": "edges"}, "learn_from"),
+                                     ({"learn_subsamples": 0}, "learn_subsamples"),
                                      ({"learn_subsamples": 17}, "learn_subsamples"),
                                      ({"learn_subsamples": 2.5}, "learn_subsamples")])
 def test_bad_learn_params(kw, msg):

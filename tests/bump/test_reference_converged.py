@@ -147,7 +147,7 @@ def test_max_mip_bounds_every_reading_in_a_cone():
     axes /= np.linalg.norm(axes, axis=1, keepdims=True)
     rho = 10 ** rng.uniform(-3, -0.5, 200)
     bound = cone_bound(env, axes, rho)
-    for a, r, b in zip(axes, rho, bound):
+    for a, r, b in zip(axes, rho, bound, strict=True):
         e = rng.normal(size=(2000, 3))
         e -= (e @ a)[:, None] * a
         e /= np.linalg.norm(e, axis=1, keepdims=True)

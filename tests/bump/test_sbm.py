@@ -224,7 +224,7 @@ def test_1x1_map():
 def _three_clusters(rng, sizes):
     """Three well-separated clusters of unit normals of ``sizes`` each: the clusters and their shuffled union."""
     centres = unit([[1, 0, 0.3], [0, 1, 0.3], [-1, -1, 0.5]])
-    parts = [unit(c + 0.05 * rng.normal(size=(m, 3))) for c, m in zip(centres, sizes)]
+    parts = [unit(c + 0.05 * rng.normal(size=(m, 3))) for c, m in zip(centres, sizes, strict=True)]
     return parts, np.concatenate(parts)[rng.permutation(sum(sizes))]
 
 
@@ -303,7 +303,7 @@ def test_deterministic_and_thread_count_independent():
         again = sbm_pyramid(big, seed=9)
     finally:
         numba.set_num_threads(old)
-    for a, b, c in zip(one.levels, many.levels, again.levels):
+    for a, b, c in zip(one.levels, many.levels, again.levels, strict=True):
         for name in ("direction", "weight", "spread"):
             assert getattr(a, name).tobytes() == getattr(b, name).tobytes() == getattr(c, name).tobytes()
 
@@ -311,7 +311,8 @@ def test_deterministic_and_thread_count_independent():
 def test_seed_changes_the_learning_but_not_the_invariants():
     n = sample_maps()["random8bit_23x37"]
     a, b = sbm_pyramid(n, seed=0), sbm_pyramid(n, seed=1)
-    assert any(x.direction.tobytes() != y.direction.tobytes() for x, y in zip(a.levels[2:], b.levels[2:]))
+    assert any(x.direction.tobytes() != y.direction.tobytes()
+               for x, y in zip(a.levels[2:], b.levels[2:], strict=True))
 
 
 def test_bad_arguments():

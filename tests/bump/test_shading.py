@@ -12,6 +12,7 @@ import fourtex.bump.shading as S
 from fourtex.batch.jobs import sbm_job
 from fourtex.bump.normalmap import NormalMap, load_normal_map
 from fourtex.bump.sbm import sbm_pyramid
+from fourtex.core.errors import FourtexError
 from fourtex.preview.geometry import tangent_frames
 from fourtex.preview.pipeline import build_pipeline, render
 from fourtex.preview.scene import SceneError, load_scene, loads_scene
@@ -331,7 +332,8 @@ def test_bump_compare_rows_and_plots(tmp_path):
     sc = crop(load_scene(SCENES / "bump_grid.toml"), 16)
     assert is_bump_scene(sc)
     labels = [r.label for r in bump_rows()]
-    assert labels == ["average", "toksvig"] + [f"sbm k={k}" for k in (1, 2, 4, 8, 16, 32)] + ["sbm auto", "sbm auto iso"]
+    assert labels == (["average", "toksvig"] + [f"sbm k={k}" for k in (1, 2, 4, 8, 16, 32)]
+                      + ["sbm auto", "sbm auto iso"])
     res = compare_bump_scene(sc, runs=1, frames=2, quick=True, scales=(2, 16), crop=8)
     by = {r.label: r for r in res.rows}
     assert res.rows[0].label == "reference" and by["reference"].rmse == 0 and by["reference"].flicker == 0
@@ -348,7 +350,7 @@ def test_bump_compare_rows_and_plots(tmp_path):
     assert "Noise floor (reference)" in md and "≈" in md
     meta = json.loads((tmp_path / "results_meta.json").read_text())
     assert meta["noise_floors"]["reference"] == pytest.approx(ex["noise_floor"])
-    with pytest.raises(Exception):
+    with pytest.raises(FourtexError, match="no object has a normal_map: nothing to compare"):
         compare_bump_scene(dataclasses.replace(sc, objects=(dataclasses.replace(sc.objects[0], extra={}),)))
 
 
