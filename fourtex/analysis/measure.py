@@ -455,15 +455,12 @@ def compare_scene(scene: Scene, *, rows: Sequence[RowSpec] | None = None, runs: 
     >>> grey = pathlib.Path(tmp.name) / "grey.png"
     >>> write_image(grey, np.full((16, 16, 3), 0.5))
     >>> scene = loads_scene(f'''
-    ... [camera]
-    ... position = [0.0, 1.0, 0.0]
-    ... look_at = [0.0, 0.0, -4.0]
-    ... size = [8, 8]
+    ... camera = {{position = [0, 1, 0], look_at = [0, 0, -4], size = [8, 8]}}
     ... [[object]]
     ... type = "plane"
-    ... origin = [0.0, 0.0, 0.0]
-    ... edge_u = [1.0, 0.0, 0.0]
-    ... edge_v = [0.0, 0.0, 1.0]
+    ... origin = [0, 0, 0]
+    ... edge_u = [1, 0, 0]
+    ... edge_v = [0, 0, 1]
     ... infinite = true
     ... texture = "{grey.as_posix()}"
     ... ''')

@@ -297,20 +297,11 @@ def loads_scene(text: str, *, base_dir: PathLike = ".", size: Size | None = None
     --------
     >>> from fourtex.preview.scene import loads_scene
     >>> scene = loads_scene('''
-    ... [camera]
-    ... position = [0.0, 1.0, 0.0]
-    ... look_at = [0.0, 0.0, -4.0]
-    ... size = [8, 6]
-    ... [[object]]
-    ... type = "plane"
-    ... origin = [0.0, 0.0, 0.0]
-    ... edge_u = [1.0, 0.0, 0.0]
-    ... edge_v = [0.0, 0.0, 1.0]
-    ... infinite = true
-    ... color = [0.5, 0.25, 1.0]
+    ... camera = {position = [0, 2, 0], look_at = [0, 0, -1], size = [8, 6]}
+    ... object = [{type = "sphere", center = [0, 0, -3], radius = 1, color = [1, 0, 0]}]
     ... ''')
-    >>> scene.camera.size, len(scene.objects)
-    ((8, 6), 1)
+    >>> scene.camera.size, [o.type for o in scene.objects]
+    ((8, 6), ['sphere'])
     """
     try:
         data = tomllib.loads(text)
