@@ -1,4 +1,6 @@
-"""Pre-processing time of the spline scheme against the thesis scheme's, on one 1024² RGB texture (issue 20's target: 1.5x).
+"""Pre-processing time of the spline scheme against the thesis scheme's (issue 20's target: 1.5x).
+
+One 1024² RGB texture.
 
 Usage: python benchmarks/spline_preprocess.py [--size 1024] [--runs 5] [IMAGE]
 

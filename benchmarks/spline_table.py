@@ -43,7 +43,7 @@ SLOPE = HERE.parent / "samples" / "scenes" / "slope.toml"
 #: (label, filter, options, precision): the issue's rows, then the spline scheme's variants.
 DEFAULT_ROWS = [
     ("EWA", "ewa", {}, "float64"),
-    ("thesis fourier n=64", "fourier", {"frequencies": 64}, "float64"),
+    ("thesis fourier n=64", "fourier", {"scheme": "thesis", "frequencies": 64}, "float64"),
     ("spline base only (no terms)", "fourier", {"scheme": "spline", "frequencies": 0}, "float64"),
     ("spline, isotropic base (probes=1)", "fourier", {"scheme": "spline", "probes": 1}, "float64"),
     ("spline (defaults)", "fourier", {"scheme": "spline"}, "float64"),
@@ -145,7 +145,7 @@ def flicker_of(scene, size, spec, frames, sigma):
 
     def image(objs, outs):
         img = np.zeros((h * w, outs[0].shape[1]))
-        for o, v in zip(objs, outs):
+        for o, v in zip(objs, outs, strict=True):
             img[o.index] = v
         return img
 
@@ -183,7 +183,8 @@ def main(argv=None) -> None:
     n = sum(len(o.s) for o in objs)
     spec = DEFAULT_ROWS + (MORE_ROWS if args.rows == "all" else [])
     load = os.getloadavg()
-    print(f"# {args.scene.name}{' with ' + args.texture if args.texture else ''} at {size[0]}x{size[1]}: {n:,} lookups on {len(objs)} object(s); "
+    where = f"{args.scene.name}{' with ' + args.texture if args.texture else ''} at {size[0]}x{size[1]}"
+    print(f"# {where}: {n:,} lookups on {len(objs)} object(s); "
           f"load average {load[0]:.1f} on {os.cpu_count()} cores")
     names = [t.strip() for t in args.truths.split(",") if t.strip()]
     c0 = time.perf_counter()
@@ -196,7 +197,7 @@ def main(argv=None) -> None:
     print("| variant | " + " | ".join(heads) + " |")
     print("|---|" + "---:|" * len(heads))
     tex = objs[0].texture
-    for label, name, opts, prec in spec:
+    for label, name, opts, _prec in spec:
         cells = [f"{rmse(outs[label], tru[t][0]):.5f}" for t in names]
         ns, ratio = times[label]
         cells += [f"{ns:.0f}", f"{ratio:.2f}", f"{memory(tex, name, opts):.2f}"]

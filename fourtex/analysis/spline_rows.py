@@ -1,4 +1,6 @@
-"""Compare rows of the spline scheme (docs/spline.md): the defaults, other budgets, the isotropic base, float32, auto, and on the GPU.
+"""Compare rows of the spline scheme (docs/spline.md).
+
+The defaults, other budgets, the isotropic base, float32, auto, and on the GPU.
 
 The rows run the ``fourier`` filter with ``scheme="spline"`` pre-processing in memory
 (cached per texture; not timed), so any scene gets them whatever its bundles hold. The

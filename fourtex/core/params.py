@@ -229,7 +229,7 @@ class PreprocessParams(_Fields):
         put("anisotropy", _real(self.anisotropy, "anisotropy", *ANISOTROPY_RANGE))
 
     @classmethod
-    def from_dict(cls, params: dict | None = None, **overrides) -> "PreprocessParams":
+    def from_dict(cls, params: dict | None = None, **overrides) -> PreprocessParams:
         """From a mapping (a manifest's ``params``, a CLI's options) plus keyword overrides.
 
         Raises ValueError naming unknown keys.
@@ -240,7 +240,7 @@ class PreprocessParams(_Fields):
             raise ValueError(f"unknown pre-processing parameter(s): {', '.join(sorted(unknown))}")
         return cls(**merged)
 
-    def replace(self, **changes) -> "PreprocessParams":
+    def replace(self, **changes) -> PreprocessParams:
         """A copy with some parameters changed (validated)."""
         return replace(self, **changes)
 
@@ -272,7 +272,8 @@ class PreprocessParams(_Fields):
         -------
         dict
             ``rows`` (bins), ``capacity`` (entries per bin, at most), ``entries``
-            (rows x capacity; for the spline scheme also at most what its budget holds) and ``bytes``: the peak working set (texels, spectrum,
+            (rows x capacity; for the spline scheme also at most what its budget holds) and
+            ``bytes``: the peak working set (texels, spectrum,
             pyramid: ``PREPROCESS_BYTES_PER_PIXEL`` per pixel) plus the sets (complex128
             coefficients and two int64 frequencies per entry and channel).
         """
@@ -397,7 +398,7 @@ class SBMParams(_Fields):
         return self.learn_subsamples if self.learn_from == "continuous" else 1
 
     @classmethod
-    def from_dict(cls, params: dict | None = None, **overrides) -> "SBMParams":
+    def from_dict(cls, params: dict | None = None, **overrides) -> SBMParams:
         """From a mapping plus keyword overrides; ValueError naming unknown keys."""
         merged = {**(params or {}), **overrides}
         unknown = set(merged) - {f.name for f in fields(cls)}
@@ -405,7 +406,7 @@ class SBMParams(_Fields):
             raise ValueError(f"unknown SBM parameter(s): {', '.join(sorted(unknown))}")
         return cls(**merged)
 
-    def replace(self, **changes) -> "SBMParams":
+    def replace(self, **changes) -> SBMParams:
         """A copy with some parameters changed (validated)."""
         return replace(self, **changes)
 
@@ -478,7 +479,7 @@ class SBMJobParams(_Fields):
                          max_samples=self.max_samples, learn_from=self.learn_from)
 
     @classmethod
-    def from_dict(cls, params: dict | None = None, **overrides) -> "SBMJobParams":
+    def from_dict(cls, params: dict | None = None, **overrides) -> SBMJobParams:
         """From a mapping plus keyword overrides; ValueError naming unknown keys."""
         merged = {**(params or {}), **overrides}
         unknown = set(merged) - {f.name for f in fields(cls)}

@@ -1,4 +1,6 @@
-"""The spline scheme's frequency sets and resolved parameters, in memory and in their GPU layout (docs/formats.md, "Spline bundles").
+"""The spline scheme's frequency sets and resolved parameters, in memory and in their GPU layout.
+
+See docs/formats.md, "Spline bundles".
 
 The sets of the spline scheme (docs/spline.md §3) have one bin per footprint class
 ``(a, L, E)`` -- angle sector, base level, elongation class -- and a variable number of
@@ -73,7 +75,7 @@ class SplineBase:
                 "terms": "all" if self.terms is None else int(self.terms), "auto": dict(self.auto)}
 
     @classmethod
-    def from_dict(cls, d: dict) -> "SplineBase":
+    def from_dict(cls, d: dict) -> SplineBase:
         terms = d["terms"]
         return cls(tuple(float(g) for g in d["gammas"]), float(d["lod_shift"]), float(d["anisotropy"]),
                    int(d["probes"]), int(d["elongations"]),

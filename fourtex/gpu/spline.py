@@ -129,6 +129,7 @@ def _spline_on_gpu(texture, key, data, timings, on_gpu):
     return on_gpu(texture, ("spline", key), upload, timings)
 
 
+# long: gl-fourier's checked arguments and fourtex.gpu.filters' three helpers, passed in (one-way import)
 def sample_gl_spline(texture, key, data, s, t, J, *, sigma: float, frequencies: int | None, glsl: str,
                      timings: dict, deferred_pass, valid, on_gpu):
     """The spline scheme on the GPU (``fourtex_spline.glsl``); arguments already checked by ``gl-fourier``.

@@ -8,11 +8,13 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
 from fourtex.core.errors import InvalidArgument
 from fourtex.core.params import PreprocessParams
+from fourtex.core.registry import Registry
 from fourtex.core.validate import texture_array
 from fourtex.formats.spline_layout import SplineBase
 from fourtex.preprocess.freqsets import FrequencySets, candidates, frequency_sets
@@ -25,6 +27,13 @@ from fourtex.preprocess.spectrum import dft2
 #: = 58 for N <= 2^20; 2^-8 of the float32 maximum leaves room for both (and
 #: fourtex.formats.bundle refuses, naming the file, any value that still overflows).
 MAX_MAGNITUDE = float(np.finfo(np.float32).max) / 256
+
+#: The pre-processing of each scheme other than the thesis's, by ``PreprocessParams.scheme``:
+#: ``parts(texture, spectrum, params, *, alpha_channel, workers, timings) -> (levels, sets, base)``.
+#: Imported on first use: the spline scheme's kernels need numba, which the thesis scheme's
+#: pre-processing does not load (issue 21, tests/cli/test_imports.py).
+SCHEME_PARTS: Registry = Registry("Fourier scheme")
+SCHEME_PARTS.register_lazy("spline", "fourtex.preprocess.spline_pipeline:spline_parts")
 
 
 @dataclass
@@ -67,7 +76,7 @@ class PreprocessResult:
 
 
 def preprocess_image(image: np.ndarray, *, params: PreprocessParams | None = None, alpha_channel: int = -1,
-                     workers: int | None = None, **overrides) -> PreprocessResult:
+                     workers: int | None = None, **overrides: Any) -> PreprocessResult:
     """Pre-process a linear (premultiplied) texture in memory.
 
     Parameters
@@ -97,6 +106,14 @@ def preprocess_image(image: np.ndarray, *, params: PreprocessParams | None = Non
         texture whose frequency sets or working set would not fit
         (:meth:`PreprocessParams.check_resources`), or texel values above
         :data:`MAX_MAGNITUDE` (float32 storage would overflow).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from fourtex import preprocess_image
+    >>> result = preprocess_image(np.random.default_rng(0).random((64, 48, 3)))
+    >>> len(result.levels), result.levels[0].shape, result.levels[-1].shape
+    (7, (64, 48, 3), (1, 1, 3))
     """
     try:
         p = params if params is not None else PreprocessParams()
@@ -119,13 +136,9 @@ def preprocess_image(image: np.ndarray, *, params: PreprocessParams | None = Non
     spectrum = dft2(t, method=p.dft, workers=workers)
     t1 = time.perf_counter()
     timings["transform"] = t1 - t0
-    if p.scheme == "spline":
-        # Imported here: the spline scheme's kernels need numba, which the thesis scheme's
-        # pre-processing does not import (issue 21, tests/cli/test_imports.py).
-        from fourtex.preprocess.spline_pipeline import spline_parts
-
-        levels, sets, base = spline_parts(t, spectrum, p, alpha_channel=alpha_channel, workers=workers,
-                                          timings=timings)
+    if p.scheme != "thesis":
+        levels, sets, base = SCHEME_PARTS.get(p.scheme)(t, spectrum, p, alpha_channel=alpha_channel,
+                                                        workers=workers, timings=timings)
         return PreprocessResult(levels, sets, p, timings, alpha_channel, base)
     levels = harsh_pyramid(t, spectrum, harshness=p.harshness,
                            fourier_from_level=p.fourier_from_level, workers=workers)

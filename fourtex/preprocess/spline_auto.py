@@ -1,4 +1,6 @@
-"""``auto`` parameters of the spline scheme, chosen per texture from its spectrum and a footprint prior (docs/spline.md §5).
+"""``auto`` parameters of the spline scheme, chosen per texture (docs/spline.md §5).
+
+From the texture's spectrum and a footprint prior.
 
 No scene is needed. The **prior** is a distribution of pixel footprints: a share of the
 pixels per base level and elongation class (:func:`prior_weights`, shaped after the
@@ -120,6 +122,7 @@ def _response_at(k, n: int, n_level: int, gamma: float):
     return np.where(inside, g * t, 0.0), np.where(inside, g, 0.0)
 
 
+# long: a numba step takes plain arrays, not a NamedTuple (docs/choices.md "Kernel arguments")
 @numba.njit(cache=True, error_model="numpy")
 def _mean_residual2(ox, oy, r0, r1, smp_c, smp_s, a1, a2, f, half_spacing, coef, out):
     """:func:`fourtex.preprocess.spline_sets._residual2_batch` of every frequency (N,), into ``out``."""
@@ -145,7 +148,7 @@ def _magnified(smp, base, var):
             l1 = rho * l2w
             _, _, f, _, spacing = probe_config(l1, l2w, c, s, base.lod_shift, var, base.anisotropy, base.probes,
                                                coef, wts)
-            for col, v in zip(cols, (c, s, 0.5 * l1, 0.5 * l2w, f, 0.5 * spacing, coef.copy())):
+            for col, v in zip(cols, (c, s, 0.5 * l1, 0.5 * l2w, f, 0.5 * spacing, coef.copy()), strict=True):
                 col.append(v)
     return [np.ascontiguousarray(np.array(c)) for c in cols]
 

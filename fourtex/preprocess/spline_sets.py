@@ -1,4 +1,6 @@
-"""The spline scheme's frequency sets: residual-ranked, one bin per footprint class, sized to a memory budget (docs/spline.md §3).
+"""The spline scheme's frequency sets (docs/spline.md §3).
+
+Residual-ranked, one bin per footprint class, sized to a memory budget.
 
 A pixel reads the base of :func:`fourtex.preprocess.spline.probe_config` -- levels
 ``L0, L1`` blended by ``f``, ``count`` probes along its major axis -- whose response to
@@ -88,6 +90,7 @@ class _Samples:
         self.theta = np.zeros((nb, 2))
 
 
+# long: a numba step takes plain arrays, not a NamedTuple (docs/choices.md "Kernel arguments")
 def _fill_bin(smp, r, a, L, E, n_levels, angles, base, var, coef, weights):
     """Row ``r`` of ``smp``: the 8 sample footprints of bin ``(a, L, E)`` and the base each reads."""
     q = 0
@@ -142,7 +145,10 @@ def bin_samples(width: int, height: int, angles: int, base: SplineBase) -> _Samp
 
 
 def class_samples(width: int, height: int, angles: int, base: SplineBase, level: int, elongation: int) -> list:
-    """Bin ``(0, level, elongation)``'s samples as the arrays ``_residual2`` reads: ``c, s, a1, a2, f, half_spacing, coef``."""
+    """Bin ``(0, level, elongation)``'s samples as the arrays ``_residual2`` reads.
+
+    ``c, s, a1, a2, f, half_spacing, coef``.
+    """
     n_levels = len(level_sizes(width, height))
     smp = _Samples(1, base.probes)
     _fill_bin(smp, 0, 0, level, elongation, n_levels, angles, base, level_variances(width, height, base.gammas),
@@ -150,6 +156,7 @@ def class_samples(width: int, height: int, angles: int, base: SplineBase, level:
     return [smp.c[0], smp.s[0], smp.a1[0], smp.a2[0], smp.f[0], smp.half_spacing[0], np.ascontiguousarray(smp.coef[0])]
 
 
+# long: a numba step takes plain arrays, not a NamedTuple (docs/choices.md "Kernel arguments")
 @numba.njit(cache=True, error_model="numpy")
 def _residual2(ox, oy, r0, r1, c, s, a1, a2, f, half_spacing, coef):
     """``mean_q (S_q - ((1 - f_q) r0 + f_q r1) Q_q)^2`` of one frequency over one bin's samples.
@@ -182,6 +189,7 @@ def _residual2(ox, oy, r0, r1, c, s, a1, a2, f, half_spacing, coef):
 _BATCH = 16
 
 
+# long: a numba step takes plain arrays, not a NamedTuple (docs/choices.md "Kernel arguments")
 @numba.njit(cache=True, error_model="numpy")
 def _residual2_batch(ox, oy, r0, r1, n, c, s, a1, a2, f, half_spacing, coef, buf, out):
     """:func:`_residual2` of ``n`` frequencies at once (arrays of ``_BATCH``), into ``out``.
@@ -310,6 +318,8 @@ def _cell_bounds(cell_rho, cell_phi, theta, a1min, a2min, vmin, beta):
         beta[cell] = min(1.0, bound * bound)
 
 
+# long: one pass over the cells owning its heap buffers; steps with array arguments cost reference
+# counting per call (docs/choices.md "Kernel arguments")
 @numba.njit(cache=True)
 def _select(cand, cells, tables, bins, run):
     """Top-``run.cap`` candidates of every bin by score, best first (module docstring).

@@ -1,4 +1,7 @@
-"""Spline-scheme bundles on disk: round trip, the plain MIP OpenImageIO opens, and named defects (docs/formats.md, "Spline bundles")."""
+"""Spline-scheme bundles on disk (docs/formats.md, "Spline bundles").
+
+Round trip, the plain MIP OpenImageIO opens, and named defects.
+"""
 
 import json
 import shutil
@@ -57,7 +60,7 @@ def test_mip_is_a_plain_pyramid_openimageio_reads(bundle_dir, texture):
     opt = oiio.TextureOpt()
     got = ts.texture(str(bundle_dir / "mip.exr"), opt, 0.5, 0.5, 0, 0, 0, 0, 3)
     assert np.all(np.isfinite(got)) and abs(got[0] - texture[:, :, 0].mean()) < 0.2
-    for level, coef in zip(b.levels, want):
+    for level, coef in zip(b.levels, want, strict=True):
         if min(level.shape[:2]) < 2:
             continue
         rec = np.stack([ndi.spline_filter(level[:, :, c], order=3, mode="grid-wrap") for c in range(3)], -1)
@@ -93,7 +96,8 @@ def test_manifest_defects_name_the_key(bundle_dir, tmp_path, mutate, key):
 def test_freqsets_defects_are_refused(bundle_dir, tmp_path, damage):
     if damage == "padding":  # RGBA entries end in (Re_A, Im_A, 0, 0): a texel with padding
         rgba = np.random.default_rng(3).random((24, 40, 4))
-        write_bundle(preprocess_image(rgba, scheme="spline", budget=3.0, alpha_channel=3), tmp_path / "b.ftex", source=SOURCE)
+        write_bundle(preprocess_image(rgba, scheme="spline", budget=3.0, alpha_channel=3), tmp_path / "b.ftex",
+                     source=SOURCE)
         b = tmp_path / "b.ftex"
     else:
         b = _copy(bundle_dir, tmp_path / "b.ftex")

@@ -1,4 +1,7 @@
-"""gl-fourier on spline-scheme bundles (fourtex_spline.glsl) against the CPU filter in float32 (docs/gpu.md, "Spline bundles")."""
+"""gl-fourier on spline-scheme bundles (fourtex_spline.glsl) against the CPU filter in float32.
+
+See docs/gpu.md, "Spline bundles".
+"""
 
 import functools
 

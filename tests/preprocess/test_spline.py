@@ -38,7 +38,7 @@ def test_values_and_coefficients_convert_exactly(shape, rng):
     g = gammas_for(h, w)
     vals = spline_pyramid(dft2(t), w, g, values=True)
     coefs = spline_pyramid(dft2(t), w, g, values=False)
-    for v, c in zip(vals, coefs):
+    for v, c in zip(vals, coefs, strict=True):
         assert np.max(np.abs(spline_coefficients(v) - c)) < 1e-13
         assert np.max(np.abs(spline_values(c) - v)) < 1e-13
         # scipy's periodic B-spline prefilter is an independent route to the same coefficients
@@ -80,7 +80,7 @@ def test_levels_hold_each_frequency_with_its_response():
 def test_response_is_zero_outside_the_band_and_one_at_dc():
     rx, ry = response_tables(40, 24, gammas_for(24, 40))
     assert np.all(rx[:, 0] == 1.0) and np.all(ry[:, 0] == 1.0)
-    for L, (wl, hl) in enumerate(level_sizes(40, 24)):
+    for L, (wl, _hl) in enumerate(level_sizes(40, 24)):
         lim = math.ceil(wl / 2 - 1e-9) - 1
         k = np.arange(-20, 20)
         assert np.all(rx[L, k % 40][np.abs(k) > lim] == 0)

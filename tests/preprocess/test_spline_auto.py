@@ -85,7 +85,7 @@ def test_budget_auto_floors_each_bin_by_its_class(rng):
     base = resolve_base(p, 64, 64, choice)
     sets = spline_sets(c, base=base, angles=4, budget=2.0, terms=128, bin_floor=choice["bin_floor"])
     off = sets.offsets
-    for r, (a, L, E) in enumerate(sets.bins):
+    for r, (_a, L, E) in enumerate(sets.bins):
         assert np.all(sets.score[off[r]:off[r + 1]] >= choice["bin_floor"][L, E])
     before = predicted_residuals(c, base, angles=4)[0]
     assert np.all(choice["bin_floor"][0] == AUTO_FRACTION * before[0]) and np.all(choice["bin_floor"][1:] == 0)

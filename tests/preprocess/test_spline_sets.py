@@ -40,8 +40,8 @@ def test_selection_is_the_top_of_the_brute_force_ranking(terms, rng):
             sc = scores[b]
             idx = np.flatnonzero(sc >= floor)
             order = idx[np.lexsort((c.ky[idx], c.kx[idx], c.kx[idx] ** 2 + c.ky[idx] ** 2, -sc[idx]))][:terms]
-            got = list(zip(sets.kx[off[b]:off[b + 1]], sets.ky[off[b]:off[b + 1]]))
-            assert got == list(zip(c.kx[order], c.ky[order])), (name, sets.bins[b])
+            got = list(zip(sets.kx[off[b]:off[b + 1]], sets.ky[off[b]:off[b + 1]], strict=True))
+            assert got == list(zip(c.kx[order], c.ky[order], strict=True)), (name, sets.bins[b])
             assert np.allclose(sets.score[off[b]:off[b + 1]], sc[order], rtol=1e-12)
 
 

@@ -1,4 +1,6 @@
-"""Issue 20's visible artefact: the thesis scheme's jagged dark ring on the zone plate at 128², and its absence in the spline scheme.
+"""Issue 20's visible artefact: the thesis scheme's jagged dark ring on the zone plate at 128².
+
+And its absence in the spline scheme.
 
 The cause (docs/spline.md §6): the thesis's harsh levels are brick-wall band limits, so they
 ring (Gibbs); the zone plate's first dark ring sits at the texture's minimum, 0, and the

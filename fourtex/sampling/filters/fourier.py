@@ -47,8 +47,8 @@ from fourtex.sampling.filters.registry import FILTERS
 from fourtex.sampling.filters.trilinear import trilinear_kernel
 from fourtex.sampling.footprint import bounded_columns, footprint_row
 
-__all__ = ["FOURIER", "SPLINE_VARIANTS", "FourierOptions", "FourierDataOptions", "band_terms", "fourier_data", "fourier_source",
-           "DEFAULT_STORED"]
+__all__ = ["FOURIER", "SPLINE_VARIANTS", "FourierOptions", "FourierDataOptions", "band_terms", "fourier_data",
+           "fourier_source", "DEFAULT_STORED"]
 
 #: Frequencies stored per bin when a texture without a bundle is pre-processed in memory
 #: (``frequencies`` then chooses how many of them a pixel uses).

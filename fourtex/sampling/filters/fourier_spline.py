@@ -298,6 +298,8 @@ class _Run(NamedTuple):
 _BLOCK = 256
 
 
+# long: geometry, base and terms stay in the block loop that owns its buffers (the module
+# docstring's steps; docs/choices.md "Kernel arguments")
 @numba.njit(cache=True, parallel=True, error_model="numpy")
 def _filter_kernel(base, sets, px, st, var, run, out):
     """``out[n] += base + sum_k (S_k - Rb_k Q_k) (Re c_k cos phi_k - Im c_k sin phi_k)`` (module docstring).
@@ -500,6 +502,7 @@ def _band_content(data, level):
     return c.kx[keep], c.ky[keep], c.coef(keep)
 
 
+# long: the fourier record's checked arguments and its Jacobian split, passed through as keywords
 def sample_fourier_spline(texture, key, data, s, t, J, *, sigma: float, dtype, frequencies: int | None,
                           jacobian, band: str = "trilinear"):
     """The spline scheme's filter (module docstring); arguments already checked by ``fourier``.
