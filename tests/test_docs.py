@@ -130,3 +130,15 @@ def test_architecture_names_every_module():
     assert not missing, f"docs/architecture.md 'Modules' does not name: {missing}"
     assert set(sections) >= {"core", "_kernels", "io", "formats", "preprocess", "sampling", "bump", "batch",
                              "preview", "analysis", "gpu", "cli"}
+
+
+def test_readme_lists_every_registered_filter():
+    # README's filter list is read by users choosing --filter: it names exactly the registry's.
+    from fourtex.sampling.filters import FILTERS, filter_names
+
+    readme = (ROOT / "README.md").read_text(encoding="utf-8")
+    listed = set()
+    for group in re.findall(r"[\w-]+(?:\|[\w-]+)+", readme):
+        listed |= set(group.split("|"))
+    assert set(filter_names()) <= listed, f"README.md does not list {set(filter_names()) - listed}"
+    assert {n for n in listed if n in FILTERS} == set(filter_names())

@@ -33,9 +33,14 @@ import sys
 import tempfile
 from pathlib import Path
 
+from fourtex.sampling.filters import FILTERS as REGISTRY
+from fourtex.sampling.filters import filter_names, get_filter
+
 ROOT = Path(__file__).resolve().parent.parent
 SAMPLES = ROOT / "samples"
-FILTERS = ("point", "bilinear", "trilinear", "ewa", "fourier", "reference")
+# Every CPU filter the registry holds renders the digest's scenes, so a new filter is covered
+# (and moves the digest) by registering it; the GL filters depend on the machine's driver.
+FILTERS = tuple(n for n in filter_names() if REGISTRY.is_loaded(n) and get_filter(n).backend == "cpu")
 BUMP_METHODS = ("sbm", "toksvig", "average", "reference")
 RENDER_SIZE = "40x40"
 # Keys whose values are wall-clock measurements (or the machine's load while measuring), not outputs.

@@ -411,8 +411,13 @@ def test_cli_rows_picks_by_glob_from_the_whole_table(tmp_path):
     res = CliRunner().invoke(compare, [str(SLOPE), "-o", str(out), "--size", "12x10", "--quick",
                                        "--rows", "ewa,fourier n=16"])
     assert res.exit_code == 0, res.output
-    labels = [r["label"] for r in json.loads((out / "results.json").read_text())]
-    assert labels == ["reference", "reference bandlimited", "ewa", "ewa f32", "fourier n=16"]
+    got = json.loads((out / "results.json").read_text())
+    labels = [r["label"] for r in got]
+    # The truths first, then every row whose label or filter the globs match: the built-in ones
+    # named here, and any row a module registers whose filter is ewa (none is left out or added).
+    assert labels[:2] == ["reference", "reference bandlimited"]
+    assert {"ewa", "ewa f32", "fourier n=16"} <= set(labels[2:])
+    assert all(r["label"] in ("fourier n=16",) or r["filter"] == "ewa" for r in got[2:]), labels
     assert "OpenImageIO peers" not in (out / "results.md").read_text()  # notes follow the rows run
     page = (out / "report.html").read_text(encoding="utf-8")
     assert page.count('<tr id="r-') == len(labels)

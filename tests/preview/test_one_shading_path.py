@@ -1,8 +1,9 @@
 """One shading path: a stage registered once is honoured by the render, depth of field and compare.
 
-The walkthrough of issue 19: a maintainer adds a camera ``exposure`` key and a stage
-that applies it. Every consumer that turns hits into pixels must run it exactly once
-per surface, so a frame with ``exposure = 1`` is exactly twice the plain frame (a
+The walkthrough of issue 19: a maintainer adds a camera key and a stage that applies it
+(here a probe, ``probe_tint``, named so that it never collides with a real stage such as an
+``exposure`` one). Every consumer that turns hits into pixels must run it exactly once
+per surface, so a frame with ``probe_tint = 1`` is exactly twice the plain frame (a
 factor of two is exact in floating point, and every later step is linear in the
 colours): under a pinhole, under each depth-of-field method, and in the frames the
 texture compare suite composes from its rows' texels.
@@ -36,19 +37,19 @@ from helpers import ROOT, SAMPLES
 SCENES = SAMPLES / "scenes"
 
 
-class Exposure:
-    """``[camera] exposure = e``: radiance times ``2**e`` (the issue's walkthrough stage)."""
+class ProbeTint:
+    """``[camera] probe_tint = e``: radiance times ``2**e`` (the issue's walkthrough stage)."""
 
-    name = "exposure"
+    name = "probe-tint"
 
     def __init__(self, order: float):
         self.order = order
 
     def applies(self, scene) -> bool:
-        return "exposure" in scene.camera.extra
+        return "probe_tint" in scene.camera.extra
 
     def run(self, ctx) -> None:
-        f = 2.0 ** ctx.scene.camera.extra["exposure"]
+        f = 2.0 ** ctx.scene.camera.extra["probe_tint"]
         if self.order < 80.0:
             ctx.color *= f  # before the composite: the surfaces only
         else:
@@ -57,14 +58,14 @@ class Exposure:
 
 @pytest.fixture(params=[85.0, 50.0], ids=["after-composite", "before-composite"])
 def exposure(request):
-    register_key("camera", "exposure", lambda v, key, ctx: number(v, key))
-    register_stage(Exposure(request.param))
+    register_key("camera", "probe_tint", lambda v, key, ctx: number(v, key))
+    register_stage(ProbeTint(request.param))
     try:
         yield request.param
     finally:
-        unregister_stage("exposure")
-        unregister_key("camera", "exposure")
-    assert "exposure" not in [s.name for s in registered_stages()]
+        unregister_stage("probe-tint")
+        unregister_key("camera", "probe_tint")
+    assert "probe-tint" not in [s.name for s in registered_stages()]
 
 
 def _camera(scene, **keys):
@@ -75,7 +76,7 @@ def _pair(scene, order):
     """(plain, bright) scenes; a stage before the composite leaves the background alone, so it is black."""
     if order < 80.0:
         scene = dataclasses.replace(scene, background=(0.0,))
-    return scene, _camera(scene, exposure=1.0)
+    return scene, _camera(scene, probe_tint=1.0)
 
 
 def _assert_doubled(bright, plain):
@@ -87,7 +88,7 @@ def test_pinhole_render(exposure):
     plain, bright = _pair(load_scene(SCENES / "dof_spheres.toml", size=(24, 24)), exposure)
     plain, bright = _camera(plain, aperture=0.0), _camera(bright, aperture=0.0)
     r = render(bright, progress=False)
-    assert "exposure" in r.stats.stage_names and "dof" not in r.stats.stage_names
+    assert "probe-tint" in r.stats.stage_names and "dof" not in r.stats.stage_names
     _assert_doubled(r.image, render(plain, progress=False).image)
 
 

@@ -4,6 +4,7 @@ What every filter promises (constant textures, invalid rows, float32, channels, 
 cases, option bounds) is tested for every registered filter in test_contract.py.
 """
 
+import re
 import warnings
 
 import numpy as np
@@ -28,7 +29,7 @@ def test_registry():
         assert name in FILTERS and get_filter(name).name == name
     assert filter_names() == sorted(FILTERS)
     for bad in ("nope", None, 3):
-        with pytest.raises(ValueError, match=r"unknown filter .* \(one of: bilinear, ewa, .*trilinear\)"):
+        with pytest.raises(ValueError, match=r"unknown filter .* \(one of: " + re.escape(", ".join(filter_names()))):
             get_filter(bad)
         with pytest.raises(ValueError, match="unknown filter"):
             check_filter_name(bad)
