@@ -78,7 +78,7 @@ def _crop_callback(ctx, param, value):
 @click.option("--crop", default=None, callback=_crop_callback, metavar="WxH[+X+Y]",
               help="Use only this region of the image (e.g. 128x128 for the thesis's size).")
 @click.option("--images", "save_images", is_flag=True, help="Also write each reconstruction as approx_nNNNNN.png.")
-@click.option("-q", "--quiet", is_flag=True, help="No progress and no summary (also the default when piped).")
+@click.option("-q", "--quiet", is_flag=True, help="No progress, no table and no summary line (errors still print).")
 @max_pixels_option
 @handle_errors
 def approximate(image, out, counts, colorspace, crop, save_images, quiet, max_pixels):
@@ -94,6 +94,7 @@ def approximate(image, out, counts, colorspace, crop, save_images, quiet, max_pi
       fourtex approximate samples/textures/brick.png --crop 128x128 -o out/approx
     """
     check_output_dir(out)
+    start = time.perf_counter()
     # Temporaries a killed run left for these outputs (SIGKILL; SIGINT and SIGTERM clean up themselves).
     remove_temporaries([Path(out) / n for n in OUTPUTS] + [Path(out) / f"approx_n{n:05d}.png" for n in counts],
                        older_than=time.time())
@@ -133,6 +134,11 @@ def approximate(image, out, counts, colorspace, crop, save_images, quiet, max_pi
         fail(f"{e.filename or out}: cannot write output ({e.strerror or e})", 1)
     except FourtexError as e:
         fail(f"cannot write output: {e}", 1)
-    if chatty:
+    if chatty:  # the table for a person at a terminal; the summary line in every run
         click.echo(markdown(meta, rows), nl=False)
         click.echo(f"\nwrote {', '.join(str(p) for p in written)}")
+    if not quiet:
+        best = rows[-1] if rows else None
+        tail = f"; n={best.n}: rmse {best.rmse:.3e}" if best is not None else ""
+        click.echo(f"approximate: {w}x{h}, {len(rows)} counts in {time.perf_counter() - start:.2f} s{tail} "
+                   f"-> {show_path(out)}", err=True)

@@ -34,6 +34,11 @@ def reconstruct(bundle, level, out):
     \b
     Example:
       fourtex reconstruct out/brick.ftex --level 3 -o brick_L3.exr
+
+    Exit status: 0 ok, 1 damaged or unreadable bundle or a failed write (the
+    message names the file), 2 usage error (a --level the bundle does not have,
+    an unsupported extension), 130 interrupted (SIGINT, SIGTERM; no output
+    written).
     """
     check_extension(out, IMAGE_OUTPUT_EXTENSIONS, "'-o' / '--output'")
     check_output_file(out)
@@ -82,7 +87,8 @@ def inspect(bundle, as_json):
     """Summarise a bundle: levels, bins, bytes and memory multiples; verify its files.
 
     Every file is checked against the size and SHA-256 the manifest records. Exit
-    status: 0 intact, 1 damaged (the summary is still printed) or unreadable.
+    status: 0 intact, 1 damaged (the summary is still printed) or unreadable, 2 usage
+    error, 130 interrupted (SIGINT, SIGTERM).
 
     \b
     Example:
@@ -110,7 +116,7 @@ def inspect(bundle, as_json):
     for b in bins:
         per_level.setdefault(b["level"], []).append(b["count"])
     click.echo(f"  bins       {len(bins)} rows x {fs['capacity']} entries "
-               f"({fs['texels_per_frequency']} texels each); image {fs['image_size'][0]}x{fs['image_size'][1]}")
+               f"({_texels(fs['texels_per_frequency'])} each); image {fs['image_size'][0]}x{fs['image_size'][1]}")
     for level, counts in sorted(per_level.items()):
         click.echo(f"    level {level:2d}: {len(counts)} bins, {min(counts)}..{max(counts)} entries")
     mem = m["memory"]
@@ -140,6 +146,11 @@ def inspect(bundle, as_json):
     else:
         click.echo(f"  integrity  DAMAGED: {check.describe()}")
     _exit_if_damaged(bundle, check)
+
+
+def _texels(n: int) -> str:
+    """``"1 texel"``, ``"2 texels"``."""
+    return f"{n} texel" if n == 1 else f"{n} texels"
 
 
 def _part_lines(m: dict) -> list[str]:

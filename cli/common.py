@@ -358,8 +358,19 @@ max_pixels_option = click.option(
          "[default: what this machine's memory holds, about memory / 256 B; or $FOURTEX_MAX_PIXELS].")
 
 
-#: Image files fourtex writes, by extension (``fourtex.io.images.write_image`` decides the encoding).
-IMAGE_OUTPUT_EXTENSIONS = (".png", ".exr", ".tif", ".tiff")
+#: Image files fourtex writes, by extension, and what each stores (``fourtex.io.images.write_image`` decides).
+IMAGE_OUTPUT_ENCODINGS = {".png": "8-bit sRGB", ".exr": "linear float", ".tif": "linear float",
+                          ".tiff": "linear float"}
+IMAGE_OUTPUT_EXTENSIONS = tuple(IMAGE_OUTPUT_ENCODINGS)
+
+
+def image_output_help() -> str:
+    """``".png (8-bit sRGB), .exr, .tif or .tiff (linear float)"``: the formats an ``-o IMAGE`` takes."""
+    groups: dict[str, list[str]] = {}
+    for ext, what in IMAGE_OUTPUT_ENCODINGS.items():
+        groups.setdefault(what, []).append(ext)
+    parts = [f"{', '.join(exts[:-1])} or {exts[-1]}" if len(exts) > 1 else exts[0] for exts in groups.values()]
+    return ", ".join(f"{p} ({what})" for p, what in zip(parts, groups))
 
 
 def check_extension(path, allowed, option: str) -> None:

@@ -3,25 +3,24 @@
 from __future__ import annotations
 
 import sys
+import time
 from pathlib import Path
 
 import click
 
-from fourtex.cli.common import check_output_file, check_scene_file, fail, handle_errors, parse_size, usage_errors
+from fourtex.cli.common import (IMAGE_OUTPUT_EXTENSIONS, check_output_file, check_scene_file, fail, handle_errors,
+                                image_output_help, parse_size, usage_errors)
 from fourtex.core.errors import FourtexError, show_path
 from fourtex.core.params import MAX_STORED_ENTRIES
 from fourtex.io.images import write_image
 from fourtex.preview.pipeline import render
 from fourtex.preview.scene import known_filters, load_scene
 
-#: Output formats by extension: 8-bit sRGB or float linear (fourtex.io.images.write_image decides).
-OUTPUT_EXTENSIONS = (".png", ".exr", ".tif", ".tiff")
-
 
 @click.command("render-preview")
 @click.argument("scene", type=click.Path(dir_okay=False, path_type=Path))
 @click.option("-o", "--output", required=True, type=click.Path(dir_okay=False, path_type=Path),
-              help="Output image: .png (8-bit sRGB) or .exr (linear float).")
+              help=f"Output image: {image_output_help()}.")
 @click.option("--filter", "filter_name", metavar="NAME", help="Use this filter for every object.")
 @click.option("--frequencies", type=click.IntRange(min=0, max=MAX_STORED_ENTRIES), metavar="N",
               help="Frequencies per bin for the fourier and gl-fourier filters (passes frequencies=N).")
@@ -29,14 +28,15 @@ OUTPUT_EXTENSIONS = (".png", ".exr", ".tif", ".tiff")
 @click.option("--precision", type=click.Choice(["float32", "float64"]), default="float64",
               show_default=True, help="Precision of the filter kernels.")
 @click.option("--stats", "show_stats", is_flag=True, help="Print the stages run, their times and pixel counts.")
+@click.option("-q", "--quiet", is_flag=True, help="No progress bar and no summary line (errors still print).")
 @handle_errors
-def render_preview(scene, output, filter_name, frequencies, size, precision, show_stats):
+def render_preview(scene, output, filter_name, frequencies, size, precision, show_stats, quiet):
     """Render SCENE (a TOML file) with the CPU preview renderer.
 
     Rays are cast analytically; each pixel's texture footprint comes from exact ray
     differentials. Pixels whose footprint is undefined (the horizon) get the
     background and are counted. A progress bar appears on a terminal for renders
-    longer than a second.
+    longer than a second; one summary line goes to stderr unless -q.
 
     \b
     Example:
@@ -46,9 +46,9 @@ def render_preview(scene, output, filter_name, frequencies, size, precision, sho
     Exit status: 0 ok, 2 bad scene or arguments, 1 any other failure, 130 interrupted
     (SIGINT, SIGTERM; no output written).
     """
-    if output.suffix.lower() not in OUTPUT_EXTENSIONS:
+    if output.suffix.lower() not in IMAGE_OUTPUT_EXTENSIONS:
         raise click.BadParameter(f"unsupported extension {output.suffix!r} (use one of: "
-                                 f"{', '.join(OUTPUT_EXTENSIONS)})", param_hint="'-o' / '--output'")
+                                 f"{', '.join(IMAGE_OUTPUT_EXTENSIONS)})", param_hint="'-o' / '--output'")
     check_output_file(output)
     if filter_name is not None:
         known = known_filters()
@@ -58,9 +58,11 @@ def render_preview(scene, output, filter_name, frequencies, size, precision, sho
     options = ({f: {"frequencies": frequencies} for f in ("fourier", "gl-fourier")}
                if frequencies is not None else None)
     check_scene_file(scene)
+    start = time.perf_counter()
     with usage_errors():  # a bad scene, or a bad texture it names: exit 2
         sc = load_scene(scene, size=size)
-        result = render(sc, filter=filter_name, options=options, precision=precision)
+        result = render(sc, filter=filter_name, options=options, precision=precision,
+                        progress=False if quiet else None)
     try:
         write_image(output, result.image)
     except FourtexError as e:
@@ -69,7 +71,9 @@ def render_preview(scene, output, filter_name, frequencies, size, precision, sho
         fail(f"cannot write {show_path(output)}: {e.strerror or e}")
     if show_stats:
         click.echo(result.stats.format())
-    else:
-        if result.stats.invalid:
-            click.echo(f"{result.stats.invalid} invalid pixels painted background", err=True)
+    if not quiet:
+        h, w = result.image.shape[:2]
+        invalid = f", {result.stats.invalid} invalid pixels painted background" if result.stats.invalid else ""
+        click.echo(f"render-preview: {w}x{h} {filter_name or 'scene filters'} in "
+                   f"{time.perf_counter() - start:.2f} s{invalid} -> {show_path(output)}", err=True)
     sys.stdout.flush()

@@ -26,7 +26,8 @@ def shader(out_dir):
     Example: fourtex shader -o shaders/
 
     Exit status: 0 ok, 2 the folder cannot be written (checked before writing, as every
-    command does), 1 a write that failed (disk full).
+    command does), 1 a write that failed (disk full), 130 interrupted (SIGINT, SIGTERM;
+    no shader half-written).
     """
     check_output_dir(out_dir)
     try:

@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import re
 import sys
+import time
 from pathlib import Path
 
 import click
@@ -41,7 +42,7 @@ def channel_labels(names, count: int) -> list[str]:
 @click.option("--bin-width", "bin_width", type=Bounded(check_bin_width), default=None,
               help=f"Radial bin width in cycles/texel, {BIN_WIDTH_RANGE[0]:g}..{BIN_WIDTH_RANGE[1]:g} "
                    f"[default: 1/max(W, H)].")
-@click.option("-q", "--quiet", is_flag=True, help="No summary (also the default when piped).")
+@click.option("-q", "--quiet", is_flag=True, help="No summary line (errors still print).")
 @max_pixels_option
 @handle_errors
 def spectrum(image, out, method, colorspace, bin_width, quiet, max_pixels):
@@ -51,13 +52,15 @@ def spectrum(image, out, method, colorspace, bin_width, quiet, max_pixels):
     maximum, DC at pixel (W//2, H//2), frequency (kx, ky) at (W//2 + kx, H//2 + ky).
     The profile bins distinct frequencies by radial frequency in cycles/texel
     (axis Nyquist 0.5) and plots mean amplitude per bin (log y). Exit status:
-    0 ok, 1 unreadable image (the message names the file), 2 usage error.
+    0 ok, 1 unreadable image (the message names the file), 2 usage error, 130
+    interrupted (SIGINT, SIGTERM: no output and no temporary left).
 
     \b
     Example:
       fourtex spectrum samples/textures/fence.png -o out/fence_spectrum
     """
     check_output_dir(out)
+    start = time.perf_counter()
     try:
         img = read_image(image, colorspace=colorspace, max_pixels=max_pixels)
     except FourtexError as e:
@@ -99,9 +102,13 @@ def spectrum(image, out, method, colorspace, bin_width, quiet, max_pixels):
         fail(f"{e.filename or out}: cannot write output ({e.strerror or e})", 1)
     except FourtexError as e:
         fail(f"cannot write output: {e}", 1)
-    if not quiet and sys.stdout.isatty():
+    if quiet:
+        return
+    if sys.stdout.isatty():  # the details for a person at a terminal; the summary line in every run
         top = ", ".join(f"({p['kx']}, {p['ky']}) {p['amplitude']:.4g}" for p in peaks[:4])
         click.echo(f"{image}: {w}x{h}, {nch} channel(s); strongest non-DC frequencies: {top or 'none'}")
         click.echo("wrote " + ", ".join(str(p) for p in written))
+    click.echo(f"spectrum: {w}x{h}, {nch} channel(s), {len(written)} files in {time.perf_counter() - start:.2f} s "
+               f"-> {show_path(out)}", err=True)
 
 

@@ -46,7 +46,7 @@ def verify(out, as_json, quiet):
     reported as unverified.
 
     Exit status: 0 every output valid, 1 some output damaged or unverified, 2 OUT holds
-    no fourtex output.
+    no fourtex output, 130 interrupted (SIGINT, SIGTERM).
 
     \b
     Example:

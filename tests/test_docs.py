@@ -98,3 +98,16 @@ def test_code_citations_name_existing_sections():
 def test_readme_is_a_front_door():
     size = len((ROOT / "README.md").read_bytes())
     assert size <= README_MAX_BYTES, f"README.md is {size} bytes; move details into docs/"
+
+
+@pytest.mark.parametrize("kind", ["normal", "height"])
+def test_formats_documents_every_sbm_header_param(kind):
+    """Every key of an SBM file's ``params`` (what sbm_header_params records) is named in formats.md's row."""
+    from fourtex.batch.incremental import sbm_header_params
+
+    text = (DOCS / "formats.md").read_text()
+    row = re.search(r"^\| `params` \| `vectors`.*$", text, re.M)
+    assert row, "formats.md has no SBM params row"
+    documented = set(re.findall(r"`(\w+)`", row.group(0)))
+    missing = set(sbm_header_params({}, kind)) - documented
+    assert not missing, f"docs/formats.md's SBM params row omits {sorted(missing)}"

@@ -150,6 +150,8 @@ def parse_shard(text: str) -> tuple[int, int]:
     if not m:
         raise ValueError(f"expected I/N (e.g. 2/4), got {text!r}")
     i, n = int(m.group(1)), int(m.group(2))
+    if n < 1:
+        raise ValueError(f"the shard count N in I/N must be at least 1, got {text!r}")
     if not 1 <= i <= n:
         raise ValueError(f"shard index must be in 1..{n}, got {i}")
     return i, n

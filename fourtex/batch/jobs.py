@@ -61,12 +61,16 @@ def sbm_job(path, out_path, params: dict | None = None) -> dict:
     t0 = time.perf_counter()
     p = sbm_job_params(params)
     row = {"input": str(path), "output": str(out_path), "status": "failed", "seconds": 0.0, "error": None,
-           "warnings": []}
+           "warnings": [], "timings": {}}
+    timings = row["timings"]  # seconds per stage, as preprocess rows have them (read, learn, write)
     writing = str(path)
     try:
         src = load_normal_input(path, input=p["input"], height_scale=p["height_scale"])
+        timings["read"] = time.perf_counter() - t0
         learn = SBMJobParams.from_dict(p).learning()
+        t_learn = time.perf_counter()
         result = sbm_pyramid(src.normals, params=learn)
+        timings["learn"] = time.perf_counter() - t_learn
         meta = {
             "fourtex_version": __version__,
             "source": {"name": os.path.basename(str(path)), "sha256": src.sha256, "kind": src.kind,
@@ -78,11 +82,13 @@ def sbm_job(path, out_path, params: dict | None = None) -> dict:
             INTEGRITY_KEY: {"arrays_sha256": sbm_arrays_sha256(result.levels)},
         }
         writing = str(out_path)
+        t_write = time.perf_counter()
         write_sbm(out_path, result.levels, meta)
         text_out = None
         if p["text"]:
             text_out = writing = str(out_path) + ".txt"  # a failure now is the export's, not the .sbm's
             write_sbm_text(text_out, result.levels, meta)
+        timings["write"] = time.perf_counter() - t_write
     except FourtexError as e:
         row["error"] = str(e)
     except OSError as e:

@@ -31,6 +31,22 @@ def show_path(path) -> str:
     return f'"{inner}"'
 
 
+def show_bytes(n: int | float) -> str:
+    """A byte count as it should appear in a message: ``"512 B"``, ``"1.5 KiB"``, ``"768.0 KiB"``, ``"2.3 GiB"``.
+
+    The unit is the largest binary unit that keeps the number at 1 or more, so a small
+    size never reads "0.0 GiB" (issue 22).
+    """
+    value = float(n)
+    if abs(value) < 1024:
+        return f"{int(value):,} B"
+    for unit in ("KiB", "MiB", "GiB", "TiB", "PiB"):
+        value /= 1024
+        if abs(value) < 1024:
+            break
+    return f"{value:,.1f} {unit}"
+
+
 class FourtexError(Exception):
     """Bad input or a failed stage: the message names the file or key and the reason.
 

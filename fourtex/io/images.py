@@ -31,7 +31,7 @@ import numpy as np
 import OpenImageIO as oiio
 
 from fourtex.core.constants import COLORSPACES
-from fourtex.core.errors import FourtexError
+from fourtex.core.errors import FourtexError, show_bytes
 from fourtex.core.limits import MAX_PIXELS_ENV, default_max_pixels
 from fourtex.io.atomic import atomic_path
 from fourtex.io.colour import linear_to_srgb, srgb_to_linear
@@ -207,7 +207,7 @@ def _open_checked(path: str, max_pixels: int, lib: str | None = None):
         if w * h > max_pixels:
             need = w * h * nch * 8
             raise FourtexError(f"{w}x{h} is {w * h:,} pixels, above the limit of {max_pixels:,} "
-                               f"(float64 texels alone would take {need / 2**30:.1f} GiB; raise it with "
+                               f"(float64 texels alone would take {show_bytes(need)}; raise it with "
                                f"--max-pixels or ${MAX_PIXELS_ENV})", path)
     except BaseException:
         inp.close()

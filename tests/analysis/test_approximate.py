@@ -263,7 +263,8 @@ def test_cli_writes_reports(tmp_path):
     r = CliRunner().invoke(approximate_cmd, [str(BRICK), "--crop", "32x24+8+4", "--frequencies", "1,10,100000",
                                              "-o", str(out), "--images"])
     assert r.exit_code == 0, r.output + str(r.exception)
-    assert r.output == ""  # quiet when not on a terminal
+    # piped: no table on stdout, the one summary line on stderr (issue 22: every run has one unless -q)
+    assert r.stdout == "" and r.stderr.startswith("approximate: ") and r.stderr.count("\n") == 1
     for name in ["contact_sheet.png", "approximate.json", "approximate.md", "error_vs_n.png",
                  "approx_n00001.png", "approx_n00010.png", "approx_n00386.png"]:
         assert (out / name).stat().st_size > 0, name

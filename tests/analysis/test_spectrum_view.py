@@ -166,7 +166,8 @@ def test_cli_writes_spectra_and_profile(tmp_path):
     out = tmp_path / "out"
     r = CliRunner().invoke(spectrum_cmd, [str(src), "-o", str(out)])
     assert r.exit_code == 0, r.output + str(r.exception)
-    assert r.output == ""  # quiet when not on a terminal
+    # piped: no table on stdout, the one summary line on stderr (issue 22: every run has one unless -q)
+    assert r.stdout == "" and r.stderr.startswith("spectrum: ") and r.stderr.count("\n") == 1
     assert not [p for p in out.iterdir() if p.name.startswith(".")]
     for label in ["R", "G", "B"]:
         codes = _codes(out / f"spectrum_{label}.png")[:, :, 0]
