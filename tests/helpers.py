@@ -162,6 +162,21 @@ def chromium_or_skip():
     return sync_playwright, path
 
 
+def glslang_or_skip() -> str:
+    """The path of ``glslangValidator``, or skip the test saying how to install it.
+
+    With ``FOURTEX_REQUIRE_GLSLANG=1`` (set in CI, which installs Debian's glslang-tools)
+    a missing validator fails the test instead.
+    """
+    path = shutil.which("glslangValidator")
+    if path is None:
+        reason = "the shader validation tests need glslangValidator (apt-get install -y glslang-tools)"
+        if os.environ.get("FOURTEX_REQUIRE_GLSLANG") == "1":
+            pytest.fail(f"FOURTEX_REQUIRE_GLSLANG=1 but {reason}")
+        pytest.skip(reason)
+    return path
+
+
 def gl_or_skip():
     """The GL context's info, or skip the test with the reason none can be made.
 
