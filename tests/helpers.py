@@ -177,6 +177,64 @@ def glslang_or_skip() -> str:
     return path
 
 
+def browser_or_skip():
+    """Yield a headless Chromium (Playwright ``Browser``) for a fixture, closed after; skip as :func:`chromium_or_skip`."""
+    sync_playwright, path = chromium_or_skip()
+    with sync_playwright() as p:
+        b = p.chromium.launch(executable_path=path, args=CHROMIUM_ARGS)
+        yield b
+        b.close()
+
+
+class BrowserPage:
+    """A page opened in a fresh browser context, with its console errors and every request it made."""
+
+    def __init__(self, browser, path):
+        self.context = browser.new_context(viewport={"width": 1280, "height": 900})
+        self.page = self.context.new_page()
+        self.errors, self.requests, self.blocked = [], [], []
+        self.page.on("console", lambda m: self.errors.append(m.text) if m.type == "error" else None)
+        self.page.on("pageerror", lambda e: self.errors.append(str(e)))
+        self.page.on("request", lambda r: self.requests.append(r.url))
+        self.page.route("**/*", self._route)
+        self.page.goto(path.as_uri(), wait_until="load")
+
+    def _route(self, route):
+        url = route.request.url
+        if url.startswith(("file:", "data:")):
+            route.continue_()
+        else:  # anything else would be the network
+            self.blocked.append(url)
+            route.abort()
+
+    def images(self):
+        """``[(id or alt, naturalWidth)]`` of every image, once each has decoded (or failed to)."""
+        return self.page.evaluate("""async () => {
+            const imgs = Array.from(document.images);
+            await Promise.all(imgs.map(i => i.decode().catch(() => null)));
+            return imgs.map(i => [i.id || i.alt, i.naturalWidth]);
+        }""")
+
+    def column(self, index):
+        return self.page.eval_on_selector_all(
+            "#rows tbody tr",
+            f"rows => rows.map(r => r.cells[{index}].getAttribute('data-v') ?? r.cells[{index}].textContent)")
+
+    def close(self):
+        self.context.close()
+
+
+def screenshot_is_varied(page) -> bool:
+    """Whether a screenshot of the Playwright ``page`` is neither blank nor uniform (spread and > 200 colours)."""
+    import io
+
+    from PIL import Image
+
+    shot = np.asarray(Image.open(io.BytesIO(page.screenshot())).convert("RGB")).astype(np.int64)
+    colours = np.unique((shot[..., 0] << 16) | (shot[..., 1] << 8) | shot[..., 2])
+    return bool(shot.std() > 20 and len(colours) > 200)
+
+
 def gl_or_skip():
     """The GL context's info, or skip the test with the reason none can be made.
 

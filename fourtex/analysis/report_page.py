@@ -12,13 +12,13 @@ suite's sweeps and the notes.
 
 from __future__ import annotations
 
-import base64
-import html
 import json
 import math
 import re
 from pathlib import Path
 
+from fourtex.analysis.html_page import document, png_data_uri, td
+from fourtex.analysis.html_page import escape as _e
 from fourtex.analysis.plots import HEAT_GAP
 from fourtex.analysis.results import SHORT, TIE_FLOORS, Row, fmt, noise_floors, ties, truth_names
 from fourtex.io.atomic import atomic_path, written
@@ -32,33 +32,12 @@ EMBED_LIMIT = 64 << 20
 #: Zoom factors offered for the frames (besides "fit").
 ZOOMS = (1, 2, 4, 8, 16)
 
+#: The compare page's own rules, after html_page.BASE_CSS.
 _CSS = """
-:root { --ink: #1d1f23; --muted: #5b616b; --line: #d8dbe0; --tie: #fff3c4; --accent: #2f5fb3; }
-* { box-sizing: border-box; }
-body { font: 14px/1.45 system-ui, -apple-system, "Segoe UI", Roboto, sans-serif; color: var(--ink);
-       margin: 0 auto; padding: 1rem 1.5rem 3rem; max-width: 1500px; }
-h1 { font-size: 1.5rem; margin: 0.2rem 0 0.4rem; } h2 { font-size: 1.15rem; margin: 2rem 0 0.6rem;
-  border-bottom: 1px solid var(--line); padding-bottom: 0.2rem; } h3 { font-size: 1rem; margin: 1.2rem 0 0.4rem; }
-.sub { color: var(--muted); margin: 0 0 1rem; }
-nav a { margin-right: 0.9rem; color: var(--accent); text-decoration: none; }
-.facts { display: flex; flex-wrap: wrap; gap: 1rem 3rem; }
-.facts table td:first-child { color: var(--muted); padding-right: 1rem; }
-table { border-collapse: collapse; font-variant-numeric: tabular-nums; }
-table.data { font-size: 13px; }
-table.data th, table.data td { border-bottom: 1px solid var(--line); padding: 0.2rem 0.5rem; text-align: right;
-  white-space: nowrap; }
-table.data th { position: sticky; top: 0; background: #f4f5f7; cursor: pointer; user-select: none; }
-table.data th[aria-sort="ascending"]::after { content: " \\25B2"; font-size: 0.7em; }
-table.data th[aria-sort="descending"]::after { content: " \\25BC"; font-size: 0.7em; }
-table.data td.t, table.data th.t { text-align: left; }
 table.data tr.truth td { color: var(--muted); }
-table.data tbody tr:hover td { background: #eef3fb; }
 table.data tr.picked td { background: #e2ebfa; }
 td.tie { background: var(--tie); } .tie sup { color: #8a6d00; font-weight: 600; }
-.scroll { overflow-x: auto; max-width: 100%; }
 .conclusion { background: #f4f5f7; border-left: 4px solid var(--accent); padding: 0.6rem 0.9rem; }
-figure { margin: 0; } figcaption { color: var(--muted); font-size: 12px; margin-top: 0.2rem; }
-img.plot { max-width: 100%; height: auto; }
 .controls { display: flex; flex-wrap: wrap; gap: 0.5rem; align-items: center; margin: 0.4rem 0 0.8rem; }
 .controls button { border: 1px solid var(--line); background: #fff; padding: 0.15rem 0.55rem; border-radius: 3px;
   cursor: pointer; } .controls button[aria-pressed="true"] { background: var(--accent); color: #fff; }
@@ -69,49 +48,12 @@ img.plot { max-width: 100%; height: auto; }
 .gallery figure { cursor: pointer; border: 1px solid var(--line); padding: 0.3rem; border-radius: 3px; }
 .gallery figure.picked { border-color: var(--accent); box-shadow: 0 0 0 2px #c9d8f5; }
 .gallery img { width: 100%; height: auto; display: block; margin-bottom: 0.2rem; }
-ul.notes li { margin-bottom: 0.35rem; } code { font-size: 0.92em; background: #f0f1f3; padding: 0 0.2em; }
-footer { margin-top: 2.5rem; color: var(--muted); font-size: 12px; }
 """
 
+#: The image viewer (row, zoom), after html_page.SORT_JS.
 _JS = """
 (function () {
   "use strict";
-  function value(cell, numeric) {
-    var v = cell.getAttribute("data-v");
-    if (v === null) { v = cell.textContent; }
-    if (!numeric) { return v.toLowerCase(); }
-    return v === "" ? NaN : Number(v);
-  }
-  function sortBy(table, index, th) {
-    var asc = th.getAttribute("aria-sort") !== "ascending";
-    var numeric = th.getAttribute("data-type") === "num";
-    Array.prototype.forEach.call(table.tHead.rows[0].cells, function (h) { h.removeAttribute("aria-sort"); });
-    th.setAttribute("aria-sort", asc ? "ascending" : "descending");
-    var body = table.tBodies[0];
-    var rows = Array.prototype.slice.call(body.rows);
-    rows.forEach(function (r, i) { r.setAttribute("data-pos", String(i)); });
-    rows.sort(function (a, b) {
-      var x = value(a.cells[index], numeric), y = value(b.cells[index], numeric);
-      var nx = numeric && isNaN(x), ny = numeric && isNaN(y);
-      var pos = a.getAttribute("data-pos") - b.getAttribute("data-pos");
-      var c;
-      if (nx || ny) { c = nx && ny ? 0 : (nx ? 1 : -1); return c || pos; }  // no value: last either way
-      c = x < y ? -1 : (x > y ? 1 : 0);
-      return (asc ? c : -c) || pos;
-    });
-    rows.forEach(function (r) { body.appendChild(r); });
-  }
-  Array.prototype.forEach.call(document.querySelectorAll("table.sortable"), function (table) {
-    Array.prototype.forEach.call(table.tHead.rows[0].cells, function (th, i) {
-      th.tabIndex = 0;
-      th.title = "sort by " + th.textContent;
-      th.addEventListener("click", function () { sortBy(table, i, th); });
-      th.addEventListener("keydown", function (e) {
-        if (e.key === "Enter" || e.key === " ") { e.preventDefault(); sortBy(table, i, th); }
-      });
-    });
-  });
-
   var stage = document.getElementById("stage");
   if (!stage) { return; }
   var pick = document.getElementById("pick");
@@ -171,10 +113,6 @@ _JS = """
 """
 
 
-def _e(x) -> str:
-    return html.escape(str(x), quote=True)
-
-
 def md_inline(text: str) -> str:
     """One line of the reports' markdown as HTML: ``code``, **bold**, *emphasis*; everything else escaped."""
     out = []
@@ -213,18 +151,8 @@ def md_lines(lines) -> str:
     return "\n".join(out)
 
 
-def _num(x) -> str:
-    """A cell's sort key: the number as JS reads it (``""`` for none or NaN)."""
-    if x is None or (isinstance(x, float) and math.isnan(x)):
-        return ""
-    if isinstance(x, float) and math.isinf(x):
-        return "Infinity" if x > 0 else "-Infinity"
-    return repr(float(x))
-
-
 def _td(x, digits: int = 5, cls: str = "", extra: str = "") -> str:
-    c = f' class="{cls}"' if cls else ""
-    return f'<td{c} data-v="{_num(x)}">{_e(fmt(x, digits))}{extra}</td>'
+    return td(x, fmt(x, digits), cls, extra)
 
 
 class _Images:
@@ -244,8 +172,7 @@ class _Images:
         if not self.embed:
             return _e(name)
         if name not in self._cache:
-            data = base64.b64encode(self.files[name].read_bytes()).decode("ascii")
-            self._cache[name] = f"data:image/png;base64,{data}"
+            self._cache[name] = png_data_uri(self.files[name].read_bytes())
         return self._cache[name]
 
 
@@ -414,19 +341,7 @@ def write_page(path: Path, rows: list[Row], meta: dict, suite, *, heat_maps: lis
                                       f"{EMBED_LIMIT >> 20} MiB, so not embedded).")
     sweeps = (f'<h2 id="sweeps">Sweeps</h2>{_sweeps(suite.sweeps, images)}' if suite.sweeps else "")
     data = json.dumps({"rows": len(rows), "embedded": images.embed})
-    page = f"""<!DOCTYPE html>
-<html lang="en">
-<head>
-<meta charset="utf-8">
-<meta name="viewport" content="width=device-width, initial-scale=1">
-<meta http-equiv="Content-Security-Policy"
- content="default-src 'none'; img-src data: 'self'; style-src 'unsafe-inline'; script-src 'unsafe-inline'">
-<link rel="icon" href="data:,">
-<title>{_e(title)}</title>
-<style>{_CSS}</style>
-</head>
-<body>
-<header>
+    body = f"""<header>
 <h1>{_e(title)}</h1>
 <p class="sub">{W} x {H} pixels, {len(rows)} rows against {len(meta.get('truths', [])) or 1} truth(s);
 files beside this page: results.json, results.md, results_meta.json, the PNGs.{linked}</p>
@@ -454,11 +369,8 @@ under it is not measured.</p>
 <section id="notes"><h2>Notes</h2>{notes}</section>
 </main>
 <footer>fourtex {_e((meta.get('machine', {}).get('versions') or {}).get('fourtex') or '')} compare report.</footer>
-<script type="application/json" id="page-data">{data}</script>
-<script>{_JS}</script>
-</body>
-</html>
 """
+    page = document(title, body, css=_CSS, script=_JS, data=data)
     with atomic_path(path) as tmp:
         tmp.write_text(page, encoding="utf-8")
     return path

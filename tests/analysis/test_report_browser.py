@@ -5,19 +5,16 @@ Skipped with the reason when Chromium or the playwright package is missing; with
 at small sizes so the whole module takes well under a minute.
 """
 
-import io
 import json
 
-import numpy as np
 import pytest
 from click.testing import CliRunner
-from PIL import Image
 
 import fourtex.analysis.report_page as page_mod
 from fourtex.analysis.bump_compare import compare_bump_scene, write_bump_report
 from fourtex.cli.compare import compare
 from fourtex.preview.scene import load_scene
-from helpers import CHROMIUM_ARGS, SAMPLES, chromium_or_skip
+from helpers import SAMPLES, BrowserPage, browser_or_skip, screenshot_is_varied
 
 SCENES = SAMPLES / "scenes"
 #: suite -> (scene, size): the smallest runs that still have rows, ties and sweeps.
@@ -26,11 +23,7 @@ RUNS = {"texture": ("slope.toml", "16x12"), "bump": ("bump_grid.toml", "12x12"),
 
 @pytest.fixture(scope="module")
 def browser():
-    sync_playwright, path = chromium_or_skip()
-    with sync_playwright() as p:
-        b = p.chromium.launch(executable_path=path, args=CHROMIUM_ARGS)
-        yield b
-        b.close()
+    yield from browser_or_skip()
 
 
 def _run(out, scene, size, *extra):
@@ -52,48 +45,10 @@ def report(request, tmp_path_factory):
     return request.param, out
 
 
-class Page:
-    """A page opened in a fresh browser context, with its console errors and every request it made."""
-
-    def __init__(self, browser, path):
-        self.context = browser.new_context(viewport={"width": 1280, "height": 900})
-        self.page = self.context.new_page()
-        self.errors, self.requests, self.blocked = [], [], []
-        self.page.on("console", lambda m: self.errors.append(m.text) if m.type == "error" else None)
-        self.page.on("pageerror", lambda e: self.errors.append(str(e)))
-        self.page.on("request", lambda r: self.requests.append(r.url))
-        self.page.route("**/*", self._route)
-        self.page.goto(path.as_uri(), wait_until="load")
-
-    def _route(self, route):
-        url = route.request.url
-        if url.startswith(("file:", "data:")):
-            route.continue_()
-        else:  # anything else would be the network
-            self.blocked.append(url)
-            route.abort()
-
-    def images(self):
-        """``[(id or alt, naturalWidth)]`` of every image, once each has decoded (or failed to)."""
-        return self.page.evaluate("""async () => {
-            const imgs = Array.from(document.images);
-            await Promise.all(imgs.map(i => i.decode().catch(() => null)));
-            return imgs.map(i => [i.id || i.alt, i.naturalWidth]);
-        }""")
-
-    def column(self, index):
-        return self.page.eval_on_selector_all(
-            "#rows tbody tr",
-            f"rows => rows.map(r => r.cells[{index}].getAttribute('data-v') ?? r.cells[{index}].textContent)")
-
-    def close(self):
-        self.context.close()
-
-
 @pytest.fixture
 def opened(browser, report):
     suite, out = report
-    page = Page(browser, out / "report.html")
+    page = BrowserPage(browser, out / "report.html")
     yield suite, out, page
     page.close()
 
@@ -109,9 +64,7 @@ def test_the_page_loads_clean_and_offline(opened):
     assert page.page.locator("#rows tbody tr").count() == len(rows)
     assert page.column(1) == [r["label"] for r in rows]
     assert page.page.evaluate("document.documentElement.scrollHeight") > 2000  # every section is laid out
-    shot = np.asarray(Image.open(io.BytesIO(page.page.screenshot())).convert("RGB")).astype(np.int64)
-    colours = np.unique((shot[..., 0] << 16) | (shot[..., 1] << 8) | shot[..., 2])
-    assert shot.std() > 20 and len(colours) > 200, "blank or uniform screenshot"
+    assert screenshot_is_varied(page.page), "blank or uniform screenshot"
 
 
 def test_clicking_a_heading_sorts_the_rows(opened):
@@ -150,7 +103,7 @@ def test_the_viewer_zooms_and_follows_the_chosen_row(opened):
 def test_a_page_linking_its_images_loads_them_from_beside_it(browser, tmp_path, monkeypatch):
     monkeypatch.setattr(page_mod, "EMBED_LIMIT", 0)
     out = _run(tmp_path / "out", "slope.toml", "8x8", "--rows", "ewa")
-    page = Page(browser, out / "report.html")
+    page = BrowserPage(browser, out / "report.html")
     try:
         images = page.images()
         assert images and all(w > 0 for _, w in images)
