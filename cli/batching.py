@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import os
 import sys
+from pathlib import Path
 
 import click
 from tqdm import tqdm
@@ -19,7 +20,7 @@ from tqdm import tqdm
 from fourtex.batch.discover import discover, parse_shard, shard
 from fourtex.batch.engine import run_batch
 from fourtex.batch.executors import EXECUTORS, ExecutorUnavailable
-from fourtex.batch.report import interrupted_line, summary_line, write_report
+from fourtex.batch.report import interrupted_line, report_document, summary_line, write_report
 from fourtex.cli.common import check_report_path, fail, interactive
 from fourtex.core.errors import FourtexError, show_path
 
@@ -56,8 +57,9 @@ def batch_options(fn):
                      help="Process only shard I of N: a deterministic split of the inputs by output path "
                           "(for CI matrices; the union of 1/N..N/N is the whole batch)."),
         click.option("-q", "--quiet", is_flag=True, help="No progress bar and no summary line."),
-        click.option("--report", type=click.Path(dir_okay=False), default=None, metavar="FILE.json",
-                     help="Write a JSON report: one row per texture (status, reason, seconds, ...)."),
+        click.option("--report", type=click.Path(dir_okay=False), multiple=True, metavar="FILE.json|FILE.html",
+                     help="Write a report, by extension: .json one row per texture (status, reason, seconds, "
+                          "...); .html the same rows as one self-contained page with thumbnails. Repeatable."),
     ]
     for option in reversed(options):
         fn = option(fn)
@@ -68,8 +70,8 @@ def run_command(command: str, paths, out, *, suffix: str, job, plan, params: dic
                 keep_extension: bool, jobs, force: bool, quiet: bool, report, executor: str, scheduler,
                 shard_spec):
     """Discover, run, report and exit (never returns)."""
-    if report:
-        check_report_path(report)
+    for path in report:
+        check_report_path(path)
     if scheduler and executor != "dask":
         fail("--scheduler needs --executor dask", 2)
     try:
@@ -117,17 +119,23 @@ def run_command(command: str, paths, out, *, suffix: str, job, plan, params: dic
     sys.exit(1 if result.failed or report_error else 0)
 
 
-def _write_report(report, result, **fields) -> str | None:
-    """Write the report if asked; the reason it could not be written (disk full), or None."""
-    if not report:
-        return None
-    try:
-        write_report(report, result, **fields)
-    except FourtexError as e:
-        return f"{e}; the report was not written (the outputs were)"
-    except OSError as e:
-        return f"{show_path(report)}: cannot write the report ({e.strerror or e}); the outputs were written"
-    return None
+def _write_report(reports, result, **fields) -> str | None:
+    """Write each report asked for (JSON or, for ``*.html``, the page); why one could not be written, or None."""
+    errors = []
+    for path in reports:
+        try:
+            if Path(path).suffix.lower() == ".html":
+                import importlib  # deferred: fourtex.analysis loads the compare suites; only a page needs them
+
+                write_batch_page = importlib.import_module("fourtex.analysis.batch_page").write_batch_page
+                write_batch_page(path, report_document(result, **fields))
+            else:
+                write_report(path, result, **fields)
+        except FourtexError as e:
+            errors.append(f"{e}; the report was not written (the outputs were)")
+        except OSError as e:
+            errors.append(f"{show_path(path)}: cannot write the report ({e.strerror or e}); the outputs were written")
+    return "\n".join(errors) or None
 
 
 def _private_stderr():

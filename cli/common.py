@@ -381,6 +381,6 @@ def check_extension(path, allowed, option: str) -> None:
 
 
 def check_report_path(path) -> None:
-    """A ``--report`` path must be ``*.json``, a file (not a folder), and writable: checked before any work."""
-    check_extension(path, (".json",), "'--report'")
+    """A ``--report`` path must be ``*.json`` or ``*.html``, a file (not a folder), and writable: checked before any work."""
+    check_extension(path, (".json", ".html"), "'--report'")
     check_output_file(path, "'--report'")

@@ -1,12 +1,10 @@
-"""Where a compare report was measured: cores, load, platform, package versions and the GL renderer."""
+"""Where a report was measured: cores, load, platform, package versions and (compare reports) the GL renderer."""
 
 from __future__ import annotations
 
 import os
 import platform
 from importlib import metadata
-
-import fourtex.sampling.filters as F
 
 __all__ = ["VERSIONED", "gl_status", "machine_info"]
 
@@ -23,6 +21,10 @@ def gl_status() -> tuple[str | None, str]:
     is not imported here; its ``device()`` says which renderer runs it, or raises.
     """
     if "status" not in _STATUS:
+        import importlib  # deferred: the filters load numba (2.7 s); a batch page's machine facts need none
+
+        F = importlib.import_module("fourtex.sampling.filters")
+
         try:
             _STATUS["status"] = (str(F.get_filter("gl-fourier").device()), "")
         except (ValueError, RuntimeError) as e:  # extra missing / no context
@@ -30,8 +32,12 @@ def gl_status() -> tuple[str | None, str]:
     return _STATUS["status"]
 
 
-def machine_info() -> dict:
-    """Cores (all, usable), load averages (1, 5, 15 min, now), platform, Python, package versions, GL renderer."""
+def machine_info(*, gl: bool = True) -> dict:
+    """Cores (all, usable), load averages (1, 5, 15 min, now), platform, Python, package versions, GL renderer.
+
+    ``gl=False`` leaves the GL renderer out (no context is probed): the batch report page,
+    whose work never touches the GPU.
+    """
     try:
         usable = len(os.sched_getaffinity(0))
     except (AttributeError, OSError):  # not on Linux
@@ -46,7 +52,10 @@ def machine_info() -> dict:
             versions[name] = metadata.version(name)
         except metadata.PackageNotFoundError:
             versions[name] = None
-    renderer, reason = gl_status()
-    return {"cpus": os.cpu_count(), "python": platform.python_version(), "usable_cpus": usable,
+    info = {"cpus": os.cpu_count(), "python": platform.python_version(), "usable_cpus": usable,
             "load_average": load, "platform": platform.platform(), "processor": platform.machine(),
-            "versions": versions, "gl_renderer": renderer, **({"gl_unavailable": reason} if renderer is None else {})}
+            "versions": versions}
+    if gl:
+        renderer, reason = gl_status()
+        info.update({"gl_renderer": renderer, **({"gl_unavailable": reason} if renderer is None else {})})
+    return info

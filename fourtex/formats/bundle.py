@@ -315,11 +315,13 @@ def _level_specs(inp) -> list:
     return specs
 
 
-def _read_levels(path: Path, sizes: list, nch: int) -> list:
+def _read_levels(path: Path, sizes: list, nch: int, wanted=None) -> list:
+    """Every level of ``mip.exr`` (or only those in ``wanted``, in that order), after checking its specs."""
     with _open_exr(path) as inp:
         validate_mip_levels(_level_specs(inp), sizes, nch, str(path))
         levels = []
-        for level, (w, h) in enumerate(sizes):
+        for level in range(len(sizes)) if wanted is None else wanted:
+            w, h = sizes[level]
             px = inp.read_image(0, level, 0, nch, "float") if inp.seek_subimage(0, level) else None
             if px is None:
                 raise FormatError(f"unreadable MIP level {level} ({oiio_error(inp)})", str(path))
@@ -388,3 +390,40 @@ def load_bundle(path, *, verify: bool = True) -> Bundle:
                              str(path / files["freqsets"]))
     sbm = files.get("normals")
     return Bundle(path, manifest, levels, sets, params, sbm_path=(path / sbm) if sbm else None)
+
+
+def read_mip_levels(path, wanted) -> tuple:
+    """A bundle's manifest and some levels of its harsh pyramid, as float64 ``(H, W, C)``, without reading the rest.
+
+    The bundle is checked as :func:`load_bundle` checks it, but for the SHA-256 of its
+    files (their sizes are checked): for previews of many bundles (the batch report page),
+    where hashing every file would cost more than the preview.
+
+    Parameters
+    ----------
+    path : str or Path
+        The ``.ftex`` folder.
+    wanted : callable
+        Given the level sizes ``[(width, height), ...]`` (level 0 first), the level
+        numbers to read, each in ``0..levels - 1``.
+
+    Returns
+    -------
+    (dict, list of ndarray)
+        The validated manifest, and the levels in the order ``wanted`` gave.
+
+    Raises
+    ------
+    FormatError
+        As :func:`load_bundle`.
+    ValueError
+        A level the bundle does not have.
+    """
+    path = Path(path)
+    check = check_bundle(path, hashes=False)
+    check.raise_first()
+    manifest, (_, sizes, _, _) = check.header, check.layout
+    levels = [int(level) for level in wanted(list(sizes))]
+    if any(not 0 <= level < len(sizes) for level in levels):
+        raise ValueError(f"levels {levels} are not all in 0..{len(sizes) - 1}")
+    return manifest, _read_levels(path / manifest["files"]["mip"], sizes, manifest["channels"], levels)
