@@ -17,10 +17,10 @@ from pathlib import Path
 import click
 from tqdm import tqdm
 
-from fourtex.batch.discover import discover, parse_shard, shard
+from fourtex.batch.discover import find_inputs, parse_shard, shard
 from fourtex.batch.engine import run_batch
 from fourtex.batch.executors import EXECUTORS, ExecutorUnavailable
-from fourtex.batch.report import interrupted_line, report_document, summary_line, write_report
+from fourtex.batch.report import ignored_text, interrupted_line, report_document, summary_line, write_report
 from fourtex.cli.common import check_report_path, fail, interactive
 from fourtex.core.errors import FourtexError, show_path
 
@@ -75,11 +75,13 @@ def run_command(command: str, paths, out, *, suffix: str, job, plan, params: dic
     if scheduler and executor != "dask":
         fail("--scheduler needs --executor dask", 2)
     try:
-        tasks = discover(paths, out, suffix=suffix, keep_extension=keep_extension, normal_globs=normal_globs)
+        found = find_inputs(paths, out, suffix=suffix, keep_extension=keep_extension, normal_globs=normal_globs)
     except FourtexError as e:
         fail(str(e), 2)
+    tasks = found.tasks
     if not tasks:
-        fail("no images found in " + ", ".join(map(str, paths)), 2)
+        why = f" (ignored: {ignored_text(found.ignored)})" if found.ignored else ""
+        fail("no images found in " + ", ".join(map(str, paths)) + why, 2)
     if shard_spec:
         tasks = shard(tasks, *shard_spec)
     err = _private_stderr()
@@ -106,11 +108,12 @@ def run_command(command: str, paths, out, *, suffix: str, job, plan, params: dic
         fail(str(e), 1)
     finally:
         bar.close()
-    report_error = _write_report(report, result, params=params, output=out, executor=executor, shard=shard_spec)
+    report_error = _write_report(report, result, params=params, output=out, executor=executor, shard=shard_spec,
+                                 ignored=found.ignored)
     if result.interrupted:
         click.echo(f"{command}: {interrupted_line(result)}", file=err)
     if not quiet:
-        click.echo(summary_line(result, out, shard=shard_spec), file=err)
+        click.echo(summary_line(result, out, shard=shard_spec, ignored=found.ignored), file=err)
     if report_error:  # after the summary: the outputs are written, only the report is missing
         click.echo(f"error: {report_error}", file=err)
     err.flush()

@@ -51,7 +51,9 @@ from fourtex.core.params import DEFAULTS, MAX_ANGLES, SIGMA_RANGE, PreprocessPar
               help="auto: 8/16-bit files are sRGB, float files linear.")
 @click.option("--normal-maps", "normal_globs", multiple=True, metavar="GLOB",
               help="Treat matching files as normal maps (also *_normal.*, *_nrm.*, *_n.*): "
-                   "no colour decoding, plus an SBM file in the bundle.")
+                   "no colour decoding, plus an SBM file in the bundle. Matched ignoring case: a GLOB "
+                   "with a / against the path relative to the input folder, one without against the "
+                   "file name (docs/batch.md).")
 @click.option("--vectors", default="auto", show_default=True,
               help="SBM exemplars per texel for normal maps: 'auto' (level + 1) or an integer.")
 @click.option("--compression", type=click.Choice(BUNDLE_COMPRESSIONS), default=DEFAULT_BUNDLE_COMPRESSION,

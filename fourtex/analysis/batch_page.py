@@ -220,6 +220,21 @@ def _summary(doc: dict, facts: list, stats_note: str) -> str:
             f'{table("Run", run)}{table("Machine", machine)}</div><p class="sub">{_e(stats_note)}</p>')
 
 
+def _ignored(doc: dict) -> str:
+    """What discovery ignored in the input folders, counted by why, and the first 200 paths."""
+    ignored = doc.get("ignored") or []
+    if not ignored:
+        return ""
+    counts: dict = {}
+    for item in ignored:
+        counts[item["reason"]] = counts.get(item["reason"], 0) + 1
+    items = "".join(f"<li><code>{_e(show_path(x['path']))}</code>: {_e(x['reason'])}</li>" for x in ignored[:200])
+    more = f"<p>… and {len(ignored) - 200} more (the JSON report lists them all).</p>" if len(ignored) > 200 else ""
+    head = ", ".join(f"{n} {why}" for why, n in sorted(counts.items(), key=lambda kv: (-kv[1], kv[0])))
+    return (f'<section id="ignored"><h2>Ignored in the input folders</h2><p>{_e(head)}</p>'
+            f'<details><summary>the paths</summary><ul class="notes">{items}</ul>{more}</details></section>')
+
+
 def _failures(rows: list) -> str:
     bad = [(i, r) for i, r in enumerate(rows) if r["status"] in ("failed", "interrupted")]
     if not bad:
@@ -300,6 +315,7 @@ def write_batch_page(path, doc: dict) -> PageStats:
 <main>
 <section id="summary"><h2>Summary</h2>{_summary(doc, facts, note)}</section>
 <section id="failures"><h2>Failures</h2>{_failures(rows)}</section>
+{_ignored(doc)}
 <section id="textures"><h2>Textures</h2>
 <p class="sub">Failures first. Click a heading to sort (again to reverse; # restores the run's order). Seconds per
 stage are wall seconds in the worker; bytes are on disk, with how each part stores its numbers; × is memory

@@ -3,11 +3,18 @@
 One rule for every batch command (``fourtex preprocess`` writes ``<stem>.ftex`` bundles,
 ``fourtex sbm`` ``<stem>.sbm`` files):
 
-- a folder is searched recursively for files whose extension, in any case, is an image
-  extension (:data:`fourtex.core.constants.IMAGE_EXTENSIONS`); hidden files and folders
-  and the inside of bundles are skipped. A file found under a folder lands at
+- an input is a file whose extension, in any case, is an image extension
+  (:data:`fourtex.core.constants.IMAGE_EXTENSIONS`), named directly or found in a folder
+  (one rule: a file named directly with another extension is refused, a file in a folder
+  with another extension is ignored and counted in :attr:`Discovery.ignored` with why).
+  Folders are searched recursively; hidden files and folders and the inside of bundles
+  are ignored too. A file found under a folder lands at
   ``OUT/<path relative to that folder>/<stem><suffix>``, a file named directly at
   ``OUT/<stem><suffix>``; the same file reached twice counts once.
+- ``--normal-maps GLOB`` patterns are matched, ignoring case, against the input's path
+  relative to its input root (the folder given, or for a file named directly its name):
+  a pattern with a ``/`` against the whole relative path (POSIX separators), one without
+  against the file name; ``*`` and ``?`` as :mod:`fnmatch` (``*`` also crosses ``/``).
 - every output path is computed before any work, and two inputs that map to one output
   -- compared ignoring case, as macOS and Windows file systems do, so ``tex.png`` and
   ``tex.PNG`` collide -- fail the whole run up front (:class:`CollisionError`), unless
@@ -76,8 +83,30 @@ class CollisionError(FourtexError):
         super().__init__(head + "\n  " + "\n  ".join(lines[:20]) + ("\n  ..." if n > 20 else ""))
 
 
+@dataclass(frozen=True)
+class Discovery:
+    """What discovery found: the tasks, and the files in the input folders it ignored.
+
+    Attributes
+    ----------
+    tasks : list of Task
+    ignored : tuple of (str, str)
+        ``(path, why)`` per file or folder ignored under an input folder: ``"not an image
+        extension"``, ``"hidden"``, ``"a bundle"`` (a folder not entered).
+    """
+
+    tasks: list
+    ignored: tuple = ()
+
+
 def discover(paths, out_dir, *, suffix: str = ".ftex", keep_extension: bool = False,
              normal_globs=()) -> list[Task]:
+    """The tasks of :func:`find_inputs` (the same arguments): what the batch processes."""
+    return find_inputs(paths, out_dir, suffix=suffix, keep_extension=keep_extension, normal_globs=normal_globs).tasks
+
+
+def find_inputs(paths, out_dir, *, suffix: str = ".ftex", keep_extension: bool = False,
+                normal_globs=()) -> Discovery:
     """Expand files and folders into tasks (see the module docstring for the rules).
 
     Parameters
@@ -93,21 +122,31 @@ def discover(paths, out_dir, *, suffix: str = ".ftex", keep_extension: bool = Fa
     normal_globs : sequence of str
         Extra patterns of normal-map file names.
 
+    Returns
+    -------
+    Discovery
+
     Raises
     ------
     FourtexError
-        A path that does not exist.
+        A path that does not exist, or a file named directly whose extension is not an
+        image extension.
     CollisionError
         Two inputs map to one output.
     """
     out_dir = Path(out_dir)
-    tasks, seen = [], set()
+    tasks, seen, ignored = [], set(), []
     claimed: dict[str, list[Task]] = {}
     for p in paths:
         p = Path(p)
         if p.is_dir():
-            pairs = [(f, f.relative_to(p)) for f in _images_under(p)]
+            found, skipped = _images_under(p)
+            pairs = [(f, f.relative_to(p)) for f in found]
+            ignored += skipped
         elif p.exists():
+            if not is_image_name(p.name):
+                raise FourtexError(f"not an image file: {p.suffix or 'no extension'!r} is not one of the "
+                                   f"extensions fourtex reads ({', '.join(IMAGE_EXTENSIONS)})", str(p))
             pairs = [(p, Path(p.name))]
         else:
             raise FourtexError("no such file or folder", str(p))
@@ -118,30 +157,53 @@ def discover(paths, out_dir, *, suffix: str = ".ftex", keep_extension: bool = Fa
             seen.add(real)
             name = (rel.name if keep_extension else rel.stem) + suffix
             key = (rel.parent / name).as_posix()
-            task = Task(str(f), str(out_dir / rel.parent / name), is_normal_map(f, normal_globs), key)
+            task = Task(str(f), str(out_dir / rel.parent / name), is_normal_map(rel, normal_globs), key)
             tasks.append(task)
             claimed.setdefault(key.casefold(), []).append(task)
     collisions = {group[0].output: [t.source for t in group] for group in claimed.values() if len(group) > 1}
     if collisions:
         raise CollisionError(collisions, keep_extension=keep_extension)
-    return tasks
+    return Discovery(tasks, tuple(ignored))
 
 
-def _images_under(folder: Path) -> list[Path]:
-    found = []
+def is_image_name(name: str) -> bool:
+    """Whether a file name has an image extension (in any case): the one rule of what is an input."""
+    return Path(name).suffix.lower() in IMAGE_EXTENSIONS
+
+
+def _images_under(folder: Path) -> tuple[list[Path], list]:
+    """The inputs under ``folder`` (sorted), and ``(path, why)`` of what it ignored."""
+    found, ignored = [], []
     for root, dirs, files in walk(folder):  # iterative: a tree of any depth (issue 23)
         # hidden folders (temporaries among them) and bundles are never inputs
-        dirs[:] = sorted(d for d in dirs if not d.startswith(".") and not d.lower().endswith(".ftex"))
-        found.extend(Path(root, f) for f in sorted(files)
-                     if not f.startswith(".") and Path(f).suffix.lower() in IMAGE_EXTENSIONS)
-    return sorted(found)
+        keep = []
+        for d in sorted(dirs):
+            why = "hidden" if d.startswith(".") else "a bundle" if d.lower().endswith(".ftex") else None
+            if why:
+                ignored.append((str(Path(root, d)), why))
+            else:
+                keep.append(d)
+        dirs[:] = keep
+        for f in sorted(files):
+            why = "hidden" if f.startswith(".") else None if is_image_name(f) else "not an image extension"
+            if why:
+                ignored.append((str(Path(root, f)), why))
+            else:
+                found.append(Path(root, f))
+    return sorted(found), ignored
 
 
-def is_normal_map(path, extra_globs=()) -> bool:
-    """Whether a file name marks a normal map (``*_normal.*``, ``*_nrm.*``, ``*_n.*`` or ``extra_globs``)."""
-    name = Path(path).name.lower()
-    return any(fnmatch.fnmatch(name, g) for g in NORMAL_MAP_PATTERNS) or any(
-        fnmatch.fnmatch(str(path), g) or fnmatch.fnmatch(Path(path).name, g) for g in extra_globs)
+def is_normal_map(rel_path, extra_globs=()) -> bool:
+    """Whether an input is a normal map: its name matches ``*_normal.*``, ``*_nrm.*``, ``*_n.*`` or a glob.
+
+    ``rel_path`` is the input's path relative to its input root; ``extra_globs`` match as
+    the module docstring says (ignoring case; with a ``/`` against the whole relative path,
+    without against the name).
+    """
+    rel = Path(rel_path).as_posix().casefold()
+    name = rel.rsplit("/", 1)[-1]
+    return any(fnmatch.fnmatchcase(name, g) for g in NORMAL_MAP_PATTERNS) or any(
+        fnmatch.fnmatchcase(rel if "/" in g else name, g.casefold()) for g in extra_globs)
 
 
 def parse_shard(text: str) -> tuple[int, int]:

@@ -124,7 +124,8 @@ def warnings_into(row_warnings: list, source: str, limit: int = 5):
                 except ValueError:  # someone reset the filters meanwhile
                     pass
         for message in caught:
-            text = f"{show_path(source)}: {message}"
+            named = message.startswith(f"{show_path(source)}: ")  # a warning that names the file already
+            text = message if named else f"{show_path(source)}: {message}"
             if text not in row_warnings and len(row_warnings) < limit:
                 row_warnings.append(text)
 

@@ -5,11 +5,12 @@ Report (docs/batch.md)::
     {"format": "fourtex-batch-report", "version": 1, "command": "preprocess",
      "fourtex_version": "0.2.0", "executor": "local", "shard": [2, 4] | null,
      "output": "out", "params": {...}, "summary": {"ok": 3, "rebuilt": 0, "skipped": 1,
-     "failed": 0, "interrupted": 0}, "seconds": 4.2, "textures": [row, ...]}
+     "failed": 0, "interrupted": 0}, "seconds": 4.2, "textures": [row, ...],
+     "ignored": [{"path": "in/notes.txt", "reason": "not an image extension"}, ...]}
 
 Summary line (stderr, every run unless ``-q``)::
 
-    preprocess: 3 ok, 0 rebuilt, 1 skipped, 0 failed in 4.2 s -> out
+    preprocess: 3 ok, 0 rebuilt, 1 skipped, 0 failed in 4.2 s -> out; ignored in the input folders: 1 not an image extension
 """
 
 from __future__ import annotations
@@ -31,23 +32,31 @@ def summary(rows: list[dict]) -> dict:
 
 
 def report_document(result: BatchResult, *, params: dict, output, executor: str = "local",
-                    shard: tuple[int, int] | None = None) -> dict:
-    """The report as a JSON-ready dict (see the module docstring)."""
+                    shard: tuple[int, int] | None = None, ignored=()) -> dict:
+    """The report as a JSON-ready dict (see the module docstring); ``ignored``: ``(path, why)`` pairs."""
     return {"format": REPORT_FORMAT, "version": REPORT_VERSION, "command": result.command,
             "fourtex_version": __version__, "executor": executor, "shard": list(shard) if shard else None,
             "output": str(output), "params": params, "summary": summary(result.rows),
-            "seconds": result.seconds, "textures": result.rows}
+            "seconds": result.seconds, "textures": result.rows,
+            "ignored": [{"path": p, "reason": why} for p, why in ignored]}
 
 
-def write_report(path, result: BatchResult, *, params: dict, output, executor: str = "local",
-                 shard: tuple[int, int] | None = None) -> None:
-    """Write the batch report (JSON) atomically."""
-    doc = report_document(result, params=params, output=output, executor=executor, shard=shard)
-    atomic_write(path, json.dumps(doc, indent=1, default=str) + "\n")
+def write_report(path, result: BatchResult, **fields) -> None:
+    """Write the batch report (JSON) atomically; ``fields`` as :func:`report_document`."""
+    atomic_write(path, json.dumps(report_document(result, **fields), indent=1, default=str) + "\n")
 
 
-def summary_line(result: BatchResult, output, *, shard: tuple[int, int] | None = None) -> str:
-    """``preprocess: 3 ok, 0 rebuilt, 1 skipped, 0 failed in 4.2 s -> out`` (plus shard and interruptions)."""
+def ignored_text(ignored) -> str:
+    """``"2 not an image extension, 1 hidden"``: ``(path, why)`` pairs counted by why, most common first."""
+    counts: dict = {}
+    for _, why in ignored:
+        counts[why] = counts.get(why, 0) + 1
+    return ", ".join(f"{n} {why}" for why, n in sorted(counts.items(), key=lambda kv: (-kv[1], kv[0])))
+
+
+def summary_line(result: BatchResult, output, *, shard: tuple[int, int] | None = None, ignored=()) -> str:
+    """``preprocess: 3 ok, 0 rebuilt, 1 skipped, 0 failed in 4.2 s -> out`` (plus shard, interruptions and
+    what discovery ignored in the input folders)."""
     c = summary(result.rows)
     text = (f"{result.command}: {c['ok']} ok, {c['rebuilt']} rebuilt, {c['skipped']} skipped, "
             f"{c['failed']} failed")
@@ -56,6 +65,8 @@ def summary_line(result: BatchResult, output, *, shard: tuple[int, int] | None =
     text += f" in {result.seconds:.2f} s -> {show_path(output)}"
     if shard:
         text += f" (shard {shard[0]}/{shard[1]})"
+    if ignored:
+        text += f"; ignored in the input folders: {ignored_text(ignored)}"
     return text
 
 

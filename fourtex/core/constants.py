@@ -4,11 +4,18 @@ from __future__ import annotations
 
 import numpy as np
 
-#: File name extensions that batch commands pick up when given a folder (compared in
-#: lower case). Every one is a format OpenImageIO reads.
+#: What a batch input is: a file whose extension (compared in lower case) is one of these,
+#: whether it is named directly or found in a folder (one rule, issue 22). They are the
+#: extensions of the image formats OpenImageIO reads (its ``extension_list``), as a fixed
+#: list so that discovery is the same on every machine whatever plugins its build has (a
+#: listed file it cannot read fails, naming the file), less what is not a source texture:
+#: maketx's outputs (``.tx``, ``.env``, ``.sm``, ``.vsm``) and the generic ``.z``,
+#: ``.int``, ``.bw``, ``.pic``, ``.null``, ``.term``, ``.zfile``.
 IMAGE_EXTENSIONS = (
-    ".png", ".jpg", ".jpeg", ".tif", ".tiff", ".exr", ".hdr", ".tga", ".bmp",
-    ".psd", ".dpx", ".pnm", ".ppm", ".pgm", ".webp", ".jp2", ".sgi", ".rgb", ".iff",
+    ".png", ".jpg", ".jpeg", ".jpe", ".jif", ".jfif", ".jfi", ".tif", ".tiff", ".exr", ".sxr", ".mxr",
+    ".hdr", ".rgbe", ".tga", ".tpic", ".bmp", ".dib", ".gif", ".psd", ".pdd", ".psb", ".dpx", ".cin",
+    ".pnm", ".ppm", ".pgm", ".pbm", ".pfm", ".webp", ".jp2", ".j2k", ".j2c", ".jph", ".jxl", ".sgi",
+    ".rgb", ".rgba", ".iff", ".dds", ".ico", ".fits", ".rla", ".heic", ".heif", ".avif",
 )
 
 #: How the stored values of an image are read: ``auto`` = 8/16-bit integer files are

@@ -24,6 +24,7 @@ file-size limit gives an error and no file, never a truncated image reported as 
 from __future__ import annotations
 
 import re
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -31,7 +32,7 @@ import numpy as np
 import OpenImageIO as oiio
 
 from fourtex.core.constants import COLORSPACES
-from fourtex.core.errors import FourtexError, show_bytes
+from fourtex.core.errors import FourtexError, show_bytes, show_path
 from fourtex.core.limits import MAX_PIXELS_ENV, default_max_pixels
 from fourtex.io.atomic import atomic_path
 from fourtex.io.colour import linear_to_srgb, srgb_to_linear
@@ -142,8 +143,13 @@ def read_image(path, *, colorspace: str = "auto", data: bool = False, nonfinite:
         try:
             raw, codes, kind = _read_pixels(inp, spec, path)
             unassociated = bool(spec.get_int_attribute("oiio:UnassociatedAlpha", 0))
+            subimages = _subimages(inp)
         finally:
             inp.close()
+    if subimages > 1:  # an animated GIF, a multi-page TIFF, a multi-part EXR: say which one is used
+        count = f"more than {MAX_SUBIMAGES_COUNTED}" if subimages > MAX_SUBIMAGES_COUNTED else str(subimages)
+        warnings.warn(f"{show_path(path)}: {count} subimages (frames, pages or parts); only the first is read",
+                      stacklevel=2)
     h, w, nch = spec.height, spec.width, spec.nchannels
     alpha_idx = spec.alpha_channel if 0 <= spec.alpha_channel < nch else -1
     names, fmt = channel_names(spec), str(spec.format)
@@ -163,6 +169,18 @@ def read_image(path, *, colorspace: str = "auto", data: bool = False, nonfinite:
         px = np.ascontiguousarray(px[:, :, order])
     return Image(px, path, space, nch - 1 if alpha_idx >= 0 else -1, alpha_state, fmt,
                  tuple(names[c] for c in order) if len(names) == nch else names, names, alpha_idx)
+
+
+#: Most subimages counted (seeking an animated GIF's frames decodes them); past it a warning says "more than".
+MAX_SUBIMAGES_COUNTED = 1024
+
+
+def _subimages(inp) -> int:
+    """How many subimages the open file has, or ``MAX_SUBIMAGES_COUNTED + 1`` for more than that."""
+    n = 1
+    while n <= MAX_SUBIMAGES_COUNTED and inp.seek_subimage(n, 0):
+        n += 1
+    return n
 
 
 def image_size(path, *, max_pixels: int | None = None) -> tuple[int, int, int]:

@@ -82,6 +82,7 @@ def make_batch(folder, rng):
     write_image(folder / "d_rgba.exr", rng.random((16, 16, 4)))
     (folder / "e_bad.png").write_bytes(b"not a png")
     write_image(folder / "a_tiny.png", rng.random((1, 1, 3)))
+    (folder / "notes.txt").write_text("not an input")
     return folder
 
 
@@ -131,6 +132,7 @@ def test_page_in_a_browser_clean_offline_failures_first_and_sortable(browser, ba
         text = page.page.inner_text("#summary")
         assert re.search(r"4\s+ok", text) and re.search(r"1\s+failed", text) and "cores" in text
         assert "e_bad.png: not a readable image" in page.page.inner_text("#failures")
+        assert "1 not an image extension" in page.page.inner_text("#ignored")
     finally:
         page.close()
 

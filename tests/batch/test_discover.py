@@ -7,7 +7,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from fourtex.batch.discover import CollisionError, Task, discover, parse_shard, shard, shard_of
+from fourtex.batch.discover import CollisionError, Task, discover, find_inputs, is_image_name, parse_shard, shard, shard_of
+from fourtex.core.constants import IMAGE_EXTENSIONS
 from fourtex.core.errors import FourtexError
 
 
@@ -101,3 +102,41 @@ def test_shard_of_is_the_documented_function_of_the_key():
     # a change would reshuffle every CI matrix's caches
     for k in ("brick.ftex", "sub/gray.ftex", "a.sbm"):
         assert shard_of(k, 7) == int(hashlib.sha256(k.encode()).hexdigest()[:16], 16) % 7 + 1
+
+
+# ---------------------------------------------------------------- issue 22: one extension rule, ignored files
+
+
+def test_one_extension_rule_for_named_files_and_folders(tmp_path):
+    lib = tmp_path / "lib"
+    for rel in ["a.gif", "b.PNG", "c.dds", "d.tx", "notes.txt", ".DS_Store", ".cache/e.png", "old.ftex/mip.exr"]:
+        touch(lib / rel)
+    found = find_inputs([lib], tmp_path / "out")
+    assert [t.key for t in found.tasks] == ["a.ftex", "b.ftex", "c.ftex"]  # a .gif in a folder is an input
+    assert sorted((os.path.relpath(p, lib), why) for p, why in found.ignored) == [
+        (".DS_Store", "hidden"), (".cache", "hidden"), ("d.tx", "not an image extension"),
+        ("notes.txt", "not an image extension"), ("old.ftex", "a bundle")]
+    # named directly: the same rule (the .gif is processed, the .txt refused naming the file)
+    assert [t.key for t in discover([lib / "a.gif"], tmp_path / "out")] == ["a.ftex"]
+    with pytest.raises(FourtexError, match=r"notes\.txt: not an image file: '\.txt' is not one of the extensions"):
+        discover([lib / "notes.txt"], tmp_path / "out")
+    assert all(is_image_name("x" + ext.upper()) for ext in IMAGE_EXTENSIONS)
+
+
+@pytest.mark.parametrize("pattern, expect", [
+    ("*_nm.png", {"top_NM.png", "sub/deep/wall_nm.PNG"}),   # no '/': the name, at any depth, any case
+    ("sub/*", {"sub/plain.png", "sub/deep/wall_nm.PNG"}),    # with '/': the path relative to the root
+    ("SUB/DEEP/*.png", {"sub/deep/wall_nm.PNG"}),
+    ("lib/*", set()),                                        # the root's own name is not part of the path
+    ("plain.png", {"plain.png", "sub/plain.png"}),
+])
+def test_normal_map_globs_match_relative_to_the_input_root_ignoring_case(tmp_path, pattern, expect):
+    lib = tmp_path / "lib"
+    for rel in ["top_NM.png", "plain.png", "sub/plain.png", "sub/deep/wall_nm.PNG"]:
+        touch(lib / rel)
+    for spelled in (lib, os.path.relpath(lib), str(lib) + "/./"):  # however the root is typed
+        tasks = discover([spelled], tmp_path / "out", normal_globs=[pattern], keep_extension=True)
+        got = {os.path.relpath(t.source, spelled) for t in tasks if t.normal_map}
+        assert got == expect, (spelled, got)
+    named = discover([lib / "sub" / "deep" / "wall_nm.PNG"], tmp_path / "o2", normal_globs=["sub/*"])
+    assert not named[0].normal_map  # named directly: its root is its own folder, the path is its name

@@ -1,11 +1,13 @@
 """Issue 22's rough edges a new user hit: summary lines, -q, messages, report rows."""
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
 from click.testing import CliRunner
 
+from fourtex import load_bundle
 from fourtex.batch.discover import parse_shard
 from fourtex.cli.main import main
 from fourtex.core.errors import show_bytes
@@ -114,3 +116,57 @@ def test_sbm_report_rows_have_timings_per_stage(tmp_path):
     assert set(row["timings"]) == {"read", "learn", "write"}
     assert all(v > 0 for v in row["timings"].values())
     assert sum(row["timings"].values()) <= row["seconds"]
+
+
+def frames(rng, n, shape=(12, 10, 3)):
+    from PIL import Image
+
+    return [Image.fromarray((rng.random(shape) * 255).astype(np.uint8)) for _ in range(n)]
+
+
+def test_several_subimages_warn_naming_the_file_and_the_count(tmp_path, rng, monkeypatch):
+    src = tmp_path / "in"
+    src.mkdir()
+    f = frames(rng, 5)
+    f[0].save(src / "anim.gif", save_all=True, append_images=f[1:], duration=50)
+    f[0].save(src / "pages.tif", save_all=True, append_images=f[1:3])
+    f[0].save(src / "one.gif")
+    r = invoke("preprocess", src, "-o", tmp_path / "o", "--report", tmp_path / "r.json")
+    assert r.exit_code == 0, r.output
+    rows = {row["source"]: row for row in json.loads((tmp_path / "r.json").read_text())["textures"]}
+    assert rows[str(src / "anim.gif")]["warnings"] == [
+        f"{src / 'anim.gif'}: 5 subimages (frames, pages or parts); only the first is read"]
+    assert rows[str(src / "pages.tif")]["warnings"] == [
+        f"{src / 'pages.tif'}: 3 subimages (frames, pages or parts); only the first is read"]
+    assert rows[str(src / "one.gif")]["warnings"] == []
+    assert r.stderr.count("subimages (frames") == 2
+    first = np.asarray(f[0], dtype=np.float64) / 255  # the first frame is what was read
+    from fourtex.io.colour import srgb_to_linear
+    level0 = load_bundle(tmp_path / "o" / "anim.ftex").levels[0]
+    np.testing.assert_allclose(level0[..., :3], srgb_to_linear(first), atol=1e-3)  # GIF reads as RGBA
+    assert np.all(level0[..., 3] == 1.0)
+    import fourtex.io.images as images
+
+    monkeypatch.setattr(images, "MAX_SUBIMAGES_COUNTED", 3)
+    with pytest.warns(UserWarning, match=r"anim\.gif: more than 3 subimages"):
+        read_image(src / "anim.gif")
+
+
+def test_summary_and_report_count_what_the_folders_held_besides_images(tmp_path, rng):
+    src = tmp_path / "in"
+    (src / ".git").mkdir(parents=True)
+    write_image(src / "a.png", rng.random((8, 8, 3)))
+    for name in ("notes.txt", "b.tx", ".DS_Store"):
+        (src / name).write_text("x")
+    r = invoke("preprocess", src, "-o", tmp_path / "o", "--report", tmp_path / "r.json")
+    assert r.exit_code == 0, r.output
+    assert r.stderr.rstrip().endswith("; ignored in the input folders: 2 hidden, 2 not an image extension")
+    ignored = json.loads((tmp_path / "r.json").read_text())["ignored"]
+    assert sorted((Path(x["path"]).name, x["reason"]) for x in ignored) == [
+        (".DS_Store", "hidden"), (".git", "hidden"), ("b.tx", "not an image extension"),
+        ("notes.txt", "not an image extension")]
+    only_text = tmp_path / "text"
+    only_text.mkdir()
+    (only_text / "readme.md").write_text("x")
+    r = invoke("preprocess", only_text, "-o", tmp_path / "o2")
+    assert r.exit_code == 2 and "no images found in" in r.output and "(ignored: 1 not an image extension)" in r.output
