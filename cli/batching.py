@@ -18,6 +18,8 @@ import click
 from tqdm import tqdm
 
 from fourtex.batch.discover import find_inputs, parse_shard, shard
+from fourtex.batch.prune import find_orphans
+from fourtex.batch.prune import prune as remove_orphans
 from fourtex.batch.engine import run_batch
 from fourtex.batch.executors import EXECUTORS, ExecutorUnavailable
 from fourtex.batch.report import ignored_text, interrupted_line, report_document, summary_line, write_report
@@ -57,6 +59,10 @@ def batch_options(fn):
                      help="Process only shard I of N: a deterministic split of the inputs by output path "
                           "(for CI matrices; the union of 1/N..N/N is the whole batch)."),
         click.option("-q", "--quiet", is_flag=True, help="No progress bar and no summary line."),
+        click.option("--prune", is_flag=True,
+                     help="Remove fourtex outputs under OUT that none of this run's inputs maps to (a source "
+                          "deleted or renamed); without it the summary only counts them. With --shard, each "
+                          "shard prunes its own share (docs/batch.md)."),
         click.option("--report", type=click.Path(dir_okay=False), multiple=True, metavar="FILE.json|FILE.html",
                      help="Write a report, by extension: .json one row per texture (status, reason, seconds, "
                           "...); .html the same rows as one self-contained page with thumbnails. Repeatable."),
@@ -68,8 +74,12 @@ def batch_options(fn):
 
 def run_command(command: str, paths, out, *, suffix: str, job, plan, params: dict, normal_globs=(),
                 keep_extension: bool, jobs, force: bool, quiet: bool, report, executor: str, scheduler,
-                shard_spec):
-    """Discover, run, report and exit (never returns)."""
+                shard_spec, prune: bool = False):
+    """Discover, run, report and exit (never returns).
+
+    Over ten parameters on purpose: they are the batch options every command shares, passed
+    through from click unchanged; grouping them would only rename them.
+    """
     for path in report:
         check_report_path(path)
     if scheduler and executor != "dask":
@@ -79,6 +89,7 @@ def run_command(command: str, paths, out, *, suffix: str, job, plan, params: dic
     except FourtexError as e:
         fail(str(e), 2)
     tasks = found.tasks
+    outputs = [t.output for t in tasks]  # all of this run's inputs, before the shard split: not orphans
     if not tasks:
         why = f" (ignored: {ignored_text(found.ignored)})" if found.ignored else ""
         fail("no images found in " + ", ".join(map(str, paths)) + why, 2)
@@ -108,18 +119,30 @@ def run_command(command: str, paths, out, *, suffix: str, job, plan, params: dic
         fail(str(e), 1)
     finally:
         bar.close()
+    orphans, prune_error = _orphans(out, outputs, suffix=suffix, shard_spec=shard_spec,
+                                    prune=prune and not result.interrupted)
     report_error = _write_report(report, result, params=params, output=out, executor=executor, shard=shard_spec,
-                                 ignored=found.ignored)
+                                 ignored=found.ignored, orphans=orphans)
     if result.interrupted:
         click.echo(f"{command}: {interrupted_line(result)}", file=err)
     if not quiet:
-        click.echo(summary_line(result, out, shard=shard_spec, ignored=found.ignored), file=err)
-    if report_error:  # after the summary: the outputs are written, only the report is missing
-        click.echo(f"error: {report_error}", file=err)
+        click.echo(summary_line(result, out, shard=shard_spec, ignored=found.ignored, orphans=orphans), file=err)
+    for error in (prune_error, report_error):  # after the summary: the outputs are written
+        if error:
+            click.echo(f"error: {error}", file=err)
+    report_error = report_error or prune_error
     err.flush()
     if result.interrupted:
         sys.exit(EXIT_INTERRUPTED)
     sys.exit(1 if result.failed or report_error else 0)
+
+
+def _orphans(out, outputs, *, suffix: str, shard_spec, prune: bool) -> tuple[list, str | None]:
+    """The orphans under ``out`` as report entries (removed first with ``prune``), and why a removal failed."""
+    found = find_orphans(out, outputs, suffix=suffix, shard=shard_spec)
+    removed, failed = remove_orphans(found) if prune else ([], [])
+    error = "\n".join(f"{show_path(p)}: cannot prune ({why}); the outputs were written" for p, why in failed)
+    return [{"output": o, "pruned": o in set(removed)} for o in found], error or None
 
 
 def _write_report(reports, result, **fields) -> str | None:

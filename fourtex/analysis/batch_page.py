@@ -235,6 +235,21 @@ def _ignored(doc: dict) -> str:
             f'<details><summary>the paths</summary><ul class="notes">{items}</ul>{more}</details></section>')
 
 
+def _orphans(doc: dict) -> str:
+    """The outputs under OUT whose sources are not inputs: pruned, or what --prune would remove."""
+    orphans = doc.get("orphans") or []
+    if not orphans:
+        return ""
+    pruned = sum(1 for o in orphans if o["pruned"])
+    items = "".join(f"<li><code>{_e(show_path(o['output']))}</code>{' (pruned)' if o['pruned'] else ''}</li>"
+                    for o in orphans[:200])
+    more = f"<p>… and {len(orphans) - 200} more (the JSON report lists them all).</p>" if len(orphans) > 200 else ""
+    head = (f"{len(orphans)} outputs of sources that are not inputs of this run; {pruned} pruned"
+            + ("" if pruned == len(orphans) else "; --prune removes the others"))
+    return (f'<section id="orphans"><h2>Orphans</h2><p>{_e(head)}</p>'
+            f'<details><summary>the outputs</summary><ul class="notes">{items}</ul>{more}</details></section>')
+
+
 def _failures(rows: list) -> str:
     bad = [(i, r) for i, r in enumerate(rows) if r["status"] in ("failed", "interrupted")]
     if not bad:
@@ -316,6 +331,7 @@ def write_batch_page(path, doc: dict) -> PageStats:
 <section id="summary"><h2>Summary</h2>{_summary(doc, facts, note)}</section>
 <section id="failures"><h2>Failures</h2>{_failures(rows)}</section>
 {_ignored(doc)}
+{_orphans(doc)}
 <section id="textures"><h2>Textures</h2>
 <p class="sub">Failures first. Click a heading to sort (again to reverse; # restores the run's order). Seconds per
 stage are wall seconds in the worker; bytes are on disk, with how each part stores its numbers; × is memory

@@ -6,7 +6,8 @@ Report (docs/batch.md)::
      "fourtex_version": "0.2.0", "executor": "local", "shard": [2, 4] | null,
      "output": "out", "params": {...}, "summary": {"ok": 3, "rebuilt": 0, "skipped": 1,
      "failed": 0, "interrupted": 0}, "seconds": 4.2, "textures": [row, ...],
-     "ignored": [{"path": "in/notes.txt", "reason": "not an image extension"}, ...]}
+     "ignored": [{"path": "in/notes.txt", "reason": "not an image extension"}, ...],
+     "orphans": [{"output": "out/old.ftex", "pruned": false}, ...]}
 
 Summary line (stderr, every run unless ``-q``)::
 
@@ -32,13 +33,17 @@ def summary(rows: list[dict]) -> dict:
 
 
 def report_document(result: BatchResult, *, params: dict, output, executor: str = "local",
-                    shard: tuple[int, int] | None = None, ignored=()) -> dict:
-    """The report as a JSON-ready dict (see the module docstring); ``ignored``: ``(path, why)`` pairs."""
+                    shard: tuple[int, int] | None = None, ignored=(), orphans=()) -> dict:
+    """The report as a JSON-ready dict (see the module docstring).
+
+    ``ignored``: ``(path, why)`` pairs of what discovery ignored; ``orphans``:
+    ``{"output", "pruned"}`` entries (:mod:`fourtex.batch.prune`).
+    """
     return {"format": REPORT_FORMAT, "version": REPORT_VERSION, "command": result.command,
             "fourtex_version": __version__, "executor": executor, "shard": list(shard) if shard else None,
             "output": str(output), "params": params, "summary": summary(result.rows),
             "seconds": result.seconds, "textures": result.rows,
-            "ignored": [{"path": p, "reason": why} for p, why in ignored]}
+            "ignored": [{"path": p, "reason": why} for p, why in ignored], "orphans": list(orphans)}
 
 
 def write_report(path, result: BatchResult, **fields) -> None:
@@ -54,9 +59,10 @@ def ignored_text(ignored) -> str:
     return ", ".join(f"{n} {why}" for why, n in sorted(counts.items(), key=lambda kv: (-kv[1], kv[0])))
 
 
-def summary_line(result: BatchResult, output, *, shard: tuple[int, int] | None = None, ignored=()) -> str:
-    """``preprocess: 3 ok, 0 rebuilt, 1 skipped, 0 failed in 4.2 s -> out`` (plus shard, interruptions and
-    what discovery ignored in the input folders)."""
+def summary_line(result: BatchResult, output, *, shard: tuple[int, int] | None = None, ignored=(),
+                 orphans=()) -> str:
+    """``preprocess: 3 ok, 0 rebuilt, 1 skipped, 0 failed in 4.2 s -> out`` (plus shard, interruptions,
+    what discovery ignored in the input folders, and the orphans found or pruned)."""
     c = summary(result.rows)
     text = (f"{result.command}: {c['ok']} ok, {c['rebuilt']} rebuilt, {c['skipped']} skipped, "
             f"{c['failed']} failed")
@@ -67,6 +73,13 @@ def summary_line(result: BatchResult, output, *, shard: tuple[int, int] | None =
         text += f" (shard {shard[0]}/{shard[1]})"
     if ignored:
         text += f"; ignored in the input folders: {ignored_text(ignored)}"
+    pruned = sum(1 for o in orphans if o["pruned"])
+    if pruned:
+        text += f"; pruned {pruned} orphan{'s' if pruned != 1 else ''} (outputs of sources that are not inputs)"
+    if len(orphans) > pruned:
+        n = len(orphans) - pruned
+        text += (f"; {n} orphan{'s' if n != 1 else ''} under {show_path(output)} (outputs of sources that are "
+                 f"not inputs; --prune removes them)")
     return text
 
 

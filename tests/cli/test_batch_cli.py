@@ -89,8 +89,8 @@ def test_report_format_is_shared_by_both_commands(tmp_path, rng):
               "width", "height"}
     for cmd, doc in docs.items():
         assert set(doc) == {"format", "version", "command", "fourtex_version", "executor", "shard", "output",
-                            "params", "summary", "seconds", "textures", "ignored"}
-        assert doc["ignored"] == []
+                            "params", "summary", "seconds", "textures", "ignored", "orphans"}
+        assert doc["ignored"] == [] and doc["orphans"] == []
         assert doc["format"] == "fourtex-batch-report" and doc["command"] == cmd
         assert doc["summary"] == {"ok": 1, "rebuilt": 0, "skipped": 0, "failed": 0, "interrupted": 0}
         row = doc["textures"][0]
