@@ -55,6 +55,10 @@ def batch_options(fn):
                           "on a Dask cluster (--scheduler; the workers must share the file system)."),
         click.option("--scheduler", metavar="tcp://HOST:PORT", default=None,
                      help="The Dask scheduler's address (with --executor dask)."),
+        click.option("--connect-timeout", type=click.FloatRange(0, 3600, min_open=True), default=None,
+                     metavar="SECONDS",
+                     help="With --executor dask: how long to wait for the scheduler to answer [default: 5; a "
+                          "refused connection fails at once]."),
         click.option("--shard", callback=_shard, metavar="I/N", default=None,
                      help="Process only shard I of N: a deterministic split of the inputs by output path "
                           "(for CI matrices; the union of 1/N..N/N is the whole batch)."),
@@ -74,7 +78,7 @@ def batch_options(fn):
 
 def run_command(command: str, paths, out, *, suffix: str, job, plan, params: dict, normal_globs=(),
                 keep_extension: bool, jobs, force: bool, quiet: bool, report, executor: str, scheduler,
-                shard_spec, prune: bool = False):
+                shard_spec, prune: bool = False, connect_timeout: float | None = None):
     """Discover, run, report and exit (never returns).
 
     Over ten parameters on purpose: they are the batch options every command shares, passed
@@ -84,6 +88,8 @@ def run_command(command: str, paths, out, *, suffix: str, job, plan, params: dic
         check_report_path(path)
     if scheduler and executor != "dask":
         fail("--scheduler needs --executor dask", 2)
+    if connect_timeout is not None and executor != "dask":
+        fail("--connect-timeout needs --executor dask", 2)
     try:
         found = find_inputs(paths, out, suffix=suffix, keep_extension=keep_extension, normal_globs=normal_globs)
     except FourtexError as e:
@@ -112,7 +118,8 @@ def run_command(command: str, paths, out, *, suffix: str, job, plan, params: dic
 
     try:
         result = run_batch(command, tasks, job, plan, force=force, executor=executor, jobs=jobs,
-                           scheduler=scheduler, out_dir=out, progress=progress)
+                           scheduler=scheduler, out_dir=out, progress=progress,
+                           executor_options={} if connect_timeout is None else {"connect_timeout": connect_timeout})
     except (ValueError, ExecutorUnavailable) as e:  # a bad option or an executor that cannot start
         fail(str(e), 2)
     except FourtexError as e:

@@ -12,7 +12,7 @@ from fourtex.analysis.reconstruct import reconstruct as rebuild
 from fourtex.cli.common import IMAGE_OUTPUT_EXTENSIONS, check_extension, check_output_file, fail, handle_errors
 from fourtex.core.errors import FourtexError, show_path
 from fourtex.formats.bundle import load_bundle
-from fourtex.formats.integrity import verify_bundle
+from fourtex.formats.integrity import verify_bundle, verify_sbm
 from fourtex.formats.sbmfile import read_sbm_header
 from fourtex.io.hashing import sha256_file
 from fourtex.io.images import check_storable, read_image, write_image
@@ -80,26 +80,35 @@ def _source_pixels(src: dict, shape) -> tuple:
 
 
 @click.command("inspect")
-@click.argument("bundle", type=click.Path(exists=True, file_okay=False))
-@click.option("--json", "as_json", is_flag=True, help="Print the manifest as JSON.")
+@click.argument("bundle", metavar="BUNDLE|FILE.sbm", type=click.Path(exists=True))
+@click.option("--json", "as_json", is_flag=True,
+              help="Print the manifest (or SBM header) as JSON, with the integrity check's result under 'check'.")
 @handle_errors
 def inspect(bundle, as_json):
-    """Summarise a bundle: levels, bins, bytes and memory multiples; verify its files.
+    """Summarise a bundle or an SBM file: levels, bins, bytes and memory multiples; verify its files.
 
-    Every file is checked against the size and SHA-256 the manifest records. Exit
-    status: 0 intact, 1 damaged (the summary is still printed) or unreadable, 2 usage
-    error, 130 interrupted (SIGINT, SIGTERM).
+    Every file is checked against the size and SHA-256 the manifest (or the SBM
+    header) records. Exit status: 0 intact, 1 damaged (the summary is still printed)
+    or unreadable, 2 usage error (neither a bundle folder nor an .sbm file), 130
+    interrupted (SIGINT, SIGTERM).
 
     \b
-    Example:
+    Examples:
       fourtex inspect out/brick.ftex
+      fourtex inspect sbm_out/grid_normal.sbm --json
     """
+    if not Path(bundle).is_dir():
+        if Path(bundle).suffix.lower() != ".sbm":
+            raise click.BadParameter(f"{show_path(bundle)} is a file: give a bundle folder (*.ftex) or an SBM file "
+                                     f"(*.sbm)", param_hint="'BUNDLE|FILE.sbm'")
+        _inspect_sbm(bundle, as_json)
+        return
     check = verify_bundle(bundle)  # the loader's own check (issue 23)
     if check.header is None:
         check.raise_first()  # no manifest that follows the schema: nothing to summarise
     m = check.header
     if as_json:
-        click.echo(json.dumps(m, indent=1))
+        click.echo(json.dumps({**m, "check": _check_json(check)}, indent=1))
         _exit_if_damaged(bundle, check)
         return
     p = m["params"]
@@ -186,4 +195,42 @@ def _part_lines(m: dict) -> list[str]:
 
 def _exit_if_damaged(bundle, check) -> None:
     if not check.ok:
-        fail(f"{show_path(bundle)}: damaged bundle ({check.describe()}); run fourtex preprocess again to rebuild it")
+        what, command = ("SBM file", "sbm") if check.kind == "sbm" else ("bundle", "preprocess")
+        fail(f"{show_path(bundle)}: damaged {what} ({check.describe()}); run fourtex {command} again to rebuild it")
+
+
+def _check_json(check) -> dict:
+    """The integrity check's result as ``inspect --json`` prints it (the fields of ``verify --json``)."""
+    return {"status": check.status, "problems": check.problems, "unverified": check.unverified or None}
+
+
+def _inspect_sbm(path, as_json: bool) -> None:
+    """``inspect`` of an SBM file: its header summarised (or as JSON) and its integrity check."""
+    check = verify_sbm(path)  # what load_sbm and verify check: header, digest, size, arrays' hash
+    if check.header is None:
+        check.raise_first()  # not an SBM file, or a header that does not follow the format
+    h = check.header
+    if as_json:
+        click.echo(json.dumps({**h, "check": _check_json(check)}, indent=1))
+        _exit_if_damaged(path, check)
+        return
+    src, params = h.get("source") or {}, h.get("params") or {}
+    click.echo(f"{show_path(path)}: {h['format']} v{h['version']} (fourtex {h.get('fourtex_version', '?')})")
+    click.echo(f"  source     {src.get('name', '?')} ({src.get('kind')}, {src.get('channels')} channel(s), "
+               f"{src.get('format')})  sha256 {str(src.get('sha256', ''))[:16]}…")
+    click.echo(f"  size       {h['width']}x{h['height']}; replaced normals {src.get('replaced_normals')}")
+    click.echo("  params     " + ", ".join(f"{k}={v}" for k, v in params.items()))
+    click.echo("  levels     " + " ".join(f"{lv['width']}x{lv['height']}:k={lv['k']}" for lv in h["levels"]))
+    for st in h.get("learning") or []:
+        click.echo(f"    level {st['level']:2d}: {st['cycles_mean']:.2f} cycles on average, at most "
+                   f"{st['cycles_max']}; {st['capped']} texels stopped by max_cycles")
+    size = Path(path).stat().st_size
+    arrays = sum(a["nbytes"] for lv in h["levels"] for a in lv["arrays"].values())
+    click.echo(f"  bytes      {size:,} on disk ({arrays:,} of arrays, float32)")
+    if check.ok and check.verified:
+        click.echo("  integrity  intact (size, header and arrays' SHA-256 as recorded)")
+    elif check.ok:
+        click.echo(f"  integrity  unverified: {check.unverified}")
+    else:
+        click.echo(f"  integrity  DAMAGED: {check.describe()}")
+    _exit_if_damaged(path, check)

@@ -71,7 +71,7 @@ from fourtex.core.params import DEFAULTS, MAX_ANGLES, SIGMA_RANGE, PreprocessPar
 @batch_options
 def preprocess(paths, out, dft, harshness, fourier_from_level, angles, frequencies, rank, sigma, colorspace,
                normal_globs, vectors, compression, storage, max_bundle_bytes, max_pixels, jobs, force, keep_extension,
-               executor, scheduler, shard, quiet, prune, report):
+               executor, scheduler, connect_timeout, shard, quiet, prune, report):
     """Pre-process textures (files or folders, searched recursively) into bundles.
 
     Each texture becomes OUT/<relative path>/<stem>.ftex/ with manifest.json,
@@ -106,7 +106,8 @@ def preprocess(paths, out, dft, harshness, fourier_from_level, angles, frequenci
                      "vectors": sbm["vectors"], "normal_maps": list(normal_globs), "keep_extension": keep_extension}
     run_command("preprocess", paths, out, suffix=".ftex", job=job, plan=plan, params=report_params,
                 normal_globs=normal_globs, keep_extension=keep_extension, jobs=jobs, force=force, quiet=quiet,
-                report=report, executor=executor, scheduler=scheduler, shard_spec=shard, prune=prune)
+                report=report, executor=executor, scheduler=scheduler, shard_spec=shard, prune=prune,
+                connect_timeout=connect_timeout)
 
 
 def _sbm_params(vectors: str) -> dict:

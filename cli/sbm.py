@@ -73,7 +73,7 @@ class _Vectors(click.ParamType):
 @handle_errors
 def sbm(inputs, out_dir, vectors, text, input_kind, height_scale, max_cycles, max_samples, learn_from, seed,
         max_pixels, jobs,
-        force, keep_extension, executor, scheduler, shard, quiet, prune, report):
+        force, keep_extension, executor, scheduler, connect_timeout, shard, quiet, prune, report):
     """Pre-process normal maps (or height maps) into Super Bump Mapping pyramids.
 
     Each NORMALMAP (a file, or a folder searched recursively) gives
@@ -99,4 +99,5 @@ def sbm(inputs, out_dir, vectors, text, input_kind, height_scale, max_cycles, ma
     run_command("sbm", inputs, out_dir, suffix=".sbm", job=Job("sbm", {"params": params}),
                 plan=functools.partial(plan_sbm, params=params), params={**params, "keep_extension": keep_extension},
                 keep_extension=keep_extension, jobs=jobs, force=force, quiet=quiet, report=report,
-                executor=executor, scheduler=scheduler, shard_spec=shard, prune=prune)
+                executor=executor, scheduler=scheduler, shard_spec=shard, prune=prune,
+                connect_timeout=connect_timeout)

@@ -41,8 +41,11 @@ from distributed.comm.registry import get_backend
 from fourtex import __version__
 from fourtex.batch.executors import ExecutorUnavailable
 
-#: Seconds to wait for the scheduler (and for its first worker).
-CONNECT_TIMEOUT = 30
+#: Seconds to wait for the scheduler to answer, unless ``--connect-timeout`` says otherwise (a
+#: refused connection fails at once whatever it is: see :func:`probe_scheduler`).
+CONNECT_TIMEOUT = 5
+#: Seconds to wait for the cluster's first worker once the scheduler answered.
+WORKERS_TIMEOUT = 30
 #: Seconds between looks at the stop flags while tasks run.
 POLL = 0.2
 #: Tasks in flight per worker thread: the running one and the next.
@@ -85,8 +88,31 @@ def check_address(address: str) -> None:
 
 
 async def _handshake(address: str, timeout: float) -> None:
-    comm = await connect(address, timeout=timeout)
+    # Bounded as a whole: Dask's connect bounds its retries by ``timeout`` but not its handshake,
+    # so a listener that accepts and never answers held the run for ever.
+    comm = await asyncio.wait_for(connect(address, timeout=timeout), timeout)
     await comm.close()
+
+
+def _refused(address: str, timeout: float) -> str | None:
+    """For ``tcp://`` addresses, one plain TCP connection: the reason when it is refused or the host is unknown.
+
+    Dask's ``connect`` retries a refused connection until its timeout (a stopped scheduler
+    on loopback cost 30 s before exit 2); the kernel's answer is immediate.
+    """
+    scheme, loc = parse_address(address)
+    if scheme != "tcp":
+        return None
+    host, port = parse_host_port(loc)
+    try:
+        socket.create_connection((host, int(port)), timeout=timeout).close()
+    except ConnectionRefusedError:
+        return "connection refused: no scheduler listens there"
+    except socket.gaierror as e:
+        return f"unknown host ({e.strerror or e})"
+    except OSError:  # a timeout or an unreachable network: Dask's own connect says it, within the timeout
+        return None
+    return None
 
 
 def probe_scheduler(address: str, timeout: float | None = None) -> None:
@@ -95,12 +121,17 @@ def probe_scheduler(address: str, timeout: float | None = None) -> None:
     Raises
     ------
     ExecutorUnavailable
-        Nothing answers within ``timeout`` seconds, or what answers does not speak
-        Dask's protocol: an HTTP server's bytes read as a message length asked for
-        3.07 EiB, which Dask's client retried for 60 s and then reported as a traceback.
+        The connection is refused (at once), nothing answers within ``timeout`` seconds
+        (default :data:`CONNECT_TIMEOUT`), or what answers does not speak Dask's protocol:
+        an HTTP server's bytes read as a message length asked for 3.07 EiB, which Dask's
+        client retried for 60 s and then reported as a traceback.
     """
+    timeout = CONNECT_TIMEOUT if timeout is None else timeout
+    why = _refused(address, timeout)
+    if why:
+        raise ExecutorUnavailable(f"cannot use the Dask cluster: {why}", address)
     try:
-        asyncio.run(_handshake(address, CONNECT_TIMEOUT if timeout is None else timeout))
+        asyncio.run(_handshake(address, timeout))
     except (OSError, TimeoutError, asyncio.TimeoutError) as e:
         raise ExecutorUnavailable(f"cannot use the Dask cluster: the scheduler does not answer ({e})",
                                   address) from None
@@ -151,11 +182,14 @@ class DaskExecutor:
 
     name = "dask"
 
-    def __init__(self, *, jobs: int | None = None, scheduler: str | None = None):
+    def __init__(self, *, jobs: int | None = None, scheduler: str | None = None, connect_timeout: float | None = None):
         if not scheduler:
             raise ValueError("--executor dask needs --scheduler tcp://HOST:PORT (a running `dask scheduler`)")
         check_address(scheduler)
+        if connect_timeout is not None and not 0 < connect_timeout <= 3600:
+            raise ValueError(f"--connect-timeout must be in (0, 3600] seconds, got {connect_timeout}")
         self.scheduler = scheduler
+        self.connect_timeout = connect_timeout
         self.jobs = jobs
         self.client: Client | None = None
         self._checked: set = set()
@@ -164,10 +198,11 @@ class DaskExecutor:
 
     def _connect(self) -> Client:
         if self.client is None:
-            probe_scheduler(self.scheduler)  # fails in seconds, and leaves no half-built Client behind
+            timeout = CONNECT_TIMEOUT if self.connect_timeout is None else self.connect_timeout
+            probe_scheduler(self.scheduler, timeout)  # fails in seconds, and leaves no half-built Client behind
             try:
-                self.client = Client(self.scheduler, timeout=CONNECT_TIMEOUT, set_as_default=False)
-                self.client.wait_for_workers(1, timeout=CONNECT_TIMEOUT)
+                self.client = Client(self.scheduler, timeout=timeout, set_as_default=False)
+                self.client.wait_for_workers(1, timeout=WORKERS_TIMEOUT)
             except (OSError, TimeoutError, distributed.TimeoutError) as e:
                 if self.client is not None:
                     self.client.close()

@@ -134,7 +134,8 @@ def crashed_row(task: Task, message: str) -> dict:
 
 
 def run_batch(command: str, tasks: list[Task], job, plan, *, force: bool = False, executor: str = "local",
-              jobs: int | None = None, scheduler: str | None = None, out_dir=None, progress=None) -> BatchResult:
+              jobs: int | None = None, scheduler: str | None = None, out_dir=None, progress=None,
+              executor_options: dict | None = None) -> BatchResult:
     """Run one batch (see the module docstring).
 
     Parameters
@@ -154,6 +155,9 @@ def run_batch(command: str, tasks: list[Task], job, plan, *, force: bool = False
         The output folder (the Dask executor checks its workers can see it).
     progress : callable, optional
         ``progress(row)`` for every final row, in completion order.
+    executor_options : dict, optional
+        Options only that executor takes, passed to its factory (``dask``:
+        ``connect_timeout``); an executor refuses those it does not know (TypeError).
 
     Returns
     -------
@@ -164,7 +168,7 @@ def run_batch(command: str, tasks: list[Task], job, plan, *, force: bool = False
     fields = JOB_FIELDS.get(getattr(job, "name", None), ())
     outputs = [t.output for t in tasks]
     cleaned = [str(p) for p in remove_temporaries(outputs, older_than=started)]
-    ex = EXECUTORS.get(executor)(jobs=jobs, scheduler=scheduler)
+    ex = EXECUTORS.get(executor)(jobs=jobs, scheduler=scheduler, **(executor_options or {}))
     rows: list = [None] * len(tasks)
     plans: list = []
     flags = Stop()

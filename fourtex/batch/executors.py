@@ -1,7 +1,8 @@
 """Executors: where a batch runs its per-texture jobs.
 
 An executor is a class registered in :data:`EXECUTORS`, built as
-``factory(jobs=None, scheduler=None)``, with
+``factory(jobs=None, scheduler=None, **options)`` (``options``: what only that executor
+takes, such as the Dask executor's ``connect_timeout``), with
 
 - ``start(count, out_dir=None, source=None)``: get ready for about ``count`` textures
   writing under ``out_dir`` (spawn workers, connect, check the workers can see the

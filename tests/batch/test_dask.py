@@ -164,3 +164,44 @@ def test_a_stop_cancels_the_waiting_tasks_and_finishes_the_running_ones(cluster,
         ex.close()
     assert [os.path.basename(r[0]["value"]) for r in out[:2]] == ["0", "1"]
     assert out[2:] == [None] * 6
+
+
+def _free_port() -> int:
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def test_a_refused_scheduler_fails_at_once_and_a_silent_one_after_connect_timeout(tmp_path):
+    """Issue 22: a stopped scheduler on loopback waited 30 s before exit 2."""
+    import socket
+
+    write_image(tmp_path / "a.png", np.zeros((4, 4, 3)))
+    t = time.perf_counter()
+    r = run("preprocess", tmp_path / "a.png", "-o", tmp_path / "o", "--executor", "dask",
+            "--scheduler", f"tcp://127.0.0.1:{_free_port()}")
+    assert r.exit_code == 2 and "connection refused: no scheduler listens there" in r.output
+    assert time.perf_counter() - t < 3  # no retries until a timeout
+    with socket.socket() as silent:  # accepts connections (the kernel does) and never says a word
+        silent.bind(("127.0.0.1", 0))
+        silent.listen(8)
+        t = time.perf_counter()
+        r = run("preprocess", tmp_path / "a.png", "-o", tmp_path / "o", "--executor", "dask",
+                "--scheduler", f"tcp://127.0.0.1:{silent.getsockname()[1]}", "--connect-timeout", "1")
+        took = time.perf_counter() - t
+    assert r.exit_code == 2 and "cannot use the Dask cluster" in r.output, r.output
+    assert 1 <= took < 5, took
+    assert not (tmp_path / "o" / "a.ftex").exists()
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--connect-timeout", "2"], "--connect-timeout needs --executor dask"),
+    (["--executor", "dask", "--scheduler", "tcp://127.0.0.1:9", "--connect-timeout", "0"], "--connect-timeout"),
+    (["--executor", "dask", "--scheduler", "tcp://127.0.0.1:9", "--connect-timeout", "1e9"], "--connect-timeout"),
+])
+def test_connect_timeout_usage_errors(tmp_path, args, message):
+    write_image(tmp_path / "a.png", np.zeros((4, 4, 3)))
+    r = run("preprocess", tmp_path / "a.png", "-o", tmp_path / "o", *args)
+    assert r.exit_code == 2 and message in r.output, r.output

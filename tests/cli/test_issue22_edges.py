@@ -170,3 +170,38 @@ def test_summary_and_report_count_what_the_folders_held_besides_images(tmp_path,
     (only_text / "readme.md").write_text("x")
     r = invoke("preprocess", only_text, "-o", tmp_path / "o2")
     assert r.exit_code == 2 and "no images found in" in r.output and "(ignored: 1 not an image extension)" in r.output
+
+
+def test_inspect_reads_sbm_files_and_puts_the_check_in_its_json(tmp_path):
+    out = tmp_path / "s"
+    assert invoke("sbm", GRID, "-o", out, "--vectors", "2", "-q").exit_code == 0
+    sbm = out / "grid_normal.sbm"
+    r = invoke("inspect", sbm)
+    assert r.exit_code == 0, r.output
+    assert r.stdout.startswith(f"{sbm}: fourtex-sbm v2") and "levels     256x256:k=1 128x128:k=2 64x64:k=2" in r.stdout
+    assert "integrity  intact" in r.stdout and "is a file" not in r.output
+    doc = json.loads(invoke("inspect", sbm, "--json").stdout)
+    assert doc["check"] == {"status": "valid", "problems": [], "unverified": None}
+    assert doc["format"] == "fourtex-sbm" and [lv["k"] for lv in doc["levels"][:2]] == [1, 2]
+    data = bytearray(sbm.read_bytes())
+    data[-5] ^= 0xFF  # one array byte: the arrays' SHA-256 no longer matches
+    sbm.write_bytes(bytes(data))
+    r = invoke("inspect", sbm)
+    assert r.exit_code == 1 and "integrity  DAMAGED" in r.stdout and "damaged SBM file" in r.stderr
+    assert "fourtex sbm again" in r.stderr
+    r = invoke("inspect", sbm, "--json")
+    doc = json.loads(r.stdout)
+    assert r.exit_code == 1 and doc["check"]["status"] == "damaged" and doc["check"]["problems"]
+
+
+def test_inspect_json_of_a_bundle_carries_its_check_and_refuses_other_files(tmp_path, small_png):
+    assert invoke("preprocess", small_png, "-o", tmp_path / "o", "-q").exit_code == 0
+    bundle = tmp_path / "o" / "small.ftex"
+    doc = json.loads(invoke("inspect", bundle, "--json").stdout)
+    assert doc["check"] == {"status": "valid", "problems": [], "unverified": None}
+    assert doc["format"] == "fourtex-bundle"
+    (bundle / "mip.exr").write_bytes((bundle / "mip.exr").read_bytes()[:-3])
+    r = invoke("inspect", bundle, "--json")
+    assert r.exit_code == 1 and json.loads(r.stdout)["check"]["status"] == "damaged"
+    r = invoke("inspect", small_png)
+    assert r.exit_code == 2 and "is a file: give a bundle folder (*.ftex) or an SBM file (*.sbm)" in r.output
