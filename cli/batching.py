@@ -18,10 +18,10 @@ import click
 from tqdm import tqdm
 
 from fourtex.batch.discover import find_inputs, parse_shard, shard
-from fourtex.batch.prune import find_orphans
-from fourtex.batch.prune import prune as remove_orphans
 from fourtex.batch.engine import run_batch
 from fourtex.batch.executors import EXECUTORS, ExecutorUnavailable
+from fourtex.batch.prune import find_orphans
+from fourtex.batch.prune import prune as remove_orphans
 from fourtex.batch.report import ignored_text, interrupted_line, report_document, summary_line, write_report
 from fourtex.cli.common import check_report_path, fail, interactive
 from fourtex.core.errors import FourtexError, show_path
@@ -81,11 +81,7 @@ def batch_options(fn):
 def run_command(command: str, paths, out, *, suffix: str, job, plan, params: dict, normal_globs=(),
                 keep_extension: bool, jobs, force: bool, quiet: bool, report, executor: str, scheduler,
                 shard_spec, prune: bool = False, connect_timeout: float | None = None):
-    """Discover, run, report and exit (never returns).
-
-    Over ten parameters on purpose: they are the batch options every command shares, passed
-    through from click unchanged; grouping them would only rename them.
-    """
+    """Discover, run, report (and prune) and exit (never returns)."""
     for path in report:
         check_report_path(path)
     if scheduler and executor != "dask":

@@ -359,8 +359,8 @@ def image_output_help() -> str:
     groups: dict[str, list[str]] = {}
     for ext, what in IMAGE_OUTPUT_ENCODINGS.items():
         groups.setdefault(what, []).append(ext)
-    parts = [f"{', '.join(exts[:-1])} or {exts[-1]}" if len(exts) > 1 else exts[0] for exts in groups.values()]
-    return ", ".join(f"{p} ({what})" for p, what in zip(parts, groups))
+    return ", ".join(f"{', '.join(exts[:-1])} or {exts[-1]} ({what})" if len(exts) > 1 else f"{exts[0]} ({what})"
+                     for what, exts in groups.items())
 
 
 def check_extension(path, allowed, option: str) -> None:
@@ -371,6 +371,6 @@ def check_extension(path, allowed, option: str) -> None:
 
 
 def check_report_path(path) -> None:
-    """A ``--report`` path must be ``*.json`` or ``*.html``, a file (not a folder), and writable: checked before any work."""
+    """A ``--report`` path must be ``*.json`` or ``*.html``, a file (not a folder), and writable: checked first."""
     check_extension(path, (".json", ".html"), "'--report'")
     check_output_file(path, "'--report'")

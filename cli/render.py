@@ -8,8 +8,16 @@ from pathlib import Path
 
 import click
 
-from fourtex.cli.common import (IMAGE_OUTPUT_EXTENSIONS, check_output_file, check_scene_file, fail, handle_errors,
-                                image_output_help, parse_size, usage_errors)
+from fourtex.cli.common import (
+    IMAGE_OUTPUT_EXTENSIONS,
+    check_output_file,
+    check_scene_file,
+    fail,
+    handle_errors,
+    image_output_help,
+    parse_size,
+    usage_errors,
+)
 from fourtex.core.errors import FourtexError, show_path
 from fourtex.core.params import MAX_STORED_ENTRIES
 from fourtex.io.images import write_image

@@ -179,7 +179,7 @@ def glslang_or_skip() -> str:
 
 
 def browser_or_skip():
-    """Yield a headless Chromium (Playwright ``Browser``) for a fixture, closed after; skip as :func:`chromium_or_skip`."""
+    """Yield a headless Chromium (Playwright ``Browser``) for a fixture, closed after; skips as chromium_or_skip."""
     sync_playwright, path = chromium_or_skip()
     with sync_playwright() as p:
         b = p.chromium.launch(executable_path=path, args=CHROMIUM_ARGS)

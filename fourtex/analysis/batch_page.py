@@ -204,12 +204,15 @@ def _summary(doc: dict, facts: list, stats_note: str) -> str:
     m = machine_info(gl=False)
     load = m.get("load_average")
     versions = ", ".join(f"{k} {v}" for k, v in (m.get("versions") or {}).items() if v)
+    shard = "/".join(map(str, doc["shard"])) if doc.get("shard") else "all"
     run = [("command", f"fourtex {doc['command']}"), ("output", show_path(doc["output"])),
-           ("executor", doc.get("executor")), ("shard", "/".join(map(str, doc["shard"])) if doc.get("shard") else "all"),
-           ("seconds", f"{doc['seconds']:.2f} (wall, the whole run)"), ("written", f"{show_bytes(on_disk)} on disk"),
+           ("executor", doc.get("executor")), ("shard", shard),
+           ("seconds", f"{doc['seconds']:.2f} (wall, the whole run)"),
+           ("written", f"{show_bytes(on_disk)} on disk"),
            ("params", ", ".join(f"{k}={v}" for k, v in (doc.get("params") or {}).items()))]
     machine = [("cores", f"{m.get('cpus')} ({m.get('usable_cpus')} usable)"),
-               ("load average", " / ".join(f"{x:.2f}" for x in load) + " (1, 5, 15 min, when written)" if load else "—"),
+               ("load average",
+                " / ".join(f"{x:.2f}" for x in load) + " (1, 5, 15 min, when written)" if load else "—"),
                ("platform", m.get("platform")), ("Python", m.get("python")), ("versions", versions)]
 
     def table(title, items):
@@ -267,8 +270,10 @@ def _row(i: int, row: dict, f: _Facts, images: _Images, stages: list) -> str:
                      f'width="{2 * _png_size(png)[0]}" height="{2 * _png_size(png)[1]}">'
                      for kind, png in f.images.items())
     cells = [f'<td data-v="{i}">{i}</td>', f'<td class="t">{_e(show_path(row.get("source", "")))}</td>',
-             f'<td class="thumbs">{thumbs}</td>', f'<td class="t" data-v="{STATUS_ORDER.get(row["status"], 9)}">{_e(row["status"])}</td>',
-             f'<td class="t">{_e(row.get("reason") or "")}</td>', td(row.get("seconds"), f"{row.get('seconds') or 0:.3f}")]
+             f'<td class="thumbs">{thumbs}</td>',
+             f'<td class="t" data-v="{STATUS_ORDER.get(row["status"], 9)}">{_e(row["status"])}</td>',
+             f'<td class="t">{_e(row.get("reason") or "")}</td>',
+             td(row.get("seconds"), f"{row.get('seconds') or 0:.3f}")]
     cells += [td(t.get(s), f"{t[s]:.3f}" if s in t else "") for s in stages]
     cells.append(td(w * h if w and h else None, f"{w}x{h}" if w and h else ""))
     cells.append(td(c, str(c) if c else ""))
@@ -316,7 +321,8 @@ def write_batch_page(path, doc: dict) -> PageStats:
              '<th class="t">reason</th>', '<th data-type="num">seconds</th>']
             + [f'<th data-type="num">{_e(s)} s</th>' for s in stages]
             + ['<th data-type="num">size</th>', '<th data-type="num">channels</th>', '<th data-type="num">mip B</th>',
-               '<th data-type="num">freqsets B</th>', '<th data-type="num">sbm B</th>', '<th data-type="num">MIP ×</th>',
+               '<th data-type="num">freqsets B</th>', '<th data-type="num">sbm B</th>',
+               '<th data-type="num">MIP ×</th>',
                '<th data-type="num">sets ×</th>', '<th data-type="num">total ×</th>',
                '<th class="t" data-type="num">warnings</th>', '<th class="t">error</th>'])
     body = "\n".join(_row(i, rows[i], facts[i], images, stages) for i in order)

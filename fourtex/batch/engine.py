@@ -133,6 +133,7 @@ def crashed_row(task: Task, message: str) -> dict:
     return {"status": "failed", "error": f"{task.source}: {message}"}
 
 
+# long: eleven parameters, the batch options every command passes through unchanged (cli/batching.py)
 def run_batch(command: str, tasks: list[Task], job, plan, *, force: bool = False, executor: str = "local",
               jobs: int | None = None, scheduler: str | None = None, out_dir=None, progress=None,
               executor_options: dict | None = None) -> BatchResult:

@@ -11,7 +11,7 @@ Report (docs/batch.md)::
 
 Summary line (stderr, every run unless ``-q``)::
 
-    preprocess: 3 ok, 0 rebuilt, 1 skipped, 0 failed in 4.2 s -> out; ignored in the input folders: 1 not an image extension
+    preprocess: 3 ok, 0 rebuilt, 1 skipped, 0 failed in 4.2 s -> out; ignored in the input folders: 1 hidden
 """
 
 from __future__ import annotations

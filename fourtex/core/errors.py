@@ -37,14 +37,12 @@ def show_bytes(n: int | float) -> str:
     The unit is the largest binary unit that keeps the number at 1 or more, so a small
     size never reads "0.0 GiB" (issue 22).
     """
-    value = float(n)
-    if abs(value) < 1024:
-        return f"{int(value):,} B"
-    for unit in ("KiB", "MiB", "GiB", "TiB", "PiB"):
+    value, units = float(n), ("B", "KiB", "MiB", "GiB", "TiB", "PiB")
+    k = 0
+    while abs(value) >= 1024 and k < len(units) - 1:
         value /= 1024
-        if abs(value) < 1024:
-            break
-    return f"{value:,.1f} {unit}"
+        k += 1
+    return f"{int(value):,} B" if k == 0 else f"{value:,.1f} {units[k]}"
 
 
 class FourtexError(Exception):

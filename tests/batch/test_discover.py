@@ -7,7 +7,16 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from fourtex.batch.discover import CollisionError, Task, discover, find_inputs, is_image_name, parse_shard, shard, shard_of
+from fourtex.batch.discover import (
+    CollisionError,
+    Task,
+    discover,
+    find_inputs,
+    is_image_name,
+    parse_shard,
+    shard,
+    shard_of,
+)
 from fourtex.core.constants import IMAGE_EXTENSIONS
 from fourtex.core.errors import FourtexError
 

@@ -4,7 +4,6 @@ import json
 import os
 import shutil
 
-import numpy as np
 import pytest
 from click.testing import CliRunner
 from hypothesis import given
@@ -64,7 +63,8 @@ def test_an_sbm_orphan_goes_with_its_text_export(tmp_path):
     (tmp_path / "a.sbm").write_bytes(MAGIC + b"x")
     (tmp_path / "a.sbm.txt").write_text("export")
     (tmp_path / "b.txt").write_text("unrelated")
-    assert prune(find_orphans(tmp_path, [], suffix=".sbm")) == ([str(tmp_path / "a.sbm"), str(tmp_path / "a.sbm.txt")], [])
+    removed = prune(find_orphans(tmp_path, [], suffix=".sbm"))
+    assert removed == ([str(tmp_path / "a.sbm"), str(tmp_path / "a.sbm.txt")], [])
     assert sorted(os.listdir(tmp_path)) == ["b.txt"]
 
 
@@ -107,11 +107,13 @@ def test_cli_reports_orphans_and_prunes_with_the_flag(tmp_path, rng):
     r = invoke("preprocess", src, "-o", out, "--report", tmp_path / "r.json")
     assert r.exit_code == 0, r.output
     assert "; 1 orphan under" in r.stderr and "--prune removes them" in r.stderr
-    assert json.loads((tmp_path / "r.json").read_text())["orphans"] == [{"output": str(out / "b.ftex"), "pruned": False}]
+    orphans = json.loads((tmp_path / "r.json").read_text())["orphans"]
+    assert orphans == [{"output": str(out / "b.ftex"), "pruned": False}]
     assert (out / "b.ftex").is_dir()  # without --prune nothing is removed
     r = invoke("preprocess", src, "-o", out, "--prune", "--report", tmp_path / "r.json")
     assert r.exit_code == 0 and "pruned 1 orphan" in r.stderr
-    assert json.loads((tmp_path / "r.json").read_text())["orphans"] == [{"output": str(out / "b.ftex"), "pruned": True}]
+    orphans = json.loads((tmp_path / "r.json").read_text())["orphans"]
+    assert orphans == [{"output": str(out / "b.ftex"), "pruned": True}]
     assert sorted(os.listdir(out)) == ["a.ftex", "c.ftex", "mine.txt"]
     assert invoke("verify", out).exit_code == 0
 
@@ -127,7 +129,8 @@ def test_shards_on_one_folder_never_prune_each_others_outputs(tmp_path, rng):
         (src / n).unlink()
     reports = []
     for i in (1, 2):
-        r = invoke("preprocess", src, "-o", out, "-q", "--shard", f"{i}/2", "--prune", "--report", tmp_path / f"{i}.json")
+        r = invoke("preprocess", src, "-o", out, "-q", "--shard", f"{i}/2", "--prune",
+                   "--report", tmp_path / f"{i}.json")
         assert r.exit_code == 0, r.output
         reports.append({o["output"] for o in json.loads((tmp_path / f"{i}.json").read_text())["orphans"]})
     assert not reports[0] & reports[1]  # each orphan pruned by one shard only

@@ -62,7 +62,8 @@ def docs_examples() -> list:
 
 
 def test_the_lists_cover_every_shipped_file():
-    shipped = {p.name for p in (ROOT / "fourtex" / "gpu" / "shaders").iterdir() if p.suffix in (".glsl", ".vert", ".frag")}
+    folder = ROOT / "fourtex" / "gpu" / "shaders"
+    shipped = {p.name for p in folder.iterdir() if p.suffix in (".glsl", ".vert", ".frag")}
     assert shipped == set(SHADER_FILES)
     for name in PASS_FILES:
         if name.endswith(".frag"):  # every fragment pass calls a library, and says which
@@ -94,7 +95,8 @@ def test_docs_glsl_example(tmp_path, page, index, text):
         assert names, f"{page} block {index} is neither a shader nor a signature"
         libraries = "\n".join(shader_source(n) for n in LIBRARY_FILES)
         for name in names:
-            assert re.search(rf"^\s*(?:highp\s+)?\w+\s+{name}\s*\(", libraries, re.M), f"{page}: no library declares {name}"
+            declared = re.search(rf"^\s*(?:highp\s+)?\w+\s+{name}\s*\(", libraries, re.M)
+            assert declared, f"{page}: no library declares {name}"
         return
     stage = "vert" if "gl_Position" in text else "frag"
     write_shaders(tmp_path)  # the folder `fourtex shader -o` writes: the example's #include resolves there
