@@ -437,6 +437,7 @@ def read_mip_levels(path, wanted) -> tuple:
     path = Path(path)
     check = check_bundle(path, hashes=False)
     check.raise_first()
+    assert check.header is not None and check.layout is not None  # raise_first() refused the rest
     manifest, (_, sizes, _, _) = check.header, check.layout
     levels = [int(level) for level in wanted(list(sizes))]
     if any(not 0 <= level < len(sizes) for level in levels):
