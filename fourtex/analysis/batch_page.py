@@ -30,6 +30,7 @@ import numpy as np
 from fourtex.analysis.html_page import document, encode_png, png_data_uri, td
 from fourtex.analysis.html_page import escape as _e
 from fourtex.analysis.machine import machine_info
+from fourtex.batch.report import ignored_text
 from fourtex.core.errors import FourtexError, show_bytes, show_path
 from fourtex.formats.bundle import read_mip_levels
 from fourtex.io.atomic import atomic_dir, atomic_write
@@ -223,19 +224,26 @@ def _summary(doc: dict, facts: list, stats_note: str) -> str:
             f'{table("Run", run)}{table("Machine", machine)}</div><p class="sub">{_e(stats_note)}</p>')
 
 
+#: Most paths a section lists (the JSON report has them all).
+LISTED = 200
+
+
+def _listing(section: str, title: str, head: str, items: list, what: str) -> str:
+    """A section: ``head``, then the first :data:`LISTED` of ``items`` (HTML ``<li>`` bodies) folded away."""
+    more = f"<p>… and {len(items) - LISTED} more (the JSON report lists them all).</p>" if len(items) > LISTED else ""
+    body = "".join(f"<li>{item}</li>" for item in items[:LISTED])
+    return (f'<section id="{section}"><h2>{_e(title)}</h2><p>{_e(head)}</p>'
+            f'<details><summary>{_e(what)}</summary><ul class="notes">{body}</ul>{more}</details></section>')
+
+
 def _ignored(doc: dict) -> str:
-    """What discovery ignored in the input folders, counted by why, and the first 200 paths."""
+    """What discovery ignored in the input folders, counted by why, and their paths."""
     ignored = doc.get("ignored") or []
     if not ignored:
         return ""
-    counts: dict = {}
-    for item in ignored:
-        counts[item["reason"]] = counts.get(item["reason"], 0) + 1
-    items = "".join(f"<li><code>{_e(show_path(x['path']))}</code>: {_e(x['reason'])}</li>" for x in ignored[:200])
-    more = f"<p>… and {len(ignored) - 200} more (the JSON report lists them all).</p>" if len(ignored) > 200 else ""
-    head = ", ".join(f"{n} {why}" for why, n in sorted(counts.items(), key=lambda kv: (-kv[1], kv[0])))
-    return (f'<section id="ignored"><h2>Ignored in the input folders</h2><p>{_e(head)}</p>'
-            f'<details><summary>the paths</summary><ul class="notes">{items}</ul>{more}</details></section>')
+    items = [f"<code>{_e(show_path(x['path']))}</code>: {_e(x['reason'])}" for x in ignored]
+    head = ignored_text((x["path"], x["reason"]) for x in ignored)
+    return _listing("ignored", "Ignored in the input folders", head, items, "the paths")
 
 
 def _orphans(doc: dict) -> str:
@@ -244,13 +252,10 @@ def _orphans(doc: dict) -> str:
     if not orphans:
         return ""
     pruned = sum(1 for o in orphans if o["pruned"])
-    items = "".join(f"<li><code>{_e(show_path(o['output']))}</code>{' (pruned)' if o['pruned'] else ''}</li>"
-                    for o in orphans[:200])
-    more = f"<p>… and {len(orphans) - 200} more (the JSON report lists them all).</p>" if len(orphans) > 200 else ""
+    items = [f"<code>{_e(show_path(o['output']))}</code>{' (pruned)' if o['pruned'] else ''}" for o in orphans]
     head = (f"{len(orphans)} outputs of sources that are not inputs of this run; {pruned} pruned"
             + ("" if pruned == len(orphans) else "; --prune removes the others"))
-    return (f'<section id="orphans"><h2>Orphans</h2><p>{_e(head)}</p>'
-            f'<details><summary>the outputs</summary><ul class="notes">{items}</ul>{more}</details></section>')
+    return _listing("orphans", "Orphans", head, items, "the outputs")
 
 
 def _failures(rows: list) -> str:
@@ -258,8 +263,8 @@ def _failures(rows: list) -> str:
     if not bad:
         return "<p>None: every texture was done or skipped as up to date.</p>"
     items = "".join(f'<li><a href="#t-{i}">#{i}</a> {_e(r["status"])}: <code>{_e(r.get("error") or r.get("reason"))}'
-                    f"</code></li>" for i, r in bad[:200])
-    more = f"<p>… and {len(bad) - 200} more, first in the table below.</p>" if len(bad) > 200 else ""
+                    f"</code></li>" for i, r in bad[:LISTED])
+    more = f"<p>… and {len(bad) - LISTED} more, first in the table below.</p>" if len(bad) > LISTED else ""
     return f'<ul class="failures">{items}</ul>{more}'
 
 
