@@ -5,7 +5,7 @@ One rule for every batch command (``fourtex preprocess`` writes ``<stem>.ftex`` 
 
 - an input is a file whose extension, in any case, is an image extension
   (:data:`fourtex.core.constants.IMAGE_EXTENSIONS`), named directly or found in a folder
-  (one rule: a file named directly with another extension is refused, a file in a folder
+  (one rule: a regular file named directly with another extension is refused, a file in a folder
   with another extension is ignored and counted in :attr:`Discovery.ignored` with why).
   Folders are searched recursively; hidden files and folders and the inside of bundles
   are ignored too. A file found under a folder lands at
@@ -144,7 +144,8 @@ def find_inputs(paths, out_dir, *, suffix: str = ".ftex", keep_extension: bool =
             pairs = [(f, f.relative_to(p)) for f in found]
             ignored += skipped
         elif p.exists():
-            if not is_image_name(p.name):
+            # A device or FIFO is not refused here: reading it fails with its own reason (exit 1).
+            if p.is_file() and not is_image_name(p.name):
                 raise FourtexError(f"not an image file: {p.suffix or 'no extension'!r} is not one of the "
                                    f"extensions fourtex reads ({', '.join(IMAGE_EXTENSIONS)})", str(p))
             pairs = [(p, Path(p.name))]
