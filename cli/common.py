@@ -348,8 +348,19 @@ max_pixels_option = click.option(
          "[default: what this machine's memory holds, about memory / 256 B; or $FOURTEX_MAX_PIXELS].")
 
 
-#: Image files fourtex writes, by extension (``fourtex.io.images.write_image`` decides the encoding).
-IMAGE_OUTPUT_EXTENSIONS = (".png", ".exr", ".tif", ".tiff")
+#: Image files fourtex writes, by extension, and what each stores (``fourtex.io.images.write_image`` decides).
+IMAGE_OUTPUT_ENCODINGS = {".png": "8-bit sRGB", ".exr": "linear float", ".tif": "linear float",
+                          ".tiff": "linear float"}
+IMAGE_OUTPUT_EXTENSIONS = tuple(IMAGE_OUTPUT_ENCODINGS)
+
+
+def image_output_help() -> str:
+    """``".png (8-bit sRGB), .exr, .tif or .tiff (linear float)"``: the formats an ``-o IMAGE`` takes."""
+    groups: dict[str, list[str]] = {}
+    for ext, what in IMAGE_OUTPUT_ENCODINGS.items():
+        groups.setdefault(what, []).append(ext)
+    return ", ".join(f"{', '.join(exts[:-1])} or {exts[-1]} ({what})" if len(exts) > 1 else f"{exts[0]} ({what})"
+                     for what, exts in groups.items())
 
 
 def check_extension(path, allowed, option: str) -> None:
@@ -360,6 +371,6 @@ def check_extension(path, allowed, option: str) -> None:
 
 
 def check_report_path(path) -> None:
-    """A ``--report`` path must be ``*.json``, a file (not a folder), and writable: checked before any work."""
-    check_extension(path, (".json",), "'--report'")
+    """A ``--report`` path must be ``*.json`` or ``*.html``, a file (not a folder), and writable: checked first."""
+    check_extension(path, (".json", ".html"), "'--report'")
     check_output_file(path, "'--report'")
