@@ -46,6 +46,10 @@ RENDER_SIZE = "40x40"
 # Keys whose values are wall-clock measurements (or the machine's load while measuring), not outputs.
 TIMING_KEY = re.compile(r"(^|_)(seconds|timings?|time|times|elapsed|setup_seconds|median_seconds)($|_)"
                         r"|^load_average$")
+# A manifest's seal: the SHA-256 of the manifest's own text, which holds the sources' absolute
+# paths, so it differs between checkouts. The rest of the manifest is digested with the paths
+# normalised, and tests/formats prove the seal matches its manifest, so nothing is lost.
+SELF_DIGEST_KEYS = {"manifest_sha256"}
 # Keys that carry the temporary folder of this run.
 PATH_KEYS = {"path", "bundle", "source", "output", "input", "tx", "image", "scene", "out", "out_dir"}
 
@@ -65,7 +69,8 @@ def run(args, cwd):
 
 def _strip(doc, tmp: str):
     if isinstance(doc, dict):
-        return {k: _strip(v, tmp) for k, v in doc.items() if not TIMING_KEY.search(str(k))}
+        return {k: _strip(v, tmp) for k, v in doc.items()
+                if not TIMING_KEY.search(str(k)) and k not in SELF_DIGEST_KEYS}
     if isinstance(doc, list):
         return [_strip(v, tmp) for v in doc]
     if isinstance(doc, str):
