@@ -12,14 +12,17 @@ from __future__ import annotations
 
 import os
 import sys
+from pathlib import Path
 
 import click
 from tqdm import tqdm
 
-from fourtex.batch.discover import discover, parse_shard, shard
+from fourtex.batch.discover import find_inputs, parse_shard, shard
 from fourtex.batch.engine import run_batch
 from fourtex.batch.executors import EXECUTORS, ExecutorUnavailable
-from fourtex.batch.report import interrupted_line, summary_line, write_report
+from fourtex.batch.prune import find_orphans
+from fourtex.batch.prune import prune as remove_orphans
+from fourtex.batch.report import ignored_text, interrupted_line, report_document, summary_line, write_report
 from fourtex.cli.common import check_report_path, fail, interactive
 from fourtex.core.errors import FourtexError, show_path
 
@@ -52,12 +55,21 @@ def batch_options(fn):
                           "on a Dask cluster (--scheduler; the workers must share the file system)."),
         click.option("--scheduler", metavar="tcp://HOST:PORT", default=None,
                      help="The Dask scheduler's address (with --executor dask)."),
+        click.option("--connect-timeout", type=click.FloatRange(0, 3600, min_open=True), default=None,
+                     metavar="SECONDS",
+                     help="With --executor dask: how long to wait for the scheduler to answer [default: 5; a "
+                          "refused connection fails at once]."),
         click.option("--shard", callback=_shard, metavar="I/N", default=None,
                      help="Process only shard I of N: a deterministic split of the inputs by output path "
                           "(for CI matrices; the union of 1/N..N/N is the whole batch)."),
         click.option("-q", "--quiet", is_flag=True, help="No progress bar and no summary line."),
-        click.option("--report", type=click.Path(dir_okay=False), default=None, metavar="FILE.json",
-                     help="Write a JSON report: one row per texture (status, reason, seconds, ...)."),
+        click.option("--prune", is_flag=True,
+                     help="Remove fourtex outputs under OUT that none of this run's inputs maps to (a source "
+                          "deleted or renamed); without it the summary only counts them. With --shard, each "
+                          "shard prunes its own share (docs/batch.md)."),
+        click.option("--report", type=click.Path(dir_okay=False), multiple=True, metavar="FILE.json|FILE.html",
+                     help="Write a report, by extension: .json one row per texture (status, reason, seconds, "
+                          "...); .html the same rows as one self-contained page with thumbnails. Repeatable."),
     ]
     for option in reversed(options):
         fn = option(fn)
@@ -68,18 +80,23 @@ def batch_options(fn):
 # per command turns them into a run, so no command repeats the plan-execute-report sequence.
 def run_command(command: str, paths, out, *, suffix: str, job, plan, params: dict, normal_globs=(),
                 keep_extension: bool, jobs, force: bool, quiet: bool, report, executor: str, scheduler,
-                shard_spec):
-    """Discover, run, report and exit (never returns)."""
-    if report:
-        check_report_path(report)
+                shard_spec, prune: bool = False, connect_timeout: float | None = None):
+    """Discover, run, report (and prune) and exit (never returns)."""
+    for path in report:
+        check_report_path(path)
     if scheduler and executor != "dask":
         fail("--scheduler needs --executor dask", 2)
+    if connect_timeout is not None and executor != "dask":
+        fail("--connect-timeout needs --executor dask", 2)
     try:
-        tasks = discover(paths, out, suffix=suffix, keep_extension=keep_extension, normal_globs=normal_globs)
+        found = find_inputs(paths, out, suffix=suffix, keep_extension=keep_extension, normal_globs=normal_globs)
     except FourtexError as e:
         fail(str(e), 2)
+    tasks = found.tasks
+    outputs = [t.output for t in tasks]  # all of this run's inputs, before the shard split: not orphans
     if not tasks:
-        fail("no images found in " + ", ".join(map(str, paths)), 2)
+        why = f" (ignored: {ignored_text(found.ignored)})" if found.ignored else ""
+        fail("no images found in " + ", ".join(map(str, paths)) + why, 2)
     if shard_spec:
         tasks = shard(tasks, *shard_spec)
     err = _private_stderr()
@@ -99,37 +116,57 @@ def run_command(command: str, paths, out, *, suffix: str, job, plan, params: dic
 
     try:
         result = run_batch(command, tasks, job, plan, force=force, executor=executor, jobs=jobs,
-                           scheduler=scheduler, out_dir=out, progress=progress)
+                           scheduler=scheduler, out_dir=out, progress=progress,
+                           executor_options={} if connect_timeout is None else {"connect_timeout": connect_timeout})
     except (ValueError, ExecutorUnavailable) as e:  # a bad option or an executor that cannot start
         fail(str(e), 2)
     except FourtexError as e:
         fail(str(e), 1)
     finally:
         bar.close()
-    report_error = _write_report(report, result, params=params, output=out, executor=executor, shard=shard_spec)
+    orphans, prune_error = _orphans(out, outputs, suffix=suffix, shard_spec=shard_spec,
+                                    prune=prune and not result.interrupted)
+    report_error = _write_report(report, result, params=params, output=out, executor=executor, shard=shard_spec,
+                                 ignored=found.ignored, orphans=orphans)
     if result.interrupted:
         click.echo(f"{command}: {interrupted_line(result)}", file=err)
     if not quiet:
-        click.echo(summary_line(result, out, shard=shard_spec), file=err)
-    if report_error:  # after the summary: the outputs are written, only the report is missing
-        click.echo(f"error: {report_error}", file=err)
+        click.echo(summary_line(result, out, shard=shard_spec, ignored=found.ignored, orphans=orphans), file=err)
+    for error in (prune_error, report_error):  # after the summary: the outputs are written
+        if error:
+            click.echo(f"error: {error}", file=err)
+    report_error = report_error or prune_error
     err.flush()
     if result.interrupted:
         sys.exit(EXIT_INTERRUPTED)
     sys.exit(1 if result.failed or report_error else 0)
 
 
-def _write_report(report, result, **fields) -> str | None:
-    """Write the report if asked; the reason it could not be written (disk full), or None."""
-    if not report:
-        return None
-    try:
-        write_report(report, result, **fields)
-    except FourtexError as e:
-        return f"{e}; the report was not written (the outputs were)"
-    except OSError as e:
-        return f"{show_path(report)}: cannot write the report ({e.strerror or e}); the outputs were written"
-    return None
+def _orphans(out, outputs, *, suffix: str, shard_spec, prune: bool) -> tuple[list, str | None]:
+    """The orphans under ``out`` as report entries (removed first with ``prune``), and why a removal failed."""
+    found = find_orphans(out, outputs, suffix=suffix, shard=shard_spec)
+    removed, failed = remove_orphans(found) if prune else ([], [])
+    error = "\n".join(f"{show_path(p)}: cannot prune ({why}); the outputs were written" for p, why in failed)
+    return [{"output": o, "pruned": o in set(removed)} for o in found], error or None
+
+
+def _write_report(reports, result, **fields) -> str | None:
+    """Write each report asked for (JSON or, for ``*.html``, the page); why one could not be written, or None."""
+    errors = []
+    for path in reports:
+        try:
+            if Path(path).suffix.lower() == ".html":
+                import importlib  # deferred: fourtex.analysis loads the compare suites; only a page needs them
+
+                write_batch_page = importlib.import_module("fourtex.analysis.batch_page").write_batch_page
+                write_batch_page(path, report_document(result, **fields))
+            else:
+                write_report(path, result, **fields)
+        except FourtexError as e:
+            errors.append(f"{e}; the report was not written (the outputs were)")
+        except OSError as e:
+            errors.append(f"{show_path(path)}: cannot write the report ({e.strerror or e}); the outputs were written")
+    return "\n".join(errors) or None
 
 
 def _private_stderr():

@@ -54,7 +54,9 @@ from fourtex.core.params import DEFAULTS, MAX_ANGLES, SIGMA_RANGE, PreprocessPar
               help="auto: 8/16-bit files are sRGB, float files linear.")
 @click.option("--normal-maps", "normal_globs", multiple=True, metavar="GLOB",
               help="Treat matching files as normal maps (also *_normal.*, *_nrm.*, *_n.*): "
-                   "no colour decoding, plus an SBM file in the bundle.")
+                   "no colour decoding, plus an SBM file in the bundle. Matched ignoring case: a GLOB "
+                   "with a / against the path relative to the input folder, one without against the "
+                   "file name (docs/batch.md).")
 @click.option("--vectors", default="auto", show_default=True,
               help="SBM exemplars per texel for normal maps: 'auto' (level + 1) or an integer.")
 @click.option("--compression", type=click.Choice(BUNDLE_COMPRESSIONS), default=DEFAULT_BUNDLE_COMPRESSION,
@@ -73,7 +75,7 @@ from fourtex.core.params import DEFAULTS, MAX_ANGLES, SIGMA_RANGE, PreprocessPar
 @batch_options
 def preprocess(paths, out, dft, harshness, fourier_from_level, angles, frequencies, rank, sigma, colorspace,
                normal_globs, vectors, compression, storage, max_bundle_bytes, max_pixels, jobs, force, keep_extension,
-               executor, scheduler, shard, quiet, report, spline):
+               executor, scheduler, connect_timeout, shard, quiet, prune, report, spline):
     """Pre-process textures (files or folders, searched recursively) into bundles.
 
     Each texture becomes OUT/<relative path>/<stem>.ftex/ with manifest.json,
@@ -108,7 +110,8 @@ def preprocess(paths, out, dft, harshness, fourier_from_level, angles, frequenci
                      "vectors": sbm["vectors"], "normal_maps": list(normal_globs), "keep_extension": keep_extension}
     run_command("preprocess", paths, out, suffix=".ftex", job=job, plan=plan, params=report_params,
                 normal_globs=normal_globs, keep_extension=keep_extension, jobs=jobs, force=force, quiet=quiet,
-                report=report, executor=executor, scheduler=scheduler, shard_spec=shard)
+                report=report, executor=executor, scheduler=scheduler, shard_spec=shard, prune=prune,
+                connect_timeout=connect_timeout)
 
 
 def _sbm_params(vectors: str) -> dict:

@@ -31,6 +31,20 @@ def show_path(path) -> str:
     return f'"{inner}"'
 
 
+def show_bytes(n: int | float) -> str:
+    """A byte count as it should appear in a message: ``"512 B"``, ``"1.5 KiB"``, ``"768.0 KiB"``, ``"2.3 GiB"``.
+
+    The unit is the largest binary unit that keeps the number at 1 or more, so a small
+    size never reads "0.0 GiB" (issue 22).
+    """
+    value, units = float(n), ("B", "KiB", "MiB", "GiB", "TiB", "PiB")
+    k = 0
+    while abs(value) >= 1024 and k < len(units) - 1:
+        value /= 1024
+        k += 1
+    return f"{int(value):,} B" if k == 0 else f"{value:,.1f} {units[k]}"
+
+
 class FourtexError(Exception):
     """Bad input or a failed stage: the message names the file or key and the reason.
 
