@@ -6,7 +6,8 @@ import pytest
 import fourtex.bump.shading as S
 from fourtex.bump.envmap import sample_env
 from fourtex.bump.normalmap import load_normal_map
-from fourtex.bump.reference import REFINE_FACTOR, capped_pixels, cone_bound, converged_reference, max_mip
+from fourtex.bump.envbound import cone_bound, max_mip
+from fourtex.bump.reference import REFINE_FACTOR, capped_pixels, converged_reference
 from fourtex.preview.scene import load_scene
 from fourtex.preview.stages.lighting import scene_shading
 from helpers import ROOT

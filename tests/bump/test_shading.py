@@ -12,6 +12,7 @@ import fourtex.bump.shading as S
 from fourtex.batch.jobs import sbm_job
 from fourtex.bump.normalmap import NormalMap, load_normal_map
 from fourtex.bump.sbm import sbm_pyramid
+from fourtex.core.errors import FourtexError
 from fourtex.preview.geometry import tangent_frames
 from fourtex.preview.pipeline import build_pipeline, render
 from fourtex.preview.scene import SceneError, load_scene, loads_scene
@@ -348,7 +349,7 @@ def test_bump_compare_rows_and_plots(tmp_path):
     assert "Noise floor (reference)" in md and "≈" in md
     meta = json.loads((tmp_path / "results_meta.json").read_text())
     assert meta["noise_floors"]["reference"] == pytest.approx(ex["noise_floor"])
-    with pytest.raises(Exception):
+    with pytest.raises(FourtexError, match="no object has a normal_map: nothing to compare"):
         compare_bump_scene(dataclasses.replace(sc, objects=(dataclasses.replace(sc.objects[0], extra={}),)))
 
 
