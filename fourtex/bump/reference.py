@@ -49,7 +49,8 @@ import numpy as np
 from tqdm import tqdm
 
 from fourtex.bump.envbound import MaxMip, cone_bound, max_mip, placeholder_mip
-from fourtex.bump.reference_tiles import BASE_LEVELS, TileOptions, TilePixels, new_outputs, tiled_kernel
+from fourtex.bump import reference_tiles
+from fourtex.bump.reference_tiles import BASE_LEVELS, TileOptions, TilePixels, kernel_tables, new_outputs, tiled_kernel
 from fourtex.bump.shading import (
     MAX_REFERENCE_SPACING,
     REFERENCE_MAX_SAMPLES,
@@ -196,9 +197,9 @@ def _tiled(normal_map, shading, s, t, J, frames, opt: TileOptions, kw: dict, bar
                  np.full(s.shape[0], (kw["sigma"] * kw["pixel_angle"]) ** 2))
     out = new_outputs(s.shape[0], shading.channels)
     pix = TilePixels(s, t, J)
-    normals = normal_map.normals(kw["bump_scale"])
-    sh, mip = shading.shader(), _mip(shading)
-    _run_blocks(lambda a, b: tiled_kernel(normals, pix, fr, sh, mip, opt, out, a, b), s.shape[0], bar)
+    sh = shading.shader()
+    tab = kernel_tables(normal_map.normals(kw["bump_scale"]), sh, _mip(shading))
+    _run_blocks(lambda a, b: tiled_kernel(tab, pix, fr, sh, opt, out, a, b), s.shape[0], bar)
     return out
 
 
@@ -268,7 +269,7 @@ def converged_reference(normal_map, shading, s, t, J, frames, *, sigma: float = 
     try:
         if idx.size:
             opt = TileOptions(float(sigma), float(spacing), float(tolerance), 2 * int(refinements), int(max_samples),
-                              True)
+                              True, float(reference_tiles.TAME))
             out = _tiled(normal_map, shading, s[idx], t[idx], J[idx], _frames_at(frames, idx), opt, kw, bar)
             empty = out.samples == 0   # no lattice point in the window (cannot happen for std >= 2h): per pixel
             tiled[idx[empty]] = False

@@ -6,6 +6,7 @@ import pytest
 import fourtex.bump.shading as S
 from fourtex.bump.envmap import sample_env
 from fourtex.bump.normalmap import load_normal_map
+from fourtex.bump import reference_tiles
 from fourtex.bump.envbound import cone_bound, max_mip
 from fourtex.bump.reference import REFINE_FACTOR, capped_pixels, converged_reference
 from fourtex.preview.scene import load_scene
@@ -97,11 +98,13 @@ def test_converged_reference_is_within_its_estimate_of_the_exact_one():
     assert np.all(rep.error[ok] <= tol)
 
 
-def test_unconverged_pixels_are_reported():
-    """With no refinement and a tolerance below what the first levels reach, a tiled pixel's
-    estimate is the midpoint lattice of h / 4 along s and h along t (the reeded map turns
-    along s only: every node's axis), a per-pixel one the third single lattice h / 2; the
-    unconverged pixels are exactly those whose estimate exceeds the tolerance."""
+def test_unconverged_pixels_are_reported(monkeypatch):
+    """With no refinement, no tame roots (each shades its three levels) and a tolerance
+    below what the first levels reach, a tiled pixel's estimate is the midpoint lattice of
+    h / 4 along s and h along t (the reeded map turns along s only: every node's axis), a
+    per-pixel one the third single lattice h / 2; the unconverged pixels are exactly those
+    whose estimate exceeds the tolerance."""
+    monkeypatch.setattr(reference_tiles, "TAME", 0.0)
     nm, model, s, t, J, frames = _setup(n=12, seed=5)
     out, rep = converged_reference(nm, model, s, t, J, frames, tolerance=1e-6, refinements=0)
     tiled = rep.spacing < 0.25 - 1e-12
@@ -128,7 +131,8 @@ def test_max_mip_bounds_every_reading_in_a_cone():
     channel) inside a cone is at most its bound; away from the sun the bound is below it."""
     sc = load_scene(SCENES / "bump_reeded.toml")
     env = scene_shading(sc).env
-    data, offs, ws, hs = max_mip(env)
+    mip = max_mip(env)
+    data, offs, ws, hs = mip.data, mip.offsets, mip.widths, mip.heights
     lv0 = env.level(0).max(axis=2)
     assert ws[0] == lv0.shape[1] and hs[0] == lv0.shape[0] and ws[-1] == 1 and hs[-1] == 1
     assert data[offs[-1]] == lv0.max()
