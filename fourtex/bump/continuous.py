@@ -14,7 +14,10 @@ sub-cell ``j`` is centred at ``u = c - 0.5 + (j + 0.5) / P``. The map tiles (ind
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
+from numba import njit, prange
 
 __all__ = ["MAX_FIELD_VECTORS", "bilinear_field", "field_subsamples"]
 
@@ -58,6 +61,7 @@ def bilinear_field(normals: np.ndarray, subsamples: int) -> np.ndarray:
     if P == 1:
         return n.copy()
     H, W = n.shape[:2]
+    n = np.ascontiguousarray(n)
     off = (np.arange(P) + 0.5) / P - 0.5           # sub-cell centres relative to the texel centre
 
     def axis(size):
@@ -68,16 +72,36 @@ def bilinear_field(normals: np.ndarray, subsamples: int) -> np.ndarray:
 
     y0, y1, fy = axis(H)
     x0, x1, fx = axis(W)
-    fx = fx[None, :, None]
-    fy = fy[:, None, None]
-    n00, n01 = n[y0][:, x0], n[y0][:, x1]
-    n10, n11 = n[y1][:, x0], n[y1][:, x1]
-    f = (n00 * (1 - fx) + n01 * fx) * (1 - fy) + (n10 * (1 - fx) + n11 * fx) * fy
-    ln = np.linalg.norm(f, axis=2, keepdims=True)
-    out = f / np.where(ln > 0, ln, 1.0)
-    out[ln[..., 0] == 0.0] = (0.0, 0.0, 1.0)
-    # Where the four texels are one normal the field is that normal exactly (not its
-    # renormalised rounding): flat regions keep Q = 0 exactly.
-    same = np.all((n00 == n01) & (n00 == n10) & (n00 == n11), axis=2)
-    out[same] = n00[same]
+    out = np.empty((P * H, P * W, 3))
+    _field_kernel(n, y0, y1, fy, x0, x1, fx, out)
     return out
+
+
+@njit(cache=True, parallel=True)
+def _field_kernel(n, y0, y1, fy, x0, x1, fx, out):
+    """The field's rows in parallel: per sub-cell the same float operations, in the same
+    order, as numpy's ``(n00 (1 - fx) + n01 fx) (1 - fy) + (n10 (1 - fx) + n11 fx) fy``,
+    renormalised (a vanishing interpolant gives (0, 0, 1)); where the four texels are one
+    normal, exactly that normal (flat regions keep Q = 0 exactly)."""
+    for r in prange(out.shape[0]):
+        a, b, wy = y0[r], y1[r], fy[r]
+        for c in range(out.shape[1]):
+            p, q, wx = x0[c], x1[c], fx[c]
+            same = True
+            for d in range(3):
+                v00, v01, v10, v11 = n[a, p, d], n[a, q, d], n[b, p, d], n[b, q, d]
+                if not (v00 == v01 and v00 == v10 and v00 == v11):
+                    same = False
+                out[r, c, d] = (v00 * (1 - wx) + v01 * wx) * (1 - wy) + (v10 * (1 - wx) + v11 * wx) * wy
+            if same:
+                for d in range(3):
+                    out[r, c, d] = n[a, p, d]
+                continue
+            ln = math.sqrt(out[r, c, 0] * out[r, c, 0] + out[r, c, 1] * out[r, c, 1] + out[r, c, 2] * out[r, c, 2])
+            if ln > 0.0:
+                for d in range(3):
+                    out[r, c, d] = out[r, c, d] / ln
+            else:
+                out[r, c, 0] = 0.0
+                out[r, c, 1] = 0.0
+                out[r, c, 2] = 1.0

@@ -212,6 +212,10 @@ class _Scratch(NamedTuple):
         Step of an exemplar ``d`` places from the winner (``d = 0``: the winner).
     state : ndarray (1,) uint64
         The texel's splitmix64 stream.
+    chunk : ndarray (4, _CHUNK) float64
+        A chunk of vectors (x, y, z rows) and their best dots.
+    cwin : ndarray (_CHUNK,) int64
+        Their winners.
     """
 
     perm: np.ndarray
@@ -227,6 +231,8 @@ class _Scratch(NamedTuple):
     same: np.ndarray
     rates: np.ndarray
     state: np.ndarray
+    chunk: np.ndarray
+    cwin: np.ndarray
 
 
 @njit(cache=True, inline="always")
@@ -235,19 +241,40 @@ def _new_scratch(n, m, k):
     return _Scratch(np.empty(n, np.int64), np.empty((m, 3)), np.empty(m, np.int64), np.empty(m, np.int64),
                     np.empty((k, 3)), np.empty(k, np.int64), np.empty((k, 3)), np.empty((k, 6)),
                     np.empty((k, 3)), np.empty(k, np.bool_), np.empty(k, np.bool_), np.empty(k),
-                    np.empty(1, np.uint64))
+                    np.empty(1, np.uint64), np.empty((4, _CHUNK)), np.empty(_CHUNK, np.int64))
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _winner(ex, k, vx, vy, vz):
     best = -np.inf
     w = 0
     for e in range(k):
         d = ex[e, 0] * vx + ex[e, 1] * vy + ex[e, 2] * vz
-        if d > best:
-            best = d
-            w = e
+        gt = d > best
+        w = e if gt else w
+        best = d if gt else best
     return w, best
+
+
+#: Vectors per chunk of the assignment and grouping passes (their winners are found for
+#: a chunk at once, exemplar by exemplar: a loop over the chunk vectorises).
+_CHUNK = 64
+
+
+@njit(cache=True, inline="always")
+def _chunk_winners(ex, k, xs, ys, zs, m, cbest, cwin):
+    """Winners of the ``m`` vectors ``(xs, ys, zs)[:m]`` among ``k`` exemplars (largest dot, lowest
+    index on ties: as `_winner`) into ``cwin``, their dots into ``cbest``."""
+    for i in range(m):
+        cbest[i] = -np.inf
+        cwin[i] = 0
+    for e in range(k):
+        e0, e1, e2 = ex[e, 0], ex[e, 1], ex[e, 2]
+        for i in range(m):
+            d = e0 * xs[i] + e1 * ys[i] + e2 * zs[i]
+            gt = d > cbest[i]
+            cwin[i] = e if gt else cwin[i]
+            cbest[i] = d if gt else cbest[i]
 
 
 @njit(cache=True, inline="always")
@@ -415,8 +442,9 @@ def _replace_dead(ex, sv, cnt, k, ns):
 
 
 @njit(cache=True, inline="always")
-def _assign(ex, sv, cnt, memb, k, ns):
-    """Step 4c: every learning vector to its closest exemplar (``memb``; counts into ``cnt``).
+def _assign(ex, sv, cnt, memb, k, ns, chunk, cwin):
+    """Step 4c: every learning vector to its closest exemplar (``memb``; counts into ``cnt``),
+    a chunk of vectors at a time (``chunk``, ``cwin``: scratch).
 
     Returns ``(changed, error, empty)``: assignments that changed, the summed quantisation
     error ``1 - dot``, and whether some exemplar got no vector.
@@ -425,13 +453,20 @@ def _assign(ex, sv, cnt, memb, k, ns):
         cnt[e] = 0
     changed = 0
     err = 0.0
-    for p in range(ns):
-        w, best = _winner(ex, k, sv[p, 0], sv[p, 1], sv[p, 2])
-        cnt[w] += 1
-        err += 1.0 - best
-        if memb[p] != w:
-            memb[p] = w
-            changed += 1
+    for base in range(0, ns, _CHUNK):
+        m = min(_CHUNK, ns - base)
+        for i in range(m):
+            chunk[0, i] = sv[base + i, 0]
+            chunk[1, i] = sv[base + i, 1]
+            chunk[2, i] = sv[base + i, 2]
+        _chunk_winners(ex, k, chunk[0], chunk[1], chunk[2], m, chunk[3], cwin)
+        for i in range(m):
+            w = cwin[i]
+            cnt[w] += 1
+            err += 1.0 - chunk[3, i]
+            if memb[base + i] != w:
+                memb[base + i] = w
+                changed += 1
     empty = False
     for e in range(k):
         if cnt[e] == 0:
@@ -440,7 +475,7 @@ def _assign(ex, sv, cnt, memb, k, ns):
 
 
 @njit(cache=True, inline="always")
-def _gather_groups(normals, blk, k, ex, cnt, sums, mom, fv, same, used):
+def _gather_groups(normals, blk, k, ex, cnt, sums, mom, fv, same, used, chunk, cwin):
     """Step 5a: every vector of the block to its closest exemplar ``ex``; per group the member
     count ``cnt``, sum ``sums``, second moments ``mom``, first member ``fv`` and whether all
     members are one vector (``same``); no group ``used`` yet."""
@@ -454,29 +489,34 @@ def _gather_groups(normals, blk, k, ex, cnt, sums, mom, fv, same, used):
         same[e] = True
         used[e] = False
     for r in range(blk.y0, blk.y1):
-        for c in range(blk.x0, blk.x1):
-            vx = normals[r, c, 0]
-            vy = normals[r, c, 1]
-            vz = normals[r, c, 2]
-            w = 0
-            if k > 1:
-                w, _best = _winner(ex, k, vx, vy, vz)
-            if cnt[w] == 0:
-                fv[w, 0] = vx
-                fv[w, 1] = vy
-                fv[w, 2] = vz
-            elif same[w] and (fv[w, 0] != vx or fv[w, 1] != vy or fv[w, 2] != vz):
-                same[w] = False
-            cnt[w] += 1
-            sums[w, 0] += vx
-            sums[w, 1] += vy
-            sums[w, 2] += vz
-            mom[w, 0] += vx * vx
-            mom[w, 1] += vx * vy
-            mom[w, 2] += vx * vz
-            mom[w, 3] += vy * vy
-            mom[w, 4] += vy * vz
-            mom[w, 5] += vz * vz
+        for c0 in range(blk.x0, blk.x1, _CHUNK):
+            m = min(_CHUNK, blk.x1 - c0)
+            for i in range(m):
+                chunk[0, i] = normals[r, c0 + i, 0]
+                chunk[1, i] = normals[r, c0 + i, 1]
+                chunk[2, i] = normals[r, c0 + i, 2]
+            _chunk_winners(ex, k, chunk[0], chunk[1], chunk[2], m, chunk[3], cwin)
+            for i in range(m):
+                vx = chunk[0, i]
+                vy = chunk[1, i]
+                vz = chunk[2, i]
+                w = cwin[i]
+                if cnt[w] == 0:
+                    fv[w, 0] = vx
+                    fv[w, 1] = vy
+                    fv[w, 2] = vz
+                elif same[w] and (fv[w, 0] != vx or fv[w, 1] != vy or fv[w, 2] != vz):
+                    same[w] = False
+                cnt[w] += 1
+                sums[w, 0] += vx
+                sums[w, 1] += vy
+                sums[w, 2] += vz
+                mom[w, 0] += vx * vx
+                mom[w, 1] += vx * vy
+                mom[w, 2] += vx * vz
+                mom[w, 3] += vy * vy
+                mom[w, 4] += vy * vz
+                mom[w, 5] += vz * vz
 
 
 @njit(cache=True, inline="always")
@@ -568,15 +608,16 @@ def _write_groups(sc, k, n, out):
         oc[s2, 2] = 0.0
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _texel(normals, blk, prm, sc, out):
     """Learn and group one texel's block (module docstring, steps 2-5) into its slots
     ``out`` (a `_Groups` of one texel); return the cycles run (negative when the cycle cap
     stopped it). ``sc.state`` must hold the texel's seeded stream.
 
     The scratch arrays leave their NamedTuple here, and each step gets the ones it uses:
-    an inline step handed the whole `_Scratch` reference-counts all 13 arrays per call
-    (SBM learning ran about 1.1x slower that way).
+    an inline step handed the whole `_Scratch` reference-counts all 15 arrays per call
+    (SBM learning ran about 1.1x slower that way). Inlined into the texel loop of
+    `_level_kernel`: as a call it cost 9 % more (CPU, one thread, 1024² map).
     """
     perm, sv, order, memb, ex, cnt = sc.perm, sc.sv, sc.order, sc.memb, sc.ex, sc.cnt
     rates, state = sc.rates, sc.state
@@ -595,7 +636,7 @@ def _texel(normals, blk, prm, sc, out):
             _shuffle(order, ns, state)
             _visit(order, sv, ex, cnt, rates, k, ns, alpha, prm.neighbourhood)
             k, nrep = _replace_dead(ex, sv, cnt, k, ns)
-            changed, err, empty = _assign(ex, sv, cnt, memb, k, ns)
+            changed, err, empty = _assign(ex, sv, cnt, memb, k, ns, sc.chunk, sc.cwin)
             if changed == 0 and nrep == 0 and not empty:
                 done = True
                 break
@@ -605,7 +646,7 @@ def _texel(normals, blk, prm, sc, out):
             prev_err = err
         if not done:
             cycles = -cycles
-    _gather_groups(normals, blk, k, ex, cnt, sc.sums, sc.mom, sc.fv, sc.same, sc.used)
+    _gather_groups(normals, blk, k, ex, cnt, sc.sums, sc.mom, sc.fv, sc.same, sc.used, sc.chunk, sc.cwin)
     _write_groups(sc, k, n, out)
     return cycles
 
@@ -620,9 +661,11 @@ def _largest_gap(bounds):
 
 
 @njit(cache=True, parallel=True)
-def _level_kernel(normals, row_b, col_b, prm, out, out_cycles):
+def _level_kernel(normals, row_b, col_b, prm, odir, ow, oq, oc, out_cycles):
     """Every texel of a level: blocks ``row_b`` x ``col_b`` (block_bounds), parameters
-    ``prm`` (`_Learning`), groups into ``out`` (`_Groups` of the level), cycles into
+    ``prm`` (`_Learning`), groups into ``odir, ow, oq, oc`` (the arrays of a level's
+    `_Groups`: loose, because a ``parallel=True`` kernel must not write into arrays it
+    took out of a NamedTuple, docs/choices.md "Kernel arguments"), cycles into
     ``out_cycles`` (H_L, W_L)."""
     hl = row_b.shape[0] - 1
     wl = col_b.shape[0] - 1
@@ -643,8 +686,7 @@ def _level_kernel(normals, row_b, col_b, prm, out, out_cycles):
             tx = t - ty * wl
             sc.state[0] = mix64(level_mix + mix64(np.uint64(t)))
             blk = _Block(row_b[ty], row_b[ty + 1], col_b[tx], col_b[tx + 1])
-            texel_out = _Groups(out.direction[ty, tx], out.weight[ty, tx], out.spread[ty, tx],
-                                out.covariance[ty, tx])
+            texel_out = _Groups(odir[ty, tx], ow[ty, tx], oq[ty, tx], oc[ty, tx])
             out_cycles[ty, tx] = _texel(normals, blk, prm, sc, texel_out)
 
 
@@ -696,7 +738,7 @@ def sbm_level(normals: np.ndarray, level: int, k: int, *, seed: int = 0,
     cycles = np.empty((hl, wl), np.int64)
     prm = _Learning(slots, np.uint64(seed), level, int(max_cycles), int(max_samples), float(alpha),
                     float(alpha_decay), float(neighbourhood))
-    _level_kernel(normals, row_b, col_b, prm, out, cycles)
+    _level_kernel(normals, row_b, col_b, prm, *out, cycles)
     return SBMLevel(level, *out), cycles
 
 
