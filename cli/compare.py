@@ -88,4 +88,8 @@ def compare(scene, out_dir, runs, frames, size, quick):
         if "noise_floor" in extra:
             click.echo(f"noise floor ({extra['truth']}): {extra['noise_floor']:.3g} RMS, "
                        f"{extra.get('unconverged', 0)} unconverged pixel(s)")
+        cost = extra.get("reference_cost")
+        if cost:
+            click.echo(f"reference cost: {cost['cpu_seconds']:.1f} s CPU, {cost['wall_seconds']:.1f} s wall "
+                       f"({cost['pixels']} pixels: {cost['scope']})")
     click.echo(f"wrote {len(written)} files to {out_dir}")

@@ -42,6 +42,7 @@ from fourtex.analysis.compare import RowSpec, check_counts, measured_row, write_
 from fourtex.analysis.metrics import rmse
 from fourtex.analysis.report_files import save_figure, style_sweep_axes, write_json
 from fourtex.analysis.suites import SUITES, Suite
+from fourtex.bump.reference import QUICK_MAX_SAMPLES, QUICK_SAMPLE_PIXELS
 from fourtex.bump.shading import BumpSampleCapWarning
 from fourtex.core.errors import FourtexError
 from fourtex.io.atomic import atomic_path
@@ -55,12 +56,12 @@ K_SWEEP = (1, 2, 4, 8, 16, 32)
 #: Pattern repeats per surface swept (thesis appendix F: 1 to 32); ``quick`` uses QUICK_SCALES.
 SCALES = (1, 2, 4, 8, 16, 32)
 QUICK_SCALES = (1, 4, 16)
-#: ``quick``'s reference (unless the scene sets these keys): tolerance 0.05 (linear
-#: radiance) and at most 2^14 samples per pixel. At quick's 128² a plate pixel covers
-#: ~900 texels², so its lattices are thinned to the cap (about 1.6 min of CPU per frame
-#: instead of ~18 min converged; estimated from 300 sampled pixels). It still reports its
-#: noise floor, so rows closer than twice it are marked ``≈``.
-QUICK_REFERENCE = {"bump_reference_tolerance": 0.05, "bump_max_samples": 1 << 14}
+#: ``quick``'s reference (unless the scene sets the key): the converged reference at its
+#: default tolerance on a lattice of about QUICK_SAMPLE_PIXELS pixels of the frame
+#: (:func:`fourtex.bump.reference.reference_sample`; the scale sweep's crop: a quarter of
+#: that), capped at QUICK_MAX_SAMPLES; every row is measured on those pixels, and the
+#: report says so (the reference row's ``reference_cost``).
+QUICK_REFERENCE = {"bump_reference_sample": QUICK_SAMPLE_PIXELS, "bump_max_samples": QUICK_MAX_SAMPLES}
 
 
 @dataclass(frozen=True)
@@ -146,8 +147,17 @@ def _shade_seconds(result) -> float:
 
 
 def _mask(result, scene):
+    """The bump-mapped pixels of a render; of a reference render, those it converged
+    (a sampled reference, ``bump_reference_sample``, shades a lattice of them)."""
     ids = [o.index for o in scene.objects if "normal_map" in o.extra]
-    return np.isin(result.obj, ids) & result.valid
+    m = np.isin(result.obj, ids) & result.valid
+    reports = result.data.get("bump_reference") or {}
+    if reports:
+        shaded = np.zeros(m.size, bool)
+        for idx, _rep in reports.values():
+            shaded[idx] = True
+        m &= shaded.reshape(m.shape)
+    return m
 
 
 def compare_bump_scene(scene, *, rows=None, runs: int = 3, frames: int = 4, size=None, quick: bool = False,
@@ -166,7 +176,8 @@ def compare_bump_scene(scene, *, rows=None, runs: int = 3, frames: int = 4, size
         Image size override for the rows (the scale sweep always uses the scene's own
         resolution, on its central ``crop`` x ``crop`` pixels).
     quick : bool
-        Fewer rows and scales (QUICK_SCALES), and a looser reference (QUICK_REFERENCE).
+        Fewer rows and scales (QUICK_SCALES), and the reference (hence every row) on a
+        lattice of pixels (QUICK_REFERENCE).
     scales : sequence of float, optional
         Scales swept (default SCALES, or QUICK_SCALES with ``quick``); ``()`` skips the sweep.
     crop : int
@@ -207,14 +218,14 @@ def compare_bump_scene(scene, *, rows=None, runs: int = 3, frames: int = 4, size
                 if ref_frames is None:
                     ref_frames = imgs
                     pan_mask = np.logical_and.reduce(masks)
-                extra = _reference_extra(refs, scene, mask0) if spec is REFERENCE else None
+                extra = _reference_extra(refs, ref_scene, mask0) if spec is REFERENCE else None
                 out.append(measured_row(spec.spec(), times, imgs, ref_frames, mask0, pan_mask,
                                         pixels=int(mask0.sum()), extra=extra))
             k_sweep = [{"k": int(s.vectors), "rmse": r.rmse, "seconds": r.seconds}
                        for s, r in zip(specs, out) if s.method == "sbm" and isinstance(s.vectors, int)]
             small = crop_scene(full, crop)
             scale_sweep = _scale_sweep(small, [s for s in specs[1:] if "scale" in s.sweeps], scales,
-                                       _quick_reference(small) if quick else small) if scales else []
+                                       _quick_reference(small, 4) if quick else small) if scales else []
     finally:
         if bar is not None:
             bar.close()
@@ -230,14 +241,16 @@ def _render_row(scene, spec: BumpRow, runs: int, shifts, bar):
     sc = with_bump(scene, spec.method, spec.vectors, taps=spec.taps)
     render(sc, size=(2, 2), progress=False)  # warm-up: numba, pyramids, env levels
     times, r0 = [], None
+    # The reference is the long work: its own progress bar shows under the suite's.
+    progress = None if bar is not None and spec.method == "reference" else False
     for _ in range(runs):
-        r0 = render(sc, progress=False)
+        r0 = render(sc, progress=progress)
         times.append(_shade_seconds(r0))
         if bar is not None:
             bar.update(1)
     imgs, masks = [r0.image], [_mask(r0, sc)]
     for sh in shifts[1:]:
-        r = render(sc, shift=sh, progress=False)
+        r = render(sc, shift=sh, progress=progress)
         imgs.append(r.image)
         masks.append(_mask(r, sc))
         if bar is not None:
@@ -256,24 +269,34 @@ def _reference_extra(refs, scene, mask) -> dict:
     if not reports:
         return {}
     err = np.zeros(n)
-    unconverged = capped = samples = 0
+    unconverged = capped = samples = pixels = 0
+    cpu = wall = 0.0
     tints = {o.index: float(np.max(o.color)) for o in scene.objects}
     for obj, (idx, rep) in reports.items():
         err[idx] = rep.error * tints.get(obj, 1.0)
         unconverged += int(rep.unconverged.sum())
         capped += int(rep.capped.sum())
         samples += rep.samples
+        pixels += int(idx.size)
+        cpu += rep.cpu_seconds
+        wall += rep.wall_seconds
     e = err.reshape(mask.shape)[mask]
     tol = next(iter(reports.values()))[1].tolerance
+    sampled = {o.extra.get("bump_reference_sample") for o in scene.objects if "normal_map" in o.extra} - {None}
+    scope = (f"a lattice of {pixels} of the frame's bump-mapped pixels (bump_reference_sample = "
+             f"{min(sampled)}); every row is measured on them") if sampled else "every bump-mapped pixel"
     return {"truth": "reference", "noise_floor": float(np.sqrt(np.mean(e ** 2))) if e.size else math.nan,
             "max_error_estimate": float(e.max()) if e.size else math.nan, "unconverged": unconverged,
-            "reference_samples": {"capped": capped, "samples": samples, "tolerance": tol}}
+            "reference_samples": {"capped": capped, "samples": samples, "tolerance": tol},
+            "reference_cost": {"cpu_seconds": cpu, "wall_seconds": wall, "pixels": pixels, "scope": scope}}
 
 
-def _quick_reference(scene):
-    """The scene with QUICK_REFERENCE's keys on every normal-mapped object that does not set them."""
+def _quick_reference(scene, fewer: int = 1):
+    """The scene with QUICK_REFERENCE's keys on every normal-mapped object that does not set
+    them (``fewer``: sample that many times fewer pixels)."""
+    keys = {**QUICK_REFERENCE, "bump_reference_sample": max(1, QUICK_SAMPLE_PIXELS // fewer)}
     return dataclasses.replace(scene, objects=tuple(
-        dataclasses.replace(o, extra={**QUICK_REFERENCE, **o.extra}) if "normal_map" in o.extra else o
+        dataclasses.replace(o, extra={**keys, **o.extra}) if "normal_map" in o.extra else o
         for o in scene.objects))
 
 

@@ -41,6 +41,7 @@ from __future__ import annotations
 
 import math
 import sys
+import time
 from concurrent.futures import ThreadPoolExecutor, as_completed
 from dataclasses import dataclass
 
@@ -48,8 +49,8 @@ import numba
 import numpy as np
 from tqdm import tqdm
 
-from fourtex.bump.envbound import MaxMip, cone_bound, max_mip, placeholder_mip
 from fourtex.bump import reference_tiles
+from fourtex.bump.envbound import MaxMip, cone_bound, max_mip, placeholder_mip
 from fourtex.bump.reference_tiles import BASE_LEVELS, TileOptions, TilePixels, kernel_tables, new_outputs, tiled_kernel
 from fourtex.bump.shading import (
     MAX_REFERENCE_SPACING,
@@ -65,7 +66,8 @@ from fourtex.bump.shading import (
 from fourtex.sampling.footprint import footprint
 
 __all__ = ["DEFAULT_TOLERANCE", "DEFAULT_REFINEMENTS", "REFINE_FACTOR", "ReferenceReport", "max_mip", "cone_bound",
-           "converged_reference", "capped_pixels"]
+           "converged_reference", "capped_pixels", "reference_sample", "QUICK_SAMPLE_PIXELS",
+           "QUICK_MAX_SAMPLES"]
 
 #: Agreement wanted between successive estimates, linear radiance per channel. The sky's
 #: sun reaches ~3.6 in the sample scenes; 1e-2 is 0.3 % of it and about 1/40 of the
@@ -77,6 +79,14 @@ DEFAULT_TOLERANCE = 1e-2
 DEFAULT_REFINEMENTS = 3
 #: Spacing divisor per step: sqrt 2 doubles the samples (as the texture reference does).
 REFINE_FACTOR = math.sqrt(2.0)
+#: Pixels of a frame ``compare --quick`` converges the bump reference on (``reference_sample``:
+#: a regular lattice of every s-th column and row): at quick's 128² frames about 700
+#: plate pixels of the sample scenes, 10 s of CPU per frame at the default tolerance.
+QUICK_SAMPLE_PIXELS = 1024
+#: The sample cap of quick's reference: a 128² frame's footprints cover 4x the texels of
+#: the 256² one's, and at the default 2^18 most of its pixels stop at the cap (reeded, 713
+#: pixels: 405 unconverged, floor 0.046, 11.8 s CPU); at 2^20 none (floor 0.008, 9.5 s).
+QUICK_MAX_SAMPLES = 1 << 20
 
 
 @dataclass
@@ -96,9 +106,11 @@ class ReferenceReport:
         The pixel's finest lattice hit the sample cap (it was not refined past it).
     tolerance : float
     passes : int
-        Shading passes run (3 + refinements that had pixels left).
+        Shading passes run (3 + the deepest split, or the per-pixel lattices run).
     samples : int
         Shading samples over all passes.
+    cpu_seconds, wall_seconds : float
+        What the call cost: CPU time of the process (all threads) and elapsed time.
     """
 
     error: np.ndarray
@@ -108,15 +120,36 @@ class ReferenceReport:
     tolerance: float
     passes: int = 0
     samples: int = 0
+    cpu_seconds: float = 0.0
+    wall_seconds: float = 0.0
 
     def summary(self) -> dict:
-        """JSON-ready counts: pixels, unconverged, capped, rms/max error, passes, samples."""
+        """JSON-ready counts: pixels, unconverged, capped, rms/max error, passes, samples, cost."""
         e = self.error
         return {"pixels": int(e.size), "unconverged": int(self.unconverged.sum()), "capped": int(self.capped.sum()),
                 "rms_error_estimate": float(np.sqrt(np.mean(e ** 2))) if e.size else 0.0,
                 "max_error_estimate": float(e.max()) if e.size else 0.0, "tolerance": self.tolerance,
                 "passes": self.passes, "samples": self.samples,
-                "finest_spacing": float(self.spacing.min()) if e.size else math.nan}
+                "finest_spacing": float(self.spacing.min()) if e.size else math.nan,
+                "cpu_seconds": self.cpu_seconds, "wall_seconds": self.wall_seconds}
+
+
+def reference_sample(pixels, width: int, height: int, count: int | None) -> np.ndarray:
+    """Which of ``pixels`` (flat indices into a ``width x height`` image) a sampled
+    reference shades: those on the regular lattice of every ``s``-th column and row,
+    ``s = max(1, ceil(sqrt(width height / count)))`` (at most about ``count`` lattice
+    points in the frame, at least a quarter of it; the same pixels in every frame of a
+    pan). ``count`` None: all of them.
+
+    Returns a bool mask (N,).
+    """
+    pixels = np.asarray(pixels, dtype=np.int64)
+    if count is None:
+        return np.ones(pixels.shape, bool)
+    if isinstance(count, bool) or not isinstance(count, (int, np.integer)) or count < 1:
+        raise ValueError(f"count must be an integer >= 1, got {count!r}")
+    step = max(1, math.ceil(math.sqrt(width * height / count)))
+    return (pixels % width % step == 0) & (pixels // width % step == 0)
 
 
 def capped_pixels(J, *, sigma: float, spacing: float, max_samples: int) -> np.ndarray:
@@ -184,11 +217,12 @@ def _run_blocks(run, n: int, bar) -> None:
 
 def _progress_bar(total: int, progress):
     """The reference's progress bar (pixels, with an ETA): None = on a terminal only, once
-    the work has taken a second; False = never; True = always."""
+    the work has taken a second; False = never; True = always, at once."""
     if progress is False or total == 0:
         return None
-    return tqdm(total=total, desc="bump reference", unit="px", delay=1.0, leave=False, file=sys.stderr,
-                disable=None if progress is None else False)
+    auto = progress is None
+    return tqdm(total=total, desc="bump reference", unit="px", delay=1.0 if auto else 0.0, leave=False,
+                file=sys.stderr, disable=None if auto else False)
 
 
 def _tiled(normal_map, shading, s, t, J, frames, opt: TileOptions, kw: dict, bar):
@@ -243,6 +277,7 @@ def converged_reference(normal_map, shading, s, t, J, frames, *, sigma: float = 
         raise ValueError(f"refinements must be an integer >= 0, got {refinements!r}")
     if not 0.0 < spacing <= MAX_REFERENCE_SPACING:
         raise ValueError(f"spacing must be in (0, {MAX_REFERENCE_SPACING}], got {spacing!r}")
+    cpu0, wall0 = time.process_time(), time.perf_counter()
     s = np.ascontiguousarray(s, dtype=np.float64)
     t = np.ascontiguousarray(t, dtype=np.float64)
     J = np.ascontiguousarray(J, dtype=np.float64)
@@ -295,7 +330,8 @@ def converged_reference(normal_map, shading, s, t, J, frames, *, sigma: float = 
     finally:
         if bar is not None:
             bar.close()
-    report = ReferenceReport(err, finest, err > tolerance, capped, float(tolerance), passes, samples)
+    report = ReferenceReport(err, finest, err > tolerance, capped, float(tolerance), passes, samples,
+                             time.process_time() - cpu0, time.perf_counter() - wall0)
     if stats is not None:
         stats.pixels += n
         stats.reference_samples += samples

@@ -63,6 +63,7 @@ import numpy as np
 from numba import njit
 
 from fourtex._kernels.frames import frame, to_world
+from fourtex._kernels.threads import for_row_blocks
 from fourtex.bump.envmap import EnvMap, env_lookup
 from fourtex.bump.normalmap import NormalMap
 from fourtex.core.constants import LUMA
@@ -509,7 +510,7 @@ def _shade_mean(code, taps, m, px, sh, out, n):
     _shade_lobe(lobe, px, sh, taps, out, n)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _shade_kernel(code, taps, pyr, s, t, lod, fr, sh, out):
     """Radiance of a pyramid method (``code``: ``_METHOD_CODE``; ``taps``: most taps per
     elongated lobe) on its packed pyramid ``pyr`` (:class:`~fourtex.bump.normalmap.PackedSBM`)
@@ -785,7 +786,12 @@ def shade_bump(normal_map: NormalMap, method: str, shading: ShadingModel, s, t, 
         return out
     pk = normal_map.sbm(vectors, bump_scale) if method == "sbm" else normal_map.means(bump_scale)
     fp = footprint(J, n_levels=int(pk.offsets.shape[0]))
-    _shade_kernel(_METHOD_CODE[method], int(taps), pk, s, t, fp.lod, fr, sh, out)
+    code = _METHOD_CODE[method]
+
+    def run(a, b):   # rows a..b on a worker thread (pixels are independent: the same bits)
+        _shade_kernel(code, int(taps), pk, s[a:b], t[a:b], fp.lod[a:b], _Frames(*(x[a:b] for x in fr)), sh, out[a:b])
+
+    for_row_blocks(run, n)
     return out
 
 

@@ -8,7 +8,7 @@ from fourtex.bump.envmap import sample_env
 from fourtex.bump.normalmap import load_normal_map
 from fourtex.bump import reference_tiles
 from fourtex.bump.envbound import cone_bound, max_mip
-from fourtex.bump.reference import REFINE_FACTOR, capped_pixels, converged_reference
+from fourtex.bump.reference import REFINE_FACTOR, capped_pixels, converged_reference, reference_sample
 from fourtex.preview.scene import load_scene
 from fourtex.preview.stages.lighting import scene_shading
 from helpers import ROOT
@@ -186,3 +186,33 @@ def test_bad_options(kw, msg):
     nm, model, s, t, J, frames = _setup(n=2)
     with pytest.raises(ValueError, match=msg):
         converged_reference(nm, model, s, t, J, frames, **kw)
+
+
+def test_reference_sample_is_a_lattice_of_the_frame():
+    """About ``count`` pixels of the frame, every s-th column and row, the same pixels
+    whatever subset of the frame is asked about; None keeps every pixel."""
+    W, H = 128, 96
+    every = np.arange(W * H)
+    keep = reference_sample(every, W, H, 1024)
+    x, y = every % W, every // W
+    s = int(np.ceil(np.sqrt(W * H / 1024)))
+    np.testing.assert_array_equal(keep, (x % s == 0) & (y % s == 0))
+    assert 1024 / 4 < keep.sum() == -(-W // s) * -(-H // s) <= 1024 * 1.1
+    some = np.random.default_rng(0).choice(every, 500, replace=False)
+    np.testing.assert_array_equal(reference_sample(some, W, H, 1024), keep[some])
+    assert reference_sample(some, W, H, None).all() and reference_sample(some, W, H, 10 ** 9).all()
+    with pytest.raises(ValueError, match="count must be an integer >= 1"):
+        reference_sample(some, W, H, 0)
+
+
+def test_report_states_the_cost_and_the_bar_shows_progress(capsys):
+    """The report carries the call's CPU and wall seconds; progress=True draws a bar on
+    stderr (pixels done of 6, tqdm's rate and ETA), progress=False none."""
+    nm, model, s, t, J, frames = _setup(n=6, seed=2)
+    _, rep = converged_reference(nm, model, s, t, J, frames, tolerance=0.05, progress=True)
+    err = capsys.readouterr().err
+    assert "bump reference" in err and "/6 [" in err and "px/s" in err
+    assert rep.cpu_seconds > 0 and rep.wall_seconds > 0
+    assert rep.summary()["cpu_seconds"] == rep.cpu_seconds
+    converged_reference(nm, model, s, t, J, frames, tolerance=0.05, progress=False)
+    assert "bump reference" not in capsys.readouterr().err

@@ -247,6 +247,9 @@ BAD = [
     ("bump_reference_tolerance", "0.0", "object[0].bump_reference_tolerance"),
     ("bump_reference_tolerance", "2.0", "object[0].bump_reference_tolerance"),
     ("sbm_learn_from", '"edges"', "object[0].sbm_learn_from"),
+    ("bump_reference_sample", "0", "object[0].bump_reference_sample"),
+    ("bump_reference_sample", "1.5", "object[0].bump_reference_sample"),
+    ("bump_reference_sample", "true", "object[0].bump_reference_sample"),
 ]
 
 
@@ -257,6 +260,26 @@ def _scene_text(obj_lines="", top="", normal_map=GRID_NORMALS):
     """An 8x8 view of a plane with ``normal_map`` (None: none), then the raw ``obj_lines`` of the plane."""
     return plane_scene(top=top, camera={"position": (0, 1, 1.5), "look_at": (0, 0, 0)}, origin=(-1, 0, -1),
                        normal_map=normal_map, more=obj_lines + "\n")
+
+
+def test_sampled_reference_shades_a_lattice_of_the_frame():
+    """``bump_reference_sample``: the converged reference on the lattice of pixels
+    `reference_sample` picks (its report covers those, each equal to the full render's
+    pixel), the rest of the plate black."""
+    from fourtex.bump.reference import reference_sample
+
+    base = _scene_text('bump = "reference"\nuv_scale = 4.0\nbump_reference_tolerance = 0.05')
+    full = render(loads_scene(base, base_dir=ROOT))
+    sampled = render(loads_scene(base + "bump_reference_sample = 16\n", base_dir=ROOT))
+    W, H = 8, 8
+    idx_all, rep_all = full.data["bump_reference"][0]
+    idx, rep = sampled.data["bump_reference"][0]
+    np.testing.assert_array_equal(idx, idx_all[reference_sample(idx_all, W, H, 16)])
+    assert 0 < idx.size < idx_all.size and rep.error.shape == idx.shape
+    a, b = full.image.reshape(-1, full.image.shape[-1]), sampled.image.reshape(-1, full.image.shape[-1])
+    np.testing.assert_allclose(b[idx], a[idx], rtol=0, atol=1e-12)
+    rest = np.setdiff1d(idx_all, idx)
+    assert np.all(b[rest] == 0) and np.all(a[rest] > 0)
 
 
 @pytest.mark.parametrize("key,value,path", BAD)
@@ -345,6 +368,11 @@ def test_bump_compare_rows_and_plots(tmp_path):
     # The converged reference's noise floor: reported, and rows within 2x of it tied (≈).
     ex = by["reference"].extra
     assert ex["truth"] == "reference" and 0 < ex["noise_floor"] <= ex["max_error_estimate"]
+    # Quick's reference converges on a lattice of pixels (here 1024 of a 16 x 16 crop: all of
+    # them, test_sampled_reference_shades_a_lattice_of_the_frame has fewer), every row measured there.
+    cost = ex["reference_cost"]
+    assert cost["cpu_seconds"] > 0 and cost["wall_seconds"] > 0 and "bump_reference_sample = 1024" in cost["scope"]
+    assert cost["pixels"] == by["average"].pixels == by["reference"].pixels > 0
     md = (tmp_path / "results.md").read_text(encoding="utf-8")
     assert "Noise floor (reference)" in md and "≈" in md
     meta = json.loads((tmp_path / "results_meta.json").read_text())

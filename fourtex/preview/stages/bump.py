@@ -18,6 +18,9 @@ Object keys::
     bump_reference_converge = true     # reference: refine per pixel until estimates agree
                                        # (fourtex.bump.reference; false: one lattice)
     bump_reference_tolerance = 0.01    # reference: agreement wanted, linear radiance (0, 1]
+    bump_reference_sample = 1024       # reference: only about this many pixels of the frame,
+                                       # every s-th column and row (the rest of the object
+                                       # black; compare --quick; default: every pixel)
 
 The normal map shares the object's texture coordinates (``uv_scale`` repeats it, like
 the texture). The methods are described in :mod:`fourtex.bump.shading`; the stage
@@ -33,7 +36,7 @@ import warnings
 import numpy as np
 
 from fourtex.bump.normalmap import load_normal_map
-from fourtex.bump.reference import DEFAULT_TOLERANCE, converged_reference
+from fourtex.bump.reference import DEFAULT_TOLERANCE, converged_reference, reference_sample
 from fourtex.bump.shading import (
     BUMP_METHODS,
     DEFAULT_TAPS,
@@ -110,6 +113,12 @@ def _parse_bool(value, key, ctx):
     return value
 
 
+def _parse_sample(value, key, ctx):
+    if isinstance(value, bool) or not isinstance(value, int) or not 1 <= value <= MAX_REFERENCE_SAMPLES:
+        raise SceneError(f"expected an integer in 1..{MAX_REFERENCE_SAMPLES}, got {value!r}", key)
+    return int(value)
+
+
 def _parse_tolerance(value, key, ctx):
     v = number(value, key, gt=0.0)
     if v > 1.0:
@@ -129,7 +138,7 @@ def bump_objects(scene) -> list:
 
 
 BUMP_KEYS = ("normal_map", "bump", "vectors", "bump_scale", "bump_max_samples", "bump_taps", "sbm_learn_from",
-              "bump_reference_spacing", "bump_reference_converge", "bump_reference_tolerance")
+              "bump_reference_spacing", "bump_reference_converge", "bump_reference_tolerance", "bump_reference_sample")
 
 
 def _check_scene(scene) -> None:
@@ -152,20 +161,22 @@ class BumpStage:
 
     def run(self, ctx) -> None:
         rad, stats = bump_radiance(ctx.scene, ctx.camera, ctx.hits,
-                                   reports=ctx.data.setdefault("bump_reference", {}))
+                                   reports=ctx.data.setdefault("bump_reference", {}), progress=ctx.settings.progress)
         ctx.data.setdefault("radiance", {}).update(rad)
         ctx.data["bump_stats"] = stats
         warn_capped(stats)
 
 
-def bump_radiance(scene, camera, hits, origins=None, reports: dict | None = None):
+def bump_radiance(scene, camera, hits, origins=None, reports: dict | None = None, progress: bool | None = False):
     """Reflected radiance of every hit on an object with a normal map.
 
     Returns ``(radiance, stats)``: object index -> ``(rows of hits, radiance)`` (what
     :func:`fourtex.preview.stages.lighting.apply_lighting` multiplies in) and the
     :class:`~fourtex.bump.shading.BumpStats`. ``origins (N, 3)``: per-row ray origins
     (lens rays), default the camera. ``reports``: filled with object index -> ``(rows,
-    ReferenceReport)`` for objects shaded by the converged reference.
+    ReferenceReport)`` for objects shaded by the converged reference (with
+    ``bump_reference_sample``: the sampled pixels only). ``progress``: the converged
+    reference's progress bar (:func:`fourtex.bump.reference.converged_reference`).
     """
     _check_scene(scene)
     model = scene_shading(scene)
@@ -179,15 +190,19 @@ def bump_radiance(scene, camera, hits, origins=None, reports: dict | None = None
         st = hits.st[idx]
         try:
             if obj.extra.get("bump") == "reference" and obj.extra.get("bump_reference_converge", True):
+                keep = reference_sample(idx, camera.width, camera.height, obj.extra.get("bump_reference_sample"))
                 out, rep = converged_reference(
-                    nm, model, st[:, 0], st[:, 1], J, frames, sigma=scene.sigma, pixel_angle=camera.pixel_scale,
-                    bump_scale=obj.extra.get("bump_scale", 1.0),
+                    nm, model, st[keep, 0], st[keep, 1], J[keep], tuple(f[keep] for f in frames), sigma=scene.sigma,
+                    pixel_angle=camera.pixel_scale, bump_scale=obj.extra.get("bump_scale", 1.0),
                     max_samples=obj.extra.get("bump_max_samples", REFERENCE_MAX_SAMPLES),
                     spacing=obj.extra.get("bump_reference_spacing", REFERENCE_SPACING),
-                    tolerance=obj.extra.get("bump_reference_tolerance", DEFAULT_TOLERANCE), stats=stats)
-                rad[obj.index] = (idx, out)
+                    tolerance=obj.extra.get("bump_reference_tolerance", DEFAULT_TOLERANCE), stats=stats,
+                    progress=progress)
+                full = np.zeros((idx.shape[0], out.shape[1]))
+                full[keep] = out
+                rad[obj.index] = (idx, full)
                 if reports is not None:
-                    reports[obj.index] = (idx, rep)
+                    reports[obj.index] = (idx[keep], rep)
                 continue
             rad[obj.index] = (idx, shade_bump(
                 nm, obj.extra.get("bump", "sbm"), model, st[:, 0], st[:, 1], J, frames,
@@ -218,4 +233,5 @@ register_key("object", "bump_reference_spacing", _parse_spacing)
 register_key("object", "sbm_learn_from", choice_parser(LEARN_FROM))
 register_key("object", "bump_reference_converge", _parse_bool)
 register_key("object", "bump_reference_tolerance", _parse_tolerance)
+register_key("object", "bump_reference_sample", _parse_sample)
 register_stage(BumpStage())
