@@ -10,8 +10,8 @@ from pathlib import Path
 import click
 
 from fourtex.analysis.spectrum_view import log_magnitude, profile_plot, radial_profile, strongest_frequencies
-from fourtex.cli.common import Bounded, check_output_dir, fail, max_pixels_option
-from fourtex.core.errors import FourtexError
+from fourtex.cli.common import Bounded, check_output_dir, fail, handle_errors, max_pixels_option
+from fourtex.core.errors import FourtexError, show_path
 from fourtex.core.params import BIN_WIDTH_RANGE, check_bin_width
 from fourtex.io.atomic import atomic_group, atomic_write
 from fourtex.io.images import read_image, write_image
@@ -43,6 +43,7 @@ def channel_labels(names, count: int) -> list[str]:
                    f"[default: 1/max(W, H)].")
 @click.option("-q", "--quiet", is_flag=True, help="No summary (also the default when piped).")
 @max_pixels_option
+@handle_errors
 def spectrum(image, out, method, colorspace, bin_width, quiet, max_pixels):
     """Write IMAGE's centred log-magnitude spectra and radial amplitude profile.
 
@@ -92,7 +93,7 @@ def spectrum(image, out, method, colorspace, bin_width, quiet, max_pixels):
             atomic_write(path, json.dumps(doc, indent=1) + "\n")
             written.append(path)
             path = out / "radial_profile.png"
-            profile_plot(prof, labels, img.alpha_channel, Path(image).name, path)
+            profile_plot(prof, labels, img.alpha_channel, show_path(Path(image).name), path)
             written.append(path)
     except OSError as e:
         fail(f"{e.filename or out}: cannot write output ({e.strerror or e})", 1)

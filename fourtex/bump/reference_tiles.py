@@ -27,8 +27,9 @@ row), the weights (vectorised exp), the world normals and their mirror images of
 view vector, the lat-long angles (vectorised atan2, :mod:`fourtex._kernels.latlong`),
 and the environment readings summed per piece. The kernel's arrays travel loose or in
 `_Tables` (once per node), never in tuples handed to the per-level steps: numba
-reference-counts every array of a tuple at every call (docs/choices.md, "Kernel
-arguments"), which cost 0.6 us per level here, as much as 20 samples.
+reference-counts every array of a tuple at every call (docs/choices.md, "Kernel arguments:
+NamedTuples at the entry, plain arrays in the steps (issue 8)"), which cost 0.6 us per
+level here, as much as 20 samples.
 """
 
 from __future__ import annotations
