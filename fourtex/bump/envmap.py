@@ -344,8 +344,15 @@ def _bilerp_level(data, off, w, h, dx, dy, dz, out, row, scale):
 
 
 @njit(cache=True, inline="always")
-def env_lookup(data, offs, ws, hs, kappa0, nlev, dx, dy, dz, kappa, out, row, scale):
-    """Add ``scale * E(d, kappa)`` to ``out[row]`` (out (M, C)) — the numba building block of the shaders."""
+def env_lookup(data, offs, ws, hs, levels, d, kappa, out, row, scale):
+    """Add ``scale * E(d, kappa)`` to ``out[row]`` (out (M, C)) — the numba building block of the shaders.
+
+    ``data, offs, ws, hs``: the `EnvMap`'s arrays, loose (an inline step handed them in a
+    tuple reference-counts each on every call, docs/choices.md "Kernel arguments");
+    ``levels = (kappa_0, n_levels)``; ``d = (dx, dy, dz)`` the direction.
+    """
+    kappa0, nlev = levels
+    dx, dy, dz = d
     if kappa >= kappa0:
         x = 0.0
     elif kappa <= 0.0:
@@ -366,7 +373,7 @@ def env_lookup(data, offs, ws, hs, kappa0, nlev, dx, dy, dz, kappa, out, row, sc
 @njit(cache=True)
 def _sample_many(data, offs, ws, hs, kappa0, nlev, d, kappa, out):
     for n in range(d.shape[0]):
-        env_lookup(data, offs, ws, hs, kappa0, nlev, d[n, 0], d[n, 1], d[n, 2], kappa[n], out, n, 1.0)
+        env_lookup(data, offs, ws, hs, (kappa0, nlev), (d[n, 0], d[n, 1], d[n, 2]), kappa[n], out, n, 1.0)
 
 
 def sample_env(env: EnvMap, directions, kappa=np.inf) -> np.ndarray:

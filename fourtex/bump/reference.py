@@ -44,6 +44,7 @@ import sys
 import time
 from concurrent.futures import ThreadPoolExecutor, as_completed
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numba
 import numpy as np
@@ -225,16 +226,29 @@ def _progress_bar(total: int, progress):
                 file=sys.stderr, disable=None if auto else False)
 
 
-def _tiled(normal_map, shading, s, t, J, frames, opt: TileOptions, kw: dict, bar):
-    """The tiled kernel over all of the given pixels: its `TileOutputs`."""
-    fr = _Frames(*(np.ascontiguousarray(np.asarray(a, dtype=np.float64)) for a in frames),
-                 np.full(s.shape[0], (kw["sigma"] * kw["pixel_angle"]) ** 2))
-    out = new_outputs(s.shape[0], shading.channels)
-    pix = TilePixels(s, t, J)
-    sh = shading.shader()
-    tab = kernel_tables(normal_map.normals(kw["bump_scale"]), sh, _mip(shading))
-    _run_blocks(lambda a, b: tiled_kernel(tab, pix, fr, sh, opt, out, a, b), s.shape[0], bar)
-    return out
+class _Options(NamedTuple):
+    """How `converged_reference` refines (its keyword options, checked)."""
+
+    sigma: float
+    pixel_angle: float
+    bump_scale: float
+    max_samples: int
+    spacing: float
+    tolerance: float
+    refinements: int
+
+
+@dataclass
+class _Results:
+    """The per-pixel results of `converged_reference`, filled by its tiled and per-pixel paths."""
+
+    radiance: np.ndarray
+    error: np.ndarray
+    spacing: np.ndarray
+    capped: np.ndarray
+    samples: int = 0
+    peak: int = 0
+    passes: int = 0
 
 
 def converged_reference(normal_map, shading, s, t, J, frames, *, sigma: float = 0.5, pixel_angle: float = 0.0,
@@ -243,6 +257,9 @@ def converged_reference(normal_map, shading, s, t, J, frames, *, sigma: float = 
                         refinements: int = DEFAULT_REFINEMENTS, stats: BumpStats | None = None,
                         progress: bool | None = False):
     """The shade-averaging reference refined until successive estimates agree (module docstring).
+
+    Its many keyword options are the scene's keys of the reference, one each (the bump
+    stage passes them by name); they are gathered and checked at once into `_Options`.
 
     Parameters
     ----------
@@ -278,72 +295,74 @@ def converged_reference(normal_map, shading, s, t, J, frames, *, sigma: float = 
     if not 0.0 < spacing <= MAX_REFERENCE_SPACING:
         raise ValueError(f"spacing must be in (0, {MAX_REFERENCE_SPACING}], got {spacing!r}")
     cpu0, wall0 = time.process_time(), time.perf_counter()
-    s = np.ascontiguousarray(s, dtype=np.float64)
-    t = np.ascontiguousarray(t, dtype=np.float64)
-    J = np.ascontiguousarray(J, dtype=np.float64)
-    n = s.shape[0]
-    kw = dict(sigma=sigma, pixel_angle=pixel_angle, bump_scale=bump_scale)
-    C = shading.channels
-    est = np.zeros((n, C))
-    err = np.zeros(n)
-    finest = np.full(n, float(spacing))
-    capped = np.zeros(n, bool)
-    samples = 0
-    peak = 0
-    passes = 0
+    opt = _Options(float(sigma), float(pixel_angle), float(bump_scale), int(max_samples), float(spacing),
+                   float(tolerance), int(refinements))
+    pix = tuple(np.ascontiguousarray(a, dtype=np.float64) for a in (s, t, J))
+    n = pix[0].shape[0]
+    res = _Results(np.zeros((n, shading.channels)), np.zeros(n), np.full(n, opt.spacing), np.zeros(n, bool))
     # Wide footprints whose first three levels fit the cap are tiled; the rest (narrow
     # screen grids, huge footprints) are refined per pixel.
     tiled = np.zeros(n, bool)
     if n:
-        tiled = (sigma * footprint(J, n_levels=1).l2 >= TEXEL_SUM_MIN_STD) & \
-            ~capped_pixels(J, sigma=sigma, spacing=spacing / REFINE_FACTOR ** (BASE_LEVELS - 1),
-                           max_samples=max_samples)
-    idx = np.flatnonzero(tiled)
+        tiled = (opt.sigma * footprint(pix[2], n_levels=1).l2 >= TEXEL_SUM_MIN_STD) & \
+            ~capped_pixels(pix[2], sigma=opt.sigma, spacing=opt.spacing / REFINE_FACTOR ** (BASE_LEVELS - 1),
+                           max_samples=opt.max_samples)
     bar = _progress_bar(n, progress)
-    recounted = 0   # tiled pixels handed on to the per-pixel path (counted by the bar already)
     try:
-        if idx.size:
-            opt = TileOptions(float(sigma), float(spacing), float(tolerance), 2 * int(refinements), int(max_samples),
-                              True, float(reference_tiles.TAME))
-            out = _tiled(normal_map, shading, s[idx], t[idx], J[idx], _frames_at(frames, idx), opt, kw, bar)
-            empty = out.samples == 0   # no lattice point in the window (cannot happen for std >= 2h): per pixel
-            tiled[idx[empty]] = False
-            recounted = int(empty.sum())
-            keep = ~empty
-            est[idx[keep]] = out.radiance[keep]
-            err[idx[keep]] = out.error[keep]
-            finest[idx[keep]] = spacing / 4.0 / 2.0 ** out.depth[keep]
-            capped[idx[keep]] = out.capped[keep] > 0
-            samples += int(out.samples.sum())
-            peak = int(out.samples.max())
-            passes = BASE_LEVELS + int(out.depth.max())
-        rest = np.flatnonzero(~tiled)
+        handed_on = _run_tiled(normal_map, shading, pix, frames, np.flatnonzero(tiled), opt, res, bar)
+        rest = np.union1d(np.flatnonzero(~tiled), handed_on)
         if rest.size:
-            r = _per_pixel(normal_map, shading, s[rest], t[rest], J[rest], _frames_at(frames, rest), kw,
-                           max_samples, spacing, tolerance, 2 * int(refinements))
-            est[rest], err[rest], finest[rest], capped[rest] = r[0], r[1], r[2], r[3]
-            passes = max(passes, r[4])
-            samples += r[5]
-            peak = max(peak, r[6])
+            _per_pixel(normal_map, shading, tuple(a[rest] for a in pix), _frames_at(frames, rest), rest, opt, res)
             if bar is not None:
-                bar.update(int(rest.size) - recounted)
+                bar.update(int(rest.size - handed_on.size))
     finally:
         if bar is not None:
             bar.close()
-    report = ReferenceReport(err, finest, err > tolerance, capped, float(tolerance), passes, samples,
-                             time.process_time() - cpu0, time.perf_counter() - wall0)
+    report = ReferenceReport(res.error, res.spacing, res.error > opt.tolerance, res.capped, opt.tolerance,
+                             res.passes, res.samples, time.process_time() - cpu0, time.perf_counter() - wall0)
     if stats is not None:
         stats.pixels += n
-        stats.reference_samples += samples
-        stats.reference_capped += int(capped.sum())
-        stats.max_samples_per_pixel = max(stats.max_samples_per_pixel, peak)
-    return est, report
+        stats.reference_samples += res.samples
+        stats.reference_capped += int(res.capped.sum())
+        stats.max_samples_per_pixel = max(stats.max_samples_per_pixel, res.peak)
+    return res.radiance, report
 
 
-def _per_pixel(normal_map, shading, s, t, J, frames, kw, max_samples, spacing, tolerance, refinements):
+def _run_tiled(normal_map, shading, pix, frames, idx, opt: _Options, res: _Results, bar) -> np.ndarray:
+    """The tiled kernel on pixels ``idx`` of ``pix = (s, t, J)`` into ``res``; returns the
+    pixels it handed on to the per-pixel path (no lattice point in the window: cannot
+    happen for std >= 2h)."""
+    if idx.size == 0:
+        return idx
+    s, t, J = (a[idx] for a in pix)
+    fr = _Frames(*(np.ascontiguousarray(np.asarray(a, dtype=np.float64)[idx]) for a in frames),
+                 np.full(idx.size, (opt.sigma * opt.pixel_angle) ** 2))
+    out = new_outputs(idx.size, shading.channels)
+    sh = shading.shader()
+    tab = kernel_tables(normal_map.normals(opt.bump_scale), sh, _mip(shading))
+    topt = TileOptions(opt.sigma, opt.spacing, opt.tolerance, 2 * opt.refinements, opt.max_samples, True,
+                       float(reference_tiles.TAME))
+    tp = TilePixels(s, t, J)
+    _run_blocks(lambda a, b: tiled_kernel(tab, tp, fr, sh, topt, out, a, b), idx.size, bar)
+    keep = out.samples > 0
+    done = idx[keep]
+    res.radiance[done] = out.radiance[keep]
+    res.error[done] = out.error[keep]
+    res.spacing[done] = opt.spacing / 4.0 / 2.0 ** out.depth[keep]
+    res.capped[done] = out.capped[keep] > 0
+    res.samples += int(out.samples.sum())
+    res.peak = max(res.peak, int(out.samples.max()))
+    res.passes = max(res.passes, BASE_LEVELS + int(out.depth.max()))
+    return idx[~keep]
+
+
+def _per_pixel(normal_map, shading, pix, frames, rows, opt: _Options, res: _Results) -> None:
     """Per-pixel refinement of whole lattices (narrow footprints and those capped at the
-    first levels): ``(radiance, error, finest spacing, capped, passes, samples, peak)``."""
+    first levels) of ``pix = (s, t, J)``, into rows ``rows`` of ``res``."""
+    s, t, J = pix
     n = s.shape[0]
+    kw = dict(sigma=opt.sigma, pixel_angle=opt.pixel_angle, bump_scale=opt.bump_scale)
+    tolerance = opt.tolerance
     work = BumpStats()
 
     def shade(idx, h, cap):
@@ -355,7 +374,7 @@ def _per_pixel(normal_map, shading, s, t, J, frames, kw, max_samples, spacing, t
         return out
 
     every = np.arange(n)
-    h, cap = float(spacing), int(max_samples)
+    h, cap = opt.spacing, opt.max_samples
     est = shade(every, h, cap)
     diffs = []
     for _ in range(2):
@@ -367,10 +386,10 @@ def _per_pixel(normal_map, shading, s, t, J, frames, kw, max_samples, spacing, t
     finest = np.full(n, h)
     # Pixels at the cap sample every step-th lattice point: a finer spacing only raises
     # the step, so they stop after the first three lattices (reported as capped).
-    capped = capped_pixels(J, sigma=kw["sigma"], spacing=h, max_samples=cap)
+    capped = capped_pixels(J, sigma=opt.sigma, spacing=h, max_samples=cap)
     passes = 3
     active = np.flatnonzero(((d_last > tolerance) | (d_prev > tolerance)) & ~capped)
-    for _ in range(int(refinements)):
+    for _ in range(2 * opt.refinements):
         if active.size == 0:
             break
         h = h / REFINE_FACTOR
@@ -381,8 +400,11 @@ def _per_pixel(normal_map, shading, s, t, J, frames, kw, max_samples, spacing, t
         d_last[active] = d
         finest[active] = h
         passes += 1
-        now_capped = capped_pixels(J[active], sigma=kw["sigma"], spacing=h, max_samples=cap)
+        now_capped = capped_pixels(J[active], sigma=opt.sigma, spacing=h, max_samples=cap)
         capped[active] = now_capped
         active = active[((d > tolerance) | (d_prev[active] > tolerance)) & ~now_capped]
-    return est, np.maximum(d_prev, d_last), finest, capped, passes, work.reference_samples, \
-        work.max_samples_per_pixel
+    res.radiance[rows], res.error[rows], res.spacing[rows], res.capped[rows] = est, np.maximum(d_prev, d_last), \
+        finest, capped
+    res.passes = max(res.passes, passes)
+    res.samples += work.reference_samples
+    res.peak = max(res.peak, work.max_samples_per_pixel)

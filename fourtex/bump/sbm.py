@@ -393,9 +393,10 @@ def _visit(order, sv, ex, cnt, rates, k, ns, alpha, nb):
         vz = sv[p, 2]
         w, _best = _winner(ex, k, vx, vy, vz)
         cnt[w] += 1
+        if nb == 0.0:   # only the winner moves (rates[0] is alpha): no loop over the k exemplars
+            _step_toward(ex, w, alpha, vx, vy, vz)
+            continue
         for e in range(k):
-            if e != w and nb == 0.0:
-                continue
             _step_toward(ex, e, rates[abs(e - w)], vx, vy, vz)
 
 
@@ -475,10 +476,12 @@ def _assign(ex, sv, cnt, memb, k, ns, chunk, cwin):
 
 
 @njit(cache=True, inline="always")
-def _gather_groups(normals, blk, k, ex, cnt, sums, mom, fv, same, used, chunk, cwin):
-    """Step 5a: every vector of the block to its closest exemplar ``ex``; per group the member
-    count ``cnt``, sum ``sums``, second moments ``mom``, first member ``fv`` and whether all
-    members are one vector (``same``); no group ``used`` yet."""
+def _gather_groups(normals, blk, k, ex, sc):
+    """Step 5a: every vector of the block to its closest exemplar ``ex``; per group in the
+    scratch ``sc`` the member count ``cnt``, sum ``sums``, second moments ``mom``, first
+    member ``fv`` and whether all members are one vector (``same``); no group ``used`` yet.
+    Once per texel, like `_write_groups`, so the scratch travels whole."""
+    cnt, sums, mom, fv, same, used, chunk, cwin = sc.cnt, sc.sums, sc.mom, sc.fv, sc.same, sc.used, sc.chunk, sc.cwin
     for e in range(k):
         cnt[e] = 0
         sums[e, 0] = 0.0
@@ -646,7 +649,7 @@ def _texel(normals, blk, prm, sc, out):
             prev_err = err
         if not done:
             cycles = -cycles
-    _gather_groups(normals, blk, k, ex, cnt, sc.sums, sc.mom, sc.fv, sc.same, sc.used, sc.chunk, sc.cwin)
+    _gather_groups(normals, blk, k, ex, sc)
     _write_groups(sc, k, n, out)
     return cycles
 

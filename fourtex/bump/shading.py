@@ -326,8 +326,8 @@ def _shade_iso(nx, ny, nz, var, w, px, sh, out, row):
         rz = 2.0 * nv * nz - vz
         # Reflection doubles angles (4 var), and the pixel ray adds its own spread.
         tot = 4.0 * var + px.ray_var
-        env_lookup(sh.env_data, sh.env_offsets, sh.env_widths, sh.env_heights, sh.env_kappa0, sh.env_levels,
-                   rx, ry, rz, 1.0 / tot if tot > 0.0 else 1e300, out, row, w)
+        env_lookup(sh.env_data, sh.env_offsets, sh.env_widths, sh.env_heights, (sh.env_kappa0, sh.env_levels),
+                   (rx, ry, rz), 1.0 / tot if tot > 0.0 else 1e300, out, row, w)
     else:
         hx = sh.light_dir[0] + vx
         hy = sh.light_dir[1] + vy
@@ -724,6 +724,9 @@ def shade_bump(normal_map: NormalMap, method: str, shading: ShadingModel, s, t, 
                reference_spacing: float = REFERENCE_SPACING,
                stats: BumpStats | None = None) -> np.ndarray:
     """Reflected radiance of bump-mapped pixels.
+
+    The keyword options are the scene's keys of bump shading, one each (the bump stage
+    passes them by name), hence more than the usual ten parameters.
 
     Parameters
     ----------
