@@ -22,20 +22,25 @@ Learning (per texel, all texels of a level in one numba call)
    (``k = min(k_L, distinct vectors in the block)``): they are the initial exemplars.
    Distinct means told apart by dot products (``1 - dot > 1e-15``, i.e. more than about
    4.5e-8 rad apart); closer vectors would tie for every vector they meet.
+   (**Beyond the thesis**, issue 24) Exemplars 1..k-1 are then moved, in turn, to the
+   learning vector farthest from those chosen so far (largest ``1 - max dot``, lowest
+   index on ties; a farthest-point start), so a block's few distinct outliers start with
+   an exemplar of their own instead of being found by replacement cycles later.
 3. Learning set: the whole block, or for blocks larger than ``max_samples`` a seeded random
    sample of that many vectors that contains the initial exemplars (**beyond the thesis**:
    bounds the time of the top levels, which hold the whole map). All vectors of the block
    are still grouped at the end.
 4. Each cycle visits the learning set in a fresh seeded order. The winner (largest dot
-   product, lowest index on ties) moves toward the vector by ``alpha``; every other
-   exemplar j by ``alpha * neighbourhood / |j - winner|``; exemplars are renormalised.
+   product, lowest index on ties) moves toward the vector by ``alpha``; with a
+   ``neighbourhood`` (default 0 since issue 24; the thesis's 0.1) every other exemplar j
+   by ``alpha * neighbourhood / |j - winner|``; exemplars are renormalised.
    An exemplar that won no visit is replaced by the worst-matched vector (largest
    ``1 - max dot`` over the other exemplars); if even that vector is matched to rounding
    (vectors that differ in their bits but not in any dot product), it is retired. Then
    every vector is assigned to its closest exemplar; if the mean quantisation error
-   ``1 - dot`` fell by less than 5 %, ``alpha *= alpha_decay``. Learning stops when no
-   assignment changed, nothing was replaced and no group is empty, or after
-   ``max_cycles`` cycles.
+   ``1 - dot`` fell by less than 5 %, ``alpha *= alpha_decay``. Learning stops when at
+   most 5 % of the assignments changed (**beyond the thesis**: none), nothing was
+   replaced and no group is empty, or after ``max_cycles`` cycles.
 5. All block vectors are grouped by their closest final exemplar. Group direction =
    normalised mean (the first member if all members are identical, giving Q = 0 exactly;
    the exemplar if the mean vanishes, e.g. antipodal pairs with Q = 1), weight =
@@ -44,6 +49,10 @@ Learning (per texel, all texels of a level in one numba call)
    basis of :func:`frame` -- the group's shape, e.g. one eigenvalue for an arc of normals
    (0 when Q = 0). Slots are ordered by decreasing weight (ties by exemplar index);
    unused slots hold weight 0, Q 0, covariance 0 and direction (0, 0, 1).
+   (**Beyond the thesis**, issue 24; continuous learning only) A group more than half of
+   whose members are one vector bit for bit -- a flat region, where the field is its
+   texels' normal exactly -- keeps just those as a point mass (Q = 0); its other members
+   join their closest group that is not one (:func:`_point_masses`).
 
 Level 0 is the input normals themselves (one slot, weight 1, Q 0). With
 ``learn_from = "continuous"`` (the default since issue 9) the "block vectors" of levels
@@ -65,7 +74,7 @@ from fourtex._kernels.rng import mix64, rand_below
 from fourtex.bump.continuous import bilinear_field, field_subsamples
 from fourtex.bump.normals import clean_normals
 from fourtex.core.levels import block_bounds, level_sizes
-from fourtex.core.params import DEFAULT_MAX_CYCLES, DEFAULT_MAX_SAMPLES, SBMParams
+from fourtex.core.params import DEFAULT_MAX_CYCLES, DEFAULT_MAX_SAMPLES, DEFAULT_NEIGHBOURHOOD, SBMParams
 from fourtex.formats.sbmfile import SBMLevel
 
 #: Smallest ``1 - r`` used by `vmf_kappa`, so kappa stays finite (<= ~1e12) at r = 1.
@@ -81,6 +90,14 @@ _INDISTINCT = 1e-15
 #: fraction. Measured on a 1024^2 noise normal map and a tiled flower map (levels 3-7):
 #: 0.05 instead of 0.001 cuts the cycles by about 30 % and changes the mean Q by < 0.2 %.
 _STALL = 0.05
+
+#: Learning has settled when a cycle moved at most this fraction of the learning set to
+#: another group (beyond the thesis, which waits for none: the last cycles only trade
+#: vectors on a boundary). Issue 24, on benchmarks/sbm.py's 1024² map with the other
+#: issue-24 changes: mean cycles of level 3 8.3 -> 4.8, of levels 4-10 about 8 -> 5; the
+#: bump rows of both scenes' and a held-out map's central 48² crops are in docs/choices.md
+#: "Issue 24".
+_SETTLED = 0.05
 
 
 @dataclass
@@ -130,6 +147,8 @@ class _Learning(NamedTuple):
         Factor on the rate when the mean quantisation error stalls.
     neighbourhood : float
         Rate factor of the other exemplars: ``alpha * neighbourhood / |j - winner|``.
+    point_masses : bool
+        Keep a group's majority of identical vectors apart as a point mass (step 5).
     """
 
     k: int
@@ -140,6 +159,7 @@ class _Learning(NamedTuple):
     alpha: float
     decay: float
     neighbourhood: float
+    point_masses: bool
 
 
 class _Block(NamedTuple):
@@ -216,6 +236,12 @@ class _Scratch(NamedTuple):
         A chunk of vectors (x, y, z rows) and their best dots.
     cwin : ndarray (_CHUNK,) int64
         Their winners.
+    cand : ndarray (k, 3) float64
+        Each group's majority candidate (Boyer-Moore vote over its members).
+    votes : ndarray (k, 2) int64
+        The candidate's votes, then its members equal to it.
+    near : ndarray (m,) float64
+        Each learning vector's best dot with the exemplars chosen so far (step 2b).
     """
 
     perm: np.ndarray
@@ -233,6 +259,9 @@ class _Scratch(NamedTuple):
     state: np.ndarray
     chunk: np.ndarray
     cwin: np.ndarray
+    cand: np.ndarray
+    votes: np.ndarray
+    near: np.ndarray
 
 
 @njit(cache=True, inline="always")
@@ -241,7 +270,8 @@ def _new_scratch(n, m, k):
     return _Scratch(np.empty(n, np.int64), np.empty((m, 3)), np.empty(m, np.int64), np.empty(m, np.int64),
                     np.empty((k, 3)), np.empty(k, np.int64), np.empty((k, 3)), np.empty((k, 6)),
                     np.empty((k, 3)), np.empty(k, np.bool_), np.empty(k, np.bool_), np.empty(k),
-                    np.empty(1, np.uint64), np.empty((4, _CHUNK)), np.empty(_CHUNK, np.int64))
+                    np.empty(1, np.uint64), np.empty((4, _CHUNK)), np.empty(_CHUNK, np.int64), np.empty((k, 3)),
+                    np.empty((k, 2), np.int64), np.empty(m))
 
 
 @njit(cache=True, inline="always")
@@ -347,6 +377,28 @@ def _learning_set(normals, blk, ns, perm, sv, memb):
 
 
 @njit(cache=True, inline="always")
+def _spread_exemplars(sv, ns, ex, k, near):
+    """Step 2b: exemplars 1..k-1 become, in turn, the learning vector farthest from those
+    chosen so far (largest ``1 - max dot``, lowest index on ties; ``near (ns,)`` scratch:
+    each vector's best dot so far); exemplar 0, the first distinct vector met, stays. Where
+    no learning vector is farther than rounding, the seeded exemplar stays."""
+    for p in range(ns):
+        near[p] = ex[0, 0] * sv[p, 0] + ex[0, 1] * sv[p, 1] + ex[0, 2] * sv[p, 2]
+    for i in range(1, k):
+        far = -1
+        fd = _INDISTINCT
+        for p in range(ns):
+            if 1.0 - near[p] > fd:
+                fd = 1.0 - near[p]
+                far = p
+        if far >= 0:
+            _copy3(ex, i, sv, far)
+        for p in range(ns):
+            d = ex[i, 0] * sv[p, 0] + ex[i, 1] * sv[p, 1] + ex[i, 2] * sv[p, 2]
+            near[p] = d if d > near[p] else near[p]
+
+
+@njit(cache=True, inline="always")
 def _shuffle(order, ns, state):
     """A fresh seeded visit order of the learning set (Fisher-Yates)."""
     for p in range(ns):
@@ -393,7 +445,7 @@ def _visit(order, sv, ex, cnt, rates, k, ns, alpha, nb):
         vz = sv[p, 2]
         w, _best = _winner(ex, k, vx, vy, vz)
         cnt[w] += 1
-        if nb == 0.0:   # only the winner moves (rates[0] is alpha): no loop over the k exemplars
+        if nb == 0.0:   # the default: only the winner moves
             _step_toward(ex, w, alpha, vx, vy, vz)
             continue
         for e in range(k):
@@ -479,9 +531,11 @@ def _assign(ex, sv, cnt, memb, k, ns, chunk, cwin):
 def _gather_groups(normals, blk, k, ex, sc):
     """Step 5a: every vector of the block to its closest exemplar ``ex``; per group in the
     scratch ``sc`` the member count ``cnt``, sum ``sums``, second moments ``mom``, first
-    member ``fv`` and whether all members are one vector (``same``); no group ``used`` yet.
-    Once per texel, like `_write_groups`, so the scratch travels whole."""
-    cnt, sums, mom, fv, same, used, chunk, cwin = sc.cnt, sc.sums, sc.mom, sc.fv, sc.same, sc.used, sc.chunk, sc.cwin
+    member ``fv``, whether all members are one vector (``same``), a majority candidate
+    (``cand``, ``votes[:, 0]``: a Boyer-Moore vote) and each vector's group (``perm``, in
+    block order); no group ``used`` yet."""
+    cnt, sums, mom, fv, same, used = sc.cnt, sc.sums, sc.mom, sc.fv, sc.same, sc.used
+    chunk, cwin, cand, votes, win = sc.chunk, sc.cwin, sc.cand, sc.votes, sc.perm
     for e in range(k):
         cnt[e] = 0
         sums[e, 0] = 0.0
@@ -491,6 +545,9 @@ def _gather_groups(normals, blk, k, ex, sc):
             mom[e, m] = 0.0
         same[e] = True
         used[e] = False
+        votes[e, 0] = 0
+        votes[e, 1] = 0
+    bw = blk.x1 - blk.x0
     for r in range(blk.y0, blk.y1):
         for c0 in range(blk.x0, blk.x1, _CHUNK):
             m = min(_CHUNK, blk.x1 - c0)
@@ -504,22 +561,97 @@ def _gather_groups(normals, blk, k, ex, sc):
                 vy = chunk[1, i]
                 vz = chunk[2, i]
                 w = cwin[i]
+                win[(r - blk.y0) * bw + c0 - blk.x0 + i] = w
                 if cnt[w] == 0:
                     fv[w, 0] = vx
                     fv[w, 1] = vy
                     fv[w, 2] = vz
                 elif same[w] and (fv[w, 0] != vx or fv[w, 1] != vy or fv[w, 2] != vz):
                     same[w] = False
+                if votes[w, 0] == 0:
+                    cand[w, 0] = vx
+                    cand[w, 1] = vy
+                    cand[w, 2] = vz
+                    votes[w, 0] = 1
+                elif cand[w, 0] == vx and cand[w, 1] == vy and cand[w, 2] == vz:
+                    votes[w, 0] += 1
+                else:
+                    votes[w, 0] -= 1
                 cnt[w] += 1
-                sums[w, 0] += vx
-                sums[w, 1] += vy
-                sums[w, 2] += vz
-                mom[w, 0] += vx * vx
-                mom[w, 1] += vx * vy
-                mom[w, 2] += vx * vz
-                mom[w, 3] += vy * vy
-                mom[w, 4] += vy * vz
-                mom[w, 5] += vz * vz
+                _accumulate(sums, mom, w, vx, vy, vz, 1.0)
+
+
+@njit(cache=True, inline="always")
+def _accumulate(sums, mom, w, vx, vy, vz, sign):
+    """Add (``sign`` 1) or remove (-1) vector v to group ``w``'s sums and second moments."""
+    sums[w, 0] += sign * vx
+    sums[w, 1] += sign * vy
+    sums[w, 2] += sign * vz
+    mom[w, 0] += sign * (vx * vx)
+    mom[w, 1] += sign * (vx * vy)
+    mom[w, 2] += sign * (vx * vz)
+    mom[w, 3] += sign * (vy * vy)
+    mom[w, 4] += sign * (vy * vz)
+    mom[w, 5] += sign * (vz * vz)
+
+
+@njit(cache=True, inline="always")
+def _point_masses(normals, blk, k, ex, sc):
+    """Step 5b (continuous learning): a group more than half of whose members are one
+    vector bit for bit (a flat region: the field there is its texels' normal exactly)
+    keeps just those, as a point mass (Q = 0); its other members join their closest
+    group that is not one. Without it the thin ramp of in-between normals at a flat
+    region's edge joins the flat group, whose single lobe then spreads the flat part's
+    sharp reflection (docs/choices.md, "Issue 24"). Nothing changes where no group is
+    a point mass or every group is one."""
+    cnt, sums, mom, fv, same, cand, votes, win = sc.cnt, sc.sums, sc.mom, sc.fv, sc.same, sc.cand, sc.votes, sc.perm
+    bw = blk.x1 - blk.x0
+    any_cand = False
+    for e in range(k):
+        any_cand = any_cand or (not same[e] and votes[e, 0] > 0)
+    if not any_cand:
+        return
+    for r in range(blk.y0, blk.y1):
+        for c in range(blk.x0, blk.x1):
+            w = win[(r - blk.y0) * bw + c - blk.x0]
+            if not same[w] and votes[w, 0] > 0 and normals[r, c, 0] == cand[w, 0] and \
+                    normals[r, c, 1] == cand[w, 1] and normals[r, c, 2] == cand[w, 2]:
+                votes[w, 1] += 1
+    spikes = 0
+    for e in range(k):
+        if not same[e] and votes[e, 0] > 0 and 2 * votes[e, 1] > cnt[e]:
+            spikes += 1
+        else:
+            votes[e, 1] = -1   # not a point mass
+    if spikes == 0 or spikes == k:
+        return
+    for r in range(blk.y0, blk.y1):
+        for c in range(blk.x0, blk.x1):
+            w = win[(r - blk.y0) * bw + c - blk.x0]
+            if votes[w, 1] < 0:
+                continue
+            vx, vy, vz = normals[r, c, 0], normals[r, c, 1], normals[r, c, 2]
+            if vx == cand[w, 0] and vy == cand[w, 1] and vz == cand[w, 2]:
+                continue
+            # The closest group that is not a point mass (lowest index on ties).
+            best = -np.inf
+            to = -1
+            for e in range(k):
+                d = ex[e, 0] * vx + ex[e, 1] * vy + ex[e, 2] * vz
+                if votes[e, 1] < 0 and d > best:
+                    best = d
+                    to = e
+            if cnt[to] == 0:
+                fv[to, 0], fv[to, 1], fv[to, 2] = vx, vy, vz
+            elif same[to] and (fv[to, 0] != vx or fv[to, 1] != vy or fv[to, 2] != vz):
+                same[to] = False
+            cnt[to] += 1
+            _accumulate(sums, mom, to, vx, vy, vz, 1.0)
+    for e in range(k):
+        if votes[e, 1] >= 0:   # a point mass: its majority vector, exactly
+            cnt[e] = votes[e, 1]
+            same[e] = True
+            fv[e, 0], fv[e, 1], fv[e, 2] = cand[e, 0], cand[e, 1], cand[e, 2]
 
 
 @njit(cache=True, inline="always")
@@ -631,6 +763,7 @@ def _texel(normals, blk, prm, sc, out):
     if k >= 2:
         # Steps 3-4: competitive learning of the k exemplars on the learning set.
         _learning_set(normals, blk, ns, perm, sv, memb)
+        _spread_exemplars(sv, ns, ex, k, sc.near)
         alpha = prm.alpha
         prev_err = np.inf
         done = False
@@ -640,7 +773,7 @@ def _texel(normals, blk, prm, sc, out):
             _visit(order, sv, ex, cnt, rates, k, ns, alpha, prm.neighbourhood)
             k, nrep = _replace_dead(ex, sv, cnt, k, ns)
             changed, err, empty = _assign(ex, sv, cnt, memb, k, ns, sc.chunk, sc.cwin)
-            if changed == 0 and nrep == 0 and not empty:
+            if changed <= _SETTLED * ns and nrep == 0 and not empty:
                 done = True
                 break
             err /= ns
@@ -650,6 +783,8 @@ def _texel(normals, blk, prm, sc, out):
         if not done:
             cycles = -cycles
     _gather_groups(normals, blk, k, ex, sc)
+    if prm.point_masses and k >= 2:
+        _point_masses(normals, blk, k, ex, sc)
     _write_groups(sc, k, n, out)
     return cycles
 
@@ -698,9 +833,12 @@ def _level_kernel(normals, row_b, col_b, prm, odir, ow, oq, oc, out_cycles):
 
 def sbm_level(normals: np.ndarray, level: int, k: int, *, seed: int = 0,
               max_cycles: int = DEFAULT_MAX_CYCLES, max_samples: int = DEFAULT_MAX_SAMPLES,
-              alpha: float = 0.25, alpha_decay: float = 0.5, neighbourhood: float = 0.1,
-              size: tuple[int, int] | None = None) -> tuple[SBMLevel, np.ndarray]:
+              alpha: float = 0.25, alpha_decay: float = 0.5, neighbourhood: float = DEFAULT_NEIGHBOURHOOD,
+              point_masses: bool = False, size: tuple[int, int] | None = None) -> tuple[SBMLevel, np.ndarray]:
     """Learn the exemplar groups of one level (L >= 1) of a unit-normal map.
+
+    The keyword options are the fields of :class:`~fourtex.core.params.SBMParams` that
+    shape one level (hence more than ten parameters), plus:
 
     Parameters
     ----------
@@ -711,6 +849,9 @@ def sbm_level(normals: np.ndarray, level: int, k: int, *, seed: int = 0,
     k : int
         Requested exemplars per texel (1..MAX_VECTORS). The slot count is ``min(k, largest
         block)``; each texel uses at most its block's distinct vectors.
+    point_masses : bool
+        Keep a group's majority of identical vectors apart (module docstring, step 5;
+        what continuous learning does).
     size : (W_L, H_L), optional
         Override the level size (any 1 <= W_L <= W, 1 <= H_L <= H), e.g. one block for
         the whole map.
@@ -740,7 +881,7 @@ def sbm_level(normals: np.ndarray, level: int, k: int, *, seed: int = 0,
                   np.empty((hl, wl, slots), np.float32), np.empty((hl, wl, slots, 3), np.float32))
     cycles = np.empty((hl, wl), np.int64)
     prm = _Learning(slots, np.uint64(seed), level, int(max_cycles), int(max_samples), float(alpha),
-                    float(alpha_decay), float(neighbourhood))
+                    float(alpha_decay), float(neighbourhood), bool(point_masses))
     _level_kernel(normals, row_b, col_b, prm, *out, cycles)
     return SBMLevel(level, *out), cycles
 
@@ -820,7 +961,8 @@ def sbm_pyramid(normals, *, params: SBMParams | None = None, progress=None, **ov
         t0 = time.perf_counter()
         lv, cycles = sbm_level(learn, level, p.k_for_level(level), seed=p.seed, max_cycles=p.max_cycles,
                                max_samples=p.max_samples, alpha=p.alpha, alpha_decay=p.alpha_decay,
-                               neighbourhood=p.neighbourhood, size=sizes[level])
+                               neighbourhood=p.neighbourhood, point_masses=p.learn_from == "continuous",
+                               size=sizes[level])
         levels.append(lv)
         ac = np.abs(cycles)
         stats.append({"level": level, "width": lv.width, "height": lv.height, "k": lv.k,

@@ -31,11 +31,20 @@ MAX_FOURIER_FROM_LEVEL = 32
 #: a pixel filter (the footprint score of every candidate is below exp(-2 pi^2 16^2)).
 SIGMA_RANGE = (0.01, 16.0)
 #: Largest fixed number of SBM exemplars per texel (the thesis's hardware went to 32;
-#: learning cost grows with k^2 per visit because of the neighbourhood update).
+#: learning cost grows with k^2 per visit with a neighbourhood update).
 MAX_VECTORS = 256
-#: Default SBM learning-cycle cap per texel and learning-set cap per block.
+#: Default SBM learning-cycle cap per texel and learning-set cap per block. The set cap
+#: was 1024 until issue 24: 256 changes the bump rows of both sample scenes' and a held-out
+#: map's central 48² crops by less than their reference's noise floor (docs/choices.md,
+#: "Issue 24") and makes learning blocks of 32 x 32 field samples and more 4x cheaper.
 DEFAULT_MAX_CYCLES = 100
-DEFAULT_MAX_SAMPLES = 1024
+DEFAULT_MAX_SAMPLES = 256
+#: Default strength of SBM's neighbourhood update: none (it was 0.1, the thesis's, until
+#: issue 24: dragging the other exemplars toward each winner merged the grid's flat tiles
+#: with its bevel ramps; without it, and with point masses, continuous learning beats
+#: texel learning at k >= 8 on the grid and falls with k on the reeds; docs/choices.md,
+#: "Issue 24").
+DEFAULT_NEIGHBOURHOOD = 0.0
 #: Highest SBM learning-cycle cap (learning converges in well under 100 cycles; each
 #: cycle visits the whole learning set) and learning-set cap (2^24 normals per block).
 MAX_CYCLES = 100_000
@@ -268,7 +277,7 @@ class SBMParams(_Fields):
     max_samples: int = DEFAULT_MAX_SAMPLES
     alpha: float = 0.25
     alpha_decay: float = 0.5
-    neighbourhood: float = 0.1
+    neighbourhood: float = DEFAULT_NEIGHBOURHOOD
     learn_from: str = "continuous"
     learn_subsamples: int = DEFAULT_LEARN_SUBSAMPLES
 

@@ -175,17 +175,61 @@ def test_zero_and_nan_normals_are_replaced_and_reported(rng):
 
 
 def test_dead_exemplar_is_replaced():
-    # The X exemplar is dragged off X by the neighbourhood pull of 2000 visits to A and B
-    # and then wins nothing; replacement by the worst-matched vector (X) must revive it.
+    # The X exemplar is dragged off X by the neighbourhood pull (the thesis's 0.1; the
+    # default is 0 since issue 24) of 2000 visits to A and B and then wins nothing;
+    # replacement by the worst-matched vector (X) must revive it.
     a, b = unit([1, 0, 1.0]), unit([-1, 0, 1.0])
     x = unit([np.sin(np.radians(40)), 0, np.cos(np.radians(40))])
     block = np.array([a] * 1000 + [b] * 1000 + [x] * 3)
     for seed in range(4):
-        d, w, q, cycles = learn_block(block, 3, seed=seed)
+        d, w, q, cycles = learn_block(block, 3, seed=seed, neighbourhood=0.1)
         assert cycles > 0
         np.testing.assert_allclose(w, np.array([1000, 1000, 3]) / 2003, atol=1e-7)
         np.testing.assert_array_equal(q, 0)
         np.testing.assert_allclose(d[2], x, atol=1e-7)
+
+
+def _flat_and_ramp():
+    """A flat region's normal 60 times and a ramp of 20 distinct normals tilting away from
+    it (5 to 30 degrees): the block at a bevel's edge (docs/choices.md "Issue 24")."""
+    flat = unit([0.0, 0.0, 1.0])
+    ang = np.radians(np.linspace(5.0, 30.0, 20))
+    ramp = np.stack([np.sin(ang), np.zeros(20), np.cos(ang)], axis=1)
+    return flat, ramp, np.concatenate([np.tile(flat, (60, 1)), ramp])
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_point_mass_keeps_a_flat_majority_sharp(seed):
+    # With point masses (continuous learning's default) the flat group is exactly the 60
+    # flat normals (Q = 0, weight 60/80) and every ramp normal is in the other group, whose
+    # direction, weight and spread are those of the ramp alone (independent numpy check).
+    flat, ramp, block = _flat_and_ramp()
+    d, w, q, _ = learn_block(block, 2, seed=seed, point_masses=True)
+    np.testing.assert_array_equal(w, np.array([60, 20], np.float32) / np.float32(80))
+    np.testing.assert_array_equal(d[0], flat.astype(np.float32))
+    assert q[0] == 0
+    mean = ramp.mean(axis=0)
+    np.testing.assert_allclose(d[1], mean / np.linalg.norm(mean), atol=1e-6)
+    assert q[1] == pytest.approx(1.0 - np.linalg.norm(mean), abs=1e-6)
+
+
+def test_without_point_masses_the_flat_group_takes_ramp_normals():
+    # What point masses change: plain grouping puts the ramp's near-flat normals into the
+    # flat group, whose lobe then spreads (the grid regression of issue 24).
+    _flat, _ramp, block = _flat_and_ramp()
+    d, w, q, _ = learn_block(block, 2, seed=0, point_masses=False)
+    assert w[0] > 60 / 80 and q[0] > 0
+
+
+def test_point_masses_change_nothing_when_every_group_is_one():
+    # Two point masses (60 and 30 identical normals) and 2 stray normals: every group is a
+    # point mass, so grouping is plain: the strays stay in their closest group.
+    a, b = unit([0.0, 0.0, 1.0]), unit([0.5, 0.0, 0.866])
+    block = np.concatenate([np.tile(a, (60, 1)), np.tile(b, (30, 1)), unit([[0.05, 0, 1.0], [0.45, 0, 0.9]])])
+    with_pm = learn_block(block, 2, seed=1, point_masses=True)
+    without = learn_block(block, 2, seed=1, point_masses=False)
+    for x, y in zip(with_pm, without):
+        np.testing.assert_array_equal(x, y)
 
 
 def test_bitwise_distinct_but_numerically_equal_normals():
