@@ -1,11 +1,13 @@
-"""Bounds on what an environment map shows inside a cone of directions: the max and min mips the converged bump reference uses to find highlights it may have missed.
+"""Bounds on what an environment map shows inside a cone of directions: the max and min mips the
+converged bump reference uses to find highlights it may have missed.
 
 A reference sample reads the level-0 environment bilinearly along one reflected
 direction. Every direction within ``rho`` radians of an axis ``r`` lies in a
 latitude-longitude box around ``r``; the largest level-0 texel (max channel) inside the
 box bounds every bilinear reading there from above, the smallest (min channel) from
 below. :func:`max_mip` reduces level 0 by 2 x 2 maxima and minima so that the box is
-read on the finest level where it spans at most CAP_BLOCKS + 1 texels per axis. The cones come from the normal map: the renormalised bilinear normals
+read on the finest level where it spans at most CAP_BLOCKS + 1 texels per axis. The cones
+come from the normal map: the renormalised bilinear normals
 of one texel cell are positive combinations of its corner normals, so they lie in the
 cone of those; reflection at most doubles its angle (:func:`piece_cap`).
 """

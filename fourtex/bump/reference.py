@@ -39,6 +39,7 @@ exact reference of the reeded map, whose normals do not vary along ``t``).
 
 from __future__ import annotations
 
+import itertools
 import math
 import sys
 import time
@@ -195,7 +196,7 @@ def _run_blocks(run, n: int, bar) -> None:
     threads (the kernel releases the GIL), updating ``bar`` as blocks finish. Blocks write
     disjoint rows, so the thread count cannot change the result."""
     edges = list(range(0, n, BLOCK)) + [n]
-    spans = [(a, b) for a, b in zip(edges[:-1], edges[1:]) if b > a]
+    spans = [(a, b) for a, b in itertools.pairwise(edges) if b > a]
     workers = min(max(1, numba.get_num_threads()), len(spans))
     if workers <= 1:
         for a, b in spans:
@@ -251,6 +252,8 @@ class _Results:
     passes: int = 0
 
 
+# long: one keyword per scene key of the reference (the bump stage passes them by name); they are
+# gathered and checked into _Options at once.
 def converged_reference(normal_map, shading, s, t, J, frames, *, sigma: float = 0.5, pixel_angle: float = 0.0,
                         bump_scale: float = 1.0, max_samples: int = REFERENCE_MAX_SAMPLES,
                         spacing: float = REFERENCE_SPACING, tolerance: float = DEFAULT_TOLERANCE,

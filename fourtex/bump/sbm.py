@@ -333,7 +333,7 @@ def _block_vector(normals, blk, p):
 @njit(cache=True, inline="always")
 def _is_new(ex, found, vx, vy, vz):
     """True when v is distinct from the first ``found`` exemplars."""
-    for e in range(found):
+    for e in range(found):  # noqa: SIM110 -- numba compiles the loop, not all() over a generator
         # "Distinct" as dot products see it: bitwise-different vectors closer
         # than ~4.5e-8 rad would tie for every vector and never both win.
         if 1.0 - (ex[e, 0] * vx + ex[e, 1] * vy + ex[e, 2] * vz) <= _INDISTINCT:
@@ -831,6 +831,7 @@ def _level_kernel(normals, row_b, col_b, prm, odir, ow, oq, oc, out_cycles):
 # --------------------------------------------------------------------------- python API
 
 
+# long: one keyword per field of SBMParams that shapes a level, plus point_masses and size.
 def sbm_level(normals: np.ndarray, level: int, k: int, *, seed: int = 0,
               max_cycles: int = DEFAULT_MAX_CYCLES, max_samples: int = DEFAULT_MAX_SAMPLES,
               alpha: float = 0.25, alpha_decay: float = 0.5, neighbourhood: float = DEFAULT_NEIGHBOURHOOD,

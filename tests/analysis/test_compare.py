@@ -290,7 +290,7 @@ def test_compare_is_deterministic_except_timings():
     rows = [RowSpec("fourier n=16", "fourier", {"frequencies": 16}), RowSpec("ewa", "ewa")]
     a = compare_scene(sc, rows=rows, runs=1, frames=2, size=(12, 10))
     b = compare_scene(sc, rows=rows, runs=2, frames=2, size=(12, 10))
-    for x, y in zip(a, b):
+    for x, y in zip(a, b, strict=True):
         np.testing.assert_array_equal(x.image, y.image)
         assert (x.rmse, x.max_error, x.flicker) == (y.rmse, y.max_error, y.flicker)
     # The truths are timed once (reference_runs=1), the other rows ``runs`` times.
@@ -309,8 +309,8 @@ def test_compare_bad_arguments():
         compare_scene(sc, rows=[RowSpec("x", "ewa"), RowSpec("x", "trilinear")], size=(4, 4))
 
 
-NO_TEXTURE_IN_VIEW = plane_scene(camera={"position": (0.0, 1.0, 0.0), "look_at": (0.0, 5.0, 0.0), "up": (0.0, 0.0, -1.0),
-                                         "fov": 40.0},
+NO_TEXTURE_IN_VIEW = plane_scene(camera={"position": (0.0, 1.0, 0.0), "look_at": (0.0, 5.0, 0.0),
+                                         "up": (0.0, 0.0, -1.0), "fov": 40.0},
                                  **GROUND_PLANE, texture=(SCENES.parent / "textures" / "brick.png").as_posix())
 
 
@@ -374,7 +374,7 @@ def test_cli_other_failure_exits_1(tmp_path, monkeypatch):
 
 
 def test_truth_rows_report_their_noise_floor(slope_rows):
-    for r, name in zip(slope_rows[:2], ("bilinear", "bandlimited")):
+    for r, name in zip(slope_rows[:2], ("bilinear", "bandlimited"), strict=True):
         assert r.extra["truth"] == name
         fl = r.extra["noise_floor"]
         assert 0 < fl <= r.extra["max_error_estimate"]
@@ -411,8 +411,13 @@ def test_cli_rows_picks_by_glob_from_the_whole_table(tmp_path):
     res = CliRunner().invoke(compare, [str(SLOPE), "-o", str(out), "--size", "12x10", "--quick",
                                        "--rows", "ewa,fourier n=16"])
     assert res.exit_code == 0, res.output
-    labels = [r["label"] for r in json.loads((out / "results.json").read_text())]
-    assert labels == ["reference", "reference bandlimited", "ewa", "ewa f32", "fourier n=16"]
+    got = json.loads((out / "results.json").read_text())
+    labels = [r["label"] for r in got]
+    # The truths first, then every row whose label or filter the globs match: the built-in ones
+    # named here, and any row a module registers whose filter is ewa (none is left out or added).
+    assert labels[:2] == ["reference", "reference bandlimited"]
+    assert {"ewa", "ewa f32", "fourier n=16"} <= set(labels[2:])
+    assert all(r["label"] in ("fourier n=16",) or r["filter"] == "ewa" for r in got[2:]), labels
     assert "OpenImageIO peers" not in (out / "results.md").read_text()  # notes follow the rows run
     page = (out / "report.html").read_text(encoding="utf-8")
     assert page.count('<tr id="r-') == len(labels)

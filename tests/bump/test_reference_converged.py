@@ -4,10 +4,10 @@ import numpy as np
 import pytest
 
 import fourtex.bump.shading as S
-from fourtex.bump.envmap import sample_env
-from fourtex.bump.normalmap import load_normal_map
 from fourtex.bump import reference_tiles
 from fourtex.bump.envbound import cone_bound, max_mip
+from fourtex.bump.envmap import sample_env
+from fourtex.bump.normalmap import load_normal_map
 from fourtex.bump.reference import REFINE_FACTOR, capped_pixels, converged_reference, reference_sample
 from fourtex.preview.scene import load_scene
 from fourtex.preview.stages.lighting import scene_shading
@@ -152,7 +152,7 @@ def test_max_mip_bounds_every_reading_in_a_cone():
     axes /= np.linalg.norm(axes, axis=1, keepdims=True)
     rho = 10 ** rng.uniform(-3, -0.5, 200)
     bound = cone_bound(env, axes, rho)
-    for a, r, b in zip(axes, rho, bound):
+    for a, r, b in zip(axes, rho, bound, strict=True):
         e = rng.normal(size=(2000, 3))
         e -= (e @ a)[:, None] * a
         e /= np.linalg.norm(e, axis=1, keepdims=True)

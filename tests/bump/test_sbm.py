@@ -228,7 +228,7 @@ def test_point_masses_change_nothing_when_every_group_is_one():
     block = np.concatenate([np.tile(a, (60, 1)), np.tile(b, (30, 1)), unit([[0.05, 0, 1.0], [0.45, 0, 0.9]])])
     with_pm = learn_block(block, 2, seed=1, point_masses=True)
     without = learn_block(block, 2, seed=1, point_masses=False)
-    for x, y in zip(with_pm, without):
+    for x, y in zip(with_pm, without, strict=True):
         np.testing.assert_array_equal(x, y)
 
 
@@ -268,7 +268,7 @@ def test_1x1_map():
 def _three_clusters(rng, sizes):
     """Three well-separated clusters of unit normals of ``sizes`` each: the clusters and their shuffled union."""
     centres = unit([[1, 0, 0.3], [0, 1, 0.3], [-1, -1, 0.5]])
-    parts = [unit(c + 0.05 * rng.normal(size=(m, 3))) for c, m in zip(centres, sizes)]
+    parts = [unit(c + 0.05 * rng.normal(size=(m, 3))) for c, m in zip(centres, sizes, strict=True)]
     return parts, np.concatenate(parts)[rng.permutation(sum(sizes))]
 
 
@@ -347,7 +347,7 @@ def test_deterministic_and_thread_count_independent():
         again = sbm_pyramid(big, seed=9)
     finally:
         numba.set_num_threads(old)
-    for a, b, c in zip(one.levels, many.levels, again.levels):
+    for a, b, c in zip(one.levels, many.levels, again.levels, strict=True):
         for name in ("direction", "weight", "spread"):
             assert getattr(a, name).tobytes() == getattr(b, name).tobytes() == getattr(c, name).tobytes()
 
@@ -355,7 +355,8 @@ def test_deterministic_and_thread_count_independent():
 def test_seed_changes_the_learning_but_not_the_invariants():
     n = sample_maps()["random8bit_23x37"]
     a, b = sbm_pyramid(n, seed=0), sbm_pyramid(n, seed=1)
-    assert any(x.direction.tobytes() != y.direction.tobytes() for x, y in zip(a.levels[2:], b.levels[2:]))
+    assert any(x.direction.tobytes() != y.direction.tobytes()
+               for x, y in zip(a.levels[2:], b.levels[2:], strict=True))
 
 
 def test_bad_arguments():

@@ -355,7 +355,8 @@ def test_bump_compare_rows_and_plots(tmp_path):
     sc = crop(load_scene(SCENES / "bump_grid.toml"), 16)
     assert is_bump_scene(sc)
     labels = [r.label for r in bump_rows()]
-    assert labels == ["average", "toksvig"] + [f"sbm k={k}" for k in (1, 2, 4, 8, 16, 32)] + ["sbm auto", "sbm auto iso"]
+    assert labels == (["average", "toksvig"] + [f"sbm k={k}" for k in (1, 2, 4, 8, 16, 32)]
+                      + ["sbm auto", "sbm auto iso"])
     res = compare_bump_scene(sc, runs=1, frames=2, quick=True, scales=(2, 16), crop=8)
     by = {r.label: r for r in res.rows}
     assert res.rows[0].label == "reference" and by["reference"].rmse == 0 and by["reference"].flicker == 0
