@@ -100,6 +100,19 @@ def test_readme_is_a_front_door():
     assert size <= README_MAX_BYTES, f"README.md is {size} bytes; move details into docs/"
 
 
+@pytest.mark.parametrize("kind", ["normal", "height"])
+def test_formats_documents_every_sbm_header_param(kind):
+    """Every key of an SBM file's ``params`` (what sbm_header_params records) is named in formats.md's row."""
+    from fourtex.batch.incremental import sbm_header_params
+
+    text = (DOCS / "formats.md").read_text()
+    row = re.search(r"^\| `params` \| `vectors`.*$", text, re.M)
+    assert row, "formats.md has no SBM params row"
+    documented = set(re.findall(r"`(\w+)`", row.group(0)))
+    missing = set(sbm_header_params({}, kind)) - documented
+    assert not missing, f"docs/formats.md's SBM params row omits {sorted(missing)}"
+
+
 def _architecture_sections():
     """docs/architecture.md "Modules": subpackage -> the text of its entry."""
     arch = (ROOT / "docs" / "architecture.md").read_text(encoding="utf-8")
