@@ -45,6 +45,7 @@ from fourtex.analysis.report import SuiteReport, Sweep, ranking, sweep_markdown,
 from fourtex.analysis.report_files import save_figure, style_sweep_axes, write_json
 from fourtex.analysis.rows import ROW_TABLES, RowContext, RowSpec, RowTable, spec_of
 from fourtex.analysis.suites import SUITES, Suite
+from fourtex.bump.reference import QUICK_MAX_SAMPLES, QUICK_SAMPLE_PIXELS
 from fourtex.bump.shading import BumpSampleCapWarning
 from fourtex.core.errors import FourtexError
 from fourtex.io.atomic import atomic_path
@@ -59,12 +60,12 @@ K_SWEEP = (1, 2, 4, 8, 16, 32)
 #: Pattern repeats per surface swept (thesis appendix F: 1 to 32); ``quick`` uses QUICK_SCALES.
 SCALES = (1, 2, 4, 8, 16, 32)
 QUICK_SCALES = (1, 4, 16)
-#: ``quick``'s reference (unless the scene sets these keys): tolerance 0.05 (linear
-#: radiance) and at most 2^14 samples per pixel. At quick's 128² a plate pixel covers
-#: ~900 texels², so its lattices are thinned to the cap (about 1.6 min of CPU per frame
-#: instead of ~18 min converged; estimated from 300 sampled pixels). It still reports its
-#: noise floor, so rows closer than twice it are marked ``≈``.
-QUICK_REFERENCE = {"bump_reference_tolerance": 0.05, "bump_max_samples": 1 << 14}
+#: ``quick``'s reference (unless the scene sets the key): the converged reference at its
+#: default tolerance on a lattice of about QUICK_SAMPLE_PIXELS pixels of the frame
+#: (:func:`fourtex.bump.reference.reference_sample`; the scale sweep's crop: a quarter of
+#: that), capped at QUICK_MAX_SAMPLES; every row is measured on those pixels, and the
+#: report says so (the reference row's ``reference_cost``).
+QUICK_REFERENCE = {"bump_reference_sample": QUICK_SAMPLE_PIXELS, "bump_max_samples": QUICK_MAX_SAMPLES}
 
 
 @dataclass(frozen=True)
@@ -116,6 +117,7 @@ class BumpComparison:
     scale_sweep: list = field(default_factory=list)   # dicts: scale, label, rmse, seconds
     crop: int = 0                                     # the crop asked for
     crop_size: tuple = (0, 0)                         # the crop rendered (W, H): at most the scene's size
+    messages: list = field(default_factory=list)      # one-line notes the command prints (the reference's cost)
 
 
 def is_bump_scene(scene) -> bool:
@@ -157,8 +159,17 @@ def _shade_seconds(result) -> float:
 
 
 def _mask(result, scene):
+    """The bump-mapped pixels of a render; of a reference render, those it converged
+    (a sampled reference, ``bump_reference_sample``, shades a lattice of them)."""
     ids = [o.index for o in scene.objects if "normal_map" in o.extra]
-    return np.isin(result.obj, ids) & result.valid
+    m = np.isin(result.obj, ids) & result.valid
+    reports = result.data.get("bump_reference") or {}
+    if reports:
+        shaded = np.zeros(m.size, bool)
+        for idx, _rep in reports.values():
+            shaded[idx] = True
+        m &= shaded.reshape(m.shape)
+    return m
 
 
 def compare_bump_scene(scene, *, rows=None, runs: int = 3, frames: int = 4, size=None, quick: bool = False,
@@ -178,7 +189,9 @@ def compare_bump_scene(scene, *, rows=None, runs: int = 3, frames: int = 4, size
         Image size override for the rows (the scale sweep always uses the scene's own
         resolution, on its central ``crop`` x ``crop`` pixels).
     quick : bool
-        Fewer rows and scales (QUICK_SCALES), and a looser reference (QUICK_REFERENCE).
+        Fewer rows and scales (QUICK_SCALES), and the reference (hence every row: the
+        engine measures every row on the first row's pixels) on a lattice of pixels
+        (QUICK_REFERENCE).
     scales : sequence of float, optional
         Scales swept (default SCALES, or QUICK_SCALES with ``quick``); ``()`` skips the sweep.
     crop : int
@@ -200,7 +213,7 @@ def compare_bump_scene(scene, *, rows=None, runs: int = 3, frames: int = 4, size
     if rows is None:
         rows = BUMP_ROWS.rows(RowContext(quick=quick, scene=scene))
     specs = [REFERENCE] + [r for r in rows if spec_of(r).key != spec_of(REFERENCE).key]
-    # The reference of a --quick run is looser (QUICK_REFERENCE); the rows are not.
+    # The reference of a --quick run shades a lattice of pixels (QUICK_REFERENCE); the rows do not.
     ref_scene = _quick_reference(scene) if quick else scene
     shifts = [pan_shift(f, frames, pan) for f in range(frames)]
 
@@ -211,7 +224,7 @@ def compare_bump_scene(scene, *, rows=None, runs: int = 3, frames: int = 4, size
         if not masks[0].any():
             raise FourtexError("no bump-mapped pixels in view: nothing to compare",
                                str(scene.path) if scene.path else "scene")
-        return RowRun(times, imgs, masks, _reference_extra(refs, scene, masks[0]))
+        return RowRun(times, imgs, masks, _reference_extra(refs, ref_scene, masks[0]))
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", BumpSampleCapWarning)
@@ -222,8 +235,18 @@ def compare_bump_scene(scene, *, rows=None, runs: int = 3, frames: int = 4, size
                          key=lambda d: d["k"])
         small = crop_scene(full, crop)
         scale_sweep = _scale_sweep(small, [s for s in specs[1:] if "scale" in s.sweeps], scales,
-                                   _quick_reference(small) if quick else small) if scales else []
-    return BumpComparison(out, k_sweep, scale_sweep, int(crop), tuple(small.camera.size))
+                                   _quick_reference(small, 4) if quick else small) if scales else []
+    return BumpComparison(out, k_sweep, scale_sweep, int(crop), tuple(small.camera.size),
+                          _cost_messages(out[0].extra))
+
+
+def _cost_messages(extra: dict) -> list[str]:
+    """The reference's cost, one line for the terminal (issue 24)."""
+    cost = extra.get("reference_cost")
+    if not cost:
+        return []
+    return [f"reference cost: {cost['cpu_seconds']:.1f} s CPU, {cost['wall_seconds']:.1f} s wall "
+            f"({cost['pixels']} pixels: {cost['scope']})"]
 
 
 def _render_row(scene, spec: BumpRow, runs: int, shifts, bar):
@@ -235,14 +258,16 @@ def _render_row(scene, spec: BumpRow, runs: int, shifts, bar):
     sc = with_bump(scene, spec.method, spec.vectors, taps=spec.taps)
     render(sc, size=(2, 2), progress=False)  # warm-up: numba, pyramids, env levels
     times, r0 = [], None
+    # The reference is the long work: its own progress bar shows under the suite's.
+    progress = None if bar is not None and spec.method == "reference" else False
     for _ in range(runs):
-        r0 = render(sc, progress=False)
+        r0 = render(sc, progress=progress)
         times.append(_shade_seconds(r0))
         if bar is not None:
             bar.update(1)
     imgs, masks = [r0.image], [_mask(r0, sc)]
     for sh in shifts[1:]:
-        r = render(sc, shift=sh, progress=False)
+        r = render(sc, shift=sh, progress=progress)
         imgs.append(r.image)
         masks.append(_mask(r, sc))
         if bar is not None:
@@ -261,24 +286,34 @@ def _reference_extra(refs, scene, mask) -> dict:
     if not reports:
         return {}
     err = np.zeros(n)
-    unconverged = capped = samples = 0
+    unconverged = capped = samples = pixels = 0
+    cpu = wall = 0.0
     tints = {o.index: float(np.max(o.color)) for o in scene.objects}
     for obj, (idx, rep) in reports.items():
         err[idx] = rep.error * tints.get(obj, 1.0)
         unconverged += int(rep.unconverged.sum())
         capped += int(rep.capped.sum())
         samples += rep.samples
+        pixels += int(idx.size)
+        cpu += rep.cpu_seconds
+        wall += rep.wall_seconds
     e = err.reshape(mask.shape)[mask]
     tol = next(iter(reports.values()))[1].tolerance
+    sampled = {o.extra.get("bump_reference_sample") for o in scene.objects if "normal_map" in o.extra} - {None}
+    scope = (f"a lattice of {pixels} of the frame's bump-mapped pixels (bump_reference_sample = "
+             f"{min(sampled)}); every row is measured on them") if sampled else "every bump-mapped pixel"
     return {"truth": "reference", "noise_floor": float(np.sqrt(np.mean(e ** 2))) if e.size else math.nan,
             "max_error_estimate": float(e.max()) if e.size else math.nan, "unconverged": unconverged,
-            "reference_samples": {"capped": capped, "samples": samples, "tolerance": tol}}
+            "reference_samples": {"capped": capped, "samples": samples, "tolerance": tol},
+            "reference_cost": {"cpu_seconds": cpu, "wall_seconds": wall, "pixels": pixels, "scope": scope}}
 
 
-def _quick_reference(scene):
-    """The scene with QUICK_REFERENCE's keys on every normal-mapped object that does not set them."""
+def _quick_reference(scene, fewer: int = 1):
+    """The scene with QUICK_REFERENCE's keys on every normal-mapped object that does not set
+    them (``fewer``: sample that many times fewer pixels)."""
+    keys = {**QUICK_REFERENCE, "bump_reference_sample": max(1, QUICK_SAMPLE_PIXELS // fewer)}
     return dataclasses.replace(scene, objects=tuple(
-        dataclasses.replace(o, extra={**QUICK_REFERENCE, **o.extra}) if "normal_map" in o.extra else o
+        dataclasses.replace(o, extra={**keys, **o.extra}) if "normal_map" in o.extra else o
         for o in scene.objects))
 
 
@@ -357,11 +392,20 @@ def bump_notes(result: BumpComparison, *, runs: int) -> list[str]:
             "- **Metrics** are in linear light (peak 1 for PSNR) over the bump-mapped pixels only. `reference` "
             "is the converged shade average over the full-resolution normals (`bump = \"reference\"`, "
             f"docs/bump-reference.md), tolerance {ref.get('tolerance', '—')} (linear radiance), "
-            f"{ref.get('samples', 0)} samples, {ref.get('capped', 0)} pixel(s) at the sample cap.",
+            f"{ref.get('samples', 0)} samples, {ref.get('capped', 0)} pixel(s) at the sample cap."
+            + _cost_note(result.rows[0].extra.get("reference_cost")),
             "- **Flicker**: for each frame of the pan, error = render − that frame's reference; the per-pixel "
             "temporal standard deviation of the error, RMS over the pixels bump-mapped in every frame.",
             f"- **Sweeps**: `bump_sweeps.md` and `bump_sweeps.json`: error versus k (`error_vs_k.png`) and "
             f"versus pattern scale on the central {_crop(result)} pixels (`error_vs_scale.png`)."]
+
+
+def _cost_note(cost: dict | None) -> str:
+    """The reference's cost and scope for the notes ("" when unknown)."""
+    if not cost:
+        return ""
+    return (f" Its cost: {cost['cpu_seconds']:.1f} s CPU, {cost['wall_seconds']:.1f} s wall, on "
+            f"{cost['scope']}.")
 
 
 def _crop(result: BumpComparison) -> str:

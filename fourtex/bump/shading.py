@@ -63,6 +63,7 @@ import numpy as np
 from numba import njit
 
 from fourtex._kernels.frames import frame, to_world
+from fourtex._kernels.threads import for_row_blocks
 from fourtex.bump.envmap import EnvMap, env_lookup
 from fourtex.bump.normalmap import NormalMap
 from fourtex.core.constants import LUMA
@@ -325,8 +326,8 @@ def _shade_iso(nx, ny, nz, var, w, px, sh, out, row):
         rz = 2.0 * nv * nz - vz
         # Reflection doubles angles (4 var), and the pixel ray adds its own spread.
         tot = 4.0 * var + px.ray_var
-        env_lookup(sh.env_data, sh.env_offsets, sh.env_widths, sh.env_heights, sh.env_kappa0, sh.env_levels,
-                   rx, ry, rz, 1.0 / tot if tot > 0.0 else 1e300, out, row, w)
+        env_lookup(sh.env_data, sh.env_offsets, sh.env_widths, sh.env_heights, (sh.env_kappa0, sh.env_levels),
+                   (rx, ry, rz), 1.0 / tot if tot > 0.0 else 1e300, out, row, w)
     else:
         hx = sh.light_dir[0] + vx
         hy = sh.light_dir[1] + vy
@@ -509,7 +510,7 @@ def _shade_mean(code, taps, m, px, sh, out, n):
     _shade_lobe(lobe, px, sh, taps, out, n)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _shade_kernel(code, taps, pyr, s, t, lod, fr, sh, out):
     """Radiance of a pyramid method (``code``: ``_METHOD_CODE``; ``taps``: most taps per
     elongated lobe) on its packed pyramid ``pyr`` (:class:`~fourtex.bump.normalmap.PackedSBM`)
@@ -720,12 +721,16 @@ class BumpStats:
     max_samples_per_pixel: int = 0
 
 
+# long: one keyword per scene key of bump shading (the bump stage passes them by name).
 def shade_bump(normal_map: NormalMap, method: str, shading: ShadingModel, s, t, J, frames, *,
                sigma: float = 0.5, pixel_angle: float = 0.0, vectors=None, bump_scale: float = 1.0,
                max_samples: int = REFERENCE_MAX_SAMPLES, taps: int = None,
                reference_spacing: float = REFERENCE_SPACING,
                stats: BumpStats | None = None) -> np.ndarray:
     """Reflected radiance of bump-mapped pixels.
+
+    The keyword options are the scene's keys of bump shading, one each (the bump stage
+    passes them by name), hence more than the usual ten parameters.
 
     Parameters
     ----------
@@ -788,7 +793,12 @@ def shade_bump(normal_map: NormalMap, method: str, shading: ShadingModel, s, t, 
         return out
     pk = normal_map.sbm(vectors, bump_scale) if method == "sbm" else normal_map.means(bump_scale)
     fp = footprint(J, n_levels=int(pk.offsets.shape[0]))
-    _shade_kernel(_METHOD_CODE[method], int(taps), pk, s, t, fp.lod, fr, sh, out)
+    code = _METHOD_CODE[method]
+
+    def run(a, b):   # rows a..b on a worker thread (pixels are independent: the same bits)
+        _shade_kernel(code, int(taps), pk, s[a:b], t[a:b], fp.lod[a:b], _Frames(*(x[a:b] for x in fr)), sh, out[a:b])
+
+    for_row_blocks(run, n)
     return out
 
 
