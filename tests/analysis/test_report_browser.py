@@ -5,6 +5,7 @@ Skipped with the reason when Chromium or the playwright package is missing; with
 at small sizes so the whole module takes well under a minute.
 """
 
+import dataclasses
 import json
 
 import pytest
@@ -39,8 +40,15 @@ def report(request, tmp_path_factory):
     if request.param != "bump":
         return request.param, _run(out, scene, size)
     # The bump suite's --quick scale sweep goes to 16 repeats (a minute of reference here): sweep 1 and 2.
+    # At 12x12 every plate pixel covers thousands of texels, so quick's reference (converged,
+    # capped at 2^20 samples per pixel) would take minutes a render: the scene caps it at 2^14
+    # (a key the scene sets wins over QUICK_REFERENCE); the page, not the reference, is tested here.
     w, h = map(int, size.split("x"))
-    res = compare_bump_scene(load_scene(SCENES / scene, size=(w, h)), runs=1, frames=2, quick=True, scales=(1, 2))
+    sc = load_scene(SCENES / scene, size=(w, h))
+    sc = dataclasses.replace(sc, objects=tuple(
+        dataclasses.replace(o, extra={**o.extra, "bump_max_samples": 1 << 14}) if "normal_map" in o.extra else o
+        for o in sc.objects))
+    res = compare_bump_scene(sc, runs=1, frames=2, quick=True, scales=(1, 2))
     write_bump_report(res, out, scene_name=scene, runs=1, frames=2)
     return request.param, out
 

@@ -4,9 +4,11 @@ import numpy as np
 import pytest
 
 import fourtex.bump.shading as S
+from fourtex.bump import reference_tiles
+from fourtex.bump.envbound import cone_bound, max_mip
 from fourtex.bump.envmap import sample_env
 from fourtex.bump.normalmap import load_normal_map
-from fourtex.bump.reference import REFINE_FACTOR, capped_pixels, cone_bound, converged_reference, max_mip
+from fourtex.bump.reference import REFINE_FACTOR, capped_pixels, converged_reference, reference_sample
 from fourtex.preview.scene import load_scene
 from fourtex.preview.stages.lighting import scene_shading
 from helpers import ROOT
@@ -96,11 +98,13 @@ def test_converged_reference_is_within_its_estimate_of_the_exact_one():
     assert np.all(rep.error[ok] <= tol)
 
 
-def test_unconverged_pixels_are_reported():
-    """With no refinement and a tolerance below what the first levels reach, a tiled pixel's
-    estimate is the midpoint lattice of h / 4 along s and h along t (the reeded map turns
-    along s only: every node's axis), a per-pixel one the third single lattice h / 2; the
-    unconverged pixels are exactly those whose estimate exceeds the tolerance."""
+def test_unconverged_pixels_are_reported(monkeypatch):
+    """With no refinement, no tame roots (each shades its three levels) and a tolerance
+    below what the first levels reach, a tiled pixel's estimate is the midpoint lattice of
+    h / 4 along s and h along t (the reeded map turns along s only: every node's axis), a
+    per-pixel one the third single lattice h / 2; the unconverged pixels are exactly those
+    whose estimate exceeds the tolerance."""
+    monkeypatch.setattr(reference_tiles, "TAME", 0.0)
     nm, model, s, t, J, frames = _setup(n=12, seed=5)
     out, rep = converged_reference(nm, model, s, t, J, frames, tolerance=1e-6, refinements=0)
     tiled = rep.spacing < 0.25 - 1e-12
@@ -127,7 +131,8 @@ def test_max_mip_bounds_every_reading_in_a_cone():
     channel) inside a cone is at most its bound; away from the sun the bound is below it."""
     sc = load_scene(SCENES / "bump_reeded.toml")
     env = scene_shading(sc).env
-    data, offs, ws, hs = max_mip(env)
+    mip = max_mip(env)
+    data, offs, ws, hs = mip.data, mip.offsets, mip.widths, mip.heights
     lv0 = env.level(0).max(axis=2)
     assert ws[0] == lv0.shape[1] and hs[0] == lv0.shape[0] and ws[-1] == 1 and hs[-1] == 1
     assert data[offs[-1]] == lv0.max()
@@ -181,3 +186,33 @@ def test_bad_options(kw, msg):
     nm, model, s, t, J, frames = _setup(n=2)
     with pytest.raises(ValueError, match=msg):
         converged_reference(nm, model, s, t, J, frames, **kw)
+
+
+def test_reference_sample_is_a_lattice_of_the_frame():
+    """About ``count`` pixels of the frame, every s-th column and row, the same pixels
+    whatever subset of the frame is asked about; None keeps every pixel."""
+    W, H = 128, 96
+    every = np.arange(W * H)
+    keep = reference_sample(every, W, H, 1024)
+    x, y = every % W, every // W
+    s = int(np.ceil(np.sqrt(W * H / 1024)))
+    np.testing.assert_array_equal(keep, (x % s == 0) & (y % s == 0))
+    assert 1024 / 4 < keep.sum() == -(-W // s) * -(-H // s) <= 1024 * 1.1
+    some = np.random.default_rng(0).choice(every, 500, replace=False)
+    np.testing.assert_array_equal(reference_sample(some, W, H, 1024), keep[some])
+    assert reference_sample(some, W, H, None).all() and reference_sample(some, W, H, 10 ** 9).all()
+    with pytest.raises(ValueError, match="count must be an integer >= 1"):
+        reference_sample(some, W, H, 0)
+
+
+def test_report_states_the_cost_and_the_bar_shows_progress(capsys):
+    """The report carries the call's CPU and wall seconds; progress=True draws a bar on
+    stderr (pixels done of 6, tqdm's rate and ETA), progress=False none."""
+    nm, model, s, t, J, frames = _setup(n=6, seed=2)
+    _, rep = converged_reference(nm, model, s, t, J, frames, tolerance=0.05, progress=True)
+    err = capsys.readouterr().err
+    assert "bump reference" in err and "/6 [" in err and "px/s" in err
+    assert rep.cpu_seconds > 0 and rep.wall_seconds > 0
+    assert rep.summary()["cpu_seconds"] == rep.cpu_seconds
+    converged_reference(nm, model, s, t, J, frames, tolerance=0.05, progress=False)
+    assert "bump reference" not in capsys.readouterr().err
