@@ -24,7 +24,7 @@ The machine's load average is printed first and last: the machine may be shared.
 maketx is the OpenImageIO wheel's (beside this Python) or the first on PATH.
 
 Usage: python benchmarks/preprocess_vs_maketx.py [--runs 3] [--count 32] [--small 8] [--size 1024] [--no-dask]
-       [--no-photos] [--big 4096] [--skip-direct]
+       [--no-photos] [--big 4096] [--skip-direct] [--preprocess-args '--scheme thesis']
 """
 
 from __future__ import annotations
@@ -33,6 +33,7 @@ import argparse
 import json
 import os
 import resource
+import shlex
 import shutil
 import statistics
 import subprocess
@@ -151,11 +152,14 @@ def tree_bytes(folder: Path) -> int:
     return sum(p.stat().st_size for p in folder.rglob("*") if p.is_file())
 
 
-def compare_batch(label: str, src, paths: list, work: Path, runs: int, target: float) -> float:
-    """Median wall (and CPU) times of fourtex and maketx on one batch, alternating; fourtex's median wall."""
+def compare_batch(label: str, src, paths: list, work: Path, runs: int, target: float, extra=()) -> float:
+    """Median wall (and CPU) times of fourtex and maketx on one batch, alternating; fourtex's median wall.
+
+    ``extra``: more ``fourtex preprocess`` arguments (``--preprocess-args``, e.g. ``--scheme thesis``).
+    """
     ft, mk = [], []
     for r in range(runs):
-        ft.append(time_fourtex(src, work / "out"))
+        ft.append(time_fourtex(src, work / "out", *extra))
         mk.append(time_maketx(paths, work / "tx"))
         print(f"  {label} run {r + 1}: fourtex {ft[-1][0]:.2f} s (cpu {ft[-1][1]:.2f}), "
               f"maketx {mk[-1][0]:.2f} s (cpu {mk[-1][1]:.2f})")
@@ -292,7 +296,10 @@ def main(argv=None) -> int:
     ap.add_argument("--size", type=int, default=1024)
     ap.add_argument("--big", type=int, default=4096, help="size of the peak-memory texture (0: skip)")
     ap.add_argument("--skip-direct", action="store_true")
+    ap.add_argument("--preprocess-args", default="",
+                    help="more fourtex preprocess arguments for the batch comparisons (e.g. '--scheme thesis')")
     args = ap.parse_args(argv)
+    extra = shlex.split(args.preprocess_args)
     print(f"# {load()} (start)")
     work = Path(tempfile.mkdtemp(prefix="fourtex-bench-"))
     try:
@@ -302,12 +309,13 @@ def main(argv=None) -> int:
         print(f"# batch: {args.count} RGB {args.size}x{args.size} PNG textures, {os.cpu_count()} cores")
         time_fourtex(src, work / "warm")  # warm-up: page cache
         time_maketx(paths[:2], work / "warm_tx")
-        compare_batch(f"{args.count} textures", src, paths, work, args.runs, 1.25)
+        compare_batch(f"{args.count} textures", src, paths, work, args.runs, 1.25, extra)
         if args.small and args.small < args.count:
-            compare_batch(f"{args.small} textures", paths[:args.small], paths[:args.small], work, args.runs, 1.5)
+            compare_batch(f"{args.small} textures", paths[:args.small], paths[:args.small], work, args.runs, 1.5,
+                          extra)
         photos = [] if args.no_photos else copy_photos(work / "photos")
         if photos:
-            compare_batch(f"{len(photos)} photographs", photos, photos, work, args.runs, 1.5)
+            compare_batch(f"{len(photos)} photographs", photos, photos, work, args.runs, 1.5, extra)
             photo_sizes(photos, work)
             storage_bound(photos)
         elif not args.no_photos:

@@ -17,6 +17,7 @@ from fourtex.cli.common import (
     max_pixels_option,
     set_max_pixels,
 )
+from fourtex.cli.spline_options import spline_options
 from fourtex.core.constants import (
     BUNDLE_COMPRESSIONS,
     BUNDLE_STORAGES,
@@ -70,10 +71,11 @@ from fourtex.core.params import DEFAULTS, MAX_ANGLES, SIGMA_RANGE, PreprocessPar
                    "(e.g. 512M; --frequencies all on large textures). Bundles above 16x their source's float32 "
                    "texels always get a warning with the projected size.")
 @max_pixels_option
+@spline_options
 @batch_options
 def preprocess(paths, out, dft, harshness, fourier_from_level, angles, frequencies, rank, sigma, colorspace,
                normal_globs, vectors, compression, storage, max_bundle_bytes, max_pixels, jobs, force, keep_extension,
-               executor, scheduler, connect_timeout, shard, quiet, prune, report):
+               executor, scheduler, connect_timeout, shard, quiet, prune, report, spline):
     """Pre-process textures (files or folders, searched recursively) into bundles.
 
     Each texture becomes OUT/<relative path>/<stem>.ftex/ with manifest.json,
@@ -94,7 +96,7 @@ def preprocess(paths, out, dft, harshness, fourier_from_level, angles, frequenci
     check_output_dir(out)
     set_max_pixels(max_pixels)
     params = PreprocessParams(dft=dft, harshness=harshness, fourier_from_level=fourier_from_level,
-                              angles=angles, frequencies=frequencies, rank=rank, sigma=sigma)
+                              angles=angles, frequencies=frequencies, rank=rank, sigma=sigma, **spline)
     sbm = _sbm_params(vectors)
     job = Job("preprocess", {"params": params.to_dict(), "colorspace": colorspace, "sbm": sbm,
                              "compression": compression, "storage": storage, "max_bundle_bytes": max_bundle_bytes})

@@ -9,4 +9,4 @@ new suite joins by being added to the first list, a module that only adds rows
 from fourtex.analysis import bump_compare, dof_compare, texture_compare  # noqa: F401
 
 # isort: split
-from fourtex.analysis import compare, gl_rows  # noqa: F401
+from fourtex.analysis import compare, gl_rows, spline_rows  # noqa: F401

@@ -196,9 +196,10 @@ def measure_rows(specs: list, run_row: Callable, *, runs: int, frames: int, trut
             if mask0 is None:
                 masks = run.masks if run.masks is not None else [mask]
                 mask0, pan_mask = masks[0], _pan_mask(masks)
+                assert mask0 is not None  # a run's masks are arrays (for mypy)
                 if not mask0.any():
                     raise FourtexError("no pixels measured in the first row's frame: nothing to compare", label)
-            assert pan_mask is not None  # set with mask0 by the first row
+            assert mask0 is not None and pan_mask is not None  # set by the first row
             name = truth_of.get(spec_of(spec).key)
             if name is not None:
                 truth_frames[name] = run.frames

@@ -118,6 +118,8 @@ def stored_frequencies(scene) -> int:
     stored = DEFAULT_STORED
     for obj in scene.objects:
         b = getattr(obj.texture, "bundle", None) if obj.texture is not None else None
+        if getattr(b, "spline", None) is not None:
+            continue  # a spline bundle: the thesis scheme's rows pre-process in memory, uncapped
         if b is not None:
             try:
                 stored = min(stored, int(b.sets.kx.shape[1]))

@@ -177,7 +177,8 @@ def preprocess_job(task: Task, params: PreprocessParams, *, colorspace: str = "a
         row["timings"]["read"] = time.perf_counter() - t_read
         h, w, nch = image.pixels.shape
         store = choose_storage(storage, source_format=image.source_format, colorspace=image.colorspace,
-                               width=w, height=h, level0_is_source=p.fourier_from_level >= 1)
+                               width=w, height=h, level0_is_source=p.level0_is_source,
+                               spline=p.scheme == "spline")
         row["warnings"] += _size_check(task.source, projected_bytes(w, h, nch, p, store), p, max_bundle_bytes)
         result = preprocess_image(image.pixels, params=p, alpha_channel=image.alpha_channel, workers=workers)
         row["timings"].update(result.timings)
@@ -214,9 +215,11 @@ def preprocess_job(task: Task, params: PreprocessParams, *, colorspace: str = "a
 def _size_check(source: str, size: dict, params: PreprocessParams, limit: int | None) -> list[str]:
     """Refuse (FourtexError) a bundle projected above ``limit`` bytes; a warning for one above
     ``LARGE_BUNDLE_MULTIPLE`` times its source's float32 texels and ``LARGE_BUNDLE_BYTES``."""
+    d = params.to_dict()
+    option = (f"--frequencies {d['frequencies']}" if params.scheme == "thesis"
+              else f"--budget {d['budget']} --terms {d['terms']}")  # the spline scheme's sets are sized by these
     what = (f"about {size['total'] / 2**20:,.1f} MiB uncompressed ({size['multiple']:,.1f}x the source's texels as "
-            f"float32; frequency sets {size['sets'] / 2**20:,.1f} MiB with --frequencies "
-            f"{params.to_dict()['frequencies']})")
+            f"float32; frequency sets {size['sets'] / 2**20:,.1f} MiB with {option})")
     if limit is not None and size["total"] > limit:
         raise FourtexError(f"the bundle would take {what}, above --max-bundle-bytes {limit:,}; nothing written "
                            f"(ask for fewer frequencies)", source)

@@ -49,3 +49,9 @@ DEFAULT_BUNDLE_COMPRESSION = "auto"
 #: (the bytes of bundles before issue 21). See fourtex.formats.storage, docs/formats.md.
 BUNDLE_STORAGES = ("auto", "half", "float")
 DEFAULT_BUNDLE_STORAGE = "auto"
+
+#: Elongation classes of the spline scheme's bins (docs/spline.md §3): ``floor(log2(l1 / l2))``
+#: clamped to 0..4, i.e. l1 / l2 in [1, 2), [2, 4), [4, 8), [8, 16), [16, inf). Measured on
+#: the slope at 256²: merging the last two classes costs 6% more error, a sixth class gains
+#: under 1%.
+SPLINE_ELONGATIONS = 5

@@ -32,12 +32,14 @@ from fourtex.core.params import PreprocessParams
 from fourtex.core.types import PathLike
 from fourtex.formats.gpu_layout import FrequencySets, from_gpu_image, texels_per_frequency, to_gpu_image
 from fourtex.formats.integrity import INTEGRITY_KEY, check_bundle, read_bundle_manifest, record_files, seal_manifest
+from fourtex.formats.spline_layout import SplineBase, from_spline_image, spline_freqsets_manifest, to_spline_image
 from fourtex.formats.storage import FLOAT, PartStorage, Storage, stored
 from fourtex.formats.validate import (
     FormatError,
     validate_freqsets_spec,
     validate_freqsets_values,
     validate_mip_levels,
+    validate_spline_values,
 )
 from fourtex.io.atomic import atomic_dir
 from fourtex.io.exrcheck import check_exr_chunks
@@ -75,6 +77,9 @@ class Bundle:
         The pre-processing parameters (``frequencies`` None means all).
     sbm_path : Path or None
         The Super Bump Mapping file of a normal-map bundle.
+    spline : SplineBase or None
+        A spline-scheme bundle's resolved parameters (``levels`` are then the spline's
+        knot values and ``sets`` a :class:`~fourtex.formats.spline_layout.SplineSets`).
     """
 
     path: Path
@@ -84,6 +89,7 @@ class Bundle:
     params: PreprocessParams
     sbm_path: Path | None = None
     timings: dict = field(default_factory=dict)
+    spline: SplineBase | None = None
 
     @property
     def width(self) -> int:
@@ -111,6 +117,8 @@ def build_manifest(result, *, source: dict) -> dict:
     gpu_shape = (len(sets.bins), sets.capacity * texels_per_frequency(result.channels))
     shapes = [lv.shape[:2] for lv in result.levels]
     params = result.params.to_dict()
+    if getattr(result, "spline", None) is not None:  # the spline scheme (docs/formats.md, "Spline bundles")
+        return _spline_manifest(result, source, params, shapes)
     return {
         "format": FORMAT_NAME,
         "format_version": FORMAT_VERSION,
@@ -130,6 +138,27 @@ def build_manifest(result, *, source: dict) -> dict:
             "bins": [{"row": r, "angle_sector": a, "level": L, "sub_level": S, "count": int(sets.count[r])}
                      for r, (a, L, S) in enumerate(sets.bins)],
         },
+        "memory": memory_report(shapes, gpu_shape, result.channels),
+        "files": {"mip": "mip.exr", "freqsets": "freqsets.exr"},
+    }
+
+
+def _spline_manifest(result, source: dict, params: dict, shapes: list) -> dict:
+    """The manifest of a spline-scheme result: its resolved parameters and packed sets."""
+    freqsets, gpu_shape = spline_freqsets_manifest(result.sets, result.channels)
+    return {
+        "format": FORMAT_NAME,
+        "format_version": FORMAT_VERSION,
+        "tool": f"fourtex {__version__}",
+        "source": source,
+        "width": result.width,
+        "height": result.height,
+        "channels": result.channels,
+        "alpha_channel": result.alpha_channel,
+        "params": params,
+        "spline": result.spline.to_dict(),
+        "levels": [{"level": i, "width": w, "height": h} for i, (h, w) in enumerate(shapes)],
+        "freqsets": freqsets,
         "memory": memory_report(shapes, gpu_shape, result.channels),
         "files": {"mip": "mip.exr", "freqsets": "freqsets.exr"},
     }
@@ -171,7 +200,7 @@ def projected_bytes(width: int, height: int, channels: int, params: PreprocessPa
     """
     est = params.estimate(width, height, channels)
     mip = sum(w * h for w, h in level_sizes(width, height)) * channels * storage.mip.itemsize
-    sets = max(1, est["rows"] * est["capacity"] * texels_per_frequency(channels)) * 4 * storage.freqsets.itemsize
+    sets = max(1, est["entries"] * texels_per_frequency(channels)) * 4 * storage.freqsets.itemsize
     original = width * height * channels * 4
     return {"mip": mip, "sets": sets, "total": mip + sets, "original": original, "multiple": (mip + sets) / original}
 
@@ -263,7 +292,10 @@ def write_bundle(result, bundle_dir, *, source: dict, extra_files: dict | None =
     with atomic_dir(bundle_dir) as tmp:
         write_mip_exr(tmp / "mip.exr", result.levels, compression=compression, part=storage.mip,
                       alpha=result.alpha_channel >= 0)
-        gpu = to_gpu_image(result.sets, dtype=np.float64)  # rounded once, to the stored type
+        if getattr(result, "spline", None) is not None:  # packed sets (docs/formats.md, "Spline bundles")
+            gpu = to_spline_image(result.sets, dtype=np.float64)
+        else:
+            gpu = to_gpu_image(result.sets, dtype=np.float64)  # rounded once, to the stored type
         write_plain_exr(tmp / "freqsets.exr", gpu, compression=compression, part=storage.freqsets)
         for name, writer in (extra_files or {}).items():
             writer(tmp / name)
@@ -395,6 +427,15 @@ def load_bundle(path: PathLike, *, verify: bool = True) -> Bundle:
     files = manifest["files"]
     levels = _read_levels(path / files["mip"], sizes, nch)
     fs = manifest["freqsets"]
+    sbm = files.get("normals")
+    if params.scheme == "spline":  # packed sets (docs/formats.md, "Spline bundles"); validated as such
+        width, rows = fs["image_size"]
+        gpu = _read_freqsets(path / files["freqsets"], rows, width)
+        sets = from_spline_image(gpu, bins, counts, nch, manifest["width"], manifest["height"])
+        validate_spline_values(sets.kx, sets.ky, sets.coef, gpu, sets.entries, fs["texels_per_frequency"],
+                               manifest["width"], manifest["height"], str(path / files["freqsets"]))
+        return Bundle(path, manifest, levels, sets, params, sbm_path=(path / sbm) if sbm else None,
+                      spline=SplineBase.from_dict(manifest["spline"]))
     texels = fs["capacity"] * fs["texels_per_frequency"]
     if bins:
         gpu = _read_freqsets(path / files["freqsets"], len(bins), texels)
@@ -403,7 +444,6 @@ def load_bundle(path: PathLike, *, verify: bool = True) -> Bundle:
     sets = from_gpu_image(gpu, bins, counts, nch, manifest["width"], manifest["height"])
     validate_freqsets_values(sets.kx, sets.ky, sets.coef, sets.count, manifest["width"], manifest["height"],
                              str(path / files["freqsets"]))
-    sbm = files.get("normals")
     return Bundle(path, manifest, levels, sets, params, sbm_path=(path / sbm) if sbm else None)
 
 

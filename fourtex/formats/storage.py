@@ -26,6 +26,10 @@ each is stored:
     exactly in three bytes (sets of textures above 2^17 texels a side stay full float32:
     their frequencies need more than 16 bits).
   * 16-bit, 32-bit and float sources: float32 (their codes are finer than any rounding).
+  * The spline scheme's levels, any source: full float32. Its ``reconstruct`` divides a
+    level's band by responses down to 1e-3, amplifying their rounding (16-bit levels gave
+    up to 0.40 code values, half ones 1.43); full float32 gives at most 0.06 with every
+    entry stored (docs/formats.md, "Spline bundles"). Its sets are stored as above.
 
 The choice is recorded in the manifest's ``storage`` (absent: float32 throughout, as every
 bundle before issue 21); readers need nothing from it -- OpenImageIO reads half and float
@@ -121,7 +125,7 @@ class Storage:
 
 
 def choose_storage(option: str, *, source_format: str, colorspace: str, width: int, height: int,
-                   level0_is_source: bool) -> Storage:
+                   level0_is_source: bool, spline: bool = False) -> Storage:
     """The storage ``--storage option`` gives a source (see the module docstring).
 
     Parameters
@@ -134,6 +138,13 @@ def choose_storage(option: str, *, source_format: str, colorspace: str, width: i
     width, height : int
     level0_is_source : bool
         Level 0 is the source itself (``fourier_from_level >= 1``), not band-limited.
+    spline : bool
+        A spline-scheme bundle (docs/spline.md): ``auto`` keeps its levels full float32,
+        because ``reconstruct`` divides each level's band by its prefilter response (down
+        to ``MIN_RESPONSE`` = 1e-3), which amplifies their rounding: on the test
+        photographs 16-bit levels gave up to 0.40 code values (sRGB) and half levels 1.43
+        (linear), full float32 0.0012. The sets are added unscaled and stored as for the
+        thesis scheme.
     """
     if option not in BUNDLE_STORAGES:
         raise ValueError(f"storage must be one of {BUNDLE_STORAGES}, got {option!r}")
@@ -145,10 +156,10 @@ def choose_storage(option: str, *, source_format: str, colorspace: str, width: i
     if source_format != "uint8":
         return Storage(option, FLOAT, FLOAT)
     if colorspace in ("linear", "data"):
-        return Storage(option, HALF, sets_half)
+        return Storage(option, FLOAT if spline else HALF, sets_half)
     level0 = HALF_BITS if level0_is_source else SRGB_LEVEL_BITS
     sets16 = PartStorage("float", SRGB_LEVEL_BITS, SRGB_LEVEL_BITS)
-    return Storage(option, PartStorage("float", SRGB_LEVEL_BITS, level0),
+    return Storage(option, FLOAT if spline else PartStorage("float", SRGB_LEVEL_BITS, level0),
                    sets16 if max(width, height) <= 2 << SRGB_LEVEL_BITS else FLOAT)
 
 

@@ -36,15 +36,16 @@ stages timed (upload, draw, read-back), for ``benchmarks/gpu.py``.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
 from fourtex.gpu.context import build_program, context_cache, gl_context, gl_info
+from fourtex.gpu.spline import sample_gl_spline
 from fourtex.gpu.upload import uniform_block, upload_bundle, upload_pyramid
 from fourtex.sampling.filters.contract import Contract, Filter, FilterOptions, OptionError, option
 from fourtex.sampling.filters.ewa import AnisotropyOptions
-from fourtex.sampling.filters.fourier import FourierDataOptions, fourier_source
+from fourtex.sampling.filters.fourier import SPLINE_VARIANTS, FourierDataOptions, fourier_source
 from fourtex.sampling.footprint import bounded_columns, wrap_unit
 
 __all__ = ["GL_FOURIER", "GL_TRILINEAR", "GL_ANISO", "GLFourierOptions", "GLOptions", "GLAnisoOptions",
@@ -319,6 +320,13 @@ def _run_gl_fourier(texture, s, t, J, opts: GLFourierOptions, *, sigma: float, p
     """
     key, data = fourier_source(texture, opts)
     timings = {} if timings is None else timings
+    if getattr(data, "spline", None) is not None:  # a spline-scheme bundle (docs/gpu.md, "Spline bundles")
+        if opts.coordinates != "texel":
+            raise OptionError("option 'coordinates': 'st' exists for the thesis scheme's shader only",
+                              "coordinates")
+        return sample_gl_spline(texture, key, data, s, t, J, sigma=sigma, frequencies=opts.frequencies,
+                                glsl=opts.glsl, timings=timings, deferred_pass=deferred_pass, valid=_valid,
+                                on_gpu=_on_gpu)
     glb, ubo = _bundle_on_gpu(texture, key, data, timings)
     n_use = int(glb.counts.max(initial=0)) if opts.frequencies is None else opts.frequencies
     defines = {"FOURTEX_MAX_ROWS": glb.max_rows} if glb.max_rows != 1024 else {}
@@ -422,16 +430,17 @@ def _run_gl_aniso(texture, s, t, J, opts: GLAnisoOptions, *, sigma: float, preci
     return out
 
 
-def _gl_record(name, run, options, shares, summary, contract):
+def _gl_record(name, run, options, shares, summary, contract, variants=()):
     run.device = device  # what compare's GL rows report as the renderer
     return Filter(name, run, options, summary=summary, backend="gl", precisions=("float32",), shares=shares,
-                  hooks=("timings",), contract=contract)
+                  hooks=("timings",), contract=contract, variants=variants)
 
 
 #: The GL filters' records (registered lazily by fourtex.sampling.filters).
 GL_FOURIER = _gl_record("gl-fourier", _run_gl_fourier, GLFourierOptions, "fourier",
                         "the fourier filter's rules in a fragment shader (float32, exact integer phases)",
-                        Contract(convex=False, wide="mean", centre="bilinear", float32_bound=0.0))
+                        Contract(convex=False, wide="mean", centre="bilinear", float32_bound=0.0),
+                        tuple(replace(v, contract=replace(v.contract, float32_bound=0.0)) for v in SPLINE_VARIANTS))
 GL_TRILINEAR = _gl_record("gl-trilinear", _run_gl_trilinear, GLOptions, "trilinear",
                           "the GPU's trilinear filter (textureGrad) on the box pyramid",
                           Contract(convex=True, wide="top-level", centre="bilinear", float32_bound=0.0))

@@ -14,7 +14,9 @@ import numpy as np
 
 from fourtex.core.errors import InvalidArgument
 from fourtex.core.params import PreprocessParams
+from fourtex.core.registry import Registry
 from fourtex.core.validate import texture_array
+from fourtex.formats.spline_layout import SplineBase
 from fourtex.preprocess.freqsets import FrequencySets, candidates, frequency_sets
 from fourtex.preprocess.pyramid import harsh_pyramid
 from fourtex.preprocess.spectrum import dft2
@@ -25,6 +27,13 @@ from fourtex.preprocess.spectrum import dft2
 #: = 58 for N <= 2^20; 2^-8 of the float32 maximum leaves room for both (and
 #: fourtex.formats.bundle refuses, naming the file, any value that still overflows).
 MAX_MAGNITUDE = float(np.finfo(np.float32).max) / 256
+
+#: The pre-processing of each scheme other than the thesis's, by ``PreprocessParams.scheme``:
+#: ``parts(texture, spectrum, params, *, alpha_channel, workers, timings) -> (levels, sets, base)``.
+#: Imported on first use: the spline scheme's kernels need numba, which the thesis scheme's
+#: pre-processing does not load (issue 21, tests/cli/test_imports.py).
+SCHEME_PARTS: Registry = Registry("Fourier scheme")
+SCHEME_PARTS.register_lazy("spline", "fourtex.preprocess.spline_pipeline:spline_parts")
 
 
 @dataclass
@@ -41,6 +50,9 @@ class PreprocessResult:
     timings : dict
         Seconds spent in ``transform``, ``pyramid`` and ``sets``.
     alpha_channel : int
+    spline : SplineBase or None
+        The spline scheme's resolved parameters (``levels`` are then its knot values and
+        ``sets`` a :class:`~fourtex.formats.spline_layout.SplineSets`; docs/spline.md).
     """
 
     levels: list
@@ -48,6 +60,7 @@ class PreprocessResult:
     params: PreprocessParams
     timings: dict = field(default_factory=dict)
     alpha_channel: int = -1
+    spline: SplineBase | None = None
 
     @property
     def width(self) -> int:
@@ -123,6 +136,10 @@ def preprocess_image(image: np.ndarray, *, params: PreprocessParams | None = Non
     spectrum = dft2(t, method=p.dft, workers=workers)
     t1 = time.perf_counter()
     timings["transform"] = t1 - t0
+    if p.scheme != "thesis":
+        levels, sets, base = SCHEME_PARTS.get(p.scheme)(t, spectrum, p, alpha_channel=alpha_channel,
+                                                        workers=workers, timings=timings)
+        return PreprocessResult(levels, sets, p, timings, alpha_channel, base)
     levels = harsh_pyramid(t, spectrum, harshness=p.harshness,
                            fourier_from_level=p.fourier_from_level, workers=workers)
     t2 = time.perf_counter()

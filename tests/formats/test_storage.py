@@ -33,19 +33,22 @@ def codes_of(path) -> np.ndarray:
 
 
 @functools.cache
-def every_frequency(path, colorspace: str):
+def every_frequency(path, colorspace: str, scheme: str = "thesis"):
     """The image and its pre-processing with every frequency (shared by the storages)."""
     image = read_image(path, colorspace=colorspace)
-    return image, preprocess_image(image.pixels, frequencies="all")
+    if scheme == "spline":  # every entry of every bin kept: reconstruct is then exact (docs/spline.md §1)
+        return image, preprocess_image(image.pixels, scheme="spline", budget="all", terms="all")
+    return image, preprocess_image(image.pixels, frequencies="all", scheme="thesis")
 
 
-def worst_code_error(path, tmp_path, *, colorspace: str, storage: str) -> float:
+def worst_code_error(path, tmp_path, *, colorspace: str, storage: str, scheme: str = "thesis") -> float:
     """Largest |reconstruction - source| in 8-bit code values of the source's encoding, over every
     texel of every level of a bundle of every frequency, written and read back with ``storage``."""
-    image, res = every_frequency(path, colorspace)
+    image, res = every_frequency(path, colorspace, scheme)
     store = choose_storage(storage, source_format=image.source_format, colorspace=image.colorspace,
-                           width=res.width, height=res.height, level0_is_source=True)
-    out = tmp_path / f"{path.stem}_{colorspace}_{storage}.ftex"
+                           width=res.width, height=res.height, level0_is_source=res.params.level0_is_source,
+                           spline=scheme == "spline")
+    out = tmp_path / f"{path.stem}_{colorspace}_{storage}_{scheme}.ftex"
     write_bundle(res, out, source={"path": str(path)}, storage=store)
     bundle = load_bundle(out)
     encode = linear_to_srgb if colorspace == "srgb" else (lambda x: x)
@@ -62,6 +65,20 @@ def test_the_photographs_are_there():
 @pytest.mark.parametrize("colorspace", ["srgb", "linear"])
 def test_auto_storage_keeps_every_level_of_real_photographs_within_half_a_code_value(path, colorspace, tmp_path):
     assert worst_code_error(path, tmp_path, colorspace=colorspace, storage="auto") < 0.5
+
+
+@pytest.mark.parametrize("path", PHOTOS, ids=lambda p: p.stem)
+@pytest.mark.parametrize("colorspace", ["srgb", "linear"])
+def test_auto_storage_keeps_every_level_of_a_spline_bundle_within_half_a_code_value(path, colorspace, tmp_path):
+    # The spline scheme's levels are full float32 under auto (reconstruct divides them by responses
+    # down to 1e-3); measured at most 0.06 code values on these photographs.
+    assert worst_code_error(path, tmp_path, colorspace=colorspace, storage="auto", scheme="spline") < 0.5
+
+
+def test_spline_levels_rounded_as_the_thesis_scheme_would_miss_the_bound(tmp_path):
+    # why auto keeps a spline bundle's levels full float32: half levels (linear sources) miss the bound
+    errors = [worst_code_error(p, tmp_path, colorspace="linear", storage="half", scheme="spline") for p in PHOTOS]
+    assert max(errors) > 0.5, errors
 
 
 @pytest.mark.parametrize("colorspace", ["srgb", "linear"])
@@ -120,6 +137,11 @@ def test_storage_choices():
     bits16 = {"type": "float", "significant_bits": 16}
     assert pick("auto", space="srgb") == ({**bits16, "level0_significant_bits": 11}, bits16)
     assert pick("auto", space="srgb", k0=False) == (bits16, bits16)
+    for space in ("srgb", "linear", "data"):  # the spline scheme's levels stay full float32 under auto
+        s = choose_storage("auto", source_format="uint8", colorspace=space, width=256, height=128,
+                           level0_is_source=False, spline=True)
+        assert s.mip == FLOAT and s.freqsets == choose_storage(
+            "auto", source_format="uint8", colorspace=space, width=256, height=128, level0_is_source=False).freqsets
     assert pick("auto", space="srgb", side=2**18)[1] == float_rec  # frequencies above 2^16 need 17 bits
     for fmt in ("uint16", "half", "float", "uint32", "int8"):
         assert pick("auto", fmt=fmt, space="linear") == (float_rec, float_rec), fmt

@@ -43,14 +43,20 @@ from fourtex.formats.validate import FormatError
 from fourtex.io.images import write_image
 from helpers import fuzz, plane_scene
 
-P = PreprocessParams(angles=2, frequencies=12)
+P = PreprocessParams(angles=2, frequencies=12, scheme="thesis")
+#: The spline scheme's bundle (issue 20): its manifest's ``spline`` section and packed ``freqsets`` fuzzed alike.
+P_SPLINE = PreprocessParams(angles=2, scheme="spline", gamma0="auto")
 SBM = {"vectors": "auto"}
 
 
-def _identity(normal_map):
+def _identity(normal_map, params=P):
     # What preprocess_job records with its defaults (compression and storage "auto").
-    return bundle_identity(P, colorspace="auto", normal_map=normal_map, sbm=SBM, compression=DEFAULT_BUNDLE_COMPRESSION,
-                           storage=DEFAULT_BUNDLE_STORAGE)
+    return bundle_identity(params, colorspace="auto", normal_map=normal_map, sbm=SBM,
+                           compression=DEFAULT_BUNDLE_COMPRESSION, storage=DEFAULT_BUNDLE_STORAGE)
+
+
+def _params(task):
+    return P_SPLINE if Path(task.output).name == "c_spline.ftex" else P
 
 
 @pytest.fixture(scope="module")
@@ -64,11 +70,13 @@ def library(tmp_path_factory):
     n[:, :, 2] = 1
     write_image(d / "w_n.png", encode_normals(n / np.linalg.norm(n, axis=2, keepdims=True)), encoding="linear")
     tasks = {"colour": Task(str(d / "c.png"), str(d / "out" / "c.ftex")),
-             "normal": Task(str(d / "w_n.png"), str(d / "out" / "w_n.ftex"), normal_map=True)}
+             "normal": Task(str(d / "w_n.png"), str(d / "out" / "w_n.ftex"), normal_map=True),
+             "spline": Task(str(d / "c.png"), str(d / "out" / "c_spline.ftex"))}
     for t in tasks.values():
-        row = preprocess_job(t, P, sbm_params=SBM)
+        row = preprocess_job(t, _params(t), sbm_params=SBM)
         assert row["status"] == "ok", row["error"]
-        assert plan_bundle(t, _identity(t.normal_map)).status == "skipped"
+        assert plan_bundle(t, _identity(t.normal_map, _params(t))).status == "skipped"
+    assert "spline" in json.loads((Path(tasks["spline"].output) / "manifest.json").read_text())
     sbm_task = Task(str(d / "w_n.png"), str(d / "out" / "w_n.sbm"))
     assert sbm_job(sbm_task.source, sbm_task.output, sbm_job_params())["status"] == "ok"
     assert plan_sbm(sbm_task, sbm_job_params()).status == "skipped"
@@ -168,7 +176,7 @@ def test_fuzz_manifest_edits_verify_valid_iff_loads_and_skipped_only_if_loads(li
     loads = _loads(load_bundle, b)
     check = verify_bundle(b)
     _agree(check, loads)
-    plan = plan_bundle(Task(task.source, str(b), task.normal_map), _identity(task.normal_map))
+    plan = plan_bundle(Task(task.source, str(b), task.normal_map), _identity(task.normal_map, _params(task)))
     assert plan.status != "skipped" or (loads and check.status == "valid"), plan
     if not loads:  # what is not valid is rebuilt with the reason (or rebuilt as stale)
         assert plan.todo and plan.reason, plan

@@ -27,7 +27,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Hashable, Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import NamedTuple
 
 import numba
@@ -41,20 +41,31 @@ from fourtex.preprocess.freqsets import candidates
 from fourtex.preprocess.pyramid import level_spectrum_to_level0
 from fourtex.preprocess.spectrum import dft2
 from fourtex.sampling.filters.common import check_precision, pack_levels
-from fourtex.sampling.filters.contract import Contract, Filter, FilterOptions, OptionError, option
+from fourtex.sampling.filters.contract import Contract, Filter, FilterOptions, OptionError, Variant, option
+from fourtex.sampling.filters.fourier_spline import SPLINE_OPTIONS, sample_fourier_spline
 from fourtex.sampling.filters.registry import FILTERS
 from fourtex.sampling.filters.trilinear import trilinear_kernel
 from fourtex.sampling.footprint import bounded_columns, footprint_row
 
-__all__ = ["FOURIER", "FourierOptions", "FourierDataOptions", "band_terms", "fourier_data", "fourier_source",
-           "DEFAULT_STORED"]
+__all__ = ["FOURIER", "SPLINE_VARIANTS", "FourierOptions", "FourierDataOptions", "band_terms", "fourier_data",
+           "fourier_source", "DEFAULT_STORED"]
 
 #: Frequencies stored per bin when a texture without a bundle is pre-processed in memory
 #: (``frequencies`` then chooses how many of them a pixel uses).
 DEFAULT_STORED = 256
+#: What the ``fourier`` filter promises on spline-scheme data (``gl-fourier``'s with ``float32_bound=0``): no
+#: bilinear value at ``J = 0`` (level 0 is the source under its prefilter plus residual terms), the mean for
+#: wide footprints (the 1x1 level), as the thesis scheme. With every entry stored (``budget``, ``terms``
+#: "all") channels are independent; under a budget the entries are chosen by the luma residual of all
+#: channels, so a channel moves when the others change (up to 0.10 on unit-range noise, 6 textures measured).
+SPLINE_CONTRACT = Contract(convex=False, wide="mean", centre=None)
+SPLINE_BUDGET_CONTRACT = replace(SPLINE_CONTRACT, channel_bound=0.25)
+#: The spline cases of the generated contract tests (tests/sampling/test_contract.py): every entry, and the defaults.
+SPLINE_VARIANTS = (Variant("spline", (("scheme", "spline"), ("budget", "all"), ("terms", "all")), SPLINE_CONTRACT),
+                   Variant("spline-budget", (("scheme", "spline"),), SPLINE_BUDGET_CONTRACT))
 #: The pre-processing parameters a ``fourier`` lookup may ask for (fields of
 #: :class:`~fourtex.core.params.PreprocessParams`), validated by that class.
-_PREPROCESS_KEYS = ("harshness", "fourier_from_level", "angles", "rank", "dft")
+_PREPROCESS_KEYS = ("harshness", "fourier_from_level", "angles", "rank", "dft") + SPLINE_OPTIONS
 
 
 @dataclass(frozen=True)
@@ -64,15 +75,20 @@ class FourierDataOptions(FilterOptions):
     The pre-processing fields are None unless asked for. With none of them and no
     ``stored``, a texture's bundle is used as it is; otherwise the texture is
     pre-processed in memory (cached per parameter set) with these and the
-    :class:`~fourtex.core.params.PreprocessParams` defaults. The data, not these
-    options, decide the scheme (the bundle's format).
+    :class:`~fourtex.core.params.PreprocessParams` defaults. The data decide the
+    scheme: a bundle's is its manifest's, in-memory data's ``scheme`` (or the default).
 
     Attributes
     ----------
     frequencies : int in 0..MAX_STORED_ENTRIES, or None
         Terms used from each set (its best ones); None: all stored.
     harshness, fourier_from_level, angles, rank, dft : optional
-        Pre-processing parameters, bounded as :class:`~fourtex.core.params.PreprocessParams`.
+        The thesis scheme's pre-processing parameters, bounded as
+        :class:`~fourtex.core.params.PreprocessParams`.
+    scheme, gamma0, gamma, lod_shift, budget, terms, probes, anisotropy : optional
+        The scheme and the spline scheme's parameters (docs/spline.md §5), bounded
+        likewise; ``budget`` and ``terms`` take ``"all"``, the gammas, ``lod_shift`` and
+        ``budget`` ``"auto"``.
     stored : int in 1..MAX_STORED_ENTRIES, "all", or None
         Frequencies stored per bin for in-memory pre-processing (None: DEFAULT_STORED).
     """
@@ -83,6 +99,14 @@ class FourierDataOptions(FilterOptions):
     angles: int | None = None
     rank: str | None = None
     dft: str | None = None
+    scheme: str | None = None
+    gamma0: float | str | None = None
+    gamma: float | str | None = None
+    lod_shift: float | str | None = None
+    budget: float | str | None = None
+    terms: int | str | None = None
+    probes: int | None = None
+    anisotropy: float | None = None
     stored: int | str | None = None
 
     def validate(self) -> None:
@@ -95,7 +119,8 @@ class FourierDataOptions(FilterOptions):
                     why = str(e)
                     why = why[len(name) + 1:] if why.startswith(name + " ") else why
                     raise OptionError(f"option {name!r} {why}", name) from None
-                object.__setattr__(self, name, value)
+                # PreprocessParams spells "all" None, which here means "not asked for"
+                object.__setattr__(self, name, "all" if value is None else value)
         if self.stored is not None and self.stored != "all":
             try:
                 value = PreprocessParams.check("frequencies", self.stored)
@@ -132,11 +157,17 @@ def fourier_source(texture, opts: FourierDataOptions) -> tuple[Hashable, object]
     ``key`` (``("bundle",)`` or the :class:`~fourtex.core.params.PreprocessParams` of the
     in-memory data) keys what filters derive from the data (packed levels, GPU uploads).
     With no pre-processing options and no ``stored``, the texture's bundle (if any);
-    otherwise the defaults with ``stored`` (DEFAULT_STORED) frequencies per bin.
+    otherwise the defaults with ``stored`` (DEFAULT_STORED) frequencies per bin. A
+    ``scheme`` that is the bundle's own counts as no option, so a row pinned to
+    ``scheme="thesis"`` reads a thesis bundle as an unpinned one did, and pre-processes
+    in memory only for a spline bundle.
     """
     params = opts.preprocess()
-    if texture.bundle is not None and not params and opts.stored is None:
-        return ("bundle",), texture.bundle
+    bundle = texture.bundle
+    if bundle is not None and params.get("scheme") == getattr(bundle.params, "scheme", "thesis"):
+        del params["scheme"]  # naming the bundle's own scheme asks for nothing else (compare's pinned rows)
+    if bundle is not None and not params and opts.stored is None:
+        return ("bundle",), bundle
     params["frequencies"] = DEFAULT_STORED if opts.stored is None else opts.stored
     return PreprocessParams.from_dict(params), texture.fourier(**params)
 
@@ -203,6 +234,10 @@ def _run(texture, s, t, J, opts: FourierOptions, *, sigma: float, precision: str
     """
     dtype = check_precision(precision)
     key, data = fourier_source(texture, opts)
+    if getattr(data, "spline", None) is not None:  # spline-scheme data (docs/spline.md §4)
+        return sample_fourier_spline(texture, key, data, s, t, J, sigma=sigma, dtype=dtype,
+                                     frequencies=opts.frequencies, band=opts.band,
+                                     jacobian=_kernel_jacobian(J, dtype))
     g = _geometry(s, t, J, sigma, data)
     ok, lod, frac, sw, tw, u, v = g.ok, g.lod, g.frac, g.sw, g.tw, g.u, g.v
     L0, L1 = g.L0, g.L1
@@ -532,4 +567,5 @@ def _terms_kernel(sets, px, tk, out):
 FOURIER = FILTERS.register("fourier", Filter(
     "fourier", _run, FourierOptions,
     summary="harsh pyramid plus frequency terms, each suppressed exactly for the pixel's footprint",
-    contract=Contract(convex=False, wide="mean", centre="bilinear")))
+    contract=Contract(convex=False, wide="mean", centre="bilinear"),
+    variants=SPLINE_VARIANTS))
