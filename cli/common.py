@@ -73,6 +73,12 @@ def _report(e: BaseException, command: str) -> int:
     """Print what ended the command on one line; return its exit status."""
     if isinstance(e, CommandError):
         status, text = e.status, str(e)
+    elif isinstance(e, BrokenPipeError):
+        # The reader of stdout went away (`fourtex inspect ... | head`): it took what it wanted.
+        # Say nothing on a pipe nobody reads, and point stdout at /dev/null so the interpreter's
+        # last flush does not fail again (the Python docs' recipe, "Note on SIGPIPE").
+        _silence_stdout()
+        return EXIT_FAILED
     elif isinstance(e, KeyboardInterrupt):
         click.echo(f"{command}: interrupted by {'SIGTERM' if isinstance(e, Terminated) else 'SIGINT'}; "
                    f"nothing partial was written", err=True)
@@ -96,6 +102,15 @@ def _report(e: BaseException, command: str) -> int:
             traceback.print_exception(e, file=sys.stderr)
     click.echo(f"error: {text}", err=True)
     return status
+
+
+def _silence_stdout() -> None:
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        os.close(devnull)
+    except (OSError, ValueError, AttributeError):  # no real descriptor (a test runner's buffer)
+        pass
 
 
 def _raise_terminated(signum, frame):

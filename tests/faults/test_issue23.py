@@ -443,3 +443,16 @@ def test_verify_names_the_bad_key_of_a_present_sbm_file(tmp_path):
     p.write_bytes(raw[:i] + b'"formxt"' + raw[i + 8:])
     r = invoke(["verify", out])
     assert r.exit_code == 1 and f"damaged: {p}: header: format: missing" in r.output, r.output
+
+
+def test_a_reader_that_stops_early_ends_the_command_quietly(small):
+    # `fourtex inspect b | head -1`: the pipe's reader goes away; no "error: Broken pipe", exit 1.
+    _, b = small
+    read, write = os.pipe()
+    os.close(read)  # every write to the pipe now fails with EPIPE
+    try:
+        r = subprocess.run([FOURTEX, "inspect", str(b)], stdout=write, stderr=subprocess.PIPE, text=True,
+                           timeout=120)
+    finally:
+        os.close(write)
+    assert r.returncode == 1 and r.stderr == "", r.stderr
