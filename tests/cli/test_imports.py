@@ -25,8 +25,12 @@ print(json.dumps({"code": code, "modules": sorted(sys.modules)}))
 
 def loaded_by(*args) -> tuple[int, set]:
     """Exit status and ``sys.modules`` after ``fourtex ARGS`` in a fresh interpreter."""
-    r = subprocess.run([sys.executable, "-c", _RUN, *map(str, args)], capture_output=True, text=True, timeout=300,
-                       check=False)
+    # -P: not the current folder first on sys.path. From a checkout with fourtex installed as a
+    # wheel (CI's `pip install ".[test]"`), the source folder would shadow the installed package,
+    # and fourtex.cli lives only in the installed one (its source is ./cli).
+    r = subprocess.run([sys.executable, "-P", "-c", _RUN, *map(str, args)], capture_output=True, text=True,
+                       timeout=300, check=False)
+    assert r.stdout.strip(), r.stderr
     doc = json.loads(r.stdout.strip().splitlines()[-1])
     return doc["code"], {m.split(".")[0] for m in doc["modules"]}
 
