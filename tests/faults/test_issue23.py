@@ -287,7 +287,10 @@ def test_signals_exit_130_with_no_partial_output(tmp_path, name, sig):
             "compare": ["compare", SLOPE, "-o", out, "--size", "256x256"],
             "approximate": ["approximate", BRICK, "-o", out, "--images", "--frequencies", counts]}[name]
     warm = _startup_cpu(name) + 0.5  # past the imports: working
-    p = psutil.Popen([FOURTEX, *map(str, args)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    # A shell without job control starts background jobs with SIGINT ignored, and Python keeps an
+    # inherited "ignore" (no KeyboardInterrupt); the command must be as a terminal starts it.
+    p = psutil.Popen([FOURTEX, *map(str, args)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                     preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     t0 = time.monotonic()
     while time.monotonic() - t0 < LIMIT:
         t = p.cpu_times()
