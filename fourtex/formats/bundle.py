@@ -120,16 +120,8 @@ def build_manifest(result, *, source: dict) -> dict:
     if getattr(result, "spline", None) is not None:  # the spline scheme (docs/formats.md, "Spline bundles")
         return _spline_manifest(result, source, params, shapes)
     return {
-        "format": FORMAT_NAME,
-        "format_version": FORMAT_VERSION,
-        "tool": f"fourtex {__version__}",
-        "source": source,
-        "width": result.width,
-        "height": result.height,
-        "channels": result.channels,
-        "alpha_channel": result.alpha_channel,
-        "params": params,
-        "levels": [{"level": i, "width": w, "height": h} for i, (h, w) in enumerate(shapes)],
+        **_manifest_head(result, source, params),
+        "levels": _level_entries(shapes),
         "freqsets": {
             "layout": "float32 RGBA; per frequency texels: (kx, ky, Re0, Im0), (Re1, Im1, Re2, Im2), ...",
             "texels_per_frequency": texels_per_frequency(result.channels),
@@ -147,6 +139,18 @@ def _spline_manifest(result, source: dict, params: dict, shapes: list) -> dict:
     """The manifest of a spline-scheme result: its resolved parameters and packed sets."""
     freqsets, gpu_shape = spline_freqsets_manifest(result.sets, result.channels)
     return {
+        **_manifest_head(result, source, params),
+        "spline": result.spline.to_dict(),
+        "levels": _level_entries(shapes),
+        "freqsets": freqsets,
+        "memory": memory_report(shapes, gpu_shape, result.channels),
+        "files": {"mip": "mip.exr", "freqsets": "freqsets.exr"},
+    }
+
+
+def _manifest_head(result, source: dict, params: dict) -> dict:
+    """The keys every manifest starts with, in the order the files have them (both schemes)."""
+    return {
         "format": FORMAT_NAME,
         "format_version": FORMAT_VERSION,
         "tool": f"fourtex {__version__}",
@@ -156,12 +160,11 @@ def _spline_manifest(result, source: dict, params: dict, shapes: list) -> dict:
         "channels": result.channels,
         "alpha_channel": result.alpha_channel,
         "params": params,
-        "spline": result.spline.to_dict(),
-        "levels": [{"level": i, "width": w, "height": h} for i, (h, w) in enumerate(shapes)],
-        "freqsets": freqsets,
-        "memory": memory_report(shapes, gpu_shape, result.channels),
-        "files": {"mip": "mip.exr", "freqsets": "freqsets.exr"},
     }
+
+
+def _level_entries(shapes: list) -> list:
+    return [{"level": i, "width": w, "height": h} for i, (h, w) in enumerate(shapes)]
 
 
 def memory_report(levels_shapes: list, sets_shape: tuple, channels: int) -> dict:
