@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 import scipy.ndimage as ndi
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from fourtex.preprocess.pipeline import preprocess_image
@@ -115,6 +115,8 @@ _DATA = preprocess_image(_TEX, scheme="spline", terms=24)
                           st.sampled_from(["generic", "rank1", "zero", "mirrored", "aniso", "huge", "tiny"]),
                           st.floats(-3.0, 3.0), st.floats(0.0, math.pi), st.floats(-12.0, 12.0)),
                 min_size=1, max_size=6))
+# Found by CI: far from the origin the two implementations' rounding differs by ~1e-9.
+@example([(838861.2582430667, -1.25, "generic", 0.0, 0.0, 1.0)])
 def test_property_hard_footprints_match_the_independent_implementation(cases):
     s = np.array([c[0] for c in cases])
     t = np.array([c[1] for c in cases])
@@ -136,4 +138,13 @@ def test_property_hard_footprints_match_the_independent_implementation(cases):
     # the SVD returns, and two SVDs may differ (the filter's choice is deterministic, not unique).
     sv = np.linalg.svd(J, compute_uv=False)
     defined = (sv[:, 0] == 0) | (sv[:, 0] > sv[:, 1] * (1 + 1e-6))
-    assert np.max(np.abs(got - ref)[defined], initial=0.0) < 1e-9
+    # A lookup's texel position u = s·W carries eps·|u| of rounding, and the two implementations
+    # wrap and scale in different orders, so far from the origin they sample points that many
+    # texels apart. The filtered texture's slope is below 4 per texel here (data in [0, 1], spline
+    # coefficients at most 3x the data; 0.73 measured by finite differences), so the
+    # bound grows with the coordinates: 1e-9 near the origin, ~5e-8 at s = 1e6 on 20 texels.
+    h, w = _TEX.shape[:2]
+    eps = np.finfo(np.float64).eps
+    tol = 1e-9 + 4 * 4 * eps * (np.abs(s) * w + np.abs(t) * h)
+    err = np.max(np.abs(got - ref), axis=1)
+    assert np.all((err < tol)[defined]), (err[defined], tol[defined])
