@@ -45,6 +45,7 @@ import scipy.fft
 
 from fourtex.core.constants import SPLINE_ELONGATIONS
 from fourtex.core.levels import level_sizes
+from fourtex.preprocess.fft2 import irfft2_hwc
 from fourtex.preprocess.pyramid import band_limit
 from fourtex.preprocess.spectrum import _workers, signed_freq
 
@@ -171,8 +172,13 @@ def _level_spectrum(spectrum, width, level_shape, gamma, values: bool):
     scale = (wl * hl) / (width * h)
     fx = _band_factors(width, wl, gamma, kx, values) * np.exp(2j * np.pi * kx * (off_x / width)) * scale
     fy = _band_factors(h, hl, gamma, ky, values) * np.exp(2j * np.pi * ky * (off_y / h))
+    f = (fy[:, None] * fx[None, :])[:, :, None]
     g = np.zeros((hl, wl // 2 + 1, spectrum.shape[2]), dtype=np.complex128)
-    g[ky % hl, : mx + 1] = spectrum[ky % h, : mx + 1] * (fy[:, None] * fx[None, :])[:, :, None]
+    # Two slices, not a gather of rows ``ky % h``: the band's non-negative rows and its negative
+    # ones (|ky| < H_L / 2, so they never meet), multiplied in place; the same products, 4x cheaper.
+    np.multiply(spectrum[: my + 1, : mx + 1], f[my:], out=g[: my + 1, : mx + 1])
+    if my > 0:
+        np.multiply(spectrum[h - my:, : mx + 1], f[:my], out=g[hl - my:, : mx + 1])
     return g
 
 
@@ -199,7 +205,7 @@ def spline_pyramid(spectrum: np.ndarray, width: int, gammas, *, values: bool = T
     out = []
     for L, (wl, hl) in enumerate(level_sizes(width, h)):
         g = _level_spectrum(spectrum, width, (hl, wl), gammas[L], values)
-        out.append(scipy.fft.irfft2(g, s=(hl, wl), axes=(0, 1), workers=_workers(workers)))
+        out.append(irfft2_hwc(g, (hl, wl), workers=workers, overwrite=True))
     return out
 
 
@@ -215,7 +221,7 @@ def spline_coefficients(level: np.ndarray, *, workers: int | None = None) -> np.
     vx = _knot_transfer(2.0 * np.pi * np.arange(wl // 2 + 1) / wl)
     vy = _knot_transfer(2.0 * np.pi * np.arange(hl) / hl)
     g /= (vy[:, None] * vx[None, :])[:, :, None]
-    return scipy.fft.irfft2(g, s=(hl, wl), axes=(0, 1), workers=_workers(workers))
+    return irfft2_hwc(g, (hl, wl), workers=workers, overwrite=True)
 
 
 def band_image(coefs: np.ndarray, shape0: tuple[int, int], *, workers: int | None = None) -> np.ndarray:
@@ -242,7 +248,7 @@ def band_image(coefs: np.ndarray, shape0: tuple[int, int], *, workers: int | Non
     ramp = np.exp(-2j * np.pi * (ky[:, None] * (off_y / h) + kx[None, :] * (off_x / w)))
     f = np.zeros((h, w // 2 + 1, c.shape[2]), dtype=np.complex128)
     f[ky % h, : mx + 1] = g[ky % hl, : mx + 1] * (ramp * (by[:, None] * bx[None, :]) * (w * h) / (wl * hl))[:, :, None]
-    return scipy.fft.irfft2(f, s=(h, w), axes=(0, 1), workers=_workers(workers))
+    return irfft2_hwc(f, (h, w), workers=workers, overwrite=True)
 
 
 def spline_values(coefs: np.ndarray) -> np.ndarray:

@@ -59,6 +59,11 @@ _NODES = (0.5 - 0.5 / math.sqrt(3.0), 0.5 + 0.5 / math.sqrt(3.0))
 _LAST_CLASS = (0.7, 2.5)
 #: Angle offsets in sector widths.
 _ANGLES = (-0.5 / math.sqrt(3.0), 0.5 / math.sqrt(3.0))
+#: Candidates of a cell sorted by amplitude before the selection; a bin that reads past a
+#: cell's sorted part sorts twice as many more (the kept entries of a 1024² photograph-like
+#: texture sit at depth 3 / 20 / 67 of their cells at the 50th / 90th / 99th percentile, so
+#: sorting every cell to its full read limit of 1024 sorted 20x what is read).
+_FIRST_SORTED = 32
 #: A bin scores at most this many times its ``terms`` candidates, in the order of their bound
 #: (measured on the slope at 256² and 512² and the stripes at 256²: 16x and 8x give the same
 #: error to 4 digits as no limit, 4x changes it by 0.4%).
@@ -244,11 +249,18 @@ class _Cand(NamedTuple):
 
 
 class _Cells(NamedTuple):
-    """Polar cells: ``start`` (K + 1,) offsets into the candidates, ``rho`` (K,) inner radii, ``phi`` (K, 2) angles."""
+    """Polar cells: ``start`` (K + 1,) offsets into the candidates, ``rho`` (K,) inner radii, ``phi`` (K, 2) angles.
+
+    ``sorted_end`` (K,): each cell is sorted by descending ``amp2`` up to there, and
+    ``order`` (M,) maps a position back to its candidate; the selection extends a cell's
+    sorted prefix (and permutes ``order`` with it) when a bin reads that far.
+    """
 
     start: np.ndarray
     rho: np.ndarray
     phi: np.ndarray
+    sorted_end: np.ndarray
+    order: np.ndarray
 
 
 class _Tables(NamedTuple):
@@ -395,6 +407,8 @@ def _select(cand, cells, tables, bins, run):
                 nb_ += 1
                 # Re-key the root cell (or drop it) and sift it down.
                 if ptr[r] < cell_start[r + 1]:
+                    if ptr[r] == cells.sorted_end[r]:
+                        _extend(cand, cells, ksq, r)
                     rkey[0] = amp2[ptr[r]] * beta[r]
                 else:
                     nh -= 1
@@ -471,27 +485,57 @@ def budget_entries(width: int, height: int, channels: int, budget: float) -> int
 
 
 @numba.njit(cache=True)
+def _prefix_order(vals, depth):
+    """Permutation putting the ``depth`` smallest ``vals`` first, sorted, and how many that is.
+
+    Stable: ties keep their order, every value equal to the ``depth``-th joins the sorted
+    prefix (so it may hold more than ``depth``), and the rest follows in its own order. So
+    sorting a prefix, then a prefix of the rest, and so on, gives the same order as one
+    stable sort of everything those prefixes hold.
+    """
+    n = vals.shape[0]
+    if n <= depth:
+        return np.argsort(vals, kind="mergesort"), n
+    thr = np.partition(vals, depth - 1)[depth - 1]
+    top = np.flatnonzero(vals <= thr)
+    rest = np.flatnonzero(vals > thr)
+    return np.concatenate((top[np.argsort(vals[top], kind="mergesort")], rest)), top.size
+
+
+@numba.njit(cache=True)
 def _sort_cells(order, amp2, cell_start, depth):
     """Put the ``depth`` largest ``amp2`` of each cell's slice of ``order`` first, sorted descending.
 
-    Stable (ties keep the scan order), and the rest of a cell stays unsorted behind them: a
-    bin scores at most ``depth`` candidates, so it never reads that far into a cell.
+    Stable (ties keep the scan order), and the rest of a cell stays unsorted behind them.
+    Returns each cell's sorted end; :func:`_extend` sorts further when a bin reads past it.
     """
-    for c in range(cell_start.shape[0] - 1):
+    nc = cell_start.shape[0] - 1
+    sorted_end = np.empty(nc, np.int64)
+    for c in range(nc):
         a, b = cell_start[c], cell_start[c + 1]
-        n = b - a
-        if n <= 1:
+        if b - a <= 1:
+            sorted_end[c] = b
             continue
         seg = order[a:b].copy()
-        vals = -amp2[seg]
-        if n > depth:
-            thr = np.partition(vals, depth - 1)[depth - 1]  # the depth-th largest amp2
-            top = np.flatnonzero(vals <= thr)
-            rest = np.flatnonzero(vals > thr)
-            order[a:a + top.size] = seg[top[np.argsort(vals[top], kind="mergesort")]]
-            order[a + top.size:b] = seg[rest]
-        else:
-            order[a:b] = seg[np.argsort(vals, kind="mergesort")]
+        p, k = _prefix_order(-amp2[seg], depth)
+        order[a:b] = seg[p]
+        sorted_end[c] = a + k
+    return sorted_end
+
+
+@numba.njit(cache=True)
+def _extend(cand, cells, ksq, r):
+    """Sort the next part of cell ``r`` (twice its sorted prefix, at least :data:`_FIRST_SORTED`).
+
+    One permutation of the cell's unsorted rest, applied to every per-candidate array.
+    """
+    a, e, b = cells.start[r], cells.sorted_end[r], cells.start[r + 1]
+    p, k = _prefix_order(-cand.amp2[e:b], max(2 * (e - a), _FIRST_SORTED))
+    for arr in (cand.kx, cand.ky, cand.cx, cand.cy, ksq, cells.order):
+        arr[e:b] = arr[e:b][p]
+    for arrf in (cand.ox, cand.oy, cand.amp2):
+        arrf[e:b] = arrf[e:b][p]
+    cells.sorted_end[r] = e + k
 
 
 def _celled(cands, width, height, floor, depth):
@@ -500,8 +544,8 @@ def _celled(cands, width, height, floor, depth):
     The scores are even in omega (``p^2``, ``q^2`` and cosines of ``p``), so a cell covers an
     angle interval of ``[0, pi)`` and its mirror. Candidates below ``floor`` (``amp^2``) are
     left out: no score of theirs reaches it. Returns the order, ``omega``, ``amp2`` and the
-    cells' offsets, inner radii and angle intervals. Grouping is a radix sort of the cell
-    index and only the first ``depth`` candidates of each cell are sorted (a stable sort of
+    cells' offsets, inner radii, angle intervals and sorted ends. Grouping is a radix sort of the cell
+    index and only the first ``min(depth, _FIRST_SORTED)`` candidates of each cell are sorted (a stable sort of
     all candidates by amplitude costs 3x as much, and an unstable one need not order equal
     amplitudes alike on every machine).
     """
@@ -524,13 +568,13 @@ def _celled(cands, width, height, floor, depth):
     order = live[np.argsort(cell, kind="stable")]  # a radix sort for 16-bit keys
     cell_start = np.zeros(_RINGS * _SECTORS + 1, np.int64)
     np.cumsum(np.bincount(cell, minlength=_RINGS * _SECTORS), out=cell_start[1:])
-    _sort_cells(order, amp2, cell_start, depth)
+    sorted_end = _sort_cells(order, amp2, cell_start, min(depth, _FIRST_SORTED))
     edges = np.concatenate([[0.0], lo * ratio ** np.arange(_RINGS - 1)])
     cells = np.arange(_RINGS * _SECTORS)
     cell_rho = edges[cells // _SECTORS]
     width_phi = np.pi / _SECTORS
     cell_phi = np.stack([(cells % _SECTORS) * width_phi, (cells % _SECTORS + 1) * width_phi], axis=1)
-    return order, ox, oy, amp2, cell_start, cell_rho, cell_phi
+    return order, ox, oy, amp2, cell_start, cell_rho, cell_phi, sorted_end
 
 
 def spline_sets(cands, *, base: SplineBase, angles: int, budget: float, terms: int | None,
@@ -575,7 +619,7 @@ def spline_sets(cands, *, base: SplineBase, angles: int, budget: float, terms: i
     n_live = int(np.count_nonzero(cands.amp * cands.amp >= floor)) if floor > 0 else int(np.count_nonzero(cands.amp))
     cap = n_live if terms is None else min(int(terms), n_live)
     max_evals = n_live if terms is None else max(EVAL_FACTOR * cap, MIN_EVALS)
-    order, ox, oy, amp2, cell_start, cell_rho, cell_phi = _celled(cands, w, h, floor, max(max_evals, 1))
+    order, ox, oy, amp2, cell_start, cell_rho, cell_phi, sorted_end = _celled(cands, w, h, floor, max(max_evals, 1))
     kx, ky = cands.kx[order], cands.ky[order]
     bin_level = np.array([L for _, L, _ in bins], np.int64)
     floors = np.full(len(bins), floor)
@@ -589,7 +633,7 @@ def spline_sets(cands, *, base: SplineBase, angles: int, budget: float, terms: i
     else:
         sel, scores, counts, evals = _select(
             _Cand(kx, ky, ox[order], oy[order], amp2[order], np.mod(kx, w), np.mod(ky, h)),
-            _Cells(cell_start, cell_rho, cell_phi), _Tables(rx, ry, var.min(axis=1)),
+            _Cells(cell_start, cell_rho, cell_phi, sorted_end, order), _Tables(rx, ry, var.min(axis=1)),
             _Bins(bin_level, smp.c, smp.s, smp.a1, smp.a2, smp.f, smp.half_spacing, smp.coef, smp.l1min, smp.l2min,
                   smp.theta, floors),
             _Run(n_levels, cap, max_evals))
