@@ -538,22 +538,46 @@ def _extend(cand, cells, ksq, r):
     cells.sorted_end[r] = e + k
 
 
+@numba.njit(cache=True)
+def _gather(order, kx, ky, amp2, width, height):
+    """The live candidates in cell order as :class:`_Cand`: one pass instead of seven gathers.
+
+    ``omega = 2 pi k / N`` with numpy's operations in numpy's order, so the same bits.
+    """
+    n = order.shape[0]
+    out = _Cand(np.empty(n, np.int64), np.empty(n, np.int64), np.empty(n), np.empty(n), np.empty(n),
+                np.empty(n, np.int64), np.empty(n, np.int64))
+    two_pi = 2.0 * np.pi
+    for j in range(n):
+        i = order[j]
+        x, y = kx[i], ky[i]
+        out.kx[j] = x
+        out.ky[j] = y
+        out.ox[j] = two_pi * x / width
+        out.oy[j] = two_pi * y / height
+        out.amp2[j] = amp2[i]
+        out.cx[j] = x % width
+        out.cy[j] = y % height
+    return out
+
+
 def _celled(cands, width, height, floor, depth):
     """Candidate order for the selection: polar cells of the frequency half-plane, descending amplitude inside a cell.
 
     The scores are even in omega (``p^2``, ``q^2`` and cosines of ``p``), so a cell covers an
     angle interval of ``[0, pi)`` and its mirror. Candidates below ``floor`` (``amp^2``) are
-    left out: no score of theirs reaches it. Returns the order, ``omega``, ``amp2`` and the
-    cells' offsets, inner radii, angle intervals and sorted ends. Grouping is a radix sort of the cell
-    index and only the first ``min(depth, _FIRST_SORTED)`` candidates of each cell are sorted (a stable sort of
-    all candidates by amplitude costs 3x as much, and an unstable one need not order equal
-    amplitudes alike on every machine).
+    left out: no score of theirs reaches it. Returns the order, the candidates in that order
+    (:class:`_Cand`), and the cells' offsets, inner radii, angle intervals and sorted ends.
+    Grouping is a radix sort of the cell index and only the first ``min(depth,
+    _FIRST_SORTED)`` candidates of each cell are sorted (a stable sort of all candidates by
+    amplitude costs 3x as much, and an unstable one need not order equal amplitudes alike on
+    every machine).
     """
-    ox = 2.0 * np.pi * cands.kx / width
-    oy = 2.0 * np.pi * cands.ky / height
     amp2 = cands.amp * cands.amp
     live = np.flatnonzero(amp2 >= floor) if floor > 0 else np.flatnonzero(amp2 > 0)
-    rad2 = ox[live] ** 2 + oy[live] ** 2
+    ox = 2.0 * np.pi * cands.kx[live] / width
+    oy = 2.0 * np.pi * cands.ky[live] / height
+    rad2 = ox ** 2 + oy ** 2
     # Geometric rings from the lowest non-zero frequency out: every level's support (about
     # 2^-L radians a texel) gets rings of its own size; ring 0 holds DC.
     lo = 2.0 * np.pi / max(width, height)
@@ -562,8 +586,7 @@ def _celled(cands, width, height, floor, depth):
     with np.errstate(divide="ignore"):
         ring = np.floor(0.5 * np.log(rad2 / (lo * lo)) / math.log(ratio) * (1.0 - 1e-12)) + 1.0
     ring = np.clip(np.where(rad2 > 0, ring, 0.0), 0, _RINGS - 1).astype(np.int16)
-    sector = np.minimum((np.mod(np.arctan2(oy[live], ox[live]), np.pi) * (_SECTORS / np.pi)).astype(np.int16),
-                        _SECTORS - 1)
+    sector = np.minimum((np.mod(np.arctan2(oy, ox), np.pi) * (_SECTORS / np.pi)).astype(np.int16), _SECTORS - 1)
     cell = (ring * _SECTORS + sector).astype(np.int16)
     order = live[np.argsort(cell, kind="stable")]  # a radix sort for 16-bit keys
     cell_start = np.zeros(_RINGS * _SECTORS + 1, np.int64)
@@ -574,7 +597,8 @@ def _celled(cands, width, height, floor, depth):
     cell_rho = edges[cells // _SECTORS]
     width_phi = np.pi / _SECTORS
     cell_phi = np.stack([(cells % _SECTORS) * width_phi, (cells % _SECTORS + 1) * width_phi], axis=1)
-    return order, ox, oy, amp2, cell_start, cell_rho, cell_phi, sorted_end
+    cand = _gather(order, cands.kx, cands.ky, amp2, width, height)
+    return order, cand, cell_start, cell_rho, cell_phi, sorted_end
 
 
 def spline_sets(cands, *, base: SplineBase, angles: int, budget: float, terms: int | None,
@@ -619,8 +643,7 @@ def spline_sets(cands, *, base: SplineBase, angles: int, budget: float, terms: i
     n_live = int(np.count_nonzero(cands.amp * cands.amp >= floor)) if floor > 0 else int(np.count_nonzero(cands.amp))
     cap = n_live if terms is None else min(int(terms), n_live)
     max_evals = n_live if terms is None else max(EVAL_FACTOR * cap, MIN_EVALS)
-    order, ox, oy, amp2, cell_start, cell_rho, cell_phi, sorted_end = _celled(cands, w, h, floor, max(max_evals, 1))
-    kx, ky = cands.kx[order], cands.ky[order]
+    order, cand, cell_start, cell_rho, cell_phi, sorted_end = _celled(cands, w, h, floor, max(max_evals, 1))
     bin_level = np.array([L for _, L, _ in bins], np.int64)
     floors = np.full(len(bins), floor)
     if bin_floor is not None:  # each bin's own least worthwhile score (budget "auto")
@@ -632,7 +655,7 @@ def spline_sets(cands, *, base: SplineBase, angles: int, budget: float, terms: i
         evals = np.zeros(len(bins), np.int64)
     else:
         sel, scores, counts, evals = _select(
-            _Cand(kx, ky, ox[order], oy[order], amp2[order], np.mod(kx, w), np.mod(ky, h)),
+            cand,
             _Cells(cell_start, cell_rho, cell_phi, sorted_end, order), _Tables(rx, ry, var.min(axis=1)),
             _Bins(bin_level, smp.c, smp.s, smp.a1, smp.a2, smp.f, smp.half_spacing, smp.coef, smp.l1min, smp.l2min,
                   smp.theta, floors),
