@@ -243,11 +243,12 @@ def choose_parameters(cands, params) -> dict:
     out["bin_floor"] = None
     out["budget"] = params.budget
     if params.budget == "auto":
-        before, _ = predicted_residuals(cands, base_of(cur), angles=params.angles, terms=terms, draw=draw)
-        out["budget"] = AUTO_BUDGET_MAX
         # Level 0 only: there EWA is nearly a bilinear lookup, so a term must earn its time; from
         # level 1 on, EWA's cost grows with the footprint and the stripes' many small harmonics
-        # pay (a floor on every level cost them 40% more error).
+        # pay (a floor on every level cost them 40% more error). So only level 0 is predicted.
+        before, _ = predicted_residuals(cands, base_of(cur), angles=params.angles, levels=(0,), terms=terms,
+                                        draw=draw)
+        out["budget"] = AUTO_BUDGET_MAX
         floor = np.zeros_like(before)
         floor[0] = AUTO_FRACTION * before[0]
         out["bin_floor"] = floor
