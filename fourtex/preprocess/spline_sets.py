@@ -485,6 +485,44 @@ def budget_entries(width: int, height: int, channels: int, budget: float) -> int
 
 
 @numba.njit(cache=True)
+def _kth_smallest(vals, k):
+    """The ``k``-th smallest of ``vals`` (1-based, ``k <= len``): one pass keeping the ``k`` smallest in a max-heap.
+
+    A value enters the heap only when it beats the heap's largest, which in a cell's scan
+    order happens O(k log(n / k)) times: cheaper than a quickselect's passes over a copy.
+    """
+    heap = np.empty(k)
+    for i in range(k):  # heapify the first k
+        heap[i] = vals[i]
+        j = i
+        while j > 0:
+            p = (j - 1) // 2
+            if heap[p] < heap[j]:
+                heap[p], heap[j] = heap[j], heap[p]
+                j = p
+            else:
+                break
+    for i in range(k, vals.shape[0]):
+        v = vals[i]
+        if v < heap[0]:
+            heap[0] = v
+            j = 0
+            while True:
+                lch = 2 * j + 1
+                if lch >= k:
+                    break
+                big = lch
+                if lch + 1 < k and heap[lch + 1] > heap[lch]:
+                    big = lch + 1
+                if heap[big] > heap[j]:
+                    heap[big], heap[j] = heap[j], heap[big]
+                    j = big
+                else:
+                    break
+    return heap[0]
+
+
+@numba.njit(cache=True)
 def _prefix_order(vals, depth):
     """Permutation putting the ``depth`` smallest ``vals`` first, sorted, and how many that is.
 
@@ -496,10 +534,21 @@ def _prefix_order(vals, depth):
     n = vals.shape[0]
     if n <= depth:
         return np.argsort(vals, kind="mergesort"), n
-    thr = np.partition(vals, depth - 1)[depth - 1]
-    top = np.flatnonzero(vals <= thr)
-    rest = np.flatnonzero(vals > thr)
-    return np.concatenate((top[np.argsort(vals[top], kind="mergesort")], rest)), top.size
+    thr = _kth_smallest(vals, depth)
+    perm = np.empty(n, np.int64)
+    k = 0
+    for i in range(n):  # the prefix, in scan order
+        if vals[i] <= thr:
+            perm[k] = i
+            k += 1
+    j = k
+    for i in range(n):  # the rest, in scan order
+        if vals[i] > thr:
+            perm[j] = i
+            j += 1
+    top = perm[:k]
+    perm[:k] = top[np.argsort(vals[top], kind="mergesort")]
+    return perm, k
 
 
 @numba.njit(cache=True)

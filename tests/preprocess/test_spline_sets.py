@@ -2,13 +2,24 @@
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
+import fourtex.preprocess.spline_sets as spline_sets_module
 from fourtex.core.levels import level_sizes
 from fourtex.formats.spline_layout import SplineBase, row_layout, to_spline_image
 from fourtex.preprocess.freqsets import candidates
 from fourtex.preprocess.spectrum import dft2
 from fourtex.preprocess.spline import level_gammas
-from fourtex.preprocess.spline_sets import SCORE_FLOOR, budget_entries, score_all, spline_sets
+from fourtex.preprocess.spline_sets import (
+    SCORE_FLOOR,
+    _celled,
+    _kth_smallest,
+    _prefix_order,
+    budget_entries,
+    score_all,
+    spline_sets,
+)
 
 
 def base_for(h, w, **kw):
@@ -89,3 +100,62 @@ def test_no_entries_is_one_zero_texel_row():
 def test_row_layout_pads_less_than_one_entry_a_row(m):
     per_row, rows = row_layout(m)
     assert per_row <= 512 and per_row * rows >= m and per_row * rows - m < rows
+
+
+# The cells' lazily extended sort (spline_sets._prefix_order / _extend): a prefix sorted, then
+# a prefix of the rest, and so on, must read exactly like one stable sort of the cell.
+@settings(max_examples=200, deadline=None)
+@given(st.lists(st.sampled_from([0.0, -1.0, -2.5, -3.0, -1e-300]) | st.floats(-10.0, 0.0), min_size=1, max_size=300),
+       st.integers(1, 64))
+def test_prefix_order_chunks_read_as_one_stable_sort(values, depth):
+    vals = np.array(values)
+    n = vals.size
+    perm, k = _prefix_order(vals, depth)
+    stable = np.argsort(vals, kind="stable")
+    thr = np.sort(vals)[min(depth, n) - 1]
+    assert k == np.count_nonzero(vals <= thr) and k >= min(depth, n)
+    assert np.array_equal(perm[:k], stable[:k])
+    rest = np.flatnonzero(vals > thr)
+    assert np.array_equal(perm[k:], rest)  # the rest in scan order
+    # Extending chunk by chunk (each twice the sorted part) reproduces the whole stable order.
+    order = np.arange(n)[perm]
+    done = k
+    while done < n:
+        p, k2 = _prefix_order(vals[order[done:]], max(2 * done, 32))
+        order[done:] = order[done:][p]
+        done += k2
+    assert np.array_equal(order, stable)
+
+
+def test_kth_smallest_matches_a_sort(rng):
+    for n in (1, 2, 33, 1000):
+        v = rng.integers(0, 7, n).astype(float) if n > 2 else rng.random(n)
+        for k in {1, n // 2 or 1, n}:
+            assert _kth_smallest(v, k) == np.sort(v)[k - 1]
+
+
+@pytest.mark.parametrize(("shape", "terms", "budget"), [((64, 128), 100, np.inf), ((64, 128), 100, 3.0),
+                                                       ((32, 256), 64, 3.0)])
+def test_cells_sorted_on_demand_select_what_fully_sorted_cells_select(shape, terms, budget, rng, monkeypatch):
+    # Flat noise: thousands of candidates share 512 cells and a bin keeping ~100 reads past the
+    # 32 candidates each cell sorts before the selection (kept entries sit up to 54 deep), so
+    # cells are sorted further as bins read them. Sorting every cell to the read limit first
+    # (as before) must give the same entries, scores and evaluation counts.
+    t = rng.random(shape + (1,))
+    h, w = shape
+    c = candidates(dft2(t), w)
+    base = base_for(h, w, terms=terms)
+    lazy = spline_sets(c, base=base, angles=2, budget=budget, terms=terms)
+    monkeypatch.setattr(spline_sets_module, "_FIRST_SORTED", 10**9)
+    full = spline_sets(c, base=base, angles=2, budget=budget, terms=terms)
+    for name in ("count", "kx", "ky", "coef", "score", "evaluations"):
+        assert np.array_equal(getattr(lazy, name), getattr(full, name)), name
+    floor = SCORE_FLOOR * float((c.amp ** 2).max())
+    order, _, start, *_ = _celled(c, w, h, floor, 1)
+    rank = np.empty(c.size, np.int64)
+    for r in range(start.size - 1):  # each candidate's rank by amplitude inside its cell
+        seg = order[start[r]:start[r + 1]]
+        rank[seg[np.argsort(-(c.amp[seg] ** 2), kind="stable")]] = np.arange(seg.size)
+    where = {(int(a), int(b)): i for i, (a, b) in enumerate(zip(c.kx, c.ky, strict=True))}
+    kept = np.array([where[(int(a), int(b))] for a, b in zip(lazy.kx, lazy.ky, strict=True)])
+    assert rank[kept].max() >= 32  # bins did read past the first sorted part
