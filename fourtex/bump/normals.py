@@ -18,9 +18,11 @@ and ``dh/dy_up = (h[r-1, c] - h[r+1, c]) / 2`` (rows wrap around: the map tiles)
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit, prange
 
 from fourtex.core.errors import FourtexError
 from fourtex.core.params import SBM_INPUTS
@@ -159,18 +161,46 @@ def clean_normals(vectors) -> CleanNormals:
     v = np.asarray(vectors, dtype=np.float64)
     if v.ndim < 1 or v.shape[-1] != 3:
         raise ValueError(f"vectors must have shape (..., 3), got {v.shape}")
-    finite = np.all(np.isfinite(v), axis=-1)
-    safe = np.where(finite[..., None], v, 0.0)
-    # Divide by the largest component first so huge finite values (float files) cannot
-    # overflow the squared length.
-    big = np.max(np.abs(safe), axis=-1, keepdims=True)
-    scaled = safe / np.where(big > 0, big, 1.0)
-    length = np.sqrt(np.sum(scaled * scaled, axis=-1)) * big[..., 0]
-    bad = ~finite | (length < ZERO_LENGTH)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        unit = scaled / np.linalg.norm(scaled, axis=-1, keepdims=True)
-    unit = np.where(bad[..., None], FLAT, unit)
-    return CleanNormals(np.ascontiguousarray(unit), bad)
+    return _clean(v.reshape(-1, 3), v.shape[:-1], 1.0, 0.0)
+
+
+def _clean(rows, shape, scale, offset) -> CleanNormals:
+    """`clean_normals` of ``scale * rows[:, :3] - offset`` (rows (N, C >= 3)), shaped ``shape``."""
+    out = np.empty((rows.shape[0], 3))
+    bad = np.empty(rows.shape[0], np.bool_)
+    _clean_kernel(rows, scale, offset, out, bad)
+    return CleanNormals(out.reshape(*shape, 3), bad.reshape(shape))
+
+
+@njit(cache=True, parallel=True)
+def _clean_kernel(rows, scale, offset, out, bad):
+    """Row ``i``: ``v = scale * rows[i, :3] - offset`` (1, 0: the vector as it is; 2, 1: a
+    decoded normal map), renormalised, or (0, 0, 1) with ``bad[i]`` where it is non-finite or
+    shorter than `ZERO_LENGTH`. Each row is independent (any thread count, same bits).
+
+    The float operations are the numpy formulation's, in its order: divide by the largest
+    component first, so huge finite values (float files) cannot overflow the squared length;
+    the sum of squares ``(x^2 + y^2) + z^2``; components divided (not multiplied by a
+    reciprocal) by the norm. One pass instead of numpy's dozen temporaries over (N, 3)
+    arrays: 1024² normals in 5 ms instead of 0.16 s (issue 24, the SBM benchmark).
+    """
+    for i in prange(rows.shape[0]):
+        x = scale * rows[i, 0] - offset
+        y = scale * rows[i, 1] - offset
+        z = scale * rows[i, 2] - offset
+        finite = math.isfinite(x) and math.isfinite(y) and math.isfinite(z)
+        if not finite:
+            x = y = z = 0.0
+        big = max(abs(x), abs(y), abs(z))
+        d = big if big > 0.0 else 1.0
+        sx, sy, sz = x / d, y / d, z / d
+        norm = math.sqrt((sx * sx + sy * sy) + sz * sz)
+        if not finite or norm * big < ZERO_LENGTH:
+            bad[i] = True
+            out[i, 0], out[i, 1], out[i, 2] = 0.0, 0.0, 1.0
+        else:
+            bad[i] = False
+            out[i, 0], out[i, 1], out[i, 2] = sx / norm, sy / norm, sz / norm
 
 
 def decode_normals(encoded) -> CleanNormals:
@@ -193,10 +223,8 @@ def decode_normals(encoded) -> CleanNormals:
         xy = 2.0 * c - 1.0
         with np.errstate(invalid="ignore"):
             z = np.sqrt(np.maximum(0.0, 1.0 - xy[..., 0] ** 2 - xy[..., 1] ** 2))
-        n = np.concatenate([xy, z[..., None]], axis=2)
-    else:
-        n = 2.0 * c[:, :, :3] - 1.0
-    return clean_normals(n)
+        return clean_normals(np.concatenate([xy, z[..., None]], axis=2))
+    return _clean(np.ascontiguousarray(c).reshape(-1, c.shape[2]), c.shape[:2], 2.0, 1.0)
 
 
 def encode_normals(normals) -> np.ndarray:

@@ -92,6 +92,71 @@ def test_clean_normals_huge_and_tiny_finite_values():
     np.testing.assert_array_equal(got.normals[2], [-1.0, 0.0, 0.0])
 
 
+def _numpy_clean(v):
+    """The numpy formulation clean_normals had before its kernel (issue 24): the bits it must keep."""
+    finite = np.all(np.isfinite(v), axis=-1)
+    safe = np.where(finite[..., None], v, 0.0)
+    big = np.max(np.abs(safe), axis=-1, keepdims=True)
+    scaled = safe / np.where(big > 0, big, 1.0)
+    with np.errstate(over="ignore"):  # sqrt(3) * 1.7e308 is inf: long, not zero
+        length = np.sqrt(np.sum(scaled * scaled, axis=-1)) * big[..., 0]
+    bad = ~finite | (length < ZERO_LENGTH)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        unit = scaled / np.linalg.norm(scaled, axis=-1, keepdims=True)
+    return np.where(bad[..., None], [0.0, 0.0, 1.0], unit), bad
+
+
+def _hard_vectors(rng, n):
+    v = rng.normal(size=(n, 3)) * rng.choice([5e-324, 1e-300, 1e-5, 4e-3, 1.0, 1e5, 1e300], size=(n, 1))
+    for value, share in ((-0.0, 0.02), (0.0, 0.02), (np.nan, 0.002), (np.inf, 0.002), (-np.inf, 0.002),
+                         (5e-324, 0.002), (1.7e308, 0.002)):
+        v[rng.random((n, 3)) < share] = value
+    near = rng.normal(size=(n // 4, 3))
+    near *= (ZERO_LENGTH * (1 + rng.uniform(-1e-15, 1e-15, (n // 4, 1)))) / np.linalg.norm(near, axis=1)[:, None]
+    v[: n // 4] = near  # lengths within rounding of the zero threshold
+    return v
+
+
+@pytest.mark.parametrize("shape", [(200_003,), (317, 631), (1, 1)])
+def test_clean_normals_kernel_keeps_the_numpy_bits(rng, shape):
+    v = _hard_vectors(rng, int(np.prod(shape))).reshape(*shape, 3)
+    unit, bad = _numpy_clean(v)
+    got = clean_normals(v)
+    assert got.normals.shape == v.shape and got.replaced.shape == shape
+    assert got.normals.tobytes() == unit.tobytes()
+    np.testing.assert_array_equal(got.replaced, bad)
+
+
+@pytest.mark.parametrize("channels", [3, 4])
+def test_decode_kernel_keeps_the_numpy_bits(rng, channels):
+    c = np.concatenate([rng.integers(0, 256, (301, 257, 3)) / 255.0, rng.random((301, 257, 1))], axis=2)
+    c[5:9, 7:11, :3] = 0.5  # 2c - 1 exactly zero
+    c[20, 20, 1] = np.nan
+    c = c[:, :, :channels]
+    unit, bad = _numpy_clean(2.0 * c[:, :, :3] - 1.0)
+    got = decode_normals(c)
+    assert got.normals.tobytes() == unit.tobytes()
+    np.testing.assert_array_equal(got.replaced, bad)
+    strided = decode_normals(np.asfortranarray(c))  # any memory layout, same bits
+    assert strided.normals.tobytes() == unit.tobytes()
+
+
+def test_clean_normals_does_not_depend_on_thread_count(rng):
+    import numba
+
+    v = _hard_vectors(rng, 100_000)
+    old = numba.get_num_threads()
+    try:
+        numba.set_num_threads(1)
+        one = clean_normals(v)
+        numba.set_num_threads(numba.config.NUMBA_NUM_THREADS)
+        many = clean_normals(v)
+    finally:
+        numba.set_num_threads(old)
+    assert one.normals.tobytes() == many.normals.tobytes()
+    np.testing.assert_array_equal(one.replaced, many.replaced)
+
+
 def test_clean_normals_rejects_bad_shape():
     with pytest.raises(ValueError):
         clean_normals(np.zeros((4, 2)))
