@@ -24,7 +24,6 @@ from fourtex.bump.normals import load_normal_input, plausibility_warning
 from fourtex.bump.sbm import sbm_pyramid
 from fourtex.core.errors import FourtexError, show_path
 from fourtex.core.params import SBMJobParams
-from fourtex.formats.integrity import INTEGRITY_KEY, sbm_arrays_sha256
 from fourtex.formats.sbmfile import write_sbm, write_sbm_text
 
 __all__ = ["JOB_DEFAULTS", "preprocess_job", "preprocess_task", "sbm_file", "sbm_job", "sbm_task", "threads_for_job"]
@@ -79,7 +78,6 @@ def sbm_job(path, out_path, params: dict | None = None) -> dict:
             "params": sbm_header_params(p, src.kind),
             "learning": [{k: s[k] for k in ("level", "cycles_mean", "cycles_max", "capped")}
                          for s in result.stats],
-            INTEGRITY_KEY: {"arrays_sha256": sbm_arrays_sha256(result.levels)},
         }
         writing = str(out_path)
         t_write = time.perf_counter()

@@ -208,7 +208,7 @@ def write_sbm(path, levels: list[SBMLevel], meta: dict) -> None:
         pos = 12 + hlen
         for spec, a in arrays:
             f.write(b"\0" * (spec["offset"] - pos))
-            f.write(a.tobytes())
+            f.write(a.data)  # the array's own buffer: no copy of up to hundreds of MB
             pos = spec["offset"] + a.nbytes
 
 
