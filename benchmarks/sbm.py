@@ -3,7 +3,8 @@
 Each measurement runs in a fresh subprocess (so peak memory is that of one job): it
 imports fourtex, warms the numba kernels up on an 8x8 map (loading the on-disk cache, or
 compiling on the very first run), then times `fourtex.batch.jobs.sbm_job` on the test file -
-read, learn every level, write the .sbm - and reports wall time, time per level and the
+read, learn every level, write the .sbm - and reports its wall and CPU time (CPU: comparable
+on a loaded machine), the job's stages (read, learn, write), time per level and the
 child's peak resident memory (``resource.getrusage(RUSAGE_SELF).ru_maxrss``: everything,
 including numba's allocations, which tracemalloc cannot see).
 
@@ -38,10 +39,13 @@ sbm_pyramid(np.tile([0.0, 0.0, 1.0], (8, 8, 1)) + np.random.default_rng(0).norma
 t_warm = time.perf_counter() - t0
 params = {"vectors": vectors if vectors == "auto" else int(vectors)}
 t0 = time.perf_counter()
+c0 = time.process_time()
 row = sbm_job(path, out, params)
 wall = time.perf_counter() - t0
+cpu = time.process_time() - c0
 peak_kib = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
-print(json.dumps({"import_s": t_import, "warmup_s": t_warm, "wall_s": wall, "peak_rss_mib": peak_kib / 1024,
+print(json.dumps({"import_s": t_import, "warmup_s": t_warm, "wall_s": wall, "cpu_s": cpu,
+                  "stages": row.get("timings"), "peak_rss_mib": peak_kib / 1024,
                   "status": row["status"], "error": row["error"], "levels": row.get("level_stats"),
                   "file_bytes": __import__("os").path.getsize(out) if row["status"] == "ok" else None}))
 """
@@ -94,9 +98,12 @@ def main(argv=None) -> int:
                 if r["status"] != "ok":
                     print(f"job failed: {r['error']}", file=sys.stderr)
                     return 1
+                st = r["stages"] or {}
                 print(f"\njobs={jobs} run {rep + 1}: wall {r['wall_s']:.2f} s (read + all levels + write), "
-                      f"peak RSS {r['peak_rss_mib']:.0f} MiB, file {r['file_bytes'] / 2**20:.1f} MiB, "
-                      f"import {r['import_s']:.2f} s, kernel warm-up {r['warmup_s']:.2f} s")
+                      f"CPU {r['cpu_s']:.2f} s, peak RSS {r['peak_rss_mib']:.0f} MiB, "
+                      f"file {r['file_bytes'] / 2**20:.1f} MiB, import {r['import_s']:.2f} s, "
+                      f"kernel warm-up {r['warmup_s']:.2f} s (neither in the wall); load avg {os.getloadavg()[0]:.2f}")
+                print("  stages (wall): " + ", ".join(f"{k} {v:.3f} s" for k, v in st.items()))
                 print(f"  {'level':>5} {'size':>11} {'k':>3} {'seconds':>8} {'cycles mean':>11} {'max':>4} "
                       f"{'capped':>6}")
                 for s in r["levels"]:
