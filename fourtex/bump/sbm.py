@@ -93,11 +93,11 @@ _STALL = 0.05
 
 #: Learning has settled when a cycle moved at most this fraction of the learning set to
 #: another group (beyond the thesis, which waits for none: the last cycles only trade
-#: vectors on a boundary). Issue 24, on benchmarks/sbm.py's 1024² map with the other
-#: issue-24 changes: mean cycles of level 3 8.3 -> 4.8, of levels 4-10 about 8 -> 5; the
-#: bump rows of both scenes' and a held-out map's central 48² crops are in docs/choices.md
-#: "Issue 24".
-_SETTLED = 0.05
+#: vectors on a boundary). Issue 24, on benchmarks/sbm.py's 1024² map: 5 % took level 3's
+#: mean cycles from 8.3 to 4.8, 10 % to 3.4 (levels 4-10 about 8 -> 5 -> 4); the bump rows
+#: of both scenes' and a held-out map's central 48² crops moved by at most 0.0007 from 5 %
+#: to 10 %, against floors of 0.007-0.008 (docs/choices.md "Issue 24").
+_SETTLED = 0.10
 
 
 @dataclass
