@@ -15,7 +15,6 @@ import sys
 from pathlib import Path
 
 import click
-from tqdm import tqdm
 
 from fourtex.batch.discover import find_inputs, parse_shard, shard
 from fourtex.batch.engine import run_batch
@@ -80,8 +79,12 @@ def batch_options(fn):
 # per command turns them into a run, so no command repeats the plan-execute-report sequence.
 def run_command(command: str, paths, out, *, suffix: str, job, plan, params: dict, normal_globs=(),
                 keep_extension: bool, jobs, force: bool, quiet: bool, report, executor: str, scheduler,
-                shard_spec, prune: bool = False, connect_timeout: float | None = None):
-    """Discover, run, report (and prune) and exit (never returns)."""
+                shard_spec, prune: bool = False, connect_timeout: float | None = None, prepare=None):
+    """Discover, run, report (and prune) and exit (never returns).
+
+    ``prepare(count)``, if given, is called with the number of textures found (after the
+    shard split) before they run, when they run in this process (``--executor local``).
+    """
     for path in report:
         check_report_path(path)
     if scheduler and executor != "dask":
@@ -99,8 +102,10 @@ def run_command(command: str, paths, out, *, suffix: str, job, plan, params: dic
         fail("no images found in " + ", ".join(map(str, paths)) + why, 2)
     if shard_spec:
         tasks = shard(tasks, *shard_spec)
+    if prepare is not None and executor == "local":
+        prepare(len(tasks))
     err = _private_stderr()
-    bar = tqdm(total=len(tasks), unit="tex", disable=quiet or not interactive(), dynamic_ncols=True, file=err)
+    bar = _progress_bar(len(tasks), shown=not quiet and interactive(), err=err)
 
     def say(text):
         bar.write(text, file=err)
@@ -167,6 +172,30 @@ def _write_report(reports, result, **fields) -> str | None:
         except OSError as e:
             errors.append(f"{show_path(path)}: cannot write the report ({e.strerror or e}); the outputs were written")
     return "\n".join(errors) or None
+
+
+class _NoBar:
+    """What the run asks of a progress bar, where none is shown (piped, as in CI, or ``-q``)."""
+
+    def update(self, n=1):
+        pass
+
+    def write(self, text, file):
+        file.write(text + "\n")
+        file.flush()
+
+    def close(self):
+        pass
+
+
+def _progress_bar(total: int, *, shown: bool, err):
+    """A tqdm bar on ``err`` if ``shown``, else a :class:`_NoBar`: tqdm's import (10-20 ms: it loads
+    importlib.metadata) is paid only on a terminal."""
+    if not shown:
+        return _NoBar()
+    import importlib  # deferred: tqdm only for a bar on a terminal
+
+    return importlib.import_module("tqdm").tqdm(total=total, unit="tex", dynamic_ncols=True, file=err)
 
 
 def _private_stderr():

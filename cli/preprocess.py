@@ -111,7 +111,17 @@ def preprocess(paths, out, dft, harshness, fourier_from_level, angles, frequenci
     run_command("preprocess", paths, out, suffix=".ftex", job=job, plan=plan, params=report_params,
                 normal_globs=normal_globs, keep_extension=keep_extension, jobs=jobs, force=force, quiet=quiet,
                 report=report, executor=executor, scheduler=scheduler, shard_spec=shard, prune=prune,
-                connect_timeout=connect_timeout)
+                connect_timeout=connect_timeout, prepare=_preload_fft)
+
+
+def _preload_fft(count: int) -> None:
+    """Many textures on this process's threads: scipy.fft's faster transforms pay for its import
+    (loaded on a thread meanwhile); a few do without it (fourtex.preprocess.spectrum, issue 21)."""
+    import importlib  # deferred: the stack loads where the textures run (a worker, for other executors)
+
+    spectrum = importlib.import_module("fourtex.preprocess.spectrum")
+    if count >= spectrum.FFT_PRELOAD_TEXTURES:
+        spectrum.preload_scipy_fft()
 
 
 def _sbm_params(vectors: str) -> dict:

@@ -20,10 +20,9 @@ from __future__ import annotations
 import math
 
 import numpy as np
-import scipy.fft
 
 from fourtex.core.levels import level_sizes
-from fourtex.preprocess.spectrum import _workers
+from fourtex.preprocess.spectrum import irfft2, rfft2
 
 # A band edge this close to an integer frequency counts as excluding it, so that
 # c * n / 2 computed in binary floating point never flips a boundary frequency.
@@ -72,7 +71,7 @@ def harsh_level(spectrum: np.ndarray, width: int, level_shape: tuple[int, int], 
     scale = (wl * hl) / (width * h)
     g = np.zeros((hl, wl // 2 + 1, spectrum.shape[2]), dtype=np.complex128)
     g[ky % hl, : mx + 1] = spectrum[ky % h, : mx + 1] * (ramp * scale)[:, :, None]
-    return scipy.fft.irfft2(g, s=(hl, wl), axes=(0, 1), workers=_workers(workers))
+    return irfft2(g, (hl, wl), workers=workers)
 
 
 def harsh_pyramid(texture: np.ndarray, spectrum: np.ndarray, *, harshness: float = 0.8,
@@ -122,7 +121,7 @@ def level_spectrum_to_level0(level: np.ndarray, shape0: tuple[int, int], *,
     """
     h, w = shape0
     hl, wl = level.shape[:2]
-    g = scipy.fft.rfft2(level, axes=(0, 1), workers=_workers(workers))
+    g = rfft2(level, workers=workers)
     my, mx = (hl - 1) // 2, (wl - 1) // 2  # strictly below the level's Nyquist
     ky = np.arange(-my, my + 1)
     kx = np.arange(0, mx + 1)
@@ -131,4 +130,4 @@ def level_spectrum_to_level0(level: np.ndarray, shape0: tuple[int, int], *,
     ramp = np.exp(-2j * np.pi * (ky[:, None] * (off_y / h) + kx[None, :] * (off_x / w)))
     f = np.zeros((h, w // 2 + 1, level.shape[2]), dtype=np.complex128)
     f[ky % h, : mx + 1] = g[ky % hl, : mx + 1] * (ramp * (w * h) / (wl * hl))[:, :, None]
-    return scipy.fft.irfft2(f, s=(h, w), axes=(0, 1), workers=_workers(workers))
+    return irfft2(f, (h, w), workers=workers)

@@ -49,6 +49,8 @@ def test_preprocess_of_colour_textures_loads_no_numba_plotting_gl_or_dask(tmp_pa
     code, mods = loaded_by("preprocess", tmp_path / "t0.png", tmp_path / "t1.png", "-o", out, "-j", jobs, "-q")
     assert code == 0 and len(list(out.glob("*.ftex/manifest.json"))) == 2
     assert not mods & set(HEAVY), mods & set(HEAVY)
+    # textures below THREADED_FFT_TEXELS transform on numpy.fft; piped, no progress bar
+    assert not mods & {"scipy", "tqdm"}, mods & {"scipy", "tqdm"}
     code, mods = loaded_by("verify", out)
     assert code == 0
     assert not mods & {*HEAVY, "scipy"}
