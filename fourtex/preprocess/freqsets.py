@@ -116,11 +116,10 @@ def candidates(spectrum: np.ndarray, width: int, *, alpha_channel: int = -1,
     rows, cols = (a.astype(np.int32) for a in np.nonzero(keep))  # int32: half the bytes of M indices
     kx = np.where(cols <= (w + 1) // 2 - 1, cols, cols - w).astype(np.int64)
     ky = signed_freq(h)[rows]
-    on_edge = cols == 0
-    if len(edge_cols) > 1:
-        on_edge |= cols == edge_cols[1]
-    self_conj = on_edge & ((rows == 0) | (2 * rows == h))
-    factor = np.where(self_conj, 1.0, 2.0) / (w * h)
+    # Rows 0..H//2 are kept whole, so cell (r, j) of them is candidate r * nh + j: the (at most
+    # four) self-conjugate cells, on the edge columns in rows 0 and H/2, are found without a scan.
+    factor = np.full(rows.size, 2.0 / (w * h))
+    factor[[r * nh + j for r in {0, h // 2} if 2 * r in (0, h) for j in edge_cols]] = 1.0 / (w * h)
     weights = amplitude_weights(nch, alpha_channel)
     # summed over the whole half spectrum, then the kept cells taken once (one gather, not one a channel)
     grid = np.zeros((h, nh))
@@ -130,27 +129,38 @@ def candidates(spectrum: np.ndarray, width: int, *, alpha_channel: int = -1,
     del grid
     amp *= factor
     if split_nyquist:
-        kx, ky, amp, rows, cols, factor = _split_nyquist(kx, ky, amp, rows, cols, factor, w, h)
+        kx, ky, amp, rows, cols, factor = _split_nyquist(kx, ky, amp, rows, cols, factor, w, h, nh)
     return Candidates(kx, ky, amp, rows, cols, factor, spectrum, w, h)
 
 
-def _split_nyquist(kx, ky, amp, rows, cols, factor, w, h):
+def _split_nyquist(kx, ky, amp, rows, cols, factor, w, h, nh):
     """Halve every non-axial even-size Nyquist candidate and append its mirror twin.
 
     ``kx = -W/2`` with ``ky != 0`` (the corner included) gets the twin ``kx = +W/2``;
     ``ky = -H/2`` with ``kx`` neither 0 nor ``-W/2`` gets ``ky = +H/2``. The twin
-    reads the same DFT coefficient (the frequencies are equal modulo the size).
+    reads the same DFT coefficient (the frequencies are equal modulo the size). ``amp``
+    and ``factor`` are halved in place.
+
+    The split candidates lie in rows 0..H//2, kept whole (cell ``(r, j)`` is candidate
+    ``r nh + j``): ``kx = -W/2`` is column W/2 of rows 1..H/2, ``ky = -H/2`` row H/2 --
+    so they are indexed directly rather than found by scanning all M candidates.
     """
-    sx = (w % 2 == 0) & (kx == -(w // 2)) & (ky != 0) if w > 1 else np.zeros(kx.shape, bool)
-    sy = ((h % 2 == 0) & (ky == -(h // 2)) & (kx != 0) & ~sx) if h > 1 else np.zeros(kx.shape, bool)
-    split = sx | sy
-    if not split.any():
+    sx = (np.arange(1, h // 2 + 1) * nh + w // 2) if w > 1 and w % 2 == 0 else np.zeros(0, np.int64)
+    if h > 1 and h % 2 == 0:
+        j = np.arange(1, nh)
+        if w % 2 == 0:
+            j = j[j != w // 2]  # the corner: split along x already
+        sy = (h // 2) * nh + j
+    else:
+        sy = np.zeros(0, np.int64)
+    if sx.size + sy.size == 0:
         return kx, ky, amp, rows, cols, factor
-    factor = np.where(split, 0.5 * factor, factor)
-    amp = np.where(split, 0.5 * amp, amp)
-    idx = np.flatnonzero(split)
-    tx = np.where(sx[idx], -kx[idx], kx[idx])
-    ty = np.where(sy[idx], -ky[idx], ky[idx])
+    idx = np.sort(np.concatenate([sx, sy]))
+    amp[idx] *= 0.5
+    factor[idx] *= 0.5
+    along_x = np.isin(idx, sx, assume_unique=True)
+    tx = np.where(along_x, -kx[idx], kx[idx])
+    ty = np.where(along_x, ky[idx], -ky[idx])
     return (np.concatenate([kx, tx]), np.concatenate([ky, ty]), np.concatenate([amp, amp[idx]]),
             np.concatenate([rows, rows[idx]]), np.concatenate([cols, cols[idx]]),
             np.concatenate([factor, factor[idx]]))

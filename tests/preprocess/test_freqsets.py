@@ -8,10 +8,10 @@ from hypothesis import strategies as st
 from fourtex.analysis.reconstruct import reconstruct
 from fourtex.core.levels import level_sizes
 from fourtex.formats.gpu_layout import from_gpu_image, texels_per_frequency, to_gpu_image
-from fourtex.preprocess.freqsets import bin_footprint, bin_list, candidates
+from fourtex.preprocess.freqsets import amplitude_weights, bin_footprint, bin_list, candidates
 from fourtex.preprocess.pipeline import preprocess_image
 from fourtex.preprocess.pyramid import band_limit
-from fourtex.preprocess.spectrum import dft2
+from fourtex.preprocess.spectrum import dft2, signed_freq
 from helpers import cosine_texture
 
 
@@ -230,3 +230,46 @@ def test_property_decomposition_is_exact_for_hard_textures(h, w, c, K, harsh, sc
     # the same bytes again (deterministic ties)
     again = preprocess_image(t.copy(), frequencies="all", fourier_from_level=K, harshness=harsh)
     assert to_gpu_image(again.sets).tobytes() == to_gpu_image(res.sets).tobytes()
+
+
+def _candidates_by_scan(spectrum, w, alpha_channel):
+    """The candidates as first written (issue 21 indexes the self-conjugate and Nyquist cells
+    directly): masks over all M candidates. The oracle of the test below."""
+    h, nh, nch = spectrum.shape
+    keep = np.ones((h, nh), dtype=bool)
+    edge_cols = [0] + ([w // 2] if w % 2 == 0 and w // 2 > 0 else [])
+    for j in edge_cols:
+        keep[h // 2 + 1:, j] = False
+    rows, cols = (a.astype(np.int32) for a in np.nonzero(keep))
+    kx = np.where(cols <= (w + 1) // 2 - 1, cols, cols - w).astype(np.int64)
+    ky = signed_freq(h)[rows]
+    on_edge = np.isin(cols, edge_cols)
+    factor = np.where(on_edge & ((rows == 0) | (2 * rows == h)), 1.0, 2.0) / (w * h)
+    weights = amplitude_weights(nch, alpha_channel)
+    grid = np.zeros((h, nh))
+    for c in np.flatnonzero(weights):
+        grid += weights[c] * np.abs(spectrum[:, :, c])
+    amp = grid[keep] * factor
+    sx = (w % 2 == 0) & (kx == -(w // 2)) & (ky != 0) if w > 1 else np.zeros(kx.shape, bool)
+    sy = ((h % 2 == 0) & (ky == -(h // 2)) & (kx != 0) & ~sx) if h > 1 else np.zeros(kx.shape, bool)
+    split = sx | sy
+    factor = np.where(split, 0.5 * factor, factor)
+    amp = np.where(split, 0.5 * amp, amp)
+    idx = np.flatnonzero(split)
+    tx = np.where(sx[idx], -kx[idx], kx[idx])
+    ty = np.where(sy[idx], -ky[idx], ky[idx])
+    return {"kx": np.concatenate([kx, tx]), "ky": np.concatenate([ky, ty]), "amp": np.concatenate([amp, amp[idx]]),
+            "rows": np.concatenate([rows, rows[idx]]), "cols": np.concatenate([cols, cols[idx]]),
+            "factor": np.concatenate([factor, factor[idx]])}
+
+
+@settings(max_examples=80, deadline=None)
+@given(st.integers(1, 40), st.integers(1, 40), st.integers(1, 4), st.integers(0, 2**32 - 1))
+def test_candidates_are_the_full_scan_bit_for_bit(h, w, nch, seed):
+    rng = np.random.default_rng(seed)
+    spectrum = dft2(rng.random((h, w, nch)))
+    alpha = nch - 1 if nch in (2, 4) else -1
+    got = candidates(spectrum, w, alpha_channel=alpha)
+    for name, want in _candidates_by_scan(spectrum, w, alpha).items():
+        have = getattr(got, name)
+        assert have.dtype == want.dtype and have.tobytes() == want.tobytes(), name
