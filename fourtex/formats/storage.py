@@ -163,6 +163,12 @@ def choose_storage(option: str, *, source_format: str, colorspace: str, width: i
                    sets16 if max(width, height) <= 2 << SRGB_LEVEL_BITS else FLOAT)
 
 
+#: Values rounded at a time by :func:`round_significant`: its five passes over a block of
+#: 2^16 float64 (512 KiB) stay in cache, where passes over a whole 1024x1024 RGB level (25 MB)
+#: would each go to memory (21 -> about 9 ms of CPU for a pyramid; the same bits).
+ROUND_BLOCK = 1 << 16
+
+
 def round_significant(a: np.ndarray, bits: int) -> np.ndarray:
     """``a`` rounded to ``bits`` significant bits (to nearest, ties to even), as contiguous float32.
 
@@ -170,20 +176,32 @@ def round_significant(a: np.ndarray, bits: int) -> np.ndarray:
     place (less one, plus the kept last bit, for ties to even) and clearing the dropped bits
     rounds the significand, a carry moving into the exponent as it should. ``bits >= 24``
     is the plain float32 conversion. The largest finite values may round to infinity,
-    which the writers refuse.
+    which the writers refuse. Done a block (:data:`ROUND_BLOCK` values) at a time.
     """
     if bits >= FLOAT_BITS:
         with np.errstate(over="ignore"):
             return np.array(a, dtype=np.float32, order="C", copy=True)
-    x = np.array(a, dtype=np.float64, order="C", copy=True)
+    src = np.ascontiguousarray(a).reshape(-1)
+    out = np.empty(np.shape(a), np.float32)
+    flat = out.reshape(-1)
     drop = 53 - int(bits)
-    u = x.view(np.uint64)
-    last = (u >> np.uint64(drop)) & np.uint64(1)
-    u += np.uint64((1 << (drop - 1)) - 1)
-    u += last
-    u &= np.uint64((0xFFFFFFFFFFFFFFFF << drop) & 0xFFFFFFFFFFFFFFFF)
+    shift, one = np.uint64(drop), np.uint64(1)
+    half_less_one = np.uint64((1 << (drop - 1)) - 1)
+    keep = np.uint64((0xFFFFFFFFFFFFFFFF << drop) & 0xFFFFFFFFFFFFFFFF)
+    x = np.empty(min(ROUND_BLOCK, src.size), np.float64)
+    u, last = x.view(np.uint64), np.empty(x.size, np.uint64)
     with np.errstate(over="ignore"):
-        return x.astype(np.float32)
+        for i in range(0, src.size, ROUND_BLOCK):
+            n = min(ROUND_BLOCK, src.size - i)
+            xs, us, ls = x[:n], u[:n], last[:n]
+            xs[...] = src[i:i + n]
+            np.right_shift(us, shift, out=ls)
+            ls &= one
+            us += half_less_one
+            us += ls
+            us &= keep
+            flat[i:i + n] = xs
+    return out
 
 
 def stored(a: np.ndarray, part: PartStorage, path, *, level0: bool = False) -> np.ndarray:

@@ -123,6 +123,22 @@ def test_round_significant_agrees_with_half_in_its_normal_range(rng):
     assert np.array_equal(round_significant(x, 24), x.astype(np.float32))
 
 
+@pytest.mark.parametrize("bits", [11, 16])
+def test_round_significant_across_blocks_and_layouts(rng, bits):
+    # rounded a block at a time (ROUND_BLOCK values): sizes across block edges, strided and
+    # float32 inputs, each value as the independent rounding gives it, in the input's shape
+    from fourtex.formats.storage import ROUND_BLOCK
+
+    n = ROUND_BLOCK + 7
+    x = rng.standard_normal(2 * n) * 10.0 ** rng.uniform(-30, 30, 2 * n)
+    for a in (x[:n], x[::2], x[:n].reshape(-1, 1), x[: ROUND_BLOCK - 1], x[:1], x[:0],
+              x[:n].astype(np.float32), x[: 3 * 100 * 7].reshape(3, 100, 7)[:, ::3]):
+        got = round_significant(a, bits)
+        assert got.dtype == np.float32 and got.shape == a.shape and got.flags.c_contiguous
+        want = [_rounded(float(np.float64(v)), bits) for v in np.ravel(a)]
+        assert np.array_equal(got.ravel(), np.array(want, np.float32))
+
+
 def test_storage_choices():
     def pick(option, fmt="uint8", space="srgb", side=256, k0=True):
         s = choose_storage(option, source_format=fmt, colorspace=space, width=side, height=side // 2,
