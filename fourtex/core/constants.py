@@ -40,8 +40,8 @@ BUNDLE_FORMAT_VERSION = 2
 #: poorly: zip level 1 saves about 20% of the bytes for about 3x the write time of
 #: ``none`` (measured on 1024x1024 RGB: 0.22 s / 13.1 MB versus 0.07 s / 16.4 MB).
 #: ``auto`` (the default) chooses per part by what it stores (fourtex.formats.storage):
-#: zip level 1, or pxr24 for float32 values rounded to 16 significant bits, which pxr24
-#: stores exactly in 3 bytes (docs/choices.md, "Issue 21: pre-processing at maketx's pace").
+#: zip level 1, or pxr24 for the sets' float32 values rounded to 16 significant bits, which
+#: pxr24 stores exactly in 3 bytes (docs/choices.md, "Issue 21: pre-processing at maketx's pace").
 BUNDLE_COMPRESSIONS = ("auto", "zip:1", "zip", "none", "rle", "piz")
 DEFAULT_BUNDLE_COMPRESSION = "auto"
 #: How a bundle stores its numbers (``--storage``): ``auto`` half-float wherever the bundle

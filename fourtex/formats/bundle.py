@@ -48,7 +48,6 @@ from fourtex.io.images import LAYOUT_CHANNEL_NAMES, oiio_error, write_levels
 
 FORMAT_NAME = BUNDLE_FORMAT
 FORMAT_VERSION = BUNDLE_FORMAT_VERSION
-TILE = 64
 #: A bundle projected above this many times its source's texels as float32, and above
 #: LARGE_BUNDLE_BYTES, gets a warning before it is written (issue 21): the defaults give
 #: about 1.4-1.8x, ``--frequencies all`` hundreds (a 256x256 texture: about 240x, 178 MiB).
@@ -232,12 +231,12 @@ def write_mip_exr(path, levels: list, *, compression: str = DEFAULT_COMPRESSION,
     specs, data = [], []
     for i, lv in enumerate(levels):
         spec = oiio.ImageSpec(lv.shape[1], lv.shape[0], nch, part.pixel_type)
-        spec.tile_width = spec.tile_height = TILE
+        spec.tile_width = spec.tile_height = part.mip_tile
         spec.channelnames = CHANNEL_NAMES[nch, alpha]
         spec.alpha_channel = nch - 1 if alpha else -1
         spec.attribute("textureformat", "Plain Texture")
         spec.attribute("wrapmodes", "periodic,periodic")
-        spec.attribute("compression", part.compression(compression))
+        spec.attribute("compression", part.compression(compression, tiled=True))
         spec.attribute("DateTime", "")  # no timestamp: same input, same bytes
         spec.attribute("openexr:roundingmode", 0)  # ROUND_DOWN: W_L = floor(W / 2^L)
         specs.append(spec)

@@ -22,9 +22,10 @@ each is stored:
     values are rounded to what the bound needs: level 0 -- the source itself, for
     ``fourier_from_level >= 1`` -- to half's 11 significant bits (at most 0.037 code
     values, over all 256 codes: ``tests/formats/test_storage.py``), the other levels and
-    the sets to 16 (at most 0.05; 13 would do, 0.15), which OpenEXR's pxr24 stores
-    exactly in three bytes (sets of textures above 2^17 texels a side stay full float32:
-    their frequencies need more than 16 bits).
+    the sets to 16 (at most 0.05; 13 would do, 0.15). OpenEXR's pxr24 stores those
+    exactly in three bytes: the sets use it; the pyramid is zip:1 in 256-texel tiles,
+    cheaper to write (sets of textures above 2^17 texels a side stay full float32: their
+    frequencies need more than 16 bits).
   * 16-bit, 32-bit and float sources: float32 (their codes are finer than any rounding).
   * The spline scheme's levels, any source: full float32. Its ``reconstruct`` divides a
     level's band by responses down to 1e-3, amplifying their rounding (16-bit levels gave
@@ -55,6 +56,8 @@ HALF_BITS, FLOAT_BITS = 11, 24
 #: Significant bits ``auto`` keeps of an sRGB 8-bit source's levels above level 0 and of its
 #: sets (whose frequencies, integers, stay exact up to 2^16: sides up to 2^17).
 SRGB_LEVEL_BITS = 16
+#: mip.exr's tile side for full float32 parts (every bundle before issue 21) and for the others.
+LEGACY_TILE, MIP_TILE = 64, 256
 
 
 @dataclass(frozen=True)
@@ -87,16 +90,32 @@ class PartStorage:
         """Bytes of one stored value (in the file before compression, and on the GPU)."""
         return 2 if self.pixel_type == "half" else 4
 
-    def compression(self, option: str) -> str:
+    @property
+    def full_float(self) -> bool:
+        """float32 values as computed (no rounding): the storage of every bundle before issue 21."""
+        return self.pixel_type == "float" and min(self.bits, self.level0_bits) >= FLOAT_BITS
+
+    def compression(self, option: str, *, tiled: bool = False) -> str:
         """The EXR compression of this part for ``--compression option``.
 
-        ``auto``: pxr24 for float32 values of at most 16 significant bits (it stores
-        exactly those in 3 bytes), zip level 1 otherwise. Any other option is taken as
-        given (all of them lossless).
+        ``auto``: zip level 1, but pxr24 for float32 values of at most 16 significant bits
+        in a scanline file (the sets: it stores exactly those in 3 bytes, 8% fewer bytes
+        than zip:1 for the same time). A tiled pyramid of them is zip:1 in MIP_TILE tiles:
+        24% less CPU than pxr24 in 64-texel tiles, for 2% fewer bytes (docs/choices.md,
+        "Issue 21: pre-processing at maketx's pace"). Any other option is taken as given (all
+        of them lossless).
         """
         if option != "auto":
             return option
-        return "pxr24" if self.pixel_type == "float" and max(self.bits, self.level0_bits) <= 16 else "zip:1"
+        rounded16 = self.pixel_type == "float" and max(self.bits, self.level0_bits) <= 16
+        return "pxr24" if rounded16 and not tiled else "zip:1"
+
+    @property
+    def mip_tile(self) -> int:
+        """The side of ``mip.exr``'s tiles: 64 for full float32 (the bundles before issue 21,
+        bit for bit), MIP_TILE for half and rounded float32 (fewer, larger blocks for the
+        compressor: 17% fewer bytes for half zip:1, and OpenImageIO's TextureSystem reads any)."""
+        return LEGACY_TILE if self.full_float else MIP_TILE
 
 
 FLOAT = PartStorage("float", FLOAT_BITS, FLOAT_BITS)

@@ -16,7 +16,7 @@ from fourtex import load_bundle
 from fourtex.analysis.reconstruct import reconstruct
 from fourtex.core.errors import FourtexError
 from fourtex.formats.bundle import projected_bytes, write_bundle
-from fourtex.formats.storage import FLOAT, HALF, choose_storage, round_significant, stored
+from fourtex.formats.storage import FLOAT, HALF, PartStorage, choose_storage, round_significant, stored
 from fourtex.io.colour import linear_to_srgb, srgb_to_linear
 from fourtex.io.images import read_image
 from fourtex.preprocess.pipeline import preprocess_image
@@ -205,8 +205,13 @@ def test_bundles_store_what_the_manifest_says_and_read_back_exactly(space, stora
         inp = oiio.ImageInput.open(str(out / name))
         assert inp.spec().format.basetype == types[part.pixel_type], name
         inp.close()
-    for name in ("mip.exr", "freqsets.exr"):
-        assert _compression(out / name) == ("pxr24" if (space, storage) == ("srgb", "auto") else "zip"), name
+    # auto: the 16-bit-rounded sets in pxr24, every pyramid in zip:1; float storage in the tiles of
+    # every bundle before issue 21, half and rounded pyramids in 256-texel tiles
+    assert _compression(out / "freqsets.exr") == ("pxr24" if (space, storage) == ("srgb", "auto") else "zip")
+    assert _compression(out / "mip.exr") == "zip"
+    inp = oiio.ImageInput.open(str(out / "mip.exr"))
+    assert (inp.spec().tile_width, inp.spec().tile_height) == ((64, 64) if store.mip.full_float else (256, 256))
+    inp.close()
     if storage == "float":
         assert "storage" not in m  # exactly the manifest of a bundle before issue 21
     else:
@@ -226,3 +231,15 @@ def test_projected_bytes_are_the_parts_bytes(tmp_path, rng):
         assert proj["mip"] == m["memory"]["mip_bytes"] * store.mip.itemsize // 4
         assert proj["sets"] == fs[0] * fs[1] * 4 * store.freqsets.itemsize
         assert proj["original"] == m["memory"]["original_bytes"]
+
+
+def test_compression_and_tiles_per_part():
+    rounded = PartStorage("float", 16, 11)
+    assert rounded.compression("auto") == "pxr24"  # the sets (a scanline file)
+    assert rounded.compression("auto", tiled=True) == "zip:1"  # a pyramid
+    assert HALF.compression("auto") == HALF.compression("auto", tiled=True) == "zip:1"
+    assert FLOAT.compression("auto", tiled=True) == FLOAT.compression("auto") == "zip:1"
+    assert PartStorage("float", 17, 17).compression("auto") == "zip:1"  # pxr24 would drop bits
+    assert rounded.compression("piz", tiled=True) == "piz"  # an explicit choice is kept
+    assert FLOAT.full_float and not rounded.full_float and not HALF.full_float
+    assert (FLOAT.mip_tile, HALF.mip_tile, rounded.mip_tile) == (64, 256, 256)
