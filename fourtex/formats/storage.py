@@ -22,9 +22,10 @@ each is stored:
     values are rounded to what the bound needs: level 0 -- the source itself, for
     ``fourier_from_level >= 1`` -- to half's 11 significant bits (at most 0.037 code
     values, over all 256 codes: ``tests/formats/test_storage.py``), the other levels and
-    the sets to 16 (at most 0.05; 13 would do, 0.15), which OpenEXR's pxr24 stores
-    exactly in three bytes (sets of textures above 2^17 texels a side stay full float32:
-    their frequencies need more than 16 bits).
+    the sets to 16 (at most 0.05; 13 would do, 0.15). OpenEXR's pxr24 stores those
+    exactly in three bytes: the sets use it; the pyramid is zip:1 in 256-texel tiles,
+    cheaper to write (sets of textures above 2^17 texels a side stay full float32: their
+    frequencies need more than 16 bits).
   * 16-bit, 32-bit and float sources: float32 (their codes are finer than any rounding).
   * The spline scheme's levels, any source: full float32. Its ``reconstruct`` divides a
     level's band by responses down to 1e-3, amplifying their rounding (16-bit levels gave
@@ -55,6 +56,8 @@ HALF_BITS, FLOAT_BITS = 11, 24
 #: Significant bits ``auto`` keeps of an sRGB 8-bit source's levels above level 0 and of its
 #: sets (whose frequencies, integers, stay exact up to 2^16: sides up to 2^17).
 SRGB_LEVEL_BITS = 16
+#: mip.exr's tile side for full float32 parts (every bundle before issue 21) and for the others.
+LEGACY_TILE, MIP_TILE = 64, 256
 
 
 @dataclass(frozen=True)
@@ -87,16 +90,32 @@ class PartStorage:
         """Bytes of one stored value (in the file before compression, and on the GPU)."""
         return 2 if self.pixel_type == "half" else 4
 
-    def compression(self, option: str) -> str:
+    @property
+    def full_float(self) -> bool:
+        """float32 values as computed (no rounding): the storage of every bundle before issue 21."""
+        return self.pixel_type == "float" and min(self.bits, self.level0_bits) >= FLOAT_BITS
+
+    def compression(self, option: str, *, tiled: bool = False) -> str:
         """The EXR compression of this part for ``--compression option``.
 
-        ``auto``: pxr24 for float32 values of at most 16 significant bits (it stores
-        exactly those in 3 bytes), zip level 1 otherwise. Any other option is taken as
-        given (all of them lossless).
+        ``auto``: zip level 1, but pxr24 for float32 values of at most 16 significant bits
+        in a scanline file (the sets: it stores exactly those in 3 bytes, 8% fewer bytes
+        than zip:1 for the same time). A tiled pyramid of them is zip:1 in MIP_TILE tiles:
+        24% less CPU than pxr24 in 64-texel tiles, for 2% fewer bytes (docs/choices.md,
+        "Issue 21: pre-processing at maketx's pace"). Any other option is taken as given (all
+        of them lossless).
         """
         if option != "auto":
             return option
-        return "pxr24" if self.pixel_type == "float" and max(self.bits, self.level0_bits) <= 16 else "zip:1"
+        rounded16 = self.pixel_type == "float" and max(self.bits, self.level0_bits) <= 16
+        return "pxr24" if rounded16 and not tiled else "zip:1"
+
+    @property
+    def mip_tile(self) -> int:
+        """The side of ``mip.exr``'s tiles: 64 for full float32 (the bundles before issue 21,
+        bit for bit), MIP_TILE for half and rounded float32 (fewer, larger blocks for the
+        compressor: 17% fewer bytes for half zip:1, and OpenImageIO's TextureSystem reads any)."""
+        return LEGACY_TILE if self.full_float else MIP_TILE
 
 
 FLOAT = PartStorage("float", FLOAT_BITS, FLOAT_BITS)
@@ -163,6 +182,12 @@ def choose_storage(option: str, *, source_format: str, colorspace: str, width: i
                    sets16 if max(width, height) <= 2 << SRGB_LEVEL_BITS else FLOAT)
 
 
+#: Values rounded at a time by :func:`round_significant`: its five passes over a block of
+#: 2^16 float64 (512 KiB) stay in cache, where passes over a whole 1024x1024 RGB level (25 MB)
+#: would each go to memory (21 -> about 9 ms of CPU for a pyramid; the same bits).
+ROUND_BLOCK = 1 << 16
+
+
 def round_significant(a: np.ndarray, bits: int) -> np.ndarray:
     """``a`` rounded to ``bits`` significant bits (to nearest, ties to even), as contiguous float32.
 
@@ -170,20 +195,32 @@ def round_significant(a: np.ndarray, bits: int) -> np.ndarray:
     place (less one, plus the kept last bit, for ties to even) and clearing the dropped bits
     rounds the significand, a carry moving into the exponent as it should. ``bits >= 24``
     is the plain float32 conversion. The largest finite values may round to infinity,
-    which the writers refuse.
+    which the writers refuse. Done a block (:data:`ROUND_BLOCK` values) at a time.
     """
     if bits >= FLOAT_BITS:
         with np.errstate(over="ignore"):
             return np.array(a, dtype=np.float32, order="C", copy=True)
-    x = np.array(a, dtype=np.float64, order="C", copy=True)
+    src = np.ascontiguousarray(a).reshape(-1)
+    out = np.empty(np.shape(a), np.float32)
+    flat = out.reshape(-1)
     drop = 53 - int(bits)
-    u = x.view(np.uint64)
-    last = (u >> np.uint64(drop)) & np.uint64(1)
-    u += np.uint64((1 << (drop - 1)) - 1)
-    u += last
-    u &= np.uint64((0xFFFFFFFFFFFFFFFF << drop) & 0xFFFFFFFFFFFFFFFF)
+    shift, one = np.uint64(drop), np.uint64(1)
+    half_less_one = np.uint64((1 << (drop - 1)) - 1)
+    keep = np.uint64((0xFFFFFFFFFFFFFFFF << drop) & 0xFFFFFFFFFFFFFFFF)
+    x = np.empty(min(ROUND_BLOCK, src.size), np.float64)
+    u, last = x.view(np.uint64), np.empty(x.size, np.uint64)
     with np.errstate(over="ignore"):
-        return x.astype(np.float32)
+        for i in range(0, src.size, ROUND_BLOCK):
+            n = min(ROUND_BLOCK, src.size - i)
+            xs, us, ls = x[:n], u[:n], last[:n]
+            xs[...] = src[i:i + n]
+            np.right_shift(us, shift, out=ls)
+            ls &= one
+            us += half_less_one
+            us += ls
+            us &= keep
+            flat[i:i + n] = xs
+    return out
 
 
 def stored(a: np.ndarray, part: PartStorage, path, *, level0: bool = False) -> np.ndarray:
