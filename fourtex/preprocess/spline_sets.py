@@ -35,7 +35,7 @@ import numba
 import numpy as np
 
 from fourtex._kernels.fastmath import exp_neg, sincos
-from fourtex._kernels.heap import better, sift_down, sift_up
+from fourtex._kernels.heap import better, max_sift_down, max_sift_up, sift_down, sift_up
 from fourtex.core.levels import level_sizes
 from fourtex.formats.gpu_layout import texels_per_frequency
 from fourtex.formats.spline_layout import SplineBase, SplineSets, row_layout, spline_bins
@@ -381,16 +381,8 @@ def _select(cand, cells, tables, bins, run):
             if ptr[r] < cell_start[r + 1]:
                 ridx[nh] = r
                 rkey[nh] = amp2[ptr[r]] * beta[r]
-                j = nh
+                max_sift_up(rkey, ridx, nh)
                 nh += 1
-                while j > 0:
-                    p = (j - 1) // 2
-                    if rkey[p] < rkey[j]:
-                        rkey[p], rkey[j] = rkey[j], rkey[p]
-                        ridx[p], ridx[j] = ridx[j], ridx[p]
-                        j = p
-                    else:
-                        break
         size = 0
         while nh > 0 and evals[b] < max_evals:
             if rkey[0] < floor or (size == cap and rkey[0] < heap_s[0]):
@@ -414,20 +406,7 @@ def _select(cand, cells, tables, bins, run):
                     nh -= 1
                     rkey[0] = rkey[nh]
                     ridx[0] = ridx[nh]
-                j = 0
-                while True:
-                    lch = 2 * j + 1
-                    if lch >= nh:
-                        break
-                    big = lch
-                    if lch + 1 < nh and rkey[lch + 1] > rkey[lch]:
-                        big = lch + 1
-                    if rkey[big] > rkey[j]:
-                        rkey[big], rkey[j] = rkey[j], rkey[big]
-                        ridx[big], ridx[j] = ridx[j], ridx[big]
-                        j = big
-                    else:
-                        break
+                max_sift_down(rkey, ridx, nh)
             for k in range(nb_):
                 i = bidx[k]
                 box[k] = ox[i]
@@ -492,33 +471,16 @@ def _kth_smallest(vals, k):
     order happens O(k log(n / k)) times: cheaper than a quickselect's passes over a copy.
     """
     heap = np.empty(k)
+    pos = np.empty(k, np.int64)  # the entries' positions (max_sift_* carry one; unread here)
     for i in range(k):  # heapify the first k
         heap[i] = vals[i]
-        j = i
-        while j > 0:
-            p = (j - 1) // 2
-            if heap[p] < heap[j]:
-                heap[p], heap[j] = heap[j], heap[p]
-                j = p
-            else:
-                break
+        pos[i] = i
+        max_sift_up(heap, pos, i)
     for i in range(k, vals.shape[0]):
-        v = vals[i]
-        if v < heap[0]:
-            heap[0] = v
-            j = 0
-            while True:
-                lch = 2 * j + 1
-                if lch >= k:
-                    break
-                big = lch
-                if lch + 1 < k and heap[lch + 1] > heap[lch]:
-                    big = lch + 1
-                if heap[big] > heap[j]:
-                    heap[big], heap[j] = heap[j], heap[big]
-                    j = big
-                else:
-                    break
+        if vals[i] < heap[0]:
+            heap[0] = vals[i]
+            pos[0] = i
+            max_sift_down(heap, pos, k)
     return heap[0]
 
 
