@@ -269,21 +269,28 @@ def executor_overhead(src: Path, count: int, work: Path, runs: int) -> None:
               f"{(t - ml) / count * 1000:+.0f} ms per texture ({100 * (t / ml - 1):+.1f}%, target <= +10%)")
 
 
-def single_texture(one: Path, work: Path) -> None:
+def single_texture(one: Path, work: Path, runs: int = 3) -> None:
+    """One texture's stages, ``--jobs 1``: medians of ``runs`` runs (one run's stages vary by 20-50% on a shared
+    host)."""
     rep = work / "one.json"
-    t0 = time.perf_counter()
-    subprocess.run([tool("fourtex"), "preprocess", str(one), "-o", str(work / "one"), "--jobs", "1", "-q",
-                    "--report", str(rep)], check=True)
-    wall = time.perf_counter() - t0
-    row = json.loads(rep.read_text())["textures"][0]
-    t0 = time.perf_counter()
+    walls, rows, startups = [], [], []
     imports = "import fourtex.cli.main, fourtex.cli.preprocess, fourtex.batch.preprocess_job"
-    subprocess.run([sys.executable, "-c", imports], check=True)
-    startup = time.perf_counter() - t0
-    tm = row["timings"]
-    print(f"single texture {one.name}, wall {wall:.3f} s: start-up (imports) {startup:.3f} s, "
+    for _ in range(runs):
+        t0 = time.perf_counter()
+        subprocess.run([tool("fourtex"), "preprocess", str(one), "-o", str(work / "one"), "--jobs", "1", "-q",
+                        "--force", "--report", str(rep)], check=True)
+        walls.append(time.perf_counter() - t0)
+        rows.append(json.loads(rep.read_text())["textures"][0]["timings"])
+        t0 = time.perf_counter()
+        subprocess.run([sys.executable, "-c", imports], check=True)
+        startups.append(time.perf_counter() - t0)
+    wall, startup = statistics.median(walls), statistics.median(startups)
+    tm = {k: statistics.median(r[k] for r in rows) for k in rows[0]}
+    print(f"single texture {one.name}, medians of {runs} runs, wall {wall:.3f} s: start-up (imports) {startup:.3f} s, "
           + ", ".join(f"{k} {v:.3f} s" for k, v in tm.items())
-          + f", other {wall - startup - sum(tm.values()):.3f} s (targets: sets <= 0.05 s, write <= 0.08 s)")
+          + f", other {wall - startup - sum(tm.values()):.3f} s (targets: sets <= 0.05 s, write <= 0.08 s); "
+          + "sets " + "/".join(f"{r['sets']:.3f}" for r in rows)
+          + ", write " + "/".join(f"{r['write']:.3f}" for r in rows))
 
 
 def main(argv=None) -> int:

@@ -197,6 +197,13 @@ def _part_lines(m: dict) -> list[str]:
         disk = (records.get(name) or {}).get("size")
         rows.append((name, detail, f"{disk:,} B on disk" if disk is not None else "size not recorded",
                      f"{rec.get('bytes', float_bytes):,} B in memory"))
+        res = rec.get("residual")
+        if res:  # a split pyramid: the bits past mip.exr's halfs
+            name = m["files"][res["file"]]
+            disk = (records.get(name) or {}).get("size")
+            rows.append((name, f"half, the residual of levels {res['from_level']} on",
+                         f"{disk:,} B on disk" if disk is not None else "size not recorded",
+                         f"{res['bytes']:,} B in memory"))
     sbm = m["files"].get("normals")
     if sbm:
         disk = (records.get(sbm) or {}).get("size")

@@ -132,7 +132,7 @@ def bundle_thumbnails(bundle_dir) -> tuple:
 
 
 def _parts(manifest: dict) -> dict:
-    """Per part present: ``(file name, bytes on disk, how it is stored)``."""
+    """Per part present: ``(file name, bytes on disk, how it is stored)``; a split pyramid's bytes are both files'."""
     records = manifest.get("integrity") or {}
     store = manifest.get("storage") or {}
     out = {}
@@ -143,9 +143,15 @@ def _parts(manifest: dict) -> dict:
         rec = (store.get(key) or {}) if key else {}
         kind = ("half" if rec.get("type") == "half" else "float32") if key else "SBM"
         bits = rec.get("significant_bits")
+        size = (records.get(name) or {}).get("size")
+        res = rec.get("residual")
+        if res:  # a split pyramid: mip.exr's halfs and the residual file make the part
+            kind = "half + residual"
+            extra = (records.get(manifest["files"].get(res.get("file"), "")) or {}).get("size")
+            size = None if size is None or extra is None else size + extra
         if bits is not None and (kind, bits) not in (("half", 11), ("float32", 24)):
             kind += f", {bits} bits"
-        out[part] = (name, (records.get(name) or {}).get("size"), kind)
+        out[part] = (name, size, kind)
     return out
 
 

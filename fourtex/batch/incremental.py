@@ -23,7 +23,7 @@ from pathlib import Path
 
 from fourtex import __version__
 from fourtex.batch.discover import Task
-from fourtex.core.constants import BUNDLE_FORMAT_VERSION, DEFAULT_BUNDLE_STORAGE
+from fourtex.core.constants import BUNDLE_FORMAT_VERSION, DEFAULT_BUNDLE_STORAGE, PLAIN_BUNDLE_FORMAT_VERSION
 from fourtex.core.errors import FourtexError
 from fourtex.core.params import PreprocessParams, SBMJobParams
 from fourtex.formats.integrity import check_bundle, check_bundle_files
@@ -83,10 +83,11 @@ def bundle_identity(params: PreprocessParams, *, colorspace: str, normal_map: bo
                     compression: str, storage: str = DEFAULT_BUNDLE_STORAGE) -> dict:
     """What an existing bundle must record (``identity``) to be reused, besides the source hash.
 
-    ``storage`` appears only when it is not ``float``, and ``compression`` ``auto`` with
-    ``float`` storage is ``zip:1`` (what it writes): so a bundle written with
-    ``--storage float`` records exactly what bundles before issue 21 recorded, and those
-    stay up to date for it.
+    ``storage`` appears only when it is not ``float``, ``compression`` ``auto`` with
+    ``float`` storage is ``zip:1`` (what it writes), and ``format_version`` is the newest
+    format the storage can write (2 for ``float``, 3 otherwise: a split pyramid's): so a
+    bundle written with ``--storage float`` records exactly what bundles before issue 21
+    recorded, and those stay up to date for it.
     """
     sbm_id = None
     if normal_map:
@@ -95,7 +96,8 @@ def bundle_identity(params: PreprocessParams, *, colorspace: str, normal_map: bo
     if storage == "float" and compression == "auto":
         compression = "zip:1"
     out = {"params": params.to_dict(), "colorspace": colorspace, "normal_map": normal_map,
-           "sbm": sbm_id, "compression": compression, "format_version": BUNDLE_FORMAT_VERSION,
+           "sbm": sbm_id, "compression": compression,
+           "format_version": PLAIN_BUNDLE_FORMAT_VERSION if storage == "float" else BUNDLE_FORMAT_VERSION,
            "tool": __version__}
     if storage != "float":
         out["storage"] = storage

@@ -31,10 +31,14 @@ LUMA.setflags(write=False)
 PRECISIONS = {"float64": np.float64, "float32": np.float32}
 
 #: The bundle format (``<stem>.ftex/manifest.json`` ``format`` and ``format_version``).
-#: Version 2 added the ``integrity`` records (size and SHA-256 of every file); version-1
-#: bundles still load.
+#: Version 2 added the ``integrity`` records (size and SHA-256 of every file); version 3
+#: the split pyramid (``mip_residual.exr``, issue 21), which a reader of version 2 would
+#: read without its residual: only bundles that have one are written as version 3, every
+#: other as version 2. Version-1 and -2 bundles still load.
 BUNDLE_FORMAT = "fourtex-bundle"
-BUNDLE_FORMAT_VERSION = 2
+BUNDLE_FORMAT_VERSION = 3
+#: The format version of a bundle without a residual file (every ``--storage float`` one).
+PLAIN_BUNDLE_FORMAT_VERSION = 2
 
 #: EXR compressions offered for bundles. Float32 texels of real textures compress
 #: poorly: zip level 1 saves about 20% of the bytes for about 3x the write time of

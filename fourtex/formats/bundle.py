@@ -3,6 +3,8 @@
 - ``mip.exr``: the harsh pyramid as a tiled, MIP-mapped OpenEXR ("Plain Texture",
   periodic wrap, level sizes rounded down), which OpenImageIO's TextureSystem opens
   directly.
+- ``mip_residual.exr`` (a split pyramid only, :attr:`PartStorage.split`): the bits of the
+  levels past ``mip.exr``'s half values, as half; a reader adds the two in float32.
 - ``freqsets.exr``: the frequency sets in the GPU layout of docs/design.md §5
   (RGBA, one row per bin; the manifest says which row is which bin).
 - ``manifest.json``: everything needed to interpret and to reproduce the bundle.
@@ -25,7 +27,12 @@ import numpy as np
 import OpenImageIO as oiio
 
 from fourtex import __version__
-from fourtex.core.constants import BUNDLE_FORMAT, BUNDLE_FORMAT_VERSION, DEFAULT_BUNDLE_COMPRESSION
+from fourtex.core.constants import (
+    BUNDLE_FORMAT,
+    BUNDLE_FORMAT_VERSION,
+    DEFAULT_BUNDLE_COMPRESSION,
+    PLAIN_BUNDLE_FORMAT_VERSION,
+)
 from fourtex.core.errors import FourtexError
 from fourtex.core.levels import level_sizes
 from fourtex.core.params import PreprocessParams
@@ -33,7 +40,16 @@ from fourtex.core.types import PathLike
 from fourtex.formats.gpu_layout import FrequencySets, from_gpu_image, texels_per_frequency, to_gpu_image
 from fourtex.formats.integrity import INTEGRITY_KEY, check_bundle, read_bundle_manifest, record_files, seal_manifest
 from fourtex.formats.spline_layout import SplineBase, from_spline_image, spline_freqsets_manifest, to_spline_image
-from fourtex.formats.storage import FLOAT, PartStorage, Storage, stored
+from fourtex.formats.storage import (
+    FLOAT,
+    RESIDUAL_COMPRESSION,
+    RESIDUAL_FILE_KEY,
+    RESIDUAL_SCALE,
+    PartStorage,
+    Storage,
+    split_half,
+    stored,
+)
 from fourtex.formats.validate import (
     FormatError,
     validate_freqsets_spec,
@@ -151,7 +167,7 @@ def _manifest_head(result, source: dict, params: dict) -> dict:
     """The keys every manifest starts with, in the order the files have them (both schemes)."""
     return {
         "format": FORMAT_NAME,
-        "format_version": FORMAT_VERSION,
+        "format_version": PLAIN_BUNDLE_FORMAT_VERSION,  # write_bundle: 3 with a residual file
         "tool": f"fourtex {__version__}",
         "source": source,
         "width": result.width,
@@ -201,7 +217,10 @@ def projected_bytes(width: int, height: int, channels: int, params: PreprocessPa
         ``multiple``: ``total / original``.
     """
     est = params.estimate(width, height, channels)
-    mip = sum(w * h for w, h in level_sizes(width, height)) * channels * storage.mip.itemsize
+    sizes = level_sizes(width, height)
+    mip = sum(w * h for w, h in sizes) * channels * storage.mip.itemsize
+    if storage.mip.split:  # the residual file's levels, half
+        mip += sum(w * h for w, h in sizes[storage.mip.residual_from:]) * channels * 2
     sets = max(1, est["entries"] * texels_per_frequency(channels)) * 4 * storage.freqsets.itemsize
     original = width * height * channels * 4
     return {"mip": mip, "sets": sets, "total": mip + sets, "original": original, "multiple": (mip + sets) / original}
@@ -211,11 +230,15 @@ DEFAULT_COMPRESSION = DEFAULT_BUNDLE_COMPRESSION
 
 
 def write_mip_exr(path, levels: list, *, compression: str = DEFAULT_COMPRESSION, part: PartStorage = FLOAT,
-                  alpha: bool | None = None) -> None:
+                  alpha: bool | None = None, residual_path=None) -> None:
     """Write levels as one tiled, MIP-mapped EXR (TextureSystem-ready), its chunk table checked.
 
     ``part`` says the pixel type and precision (float32 by default); ``compression``
-    ``auto`` lets it choose (:meth:`PartStorage.compression`).
+    ``auto`` lets it choose (:meth:`PartStorage.compression`). A split part
+    (:attr:`PartStorage.split`) also writes ``residual_path``: the levels from
+    ``part.residual_from`` on, each the half residual of :func:`split_half`, in the same
+    tiling (a MIP-mapped file whose level 0 has the size of ``mip.exr``'s first residual
+    level; ``--compression auto`` gives it :data:`RESIDUAL_COMPRESSION`).
 
     ``alpha``: the last channel is alpha (default: when there are 2 or 4 channels, the
     convention of arrays without a recorded alpha).
@@ -228,21 +251,48 @@ def write_mip_exr(path, levels: list, *, compression: str = DEFAULT_COMPRESSION,
     """
     nch = levels[0].shape[2]
     alpha = nch in (2, 4) if alpha is None else bool(alpha)
-    specs, data = [], []
+    codec = part.compression(compression, tiled=True, grey=_grey(levels[0], alpha))
+    specs, data, residual = [], [], []
     for i, lv in enumerate(levels):
-        spec = oiio.ImageSpec(lv.shape[1], lv.shape[0], nch, part.pixel_type)
-        spec.tile_width = spec.tile_height = part.mip_tile
-        spec.channelnames = CHANNEL_NAMES[nch, alpha]
-        spec.alpha_channel = nch - 1 if alpha else -1
-        spec.attribute("textureformat", "Plain Texture")
-        spec.attribute("wrapmodes", "periodic,periodic")
-        spec.attribute("compression", part.compression(compression, tiled=True))
-        spec.attribute("DateTime", "")  # no timestamp: same input, same bytes
-        spec.attribute("openexr:roundingmode", 0)  # ROUND_DOWN: W_L = floor(W / 2^L)
-        specs.append(spec)
-        data.append(stored(lv, part, path, level0=i == 0))
+        specs.append(_mip_spec(lv.shape, part.pixel_type, part.mip_tile, alpha, codec))
+        if part.split:
+            high, low = split_half(lv, part, path, level0=i == 0)
+            data.append(high)
+            if low is not None:
+                residual.append(low)
+        else:
+            data.append(stored(lv, part, path, level0=i == 0))
     write_levels(path, specs, data)
     check_exr_chunks(path)
+    if residual:
+        if residual_path is None:
+            raise ValueError("a split pyramid needs residual_path")
+        codec = RESIDUAL_COMPRESSION if compression == "auto" else compression
+        write_levels(residual_path, [_mip_spec(r.shape, "half", part.mip_tile, alpha, codec) for r in residual],
+                     residual)
+        check_exr_chunks(residual_path)
+
+
+def _grey(level0: np.ndarray, alpha: bool) -> bool:
+    """All colour channels of level 0 are equal (so are the other levels', computed channel by channel)."""
+    colour = level0.shape[2] - (1 if alpha else 0)
+    if colour < 2 or not np.array_equal(level0[0, :, 0], level0[0, :, 1]):  # most textures: told by one row
+        return False
+    return all(np.array_equal(level0[..., 0], level0[..., c]) for c in range(1, colour))
+
+
+def _mip_spec(shape: tuple, pixel_type: str, tile: int, alpha: bool, compression: str):
+    h, w, nch = shape
+    spec = oiio.ImageSpec(w, h, nch, pixel_type)
+    spec.tile_width = spec.tile_height = tile
+    spec.channelnames = CHANNEL_NAMES[nch, alpha]
+    spec.alpha_channel = nch - 1 if alpha else -1
+    spec.attribute("textureformat", "Plain Texture")
+    spec.attribute("wrapmodes", "periodic,periodic")
+    spec.attribute("compression", compression)
+    spec.attribute("DateTime", "")  # no timestamp: same input, same bytes
+    spec.attribute("openexr:roundingmode", 0)  # ROUND_DOWN: W_L = floor(W / 2^L)
+    return spec
 
 
 def write_plain_exr(path, image: np.ndarray, channel_names=("R", "G", "B", "A"), *,
@@ -285,15 +335,24 @@ def write_bundle(result, bundle_dir, *, source: dict, extra_files: dict | None =
     result = _alpha_last(result)
     storage = storage if storage is not None else Storage("float", FLOAT, FLOAT)
     manifest = build_manifest(result, source=source)
+    split = storage.mip.split and len(result.levels) > storage.mip.residual_from
+    if storage.mip.split and not split:  # a 1x1 texture whose level 0 needs no residual: plain half
+        storage = replace(storage, mip=PartStorage("half", storage.mip.level0_bits, storage.mip.level0_bits))
     record = storage.record(sum(lv.size for lv in result.levels),
-                            manifest["freqsets"]["image_size"][0] * manifest["freqsets"]["image_size"][1] * 4)
+                            manifest["freqsets"]["image_size"][0] * manifest["freqsets"]["image_size"][1] * 4,
+                            sum(lv.size for lv in result.levels[storage.mip.residual_from:]) if split else 0)
     if record is not None:
         manifest["storage"] = record
+    residual = None
+    if split:  # a reader of format 2 would miss the residual file: format 3 (fourtex.core.constants)
+        manifest["format_version"] = BUNDLE_FORMAT_VERSION
+        residual = f"{RESIDUAL_FILE_KEY}.exr"
+        manifest["files"] = {"mip": "mip.exr", RESIDUAL_FILE_KEY: residual, **manifest["files"]}
     if identity is not None:
         manifest["identity"] = identity  # what an incremental run compares
     with atomic_dir(bundle_dir) as tmp:
         write_mip_exr(tmp / "mip.exr", result.levels, compression=compression, part=storage.mip,
-                      alpha=result.alpha_channel >= 0)
+                      alpha=result.alpha_channel >= 0, residual_path=tmp / residual if residual else None)
         if getattr(result, "spline", None) is not None:  # packed sets (docs/formats.md, "Spline bundles")
             gpu = to_spline_image(result.sets, dtype=np.float64)
         else:
@@ -348,21 +407,49 @@ def _level_specs(inp) -> list:
     return specs
 
 
-def _read_levels(path: Path, sizes: list, nch: int, wanted=None) -> list:
-    """Every level of ``mip.exr`` (or only those in ``wanted``, in that order), after checking its specs."""
+def _read_levels(path: Path, sizes: list, nch: int, wanted=None, residual: tuple | None = None) -> list:
+    """Every level of ``mip.exr`` (or only those in ``wanted``, in that order), after checking its specs.
+
+    ``residual``: ``(path, from_level)`` of a split pyramid's residual file, whose level
+    ``L - from_level``, divided by RESIDUAL_SCALE, is added (in float32) to level ``L``
+    from ``from_level`` on (:func:`fourtex.formats.storage.join_half`).
+    """
+    wanted = range(len(sizes)) if wanted is None else list(wanted)
+    lows = {}
+    if residual is not None:
+        res_path, first = residual
+        with _open_exr(res_path) as inp:
+            validate_mip_levels(_level_specs(inp), sizes[first:], nch, str(res_path))
+            for level in wanted:
+                if level >= first:
+                    low = _read_level(inp, level - first, sizes[level], nch, res_path)
+                    lows[level] = low * np.float32(1.0 / RESIDUAL_SCALE)
     with _open_exr(path) as inp:
         validate_mip_levels(_level_specs(inp), sizes, nch, str(path))
         levels = []
-        for level in range(len(sizes)) if wanted is None else wanted:
-            w, h = sizes[level]
-            px = inp.read_image(0, level, 0, nch, "float") if inp.seek_subimage(0, level) else None
-            if px is None:
-                raise FormatError(f"unreadable MIP level {level} ({oiio_error(inp)})", str(path))
-            lv = np.asarray(px, dtype=np.float64).reshape(h, w, nch)
+        for level in wanted:
+            lv = _read_level(inp, level, sizes[level], nch, path)
+            if level in lows:
+                lv = lv + lows.pop(level)  # float32, as every reader adds them (storage.join_half)
+            lv = lv.astype(np.float64)
             if not np.all(np.isfinite(lv)):
                 raise FormatError("non-finite texels", str(path), f"level {level}")
             levels.append(lv)
     return levels
+
+
+def _read_level(inp, level: int, size: tuple, nch: int, path: Path) -> np.ndarray:
+    w, h = size
+    px = inp.read_image(0, level, 0, nch, "float") if inp.seek_subimage(0, level) else None
+    if px is None:
+        raise FormatError(f"unreadable MIP level {level} ({oiio_error(inp)})", str(path))
+    return np.asarray(px, dtype=np.float32).reshape(h, w, nch)
+
+
+def _residual_of(path: Path, manifest: dict) -> tuple | None:
+    """``(path, from_level)`` of a bundle's residual file, or None (validated with the manifest)."""
+    rec = ((manifest.get("storage") or {}).get("mip") or {}).get("residual")
+    return None if rec is None else (path / manifest["files"][RESIDUAL_FILE_KEY], rec["from_level"])
 
 
 def _read_freqsets(path: Path, rows: int, texels: int) -> np.ndarray:
@@ -427,7 +514,7 @@ def load_bundle(path: PathLike, *, verify: bool = True) -> Bundle:
     manifest, (params, sizes, bins, counts) = check.header, check.layout
     nch = manifest["channels"]
     files = manifest["files"]
-    levels = _read_levels(path / files["mip"], sizes, nch)
+    levels = _read_levels(path / files["mip"], sizes, nch, residual=_residual_of(path, manifest))
     fs = manifest["freqsets"]
     sbm = files.get("normals")
     if params.scheme == "spline":  # packed sets (docs/formats.md, "Spline bundles"); validated as such
@@ -484,4 +571,5 @@ def read_mip_levels(path, wanted) -> tuple:
     levels = [int(level) for level in wanted(list(sizes))]
     if any(not 0 <= level < len(sizes) for level in levels):
         raise ValueError(f"levels {levels} are not all in 0..{len(sizes) - 1}")
-    return manifest, _read_levels(path / manifest["files"]["mip"], sizes, manifest["channels"], levels)
+    return manifest, _read_levels(path / manifest["files"]["mip"], sizes, manifest["channels"], levels,
+                                  residual=_residual_of(path, manifest))

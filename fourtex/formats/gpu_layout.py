@@ -13,9 +13,9 @@ import numpy as np
 
 #: Version of the frequency-set layout (row order, texels per entry) that the shaders read
 #: (``FOURTEX_LAYOUT_VERSION``). It is not the bundle's ``format_version``: format 2 added
-#: integrity records to the manifest and kept layout 1.
+#: integrity records to the manifest and format 3 the pyramid's residual file; both kept layout 1.
 LAYOUT_VERSION = 1
-_LAYOUT_OF_FORMAT = {1: 1, 2: 1}
+_LAYOUT_OF_FORMAT = {1: 1, 2: 1, 3: 1}
 
 
 def layout_of_format(format_version) -> int | None:

@@ -47,6 +47,7 @@ from fourtex.core.params import (
 )
 from fourtex.formats.gpu_layout import texels_per_frequency
 from fourtex.formats.spline_layout import MAX_ENTRIES_PER_ROW, row_layout, spline_bins
+from fourtex.formats.storage import RESIDUAL_FILE_KEY, RESIDUAL_SCALE
 
 __all__ = ["FormatError", "Check", "parse_json", "validate_manifest", "validate_records", "validate_mip_levels",
            "validate_freqsets_spec", "validate_freqsets_values", "validate_spline_values", "validate_sbm_header",
@@ -292,7 +293,7 @@ def validate_manifest(m: dict, path) -> tuple:
                                    f"of {got[1]}x{got[2]}")
     if params.scheme == "spline":
         bins, counts = _validate_spline(c, m, params, len(sizes), nch)
-        _validate_tail(c, m)
+        _validate_tail(c, m, len(sizes))
         return params, sizes, bins, counts
     # Frequency sets: the bin list the parameters produce, in row order.
     fs = c.table(m, "freqsets")
@@ -318,12 +319,12 @@ def validate_manifest(m: dict, path) -> tuple:
     want = [cap * tpf, len(expect)]
     if size != want:
         c.fail("freqsets.image_size", f"expected {want} (capacity x texels, bins), got {_show(size)}")
-    _validate_tail(c, m)
+    _validate_tail(c, m, len(sizes))
     return params, sizes, expect, counts
 
 
-def _validate_tail(c: _Check, m: dict) -> None:
-    """The memory report, the files and the identity (both schemes)."""
+def _validate_tail(c: _Check, m: dict, n_levels: int) -> None:
+    """The memory report, the files, the storage and the identity (both schemes)."""
     mem = c.table(m, "memory")
     for k in ("original_bytes", "mip_bytes", "sets_bytes", "mip_multiple", "sets_multiple", "total_multiple"):
         c.number(mem, k, "memory.", lo=0)
@@ -342,6 +343,31 @@ def _validate_tail(c: _Check, m: dict) -> None:
         kind = c.string(rec, "type", f"storage.{part}.")
         if kind not in ("half", "float"):
             c.fail(f"storage.{part}.type", f"expected 'half' or 'float', got {_show(kind)}")
+    _validate_residual(c, m, store, files, n_levels)
+
+
+def _validate_residual(c: _Check, m: dict, store: dict, files: dict, n_levels: int) -> None:
+    """A split pyramid (docs/formats.md, "Storage precision"): ``storage.mip.residual`` and
+    ``files.mip_residual`` together, in a format-3 manifest, the residual's levels in range."""
+    res = (store.get("mip") or {}).get("residual") if store else None
+    if res is None:
+        if RESIDUAL_FILE_KEY in files:
+            c.fail(f"files.{RESIDUAL_FILE_KEY}", "listed, but storage.mip has no residual")
+        return
+    pre = "storage.mip.residual."
+    if not isinstance(res, dict):
+        c.fail(pre.rstrip("."), f"expected an object, got {_show(res)}")
+    if store["mip"]["type"] != "half" or c.string(res, "type", pre) != "half":
+        c.fail(pre.rstrip("."), "a residual needs storage.mip.type and its own type 'half'")
+    if c.string(res, "file", pre) != RESIDUAL_FILE_KEY or RESIDUAL_FILE_KEY not in files:
+        c.fail(pre + "file", f"expected {RESIDUAL_FILE_KEY!r}, a key of files")
+    c.integer(res, "from_level", 0, min(1, n_levels - 1), pre)
+    c.integer(res, "bytes", 0, 1 << 62, pre)
+    if c.number(res, "scale", pre) != RESIDUAL_SCALE:
+        c.fail(pre + "scale", f"{res['scale']!r}, this fourtex reads residuals scaled by {RESIDUAL_SCALE:g}")
+    if m.get("format_version", 1) < 3:
+        c.fail("format_version", f"{m.get('format_version')!r}, but a residual file needs format 3 (a reader "
+                                 f"of format 2 would not add it)")
 
 
 def _validate_spline(c: _Check, m: dict, params, n_levels: int, nch: int) -> tuple:

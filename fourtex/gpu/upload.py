@@ -82,9 +82,13 @@ def check_layout(data) -> int:
 
 
 def _dtype(data, part: str) -> str:
-    """moderngl's texel type for a part: ``f2`` (half) where the bundle stores it as half, else ``f4``."""
-    store = (getattr(data, "manifest", None) or {}).get("storage") or {}
-    return "f2" if (store.get(part) or {}).get("type") == "half" else "f4"
+    """moderngl's texel type for a part: ``f2`` (half) where the bundle stores it as half, else ``f4``.
+
+    A split pyramid (half plus a residual file, docs/formats.md "Storage precision") is
+    ``f4``: its values, the float32 sums, are what the CPU filters read.
+    """
+    store = ((getattr(data, "manifest", None) or {}).get("storage") or {}).get(part) or {}
+    return "f2" if store.get("type") == "half" and "residual" not in store else "f4"
 
 
 def upload_pyramid(ctx, levels, *, filter=(_NEAREST_MIPMAP_NEAREST, _NEAREST), dtype: str = "f4"):

@@ -147,8 +147,12 @@ def test_page_rows_carry_what_the_json_rows_and_manifests_say(batch):
         if r["status"] == "failed":
             continue
         m = read_manifest(r["output"])
-        for name in ("mip.exr", "freqsets.exr"):
-            assert f'{m["integrity"][name]["size"]:,} (' in row
+        sizes = {n: rec["size"] for n, rec in m["integrity"].items()}
+        split = "mip_residual.exr" in sizes  # the 8-bit sRGB ones but the 1x1 (no level to refine)
+        assert split == (r["source"].endswith("b_rgb.png")), r["source"]
+        mip = sizes["mip.exr"] + sizes.get("mip_residual.exr", 0)
+        assert f'{mip:,} ({"half + residual, 16" if split else ""}' in row
+        assert f'{sizes["freqsets.exr"]:,} (' in row
         assert f'data-v="{float(m["memory"]["total_multiple"])!r}"' in row
         assert f'data-v="{float(r["timings"]["write"])!r}"' in row
 

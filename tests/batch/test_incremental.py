@@ -58,7 +58,10 @@ def test_damage_beats_skip_but_staleness_is_checked_first(built, rng):
 
 def test_identity_is_the_dataclasses_to_dict_plus_versions():
     ident = identity(normal_map=True)
-    assert ident["params"] == P.to_dict() and ident["tool"] == __version__ and ident["format_version"] == 2
+    # the newest format the storage can write: 3 (a split pyramid) for auto, 2 for float (issue 21)
+    assert ident["params"] == P.to_dict() and ident["tool"] == __version__ and ident["format_version"] == 3
+    floats = bundle_identity(P, colorspace="auto", normal_map=False, sbm=None, compression="auto", storage="float")
+    assert floats["format_version"] == 2 and "storage" not in floats
     assert ident["sbm"]["vectors"] == "auto" and ident["sbm"]["format_version"] == 2
     assert identity()["sbm"] is None
 

@@ -104,5 +104,7 @@ def test_threads_write_the_bundles_the_process_pool_writes(tmp_path, rng):
                         lambda t, force: plan_bundle(t, ident, force=force), jobs=2, executor=executor)
         assert res.counts["ok"] == 5, res.rows
         digests[executor] = _tree_digest(out)
-    assert len(digests["local"]) == 5 * 3
+    # three files each, plus the residual file of the four 8-bit (sRGB) ones; the 16-bit one has none
+    assert len(digests["local"]) == 5 * 3 + sum(k.endswith("mip_residual.exr") for k in digests["local"])
+    assert sum(k.endswith("mip_residual.exr") for k in digests["local"]) == 4
     assert digests["local"] == digests["processes"]

@@ -25,11 +25,12 @@ def test_storage_option_is_recorded_and_changes_the_identity(tmp_path, rng):
     assert run("preprocess", src, "-o", out, "-q").exit_code == 0
     m = json.loads((out / "a.ftex" / "manifest.json").read_text())
     assert m["storage"]["option"] == "auto" and m["identity"]["storage"] == "auto"
-    assert m["storage"]["mip"]["type"] == "float" and m["storage"]["mip"]["level0_significant_bits"] == 11
+    assert m["storage"]["mip"]["type"] == "half" and m["storage"]["mip"]["level0_significant_bits"] == 11
+    assert m["storage"]["mip"]["residual"]["file"] == "mip_residual" and m["format_version"] == 3
     r = run("preprocess", src, "-o", out, "--storage", "float", "--report", tmp_path / "r.json")
     assert r.exit_code == 0, r.output
     row = json.loads((tmp_path / "r.json").read_text())["textures"][0]
-    assert (row["status"], row["reason"]) == ("ok", "parameters changed: compression, storage")
+    assert (row["status"], row["reason"]) == ("ok", "parameters changed: compression, format_version, storage")
     m = json.loads((out / "a.ftex" / "manifest.json").read_text())
     # float storage writes what bundles before issue 21 wrote: no storage record, compression zip:1
     assert "storage" not in m and "storage" not in m["identity"] and m["identity"]["compression"] == "zip:1"

@@ -61,7 +61,7 @@ def _fsize_limit(nbytes):
 
 @pytest.mark.parametrize("extra", [[], ["-j", "2"]])
 def test_preprocess_on_a_full_disk_fails_cleanly(tmp_path, extra):
-    with tmpfs(tmp_path / "full", "600k") as full:
+    with tmpfs(tmp_path / "full", "300k") as full:
         r = run(["preprocess", BRICK, "-o", full, *extra])
         assert r.returncode == 1, r.stderr
         assert "brick.png" in r.stderr and ("write failed" in r.stderr or "No space" in r.stderr), r.stderr

@@ -44,8 +44,8 @@ def sbm(tmp_path, rng):
 
 def test_manifest_records_every_file_independently_hashed(bundle):
     m = json.loads((bundle / "manifest.json").read_text())
-    assert m["format_version"] == 2
-    assert sorted(m["integrity"]) == sorted(m["files"].values()) == ["freqsets.exr", "mip.exr"]
+    assert m["format_version"] == 3  # an sRGB source's split pyramid (docs/formats.md, "Storage precision")
+    assert sorted(m["integrity"]) == sorted(m["files"].values()) == ["freqsets.exr", "mip.exr", "mip_residual.exr"]
     for name, rec in m["integrity"].items():
         data = (bundle / name).read_bytes()
         assert rec == {"size": len(data), "sha256": hashlib.sha256(data).hexdigest()}
@@ -54,6 +54,8 @@ def test_manifest_records_every_file_independently_hashed(bundle):
 
 @pytest.mark.parametrize("damage, problem", [
     ("delete", "mip.exr: missing"),
+    ("delete residual", "mip_residual.exr: missing"),
+    ("flip residual", "mip_residual.exr: content differs from its recorded SHA-256"),
     ("truncate", "mip.exr: {n} bytes, the manifest records {size}"),
     ("junk", "freqsets.exr: content differs from its recorded SHA-256"),
     ("flip", "mip.exr: content differs from its recorded SHA-256"),
@@ -68,10 +70,13 @@ def test_each_damage_is_named(bundle, damage, problem):
     elif damage == "junk":
         p = bundle / "freqsets.exr"
         p.write_bytes(b"\0" * p.stat().st_size)
-    elif damage == "flip":
-        raw = bytearray((bundle / "mip.exr").read_bytes())
+    elif damage == "delete residual":
+        (bundle / "mip_residual.exr").unlink()
+    elif damage.startswith("flip"):
+        p = bundle / ("mip_residual.exr" if damage.endswith("residual") else "mip.exr")
+        raw = bytearray(p.read_bytes())
         raw[len(raw) // 2] ^= 1
-        (bundle / "mip.exr").write_bytes(bytes(raw))
+        p.write_bytes(bytes(raw))
     else:
         (bundle / "manifest.json").write_text("{ not json")
     check = verify_bundle(bundle)
@@ -79,7 +84,18 @@ def test_each_damage_is_named(bundle, damage, problem):
     assert check.problems[0].startswith(problem.format(n=100, size=size)), check.problems
 
 
-def test_a_version_1_bundle_is_unverified_not_damaged(bundle):
+@pytest.fixture
+def float_bundle(tmp_path, rng):
+    """A bundle of ``--storage float``: the files a format-1 writer wrote (no residual file)."""
+    write_image(tmp_path / "f.png", rng.random((20, 24, 3)))
+    row = preprocess_job(Task(str(tmp_path / "f.png"), str(tmp_path / "f.ftex")), PreprocessParams(),
+                         storage="float")
+    assert row["status"] == "ok", row["error"]
+    return tmp_path / "f.ftex"
+
+
+def test_a_version_1_bundle_is_unverified_not_damaged(float_bundle):
+    bundle = float_bundle
     m = json.loads((bundle / "manifest.json").read_text())
     del m["integrity"], m[DIGEST_KEY]  # what a format-1 writer wrote: neither
     m["format_version"] = 1

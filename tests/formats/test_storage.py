@@ -16,7 +16,22 @@ from fourtex import load_bundle
 from fourtex.analysis.reconstruct import reconstruct
 from fourtex.core.errors import FourtexError
 from fourtex.formats.bundle import projected_bytes, write_bundle
-from fourtex.formats.storage import FLOAT, HALF, PartStorage, choose_storage, round_significant, stored
+from fourtex.formats.integrity import DIGEST_KEY, record_files, seal_manifest
+from fourtex.formats.storage import (
+    FLOAT,
+    HALF,
+    RESIDUAL_SCALE,
+    SRGB_LEVEL_STEP,
+    PartStorage,
+    Storage,
+    choose_storage,
+    half_values,
+    join_half,
+    round_significant,
+    split_half,
+    stored,
+)
+from fourtex.formats.validate import FormatError
 from fourtex.io.colour import linear_to_srgb, srgb_to_linear
 from fourtex.io.images import read_image
 from fourtex.preprocess.pipeline import preprocess_image
@@ -87,7 +102,8 @@ def test_float_storage_is_exact_to_float32(colorspace, tmp_path):
 
 
 def test_half_levels_miss_the_bound_for_srgb_photographs(tmp_path):
-    # why auto stores an sRGB source's levels as float32: half misses the bound near black
+    # why auto adds a residual file to an sRGB source's half pyramid: half alone (mip.exr as
+    # OpenImageIO reads it) misses the bound near black
     errors = [worst_code_error(p, tmp_path, colorspace="srgb", storage="half") for p in PHOTOS]
     assert max(errors) > 0.5, errors
 
@@ -151,8 +167,9 @@ def test_storage_choices():
     assert pick("half", side=8192) == (half_rec, float_rec)  # frequencies above 2048 are not halfs
     assert pick("auto", space="linear") == pick("auto", space="data") == (half_rec, half_rec)
     bits16 = {"type": "float", "significant_bits": 16}
-    assert pick("auto", space="srgb") == ({**bits16, "level0_significant_bits": 11}, bits16)
-    assert pick("auto", space="srgb", k0=False) == (bits16, bits16)
+    split = {"type": "half", "significant_bits": 16, "absolute_step": 2.0 ** -16}  # half plus a residual file
+    assert pick("auto", space="srgb") == ({**split, "level0_significant_bits": 11}, bits16)
+    assert pick("auto", space="srgb", k0=False) == (split, bits16)
     for space in ("srgb", "linear", "data"):  # the spline scheme's levels stay full float32 under auto
         s = choose_storage("auto", source_format="uint8", colorspace=space, width=256, height=128,
                            level0_is_source=False, spline=True)
@@ -191,9 +208,12 @@ def test_bundles_store_what_the_manifest_says_and_read_back_exactly(space, stora
     b = load_bundle(out)
     mip_half = store.mip.pixel_type == "half"
     for level, (got, want) in enumerate(zip(b.levels, res.levels, strict=True)):
-        expect = want.astype(np.float16) if mip_half else round_significant(
-            want, store.mip.level0_bits if level == 0 else store.mip.bits)
-        assert np.array_equal(got, expect.astype(np.float64)), level
+        if store.mip.split and level > 0:  # the coarser of 16 bits and 2^-16, independently
+            expect = np.where(np.abs(want) < 0.5, np.rint(want * 65536) / 65536, round_significant(want, 16))
+        else:
+            expect = want.astype(np.float16) if mip_half else round_significant(
+                want, store.mip.level0_bits if level == 0 else store.mip.bits)
+        assert np.array_equal(got, expect.astype(np.float32).astype(np.float64)), level
     assert np.array_equal(b.sets.kx, res.sets.kx) and np.array_equal(b.sets.ky, res.sets.ky)
     if store.freqsets.pixel_type == "half":
         want = res.sets.coef.real.astype(np.float16)
@@ -201,24 +221,156 @@ def test_bundles_store_what_the_manifest_says_and_read_back_exactly(space, stora
         want = round_significant(res.sets.coef.real, store.freqsets.bits)
     assert np.array_equal(b.sets.coef.real, want.astype(np.float64))
     types = {"half": oiio.HALF, "float": oiio.FLOAT}
-    for name, part in (("mip.exr", store.mip), ("freqsets.exr", store.freqsets)):
+    names = [("mip.exr", store.mip.pixel_type), ("freqsets.exr", store.freqsets.pixel_type)]
+    assert (out / "mip_residual.exr").exists() == store.mip.split == ((space, storage) == ("srgb", "auto"))
+    if store.mip.split:
+        names.append(("mip_residual.exr", "half"))
+    for name, kind in names:
         inp = oiio.ImageInput.open(str(out / name))
-        assert inp.spec().format.basetype == types[part.pixel_type], name
+        assert inp.spec().format.basetype == types[kind], name
         inp.close()
-    # auto: the 16-bit-rounded sets in pxr24, every pyramid in zip:1; float storage in the tiles of
-    # every bundle before issue 21, half and rounded pyramids in 256-texel tiles
+    # auto: the 16-bit-rounded sets in pxr24, a half pyramid in PIZ (its residual in zip:1), a float32
+    # one in zip:1; float storage in the tiles of every bundle before issue 21, the others in 256-texel tiles
     assert _compression(out / "freqsets.exr") == ("pxr24" if (space, storage) == ("srgb", "auto") else "zip")
-    assert _compression(out / "mip.exr") == "zip"
+    assert _compression(out / "mip.exr") == ("piz" if mip_half else "zip")
+    if store.mip.split:
+        assert _compression(out / "mip_residual.exr") == "zip"
     inp = oiio.ImageInput.open(str(out / "mip.exr"))
     assert (inp.spec().tile_width, inp.spec().tile_height) == ((64, 64) if store.mip.full_float else (256, 256))
     inp.close()
     if storage == "float":
-        assert "storage" not in m  # exactly the manifest of a bundle before issue 21
+        assert "storage" not in m and m["format_version"] == 2  # exactly the manifest of a bundle before issue 21
     else:
         rec = json.loads((out / "manifest.json").read_text())["storage"]
         assert rec["option"] == storage
         assert rec["mip"]["bytes"] == sum(lv.size for lv in res.levels) * store.mip.itemsize
         assert rec["mip"]["type"] == store.mip.pixel_type and rec["freqsets"]["type"] == store.freqsets.pixel_type
+        assert m["format_version"] == (3 if store.mip.split else 2)
+        if store.mip.split:
+            assert rec["mip"]["residual"] == {"file": "mip_residual", "type": "half", "from_level": 1,
+                                              "scale": RESIDUAL_SCALE,
+                                              "bytes": 2 * sum(lv.size for lv in res.levels[1:])}
+
+
+def _split_model(x: float, step: float) -> float:
+    """Independent: ``x`` rounded to the coarser of 16 significant bits and a multiple of ``step``."""
+    if step and abs(x) < step * 2 ** 15:
+        return round(x / step) * step  # Python's round: ties to even
+    return _rounded(x, 16)
+
+
+@settings(max_examples=400, deadline=None)
+@given(x=st.floats(min_value=-60000.0, max_value=60000.0, allow_nan=False, allow_subnormal=False)
+       | st.floats(min_value=-1.0, max_value=1.0, allow_subnormal=False))
+def test_a_split_value_reads_back_as_its_rounding(x):
+    # mip.exr's half plus the residual file's half, scaled and added in float32, give exactly the
+    # value rounded to the coarser of 16 bits and 2^-16; both are exact halfs
+    part = PartStorage("half", 16, 11, SRGB_LEVEL_STEP)
+    high, low = split_half(np.array([x]), part, "x.exr")
+    want = _split_model(x, SRGB_LEVEL_STEP)
+    assert float(join_half(high, low)[0]) == want
+    assert float(high[0]) == float(np.float16(want))
+    assert float(np.float16(low[0])) == float(low[0]) == (want - float(high[0])) * RESIDUAL_SCALE
+    high0, low0 = split_half(np.array([x]), part, "x.exr", level0=True)  # level 0, the source: half alone
+    assert low0 is None and float(high0[0]) == float(np.float16(x))
+
+
+def test_rounding_with_a_step_across_blocks_of_mixed_magnitudes(rng):
+    # blocks all below, all above and mixed around the step's threshold, signed zeros and
+    # negative values among them: half's grid bit for bit, and the split levels' rule
+    from fourtex.formats.storage import ROUND_BLOCK
+
+    n = 3 * ROUND_BLOCK + 11
+    x = rng.standard_normal(n) * 2.0 ** rng.uniform(-30, 15, n)
+    x[:ROUND_BLOCK] = rng.uniform(-2.0 ** -15, 2.0 ** -15, ROUND_BLOCK)  # a block of subnormal halfs
+    x[ROUND_BLOCK:2 * ROUND_BLOCK] = rng.uniform(1.0, 60000.0, ROUND_BLOCK)  # a block above both thresholds
+    x[5], x[ROUND_BLOCK + 7], x[-3] = -0.0, 0.0, -1e-12
+    x = np.clip(x, -65504, 65504)
+    got = half_values(x, "x.exr").astype(np.float16)
+    assert np.array_equal(got.view(np.uint16), x.astype(np.float16).view(np.uint16))
+    want = np.where(np.abs(x) < 0.5, np.rint(x * 65536) / 65536, round_significant(x, 16))
+    got16 = round_significant(x, 16, SRGB_LEVEL_STEP)
+    assert np.array_equal(got16.view(np.uint32), want.astype(np.float32).view(np.uint32))
+
+
+def test_a_split_part_needs_a_step():
+    with pytest.raises(ValueError, match="needs a step"):
+        PartStorage("half", 16, 11)
+
+
+@settings(max_examples=500, deadline=None)
+@given(x=st.floats(min_value=-65504.0, max_value=65504.0, allow_nan=False)
+       | st.floats(min_value=-2.0 ** -13, max_value=2.0 ** -13)
+       | st.sampled_from([0.0, -0.0, 2.0 ** -25, -(2.0 ** -25), 3 * 2.0 ** -25, 2.0 ** -14 - 2.0 ** -26,
+                          65504.0, 1 + 2.0 ** -11, 1 + 3 * 2.0 ** -11]))
+def test_half_values_are_numpys_float16_bit_for_bit(x):
+    # half's grid (11 bits, multiples of 2^-24 below 2^-14): ties to even, signed zeros, subnormals
+    got = half_values(np.array([x]), "x.exr")
+    assert got.dtype == np.float32
+    assert got.astype(np.float16).view(np.uint16)[0] == np.array([x]).astype(np.float16).view(np.uint16)[0]
+    assert float(got[0]) == float(np.float16(x))  # the float32 holds the half exactly
+
+
+def _split_bundle(tmp_path, rng):
+    res = preprocess_image(rng.random((24, 40, 3)), frequencies=6)
+    store = choose_storage("auto", source_format="uint8", colorspace="srgb", width=40, height=24,
+                           level0_is_source=True)
+    write_bundle(res, tmp_path / "s.ftex", source={"path": "x"}, storage=store)
+    return tmp_path / "s.ftex", res
+
+
+def _reseal(bundle: Path, m: dict) -> None:
+    m.pop(DIGEST_KEY, None)
+    m["integrity"] = record_files(bundle, sorted(set(m["files"].values())))
+    (bundle / "manifest.json").write_text(json.dumps(seal_manifest(m)))
+
+
+@pytest.mark.parametrize("edit, key", [
+    (lambda m: m["storage"]["mip"].pop("residual"), "files.mip_residual"),
+    (lambda m: m["files"].pop("mip_residual"), "storage.mip.residual.file"),
+    (lambda m: m.__setitem__("format_version", 2), "format_version"),
+    (lambda m: m["storage"]["mip"]["residual"].__setitem__("scale", 1024.0), "storage.mip.residual.scale"),
+    (lambda m: m["storage"]["mip"]["residual"].__setitem__("from_level", 2), "storage.mip.residual.from_level"),
+    (lambda m: m["storage"]["mip"].__setitem__("type", "float"), "storage.mip.residual"),
+])
+def test_an_inconsistent_residual_record_is_refused_naming_the_key(edit, key, tmp_path, rng):
+    bundle, _ = _split_bundle(tmp_path, rng)
+    m = json.loads((bundle / "manifest.json").read_text())
+    edit(m)
+    _reseal(bundle, m)
+    with pytest.raises(FormatError) as e:
+        load_bundle(bundle)
+    assert e.value.key == key, str(e.value)
+
+
+def test_a_residual_file_of_other_levels_is_refused_naming_it(tmp_path, rng):
+    bundle, _ = _split_bundle(tmp_path, rng)
+    (bundle / "mip_residual.exr").write_bytes((bundle / "mip.exr").read_bytes())  # one level too many
+    _reseal(bundle, json.loads((bundle / "manifest.json").read_text()))
+    with pytest.raises(FormatError, match=r"mip_residual\.exr: 6 MIP levels, the manifest lists 5"):
+        load_bundle(bundle)
+
+
+def test_a_format_2_bundle_of_rounded_float32_levels_still_loads(tmp_path, rng):
+    # auto storage before the split pyramid: float32 rounded to 16 bits (level 0: 11), format 2
+    res = preprocess_image(rng.random((24, 40, 3)), frequencies=6)
+    old = Storage("auto", PartStorage("float", 16, 11), PartStorage("float", 16, 16))
+    m = write_bundle(res, tmp_path / "o.ftex", source={"path": "x"}, storage=old)
+    assert m["format_version"] == 2 and "mip_residual" not in m["files"]
+    b = load_bundle(tmp_path / "o.ftex")
+    for level, (got, want) in enumerate(zip(b.levels, res.levels, strict=True)):
+        assert np.array_equal(got, round_significant(want, 11 if level == 0 else 16).astype(np.float64))
+
+
+def test_a_grey_image_stored_as_rgb_is_zip_compressed(tmp_path, rng):
+    # zip finds equal channels as repeats, PIZ does not; any other image gets PIZ
+    grey = np.repeat(rng.random((32, 48, 1)), 3, axis=2)
+    for name, image, codec in (("grey", grey, "zip"), ("colour", rng.random((32, 48, 3)), "piz")):
+        res = preprocess_image(image, frequencies=4)
+        store = choose_storage("auto", source_format="uint8", colorspace="srgb", width=48, height=32,
+                               level0_is_source=True)
+        write_bundle(res, tmp_path / f"{name}.ftex", source={"path": "x"}, storage=store)
+        assert _compression(tmp_path / f"{name}.ftex" / "mip.exr") == codec, name
 
 
 def test_projected_bytes_are_the_parts_bytes(tmp_path, rng):
@@ -237,7 +389,8 @@ def test_compression_and_tiles_per_part():
     rounded = PartStorage("float", 16, 11)
     assert rounded.compression("auto") == "pxr24"  # the sets (a scanline file)
     assert rounded.compression("auto", tiled=True) == "zip:1"  # a pyramid
-    assert HALF.compression("auto") == HALF.compression("auto", tiled=True) == "zip:1"
+    assert HALF.compression("auto") == HALF.compression("auto", tiled=True, grey=True) == "zip:1"
+    assert HALF.compression("auto", tiled=True) == "piz"
     assert FLOAT.compression("auto", tiled=True) == FLOAT.compression("auto") == "zip:1"
     assert PartStorage("float", 17, 17).compression("auto") == "zip:1"  # pxr24 would drop bits
     assert rounded.compression("piz", tiled=True) == "piz"  # an explicit choice is kept

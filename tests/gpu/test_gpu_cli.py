@@ -38,9 +38,10 @@ def _bundle(tmp_path, **params):
 def test_upload_refuses_a_layout_version_the_shader_does_not_know(tmp_path):
     b = _bundle(tmp_path)
     assert check_layout(b) == layout_version() == LAYOUT_VERSION
-    assert b.manifest["format_version"] == BUNDLE_FORMAT_VERSION
-    b.manifest["format_version"] = 1   # format 1 lacks integrity records, same layout
-    assert check_layout(b) == layout_version()
+    assert b.manifest["format_version"] == 2  # float32 throughout: no residual file, format 2
+    for known in (1, 2, 3):  # 1 lacks integrity records, 3 adds the residual file: the same layout
+        b.manifest["format_version"] = known
+        assert check_layout(b) == layout_version()
     for unknown in (BUNDLE_FORMAT_VERSION + 1, 0, "2", None):
         b.manifest["format_version"] = unknown
         with pytest.raises(FourtexError, match="layout version") as e:

@@ -1,5 +1,5 @@
 """The GPU upload of half-float and float32 bundles (issue 21): every texel on the GPU is the texel the bundle
-stores."""
+stores (a split pyramid's: the float32 sum of its two files, what the CPU filters read)."""
 
 import numpy as np
 import pytest
@@ -23,7 +23,8 @@ def test_uploaded_textures_hold_the_stored_values(storage, space, tmp_path, rng)
     bundle = load_bundle(tmp_path / "b.ftex")
     glb = upload_bundle(gl_context(), bundle)
     try:
-        mip_type = np.float16 if store.mip.pixel_type == "half" else np.float32
+        mip_type = np.float16 if store.mip.pixel_type == "half" and not store.mip.split else np.float32
+        assert store.mip.split == ((storage, space) == ("auto", "srgb"))
         assert glb.harsh.dtype == ("f2" if mip_type is np.float16 else "f4")
         for level, want in enumerate(bundle.levels):
             got = np.frombuffer(glb.harsh.read(level=level), mip_type).reshape(want.shape)
