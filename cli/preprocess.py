@@ -64,8 +64,8 @@ from fourtex.core.params import DEFAULTS, MAX_ANGLES, SIGMA_RANGE, PreprocessPar
                                       "zip: smallest of the lossless ones).")
 @click.option("--storage", type=click.Choice(BUNDLE_STORAGES), default=DEFAULT_BUNDLE_STORAGE, show_default=True,
               help="Numbers as half-float or float32: auto keeps the bundle exact for its source (an 8-bit "
-                   "source's reconstruction rounds back to its codes) with the least precision; half "
-                   "everywhere; float as before.")
+                   "source's reconstruction rounds back to its codes) with the least precision (an sRGB one: "
+                   "half mip.exr plus mip_residual.exr); half everywhere; float as before.")
 @click.option("--max-bundle-bytes", type=ByteSize(), default=None, metavar="BYTES",
               help="Refuse (error, nothing written) a texture whose bundle would exceed this size uncompressed "
                    "(e.g. 512M; --frequencies all on large textures). Bundles above 16x their source's float32 "
@@ -79,7 +79,8 @@ def preprocess(paths, out, dft, harshness, fourier_from_level, angles, frequenci
     """Pre-process textures (files or folders, searched recursively) into bundles.
 
     Each texture becomes OUT/<relative path>/<stem>.ftex/ with manifest.json,
-    mip.exr (harsh MIP pyramid, TextureSystem-ready) and freqsets.exr; the manifest
+    mip.exr (harsh MIP pyramid, TextureSystem-ready; with mip_residual.exr, its extra
+    bits, for 8-bit sRGB sources) and freqsets.exr; the manifest
     records every file's size and SHA-256. A texture whose bundle is up to date (same
     source, parameters and fourtex version, files intact) is skipped; a damaged one is
     rebuilt. Two inputs that map to one bundle are a usage error (see --keep-extension).

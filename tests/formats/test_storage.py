@@ -383,6 +383,12 @@ def test_projected_bytes_are_the_parts_bytes(tmp_path, rng):
         assert proj["mip"] == m["memory"]["mip_bytes"] * store.mip.itemsize // 4
         assert proj["sets"] == fs[0] * fs[1] * 4 * store.freqsets.itemsize
         assert proj["original"] == m["memory"]["original_bytes"]
+    split = choose_storage("auto", source_format="uint8", colorspace="srgb", width=24, height=40,
+                           level0_is_source=True)
+    m = write_bundle(res, tmp_path / "split.ftex", source={"path": "x"}, storage=split)
+    rec = m["storage"]["mip"]
+    assert projected_bytes(24, 40, 3, res.params, split)["mip"] == rec["bytes"] + rec["residual"]["bytes"]
+    assert rec["residual"]["bytes"] == 2 * sum(lv.size for lv in res.levels[1:])
 
 
 def test_compression_and_tiles_per_part():
