@@ -293,6 +293,23 @@ def single_texture(one: Path, work: Path, runs: int = 3) -> None:
           + ", write " + "/".join(f"{r['write']:.3f}" for r in rows))
 
 
+def ensure_bytecode() -> str:
+    """Compile fourtex's modules as ``pip install`` does, and say so.
+
+    An installed fourtex has its bytecode (pip compiles it), and an editable one writes it
+    on the first run -- unless ``PYTHONDONTWRITEBYTECODE`` is set, as on the machine these
+    figures come from: every run then compiles some 40 modules from source, 0.2-0.3 s of
+    start-up that no user pays (and that maketx, a binary, never does).
+    """
+    import compileall
+    import importlib.util
+
+    dirs = [Path(importlib.util.find_spec(name).origin).parent for name in ("fourtex", "fourtex.cli")]
+    ok = all(compileall.compile_dir(str(d), quiet=1) for d in dict.fromkeys(dirs))
+    env = " (PYTHONDONTWRITEBYTECODE is set here)" if os.environ.get("PYTHONDONTWRITEBYTECODE") else ""
+    return f"bytecode of {', '.join(map(str, dict.fromkeys(dirs)))} compiled{env}" if ok else "bytecode: compile failed"
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--runs", type=int, default=3)
@@ -308,6 +325,7 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     extra = shlex.split(args.preprocess_args)
     print(f"# {load()} (start)")
+    print(f"# {ensure_bytecode()}, as pip install leaves an installed fourtex")
     work = Path(tempfile.mkdtemp(prefix="fourtex-bench-"))
     try:
         src = work / "textures"
