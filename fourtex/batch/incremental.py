@@ -84,8 +84,9 @@ def bundle_identity(params: PreprocessParams, *, colorspace: str, normal_map: bo
     """What an existing bundle must record (``identity``) to be reused, besides the source hash.
 
     ``storage`` appears only when it is not ``float``, ``compression`` ``auto`` with
-    ``float`` storage is ``zip:1`` (what it writes), and ``format_version`` is the newest
-    format the storage can write (2 for ``float``, 3 otherwise: a split pyramid's): so a
+    ``float`` storage is ``zip:1`` (what it writes), and ``format_version`` is 2 for
+    ``float`` and 3 otherwise (the format of the split pyramid, which ``auto`` writes for
+    8-bit sRGB sources; ``auto`` and ``half`` bundles from before it are rebuilt): so a
     bundle written with ``--storage float`` records exactly what bundles before issue 21
     recorded, and those stay up to date for it.
     """

@@ -420,6 +420,8 @@ def _read_levels(path: Path, sizes: list, nch: int, wanted=None, residual: tuple
         res_path, first = residual
         with _open_exr(res_path) as inp:
             validate_mip_levels(_level_specs(inp), sizes[first:], nch, str(res_path))
+            if inp.spec().format != oiio.HALF:  # the scale applies to half values (uint16 would read normalised)
+                raise FormatError(f"pixel type {inp.spec().format}, a residual file is half", str(res_path))
             for level in wanted:
                 if level >= first:
                     low = _read_level(inp, level - first, sizes[level], nch, res_path)
@@ -430,7 +432,7 @@ def _read_levels(path: Path, sizes: list, nch: int, wanted=None, residual: tuple
         for level in wanted:
             lv = _read_level(inp, level, sizes[level], nch, path)
             if level in lows:
-                lv = lv + lows.pop(level)  # float32, as every reader adds them (storage.join_half)
+                lv = lv + lows[level]  # float32, as every reader adds them (storage.join_half)
             lv = lv.astype(np.float64)
             if not np.all(np.isfinite(lv)):
                 raise FormatError("non-finite texels", str(path), f"level {level}")

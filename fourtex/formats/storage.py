@@ -23,9 +23,10 @@ each is stored:
     most 0.037 code values, over all 256 codes: ``tests/formats/test_storage.py``); the
     other levels and the sets need 16 (at most 0.05; 13 would do, 0.15). So the pyramid
     is a *split* half part: ``mip.exr`` holds every level as half (what OpenImageIO and
-    the GPU read), and ``mip_residual.exr`` the rest of the 16-bit value of every level
-    above level 0, scaled by 2^11, also as half (:func:`split_half`; a reader adds the
-    two in float32, which gives the 16-bit values exactly).
+    the GPU read), and ``mip_residual.exr`` the rest of every level above level 0 (and of
+    level 0 too when it is band-limited, ``fourier_from_level = 0``), scaled by 2^11, also
+    as half (:func:`split_half`; a reader adds the two in float32, which gives exactly the
+    level rounded to the coarser of 16 significant bits and a multiple of 2^-16).
     Half in PIZ and a 5-bit residual in zip:1 take 40 % fewer bytes than the 16-bit
     float32 pyramid in zip:1 did, for the same write time
     (docs/choices.md, "Issue 21: an exact pyramid in two half files"). The sets are float32 rounded to 16 bits, which
@@ -356,7 +357,8 @@ def split_half(a: np.ndarray, part: PartStorage, path, *, level0: bool = False) 
     exact in float32, times :data:`RESIDUAL_SCALE`. ``low`` is an exact half: with the
     step 2^-16 it is a multiple of 2^-5 of at most 16 units below 0.5, and above it has at
     most 5 significant bits, its last at least 2^-4 of the value's leading one. So
-    :func:`join_half` gives ``value`` back exactly.
+    :func:`join_half` gives ``value`` back exactly (numerically: a negative zero, whose
+    residual is +0, reads back as +0).
 
     Raises
     ------
@@ -391,7 +393,8 @@ def _check_half(a: np.ndarray, path) -> None:
 
 def _rounded(a: np.ndarray, bits: int, path, step: float = 0.0) -> np.ndarray:
     out = round_significant(a, bits, step)
-    if not np.all(np.isfinite(out)):
+    # the input too: a NaN whose payload fills its significand carries into zero on the bit pattern
+    if not (np.all(np.isfinite(out)) and np.all(np.isfinite(a))):
         big = float(np.max(np.abs(np.asarray(a, np.float64))))
         raise FourtexError(f"values up to {big:.3g} overflow float32 storage (largest finite "
                            f"{float(np.finfo(np.float32).max):.3g})", str(path))

@@ -361,7 +361,11 @@ def _validate_residual(c: _Check, m: dict, store: dict, files: dict, n_levels: i
         c.fail(pre.rstrip("."), "a residual needs storage.mip.type and its own type 'half'")
     if c.string(res, "file", pre) != RESIDUAL_FILE_KEY or RESIDUAL_FILE_KEY not in files:
         c.fail(pre + "file", f"expected {RESIDUAL_FILE_KEY!r}, a key of files")
-    c.integer(res, "from_level", 0, min(1, n_levels - 1), pre)
+    first = c.integer(res, "from_level", 0, min(1, n_levels - 1), pre)
+    level0_bits = store["mip"].get("level0_significant_bits", store["mip"].get("significant_bits"))
+    if (first == 0) != (isinstance(level0_bits, int) and level0_bits > 11):
+        c.fail(pre + "from_level", f"{first}, but level 0 has {level0_bits!r} significant bits (a residual holds "
+                                   f"level 0 exactly when it has more than half's 11)")
     c.integer(res, "bytes", 0, 1 << 62, pre)
     if c.number(res, "scale", pre) != RESIDUAL_SCALE:
         c.fail(pre + "scale", f"{res['scale']!r}, this fourtex reads residuals scaled by {RESIDUAL_SCALE:g}")

@@ -332,6 +332,7 @@ def _reseal(bundle: Path, m: dict) -> None:
     (lambda m: m["storage"]["mip"]["residual"].__setitem__("scale", 1024.0), "storage.mip.residual.scale"),
     (lambda m: m["storage"]["mip"]["residual"].__setitem__("from_level", 2), "storage.mip.residual.from_level"),
     (lambda m: m["storage"]["mip"].__setitem__("type", "float"), "storage.mip.residual"),
+    (lambda m: m["storage"]["mip"]["residual"].__setitem__("from_level", 0), "storage.mip.residual.from_level"),
 ])
 def test_an_inconsistent_residual_record_is_refused_naming_the_key(edit, key, tmp_path, rng):
     bundle, _ = _split_bundle(tmp_path, rng)
@@ -349,6 +350,37 @@ def test_a_residual_file_of_other_levels_is_refused_naming_it(tmp_path, rng):
     _reseal(bundle, json.loads((bundle / "manifest.json").read_text()))
     with pytest.raises(FormatError, match=r"mip_residual\.exr: 6 MIP levels, the manifest lists 5"):
         load_bundle(bundle)
+
+
+def test_a_residual_file_of_another_pixel_type_is_refused(tmp_path, rng):
+    # the scale applies to half values: a uint16 file would read back normalised, silently wrong
+    bundle, res = _split_bundle(tmp_path, rng)
+    inp = oiio.ImageInput.open(str(bundle / "mip_residual.exr"))
+    specs, data = [], []
+    level = 0
+    while inp.seek_subimage(0, level):
+        spec = inp.spec().copy()
+        spec.set_format(oiio.FLOAT)
+        specs.append(spec)
+        data.append(inp.read_image(0, level, 0, spec.nchannels, "float"))
+        level += 1
+    inp.close()
+    from fourtex.io.images import write_levels
+
+    write_levels(bundle / "mip_residual.exr", specs, data)  # the same values, as float32
+    _reseal(bundle, json.loads((bundle / "manifest.json").read_text()))
+    with pytest.raises(FormatError, match=r"mip_residual\.exr: pixel type float, a residual file is half"):
+        load_bundle(bundle)
+
+
+def test_read_mip_levels_of_a_split_bundle_in_any_order_and_repeated(tmp_path, rng):
+    from fourtex.formats.bundle import read_mip_levels
+
+    bundle, _ = _split_bundle(tmp_path, rng)
+    every = load_bundle(bundle).levels
+    _, got = read_mip_levels(bundle, lambda sizes: [2, 0, 2, 1, 1])
+    for level, lv in zip([2, 0, 2, 1, 1], got, strict=True):
+        assert np.array_equal(lv, every[level]), level
 
 
 def test_a_format_2_bundle_of_rounded_float32_levels_still_loads(tmp_path, rng):
