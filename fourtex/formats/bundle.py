@@ -251,7 +251,8 @@ def write_mip_exr(path, levels: list, *, compression: str = DEFAULT_COMPRESSION,
     """
     nch = levels[0].shape[2]
     alpha = nch in (2, 4) if alpha is None else bool(alpha)
-    codec = part.compression(compression, tiled=True, grey=_grey(levels[0], alpha))
+    grey = compression == "auto" and part.pixel_type == "half" and _grey(levels[0], alpha)  # the only use
+    codec = part.compression(compression, tiled=True, grey=grey)
     specs, data, residual = [], [], []
     for i, lv in enumerate(levels):
         specs.append(_mip_spec(lv.shape, part.pixel_type, part.mip_tile, alpha, codec))
