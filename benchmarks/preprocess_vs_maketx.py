@@ -62,6 +62,29 @@ def load() -> str:
     return f"load average {one:.2f} {five:.2f} {fifteen:.2f} on {os.cpu_count()} cores"
 
 
+#: The issue's quiet machine: maketx, two at a time, on the 32 textures (issue 21's figures).
+ISSUE_MAKETX_32 = 3.06
+#: What this run measured of the host, for the single texture's line.
+HOST: dict = {}
+
+
+def cpu_ticks() -> tuple[int, int] | None:
+    """(steal, total) jiffies of all CPUs since boot (Linux), or None."""
+    try:
+        fields = [int(x) for x in Path("/proc/stat").read_text().split("\n", 1)[0].split()[1:]]
+    except (OSError, ValueError):
+        return None
+    return (fields[7] if len(fields) > 7 else 0), sum(fields)
+
+
+def steal_since(start) -> str:
+    """The share of CPU time the hypervisor took from this guest since ``start`` (cpu_ticks())."""
+    now = cpu_ticks()
+    if start is None or now is None or now[1] == start[1]:
+        return "steal unknown"
+    return f"steal {100 * (now[0] - start[0]) / (now[1] - start[1]):.1f}% of CPU time"
+
+
 def children_cpu() -> float:
     r = resource.getrusage(resource.RUSAGE_CHILDREN)
     return r.ru_utime + r.ru_stime
@@ -166,6 +189,7 @@ def compare_batch(label: str, src, paths: list, work: Path, runs: int, target: f
     mf, mm = statistics.median(w for w, _ in ft), statistics.median(w for w, _ in mk)
     cf, cm = statistics.median(c for _, c in ft), statistics.median(c for _, c in mk)
     n = len(paths)
+    HOST.setdefault("maketx", (n, mm))  # the first (large) batch: the host's speed in this run
     print(f"{label}: median wall time: fourtex preprocess --jobs 2 {mf:.2f} s ({n / mf:.1f} tex/s), "
           f"maketx x2 {mm:.2f} s ({n / mm:.1f} tex/s); ratio fourtex/maketx = {mf / mm:.2f} (target <= {target}); "
           f"CPU {cf:.2f} s vs {cm:.2f} s ({cf / cm:.2f})")
@@ -291,6 +315,13 @@ def single_texture(one: Path, work: Path, runs: int = 3) -> None:
           + f", other {wall - startup - sum(tm.values()):.3f} s (targets: sets <= 0.05 s, write <= 0.08 s); "
           + "sets " + "/".join(f"{r['sets']:.3f}" for r in rows)
           + ", write " + "/".join(f"{r['write']:.3f}" for r in rows))
+    n, mm = HOST.get("maketx", (0, 0.0))
+    if n == 32 and mm:
+        # The targets are seconds on the issue's machine; this host's speed moves by 2x within an hour.
+        scale = ISSUE_MAKETX_32 / mm
+        print(f"host speed: maketx x2 took {mm:.2f} s on the 32 textures in this run against {ISSUE_MAKETX_32} s on "
+              f"the issue's quiet machine ({1 / scale:.2f}x slower); at that speed the stages would be sets "
+              f"{tm['sets'] * scale:.3f} s, write {tm['write'] * scale:.3f} s (an estimate, not the target's figure)")
 
 
 def ensure_bytecode() -> str:
@@ -325,6 +356,7 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     extra = shlex.split(args.preprocess_args)
     print(f"# {load()} (start)")
+    ticks = cpu_ticks()
     print(f"# {ensure_bytecode()}, as pip install leaves an installed fourtex")
     work = Path(tempfile.mkdtemp(prefix="fourtex-bench-"))
     try:
@@ -378,7 +410,7 @@ def main(argv=None) -> int:
                   f"(target < 3 GiB), wall {time.perf_counter() - t0:.1f} s")
     finally:
         shutil.rmtree(work, ignore_errors=True)
-    print(f"# {load()} (end)")
+    print(f"# {load()} (end); {steal_since(ticks)} during the run")
     return 0
 
 

@@ -39,6 +39,7 @@ from distributed.comm.addressing import parse_address, parse_host_port
 from distributed.comm.registry import get_backend
 
 from fourtex import __version__
+from fourtex.batch.allocator import tune_allocator
 from fourtex.batch.executors import ExecutorUnavailable
 
 #: Seconds to wait for the scheduler to answer, unless ``--connect-timeout`` says otherwise (a
@@ -65,7 +66,8 @@ def _worker_threads(threads: dict | None = None) -> int:
 
 
 def run_on_worker(job, task, threads: dict | None = None):
-    """What one Dask task runs: ``job(task, threads)`` on the worker."""
+    """What one Dask task runs: ``job(task, threads)`` on the worker (its allocator tuned first, once)."""
+    tune_allocator()
     return job(task, _worker_threads(threads))
 
 

@@ -27,6 +27,7 @@ from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from fourtex.batch.allocator import tune_allocator
 from fourtex.batch.cleanup import remove_temporaries
 from fourtex.batch.discover import Task
 from fourtex.batch.executors import EXECUTORS
@@ -166,6 +167,7 @@ def run_batch(command: str, tasks: list[Task], job, plan, *, force: bool = False
     """
     t0 = time.perf_counter()
     started = time.time()
+    tune_allocator()  # before any thread: the jobs' threads share one arena (fourtex.batch.allocator)
     fields = JOB_FIELDS.get(getattr(job, "name", None), ())
     outputs = [t.output for t in tasks]
     cleaned = [str(p) for p in remove_temporaries(outputs, older_than=started)]

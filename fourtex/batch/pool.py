@@ -22,6 +22,7 @@ import traceback
 from collections import deque
 from multiprocessing.connection import wait
 
+from fourtex.batch.allocator import tune_allocator
 from fourtex.batch.lifecycle import die_with_parent
 from fourtex.core.errors import FourtexError
 
@@ -33,6 +34,7 @@ def _worker_main(conn, parent_pid: int, threads: int) -> None:
     """A worker's loop: receive ``(index, job, item)``, send ``("done", index, row)``."""
     die_with_parent(parent_pid)
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    tune_allocator()
     while True:
         try:
             msg = conn.recv()

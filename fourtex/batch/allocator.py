@@ -1,0 +1,58 @@
+"""The C allocator of a process that runs batch jobs: freed texture memory is kept for the next texture.
+
+A pre-processing job allocates and frees arrays of a whole texture's size, stage after
+stage (a 1024x1024 RGB level in float64 is 25 MB). With glibc's defaults each such
+array comes from a fresh ``mmap`` and goes back to the kernel when freed, so the next
+stage faults every page in again, zero-filled; and each job thread gets its own arena,
+whose freed memory is trimmed early. On this project's 2-core benchmark host that was
+90,000 page faults and 0.5-1.0 s of system time for a batch of eight 1024x1024
+textures, against 26,000-33,000 faults and 0.15-0.25 s with the settings below (wall
+1.7-2.3 s -> 1.5 s; docs/choices.md, "Issue 21: the allocator of a batch").
+
+:func:`tune_allocator` sets them for the process it runs in, once: arrays up to 32 MB
+(glibc's largest mmap threshold) come from the heap, up to 256 MB of freed memory stays
+mapped for reuse, the heap grows 64 MB at a time, and all threads share one arena (the
+jobs' large blocks are reused across threads; the GIL already serialises most small
+allocations). It changes no result, only where memory comes from. Called by the batch
+engine in the process that runs jobs in threads, by every process-pool worker and on a
+Dask worker before its first fourtex job; never on import (a program that imports fourtex
+keeps its allocator as it was). A C library other than glibc's is left as it is.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import sys
+import threading
+
+#: ``mallopt`` parameters (glibc's malloc.h) and the values set.
+M_TRIM_THRESHOLD, M_TOP_PAD, M_MMAP_THRESHOLD, M_ARENA_MAX = -1, -2, -3, -8
+SETTINGS = ((M_MMAP_THRESHOLD, 32 << 20), (M_TRIM_THRESHOLD, 256 << 20), (M_TOP_PAD, 64 << 20), (M_ARENA_MAX, 1))
+
+_LOCK = threading.Lock()
+_STATE = {"tuned": None}
+
+
+def tune_allocator() -> bool:
+    """Set :data:`SETTINGS` with glibc's ``mallopt`` (once per process); True when they are in force.
+
+    False, and nothing changed, where the C library is not glibc (macOS, Windows, musl)
+    or refuses a setting.
+    """
+    with _LOCK:
+        if _STATE["tuned"] is None:
+            _STATE["tuned"] = _tune()
+        return _STATE["tuned"]
+
+
+def _tune() -> bool:
+    if not sys.platform.startswith("linux"):
+        return False
+    try:
+        libc = ctypes.CDLL(None)
+        mallopt = libc.mallopt
+        libc.gnu_get_libc_version  # noqa: B018 - glibc's own symbol: musl has mallopt but not these settings
+    except (OSError, AttributeError):
+        return False
+    mallopt.argtypes, mallopt.restype = (ctypes.c_int, ctypes.c_int), ctypes.c_int
+    return all(mallopt(param, value) == 1 for param, value in SETTINGS)
