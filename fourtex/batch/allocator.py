@@ -5,9 +5,10 @@ stage (a 1024x1024 RGB level in float64 is 25 MB). With glibc's defaults each su
 array comes from a fresh ``mmap`` and goes back to the kernel when freed, so the next
 stage faults every page in again, zero-filled; and each job thread gets its own arena,
 whose freed memory is trimmed early. On this project's 2-core benchmark host that was
-90,000 page faults and 0.5-1.0 s of system time for a batch of eight 1024x1024
-textures, against 26,000-33,000 faults and 0.15-0.25 s with the settings below (wall
-1.7-2.3 s -> 1.5 s; docs/choices.md, "Issue 21: the allocator of a batch").
+90,000-105,000 page faults and 0.4-1.1 s of system time for a batch of eight 1024x1024
+textures, against 29,000-36,000 faults and 0.2 s with the settings below (wall 2.3-2.8 s
+-> 1.9-2.2 s, alternating; docs/choices.md, "Issue 21: the allocator of a batch, and the
+write on two threads").
 
 :func:`tune_allocator` sets them for the process it runs in, once: arrays up to 32 MB
 (glibc's largest mmap threshold) come from the heap, up to 256 MB of freed memory stays

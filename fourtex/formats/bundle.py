@@ -19,6 +19,7 @@ half-written bundle; each EXR file's chunk table is checked against the file bef
 from __future__ import annotations
 
 import json
+from concurrent.futures import Executor, Future, ThreadPoolExecutor
 from contextlib import contextmanager
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -230,7 +231,7 @@ DEFAULT_COMPRESSION = DEFAULT_BUNDLE_COMPRESSION
 
 
 def write_mip_exr(path, levels: list, *, compression: str = DEFAULT_COMPRESSION, part: PartStorage = FLOAT,
-                  alpha: bool | None = None, residual_path=None) -> None:
+                  alpha: bool | None = None, residual_path=None, side: Executor | None = None) -> None:
     """Write levels as one tiled, MIP-mapped EXR (TextureSystem-ready), its chunk table checked.
 
     ``part`` says the pixel type and precision (float32 by default); ``compression``
@@ -241,7 +242,9 @@ def write_mip_exr(path, levels: list, *, compression: str = DEFAULT_COMPRESSION,
     level; ``--compression auto`` gives it :data:`RESIDUAL_COMPRESSION`).
 
     ``alpha``: the last channel is alpha (default: when there are 2 or 4 channels, the
-    convention of arrays without a recorded alpha).
+    convention of arrays without a recorded alpha). ``side``: an executor that writes the
+    residual file while this thread writes ``mip.exr`` (OpenEXR compresses in code that
+    releases the GIL); both are finished, or the first failure raised, on return.
 
     Raises
     ------
@@ -253,25 +256,65 @@ def write_mip_exr(path, levels: list, *, compression: str = DEFAULT_COMPRESSION,
     alpha = nch in (2, 4) if alpha is None else bool(alpha)
     grey = compression == "auto" and part.pixel_type == "half" and _grey(levels[0], alpha)  # the only use
     codec = part.compression(compression, tiled=True, grey=grey)
-    specs, data, residual = [], [], []
-    for i, lv in enumerate(levels):
-        specs.append(_mip_spec(lv.shape, part.pixel_type, part.mip_tile, alpha, codec))
-        if part.split:
-            high, low = split_half(lv, part, path, level0=i == 0)
-            data.append(high)
-            if low is not None:
-                residual.append(low)
-        else:
-            data.append(stored(lv, part, path, level0=i == 0))
-    write_levels(path, specs, data)
-    check_exr_chunks(path)
-    if residual:
+    run: Executor = side or _NOW
+    specs = [_mip_spec(lv.shape, part.pixel_type, part.mip_tile, alpha, codec) for lv in levels]
+    # Level 0 (three quarters of the texels) is rounded here, the other levels on the side thread
+    # meanwhile: they are ready when mip.exr reaches them, and the residual file follows there.
+    rest = run.submit(_stored_levels, levels[1:], part, path, 1)
+    first = _stored_levels(levels[:1], part, path, 0)
+
+    def write_residual():
+        lows = [low for _, low in first + rest.result() if low is not None]
+        if not lows:
+            return
         if residual_path is None:
             raise ValueError("a split pyramid needs residual_path")
-        codec = RESIDUAL_COMPRESSION if compression == "auto" else compression
-        write_levels(residual_path, [_mip_spec(r.shape, "half", part.mip_tile, alpha, codec) for r in residual],
-                     residual)
-        check_exr_chunks(residual_path)
+        res_codec = RESIDUAL_COMPRESSION if compression == "auto" else compression
+        _write_checked(residual_path, [_mip_spec(r.shape, "half", part.mip_tile, alpha, res_codec) for r in lows],
+                       lows)
+
+    pending = run.submit(write_residual) if part.split else None
+
+    def stored_values():
+        yield first[0][0]
+        for high, _ in rest.result():
+            yield high
+
+    try:
+        _write_checked(path, specs, stored_values())
+    except BaseException:
+        if pending is not None:
+            pending.exception()  # wait for it: the caller discards the folder (its failure is the second)
+        raise
+    if pending is not None:
+        pending.result()  # the residual's own failure
+
+
+def _stored_levels(levels: list, part: PartStorage, path, first: int) -> list:
+    """``(values, residual or None)`` of each level, numbered from ``first`` (:func:`split_half` or :func:`stored`)."""
+    if part.split:
+        return [split_half(lv, part, path, level0=i == 0) for i, lv in enumerate(levels, first)]
+    return [(stored(lv, part, path, level0=i == 0), None) for i, lv in enumerate(levels, first)]
+
+
+def _write_checked(path, specs: list, levels) -> None:
+    write_levels(path, specs, levels)
+    check_exr_chunks(path)
+
+
+class _Now(Executor):
+    """An executor that runs a call at once, in this thread (``write_mip_exr`` without a side thread)."""
+
+    def submit(self, fn, /, *args, **kwargs) -> Future:
+        future: Future = Future()
+        try:
+            future.set_result(fn(*args, **kwargs))
+        except BaseException as e:  # noqa: BLE001 - handed to the caller by result(), as an executor does
+            future.set_exception(e)
+        return future
+
+
+_NOW = _Now()
 
 
 def _grey(level0: np.ndarray, alpha: bool) -> bool:
@@ -308,6 +351,14 @@ def write_plain_exr(path, image: np.ndarray, channel_names=("R", "G", "B", "A"),
     spec.attribute("DateTime", "")
     write_levels(path, [spec], [stored(image, part, path)])
     check_exr_chunks(path)
+
+
+def _write_sets(result, path: Path, compression: str, part: PartStorage) -> None:
+    if getattr(result, "spline", None) is not None:  # packed sets (docs/formats.md, "Spline bundles")
+        gpu = to_spline_image(result.sets, dtype=np.float64)
+    else:
+        gpu = to_gpu_image(result.sets, dtype=np.float64)  # rounded once, to the stored type
+    write_plain_exr(path, gpu, compression=compression, part=part)
 
 
 def _alpha_last(result):
@@ -352,13 +403,15 @@ def write_bundle(result, bundle_dir, *, source: dict, extra_files: dict | None =
     if identity is not None:
         manifest["identity"] = identity  # what an incremental run compares
     with atomic_dir(bundle_dir) as tmp:
-        write_mip_exr(tmp / "mip.exr", result.levels, compression=compression, part=storage.mip,
-                      alpha=result.alpha_channel >= 0, residual_path=tmp / residual if residual else None)
-        if getattr(result, "spline", None) is not None:  # packed sets (docs/formats.md, "Spline bundles")
-            gpu = to_spline_image(result.sets, dtype=np.float64)
-        else:
-            gpu = to_gpu_image(result.sets, dtype=np.float64)  # rounded once, to the stored type
-        write_plain_exr(tmp / "freqsets.exr", gpu, compression=compression, part=storage.freqsets)
+        # The sets file, then the residual, on a second thread while this one writes mip.exr: a
+        # texture alone on two cores writes in about the time of mip.exr (docs/choices.md, "Issue
+        # 21: the allocator of a batch, and the write on two threads"); the same files, the same bytes.
+        with ThreadPoolExecutor(1, thread_name_prefix="fourtex-write") as side:
+            sets_written = side.submit(_write_sets, result, tmp / "freqsets.exr", compression, storage.freqsets)
+            write_mip_exr(tmp / "mip.exr", result.levels, compression=compression, part=storage.mip,
+                          alpha=result.alpha_channel >= 0, residual_path=tmp / residual if residual else None,
+                          side=side)  # on failure, leaving the block waits for the side thread first
+            sets_written.result()
         for name, writer in (extra_files or {}).items():
             writer(tmp / name)
             manifest["files"][Path(name).stem] = name

@@ -434,3 +434,59 @@ def test_compression_and_tiles_per_part():
     assert rounded.compression("piz", tiled=True) == "piz"  # an explicit choice is kept
     assert FLOAT.full_float and not rounded.full_float and not HALF.full_float
     assert (FLOAT.mip_tile, HALF.mip_tile, rounded.mip_tile) == (64, 256, 256)
+
+
+# The write on two threads (fourtex.formats.bundle.write_bundle): the sets file and the residual
+# are written on a side thread while mip.exr is; a failure of either leaves no bundle, keeps the
+# one before, and is the error raised -- mip.exr's when both fail.
+@pytest.mark.parametrize("failing", ["freqsets.exr", "mip_residual.exr", "mip.exr", "both"])
+def test_a_failed_write_on_either_thread_keeps_the_bundle_before(failing, tmp_path, rng, monkeypatch):
+    import fourtex.formats.bundle as bundle_module
+
+    res = preprocess_image(rng.random((24, 40, 3)), frequencies=6)
+    store = choose_storage("auto", source_format="uint8", colorspace="srgb", width=40, height=24,
+                           level0_is_source=True)
+    out = tmp_path / "s.ftex"
+    write_bundle(res, out, source={"path": "before"}, storage=store)
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
+    real = bundle_module.write_levels
+    names = {"mip.exr", "mip_residual.exr"} if failing == "both" else {failing}
+
+    def failing_write(path, specs, levels, **kw):
+        if Path(path).name in names:
+            if Path(path).name == "mip_residual.exr" and failing == "both":
+                raise FourtexError("residual failed", str(path))
+            raise FourtexError("disk full?", str(path))
+        return real(path, specs, levels, **kw)
+
+    monkeypatch.setattr(bundle_module, "write_levels", failing_write)
+    with pytest.raises(FourtexError) as caught:
+        write_bundle(res, out, source={"path": "after"}, storage=store)
+    assert Path(caught.value.path).name == ("mip.exr" if failing == "both" else failing)
+    assert "disk full?" in str(caught.value)
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == before  # the old bundle, whole
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["s.ftex"]  # no temporary left
+
+
+def test_the_two_thread_write_gives_the_bytes_of_one_thread(tmp_path, rng, monkeypatch):
+    import fourtex.formats.bundle as bundle_module
+
+    res = preprocess_image(rng.random((48, 64, 3)), frequencies=8)
+    store = choose_storage("auto", source_format="uint8", colorspace="srgb", width=64, height=48,
+                           level0_is_source=True)
+    write_bundle(res, tmp_path / "two.ftex", source={"path": "x"}, storage=store)
+
+    class InThisThread:  # write_bundle's side executor, replaced by one that runs each call at once
+        def __init__(self, *args, **kwargs):
+            pass
+
+        def __enter__(self):
+            return bundle_module._NOW
+
+        def __exit__(self, *exc):
+            return False
+
+    monkeypatch.setattr(bundle_module, "ThreadPoolExecutor", InThisThread)
+    write_bundle(res, tmp_path / "one.ftex", source={"path": "x"}, storage=store)
+    for name in ("mip.exr", "mip_residual.exr", "freqsets.exr", "manifest.json"):
+        assert (tmp_path / "two.ftex" / name).read_bytes() == (tmp_path / "one.ftex" / name).read_bytes(), name
