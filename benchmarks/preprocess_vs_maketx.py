@@ -62,10 +62,10 @@ def load() -> str:
     return f"load average {one:.2f} {five:.2f} {fifteen:.2f} on {os.cpu_count()} cores"
 
 
-#: The issue's quiet machine: maketx, two at a time, on the 32 textures (issue 21's figures).
+#: The issue's quiet machine: maketx, two at a time, on the 32 textures (issue 21's figures), and so
+#: about one maketx run on one of them.
 ISSUE_MAKETX_32 = 3.06
-#: What this run measured of the host, for the single texture's line.
-HOST: dict = {}
+ISSUE_MAKETX_ONE = ISSUE_MAKETX_32 / 16
 
 
 def cpu_ticks() -> tuple[int, int] | None:
@@ -189,7 +189,6 @@ def compare_batch(label: str, src, paths: list, work: Path, runs: int, target: f
     mf, mm = statistics.median(w for w, _ in ft), statistics.median(w for w, _ in mk)
     cf, cm = statistics.median(c for _, c in ft), statistics.median(c for _, c in mk)
     n = len(paths)
-    HOST.setdefault("maketx", (n, mm))  # the first (large) batch: the host's speed in this run
     print(f"{label}: median wall time: fourtex preprocess --jobs 2 {mf:.2f} s ({n / mf:.1f} tex/s), "
           f"maketx x2 {mm:.2f} s ({n / mm:.1f} tex/s); ratio fourtex/maketx = {mf / mm:.2f} (target <= {target}); "
           f"CPU {cf:.2f} s vs {cm:.2f} s ({cf / cm:.2f})")
@@ -299,11 +298,13 @@ def single_texture(one: Path, work: Path, runs: int = 3) -> None:
     rep = work / "one.json"
     walls, rows, startups = [], [], []
     imports = "import fourtex.cli.main, fourtex.cli.preprocess, fourtex.batch.preprocess_job"
+    mk = []
     for _ in range(runs):
         t0 = time.perf_counter()
         subprocess.run([tool("fourtex"), "preprocess", str(one), "-o", str(work / "one"), "--jobs", "1", "-q",
                         "--force", "--report", str(rep)], check=True)
         walls.append(time.perf_counter() - t0)
+        mk.append(time_maketx([one], work / "one_tx")[0])  # the host's speed, at the same moment
         rows.append(json.loads(rep.read_text())["textures"][0]["timings"])
         t0 = time.perf_counter()
         subprocess.run([sys.executable, "-c", imports], check=True)
@@ -315,13 +316,14 @@ def single_texture(one: Path, work: Path, runs: int = 3) -> None:
           + f", other {wall - startup - sum(tm.values()):.3f} s (targets: sets <= 0.05 s, write <= 0.08 s); "
           + "sets " + "/".join(f"{r['sets']:.3f}" for r in rows)
           + ", write " + "/".join(f"{r['write']:.3f}" for r in rows))
-    n, mm = HOST.get("maketx", (0, 0.0))
-    if n == 32 and mm:
-        # The targets are seconds on the issue's machine; this host's speed moves by 2x within an hour.
-        scale = ISSUE_MAKETX_32 / mm
-        print(f"host speed: maketx x2 took {mm:.2f} s on the 32 textures in this run against {ISSUE_MAKETX_32} s on "
-              f"the issue's quiet machine ({1 / scale:.2f}x slower); at that speed the stages would be sets "
-              f"{tm['sets'] * scale:.3f} s, write {tm['write'] * scale:.3f} s (an estimate, not the target's figure)")
+    # The targets are seconds on the issue's machine; this host's speed moves by 2x within an hour, so
+    # maketx on the same texture, between fourtex's runs, says how fast the host was meanwhile.
+    mone = statistics.median(mk)
+    scale = ISSUE_MAKETX_ONE / mone
+    print(f"host speed: maketx on {one.name} took {mone:.3f} s (median of {runs}, between those runs) against about "
+          f"{ISSUE_MAKETX_ONE:.3f} s on the issue's quiet machine ({ISSUE_MAKETX_32} s for 32 textures two at a time): "
+          f"{1 / scale:.2f}x slower; at that speed the stages would be sets {tm['sets'] * scale:.3f} s, write "
+          f"{tm['write'] * scale:.3f} s (an estimate, not the target's figure)")
 
 
 def ensure_bytecode() -> str:

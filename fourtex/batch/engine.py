@@ -19,6 +19,7 @@ Rows share one format for both commands (docs/batch.md): ``source``, ``output``,
 
 from __future__ import annotations
 
+import os
 import signal
 import threading
 import time
@@ -33,6 +34,8 @@ from fourtex.batch.discover import Task
 from fourtex.batch.executors import EXECUTORS
 from fourtex.batch.incremental import Plan
 from fourtex.batch.job import JOB_FIELDS
+from fourtex.core.errors import FourtexError
+from fourtex.io.images import image_size
 
 #: Row statuses, in report order. ``interrupted``: never started (the run was stopped).
 STATUSES = ("ok", "rebuilt", "skipped", "failed", "interrupted")
@@ -182,14 +185,16 @@ def run_batch(command: str, tasks: list[Task], job, plan, *, force: bool = False
                 ex.start(len(tasks), out_dir, tasks[0].source)
             with ThreadPoolExecutor(PLAN_THREADS) as pool:
                 plans = list(pool.map(lambda t: _plan(plan, t, force), tasks))
-            todo = []
-            for i, (t, p) in enumerate(zip(tasks, plans, strict=True)):
-                if p.todo:
-                    todo.append(i)
-                else:
-                    rows[i] = {**base_row(t, p), **dict.fromkeys(fields), **p.info}
-                    if progress:
-                        progress(rows[i])
+                todo = []
+                for i, (t, p) in enumerate(zip(tasks, plans, strict=True)):
+                    if p.todo:
+                        todo.append(i)
+                    else:
+                        rows[i] = {**base_row(t, p), **dict.fromkeys(fields), **p.info}
+                        if progress:
+                            progress(rows[i])
+                if len(todo) > 1 and getattr(ex, "workers_for", lambda n: n)(len(todo)) > 1:
+                    todo = largest_first(todo, [tasks[i].source for i in todo], pool)
 
             def done(k, row, attempts):
                 i = todo[k]
@@ -213,6 +218,31 @@ def run_batch(command: str, tasks: list[Task], job, plan, *, force: bool = False
             rows[i] = {**base_row(t, plans[i] if plans else Plan(True, "ok", "")), **dict.fromkeys(fields),
                        "status": "interrupted", "reason": "the run was stopped before this texture started"}
     return BatchResult(command, rows, time.perf_counter() - t0, flags.signal, cleaned)
+
+
+def largest_first(items: list, sources: list, pool) -> list:
+    """``items`` in the order to start them: the largest source first (texels x channels from its header).
+
+    Several jobs at once finish together only if the longest start first (the longest
+    processing time rule): in name order a large texture drawn last ran alone while the
+    other cores idled (8 photographs, retina 1411x1411 among 512x512 ones). Ties, and
+    sources whose header cannot be read (their size on disk is used; they fail quickly),
+    keep their order. About 0.3 ms a header, read on ``pool``'s threads.
+    """
+    weights = list(pool.map(_weight, sources))
+    order = sorted(range(len(items)), key=lambda k: -weights[k])  # stable: ties keep their order
+    return [items[k] for k in order]
+
+
+def _weight(source) -> int:
+    try:
+        w, h, c = image_size(source)
+        return w * h * max(1, c)
+    except (FourtexError, OSError, ValueError):
+        try:
+            return os.stat(source).st_size
+        except (OSError, ValueError):
+            return 0
 
 
 def _plan(plan, task: Task, force: bool) -> Plan:

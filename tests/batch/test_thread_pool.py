@@ -108,3 +108,29 @@ def test_threads_write_the_bundles_the_process_pool_writes(tmp_path, rng):
     assert len(digests["local"]) == 5 * 3 + sum(k.endswith("mip_residual.exr") for k in digests["local"])
     assert sum(k.endswith("mip_residual.exr") for k in digests["local"]) == 4
     assert digests["local"] == digests["processes"]
+
+
+def test_several_jobs_start_the_largest_texture_first_and_rows_keep_their_order(tmp_path, rng):
+    # the longest processing time rule: with 2 jobs, texels x channels decide (b 12,288, d 6,400, then
+    # c and e 256 each, in their order, then a 192); an unreadable file weighs its bytes (f: 1,800); one
+    # job keeps the given order; the report stays in task order
+    src = tmp_path / "in"
+    src.mkdir()
+    shapes = {"a": (8, 8, 3), "b": (64, 64, 3), "c": (16, 16, 1), "d": (40, 40, 4), "e": (16, 16, 1)}
+    for name, shape in shapes.items():
+        write_image(src / f"{name}.png", rng.random(shape), dtype="uint8")
+    (src / "f.png").write_bytes(b"not a png" * 200)
+    started, lock = [], threading.Lock()
+
+    def job(task, threads):
+        with lock:
+            started.append(Path(task.source).stem)
+        Path(task.output).mkdir(parents=True, exist_ok=True)
+        return {"status": "ok"}
+
+    for jobs, order in ((2, ["b", "d", "f", "c", "e", "a"]), (1, ["a", "b", "c", "d", "e", "f"])):
+        started.clear()
+        tasks = sorted(discover([src], tmp_path / f"out{jobs}"), key=lambda t: t.source)
+        res = run_batch("preprocess", tasks, job, lambda t, force: plan_bundle(t, {}, force=True), jobs=jobs)
+        assert started == order, jobs
+        assert [Path(r["source"]).stem for r in res.rows] == list("abcdef")
