@@ -108,12 +108,15 @@ def candidates(spectrum: np.ndarray, width: int, *, alpha_channel: int = -1,
     h, nh, nch = spectrum.shape
     w = width
     # Interior columns hold one member of each pair; columns 0 and W/2 are
-    # Hermitian in ky, so only rows 0..H//2 of them are canonical.
-    keep = np.ones((h, nh), dtype=bool)
+    # Hermitian in ky, so only rows 0..H//2 of them are canonical. The kept cells in
+    # row-major order: rows 0..H//2 whole, then the interior columns 1..last of the others.
     edge_cols = [0] + ([w // 2] if w % 2 == 0 and w // 2 > 0 else [])
-    for j in edge_cols:
-        keep[h // 2 + 1 :, j] = False
-    rows, cols = (a.astype(np.int32) for a in np.nonzero(keep))  # int32: half the bytes of M indices
+    top, last = h // 2 + 1, nh - 1 if len(edge_cols) == 2 else nh  # rows kept whole; interior is 1..last-1
+    below = h - top
+    rows = np.concatenate([np.repeat(np.arange(top, dtype=np.int32), nh),  # int32: half the bytes of M indices
+                           np.repeat(np.arange(top, h, dtype=np.int32), max(0, last - 1))])
+    cols = np.concatenate([np.tile(np.arange(nh, dtype=np.int32), top),
+                           np.tile(np.arange(1, last, dtype=np.int32), below)])
     kx = np.where(cols <= (w + 1) // 2 - 1, cols, cols - w).astype(np.int64)
     ky = signed_freq(h)[rows]
     # Rows 0..H//2 are kept whole, so cell (r, j) of them is candidate r * nh + j: the (at most
@@ -123,9 +126,13 @@ def candidates(spectrum: np.ndarray, width: int, *, alpha_channel: int = -1,
     weights = amplitude_weights(nch, alpha_channel)
     # summed over the whole half spectrum, then the kept cells taken once (one gather, not one a channel)
     grid = np.zeros((h, nh))
+    term = np.empty((h, nh))
     for c in np.flatnonzero(weights):
-        grid += weights[c] * np.abs(spectrum[:, :, c])
-    amp = grid[keep]
+        np.abs(spectrum[:, :, c], out=term)
+        term *= weights[c]
+        grid += term
+    del term
+    amp = np.concatenate([grid[:top].reshape(-1), grid[top:, 1:last].reshape(-1)])
     del grid
     amp *= factor
     if split_nyquist:
