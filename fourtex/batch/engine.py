@@ -170,7 +170,7 @@ def run_batch(command: str, tasks: list[Task], job, plan, *, force: bool = False
     """
     t0 = time.perf_counter()
     started = time.time()
-    tune_allocator()  # before any thread: the jobs' threads share one arena (fourtex.batch.allocator)
+    tune_allocator()  # before the job threads start: they share one arena (fourtex.batch.allocator)
     fields = JOB_FIELDS.get(getattr(job, "name", None), ())
     outputs = [t.output for t in tasks]
     cleaned = [str(p) for p in remove_temporaries(outputs, older_than=started)]
@@ -227,7 +227,8 @@ def largest_first(items: list, sources: list, pool) -> list:
     processing time rule): in name order a large texture drawn last ran alone while the
     other cores idled (8 photographs, retina 1411x1411 among 512x512 ones). Ties, and
     sources whose header cannot be read (their size on disk is used; they fail quickly),
-    keep their order. About 0.3 ms a header, read on ``pool``'s threads.
+    keep their order. About 0.3 ms a header, read on ``pool``'s threads. The local and process
+    executors reorder only with more than one job; Dask always (its workers are many).
     """
     weights = list(pool.map(_weight, sources))
     order = sorted(range(len(items)), key=lambda k: -weights[k])  # stable: ties keep their order
@@ -236,7 +237,7 @@ def largest_first(items: list, sources: list, pool) -> list:
 
 def _weight(source) -> int:
     try:
-        w, h, c = image_size(source)
+        w, h, c = image_size(source, max_pixels=1 << 62)  # any size: the job applies --max-pixels
         return w * h * max(1, c)
     except (FourtexError, OSError, ValueError):
         try:

@@ -19,7 +19,9 @@ half-written bundle; each EXR file's chunk table is checked against the file bef
 from __future__ import annotations
 
 import json
-from concurrent.futures import Executor, Future, ThreadPoolExecutor
+import queue
+import threading
+from concurrent.futures import Executor, Future
 from contextlib import contextmanager
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -317,6 +319,41 @@ class _Now(Executor):
 _NOW = _Now()
 
 
+class SideThread(Executor):
+    """One daemon thread that runs the calls submitted, in order (``write_bundle``'s second thread).
+
+    A daemon, as the batch's job threads are (:mod:`fourtex.batch.thread_pool`): when a
+    second signal abandons the textures in progress, the process exits without waiting for
+    a write here (a ``ThreadPoolExecutor`` thread would be joined at exit); what it leaves
+    is a temporary folder, which the next run removes. Leaving the ``with`` block waits for
+    the calls submitted.
+    """
+
+    def __init__(self):
+        self._calls: queue.SimpleQueue = queue.SimpleQueue()
+        self._thread = threading.Thread(target=self._run, name="fourtex-write", daemon=True)
+        self._thread.start()
+
+    def _run(self) -> None:
+        while (call := self._calls.get()) is not None:
+            future, fn, args, kwargs = call
+            if future.set_running_or_notify_cancel():
+                try:
+                    future.set_result(fn(*args, **kwargs))
+                except BaseException as e:  # noqa: BLE001 - handed to the caller by result()
+                    future.set_exception(e)
+
+    def submit(self, fn, /, *args, **kwargs) -> Future:
+        future: Future = Future()
+        self._calls.put((future, fn, args, kwargs))
+        return future
+
+    def shutdown(self, wait: bool = True, *, cancel_futures: bool = False) -> None:
+        self._calls.put(None)
+        if wait:
+            self._thread.join()
+
+
 def _grey(level0: np.ndarray, alpha: bool) -> bool:
     """All colour channels of level 0 are equal (so are the other levels', computed channel by channel)."""
     colour = level0.shape[2] - (1 if alpha else 0)
@@ -403,10 +440,10 @@ def write_bundle(result, bundle_dir, *, source: dict, extra_files: dict | None =
     if identity is not None:
         manifest["identity"] = identity  # what an incremental run compares
     with atomic_dir(bundle_dir) as tmp:
-        # The sets file, then the residual, on a second thread while this one writes mip.exr: a
+        # The sets file, levels 1+ and the residual on a second thread while this one writes mip.exr: a
         # texture alone on two cores writes in about the time of mip.exr (docs/choices.md, "Issue
         # 21: the allocator of a batch, and the write on two threads"); the same files, the same bytes.
-        with ThreadPoolExecutor(1, thread_name_prefix="fourtex-write") as side:
+        with SideThread() as side:
             sets_written = side.submit(_write_sets, result, tmp / "freqsets.exr", compression, storage.freqsets)
             write_mip_exr(tmp / "mip.exr", result.levels, compression=compression, part=storage.mip,
                           alpha=result.alpha_channel >= 0, residual_path=tmp / residual if residual else None,

@@ -11,51 +11,81 @@ from fourtex.batch import allocator
 GLIBC = "CS_GNU_LIBC_VERSION" in getattr(os, "confstr_names", {}) and \
     "glibc" in (os.confstr("CS_GNU_LIBC_VERSION") or "")
 
-#: Two threads allocating, touching and freeing arrays of a texture's size, as two jobs do:
-#: prints the page faults it took.
-FAULTS = """
-import resource, sys, threading
+#: In a job thread of a fresh process: allocate and free an array of a texture level's size;
+#: prints the MB glibc mapped for it (mmap) and the MB it keeps free in its heap afterwards.
+ARRAY = """
+import ctypes, sys, threading
 import numpy as np
+class MallInfo2(ctypes.Structure):
+    _fields_ = [(n, ctypes.c_size_t) for n in ("arena", "ordblks", "smblks", "hblks", "hblkhd",
+                                                "usmblks", "fsmblks", "uordblks", "fordblks", "keepcost")]
+libc = ctypes.CDLL(None)
+libc.mallinfo2.restype = MallInfo2
 if sys.argv[1] == "tuned":
     from fourtex.batch.allocator import tune_allocator
-    assert tune_allocator() and tune_allocator()
-def work():
-    for _ in range(10):
-        a = np.ones((1024, 1024, 3))  # 25 MB: a 1024x1024 RGB level in float64
-        b = np.ones((512, 1024, 3))
-        c = a[::2] + b
-        del a, b, c
-before = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
-threads = [threading.Thread(target=work) for _ in range(2)]
-for t in threads:
-    t.start()
-for t in threads:
-    t.join()
-print(resource.getrusage(resource.RUSAGE_SELF).ru_minflt - before)
+    print(tune_allocator(), tune_allocator())
+out = {}
+def job():
+    before = libc.mallinfo2()
+    a = np.ones(25 << 17)  # 25 MB: a 1024x1024 RGB level in float64
+    alive = libc.mallinfo2()
+    del a
+    after = libc.mallinfo2()
+    out.update(mapped=(alive.hblkhd - before.hblkhd) >> 20, kept=(after.fordblks - before.fordblks) >> 20)
+thread = threading.Thread(target=job)
+thread.start()
+thread.join()
+print(out["mapped"], out["kept"])
 """
 
 
-def _faults(mode: str) -> int:
-    out = subprocess.run([sys.executable, "-c", FAULTS, mode], capture_output=True, text=True, check=True, timeout=120)
-    return int(out.stdout.strip())
+def _array(mode: str, **env) -> list[str]:
+    out = subprocess.run([sys.executable, "-c", ARRAY, mode], capture_output=True, text=True, check=True,
+                         timeout=120, env={**os.environ, **env})
+    return out.stdout.split()
+
+
+@pytest.mark.skipif(not GLIBC, reason="the settings are glibc's mallopt (mallinfo2: glibc 2.33)")
+def test_a_tuned_process_keeps_a_freed_texture_level_for_the_next():
+    # glibc's defaults: the 25 MB array is mmapped and goes back to the kernel when freed (the
+    # next one faults every page in again); tuned: it comes from the heap, shared by the job
+    # thread, and stays there free (with the 64 MB the heap grew by), ready for the next stage.
+    assert _array("default") == ["25", "0"]
+    tuned, again, mapped, kept = _array("tuned")
+    assert (tuned, again, mapped) == ("True", "True", "0")
+    assert int(kept) >= 25
 
 
 @pytest.mark.skipif(not GLIBC, reason="the settings are glibc's mallopt")
-def test_tuned_process_reuses_freed_texture_memory():
-    # Measured here: 17,000-34,000 faults with glibc's defaults, 2,600-3,200 tuned. Every
-    # page of a fresh 25 MB array is a fault; reused memory takes none.
-    untuned, tuned = _faults("default"), _faults("tuned")
-    assert tuned * 3 < untuned, (tuned, untuned)
-    assert tuned < 6000  # 20 iterations x 44 MB would be 215,000 pages without reuse
+def test_fourtex_malloc_default_keeps_glibcs_defaults():
+    assert _array("tuned", **{allocator.ENV: "default"}) == ["False", "False", "25", "0"]
 
 
-@pytest.mark.skipif(not GLIBC, reason="the settings are glibc's mallopt")
 def test_tune_is_once_per_process(monkeypatch):
     calls = []
     monkeypatch.setattr(allocator, "_STATE", {"tuned": None})
     monkeypatch.setattr(allocator, "_tune", lambda: calls.append(1) or True)
     assert allocator.tune_allocator() and allocator.tune_allocator()
     assert calls == [1]
+
+
+def test_a_refused_setting_leaves_the_others_set(monkeypatch):
+    asked = []
+
+    class Mallopt:  # a C function: it takes argtypes and restype
+        def __call__(self, param, value):
+            asked.append(param)
+            return 0 if param == allocator.M_MMAP_THRESHOLD else 1  # as a 32-bit glibc refuses 32 MB
+
+    class Libc:
+        gnu_get_libc_version = object()
+        mallopt = Mallopt()
+
+    monkeypatch.setattr(allocator.sys, "platform", "linux")
+    monkeypatch.setattr(allocator.ctypes, "CDLL", lambda name: Libc())
+    monkeypatch.delenv(allocator.ENV, raising=False)
+    assert allocator._tune() is False
+    assert asked == [param for param, _ in allocator.SETTINGS]
 
 
 def test_other_platforms_are_left_alone(monkeypatch):

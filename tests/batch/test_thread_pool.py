@@ -110,7 +110,7 @@ def test_threads_write_the_bundles_the_process_pool_writes(tmp_path, rng):
     assert digests["local"] == digests["processes"]
 
 
-def test_several_jobs_start_the_largest_texture_first_and_rows_keep_their_order(tmp_path, rng):
+def test_several_jobs_start_the_largest_texture_first_and_rows_keep_their_order(tmp_path, rng, monkeypatch):
     # the longest processing time rule: with 2 jobs, texels x channels decide (b 12,288, d 6,400, then
     # c and e 256 each, in their order, then a 192); an unreadable file weighs its bytes (f: 1,800); one
     # job keeps the given order; the report stays in task order
@@ -120,17 +120,22 @@ def test_several_jobs_start_the_largest_texture_first_and_rows_keep_their_order(
     for name, shape in shapes.items():
         write_image(src / f"{name}.png", rng.random(shape), dtype="uint8")
     (src / "f.png").write_bytes(b"not a png" * 200)
-    started, lock = [], threading.Lock()
+    handed = []
+    run = LocalExecutor.run
+
+    def recording_run(self, job, items, **kw):  # the order the executor is given (its threads take it in turn)
+        handed.append([Path(t.source).stem for t in items])
+        return run(self, job, items, **kw)
 
     def job(task, threads):
-        with lock:
-            started.append(Path(task.source).stem)
         Path(task.output).mkdir(parents=True, exist_ok=True)
         return {"status": "ok"}
 
+    monkeypatch.setattr(LocalExecutor, "run", recording_run)
     for jobs, order in ((2, ["b", "d", "f", "c", "e", "a"]), (1, ["a", "b", "c", "d", "e", "f"])):
-        started.clear()
+        handed.clear()
         tasks = sorted(discover([src], tmp_path / f"out{jobs}"), key=lambda t: t.source)
         res = run_batch("preprocess", tasks, job, lambda t, force: plan_bundle(t, {}, force=True), jobs=jobs)
-        assert started == order, jobs
+        assert handed == [order], jobs
         assert [Path(r["source"]).stem for r in res.rows] == list("abcdef")
+        assert [r["status"] for r in res.rows] == ["ok"] * 6

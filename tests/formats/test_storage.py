@@ -486,7 +486,7 @@ def test_the_two_thread_write_gives_the_bytes_of_one_thread(tmp_path, rng, monke
         def __exit__(self, *exc):
             return False
 
-    monkeypatch.setattr(bundle_module, "ThreadPoolExecutor", InThisThread)
+    monkeypatch.setattr(bundle_module, "SideThread", InThisThread)
     write_bundle(res, tmp_path / "one.ftex", source={"path": "x"}, storage=store)
     for name in ("mip.exr", "mip_residual.exr", "freqsets.exr", "manifest.json"):
         assert (tmp_path / "two.ftex" / name).read_bytes() == (tmp_path / "one.ftex" / name).read_bytes(), name
