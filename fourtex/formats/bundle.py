@@ -244,9 +244,10 @@ def write_mip_exr(path, levels: list, *, compression: str = DEFAULT_COMPRESSION,
     level; ``--compression auto`` gives it :data:`RESIDUAL_COMPRESSION`).
 
     ``alpha``: the last channel is alpha (default: when there are 2 or 4 channels, the
-    convention of arrays without a recorded alpha). ``side``: an executor that writes the
-    residual file while this thread writes ``mip.exr`` (OpenEXR compresses in code that
-    releases the GIL); both are finished, or the first failure raised, on return.
+    convention of arrays without a recorded alpha). ``side``: an executor that rounds levels
+    1 and up and writes the residual file while this thread rounds level 0 and writes
+    ``mip.exr`` (OpenEXR compresses in code that releases the GIL); both are finished, or
+    the first failure raised, on return.
 
     Raises
     ------
@@ -304,15 +305,20 @@ def _write_checked(path, specs: list, levels) -> None:
     check_exr_chunks(path)
 
 
+def _call_into(future: Future, fn, args, kwargs) -> None:
+    """Run ``fn`` and put its result, or what it raised, in ``future`` (as an executor's worker does)."""
+    try:
+        future.set_result(fn(*args, **kwargs))
+    except BaseException as e:  # noqa: BLE001 - handed to the caller by result()
+        future.set_exception(e)
+
+
 class _Now(Executor):
     """An executor that runs a call at once, in this thread (``write_mip_exr`` without a side thread)."""
 
     def submit(self, fn, /, *args, **kwargs) -> Future:
         future: Future = Future()
-        try:
-            future.set_result(fn(*args, **kwargs))
-        except BaseException as e:  # noqa: BLE001 - handed to the caller by result(), as an executor does
-            future.set_exception(e)
+        _call_into(future, fn, args, kwargs)
         return future
 
 
@@ -338,10 +344,7 @@ class SideThread(Executor):
         while (call := self._calls.get()) is not None:
             future, fn, args, kwargs = call
             if future.set_running_or_notify_cancel():
-                try:
-                    future.set_result(fn(*args, **kwargs))
-                except BaseException as e:  # noqa: BLE001 - handed to the caller by result()
-                    future.set_exception(e)
+                _call_into(future, fn, args, kwargs)
 
     def submit(self, fn, /, *args, **kwargs) -> Future:
         future: Future = Future()
